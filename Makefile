@@ -1,0 +1,64 @@
+# lierl: `make run` runs the quick default sweep and its report, `make test` every test suite,
+# `make bench` the benchmarks. Each does its own set-up (`make setup`): the Rust build (honouring
+# CARGO_TARGET_DIR), a .venv with the pinned Python dependencies, the orientation wheel and the
+# worker package installed into it. A second `make setup` is a quick no-op.
+
+SHELL := /bin/bash
+.SHELLFLAGS := -eu -o pipefail -c
+.DEFAULT_GOAL := help
+
+PYTHON ?= python3
+VENV ?= .venv
+PY := $(VENV)/bin/python
+TARGET_DIR := $(or $(CARGO_TARGET_DIR),$(CURDIR)/target)
+LIERL := $(TARGET_DIR)/debug/lierl
+GRID ?= experiments/quick.toml
+
+ORIENTATION_SRC := $(shell find python_workers/orientation -type f \( -name '*.rs' -o -name '*.toml' -o -name '*.py' -o -name '*.pyi' \) 2>/dev/null)
+
+.PHONY: help setup build run test test-rust test-python bench clean
+
+help:
+	@echo "make run    - set up, run the quick default sweep ($(GRID)) and write its report to figures/"
+	@echo "make test   - set up and run every test suite (cargo test, pytest)"
+	@echo "make setup  - build lierl, create $(VENV), build and install the orientation wheel"
+	@echo "make bench  - run the benchmarks and write their tables under benchmarks/"
+
+setup: build $(VENV)/.lierl-worker
+
+build:
+	cargo build --workspace --all-targets
+
+$(VENV)/.deps: python_workers/requirements.lock
+	test -x $(PY) || $(PYTHON) -m venv $(VENV)
+	$(PY) -m pip install --quiet -r python_workers/requirements.lock
+	touch $@
+
+$(VENV)/.orientation: $(VENV)/.deps $(ORIENTATION_SRC) Cargo.toml
+	rm -rf $(TARGET_DIR)/wheels
+	cd python_workers/orientation && $(CURDIR)/$(VENV)/bin/maturin build --release --quiet \
+		--interpreter $(CURDIR)/$(PY) --out $(TARGET_DIR)/wheels
+	$(PY) -m pip install --quiet --force-reinstall --no-deps $(TARGET_DIR)/wheels/lierl_orientation-*.whl
+	touch $@
+
+$(VENV)/.lierl-worker: $(VENV)/.orientation python_workers/pyproject.toml
+	$(PY) -m pip install --quiet --no-deps --no-build-isolation -e python_workers
+	touch $@
+
+run: setup
+	$(LIERL) run $(GRID)
+	$(LIERL) report $(GRID) --out figures
+
+test: setup test-rust test-python
+
+test-rust:
+	cargo test --workspace
+
+test-python:
+	$(PY) -m pytest python_workers/tests -q
+
+bench: setup
+	$(PY) python_workers/benchmarks/run_all.py
+
+clean:
+	rm -rf $(VENV) results figures/*/

@@ -1,0 +1,12 @@
+"""The study's tasks as gymnasium goal environments, registered under the ``lierl/`` namespace."""
+
+from lierl_worker.envs.direct import DirectOrientationEnv, DirectOrientationVecEnv
+
+__all__ = ["DirectOrientationEnv", "DirectOrientationVecEnv", "register"]
+
+
+def register() -> None:
+    import gymnasium as gym
+
+    if "lierl/DirectOrientation-v0" not in gym.registry:
+        gym.register(id="lierl/DirectOrientation-v0", entry_point="lierl_worker.envs.direct:DirectOrientationEnv")

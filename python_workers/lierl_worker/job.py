@@ -1,0 +1,175 @@
+"""The job file: one training run's fully resolved configuration, as `lierl run` writes it.
+
+This module owns the job schema and its validation. Every field is required (the orchestrator
+resolves all defaults, so the file alone says exactly what produced a result); a missing field,
+an unknown field, a wrong type or an unknown representation fails here, naming the field, before
+any training starts.
+"""
+
+from __future__ import annotations
+
+import json
+import math
+from dataclasses import dataclass, fields
+from pathlib import Path
+from typing import Any
+
+import lierl_orientation as lo
+
+SCHEMA_VERSION = 1
+TASKS = ("direct", "arm", "pickplace")
+ALGORITHMS = ("ddpg", "td3")
+
+
+class JobError(ValueError):
+    """A job file that cannot be run; the message names the offending field."""
+
+
+@dataclass(frozen=True)
+class Algorithm:
+    name: str
+    n_envs: int
+    train_freq: int  # env steps (summed over the parallel envs) between training calls
+    gradient_steps: int
+    learning_starts: int
+    batch_size: int
+    learning_rate: float
+    tau: float
+    gamma: float
+    net_arch: list
+    buffer_size: int
+    her_n_sampled_goal: int
+    noise_sigma: float
+    noise_uniform_prob: float
+    device: str
+
+
+@dataclass(frozen=True)
+class Env:
+    max_angle: float
+    success_threshold: float
+    episode_steps: int
+    tangent_scale: float
+
+
+@dataclass(frozen=True)
+class Eval:
+    every: int
+    episodes: int
+
+
+@dataclass(frozen=True)
+class Job:
+    schema_version: int
+    job_id: str
+    sweep: str
+    task: str
+    state_repr: str
+    action_repr: str
+    seed: int
+    total_steps: int
+    algorithm: Algorithm
+    env: Env
+    eval: Eval
+    path: Path  # the job file; the job's results go into its directory
+
+    @property
+    def dir(self) -> Path:
+        return self.path.parent
+
+
+_TYPES = {int: "an integer", float: "a number", str: "a string", list: "a list"}
+
+
+def _check_type(where: str, value: Any, kind: type) -> Any:
+    if kind is float and isinstance(value, int) and not isinstance(value, bool):
+        value = float(value)
+    if isinstance(value, bool) or not isinstance(value, kind):
+        raise JobError(f"{where}: expected {_TYPES[kind]}, got {type(value).__name__} {value!r}")
+    if kind is float and not math.isfinite(value):
+        raise JobError(f"{where}: expected a finite number, got {value!r}")
+    return value
+
+
+def _build(cls, where: str, raw: Any, extra: dict | None = None):
+    if not isinstance(raw, dict):
+        raise JobError(f"{where}: expected a table, got {type(raw).__name__}")
+    wanted = [f for f in fields(cls) if f.name not in (extra or {})]
+    names = {f.name for f in wanted}
+    unknown = sorted(set(raw) - names)
+    if unknown:
+        raise JobError(f"{where}.{unknown[0]}: unknown field (known: {', '.join(sorted(names))})")
+    values = dict(extra or {})
+    for f in wanted:
+        key = f"{where}.{f.name}" if where else f.name
+        if f.name not in raw:
+            raise JobError(f"{key}: missing field")
+        kind = f.type if isinstance(f.type, type) else eval(f.type)  # noqa: S307 (dataclass annotations)
+        if kind in (Algorithm, Env, Eval):
+            values[f.name] = _build(kind, key, raw[f.name])
+        else:
+            values[f.name] = _check_type(key, raw[f.name], kind)
+    return cls(**values)
+
+
+def _positive(where: str, value: float) -> None:
+    if value <= 0:
+        raise JobError(f"{where}: must be positive, got {value!r}")
+
+
+def parse(raw: dict, path: Path) -> Job:
+    """Validate a decoded job file; raise JobError naming the first bad field."""
+    if not isinstance(raw, dict):
+        raise JobError("job file: expected a JSON object")
+    version = raw.get("schema_version")
+    if version != SCHEMA_VERSION:
+        raise JobError(f"schema_version: this worker reads version {SCHEMA_VERSION}, got {version!r}")
+    job = _build(Job, "", raw, extra={"path": path})
+    if job.task not in TASKS:
+        raise JobError(f"task: unknown task {job.task!r} (known: {', '.join(TASKS)})")
+    if job.state_repr not in lo.REPRESENTATIONS:
+        raise JobError(
+            f"state_repr: unknown representation {job.state_repr!r} "
+            f"(known: {', '.join(lo.REPRESENTATIONS)})"
+        )
+    if job.action_repr not in lo.ACTION_REPRESENTATIONS:
+        raise JobError(
+            f"action_repr: unknown representation {job.action_repr!r} "
+            f"(known: {', '.join(lo.ACTION_REPRESENTATIONS)})"
+        )
+    if job.algorithm.name not in ALGORITHMS:
+        raise JobError(f"algorithm.name: unknown algorithm {job.algorithm.name!r} (known: ddpg, td3)")
+    for where, value in [
+        ("total_steps", job.total_steps),
+        ("algorithm.n_envs", job.algorithm.n_envs),
+        ("algorithm.train_freq", job.algorithm.train_freq),
+        ("algorithm.batch_size", job.algorithm.batch_size),
+        ("algorithm.buffer_size", job.algorithm.buffer_size),
+        ("env.max_angle", job.env.max_angle),
+        ("env.episode_steps", job.env.episode_steps),
+        ("eval.every", job.eval.every),
+        ("eval.episodes", job.eval.episodes),
+    ]:
+        _positive(where, value)
+    if job.algorithm.train_freq % job.algorithm.n_envs:
+        raise JobError(
+            f"algorithm.train_freq: {job.algorithm.train_freq} env steps is not a multiple of "
+            f"algorithm.n_envs = {job.algorithm.n_envs}"
+        )
+    if job.eval.every % job.algorithm.n_envs:
+        raise JobError(
+            f"eval.every: {job.eval.every} env steps is not a multiple of "
+            f"algorithm.n_envs = {job.algorithm.n_envs}"
+        )
+    return job
+
+
+def load(path: str | Path) -> Job:
+    path = Path(path)
+    try:
+        raw = json.loads(path.read_text())
+    except FileNotFoundError:
+        raise JobError(f"job file {path} does not exist") from None
+    except json.JSONDecodeError as err:
+        raise JobError(f"job file {path} is not valid JSON: {err}") from None
+    return parse(raw, path)

@@ -1,0 +1,1 @@
+import lierl_worker  # noqa: F401  (registers the environments)

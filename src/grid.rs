@@ -1,0 +1,308 @@
+//! Grid files: the TOML a researcher writes, its validation, and its expansion into jobs.
+//!
+//! A grid names a sweep, its results directory, one or more tasks with budgets, the state and action
+//! representations, the seeds and overrides of the algorithm, environment and evaluation settings
+//! (globally and per task). Defaults are the paper's (SPEC §3–5); everything is resolved here, so a
+//! job file alone says exactly what produced its result.
+
+use std::collections::BTreeMap;
+use std::f64::consts::PI;
+use std::path::{Path, PathBuf};
+
+use serde::{Deserialize, Serialize};
+
+use crate::job::{Algorithm, Env, Eval, Job};
+use crate::repr::{ACTION_REPRS, STATE_REPRS, TASKS};
+
+#[derive(Debug, thiserror::Error)]
+pub enum GridError {
+    #[error("cannot read grid file {path}: {source}")]
+    Read { path: PathBuf, source: std::io::Error },
+    #[error("grid file {path} is not valid: {message}")]
+    Parse { path: PathBuf, message: String },
+    #[error("grid file {path}: {message}")]
+    Invalid { path: PathBuf, message: String },
+}
+
+/// A list of names, or the string "all".
+#[derive(Debug, Clone, Deserialize, Serialize)]
+#[serde(untagged)]
+pub enum Names {
+    All(String),
+    List(Vec<String>),
+}
+
+/// A seed count (seeds 0..n) or an explicit list.
+#[derive(Debug, Clone, Deserialize, Serialize)]
+#[serde(untagged)]
+pub enum Seeds {
+    Count(u64),
+    List(Vec<u64>),
+}
+
+#[derive(Debug, Clone, Default, Deserialize, Serialize)]
+#[serde(deny_unknown_fields)]
+pub struct AlgorithmOverrides {
+    pub name: Option<String>,
+    pub n_envs: Option<u64>,
+    pub train_freq: Option<u64>,
+    pub gradient_steps: Option<u64>,
+    pub learning_starts: Option<u64>,
+    pub batch_size: Option<u64>,
+    pub learning_rate: Option<f64>,
+    pub tau: Option<f64>,
+    pub gamma: Option<f64>,
+    pub net_arch: Option<Vec<u64>>,
+    pub buffer_size: Option<u64>,
+    pub her_n_sampled_goal: Option<u64>,
+    pub noise_sigma: Option<f64>,
+    pub noise_uniform_prob: Option<f64>,
+    pub device: Option<String>,
+}
+
+#[derive(Debug, Clone, Default, Deserialize, Serialize)]
+#[serde(deny_unknown_fields)]
+pub struct EnvOverrides {
+    pub max_angle: Option<f64>,
+    pub success_threshold: Option<f64>,
+    pub episode_steps: Option<u64>,
+    pub tangent_scale: Option<f64>,
+}
+
+#[derive(Debug, Clone, Default, Deserialize, Serialize)]
+#[serde(deny_unknown_fields)]
+pub struct EvalOverrides {
+    pub every: Option<u64>,
+    pub episodes: Option<u64>,
+}
+
+#[derive(Debug, Clone, Deserialize, Serialize)]
+#[serde(deny_unknown_fields)]
+pub struct TaskSpec {
+    pub name: String,
+    pub total_steps: Option<u64>,
+    pub state_reprs: Option<Names>,
+    pub action_reprs: Option<Names>,
+    pub seeds: Option<Seeds>,
+    #[serde(default)]
+    pub algorithm: AlgorithmOverrides,
+    #[serde(default)]
+    pub env: EnvOverrides,
+    #[serde(default)]
+    pub eval: EvalOverrides,
+}
+
+/// How jobs are launched; not part of any job's identity.
+#[derive(Debug, Clone, Default, Deserialize, Serialize)]
+#[serde(deny_unknown_fields)]
+pub struct WorkerSpec {
+    /// The worker's argv prefix; `--job PATH` is appended. Default: PYTHON -m lierl_worker run.
+    pub command: Option<Vec<String>>,
+}
+
+#[derive(Debug, Clone, Deserialize, Serialize)]
+#[serde(deny_unknown_fields)]
+pub struct GridFile {
+    pub name: String,
+    pub results: Option<PathBuf>,
+    pub state_reprs: Option<Names>,
+    pub action_reprs: Option<Names>,
+    pub seeds: Option<Seeds>,
+    #[serde(default)]
+    pub algorithm: AlgorithmOverrides,
+    #[serde(default)]
+    pub env: EnvOverrides,
+    #[serde(default)]
+    pub eval: EvalOverrides,
+    #[serde(default)]
+    pub worker: WorkerSpec,
+    #[serde(rename = "tasks")]
+    pub tasks: Vec<TaskSpec>,
+}
+
+/// A parsed, validated grid with its jobs expanded.
+#[derive(Debug, Clone)]
+pub struct Grid {
+    pub path: PathBuf,
+    pub name: String,
+    pub results: PathBuf,
+    pub worker: WorkerSpec,
+    pub jobs: Vec<Job>,
+    /// The grid file's text, copied into the results directory for traceability.
+    pub source: String,
+}
+
+/// The paper's settings for a task (SPEC §3–4).
+pub fn task_defaults(task: &str) -> (u64, Algorithm, Env, Eval) {
+    let (total_steps, gamma, max_angle, episode_steps) = match task {
+        "direct" => (200_000, 0.98, 0.1 * PI, 50),
+        "arm" => (2_000_000, 0.99, 0.1 * PI, 100),
+        _ => (10_000_000, 0.99, 0.2 * PI, 100),
+    };
+    let algorithm = Algorithm {
+        name: "ddpg".into(),
+        n_envs: 32,
+        train_freq: 1600,
+        gradient_steps: 40,
+        learning_starts: 0,
+        batch_size: 4096,
+        learning_rate: 1e-3,
+        tau: 0.05,
+        gamma,
+        net_arch: vec![256, 256, 256],
+        buffer_size: total_steps, // the whole run
+        her_n_sampled_goal: 4,
+        noise_sigma: 0.2,
+        noise_uniform_prob: 0.3,
+        device: "cpu".into(),
+    };
+    let env = Env { max_angle, success_threshold: 0.1, episode_steps, tangent_scale: PI / 3f64.sqrt() };
+    (total_steps, algorithm, env, Eval { every: 6400, episodes: 160 })
+}
+
+macro_rules! apply {
+    ($target:expr, $over:expr, [$($field:ident),*]) => {
+        $( if let Some(v) = &$over.$field { $target.$field = v.clone(); } )*
+    };
+}
+
+fn apply_algorithm(a: &mut Algorithm, o: &AlgorithmOverrides) {
+    apply!(a, o, [name, n_envs, train_freq, gradient_steps, learning_starts, batch_size, learning_rate,
+        tau, gamma, net_arch, buffer_size, her_n_sampled_goal, noise_sigma, noise_uniform_prob, device]);
+}
+
+fn apply_env(e: &mut Env, o: &EnvOverrides) {
+    apply!(e, o, [max_angle, success_threshold, episode_steps, tangent_scale]);
+}
+
+fn apply_eval(e: &mut Eval, o: &EvalOverrides) {
+    apply!(e, o, [every, episodes]);
+}
+
+fn expand_names(field: &str, names: &Names, known: &[&str]) -> Result<Vec<String>, String> {
+    let list = match names {
+        Names::All(s) if s == "all" => return Ok(known.iter().map(|s| s.to_string()).collect()),
+        Names::All(s) => return Err(format!("{field}: expected a list of names or \"all\", got \"{s}\"")),
+        Names::List(list) => list,
+    };
+    if list.is_empty() {
+        return Err(format!("{field}: the list is empty"));
+    }
+    for name in list {
+        if !known.contains(&name.as_str()) {
+            return Err(format!("{field}: unknown representation \"{name}\" (known: {})", known.join(", ")));
+        }
+    }
+    Ok(list.clone())
+}
+
+fn expand_seeds(seeds: &Seeds) -> Result<Vec<u64>, String> {
+    match seeds {
+        Seeds::Count(0) => Err("seeds: the count must be at least 1".into()),
+        Seeds::Count(n) => Ok((0..*n).collect()),
+        Seeds::List(list) if list.is_empty() => Err("seeds: the list is empty".into()),
+        Seeds::List(list) => Ok(list.clone()),
+    }
+}
+
+fn check_job(job: &Job) -> Result<(), String> {
+    let a = &job.algorithm;
+    if !["ddpg", "td3"].contains(&a.name.as_str()) {
+        return Err(format!("algorithm.name: unknown algorithm \"{}\" (known: ddpg, td3)", a.name));
+    }
+    let positive = [
+        ("total_steps", job.total_steps),
+        ("algorithm.n_envs", a.n_envs),
+        ("algorithm.train_freq", a.train_freq),
+        ("algorithm.batch_size", a.batch_size),
+        ("algorithm.buffer_size", a.buffer_size),
+        ("env.episode_steps", job.env.episode_steps),
+        ("eval.every", job.eval.every),
+        ("eval.episodes", job.eval.episodes),
+    ];
+    for (field, value) in positive {
+        if value == 0 {
+            return Err(format!("{field}: must be positive"));
+        }
+    }
+    for (field, value) in [("total_steps", job.total_steps), ("algorithm.train_freq", a.train_freq), ("eval.every", job.eval.every)] {
+        if value % a.n_envs != 0 {
+            return Err(format!(
+                "{field} = {value} is not a multiple of algorithm.n_envs = {} (env steps are counted over all parallel envs)",
+                a.n_envs
+            ));
+        }
+    }
+    if !(job.env.max_angle > 0.0 && job.env.max_angle <= PI) {
+        return Err(format!("env.max_angle = {} must be in (0, π]", job.env.max_angle));
+    }
+    if !(0.0..=1.0).contains(&a.noise_uniform_prob) {
+        return Err(format!("algorithm.noise_uniform_prob = {} must be in [0, 1]", a.noise_uniform_prob));
+    }
+    Ok(())
+}
+
+impl Grid {
+    pub fn load(path: &Path) -> Result<Grid, GridError> {
+        let source = std::fs::read_to_string(path)
+            .map_err(|source| GridError::Read { path: path.to_owned(), source })?;
+        Self::parse(path, source)
+    }
+
+    pub fn parse(path: &Path, source: String) -> Result<Grid, GridError> {
+        let file: GridFile = toml::from_str(&source)
+            .map_err(|e| GridError::Parse { path: path.to_owned(), message: e.to_string() })?;
+        let invalid = |message: String| GridError::Invalid { path: path.to_owned(), message };
+        if file.name.is_empty() || file.name.contains(['/', '\\']) {
+            return Err(invalid(format!("name: \"{}\" must be a non-empty name without slashes", file.name)));
+        }
+        if file.tasks.is_empty() {
+            return Err(invalid("no [[tasks]]: add at least one, e.g. [[tasks]] name = \"direct\"".into()));
+        }
+        let mut jobs = Vec::new();
+        let mut seen = BTreeMap::new();
+        for (i, task) in file.tasks.iter().enumerate() {
+            let at = |m: String| invalid(format!("tasks[{i}] ({}): {m}", task.name));
+            if !TASKS.contains(&task.name.as_str()) {
+                return Err(at(format!("unknown task (known: {})", TASKS.join(", "))));
+            }
+            let (default_steps, mut algorithm, mut env, mut eval) = task_defaults(&task.name);
+            let total_steps = task.total_steps.unwrap_or(default_steps);
+            algorithm.buffer_size = total_steps;
+            apply_algorithm(&mut algorithm, &file.algorithm);
+            apply_algorithm(&mut algorithm, &task.algorithm);
+            apply_env(&mut env, &file.env);
+            apply_env(&mut env, &task.env);
+            apply_eval(&mut eval, &file.eval);
+            apply_eval(&mut eval, &task.eval);
+            let states = task.state_reprs.as_ref().or(file.state_reprs.as_ref())
+                .ok_or_else(|| at("state_reprs: missing (a list of names, or \"all\")".into()))?;
+            let actions = task.action_reprs.as_ref().or(file.action_reprs.as_ref())
+                .ok_or_else(|| at("action_reprs: missing (a list of names, or \"all\")".into()))?;
+            let states = expand_names("state_reprs", states, &STATE_REPRS).map_err(at)?;
+            let actions = expand_names("action_reprs", actions, &ACTION_REPRS).map_err(at)?;
+            let seeds = expand_seeds(task.seeds.as_ref().or(file.seeds.as_ref()).unwrap_or(&Seeds::Count(1)))
+                .map_err(at)?;
+            for state in &states {
+                for action in &actions {
+                    for &seed in &seeds {
+                        let job = Job::new(
+                            &file.name, &task.name, state, action, seed, total_steps,
+                            algorithm.clone(), env.clone(), eval.clone(),
+                        );
+                        check_job(&job).map_err(at)?;
+                        if let Some(previous) = seen.insert(job.key(), i) {
+                            return Err(at(format!(
+                                "{} appears twice (also in tasks[{previous}]); give the second a different seed list",
+                                job.key()
+                            )));
+                        }
+                        jobs.push(job);
+                    }
+                }
+            }
+        }
+        let results = file.results.clone().unwrap_or_else(|| PathBuf::from("results").join(&file.name));
+        Ok(Grid { path: path.to_owned(), name: file.name, results, worker: file.worker, jobs, source })
+    }
+}

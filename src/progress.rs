@@ -1,0 +1,184 @@
+//! What `lierl run` shows while a sweep runs: an overall bar (done, running, failed, ETA) and one
+//! line per running worker (its job, env step, latest success rate) on a terminal; plain log lines
+//! otherwise. Worker progress comes from the worker's JSON line protocol (docs/protocol.md).
+
+use std::io::IsTerminal;
+use std::sync::{Arc, Mutex};
+use std::time::Duration;
+
+use indicatif::{MultiProgress, ProgressBar, ProgressDrawTarget, ProgressStyle};
+
+use crate::job::Job;
+use crate::scheduler::Outcome;
+use crate::store::Failure;
+
+/// One parsed progress line of the worker protocol.
+#[derive(Debug, Clone, PartialEq)]
+pub enum WorkerEvent {
+    Start { total_steps: u64 },
+    Progress { env_steps: u64, total_steps: u64 },
+    Eval { env_steps: u64, success_rate: f64 },
+    Done,
+}
+
+impl WorkerEvent {
+    /// Parse one stdout line; lines that are not protocol lines for this job are ignored.
+    pub fn parse(line: &str, job_id: &str) -> Option<WorkerEvent> {
+        let value: serde_json::Value = serde_json::from_str(line.trim()).ok()?;
+        if value.get("job_id")?.as_str()? != job_id {
+            return None;
+        }
+        let u = |k: &str| value.get(k).and_then(|v| v.as_u64());
+        match value.get("event")?.as_str()? {
+            "start" => Some(WorkerEvent::Start { total_steps: u("total_steps")? }),
+            "progress" => Some(WorkerEvent::Progress { env_steps: u("env_steps")?, total_steps: u("total_steps")? }),
+            "eval" => Some(WorkerEvent::Eval {
+                env_steps: u("env_steps")?,
+                success_rate: value.get("success_rate")?.as_f64()?,
+            }),
+            "done" => Some(WorkerEvent::Done),
+            _ => None,
+        }
+    }
+}
+
+#[derive(Default)]
+struct SlotState {
+    label: String,
+    env_steps: u64,
+    total_steps: u64,
+    success_rate: Option<f64>,
+}
+
+struct Inner {
+    bars: Option<(MultiProgress, ProgressBar, Vec<ProgressBar>)>,
+    slots: Vec<SlotState>,
+    total: u64,
+    done: u64,
+    failed: u64,
+    running: u64,
+}
+
+#[derive(Clone)]
+pub struct Progress(Arc<Mutex<Inner>>);
+
+impl Progress {
+    /// `total` jobs to run on `slots` workers; bars on a terminal, plain lines otherwise.
+    pub fn new(total: u64, slots: usize) -> Progress {
+        let bars = std::io::stderr().is_terminal().then(|| {
+            let multi = MultiProgress::with_draw_target(ProgressDrawTarget::stderr());
+            let overall = multi.add(ProgressBar::new(total));
+            overall.set_style(
+                ProgressStyle::with_template("{bar:30.cyan/blue} {pos}/{len} jobs  {msg}  ETA {eta}")
+                    .expect("a valid template"),
+            );
+            overall.enable_steady_tick(Duration::from_millis(500));
+            let workers = (0..slots)
+                .map(|_| {
+                    let bar = multi.add(ProgressBar::new_spinner());
+                    bar.set_style(ProgressStyle::with_template("  {spinner} {msg}").expect("a valid template"));
+                    bar
+                })
+                .collect();
+            (multi, overall, workers)
+        });
+        let inner = Inner { bars, slots: (0..slots).map(|_| SlotState::default()).collect(), total, done: 0, failed: 0, running: 0 };
+        let progress = Progress(Arc::new(Mutex::new(inner)));
+        progress.0.lock().unwrap().redraw_overall();
+        progress
+    }
+
+    pub fn job_started(&self, slot: usize, job: &Job) {
+        let mut inner = self.0.lock().unwrap();
+        inner.running += 1;
+        inner.slots[slot] = SlotState { label: format!("{} [{}]", job.label(), job.job_id), total_steps: job.total_steps, ..Default::default() };
+        inner.redraw_slot(slot);
+        inner.redraw_overall();
+        if inner.bars.is_none() {
+            eprintln!("start  {} [{}]", job.label(), job.job_id);
+        }
+    }
+
+    pub fn worker_event(&self, slot: usize, event: WorkerEvent) {
+        let mut inner = self.0.lock().unwrap();
+        let state = &mut inner.slots[slot];
+        match event {
+            WorkerEvent::Start { total_steps } => state.total_steps = total_steps,
+            WorkerEvent::Progress { env_steps, total_steps } => {
+                state.env_steps = env_steps;
+                state.total_steps = total_steps;
+            }
+            WorkerEvent::Eval { env_steps, success_rate } => {
+                state.env_steps = env_steps;
+                state.success_rate = Some(success_rate);
+                if inner.bars.is_none() {
+                    eprintln!("eval   {} at {} steps: success rate {:.3}", inner.slots[slot].label, env_steps, success_rate);
+                }
+            }
+            WorkerEvent::Done => {}
+        }
+        inner.redraw_slot(slot);
+    }
+
+    pub fn job_retrying(&self, slot: usize, job: &Job, failure: &Failure) {
+        let inner = self.0.lock().unwrap();
+        let line = format!("retry  {} [{}] after {} (attempt {})", job.label(), job.job_id, failure.exit, failure.attempts);
+        match &inner.bars {
+            Some((multi, ..)) => { let _ = multi.println(line); }
+            None => eprintln!("{line}"),
+        }
+        let _ = slot;
+    }
+
+    pub fn job_finished(&self, slot: usize, outcome: &Outcome) {
+        let mut inner = self.0.lock().unwrap();
+        inner.running -= 1;
+        let line = match &outcome.failure {
+            None => {
+                inner.done += 1;
+                format!("done   {} [{}] in {:.1} s", outcome.job.label(), outcome.job.job_id, outcome.seconds)
+            }
+            Some(f) => {
+                inner.failed += 1;
+                format!("FAILED {} [{}]: {} after {} attempt(s)", outcome.job.label(), outcome.job.job_id, f.exit, f.attempts)
+            }
+        };
+        inner.slots[slot] = SlotState { label: "idle".into(), ..Default::default() };
+        inner.redraw_slot(slot);
+        inner.redraw_overall();
+        match &inner.bars {
+            Some((multi, overall, _)) => {
+                let _ = multi.println(line);
+                overall.inc(1);
+            }
+            None => eprintln!("[{}/{}] {line}", inner.done + inner.failed, inner.total),
+        }
+    }
+
+    pub fn finish(&self) {
+        let inner = self.0.lock().unwrap();
+        if let Some((_, overall, workers)) = &inner.bars {
+            for bar in workers {
+                bar.finish_and_clear();
+            }
+            overall.finish();
+        }
+    }
+}
+
+impl Inner {
+    fn redraw_overall(&self) {
+        if let Some((_, overall, _)) = &self.bars {
+            overall.set_message(format!("{} done, {} running, {} failed", self.done, self.running, self.failed));
+        }
+    }
+
+    fn redraw_slot(&self, slot: usize) {
+        if let Some((_, _, workers)) = &self.bars {
+            let s = &self.slots[slot];
+            let success = s.success_rate.map(|r| format!(", success {r:.2}")).unwrap_or_default();
+            let steps = if s.total_steps > 0 { format!(": {}/{} steps{success}", s.env_steps, s.total_steps) } else { String::new() };
+            workers[slot].set_message(format!("{}{steps}", s.label));
+        }
+    }
+}

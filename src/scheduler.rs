@@ -1,0 +1,231 @@
+//! The local scheduler: runs jobs as worker processes, each pinned to its own set of cores.
+//!
+//! ⌊cores / cores_per_worker⌋ slots (at least one) each own a disjoint core set; a slot takes the next
+//! job, starts the worker with its CPU affinity set before the worker's Python starts (so torch sizes
+//! its thread pool from it) and the thread variables exported to match, reads the worker's progress
+//! lines, and keeps its stdout and stderr beside the job. A job that fails is retried up to
+//! `retries` times (not when the worker rejected the job file), then recorded as failed with the tail
+//! of its stderr; other jobs go on unless `fail_fast`.
+
+use std::collections::VecDeque;
+use std::path::{Path, PathBuf};
+use std::process::Stdio;
+use std::sync::atomic::{AtomicBool, Ordering};
+use std::sync::{Arc, Mutex};
+use std::time::{Duration, Instant};
+
+use tokio::io::{AsyncBufReadExt, AsyncWriteExt, BufReader};
+use tokio::process::Command;
+
+use crate::job::Job;
+use crate::progress::{Progress, WorkerEvent};
+use crate::store::{self, Failure};
+
+/// Exit status with which the worker rejects a job file; retrying cannot help.
+pub const WORKER_BAD_JOB: i32 = 2;
+const STDERR_TAIL_LINES: usize = 30;
+
+#[derive(Debug, Clone)]
+pub struct Launch {
+    /// The worker's argv prefix; `--job PATH` is appended.
+    pub command: Vec<String>,
+    pub workers: usize,
+    pub cores_per_worker: usize,
+    pub retries: u32,
+    pub fail_fast: bool,
+    pub timeout: Option<Duration>,
+}
+
+#[derive(Debug, Clone)]
+pub struct Outcome {
+    pub job: Job,
+    pub failure: Option<Failure>,
+    pub seconds: f64,
+}
+
+/// The CPUs this process may run on.
+pub fn available_cores() -> Vec<usize> {
+    // SAFETY: cpu_set_t is plain data; sched_getaffinity fills it for the calling thread.
+    unsafe {
+        let mut set: libc::cpu_set_t = std::mem::zeroed();
+        if libc::sched_getaffinity(0, std::mem::size_of::<libc::cpu_set_t>(), &mut set) != 0 {
+            return (0..std::thread::available_parallelism().map(|n| n.get()).unwrap_or(1)).collect();
+        }
+        (0..libc::CPU_SETSIZE as usize).filter(|&c| libc::CPU_ISSET(c, &set)).collect()
+    }
+}
+
+/// Split the cores into slots of `per_worker` (a machine with fewer cores gets one slot of all).
+pub fn core_slots(cores: &[usize], per_worker: usize, workers: Option<usize>) -> Vec<Vec<usize>> {
+    let per_worker = per_worker.max(1);
+    let mut slots: Vec<Vec<usize>> = cores.chunks(per_worker).filter(|c| c.len() == per_worker).map(|c| c.to_vec()).collect();
+    if slots.is_empty() {
+        slots.push(cores.to_vec());
+    }
+    if let Some(n) = workers {
+        // More workers than core sets share them round-robin (the user asked for it).
+        let base = slots.clone();
+        slots = (0..n.max(1)).map(|i| base[i % base.len()].clone()).collect();
+    }
+    slots
+}
+
+fn pin(command: &mut Command, cores: &[usize]) {
+    let cores = cores.to_vec();
+    // SAFETY: only async-signal-safe calls (sched_setaffinity) run between fork and exec.
+    unsafe {
+        command.pre_exec(move || {
+            let mut set: libc::cpu_set_t = std::mem::zeroed();
+            for &c in &cores {
+                libc::CPU_SET(c, &mut set);
+            }
+            if libc::sched_setaffinity(0, std::mem::size_of::<libc::cpu_set_t>(), &set) != 0 {
+                return Err(std::io::Error::last_os_error());
+            }
+            Ok(())
+        });
+    }
+}
+
+async fn run_once(job: &Job, job_file: &Path, cores: &[usize], launch: &Launch, progress: &Progress, slot: usize) -> Result<(), Failure> {
+    let dir = job_file.parent().expect("a job file has a directory").to_owned();
+    let failure = |exit: String, tail: String| Failure { job_id: job.job_id.clone(), attempts: 0, exit, stderr_tail: tail };
+    let threads = cores.len().to_string();
+    let mut command = Command::new(&launch.command[0]);
+    command
+        .args(&launch.command[1..])
+        .arg("--job")
+        .arg(job_file)
+        .env("OMP_NUM_THREADS", &threads)
+        .env("MKL_NUM_THREADS", &threads)
+        .env("OPENBLAS_NUM_THREADS", &threads)
+        .env("PYTHONUNBUFFERED", "1")
+        .env("LIERL_CORES", cores.iter().map(|c| c.to_string()).collect::<Vec<_>>().join(","))
+        .stdin(Stdio::null())
+        .stdout(Stdio::piped())
+        .stderr(Stdio::piped())
+        .kill_on_drop(true);
+    pin(&mut command, cores);
+    let mut child = command
+        .spawn()
+        .map_err(|e| failure(format!("could not start {:?}: {e}", launch.command[0]), String::new()))?;
+
+    let stdout = child.stdout.take().expect("piped");
+    let stderr = child.stderr.take().expect("piped");
+    let out_log = dir.join("stdout.log");
+    let err_log = dir.join("stderr.log");
+    let progress_out = progress.clone();
+    let job_id = job.job_id.clone();
+    let read_stdout = async move {
+        let mut log = tokio::fs::OpenOptions::new().create(true).append(true).open(&out_log).await.ok();
+        let mut lines = BufReader::new(stdout).lines();
+        while let Ok(Some(line)) = lines.next_line().await {
+            if let Some(log) = log.as_mut() {
+                let _ = log.write_all(format!("{line}\n").as_bytes()).await;
+            }
+            if let Some(event) = WorkerEvent::parse(&line, &job_id) {
+                progress_out.worker_event(slot, event);
+            }
+        }
+    };
+    let read_stderr = async move {
+        let mut log = tokio::fs::OpenOptions::new().create(true).append(true).open(&err_log).await.ok();
+        let mut tail: VecDeque<String> = VecDeque::new();
+        let mut lines = BufReader::new(stderr).lines();
+        while let Ok(Some(line)) = lines.next_line().await {
+            if let Some(log) = log.as_mut() {
+                let _ = log.write_all(format!("{line}\n").as_bytes()).await;
+            }
+            if tail.len() == STDERR_TAIL_LINES {
+                tail.pop_front();
+            }
+            tail.push_back(line);
+        }
+        tail.into_iter().collect::<Vec<_>>().join("\n")
+    };
+    let wait = async {
+        let (_, tail, status) = tokio::join!(read_stdout, read_stderr, child.wait());
+        (tail, status)
+    };
+    let (tail, status) = match launch.timeout {
+        Some(limit) => match tokio::time::timeout(limit, wait).await {
+            Ok(done) => done,
+            Err(_) => {
+                let tail = std::fs::read_to_string(dir.join("stderr.log")).unwrap_or_default();
+                let tail = tail.lines().rev().take(STDERR_TAIL_LINES).collect::<Vec<_>>().into_iter().rev().collect::<Vec<_>>().join("\n");
+                return Err(failure(format!("timed out after {} s", limit.as_secs()), tail));
+            }
+        },
+        None => wait.await,
+    };
+    let status = status.map_err(|e| failure(format!("could not wait for the worker: {e}"), tail.clone()))?;
+    if !status.success() {
+        use std::os::unix::process::ExitStatusExt;
+        let exit = match (status.code(), status.signal()) {
+            (Some(code), _) => format!("exit code {code}"),
+            (None, Some(sig)) => format!("killed by signal {sig}"),
+            _ => "unknown exit".into(),
+        };
+        return Err(failure(exit, tail));
+    }
+    match std::fs::read_to_string(dir.join(store::DONE_FILE)) {
+        Ok(done) if done.trim() == job.job_id => Ok(()),
+        _ => Err(failure("exit code 0 but no DONE marker for this job id".into(), tail)),
+    }
+}
+
+/// Run `jobs` on the local machine; returns one outcome per job that was started.
+pub async fn run(jobs: Vec<Job>, results: PathBuf, launch: Launch, slots: Vec<Vec<usize>>, progress: Progress) -> Vec<Outcome> {
+    let queue = Arc::new(Mutex::new(VecDeque::from(jobs)));
+    let outcomes = Arc::new(Mutex::new(Vec::new()));
+    let stop = Arc::new(AtomicBool::new(false));
+    let mut handles = Vec::new();
+    for (slot, cores) in slots.into_iter().enumerate() {
+        let (queue, outcomes, stop) = (queue.clone(), outcomes.clone(), stop.clone());
+        let (results, launch, progress) = (results.clone(), launch.clone(), progress.clone());
+        handles.push(tokio::spawn(async move {
+            loop {
+                if stop.load(Ordering::SeqCst) {
+                    break;
+                }
+                let Some(job) = queue.lock().unwrap().pop_front() else { break };
+                let start = Instant::now();
+                progress.job_started(slot, &job);
+                let mut attempts = 0;
+                let failure = loop {
+                    attempts += 1;
+                    let result = match store::prepare(&job, &results) {
+                        Ok(path) => {
+                            store::clear_failure(&job, &results);
+                            run_once(&job, &path, &cores, &launch, &progress, slot).await
+                        }
+                        Err(e) => Err(Failure { job_id: job.job_id.clone(), attempts, exit: e.to_string(), stderr_tail: String::new() }),
+                    };
+                    match result {
+                        Ok(()) => break None,
+                        Err(mut f) => {
+                            f.attempts = attempts;
+                            let bad_job = f.exit == format!("exit code {WORKER_BAD_JOB}");
+                            if bad_job || attempts > launch.retries {
+                                let _ = store::record_failure(&job, &results, &f);
+                                break Some(f);
+                            }
+                            progress.job_retrying(slot, &job, &f);
+                        }
+                    }
+                };
+                if failure.is_some() && launch.fail_fast {
+                    stop.store(true, Ordering::SeqCst);
+                }
+                let outcome = Outcome { job, failure, seconds: start.elapsed().as_secs_f64() };
+                progress.job_finished(slot, &outcome);
+                outcomes.lock().unwrap().push(outcome);
+            }
+        }));
+    }
+    for handle in handles {
+        let _ = handle.await;
+    }
+    let outcomes = std::mem::take(&mut *outcomes.lock().unwrap());
+    outcomes
+}

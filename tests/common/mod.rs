@@ -1,0 +1,39 @@
+//! Helpers shared by the integration tests: temporary sweeps and the real `lierl` binary.
+
+#![allow(dead_code)]
+
+use std::path::{Path, PathBuf};
+
+use assert_cmd::Command;
+
+pub fn repo() -> PathBuf {
+    PathBuf::from(env!("CARGO_MANIFEST_DIR"))
+}
+
+pub fn lierl() -> Command {
+    let mut cmd = Command::cargo_bin("lierl").expect("the lierl binary is built");
+    cmd.current_dir(repo());
+    cmd
+}
+
+/// A grid file in `dir` that runs the fake worker (stdlib Python) instead of the real one.
+pub fn fake_grid(dir: &Path, name: &str, body: &str) -> PathBuf {
+    let worker = repo().join("tests/fake_worker.py");
+    let text = format!(
+        "name = \"{name}\"\nresults = \"{}\"\n{body}\n[worker]\ncommand = [\"python3\", \"{}\"]\n",
+        dir.join("results").display(),
+        worker.display()
+    );
+    let path = dir.join(format!("{name}.toml"));
+    std::fs::write(&path, text).unwrap();
+    path
+}
+
+pub fn stderr(output: &std::process::Output) -> String {
+    String::from_utf8_lossy(&output.stderr).into_owned()
+}
+
+/// Job directories under a results dir that hold a DONE marker.
+pub fn done_dirs(results: &Path) -> Vec<PathBuf> {
+    lierl::store::finished_job_dirs(results).unwrap_or_default()
+}

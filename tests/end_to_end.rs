@@ -1,0 +1,79 @@
+//! The real path end to end: `lierl run experiments/smoke.toml` launches the real Python worker
+//! (SB3 DDPG+HER on task A with the Rust orientation wheel), a second run re-runs nothing, and
+//! `lierl report` draws the heatmaps with polars and plotters. Needs `make setup` (the .venv).
+
+mod common;
+
+use std::time::SystemTime;
+
+use common::*;
+
+fn venv_python() -> std::path::PathBuf {
+    let python = repo().join(".venv/bin/python");
+    assert!(
+        python.exists(),
+        "{} is missing: run `make setup` (or `make test`, which does it) before cargo test",
+        python.display()
+    );
+    python
+}
+
+fn mtime(path: &std::path::Path) -> SystemTime {
+    std::fs::metadata(path).unwrap().modified().unwrap()
+}
+
+#[test]
+fn smoke_sweep_runs_resumes_and_reports() {
+    let python = venv_python();
+    let dir = tempfile::tempdir().unwrap();
+    let results = dir.path().join("results");
+    let run = || {
+        lierl()
+            .args(["run", "experiments/smoke.toml", "--results"])
+            .arg(&results)
+            .arg("--python")
+            .arg(&python)
+            .output()
+            .unwrap()
+    };
+
+    let first = run();
+    assert!(first.status.success(), "first run failed:\n{}", stderr(&first));
+    let done = done_dirs(&results);
+    assert_eq!(done.len(), 4, "2 states × 2 actions × 1 seed:\n{}", stderr(&first));
+    for job in &done {
+        let evals = std::fs::read_to_string(job.join("eval.csv")).unwrap();
+        // smoke.toml: 3200 steps, an evaluation every 1600 → 2 rows and a header.
+        assert_eq!(evals.lines().count(), 3, "{}: {evals}", job.display());
+        let result: serde_json::Value = serde_json::from_str(&std::fs::read_to_string(job.join("result.json")).unwrap()).unwrap();
+        assert_eq!(result["total_steps"], 3200);
+        assert!(result["train_seconds"].as_f64().unwrap() > 0.0);
+        assert!(result["rollout_seconds"].as_f64().unwrap() > 0.0);
+        let rate = result["final_success_rate"].as_f64().unwrap();
+        assert!((0.0..=1.0).contains(&rate));
+        // Pinned: torch's thread count is the size of the worker's core set.
+        let cores = result["machine"]["cpu_affinity"].as_array().unwrap().len() as u64;
+        assert_eq!(result["torch_threads"].as_u64().unwrap(), cores);
+    }
+    let marker = done[0].join("DONE");
+    let before = mtime(&marker);
+    let log_before = std::fs::read_to_string(done[0].join("stdout.log")).unwrap();
+
+    let second = run();
+    assert!(second.status.success(), "{}", stderr(&second));
+    let err = stderr(&second);
+    assert!(err.contains("4 done, 0 partial, 0 new") && err.contains("nothing to run"), "{err}");
+    assert_eq!(mtime(&marker), before, "a finished job is not touched");
+    assert_eq!(std::fs::read_to_string(done[0].join("stdout.log")).unwrap(), log_before, "no worker ran");
+
+    let figures = dir.path().join("figures");
+    let report = lierl().arg("report").arg(&results).arg("--out").arg(&figures).output().unwrap();
+    assert!(report.status.success(), "{}", stderr(&report));
+    for metric in ["avg_success_rate", "final_success_rate", "final_mean_reward"] {
+        let png = std::fs::read(figures.join(format!("smoke/heatmap_direct_{metric}.png"))).unwrap();
+        assert_eq!(&png[..8], b"\x89PNG\r\n\x1a\n");
+        assert!(png.len() > 10_000, "a drawn heatmap, not an empty image");
+    }
+    let cells = std::fs::read_to_string(figures.join("smoke/cells.csv")).unwrap();
+    assert_eq!(cells.lines().count(), 5, "{cells}");
+}
