@@ -58,7 +58,8 @@ test-python:
 	$(PY) -m pytest python_workers/tests -q
 
 bench: setup
-	$(PY) python_workers/benchmarks/run_all.py
+	# An OPENBLAS_CORETYPE set for old OpenBLAS builds slows the numpy baselines: unset for the bench only.
+	env -u OPENBLAS_CORETYPE -u OPENBLAS_L2_SIZE $(PY) python_workers/benchmarks/run_all.py
 
 clean:
 	rm -rf $(VENV) results figures/*/

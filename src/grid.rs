@@ -57,6 +57,9 @@ pub struct AlgorithmOverrides {
     pub her_n_sampled_goal: Option<u64>,
     pub noise_sigma: Option<f64>,
     pub noise_uniform_prob: Option<f64>,
+    pub td_target_clamp: Option<bool>,
+    pub grad_clip_norm: Option<f64>,
+    pub target_update: Option<String>,
     pub device: Option<String>,
 }
 
@@ -154,6 +157,9 @@ pub fn task_defaults(task: &str) -> (u64, Algorithm, Env, Eval) {
         her_n_sampled_goal: 4,
         noise_sigma: 0.2,
         noise_uniform_prob: 0.3,
+        td_target_clamp: true,
+        grad_clip_norm: 5.0,
+        target_update: "per_train_call".into(),
         device: "cpu".into(),
     };
     let env = Env { max_angle, success_threshold: 0.1, episode_steps, tangent_scale: PI / 3f64.sqrt() };
@@ -168,7 +174,8 @@ macro_rules! apply {
 
 fn apply_algorithm(a: &mut Algorithm, o: &AlgorithmOverrides) {
     apply!(a, o, [name, n_envs, train_freq, gradient_steps, learning_starts, batch_size, learning_rate,
-        tau, gamma, net_arch, buffer_size, her_n_sampled_goal, noise_sigma, noise_uniform_prob, device]);
+        tau, gamma, net_arch, buffer_size, her_n_sampled_goal, noise_sigma, noise_uniform_prob,
+        td_target_clamp, grad_clip_norm, target_update, device]);
 }
 
 fn apply_env(e: &mut Env, o: &EnvOverrides) {
@@ -235,6 +242,12 @@ fn check_job(job: &Job) -> Result<(), String> {
     }
     if !(job.env.max_angle > 0.0 && job.env.max_angle <= PI) {
         return Err(format!("env.max_angle = {} must be in (0, π]", job.env.max_angle));
+    }
+    if !["per_train_call", "per_gradient_step"].contains(&a.target_update.as_str()) {
+        return Err(format!(
+            "algorithm.target_update: unknown value \"{}\" (known: per_train_call, per_gradient_step)",
+            a.target_update
+        ));
     }
     if !(0.0..=1.0).contains(&a.noise_uniform_prob) {
         return Err(format!("algorithm.noise_uniform_prob = {} must be in [0, 1]", a.noise_uniform_prob));

@@ -29,6 +29,12 @@ pub struct Algorithm {
     pub her_n_sampled_goal: u64,
     pub noise_sigma: f64,
     pub noise_uniform_prob: f64,
+    /// Clamp TD targets to [−1/(1−γ), 0], the range of the sparse return.
+    pub td_target_clamp: bool,
+    /// Gradient-norm clip of actor and critic; 0 disables.
+    pub grad_clip_norm: f64,
+    /// "per_train_call" (the authors') or "per_gradient_step" (SB3's).
+    pub target_update: String,
     pub device: String,
 }
 

@@ -1,8 +1,11 @@
-"""The paper's DDPG+HER (and TD3) as small subclasses of SB3's: exploration mix and time accounting.
+"""The paper's DDPG+HER (and TD3) as small subclasses of SB3's, with the knobs SB3 lacks.
 
-SB3 has no knob for the authors' exploration (per sample: with probability 1 − p add N(0, σ), with
-probability p replace the action by a uniform one, then clip), so `_sample_action` is overridden.
-`train` is wrapped to measure the wall seconds spent in gradient updates (SPEC §5 "train time").
+- Exploration (SPEC §4): per sample, with probability 1 − p add N(0, σ), with probability p replace
+  the action by a uniform one, then clip (`_sample_action`).
+- The update (`train`): TD targets clamped to [−1/(1−γ), 0] (the range of the sparse return),
+  gradient-norm clipping of actor and critic, and the target networks soft-updated once per training
+  call (the authors') or after every gradient step (SB3's), by `target_update`. It also measures the
+  wall seconds spent in gradient updates (SPEC §5 "train time").
 """
 
 from __future__ import annotations
@@ -10,20 +13,32 @@ from __future__ import annotations
 import time
 
 import numpy as np
+import torch as th
 from stable_baselines3 import DDPG, TD3
+from stable_baselines3.common.utils import polyak_update
+from torch.nn import functional as F
 
 
-class PaperExploration:
-    """Mixin: the authors' Gaussian/uniform exploration mix and a train-time counter."""
+class PaperUpdates:
+    """Mixin for SB3's TD3 family (DDPG is TD3 with one critic, no target noise, no policy delay)."""
 
     noise_sigma: float = 0.2
     noise_uniform_prob: float = 0.3
+    td_target_clamp: bool = True
+    grad_clip_norm: float = 5.0
+    target_update: str = "per_train_call"
     train_seconds: float = 0.0
 
-    def configure_exploration(self, sigma: float, uniform_prob: float, seed: int) -> None:
+    def configure_paper(
+        self, *, sigma: float, uniform_prob: float, seed: int, td_target_clamp: bool,
+        grad_clip_norm: float, target_update: str,
+    ) -> None:
         self.noise_sigma = sigma
         self.noise_uniform_prob = uniform_prob
         self.exploration_rng = np.random.default_rng(seed)
+        self.td_target_clamp = td_target_clamp
+        self.grad_clip_norm = grad_clip_norm
+        self.target_update = target_update
         self.train_seconds = 0.0
 
     def _sample_action(self, learning_starts, action_noise=None, n_envs=1):
@@ -41,17 +56,63 @@ class PaperExploration:
         # Scaled actions live in [-1, 1]; unscaling maps quat_plus's w onto [0, 1].
         return self.policy.unscale_action(scaled), scaled
 
+    def _clip(self, parameters) -> None:
+        if self.grad_clip_norm > 0:
+            th.nn.utils.clip_grad_norm_(parameters, self.grad_clip_norm)
+
+    def _soft_update(self) -> None:
+        polyak_update(self.critic.parameters(), self.critic_target.parameters(), self.tau)
+        polyak_update(self.actor.parameters(), self.actor_target.parameters(), self.tau)
+        polyak_update(self.critic_batch_norm_stats, self.critic_batch_norm_stats_target, 1.0)
+        polyak_update(self.actor_batch_norm_stats, self.actor_batch_norm_stats_target, 1.0)
+
+    def td_targets(self, rewards, dones, next_q):
+        targets = rewards + (1 - dones) * self.gamma * next_q
+        if self.td_target_clamp:
+            targets = targets.clamp(-1.0 / (1.0 - self.gamma), 0.0)
+        return targets
+
     def train(self, gradient_steps: int, batch_size: int = 100) -> None:
         start = time.perf_counter()
-        super().train(gradient_steps, batch_size)
+        self.policy.set_training_mode(True)
+        self._update_learning_rate([self.actor.optimizer, self.critic.optimizer])
+        for _ in range(gradient_steps):
+            self._n_updates += 1
+            data = self.replay_buffer.sample(batch_size, env=self._vec_normalize_env)
+            with th.no_grad():
+                next_actions = self.actor_target(data.next_observations)
+                if self.target_policy_noise > 0:  # TD3's target smoothing
+                    noise = th.randn_like(next_actions) * self.target_policy_noise
+                    noise = noise.clamp(-self.target_noise_clip, self.target_noise_clip)
+                    next_actions = (next_actions + noise).clamp(-1, 1)
+                next_q = th.cat(self.critic_target(data.next_observations, next_actions), dim=1)
+                next_q, _ = th.min(next_q, dim=1, keepdim=True)
+                targets = self.td_targets(data.rewards, data.dones, next_q)
+            current = self.critic(data.observations, data.actions)
+            critic_loss = sum(F.mse_loss(q, targets) for q in current)
+            self.critic.optimizer.zero_grad()
+            critic_loss.backward()
+            self._clip(self.critic.parameters())
+            self.critic.optimizer.step()
+
+            if self._n_updates % self.policy_delay == 0:
+                actor_loss = -self.critic.q1_forward(data.observations, self.actor(data.observations)).mean()
+                self.actor.optimizer.zero_grad()
+                actor_loss.backward()
+                self._clip(self.actor.parameters())
+                self.actor.optimizer.step()
+                if self.target_update == "per_gradient_step":
+                    self._soft_update()
+        if self.target_update == "per_train_call":
+            self._soft_update()
         self.train_seconds += time.perf_counter() - start
 
 
-class PaperDDPG(PaperExploration, DDPG):
+class PaperDDPG(PaperUpdates, DDPG):
     pass
 
 
-class PaperTD3(PaperExploration, TD3):
+class PaperTD3(PaperUpdates, TD3):
     pass
 
 

@@ -19,6 +19,7 @@ import lierl_orientation as lo
 SCHEMA_VERSION = 1
 TASKS = ("direct", "arm", "pickplace")
 ALGORITHMS = ("ddpg", "td3")
+TARGET_UPDATES = ("per_train_call", "per_gradient_step")
 
 
 class JobError(ValueError):
@@ -41,6 +42,9 @@ class Algorithm:
     her_n_sampled_goal: int
     noise_sigma: float
     noise_uniform_prob: float
+    td_target_clamp: bool  # clamp TD targets to [-1/(1-gamma), 0], the range of the sparse return
+    grad_clip_norm: float  # 0 disables
+    target_update: str  # "per_train_call" (authors) or "per_gradient_step" (SB3)
     device: str
 
 
@@ -78,13 +82,13 @@ class Job:
         return self.path.parent
 
 
-_TYPES = {int: "an integer", float: "a number", str: "a string", list: "a list"}
+_TYPES = {int: "an integer", float: "a number", str: "a string", list: "a list", bool: "true or false"}
 
 
 def _check_type(where: str, value: Any, kind: type) -> Any:
     if kind is float and isinstance(value, int) and not isinstance(value, bool):
         value = float(value)
-    if isinstance(value, bool) or not isinstance(value, kind):
+    if (isinstance(value, bool) and kind is not bool) or not isinstance(value, kind):
         raise JobError(f"{where}: expected {_TYPES[kind]}, got {type(value).__name__} {value!r}")
     if kind is float and not math.isfinite(value):
         raise JobError(f"{where}: expected a finite number, got {value!r}")
@@ -151,6 +155,11 @@ def parse(raw: dict, path: Path) -> Job:
         ("eval.episodes", job.eval.episodes),
     ]:
         _positive(where, value)
+    if job.algorithm.target_update not in TARGET_UPDATES:
+        raise JobError(
+            f"algorithm.target_update: unknown value {job.algorithm.target_update!r} "
+            f"(known: {', '.join(TARGET_UPDATES)})"
+        )
     if job.algorithm.train_freq % job.algorithm.n_envs:
         raise JobError(
             f"algorithm.train_freq: {job.algorithm.train_freq} env steps is not a multiple of "

@@ -109,7 +109,11 @@ def run(job: Job) -> dict:
         verbose=0,
     )
     model.set_logger(Logger(folder=None, output_formats=[]))  # no empty log folders under /tmp
-    model.configure_exploration(alg.noise_sigma, alg.noise_uniform_prob, job.seed)
+    model.configure_paper(
+        sigma=alg.noise_sigma, uniform_prob=alg.noise_uniform_prob, seed=job.seed,
+        td_target_clamp=alg.td_target_clamp, grad_clip_norm=alg.grad_clip_norm,
+        target_update=alg.target_update,
+    )
 
     eval_path = job.dir / "eval.csv"
     eval_file = eval_path.open("w", newline="")

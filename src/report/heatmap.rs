@@ -32,7 +32,7 @@ pub const METRICS: [Metric; 3] = [
 ];
 
 static FONT: Once = Once::new();
-const FONT_BYTES: &[u8] = include_bytes!("../../assets/fonts/DejaVuSans.ttf");
+const FONT_BYTES: &[u8] = include_bytes!("fonts/DejaVuSans.ttf");
 
 fn register_font() {
     FONT.call_once(|| {

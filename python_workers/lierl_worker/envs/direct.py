@@ -45,6 +45,8 @@ def action_space(action_repr: str) -> spaces.Box:
 class DirectOrientationCore:
     """n copies of task A as arrays: orientations and goals as (n, 4) quaternions (x, y, z, w)."""
 
+    render_mode = None  # nothing to render; SB3 asks
+
     def __init__(
         self,
         n: int,

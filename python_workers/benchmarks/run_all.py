@@ -1,0 +1,12 @@
+"""`make bench`: run every benchmark in this folder, each writing its table under results/."""
+
+import subprocess
+import sys
+from pathlib import Path
+
+HERE = Path(__file__).parent
+BENCHMARKS = ["bench_orientation.py"]
+
+failed = [b for b in BENCHMARKS if subprocess.call([sys.executable, str(HERE / b)]) != 0]
+if failed:
+    sys.exit(f"benchmarks failed: {', '.join(failed)}")
