@@ -1,0 +1,49 @@
+"""The worker end to end on task A: a short run learns, and writes its metrics and DONE last."""
+
+import copy
+import csv
+import json
+import subprocess
+import sys
+
+from test_job import VALID
+
+
+def run_worker(tmp_path, **changes):
+    job = copy.deepcopy(VALID)
+    job["action_repr"] = "tangent"
+    for key, value in changes.items():
+        section, _, field = key.partition("__")
+        if field:
+            job[section][field] = value
+        else:
+            job[section] = value
+    path = tmp_path / "job.json"
+    path.write_text(json.dumps(job))
+    done = subprocess.run(
+        [sys.executable, "-m", "lierl_worker", "run", "--job", str(path)], capture_output=True, text=True, timeout=600
+    )
+    assert done.returncode == 0, done.stderr
+    return job, done
+
+
+def test_a_short_run_learns_and_writes_its_metrics(tmp_path):
+    # About 15 s on 2 free cores: 25,600 env steps, 1,280 gradient steps of batch 256 on 2×256 networks.
+    job, done = run_worker(
+        tmp_path, total_steps=25600, algorithm__buffer_size=25600,
+        algorithm__net_arch=[256, 256], algorithm__gradient_steps=80, eval__every=3200, eval__episodes=64,
+    )
+    with open(tmp_path / "eval.csv") as f:
+        rows = list(csv.DictReader(f))
+    assert [int(r["env_steps"]) for r in rows] == list(range(3200, 25601, 3200))
+    first, last = float(rows[0]["mean_final_angle"]), float(rows[-1]["mean_final_angle"])
+    # Untrained, the final angle to a uniform goal averages π/2 + 2/π ≈ 2.2 rad; learning pulls it down.
+    assert first > 1.8, rows[0]
+    assert last < 1.4, f"no learning: mean final angle {first:.2f} → {last:.2f} rad"
+    assert float(rows[-1]["mean_reward"]) >= float(rows[0]["mean_reward"])
+    assert (tmp_path / "DONE").read_text().strip() == job["job_id"]
+    result = json.loads((tmp_path / "result.json").read_text())
+    assert result["evaluations"] == 8 and result["total_steps"] == 25600
+    assert result["train_seconds"] > result["rollout_seconds"] > 0
+    events = [json.loads(line)["event"] for line in done.stdout.splitlines()]
+    assert events[0] == "start" and events[-1] == "done" and events.count("eval") == 8
