@@ -1,0 +1,33 @@
+//! lierl-orientation: orientation representations on SO(3) for the lierl study — conversions
+//! between the six state representations, Exp/Log and the group operations, projection of raw
+//! network outputs onto each manifold, the seven action maps with max-angle truncation, and seeded
+//! uniform random rotations.
+//!
+//! The core is plain Rust on f64 and flat slices; it knows nothing of Python. The `python` feature
+//! adds the bindings (module `lierl_orientation._core`, see `python.rs`).
+//!
+//! Conventions used everywhere:
+//! - The group element is a unit quaternion stored (x, y, z, w) — the authors' and scipy's order —
+//!   acting as the active rotation v ↦ q·v·q*.
+//! - Matrices are row-major; r6 is the first two columns [R00, R10, R20, R01, R11, R21].
+//! - Euler angles are extrinsic x-y-z (scipy `from_euler('xyz')`): R = Rz(γ)·Ry(β)·Rx(α).
+//! - Actions compose on the right, s' = s·ΔR (ΔR in the body frame), then geodesic truncation.
+//! - Non-finite input is an error ([`Error::NonFinite`]); degenerate finite input (zero vectors,
+//!   rank-deficient matrices) has a defined result, documented where it happens.
+
+pub mod action;
+pub mod batch;
+pub mod error;
+pub mod project;
+pub mod quat;
+pub mod random;
+pub mod repr;
+pub mod so3;
+
+#[cfg(feature = "python")]
+mod python;
+
+pub use action::{ActionRepresentation, ACTION_REPRESENTATION_NAMES, DEFAULT_TANGENT_SCALE};
+pub use error::Error;
+pub use quat::Quat;
+pub use repr::{Encoding, Representation, REPRESENTATION_NAMES};

@@ -1,0 +1,493 @@
+//! The Python bindings (feature `python`): module `lierl_orientation._core`. Each function takes
+//! float32 or float64 numpy arrays of shape (..., d), checks the shapes and dtypes, runs the
+//! batch core on the flat data (without the GIL for large batches) and returns an array of the
+//! same leading shape and dtype. All the orientation math is in the core; nothing here computes.
+
+use crate::action::ActionRepresentation;
+use crate::batch;
+use crate::error::Error;
+use crate::random;
+use crate::repr::{Encoding, Representation, REPRESENTATION_NAMES};
+use crate::ACTION_REPRESENTATION_NAMES;
+use numpy::ndarray::IxDyn;
+use numpy::{
+    PyArrayDyn, PyArrayMethods, PyReadonlyArrayDyn, PyUntypedArray, PyUntypedArrayMethods,
+};
+use pyo3::exceptions::{PyTypeError, PyValueError};
+use pyo3::prelude::*;
+use pyo3::types::{PyDict, PyTuple};
+use std::borrow::Cow;
+
+/// Batches of at least this many items release the GIL while they compute. Below it the work
+/// takes a few microseconds, less than giving the GIL away and (with other Python threads
+/// running) waiting to get it back.
+const DETACH_ITEMS: usize = 1024;
+
+fn value_error(e: Error) -> PyErr {
+    PyValueError::new_err(e.to_string())
+}
+
+fn parse_repr(name: &str) -> PyResult<Representation> {
+    Representation::parse(name).map_err(value_error)
+}
+
+fn parse_action_repr(name: &str) -> PyResult<ActionRepresentation> {
+    ActionRepresentation::parse(name).map_err(value_error)
+}
+
+/// A borrowed float32/float64 input array.
+enum Data<'py> {
+    F64(PyReadonlyArrayDyn<'py, f64>),
+    F32(PyReadonlyArrayDyn<'py, f32>),
+}
+
+struct Input<'py> {
+    data: Data<'py>,
+    shape: Vec<usize>,
+}
+
+impl Input<'_> {
+    fn is_f32(&self) -> bool {
+        matches!(self.data, Data::F32(_))
+    }
+
+    /// The values in C order as f64: borrowed when the array is contiguous float64.
+    fn values(&self) -> Cow<'_, [f64]> {
+        match &self.data {
+            Data::F64(a) => match a.as_slice() {
+                Ok(s) => Cow::Borrowed(s),
+                Err(_) => Cow::Owned(a.as_array().iter().copied().collect()),
+            },
+            Data::F32(a) => match a.as_slice() {
+                Ok(s) => Cow::Owned(s.iter().map(|&v| v as f64).collect()),
+                Err(_) => Cow::Owned(a.as_array().iter().map(|&v| v as f64).collect()),
+            },
+        }
+    }
+
+    /// The leading (batch) shape, after checking that the last dimension is `d`.
+    fn leading(&self, arg: &str, d: usize, what: &str) -> PyResult<&[usize]> {
+        match self.shape.split_last() {
+            Some((&last, lead)) if last == d => Ok(lead),
+            Some((&last, _)) => Err(PyValueError::new_err(format!(
+                "{arg}: expected last dimension {d} for {what}, got {last} (shape {})",
+                shape_str(&self.shape)
+            ))),
+            None => Err(PyValueError::new_err(format!(
+                "{arg}: expected an array of shape (..., {d}) for {what}, got a 0-d array"
+            ))),
+        }
+    }
+}
+
+fn shape_str(shape: &[usize]) -> String {
+    match shape {
+        [one] => format!("({one},)"),
+        _ => format!(
+            "({})",
+            shape
+                .iter()
+                .map(|s| s.to_string())
+                .collect::<Vec<_>>()
+                .join(", ")
+        ),
+    }
+}
+
+fn extract<'py>(arg: &str, obj: &Bound<'py, PyAny>) -> PyResult<Input<'py>> {
+    let borrow_err = |e: numpy::BorrowError| PyValueError::new_err(format!("{arg}: {e}"));
+    if let Ok(a) = obj.cast::<PyArrayDyn<f64>>() {
+        let shape = a.shape().to_vec();
+        return Ok(Input {
+            data: Data::F64(a.try_readonly().map_err(borrow_err)?),
+            shape,
+        });
+    }
+    if let Ok(a) = obj.cast::<PyArrayDyn<f32>>() {
+        let shape = a.shape().to_vec();
+        return Ok(Input {
+            data: Data::F32(a.try_readonly().map_err(borrow_err)?),
+            shape,
+        });
+    }
+    if !obj.is_instance_of::<PyUntypedArray>() {
+        // Python sequences and scalars: a float64 array (numpy's own conversion and errors).
+        let np = obj.py().import("numpy")?;
+        let kwargs = PyDict::new(obj.py());
+        kwargs.set_item("dtype", "float64")?;
+        let arr = np.getattr("asarray")?.call((obj,), Some(&kwargs))?;
+        let a = arr
+            .cast_into::<PyArrayDyn<f64>>()
+            .map_err(|e| PyTypeError::new_err(format!("{arg}: {e}")))?;
+        let shape = a.shape().to_vec();
+        return Ok(Input {
+            data: Data::F64(a.try_into_readonly().map_err(borrow_err)?),
+            shape,
+        });
+    }
+    if let Ok(a) = obj.cast::<PyUntypedArray>() {
+        let dtype = a.dtype().to_string();
+        return Err(PyTypeError::new_err(format!(
+            "{arg}: expected a float32 or float64 array, got dtype {dtype}"
+        )));
+    }
+    let ty = obj
+        .get_type()
+        .name()
+        .map(|s| s.to_string())
+        .unwrap_or_else(|_| "?".into());
+    Err(PyTypeError::new_err(format!(
+        "{arg}: expected a numpy array of float32 or float64, got {ty}"
+    )))
+}
+
+fn same_leading(a: &[usize], b: &[usize], names: (&str, &str)) -> PyResult<()> {
+    if a != b {
+        return Err(PyValueError::new_err(format!(
+            "{} and {} must have the same batch shape, got {} and {}",
+            names.0,
+            names.1,
+            shape_str(a),
+            shape_str(b)
+        )));
+    }
+    Ok(())
+}
+
+/// Allocates the output (shape `lead` + [d_out], or `lead` when d_out is None), runs `f` on its
+/// flat f64 buffer — without the GIL for large batches — and returns it as float32 when
+/// `as_f32`.
+fn run<'py, F>(
+    py: Python<'py>,
+    lead: &[usize],
+    d_out: Option<usize>,
+    as_f32: bool,
+    f: F,
+) -> PyResult<Bound<'py, PyAny>>
+where
+    F: FnOnce(&mut [f64]) -> Result<(), Error> + Send,
+{
+    let mut shape = lead.to_vec();
+    if let Some(d) = d_out {
+        shape.push(d);
+    }
+    let items: usize = lead.iter().product();
+    let detach = items >= DETACH_ITEMS;
+    let call = |out: &mut [f64]| if detach { py.detach(|| f(out)) } else { f(out) };
+    if as_f32 {
+        let mut buf = vec![0.0f64; items * d_out.unwrap_or(1)];
+        call(&mut buf).map_err(value_error)?;
+        // SAFETY: every element is written below before the array is returned.
+        let arr = unsafe { PyArrayDyn::<f32>::new(py, IxDyn(&shape), false) };
+        {
+            let mut rw = arr.try_readwrite().expect("fresh array");
+            let dst = rw.as_slice_mut().expect("fresh array is contiguous");
+            for (d, s) in dst.iter_mut().zip(&buf) {
+                *d = *s as f32;
+            }
+        }
+        Ok(arr.into_any())
+    } else {
+        // SAFETY: the batch functions write every element of `out` when they succeed; on failure
+        // the array is dropped unread.
+        let arr = unsafe { PyArrayDyn::<f64>::new(py, IxDyn(&shape), false) };
+        {
+            let mut rw = arr.try_readwrite().expect("fresh array");
+            let dst = rw.as_slice_mut().expect("fresh array is contiguous");
+            call(dst).map_err(value_error)?;
+        }
+        Ok(arr.into_any())
+    }
+}
+
+fn quoted(name: &str) -> String {
+    format!("'{name}'")
+}
+
+/// size(repr) -> int: values of one state/observation item of `repr` (tangent 3, matrix 9, r6 6,
+/// quat 4, quat_plus 4, euler 3).
+#[pyfunction]
+fn size(repr: &str) -> PyResult<usize> {
+    Ok(parse_repr(repr)?.size())
+}
+
+/// action_size(repr) -> int: raw action values of action representation `repr` (rm 3,
+/// quat_plus 4, ...).
+#[pyfunction]
+fn action_size(repr: &str) -> PyResult<usize> {
+    Ok(parse_action_repr(repr)?.size())
+}
+
+/// Items of `repr` (..., size(repr)) -> unit quaternions (..., 4) in (x, y, z, w) order.
+///
+/// `observation=True` reads the authors' observation encoding (tangent * sqrt(3)/pi, euler /
+/// (pi, pi/2, pi)). `matrix` must be a rotation matrix (use `project` for raw ones); `r6` is
+/// Gram-Schmidt-orthonormalised; `quat` keeps its sign; `quat_plus` and `tangent` give w >= 0.
+#[pyfunction]
+#[pyo3(signature = (x, repr, observation=false))]
+fn to_quat<'py>(
+    py: Python<'py>,
+    x: &Bound<'py, PyAny>,
+    repr: &str,
+    observation: bool,
+) -> PyResult<Bound<'py, PyAny>> {
+    let r = parse_repr(repr)?;
+    let x = extract("x", x)?;
+    let lead = x.leading("x", r.size(), &quoted(repr))?;
+    let v = x.values();
+    let enc = Encoding::from_observation_flag(observation);
+    run(py, lead, Some(4), x.is_f32(), |out| {
+        batch::to_quat(r, enc, &v, out)
+    })
+}
+
+/// Quaternions (..., 4), (x, y, z, w), normalised first -> items of `repr` (..., size(repr)).
+///
+/// `observation=True` writes the authors' observation encoding.
+#[pyfunction]
+#[pyo3(signature = (q, repr, observation=false))]
+fn from_quat<'py>(
+    py: Python<'py>,
+    q: &Bound<'py, PyAny>,
+    repr: &str,
+    observation: bool,
+) -> PyResult<Bound<'py, PyAny>> {
+    let r = parse_repr(repr)?;
+    let q = extract("q", q)?;
+    let lead = q.leading("q", 4, "'quat'")?;
+    let v = q.values();
+    let enc = Encoding::from_observation_flag(observation);
+    run(py, lead, Some(r.size()), q.is_f32(), |out| {
+        batch::from_quat(r, enc, &v, out)
+    })
+}
+
+/// Items of `src` -> items of `dst` through the quaternion; `observation` applies to both sides.
+#[pyfunction]
+#[pyo3(signature = (x, src, dst, observation=false))]
+fn convert<'py>(
+    py: Python<'py>,
+    x: &Bound<'py, PyAny>,
+    src: &str,
+    dst: &str,
+    observation: bool,
+) -> PyResult<Bound<'py, PyAny>> {
+    let (s, d) = (parse_repr(src)?, parse_repr(dst)?);
+    let x = extract("x", x)?;
+    let lead = x.leading("x", s.size(), &quoted(src))?;
+    let v = x.values();
+    let enc = Encoding::from_observation_flag(observation);
+    run(py, lead, Some(d.size()), x.is_f32(), |out| {
+        batch::convert(s, d, enc, &v, out)
+    })
+}
+
+/// Exp: rotation vectors (..., 3) -> unit quaternions (..., 4), w >= 0 for norm <= pi.
+#[pyfunction]
+fn exp<'py>(py: Python<'py>, tau: &Bound<'py, PyAny>) -> PyResult<Bound<'py, PyAny>> {
+    let t = extract("tau", tau)?;
+    let lead = t.leading("tau", 3, "'tangent'")?;
+    let v = t.values();
+    run(py, lead, Some(4), t.is_f32(), |out| batch::exp(&v, out))
+}
+
+/// Log: quaternions (..., 4) -> rotation vectors (..., 3), the short way (norm in [0, pi]; at
+/// exactly pi the sign follows the quat_plus tie rule).
+#[pyfunction]
+fn log<'py>(py: Python<'py>, q: &Bound<'py, PyAny>) -> PyResult<Bound<'py, PyAny>> {
+    let q = extract("q", q)?;
+    let lead = q.leading("q", 4, "'quat'")?;
+    let v = q.values();
+    run(py, lead, Some(3), q.is_f32(), |out| batch::log(&v, out))
+}
+
+/// Inverse rotations (..., 4): the conjugate of the normalised quaternion.
+#[pyfunction]
+fn inverse<'py>(py: Python<'py>, q: &Bound<'py, PyAny>) -> PyResult<Bound<'py, PyAny>> {
+    let q = extract("q", q)?;
+    let lead = q.leading("q", 4, "'quat'")?;
+    let v = q.values();
+    run(py, lead, Some(4), q.is_f32(), |out| batch::inverse(&v, out))
+}
+
+/// The shared front of the two-quaternion operations.
+fn two_quats<'py>(
+    names: (&'static str, &'static str),
+    a: &Bound<'py, PyAny>,
+    b: &Bound<'py, PyAny>,
+) -> PyResult<(Input<'py>, Input<'py>)> {
+    let a = extract(names.0, a)?;
+    let b = extract(names.1, b)?;
+    let la = a.leading(names.0, 4, "'quat'")?;
+    let lb = b.leading(names.1, 4, "'quat'")?;
+    same_leading(la, lb, names)?;
+    Ok((a, b))
+}
+
+/// Item-wise product a * b (apply b, then a); equal shapes (..., 4).
+#[pyfunction]
+fn compose<'py>(
+    py: Python<'py>,
+    a: &Bound<'py, PyAny>,
+    b: &Bound<'py, PyAny>,
+) -> PyResult<Bound<'py, PyAny>> {
+    let (a, b) = two_quats(("a", "b"), a, b)?;
+    let (va, vb) = (a.values(), b.values());
+    let f32 = a.is_f32() && b.is_f32();
+    run(py, &a.shape[..a.shape.len() - 1], Some(4), f32, |out| {
+        batch::compose(&va, &vb, out)
+    })
+}
+
+/// q1 (-) q2 = Log(q1^-1 * q2), (..., 3), so that q1 (+) (q1 (-) q2) = q2.
+#[pyfunction]
+fn ominus<'py>(
+    py: Python<'py>,
+    q1: &Bound<'py, PyAny>,
+    q2: &Bound<'py, PyAny>,
+) -> PyResult<Bound<'py, PyAny>> {
+    let (a, b) = two_quats(("q1", "q2"), q1, q2)?;
+    let (va, vb) = (a.values(), b.values());
+    let f32 = a.is_f32() && b.is_f32();
+    run(py, &a.shape[..a.shape.len() - 1], Some(3), f32, |out| {
+        batch::ominus(&va, &vb, out)
+    })
+}
+
+/// Geodesic distance: the rotation angle of q1^-1 * q2 in [0, pi], shape (...).
+#[pyfunction]
+fn distance<'py>(
+    py: Python<'py>,
+    q1: &Bound<'py, PyAny>,
+    q2: &Bound<'py, PyAny>,
+) -> PyResult<Bound<'py, PyAny>> {
+    let (a, b) = two_quats(("q1", "q2"), q1, q2)?;
+    let (va, vb) = (a.values(), b.values());
+    let f32 = a.is_f32() && b.is_f32();
+    run(py, &a.shape[..a.shape.len() - 1], None, f32, |out| {
+        batch::distance(&va, &vb, out)
+    })
+}
+
+/// q (+) tau = q * Exp(tau) (tau in q's body frame); q (..., 4), tau (..., 3).
+#[pyfunction]
+fn oplus<'py>(
+    py: Python<'py>,
+    q: &Bound<'py, PyAny>,
+    tau: &Bound<'py, PyAny>,
+) -> PyResult<Bound<'py, PyAny>> {
+    let q = extract("q", q)?;
+    let t = extract("tau", tau)?;
+    let lq = q.leading("q", 4, "'quat'")?;
+    let lt = t.leading("tau", 3, "'tangent'")?;
+    same_leading(lq, lt, ("q", "tau"))?;
+    let (vq, vt) = (q.values(), t.values());
+    run(py, lq, Some(4), q.is_f32() && t.is_f32(), |out| {
+        batch::oplus(&vq, &vt, out)
+    })
+}
+
+/// Projects raw network outputs (..., size(repr)) onto the manifold of `repr` (same size).
+///
+/// matrix: nearest rotation in Frobenius norm (= U diag(1, 1, det(UV^T)) V^T, computed as the
+/// top eigenvector of the Bar-Itzhack 4x4 matrix); r6: Gram-Schmidt of the two columns;
+/// quat: normalised (zero -> identity); quat_plus: normalised and flipped to w >= 0;
+/// tangent / euler: the canonical chart (norm <= pi; the Euler ranges). Idempotent.
+#[pyfunction]
+fn project<'py>(
+    py: Python<'py>,
+    raw: &Bound<'py, PyAny>,
+    repr: &str,
+) -> PyResult<Bound<'py, PyAny>> {
+    let r = parse_repr(repr)?;
+    let x = extract("raw", raw)?;
+    let lead = x.leading("raw", r.size(), &quoted(repr))?;
+    let v = x.values();
+    run(py, lead, Some(r.size()), x.is_f32(), |out| {
+        batch::project(r, &v, out)
+    })
+}
+
+/// One step of the orientation dynamics: new state quaternions (..., 4).
+///
+/// Desired state s * dR with dR = Exp(a * tangent_scale) (tangent), normalise(a) (quat,
+/// quat_plus), nearest rotation to the row-major 3x3 (matrix), Gram-Schmidt of the two columns
+/// (r6); euler adds angles, s_des = from_euler(euler(s) + a * (pi, pi/2, pi)); rm transports
+/// (a, 0) from the identity to s on S^3 and takes the sphere exponential. The state then moves
+/// along the geodesic towards s_des by at most `max_angle` radians (>= 0, inf = no limit); the
+/// result stays in s's hemisphere of S^3.
+#[pyfunction]
+#[pyo3(
+    signature = (q, action, action_repr, max_angle, tangent_scale=crate::DEFAULT_TANGENT_SCALE),
+    text_signature = "(q, action, action_repr, max_angle, tangent_scale=math.pi / math.sqrt(3))"
+)]
+fn apply_action<'py>(
+    py: Python<'py>,
+    q: &Bound<'py, PyAny>,
+    action: &Bound<'py, PyAny>,
+    action_repr: &str,
+    max_angle: f64,
+    tangent_scale: f64,
+) -> PyResult<Bound<'py, PyAny>> {
+    let r = parse_action_repr(action_repr)?;
+    let q = extract("q", q)?;
+    let a = extract("action", action)?;
+    let lq = q.leading("q", 4, "'quat'")?;
+    let la = a.leading(
+        "action",
+        r.size(),
+        &format!("action representation '{action_repr}'"),
+    )?;
+    same_leading(lq, la, ("q", "action"))?;
+    let (vq, va) = (q.values(), a.values());
+    run(py, lq, Some(4), q.is_f32() && a.is_f32(), |out| {
+        batch::apply_action(&vq, r, &va, max_angle, tangent_scale, out)
+    })
+}
+
+/// `n` uniformly random unit quaternions (n, 4), float64, from `seed` (0 <= seed < 2**64):
+/// normalised 4-D Gaussians (xoshiro256++, Box-Muller). Same seed, same numbers.
+#[pyfunction]
+fn random_quat<'py>(py: Python<'py>, n: usize, seed: u64) -> Bound<'py, PyAny> {
+    let v = if n >= DETACH_ITEMS {
+        py.detach(|| random::random_quat(n, seed))
+    } else {
+        random::random_quat(n, seed)
+    };
+    // SAFETY: fully overwritten by the copy below.
+    let arr = unsafe { PyArrayDyn::<f64>::new(py, IxDyn(&[n, 4]), false) };
+    {
+        let mut rw = arr.try_readwrite().expect("fresh array");
+        rw.as_slice_mut().expect("contiguous").copy_from_slice(&v);
+    }
+    arr.into_any()
+}
+
+#[pymodule]
+#[pyo3(name = "_core")]
+fn core_module(m: &Bound<'_, PyModule>) -> PyResult<()> {
+    let py = m.py();
+    m.add("__version__", env!("CARGO_PKG_VERSION"))?;
+    m.add("REPRESENTATIONS", PyTuple::new(py, REPRESENTATION_NAMES)?)?;
+    m.add(
+        "ACTION_REPRESENTATIONS",
+        PyTuple::new(py, ACTION_REPRESENTATION_NAMES)?,
+    )?;
+    m.add("DEFAULT_TANGENT_SCALE", crate::DEFAULT_TANGENT_SCALE)?;
+    m.add_function(wrap_pyfunction!(size, m)?)?;
+    m.add_function(wrap_pyfunction!(action_size, m)?)?;
+    m.add_function(wrap_pyfunction!(to_quat, m)?)?;
+    m.add_function(wrap_pyfunction!(from_quat, m)?)?;
+    m.add_function(wrap_pyfunction!(convert, m)?)?;
+    m.add_function(wrap_pyfunction!(exp, m)?)?;
+    m.add_function(wrap_pyfunction!(log, m)?)?;
+    m.add_function(wrap_pyfunction!(inverse, m)?)?;
+    m.add_function(wrap_pyfunction!(compose, m)?)?;
+    m.add_function(wrap_pyfunction!(oplus, m)?)?;
+    m.add_function(wrap_pyfunction!(ominus, m)?)?;
+    m.add_function(wrap_pyfunction!(distance, m)?)?;
+    m.add_function(wrap_pyfunction!(project, m)?)?;
+    m.add_function(wrap_pyfunction!(apply_action, m)?)?;
+    m.add_function(wrap_pyfunction!(random_quat, m)?)?;
+    Ok(())
+}
