@@ -11,7 +11,7 @@ use std::path::{Path, PathBuf};
 
 use serde::{Deserialize, Serialize};
 
-use crate::job::{Algorithm, Env, Eval, Job};
+use crate::job::{Algorithm, Checkpoint, Env, Eval, Job};
 use crate::repr::{ACTION_REPRS, STATE_REPRS, TASKS};
 
 #[derive(Debug, thiserror::Error)]
@@ -38,6 +38,43 @@ pub enum Names {
 pub enum Seeds {
     Count(u64),
     List(Vec<u64>),
+}
+
+/// How state and action lists combine: every pair, or only equal names (the time table's diagonal).
+#[derive(Debug, Clone, Copy, Default, PartialEq, Deserialize, Serialize)]
+#[serde(rename_all = "lowercase")]
+pub enum Pairs {
+    #[default]
+    Product,
+    Same,
+}
+
+/// An `[[exclude]]` rule: a job matching every key given here is not run.
+#[derive(Debug, Clone, Default, Deserialize, Serialize)]
+#[serde(deny_unknown_fields)]
+pub struct Exclude {
+    pub task: Option<String>,
+    pub state_repr: Option<String>,
+    pub action_repr: Option<String>,
+    pub seed: Option<u64>,
+}
+
+impl Exclude {
+    fn matches(&self, job: &Job) -> bool {
+        self.task.as_ref().is_none_or(|t| *t == job.task)
+            && self.state_repr.as_ref().is_none_or(|s| *s == job.state_repr)
+            && self.action_repr.as_ref().is_none_or(|a| *a == job.action_repr)
+            && self.seed.is_none_or(|s| s == job.seed)
+    }
+}
+
+/// An `[[include]]` rule: one more (state, action) combination for a task, with the task's seeds.
+#[derive(Debug, Clone, Deserialize, Serialize)]
+#[serde(deny_unknown_fields)]
+pub struct Include {
+    pub task: String,
+    pub state_repr: String,
+    pub action_repr: String,
 }
 
 #[derive(Debug, Clone, Default, Deserialize, Serialize)]
@@ -79,6 +116,15 @@ pub struct EvalOverrides {
     pub episodes: Option<u64>,
 }
 
+#[derive(Debug, Clone, Default, Deserialize, Serialize)]
+#[serde(deny_unknown_fields)]
+pub struct CheckpointOverrides {
+    pub every: Option<u64>,
+}
+
+/// Env steps between checkpoints: at the paper's settings a killed run loses a few minutes.
+pub const DEFAULT_CHECKPOINT_EVERY: u64 = 32_000;
+
 #[derive(Debug, Clone, Deserialize, Serialize)]
 #[serde(deny_unknown_fields)]
 pub struct TaskSpec {
@@ -87,12 +133,15 @@ pub struct TaskSpec {
     pub state_reprs: Option<Names>,
     pub action_reprs: Option<Names>,
     pub seeds: Option<Seeds>,
+    pub pairs: Option<Pairs>,
     #[serde(default)]
     pub algorithm: AlgorithmOverrides,
     #[serde(default)]
     pub env: EnvOverrides,
     #[serde(default)]
     pub eval: EvalOverrides,
+    #[serde(default)]
+    pub checkpoint: CheckpointOverrides,
 }
 
 /// How jobs are launched; not part of any job's identity.
@@ -111,6 +160,7 @@ pub struct GridFile {
     pub state_reprs: Option<Names>,
     pub action_reprs: Option<Names>,
     pub seeds: Option<Seeds>,
+    pub pairs: Option<Pairs>,
     #[serde(default)]
     pub algorithm: AlgorithmOverrides,
     #[serde(default)]
@@ -118,7 +168,13 @@ pub struct GridFile {
     #[serde(default)]
     pub eval: EvalOverrides,
     #[serde(default)]
+    pub checkpoint: CheckpointOverrides,
+    #[serde(default)]
     pub worker: WorkerSpec,
+    #[serde(default)]
+    pub include: Vec<Include>,
+    #[serde(default)]
+    pub exclude: Vec<Exclude>,
     #[serde(rename = "tasks")]
     pub tasks: Vec<TaskSpec>,
 }
@@ -272,6 +328,31 @@ impl Grid {
         if file.tasks.is_empty() {
             return Err(invalid("no [[tasks]]: add at least one, e.g. [[tasks]] name = \"direct\"".into()));
         }
+        for (k, rule) in file.include.iter().enumerate() {
+            let at = |m: String| invalid(format!("include[{k}]: {m}"));
+            if !file.tasks.iter().any(|t| t.name == rule.task) {
+                return Err(at(format!("task \"{}\" has no [[tasks]] entry", rule.task)));
+            }
+            expand_names("state_repr", &Names::List(vec![rule.state_repr.clone()]), &STATE_REPRS).map_err(at)?;
+            expand_names("action_repr", &Names::List(vec![rule.action_repr.clone()]), &ACTION_REPRS).map_err(at)?;
+        }
+        for (k, rule) in file.exclude.iter().enumerate() {
+            let at = |m: String| invalid(format!("exclude[{k}]: {m}"));
+            if rule.task.is_none() && rule.state_repr.is_none() && rule.action_repr.is_none() && rule.seed.is_none() {
+                return Err(at("an empty rule would exclude every job; give task, state_repr, action_repr or seed".into()));
+            }
+            if let Some(t) = &rule.task {
+                if !TASKS.contains(&t.as_str()) {
+                    return Err(at(format!("unknown task \"{t}\" (known: {})", TASKS.join(", "))));
+                }
+            }
+            if let Some(r) = &rule.state_repr {
+                expand_names("state_repr", &Names::List(vec![r.clone()]), &STATE_REPRS).map_err(at)?;
+            }
+            if let Some(r) = &rule.action_repr {
+                expand_names("action_repr", &Names::List(vec![r.clone()]), &ACTION_REPRS).map_err(at)?;
+            }
+        }
         let mut jobs = Vec::new();
         let mut seen = BTreeMap::new();
         for (i, task) in file.tasks.iter().enumerate() {
@@ -288,6 +369,9 @@ impl Grid {
             apply_env(&mut env, &task.env);
             apply_eval(&mut eval, &file.eval);
             apply_eval(&mut eval, &task.eval);
+            let checkpoint = Checkpoint {
+                every: task.checkpoint.every.or(file.checkpoint.every).unwrap_or(DEFAULT_CHECKPOINT_EVERY),
+            };
             let states = task.state_reprs.as_ref().or(file.state_reprs.as_ref())
                 .ok_or_else(|| at("state_reprs: missing (a list of names, or \"all\")".into()))?;
             let actions = task.action_reprs.as_ref().or(file.action_reprs.as_ref())
@@ -296,26 +380,135 @@ impl Grid {
             let actions = expand_names("action_reprs", actions, &ACTION_REPRS).map_err(at)?;
             let seeds = expand_seeds(task.seeds.as_ref().or(file.seeds.as_ref()).unwrap_or(&Seeds::Count(1)))
                 .map_err(at)?;
-            for state in &states {
-                for action in &actions {
-                    for &seed in &seeds {
-                        let job = Job::new(
-                            &file.name, &task.name, state, action, seed, total_steps,
-                            algorithm.clone(), env.clone(), eval.clone(),
-                        );
-                        check_job(&job).map_err(at)?;
-                        if let Some(previous) = seen.insert(job.key(), i) {
-                            return Err(at(format!(
-                                "{} appears twice (also in tasks[{previous}]); give the second a different seed list",
-                                job.key()
-                            )));
-                        }
-                        jobs.push(job);
+            let mut combos: Vec<(String, String)> = match task.pairs.or(file.pairs).unwrap_or_default() {
+                Pairs::Product => states.iter().flat_map(|s| actions.iter().map(move |a| (s.clone(), a.clone()))).collect(),
+                Pairs::Same => states.iter().filter(|s| actions.contains(s)).map(|s| (s.clone(), s.clone())).collect(),
+            };
+            if combos.is_empty() {
+                return Err(at("pairs = \"same\" but no representation is in both state_reprs and action_reprs".into()));
+            }
+            for rule in file.include.iter().filter(|r| r.task == task.name) {
+                let combo = (rule.state_repr.clone(), rule.action_repr.clone());
+                if !combos.contains(&combo) {
+                    combos.push(combo);
+                }
+            }
+            for (state, action) in &combos {
+                for &seed in &seeds {
+                    let job = Job::new(
+                        &file.name, &task.name, state, action, seed, total_steps,
+                        algorithm.clone(), env.clone(), eval.clone(), checkpoint.clone(),
+                    );
+                    if file.exclude.iter().any(|rule| rule.matches(&job)) {
+                        continue;
                     }
+                    check_job(&job).map_err(at)?;
+                    if let Some(previous) = seen.insert(job.key(), i) {
+                        return Err(at(format!(
+                            "{} appears twice (also in tasks[{previous}]); give the second a different seed list",
+                            job.key()
+                        )));
+                    }
+                    jobs.push(job);
                 }
             }
         }
+        if jobs.is_empty() {
+            return Err(invalid("the [[exclude]] rules leave no job to run".into()));
+        }
         let results = file.results.clone().unwrap_or_else(|| PathBuf::from("results").join(&file.name));
         Ok(Grid { path: path.to_owned(), name: file.name, results, worker: file.worker, jobs, source })
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn parse(text: &str) -> Result<Grid, GridError> {
+        Grid::parse(Path::new("test.toml"), format!("name = \"t\"\n{text}"))
+    }
+
+    fn keys(grid: &Grid) -> Vec<String> {
+        grid.jobs.iter().map(|j| j.key()).collect()
+    }
+
+    #[test]
+    fn defaults_are_the_papers() {
+        let grid = parse("state_reprs = [\"tangent\"]\naction_reprs = [\"rm\"]\n[[tasks]]\nname = \"direct\"").unwrap();
+        let job = &grid.jobs[0];
+        assert_eq!(job.total_steps, 200_000);
+        assert_eq!(job.algorithm.batch_size, 4096);
+        assert_eq!(job.algorithm.buffer_size, 200_000);
+        assert_eq!(job.algorithm.gamma, 0.98);
+        assert!((job.env.max_angle - 0.1 * PI).abs() < 1e-12);
+        assert_eq!(grid.results, PathBuf::from("results/t"));
+        let arm = parse("state_reprs = \"all\"\naction_reprs = \"all\"\n[[tasks]]\nname = \"pickplace\"").unwrap();
+        assert_eq!(arm.jobs.len(), 42);
+        assert!((arm.jobs[0].env.max_angle - 0.2 * PI).abs() < 1e-12);
+        assert_eq!(arm.jobs[0].algorithm.gamma, 0.99);
+    }
+
+    #[test]
+    fn task_overrides_win_over_grid_overrides() {
+        let grid = parse(
+            "state_reprs = [\"quat\"]\naction_reprs = [\"quat\"]\n[algorithm]\nbatch_size = 64\ntau = 0.1\n\
+             [[tasks]]\nname = \"direct\"\ntotal_steps = 6400\n[tasks.algorithm]\nbatch_size = 32",
+        )
+        .unwrap();
+        let a = &grid.jobs[0].algorithm;
+        assert_eq!((a.batch_size, a.tau, a.buffer_size), (32, 0.1, 6400));
+    }
+
+    #[test]
+    fn same_pairs_include_and_exclude_shape_the_job_list() {
+        let grid = parse(
+            "state_reprs = [\"tangent\", \"matrix\", \"quat_plus\"]\naction_reprs = [\"tangent\", \"matrix\", \"quat_plus\"]\n\
+             seeds = [0, 1]\npairs = \"same\"\n\
+             [[include]]\ntask = \"direct\"\nstate_repr = \"tangent\"\naction_repr = \"rm\"\n\
+             [[exclude]]\nstate_repr = \"matrix\"\nseed = 1\n\
+             [[tasks]]\nname = \"direct\"",
+        )
+        .unwrap();
+        assert_eq!(
+            keys(&grid),
+            [
+                "direct/tangent/tangent/seed-0", "direct/tangent/tangent/seed-1", "direct/matrix/matrix/seed-0",
+                "direct/quat_plus/quat_plus/seed-0", "direct/quat_plus/quat_plus/seed-1",
+                "direct/tangent/rm/seed-0", "direct/tangent/rm/seed-1",
+            ]
+        );
+    }
+
+    #[test]
+    fn bad_rules_and_values_are_named() {
+        let base = "state_reprs = [\"tangent\"]\naction_reprs = [\"tangent\"]\n[[tasks]]\nname = \"direct\"\n";
+        let err = |extra: &str| parse(&format!("{base}{extra}")).unwrap_err().to_string();
+        assert!(err("[[exclude]]\n").contains("empty rule"));
+        assert!(err("[[exclude]]\nstate_repr = \"rot6\"").contains("unknown representation \"rot6\""));
+        assert!(err("[[include]]\ntask = \"arm\"\nstate_repr = \"tangent\"\naction_repr = \"rm\"").contains("no [[tasks]] entry"));
+        assert!(err("[[exclude]]\nseed = 0").contains("leave no job"));
+        assert!(err("[tasks.algorithm]\ntarget_update = \"sometimes\"").contains("target_update"));
+        let odd = parse("state_reprs = [\"tangent\"]\naction_reprs = [\"tangent\"]\n[[tasks]]\nname = \"direct\"\ntotal_steps = 1000")
+            .unwrap_err()
+            .to_string();
+        assert!(odd.contains("total_steps = 1000 is not a multiple of algorithm.n_envs = 32"), "{odd}");
+    }
+
+    #[test]
+    fn identity_changes_with_results_relevant_settings_only() {
+        let a = parse("state_reprs = [\"tangent\"]\naction_reprs = [\"rm\"]\n[[tasks]]\nname = \"direct\"").unwrap();
+        let renamed = Grid::parse(
+            Path::new("x.toml"),
+            "name = \"other\"\nstate_reprs = [\"tangent\"]\naction_reprs = [\"rm\"]\n[[tasks]]\nname = \"direct\"".into(),
+        )
+        .unwrap();
+        let longer = parse("state_reprs = [\"tangent\"]\naction_reprs = [\"rm\"]\n[[tasks]]\nname = \"direct\"\ntotal_steps = 6400").unwrap();
+        assert_eq!(a.jobs[0].job_id, renamed.jobs[0].job_id, "the sweep's name is cosmetic");
+        let checkpointed = parse("state_reprs = [\"tangent\"]\naction_reprs = [\"rm\"]\n[checkpoint]\nevery = 6400\n[[tasks]]\nname = \"direct\"").unwrap();
+        assert_eq!(checkpointed.jobs[0].checkpoint.every, 6400);
+        assert_eq!(a.jobs[0].job_id, checkpointed.jobs[0].job_id, "checkpointing never changes a result");
+        assert_ne!(a.jobs[0].job_id, longer.jobs[0].job_id);
+        assert_eq!(a.jobs[0].job_id.len(), 16);
     }
 }

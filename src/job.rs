@@ -52,6 +52,13 @@ pub struct Eval {
     pub episodes: u64,
 }
 
+/// How often the worker checkpoints (env steps; 0 = never). Not part of the job's identity: it
+/// never changes a result (resume is exact on CPU).
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct Checkpoint {
+    pub every: u64,
+}
+
 /// The job file (job.json), exactly as the worker reads it.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 pub struct Job {
@@ -66,13 +73,14 @@ pub struct Job {
     pub algorithm: Algorithm,
     pub env: Env,
     pub eval: Eval,
+    pub checkpoint: Checkpoint,
 }
 
 impl Job {
     #[allow(clippy::too_many_arguments)]
     pub fn new(
         sweep: &str, task: &str, state_repr: &str, action_repr: &str, seed: u64, total_steps: u64,
-        algorithm: Algorithm, env: Env, eval: Eval,
+        algorithm: Algorithm, env: Env, eval: Eval, checkpoint: Checkpoint,
     ) -> Job {
         let mut job = Job {
             schema_version: JOB_SCHEMA_VERSION,
@@ -86,17 +94,19 @@ impl Job {
             algorithm,
             env,
             eval,
+            checkpoint,
         };
         job.job_id = job.identity();
         job
     }
 
-    /// Hex digest of the result-relevant settings, as canonical JSON (keys sorted by serde_json's map).
+    /// Hex digest of the result-relevant settings (all but `sweep` and `checkpoint`), as canonical JSON (keys sorted by serde_json's map).
     pub fn identity(&self) -> String {
         let mut value = serde_json::to_value(self).expect("a job serialises");
         let map = value.as_object_mut().expect("a job is an object");
         map.remove("job_id");
         map.remove("sweep");
+        map.remove("checkpoint");
         let canonical = serde_json::to_string(&value).expect("a value serialises");
         let digest = Sha256::digest(canonical.as_bytes());
         digest.iter().take(8).map(|b| format!("{b:02x}")).collect()

@@ -4,10 +4,12 @@
 //! the local scheduler (`scheduler`) with its progress display (`progress`), and the report
 //! (`report`); the `lierl` binary is a thin command line on top.
 
+pub mod estimate;
 pub mod grid;
 pub mod job;
 pub mod progress;
 pub mod report;
 pub mod repr;
 pub mod scheduler;
+pub mod status;
 pub mod store;

@@ -34,6 +34,27 @@ pub struct Launch {
     pub retries: u32,
     pub fail_fast: bool,
     pub timeout: Option<Duration>,
+    pub provenance: store::Provenance,
+}
+
+/// The process ids of the running workers, so an interrupted sweep can stop them cleanly.
+#[derive(Debug, Clone, Default)]
+pub struct Children(Arc<Mutex<std::collections::BTreeSet<u32>>>);
+
+impl Children {
+    /// SIGTERM every running worker, then wait up to `grace` for them to exit (the caller's
+    /// runtime drop SIGKILLs whatever is left). Their last checkpoints stay on disk.
+    pub async fn terminate(&self, grace: Duration) {
+        let pids: Vec<u32> = self.0.lock().unwrap().iter().copied().collect();
+        for &pid in &pids {
+            // SAFETY: kill(2) with a pid we started; at worst the process has already exited.
+            unsafe { libc::kill(pid as libc::pid_t, libc::SIGTERM) };
+        }
+        let deadline = Instant::now() + grace;
+        while Instant::now() < deadline && !self.0.lock().unwrap().is_empty() {
+            tokio::time::sleep(Duration::from_millis(50)).await;
+        }
+    }
 }
 
 #[derive(Debug, Clone)]
@@ -82,12 +103,19 @@ fn pin(command: &mut Command, cores: &[usize]) {
             if libc::sched_setaffinity(0, std::mem::size_of::<libc::cpu_set_t>(), &set) != 0 {
                 return Err(std::io::Error::last_os_error());
             }
+            // If lierl itself dies (even by SIGKILL), the kernel kills the worker: no orphans.
+            // lierl runs its async runtime on the main thread, so "parent thread" is the process.
+            if libc::prctl(libc::PR_SET_PDEATHSIG, libc::SIGKILL) != 0 {
+                return Err(std::io::Error::last_os_error());
+            }
             Ok(())
         });
     }
 }
 
-async fn run_once(job: &Job, job_file: &Path, cores: &[usize], launch: &Launch, progress: &Progress, slot: usize) -> Result<(), Failure> {
+async fn run_once(
+    job: &Job, job_file: &Path, cores: &[usize], launch: &Launch, progress: &Progress, slot: usize, children: &Children,
+) -> Result<(), Failure> {
     let dir = job_file.parent().expect("a job file has a directory").to_owned();
     let failure = |exit: String, tail: String| Failure { job_id: job.job_id.clone(), attempts: 0, exit, stderr_tail: tail };
     let threads = cores.len().to_string();
@@ -109,6 +137,9 @@ async fn run_once(job: &Job, job_file: &Path, cores: &[usize], launch: &Launch, 
     let mut child = command
         .spawn()
         .map_err(|e| failure(format!("could not start {:?}: {e}", launch.command[0]), String::new()))?;
+    let pid = child.id().unwrap_or(0);
+    children.0.lock().unwrap().insert(pid);
+    let _ = store::write_running(job, &dir, pid, cores);
 
     let stdout = child.stdout.take().expect("piped");
     let stderr = child.stderr.take().expect("piped");
@@ -151,6 +182,8 @@ async fn run_once(job: &Job, job_file: &Path, cores: &[usize], launch: &Launch, 
         Some(limit) => match tokio::time::timeout(limit, wait).await {
             Ok(done) => done,
             Err(_) => {
+                children.0.lock().unwrap().remove(&pid);
+                let _ = std::fs::remove_file(dir.join(store::RUNNING_FILE));
                 let tail = std::fs::read_to_string(dir.join("stderr.log")).unwrap_or_default();
                 let tail = tail.lines().rev().take(STDERR_TAIL_LINES).collect::<Vec<_>>().into_iter().rev().collect::<Vec<_>>().join("\n");
                 return Err(failure(format!("timed out after {} s", limit.as_secs()), tail));
@@ -158,6 +191,8 @@ async fn run_once(job: &Job, job_file: &Path, cores: &[usize], launch: &Launch, 
         },
         None => wait.await,
     };
+    children.0.lock().unwrap().remove(&pid);
+    let _ = std::fs::remove_file(dir.join(store::RUNNING_FILE));
     let status = status.map_err(|e| failure(format!("could not wait for the worker: {e}"), tail.clone()))?;
     if !status.success() {
         use std::os::unix::process::ExitStatusExt;
@@ -175,14 +210,16 @@ async fn run_once(job: &Job, job_file: &Path, cores: &[usize], launch: &Launch, 
 }
 
 /// Run `jobs` on the local machine; returns one outcome per job that was started.
-pub async fn run(jobs: Vec<Job>, results: PathBuf, launch: Launch, slots: Vec<Vec<usize>>, progress: Progress) -> Vec<Outcome> {
+pub async fn run(
+    jobs: Vec<Job>, results: PathBuf, launch: Launch, slots: Vec<Vec<usize>>, progress: Progress, children: Children,
+) -> Vec<Outcome> {
     let queue = Arc::new(Mutex::new(VecDeque::from(jobs)));
     let outcomes = Arc::new(Mutex::new(Vec::new()));
     let stop = Arc::new(AtomicBool::new(false));
     let mut handles = Vec::new();
     for (slot, cores) in slots.into_iter().enumerate() {
         let (queue, outcomes, stop) = (queue.clone(), outcomes.clone(), stop.clone());
-        let (results, launch, progress) = (results.clone(), launch.clone(), progress.clone());
+        let (results, launch, progress, children) = (results.clone(), launch.clone(), progress.clone(), children.clone());
         handles.push(tokio::spawn(async move {
             loop {
                 if stop.load(Ordering::SeqCst) {
@@ -190,6 +227,7 @@ pub async fn run(jobs: Vec<Job>, results: PathBuf, launch: Launch, slots: Vec<Ve
                 }
                 let Some(job) = queue.lock().unwrap().pop_front() else { break };
                 let start = Instant::now();
+                let started = store::now();
                 progress.job_started(slot, &job);
                 let mut attempts = 0;
                 let failure = loop {
@@ -197,7 +235,7 @@ pub async fn run(jobs: Vec<Job>, results: PathBuf, launch: Launch, slots: Vec<Ve
                     let result = match store::prepare(&job, &results) {
                         Ok(path) => {
                             store::clear_failure(&job, &results);
-                            run_once(&job, &path, &cores, &launch, &progress, slot).await
+                            run_once(&job, &path, &cores, &launch, &progress, slot, &children).await
                         }
                         Err(e) => Err(Failure { job_id: job.job_id.clone(), attempts, exit: e.to_string(), stderr_tail: String::new() }),
                     };
@@ -214,6 +252,15 @@ pub async fn run(jobs: Vec<Job>, results: PathBuf, launch: Launch, slots: Vec<Ve
                         }
                     }
                 };
+                let record = store::JobProvenance {
+                    job_id: job.job_id.clone(),
+                    sweep: launch.provenance.clone(),
+                    cores: cores.clone(),
+                    attempts,
+                    started,
+                    finished: store::now(),
+                };
+                let _ = store::write_job_provenance(&job, &results, &record);
                 if failure.is_some() && launch.fail_fast {
                     stop.store(true, Ordering::SeqCst);
                 }

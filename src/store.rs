@@ -19,6 +19,10 @@ pub const JOB_FILE: &str = "job.json";
 pub const DONE_FILE: &str = "DONE";
 pub const FAILED_FILE: &str = "FAILED.json";
 pub const SWEEP_FILE: &str = "sweep.json";
+pub const RUNNING_FILE: &str = "RUNNING.json";
+pub const LOCK_FILE: &str = "lierl.lock";
+/// The metrics a finished job must have; a DONE without them is a corrupt result, run again.
+pub const RESULT_FILES: [&str; 3] = ["eval.csv", "summary.csv", "result.json"];
 
 #[derive(Debug, thiserror::Error)]
 pub enum StoreError {
@@ -77,11 +81,43 @@ pub fn state_of(job: &Job, results: &Path) -> Result<JobState, StoreError> {
         return Err(StoreError::Conflict { dir, found, expected: job.job_id.clone() });
     }
     match fs::read_to_string(dir.join(DONE_FILE)) {
-        Ok(done) if done.trim() == job.job_id => return Ok(JobState::Done),
+        Ok(done) if done.trim() == job.job_id => match incomplete_results(&dir) {
+            None => return Ok(JobState::Done),
+            Some(problem) => {
+                // A DONE without its metrics is not a result: forget the marker and run it again.
+                let _ = fs::remove_file(dir.join(DONE_FILE));
+                let failure = Failure {
+                    job_id: job.job_id.clone(),
+                    attempts: 0,
+                    exit: format!("corrupt result ({problem}); it runs again"),
+                    stderr_tail: String::new(),
+                };
+                return Ok(JobState::Partial { failure: Some(failure) });
+            }
+        },
         _ => {}
     }
     let failure = fs::read_to_string(dir.join(FAILED_FILE)).ok().and_then(|t| serde_json::from_str(&t).ok());
     Ok(JobState::Partial { failure })
+}
+
+/// What is wrong with a finished job's metrics, if anything: a missing or empty file, or a
+/// result.json that does not parse.
+fn incomplete_results(dir: &Path) -> Option<String> {
+    for name in RESULT_FILES {
+        match fs::read(dir.join(name)) {
+            Err(_) => return Some(format!("{name} is missing")),
+            Ok(bytes) if bytes.is_empty() => return Some(format!("{name} is empty")),
+            Ok(bytes) if name.ends_with(".csv") && bytes.iter().filter(|&&b| b == b'\n').count() < 2 => {
+                return Some(format!("{name} has no data rows"))
+            }
+            Ok(bytes) if name.ends_with(".json") && serde_json::from_slice::<serde_json::Value>(&bytes).is_err() => {
+                return Some(format!("{name} is not valid JSON"))
+            }
+            Ok(_) => {}
+        }
+    }
+    None
 }
 
 /// Create the job's directory and write its job file (unchanged if it is already there).
@@ -111,14 +147,76 @@ pub struct SweepRecord {
     pub name: String,
     pub grid: PathBuf,
     pub lierl_version: String,
+    /// Where and from what the last `lierl run` ran (absent in records of older versions).
+    #[serde(default)]
+    pub provenance: Option<Provenance>,
 }
 
-pub fn write_sweep(grid: &Grid) -> Result<(), StoreError> {
+/// What produced a result: the code (git commit and whether the tree had changes), lierl's
+/// version, the machine, and when.
+#[derive(Debug, Clone, Default, Serialize, Deserialize)]
+pub struct Provenance {
+    pub lierl_version: String,
+    pub git_commit: Option<String>,
+    pub git_dirty: Option<bool>,
+    pub host: String,
+    pub cpu_model: String,
+    pub started: String,
+}
+
+impl Provenance {
+    /// Read off the current directory's git checkout and this machine.
+    pub fn here() -> Provenance {
+        let git = |args: &[&str]| {
+            std::process::Command::new("git")
+                .args(args)
+                .stderr(std::process::Stdio::null())
+                .output()
+                .ok()
+                .filter(|o| o.status.success())
+                .map(|o| String::from_utf8_lossy(&o.stdout).trim().to_string())
+        };
+        let git_commit = git(&["rev-parse", "HEAD"]);
+        let git_dirty = git_commit.as_ref().and_then(|_| git(&["status", "--porcelain", "--untracked-files=no"])).map(|s| !s.is_empty());
+        let cpu_model = fs::read_to_string("/proc/cpuinfo")
+            .ok()
+            .and_then(|t| t.lines().find(|l| l.starts_with("model name")).and_then(|l| l.split(':').nth(1)).map(|m| m.trim().to_string()))
+            .unwrap_or_else(|| std::env::consts::ARCH.to_string());
+        Provenance {
+            lierl_version: env!("CARGO_PKG_VERSION").into(),
+            git_commit,
+            git_dirty,
+            host: hostname(),
+            cpu_model,
+            started: now(),
+        }
+    }
+}
+
+/// One job attempt's provenance, kept beside its results.
+#[derive(Debug, Clone, Serialize, Deserialize)]
+pub struct JobProvenance {
+    pub job_id: String,
+    #[serde(flatten)]
+    pub sweep: Provenance,
+    pub cores: Vec<usize>,
+    pub attempts: u32,
+    pub started: String,
+    pub finished: String,
+}
+
+pub fn write_job_provenance(job: &Job, results: &Path, record: &JobProvenance) -> Result<(), StoreError> {
+    let text = serde_json::to_string_pretty(record).expect("a record serialises") + "\n";
+    write_atomic(&job.dir(results).join("provenance.json"), text.as_bytes())
+}
+
+pub fn write_sweep(grid: &Grid, provenance: &Provenance) -> Result<(), StoreError> {
     fs::create_dir_all(&grid.results).map_err(io_err(&grid.results))?;
     let record = SweepRecord {
         name: grid.name.clone(),
         grid: grid.path.clone(),
         lierl_version: env!("CARGO_PKG_VERSION").into(),
+        provenance: Some(provenance.clone()),
     };
     let text = serde_json::to_string_pretty(&record).expect("a record serialises") + "\n";
     write_atomic(&grid.results.join(SWEEP_FILE), text.as_bytes())?;
@@ -147,4 +245,107 @@ pub fn finished_job_dirs(root: &Path) -> Result<Vec<PathBuf>, StoreError> {
     }
     found.sort();
     Ok(found)
+}
+
+/// Seconds since the Unix epoch as an RFC 3339 UTC timestamp ("2026-12-12T19:03:46Z").
+pub fn timestamp(t: std::time::SystemTime) -> String {
+    let secs = t.duration_since(std::time::UNIX_EPOCH).map(|d| d.as_secs() as i64).unwrap_or(0);
+    let (days, rem) = (secs.div_euclid(86_400), secs.rem_euclid(86_400));
+    // Civil date from days since 1970-01-01 (Howard Hinnant's algorithm).
+    let z = days + 719_468;
+    let era = z.div_euclid(146_097);
+    let doe = z.rem_euclid(146_097);
+    let yoe = (doe - doe / 1460 + doe / 36_524 - doe / 146_096) / 365;
+    let doy = doe - (365 * yoe + yoe / 4 - yoe / 100);
+    let mp = (5 * doy + 2) / 153;
+    let day = doy - (153 * mp + 2) / 5 + 1;
+    let month = if mp < 10 { mp + 3 } else { mp - 9 };
+    let year = yoe + era * 400 + i64::from(month <= 2);
+    format!("{year:04}-{month:02}-{day:02}T{:02}:{:02}:{:02}Z", rem / 3600, rem % 3600 / 60, rem % 60)
+}
+
+pub fn now() -> String {
+    timestamp(std::time::SystemTime::now())
+}
+
+/// A running job's marker: which worker process, on which cores, since when.
+#[derive(Debug, Clone, Serialize, Deserialize)]
+pub struct Running {
+    pub job_id: String,
+    pub pid: u32,
+    pub cores: Vec<usize>,
+    pub started: String,
+}
+
+pub fn write_running(job: &Job, dir: &Path, pid: u32, cores: &[usize]) -> Result<(), StoreError> {
+    let record = Running { job_id: job.job_id.clone(), pid, cores: cores.to_vec(), started: now() };
+    let text = serde_json::to_string_pretty(&record).expect("a record serialises") + "\n";
+    write_atomic(&dir.join(RUNNING_FILE), text.as_bytes())
+}
+
+pub fn read_running(dir: &Path) -> Option<Running> {
+    serde_json::from_str(&fs::read_to_string(dir.join(RUNNING_FILE)).ok()?).ok()
+}
+
+/// An exclusive lock on a results directory, held while `lierl run` runs there (released when
+/// dropped or when the process dies, as flock(2) locks are).
+pub struct SweepLock {
+    _file: fs::File,
+}
+
+/// Who holds a sweep's lock, as written into the lock file.
+#[derive(Debug, Clone, Serialize, Deserialize)]
+pub struct LockHolder {
+    pub pid: u32,
+    pub host: String,
+    pub since: String,
+}
+
+pub fn hostname() -> String {
+    fs::read_to_string("/proc/sys/kernel/hostname").map(|h| h.trim().to_string()).unwrap_or_else(|_| "unknown".into())
+}
+
+/// Take the results directory's lock, or say who holds it.
+pub fn lock(results: &Path) -> Result<SweepLock, String> {
+    use std::io::{Seek, Write};
+    use std::os::fd::AsRawFd;
+    fs::create_dir_all(results).map_err(|e| format!("{}: {e}", results.display()))?;
+    let path = results.join(LOCK_FILE);
+    let mut file = fs::OpenOptions::new()
+        .read(true)
+        .write(true)
+        .create(true)
+        .truncate(false)
+        .open(&path)
+        .map_err(|e| format!("{}: {e}", path.display()))?;
+    // SAFETY: flock on a file descriptor we own.
+    if unsafe { libc::flock(file.as_raw_fd(), libc::LOCK_EX | libc::LOCK_NB) } != 0 {
+        let holder: Option<LockHolder> = fs::read_to_string(&path).ok().and_then(|t| serde_json::from_str(&t).ok());
+        return Err(match holder {
+            Some(h) => format!(
+                "another `lierl run` (pid {} on {}, since {}) is running this sweep in {}; wait for it, or stop it and run again",
+                h.pid, h.host, h.since, results.display()
+            ),
+            None => format!("another `lierl run` is running this sweep in {}", results.display()),
+        });
+    }
+    let holder = LockHolder { pid: std::process::id(), host: hostname(), since: now() };
+    let _ = file.set_len(0);
+    let _ = file.seek(std::io::SeekFrom::Start(0));
+    let _ = file.write_all((serde_json::to_string(&holder).expect("serialises") + "\n").as_bytes());
+    Ok(SweepLock { _file: file })
+}
+
+/// Whether some process holds the results directory's lock (a sweep is running there).
+pub fn is_locked(results: &Path) -> Option<LockHolder> {
+    use std::os::fd::AsRawFd;
+    let path = results.join(LOCK_FILE);
+    let file = fs::File::open(&path).ok()?;
+    // SAFETY: flock on a file descriptor we own; a shared probe released at once.
+    let free = unsafe { libc::flock(file.as_raw_fd(), libc::LOCK_SH | libc::LOCK_NB) } == 0;
+    if free {
+        unsafe { libc::flock(file.as_raw_fd(), libc::LOCK_UN) };
+        return None;
+    }
+    serde_json::from_str(&fs::read_to_string(&path).ok()?).ok()
 }

@@ -128,3 +128,162 @@ fn report_writes_heatmaps_from_finished_jobs() {
     // The fake worker's evaluations are 0.1 and 0.2: the average success during training is their mean.
     assert!(jobs.lines().nth(1).unwrap().contains("0.15"), "{jobs}");
 }
+
+#[test]
+fn plan_counts_jobs_and_estimates_from_measured_rates() {
+    let dir = tempfile::tempdir().unwrap();
+    let grid = fake_grid(dir.path(), "plan", TWO_BY_TWO);
+    let out = lierl().arg("plan").arg(&grid).output().unwrap();
+    assert!(out.status.success());
+    let text = String::from_utf8_lossy(&out.stdout).into_owned();
+    assert!(text.contains("4 jobs, 0 done, 0 partial, 4 new"), "{text}");
+    assert!(text.contains("no finished job to measure a rate from yet"), "{text}");
+
+    // Finish two jobs (the fake worker records 2 s for 128 steps), then plan the rest.
+    let two = fake_grid(dir.path(), "plan_two", &TWO_BY_TWO.replace("action_reprs = [\"tangent\", \"rm\"]", "action_reprs = [\"tangent\"]"));
+    assert!(lierl().arg("run").arg(&two).output().unwrap().status.success());
+    let out = lierl().arg("plan").arg(&grid).args(["--workers", "1"]).output().unwrap();
+    let text = String::from_utf8_lossy(&out.stdout).into_owned();
+    assert!(text.contains("4 jobs, 2 done, 0 partial, 2 new"), "{text}");
+    assert!(text.contains("direct: 2 job(s) left, 4 s of worker time"), "{text}");
+}
+
+fn start_run(grid: &std::path::Path, mode: &str) -> std::process::Child {
+    let once = grid.with_extension("once");
+    std::process::Command::new(assert_cmd::cargo::cargo_bin("lierl"))
+        .current_dir(repo())
+        .env("FAKE_WORKER_ONCE_FILE", once)
+        .arg("run")
+        .arg(grid)
+        .args(["--workers", "1"])
+        .env("FAKE_WORKER_MODE", mode)
+        .stdout(std::process::Stdio::null())
+        .stderr(std::process::Stdio::piped())
+        .spawn()
+        .unwrap()
+}
+
+/// Wait until some job of `results` has a running worker; return its pid.
+fn running_worker(results: &std::path::Path) -> u32 {
+    for _ in 0..200 {
+        for dir in lierl::status::job_dirs(results).unwrap_or_default() {
+            if let Some(r) = lierl::store::read_running(&dir) {
+                return r.pid;
+            }
+        }
+        std::thread::sleep(std::time::Duration::from_millis(50));
+    }
+    panic!("no worker started under {}", results.display());
+}
+
+fn alive(pid: u32) -> bool {
+    // A zombie still answers kill(0): read its state instead.
+    std::fs::read_to_string(format!("/proc/{pid}/stat")).is_ok_and(|s| !s.contains(") Z "))
+}
+
+fn wait_gone(pid: u32) -> bool {
+    (0..100).any(|_| {
+        std::thread::sleep(std::time::Duration::from_millis(50));
+        !alive(pid)
+    })
+}
+
+#[test]
+fn a_second_run_is_refused_and_sigint_stops_cleanly_then_resumes() {
+    let dir = tempfile::tempdir().unwrap();
+    let grid = fake_grid(dir.path(), "sigint", TWO_BY_TWO);
+    let results = dir.path().join("results");
+    let mut first = start_run(&grid, "sleep");
+    let worker = running_worker(&results);
+
+    let second = lierl().arg("run").arg(&grid).output().unwrap();
+    assert_eq!(second.status.code(), Some(2));
+    assert!(stderr(&second).contains(&format!("another `lierl run` (pid {}", first.id())), "{}", stderr(&second));
+    let status = lierl().arg("status").arg(&results).output().unwrap();
+    let text = String::from_utf8_lossy(&status.stdout).into_owned();
+    assert!(text.contains("1 running") && text.contains(&format!("pid {worker}")), "{text}");
+
+    unsafe { libc::kill(first.id() as i32, libc::SIGINT) };
+    let code = first.wait().unwrap();
+    assert_eq!(code.code(), Some(130));
+    assert!(wait_gone(worker), "the worker was stopped");
+    let out = lierl().arg("run").arg(&grid).output().unwrap();
+    assert!(out.status.success(), "{}", stderr(&out));
+    assert_eq!(done_dirs(&results).len(), 4);
+}
+
+#[test]
+fn sigkill_of_lierl_leaves_no_orphan_worker_and_a_rerun_completes() {
+    let dir = tempfile::tempdir().unwrap();
+    let grid = fake_grid(dir.path(), "sigkill", TWO_BY_TWO);
+    let results = dir.path().join("results");
+    let mut first = start_run(&grid, "sleep");
+    let worker = running_worker(&results);
+    first.kill().unwrap();
+    first.wait().unwrap();
+    assert!(wait_gone(worker), "worker {worker} outlived lierl");
+    let status = lierl().arg("status").arg(&results).output().unwrap();
+    assert!(String::from_utf8_lossy(&status.stdout).contains("1 interrupted"));
+    let out = lierl().arg("run").arg(&grid).output().unwrap();
+    assert!(out.status.success(), "{}", stderr(&out));
+    assert_eq!(done_dirs(&results).len(), 4);
+}
+
+#[test]
+fn a_worker_killed_mid_job_is_retried_without_duplicates() {
+    let dir = tempfile::tempdir().unwrap();
+    let grid = fake_grid(dir.path(), "kill9", TWO_BY_TWO);
+    let results = dir.path().join("results");
+    let run = start_run(&grid, "sleep_once");
+    let worker = running_worker(&results);
+    // Kill it once it is asleep mid-job (it marks that first), not while Python still starts.
+    let once = grid.with_extension("once");
+    assert!((0..200).any(|_| { std::thread::sleep(std::time::Duration::from_millis(50)); once.exists() }));
+    unsafe { libc::kill(worker as i32, libc::SIGKILL) };
+    let out = run.wait_with_output().unwrap();
+    let err = String::from_utf8_lossy(&out.stderr);
+    assert!(out.status.success(), "{err}");
+    assert!(err.contains("retry") && err.contains("killed by signal 9"), "{err}");
+    assert_eq!(done_dirs(&results).len(), 4);
+    let evals = std::fs::read_to_string(results.join("direct/tangent/tangent/seed-0/eval.csv")).unwrap();
+    assert_eq!(evals.lines().count(), 3, "a header and 2 evaluations, none twice:\n{evals}");
+}
+
+#[test]
+fn a_corrupt_result_is_detected_and_only_that_job_reruns() {
+    let dir = tempfile::tempdir().unwrap();
+    let grid = fake_grid(dir.path(), "corrupt", TWO_BY_TWO);
+    let results = dir.path().join("results");
+    assert!(lierl().arg("run").arg(&grid).output().unwrap().status.success());
+    let broken = results.join("direct/quat/rm/seed-0");
+    std::fs::write(broken.join("summary.csv"), "").unwrap();
+    let plan = lierl().arg("plan").arg(&grid).output().unwrap();
+    let text = String::from_utf8_lossy(&plan.stdout).into_owned();
+    assert!(text.contains("corrupt result (summary.csv is empty)"), "{text}");
+    let out = lierl().arg("run").arg(&grid).output().unwrap();
+    assert!(stderr(&out).contains("3 done, 1 partial, 0 new"), "{}", stderr(&out));
+    assert_eq!(std::fs::read_to_string(broken.join("fake_attempts")).unwrap(), "2");
+    assert_eq!(std::fs::read_to_string(results.join("direct/quat/tangent/seed-0/fake_attempts")).unwrap(), "1");
+}
+
+#[test]
+fn plan_and_status_speak_json_and_runs_record_provenance() {
+    let dir = tempfile::tempdir().unwrap();
+    let grid = fake_grid(dir.path(), "json", TWO_BY_TWO);
+    assert!(lierl().arg("run").arg(&grid).output().unwrap().status.success());
+    let plan = lierl().arg("plan").arg(&grid).arg("--json").output().unwrap();
+    let value: serde_json::Value = serde_json::from_slice(&plan.stdout).unwrap();
+    assert_eq!(value["done"], 4);
+    assert_eq!(value["jobs"][0]["job"]["task"], "direct");
+    let status = lierl().arg("status").arg(dir.path().join("results")).arg("--json").output().unwrap();
+    let value: serde_json::Value = serde_json::from_slice(&status.stdout).unwrap();
+    assert_eq!(value[0]["done"], 4);
+    let provenance: serde_json::Value = serde_json::from_str(
+        &std::fs::read_to_string(dir.path().join("results/direct/tangent/rm/seed-0/provenance.json")).unwrap(),
+    )
+    .unwrap();
+    assert!(provenance["git_commit"].as_str().is_some_and(|c| c.len() == 40), "{provenance}");
+    assert!(provenance["started"].as_str().unwrap().ends_with('Z'));
+    let completions = lierl().args(["completions", "bash"]).output().unwrap();
+    assert!(String::from_utf8_lossy(&completions.stdout).contains("complete -F"));
+}

@@ -2,7 +2,11 @@
 
 Speaks the worker's contract: reads --job, writes eval.csv, summary.csv, DONE (last) and protocol
 lines. FAKE_WORKER_MODE picks a behaviour: ok (default), crash (always), crash_once (first attempt),
-bad_job (exit 2, like the real worker rejecting a job file), sleep (hang for 60 s).
+bad_job (exit 2, like the real worker rejecting a job file), sleep (hang for 60 s), sleep_once
+(hang on the first attempt only; of the whole sweep if FAKE_WORKER_ONCE_FILE names a shared file).
+FAKE_WORKER_METRICS=by_repr makes the numbers depend on the representations (the action's far more
+than the state's, in the paper's order) and a little on the seed, and the times on the
+representation, for the report's tests; without it every job records the same numbers.
 """
 
 import json
@@ -31,13 +35,23 @@ if mode == "crash" or (mode == "crash_once" and attempt == 1):
 if mode == "bad_job":
     print("lierl-worker: bad job file: state_repr: unknown", file=sys.stderr)
     sys.exit(2)
-if mode == "sleep":
+once = Path(os.environ.get("FAKE_WORKER_ONCE_FILE", out / "slept"))
+if mode == "sleep" or (mode == "sleep_once" and not once.exists()):
+    once.write_text("1")
     time.sleep(60)
 (out / "affinity").write_text(",".join(map(str, sorted(os.sched_getaffinity(0)))) + " " + os.environ.get("OMP_NUM_THREADS", ""))
+by_repr = os.environ.get("FAKE_WORKER_METRICS") == "by_repr"
+ACTION_SKILL = {"tangent": 0.9, "matrix": 0.8, "r6": 0.75, "quat_plus": 0.7, "quat": 0.35, "euler": 0.3, "rm": 0.2}
+STATE_SKILL = {"tangent": 0.02, "matrix": 0.02, "r6": 0.01, "quat_plus": 0.0, "quat": -0.02, "euler": -0.03}
+# The paper's time table (train, rollout seconds) divided by 10, keyed by the action representation.
+TIMES = {"tangent": (1.88, 1.95), "matrix": (2.90, 3.86), "r6": (2.05, 2.48), "quat_plus": (2.70, 2.13),
+         "quat": (2.59, 1.99), "euler": (4.51, 2.00), "rm": (2.89, 3.27)}
+final_rate = ACTION_SKILL[job["action_repr"]] + STATE_SKILL[job["state_repr"]] + 0.01 * (job["seed"] % 3 - 1)
+evals = list(range(job["eval"]["every"], job["total_steps"] + 1, job["eval"]["every"]))
 cols = ["job_id", "task", "state_repr", "action_repr", "seed"]
 rows = []
-for k, steps in enumerate(range(job["eval"]["every"], job["total_steps"] + 1, job["eval"]["every"])):
-    rate = min(1.0, 0.1 * (k + 1))
+for k, steps in enumerate(evals):
+    rate = round(final_rate * (k + 1) / len(evals), 6) if by_repr else min(1.0, 0.1 * (k + 1))
     rows.append([job[c] for c in cols] + [steps, rate, -1.0 + rate, 1.0, 0.1])
     emit("eval", env_steps=steps, success_rate=rate)
 with open(out / "eval.csv", "w") as f:
@@ -50,7 +64,12 @@ summary_cols = ["schema_version", "job_id", "sweep", "task", "state_repr", "acti
 summary = {**job, "evaluations": len(rows), "final_success_rate": rows[-1][6], "final_mean_reward": rows[-1][7],
            "final_mean_final_angle": 1.0, "train_seconds": 1.0, "rollout_seconds": 0.5, "eval_seconds": 0.1,
            "wall_seconds": 2.0, "torch_threads": 1}
+if by_repr:
+    train, rollout = TIMES[job["action_repr"]]
+    spread = 1.0 + 0.1 * (job["seed"] % 3 - 1)
+    summary.update(train_seconds=round(train * spread, 4), rollout_seconds=round(rollout * spread, 4))
 with open(out / "summary.csv", "w") as f:
     f.write(",".join(summary_cols) + "\n" + ",".join(str(summary[c]) for c in summary_cols) + "\n")
+(out / "result.json").write_text(json.dumps({**{c: summary[c] for c in summary_cols}, "machine": {"hostname": "fake-host", "processor": "fake-cpu", "cpu_affinity": sorted(os.sched_getaffinity(0))}}))
 (out / "DONE").write_text(job["job_id"] + "\n")
 emit("done")

@@ -6,6 +6,8 @@
   gradient-norm clipping of actor and critic, and the target networks soft-updated once per training
   call (the authors') or after every gradient step (SB3's), by `target_update`. It also measures the
   wall seconds spent in gradient updates (SPEC §5 "train time").
+- The learn loop (`learn_in_intervals`): SB3's, with a hook between training intervals, where the
+  run can be checkpointed and later continued exactly (`checkpoint`).
 """
 
 from __future__ import annotations
@@ -27,7 +29,8 @@ class PaperUpdates:
     td_target_clamp: bool = True
     grad_clip_norm: float = 5.0
     target_update: str = "per_train_call"
-    train_seconds: float = 0.0
+    train_seconds: float = 0.0  # in gradient updates
+    collect_seconds: float = 0.0  # in collect_rollouts: env steps, action selection, HER storage, callbacks
 
     def configure_paper(
         self, *, sigma: float, uniform_prob: float, seed: int, td_target_clamp: bool,
@@ -40,6 +43,7 @@ class PaperUpdates:
         self.grad_clip_norm = grad_clip_norm
         self.target_update = target_update
         self.train_seconds = 0.0
+        self.collect_seconds = 0.0
 
     def _sample_action(self, learning_starts, action_noise=None, n_envs=1):
         rng = self.exploration_rng
@@ -106,6 +110,33 @@ class PaperUpdates:
         if self.target_update == "per_train_call":
             self._soft_update()
         self.train_seconds += time.perf_counter() - start
+
+    def learn_in_intervals(self, total_timesteps: int, callback, after_interval, resumed: bool = False) -> None:
+        """`OffPolicyAlgorithm.learn` with `after_interval()` called after each training interval.
+
+        There (a rollout of `train_freq` steps stored, then its training call) the run holds no
+        half-done step, so a checkpoint taken in `after_interval` continues exactly. `resumed`: the
+        model's counters and last observation were restored, so neither is reset (the env is not
+        reset either: SB3 keeps ``_last_obs`` when ``reset_num_timesteps`` is false).
+        """
+        remaining = total_timesteps - self.num_timesteps if resumed else total_timesteps
+        total, callback = self._setup_learn(remaining, callback, reset_num_timesteps=not resumed)
+        callback.on_training_start(locals(), globals())
+        while self.num_timesteps < total:
+            start = time.perf_counter()
+            rollout = self.collect_rollouts(
+                self.env, callback=callback, train_freq=self.train_freq, replay_buffer=self.replay_buffer,
+                action_noise=self.action_noise, learning_starts=self.learning_starts, log_interval=None,
+            )
+            self.collect_seconds += time.perf_counter() - start
+            if not rollout.continue_training:
+                break
+            if self.num_timesteps > 0 and self.num_timesteps > self.learning_starts:
+                gradient_steps = self.gradient_steps if self.gradient_steps >= 0 else rollout.episode_timesteps
+                if gradient_steps > 0:
+                    self.train(batch_size=self.batch_size, gradient_steps=gradient_steps)
+            after_interval()
+        callback.on_training_end()
 
 
 class PaperDDPG(PaperUpdates, DDPG):

@@ -63,6 +63,13 @@ class Eval:
 
 
 @dataclass(frozen=True)
+class Checkpoint:
+    # Env steps between checkpoints, 0 for none: one is taken at the end of the first training
+    # interval at or past each multiple of `every` (the run's last interval excepted).
+    every: int
+
+
+@dataclass(frozen=True)
 class Job:
     schema_version: int
     job_id: str
@@ -75,6 +82,7 @@ class Job:
     algorithm: Algorithm
     env: Env
     eval: Eval
+    checkpoint: Checkpoint
     path: Path  # the job file; the job's results go into its directory
 
     @property
@@ -109,7 +117,7 @@ def _build(cls, where: str, raw: Any, extra: dict | None = None):
         if f.name not in raw:
             raise JobError(f"{key}: missing field")
         kind = f.type if isinstance(f.type, type) else eval(f.type)  # noqa: S307 (dataclass annotations)
-        if kind in (Algorithm, Env, Eval):
+        if kind in (Algorithm, Env, Eval, Checkpoint):
             values[f.name] = _build(kind, key, raw[f.name])
         else:
             values[f.name] = _check_type(key, raw[f.name], kind)
@@ -155,6 +163,8 @@ def parse(raw: dict, path: Path) -> Job:
         ("eval.episodes", job.eval.episodes),
     ]:
         _positive(where, value)
+    if job.checkpoint.every < 0:
+        raise JobError(f"checkpoint.every: must be 0 (off) or positive, got {job.checkpoint.every!r}")
     if job.algorithm.target_update not in TARGET_UPDATES:
         raise JobError(
             f"algorithm.target_update: unknown value {job.algorithm.target_update!r} "

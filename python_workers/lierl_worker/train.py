@@ -3,11 +3,19 @@
 The job directory receives, in this order: ``eval.csv`` (one row per evaluation, appended as they
 happen), ``summary.csv`` and ``result.json`` (the run's totals), and last ``DONE``, the completion
 marker the orchestrator trusts. Progress goes to stdout as protocol lines (see `protocol`).
+
+Every ``checkpoint.every`` env steps the run is saved under ``checkpoint/`` (see `checkpoint`). A
+worker started on a job with a checkpoint of the same job id continues from it: ``eval.csv`` is
+rewritten with the rows up to the checkpoint (so none is duplicated) and the run ends with the
+same evaluations, env steps and metrics as an uninterrupted one. The checkpoint is deleted once
+``DONE`` is written. The seconds in the totals are those of the work kept: time lost between a
+checkpoint and a kill is not counted.
 """
 
 from __future__ import annotations
 
 import csv
+import io
 import json
 import os
 import platform
@@ -16,7 +24,7 @@ from pathlib import Path
 
 import numpy as np
 
-from lierl_worker import protocol
+from lierl_worker import checkpoint, protocol
 from lierl_worker.job import Job, JobError
 
 METRICS_SCHEMA_VERSION = 1
@@ -27,7 +35,7 @@ EVAL_COLUMNS = [
 SUMMARY_COLUMNS = [
     "schema_version", "job_id", "sweep", "task", "state_repr", "action_repr", "seed", "total_steps",
     "evaluations", "final_success_rate", "final_mean_reward", "final_mean_final_angle",
-    "train_seconds", "rollout_seconds", "eval_seconds", "wall_seconds", "torch_threads",
+    "train_seconds", "rollout_seconds", "eval_seconds", "checkpoint_seconds", "wall_seconds", "torch_threads",
 ]
 
 
@@ -35,6 +43,15 @@ def _write_atomic(path: Path, text: str) -> None:
     tmp = path.with_name(path.name + ".tmp")
     tmp.write_text(text)
     os.replace(tmp, path)
+
+
+def _eval_csv(rows: list[dict]) -> str:
+    out = io.StringIO()
+    writer = csv.writer(out)
+    writer.writerow(EVAL_COLUMNS)
+    for row in rows:
+        writer.writerow([row[c] for c in EVAL_COLUMNS])
+    return out.getvalue()
 
 
 def _pin_threads() -> int:
@@ -74,7 +91,7 @@ def run(job: Job) -> dict:
     from lierl_worker.algorithm import ALGORITHM_CLASSES
     from lierl_worker.evaluation import evaluate
 
-    wall_start = time.perf_counter()
+    process_start = time.perf_counter()
     if job.total_steps % job.algorithm.n_envs:
         raise JobError(
             f"total_steps: {job.total_steps} is not a multiple of algorithm.n_envs = {job.algorithm.n_envs}"
@@ -82,9 +99,12 @@ def run(job: Job) -> dict:
     make_env = make_vec_env_factory(job)
     threads = _pin_threads()
     torch.manual_seed(job.seed)
+    load_start = time.perf_counter()
+    saved = checkpoint.find(job)
+    load_seconds = time.perf_counter() - load_start
     protocol.emit(
         "start", job.job_id, total_steps=job.total_steps, torch_threads=threads,
-        cpu_affinity=sorted(os.sched_getaffinity(0)),
+        cpu_affinity=sorted(os.sched_getaffinity(0)), resumed_from=saved["env_steps"] if saved else 0,
     )
 
     env = make_env(job.algorithm.n_envs)
@@ -115,27 +135,42 @@ def run(job: Job) -> dict:
         target_update=alg.target_update,
     )
 
-    eval_path = job.dir / "eval.csv"
-    eval_file = eval_path.open("w", newline="")
-    writer = csv.writer(eval_file)
-    writer.writerow(EVAL_COLUMNS)
+    # What this run carries over from a checkpoint: its evaluation rows and seconds, and its resumes.
     rows: list[dict] = []
-    eval_seconds = 0.0
+    seconds = {"eval": 0.0, "checkpoint": 0.0, "wall": 0.0}
+    resumed_from: list[int] = []
+    eval_path = job.dir / "eval.csv"
+    if saved:
+        restore_start = time.perf_counter()
+        progress = checkpoint.restore(saved, model, env)
+        rows, seconds = progress["rows"], progress["seconds"]
+        resumed_from = [*progress["resumed_from"], saved["env_steps"]]
+        # Rows past the checkpoint (and a line torn by the kill) go; they are evaluated again.
+        _write_atomic(eval_path, _eval_csv(rows))
+        seconds["checkpoint"] += load_seconds + time.perf_counter() - restore_start
+        eval_file = eval_path.open("a", newline="")
+    else:
+        eval_file = eval_path.open("w", newline="")
+        eval_file.write(_eval_csv([]))
+    writer = csv.writer(eval_file)
+    carried_wall = seconds["wall"]
+
+    def wall_seconds() -> float:
+        return carried_wall + time.perf_counter() - process_start
 
     def run_evaluation(env_steps: int) -> None:
-        nonlocal eval_seconds
         start = time.perf_counter()
         result = evaluate(
             model, make_env, job.eval.episodes, job.env.episode_steps,
             seed=(job.seed * 1_000_003 + env_steps) % 2**32, n_envs=alg.n_envs,
         )
-        eval_seconds += time.perf_counter() - start
+        seconds["eval"] += time.perf_counter() - start
         row = {
             "job_id": job.job_id, "task": job.task, "state_repr": job.state_repr,
             "action_repr": job.action_repr, "seed": job.seed, "env_steps": env_steps,
             "success_rate": result.success_rate, "mean_reward": result.mean_reward,
             "mean_final_angle": result.mean_final_angle,
-            "wall_seconds": round(time.perf_counter() - wall_start, 3),
+            "wall_seconds": round(wall_seconds(), 3),
         }
         rows.append(row)
         writer.writerow([row[c] for c in EVAL_COLUMNS])
@@ -154,9 +189,26 @@ def run(job: Job) -> dict:
                 run_evaluation(steps)
             return True
 
-    learn_start = time.perf_counter()
-    model.learn(total_timesteps=job.total_steps, callback=Schedule())
-    learn_seconds = time.perf_counter() - learn_start
+    every = job.checkpoint.every
+    next_checkpoint = (model.num_timesteps // every + 1) * every if every else None
+
+    def after_interval() -> None:
+        nonlocal next_checkpoint
+        steps = model.num_timesteps
+        # No checkpoint after the run's last interval: what is left (final evaluation, totals) is quicker to redo.
+        if next_checkpoint is None or steps < next_checkpoint or steps >= job.total_steps:
+            return
+        start = time.perf_counter()
+        seconds["wall"] = wall_seconds()
+        checkpoint.save(job, model, env, {"rows": rows, "seconds": seconds, "resumed_from": resumed_from})
+        spent = time.perf_counter() - start
+        seconds["checkpoint"] += spent
+        next_checkpoint = (steps // every + 1) * every
+        protocol.emit("checkpoint", job.job_id, env_steps=steps, seconds=round(spent, 4))
+
+    model.learn_in_intervals(job.total_steps, Schedule(), after_interval, resumed=saved is not None)
+    # Rollout = env interaction, action selection and HER storage: collect_rollouts minus the evaluations in it.
+    rollout_seconds = model.collect_seconds - seconds["eval"]
     if not rows or rows[-1]["env_steps"] != model.num_timesteps:
         run_evaluation(model.num_timesteps)  # the final policy's evaluation
     eval_file.close()
@@ -169,10 +221,10 @@ def run(job: Job) -> dict:
         "final_success_rate": final["success_rate"], "final_mean_reward": final["mean_reward"],
         "final_mean_final_angle": final["mean_final_angle"],
         "train_seconds": round(model.train_seconds, 4),
-        # Rollout = env interaction, action selection and HER storage: the learn loop minus updates and evals.
-        "rollout_seconds": round(learn_seconds - model.train_seconds - eval_seconds, 4),
-        "eval_seconds": round(eval_seconds, 4),
-        "wall_seconds": round(time.perf_counter() - wall_start, 4),
+        "rollout_seconds": round(rollout_seconds, 4),
+        "eval_seconds": round(seconds["eval"], 4),
+        "checkpoint_seconds": round(seconds["checkpoint"], 4),
+        "wall_seconds": round(wall_seconds(), 4),
         "torch_threads": threads,
     }
     with (job.dir / "summary.csv").open("w", newline="") as f:
@@ -181,6 +233,7 @@ def run(job: Job) -> dict:
         w.writerow([summary[c] for c in SUMMARY_COLUMNS])
     result = {
         **summary,
+        "resumed_from": resumed_from,  # env steps of each checkpoint this run was continued from
         "machine": {
             "hostname": platform.node(), "processor": platform.processor() or platform.machine(),
             "cpu_affinity": sorted(os.sched_getaffinity(0)), "python": platform.python_version(),
@@ -189,7 +242,10 @@ def run(job: Job) -> dict:
     }
     _write_atomic(job.dir / "result.json", json.dumps(result, indent=2) + "\n")
     _write_atomic(job.dir / "DONE", job.job_id + "\n")  # the completion marker, always last
+    checkpoint.discard(job.dir)  # no longer needed (the replay buffer in it can be large)
     protocol.emit("done", job.job_id, wall_seconds=summary["wall_seconds"], **{
-        k: summary[k] for k in ("final_success_rate", "final_mean_reward", "train_seconds", "rollout_seconds")
+        k: summary[k] for k in (
+            "final_success_rate", "final_mean_reward", "train_seconds", "rollout_seconds", "checkpoint_seconds",
+        )
     })
     return summary

@@ -20,6 +20,7 @@ VALID = {
     },
     "env": {"max_angle": 0.314, "success_threshold": 0.1, "episode_steps": 50, "tangent_scale": 1.81},
     "eval": {"every": 1600, "episodes": 32},
+    "checkpoint": {"every": 1600},
 }
 
 

@@ -1,12 +1,20 @@
 //! `lierl report`: the paper's figures and tables from a results directory, at any time (also while
 //! a sweep still runs: only jobs with a `DONE` marker are read).
 //!
-//! Reads every finished job's `summary.csv` and `eval.csv` with polars, writes the tidy per-job
-//! table (CSV and Parquet), the per-cell aggregates over seeds, and the heatmaps (state × action,
-//! per task and metric) with plotters.
+//! Reads every finished job's `summary.csv` and `eval.csv` with polars (lazy scans over the results
+//! layout) and writes, per sweep: the tidy per-job table; the per-cell aggregates over seeds, the
+//! marginals and the probability of improvement (`aggregate`, on `stats`); the heatmaps
+//! (`heatmap`); the time table (`timetable`); the learning curves (`curves`); and a Markdown
+//! summary. The paper's published numbers (`reference`) are drawn or tabulated beside ours.
 
+mod aggregate;
+mod curves;
 mod heatmap;
+pub mod reference;
+pub mod stats;
+mod timetable;
 
+use std::collections::HashMap;
 use std::fs;
 use std::path::{Path, PathBuf};
 
@@ -15,7 +23,11 @@ use polars::prelude::*;
 
 use crate::store;
 
+pub use aggregate::{Axis, Cells, Summary};
+pub use curves::{Combination, Curves, EvalPoint};
 pub use heatmap::{Heatmap, Metric, METRICS};
+pub use stats::Bootstrap;
+pub use timetable::TimeTable;
 
 /// The sweeps under `input`: the directory itself if it holds a sweep record, else its children that do.
 pub fn find_sweeps(input: &Path) -> Result<Vec<(String, PathBuf)>> {
@@ -52,15 +64,85 @@ fn scan_csvs(paths: &[PathBuf]) -> Result<LazyFrame> {
     Ok(concat(frames, UnionArgs::default())?)
 }
 
+
+/// What a sweep's results directory holds right now: only finished jobs are read, so a report can
+/// be written while the sweep still runs.
+#[derive(Debug, Default)]
+pub struct JobScan {
+    /// Finished job directories (a `DONE` holding the job's id, and its metrics files).
+    pub finished: Vec<PathBuf>,
+    /// Started but not finished: running, interrupted, or waiting for a retry.
+    pub unfinished: usize,
+    /// Not finished, with a `FAILED.json` beside them.
+    pub failed: usize,
+}
+
+impl JobScan {
+    pub fn skipped(&self) -> usize {
+        self.unfinished + self.failed
+    }
+
+    /// "read 10 finished job(s), skipped 2 (1 running or interrupted, 1 failed)".
+    pub fn describe(&self) -> String {
+        let mut text = format!("read {} finished job(s), skipped {}", self.finished.len(), self.skipped());
+        if self.skipped() > 0 {
+            text.push_str(&format!(" ({} running or interrupted, {} failed)", self.unfinished, self.failed));
+        }
+        text
+    }
+}
+
+fn job_id_in(path: &Path) -> Option<String> {
+    let value: serde_json::Value = serde_json::from_str(&fs::read_to_string(path).ok()?).ok()?;
+    value.get("job_id")?.as_str().map(str::to_string)
+}
+
+/// Walk a sweep's results directory for job directories (those with a job file or a `DONE`).
+pub fn scan_jobs(sweep_dir: &Path) -> Result<JobScan> {
+    let mut scan = JobScan::default();
+    let mut stack = vec![sweep_dir.to_owned()];
+    while let Some(dir) = stack.pop() {
+        let mut is_job = false;
+        for entry in fs::read_dir(&dir).with_context(|| format!("reading {}", dir.display()))? {
+            let entry = entry.with_context(|| format!("reading {}", dir.display()))?;
+            let path = entry.path();
+            if entry.file_type().with_context(|| format!("reading {}", path.display()))?.is_dir() {
+                stack.push(path);
+            } else if path.file_name().is_some_and(|n| n == store::JOB_FILE || n == store::DONE_FILE) {
+                is_job = true;
+            }
+        }
+        if !is_job {
+            continue;
+        }
+        // As `store::state_of`: only a DONE holding the job's id counts (a stale DONE from other
+        // settings does not); the worker writes it after its metrics, so those are complete.
+        let done = fs::read_to_string(dir.join(store::DONE_FILE)).ok().map(|t| t.trim().to_string());
+        let finished = match (done, job_id_in(&dir.join(store::JOB_FILE))) {
+            (Some(done), Some(id)) => done == id,
+            (Some(_), None) => true, // a results directory without job files: trust the marker
+            (None, _) => false,
+        } && dir.join("summary.csv").is_file()
+            && dir.join("eval.csv").is_file();
+        if finished {
+            scan.finished.push(dir);
+        } else if dir.join(store::FAILED_FILE).is_file() {
+            scan.failed += 1;
+        } else {
+            scan.unfinished += 1;
+        }
+    }
+    scan.finished.sort();
+    Ok(scan)
+}
+
 /// One row per finished job: the grid columns, SPEC §5's metrics and the time split.
-pub fn jobs_table(sweep_dir: &Path) -> Result<Option<DataFrame>> {
-    let dirs = store::finished_job_dirs(sweep_dir)?;
+pub fn jobs_table(dirs: &[PathBuf]) -> Result<Option<DataFrame>> {
     if dirs.is_empty() {
         return Ok(None);
     }
     let summaries = scan_csvs(&dirs.iter().map(|d| d.join("summary.csv")).collect::<Vec<_>>())?;
-    let evals = scan_csvs(&dirs.iter().map(|d| d.join("eval.csv")).collect::<Vec<_>>())?;
-    let average = evals
+    let average = eval_scan(dirs)?
         .group_by([col("job_id")])
         .agg([col("success_rate").mean().alias("avg_success_rate")]);
     let jobs = summaries
@@ -70,19 +152,101 @@ pub fn jobs_table(sweep_dir: &Path) -> Result<Option<DataFrame>> {
     Ok(Some(jobs))
 }
 
-/// Mean over seeds of each metric per (task, state, action), with the seed count.
-pub fn cells_table(jobs: &DataFrame) -> Result<DataFrame> {
-    let mut aggs = vec![col("seed").count().alias("seeds")];
-    for metric in METRICS {
-        aggs.push(col(metric.column).mean().alias(metric.column));
+fn eval_scan(dirs: &[PathBuf]) -> Result<LazyFrame> {
+    scan_csvs(&dirs.iter().map(|d| d.join("eval.csv")).collect::<Vec<_>>())
+}
+
+/// Every evaluation of the finished jobs, for the learning curves.
+pub fn eval_points(dirs: &[PathBuf]) -> Result<Vec<EvalPoint>> {
+    if dirs.is_empty() {
+        return Ok(Vec::new());
     }
-    Ok(jobs
-        .clone()
-        .lazy()
-        .group_by([col("task"), col("state_repr"), col("action_repr")])
-        .agg(aggs)
-        .sort(["task", "state_repr", "action_repr"], SortMultipleOptions::default())
-        .collect()?)
+    let evals = eval_scan(dirs)?
+        .select([col("task"), col("state_repr"), col("action_repr"), col("env_steps"), col("success_rate")])
+        .collect()?;
+    let (task, state, action) = (column_strings(&evals, "task")?, column_strings(&evals, "state_repr")?, column_strings(&evals, "action_repr")?);
+    let (steps, rate) = (column_f64(&evals, "env_steps")?, column_f64(&evals, "success_rate")?);
+    Ok((0..evals.height())
+        .filter_map(|i| {
+            Some(EvalPoint {
+                task: task[i].clone(),
+                state: state[i].clone(),
+                action: action[i].clone(),
+                env_steps: steps[i]?,
+                success_rate: rate[i]?,
+            })
+        })
+        .collect())
+}
+
+/// The machine a job ran on, from its `result.json`.
+#[derive(Debug, Clone)]
+pub struct Machine {
+    pub hostname: String,
+    pub processor: String,
+    /// The size of the job's CPU affinity set.
+    pub cores: Option<usize>,
+}
+
+fn read_machine(dir: &Path) -> Option<Machine> {
+    let value: serde_json::Value = serde_json::from_str(&fs::read_to_string(dir.join("result.json")).ok()?).ok()?;
+    let machine = value.get("machine")?;
+    let text = |k: &str| machine.get(k).and_then(|v| v.as_str()).unwrap_or("unknown").to_string();
+    Some(Machine {
+        hostname: text("hostname"),
+        processor: text("processor"),
+        cores: machine.get("cpu_affinity").and_then(|v| v.as_array()).map(|a| a.len()),
+    })
+}
+
+/// A finished job as the aggregates see it: its grid position, the heatmap metrics (in `METRICS`
+/// order), its times and where it ran.
+#[derive(Debug, Clone)]
+pub struct JobRow {
+    pub task: String,
+    pub state: String,
+    pub action: String,
+    pub metrics: [Option<f64>; 3],
+    pub train_seconds: Option<f64>,
+    pub rollout_seconds: Option<f64>,
+    pub total_steps: Option<f64>,
+    pub torch_threads: Option<f64>,
+    pub machine: Option<Machine>,
+}
+
+fn optional_f64(df: &DataFrame, name: &str) -> Result<Vec<Option<f64>>> {
+    if df.column(name).is_ok() {
+        column_f64(df, name)
+    } else {
+        Ok(vec![None; df.height()])
+    }
+}
+
+fn job_rows(jobs: &DataFrame, dirs: &[PathBuf]) -> Result<Vec<JobRow>> {
+    let by_id: HashMap<String, &PathBuf> = dirs
+        .iter()
+        .filter_map(|d| Some((fs::read_to_string(d.join(store::DONE_FILE)).ok()?.trim().to_string(), d)))
+        .collect();
+    let ids = column_strings(jobs, "job_id")?;
+    let (task, state, action) = (column_strings(jobs, "task")?, column_strings(jobs, "state_repr")?, column_strings(jobs, "action_repr")?);
+    let metrics = METRICS.iter().map(|m| optional_f64(jobs, m.column)).collect::<Result<Vec<_>>>()?;
+    let train = optional_f64(jobs, "train_seconds")?;
+    let rollout = optional_f64(jobs, "rollout_seconds")?;
+    let steps = optional_f64(jobs, "total_steps")?;
+    let threads = optional_f64(jobs, "torch_threads")?;
+    Ok((0..jobs.height())
+        .map(|i| JobRow {
+            task: task[i].clone(),
+            state: state[i].clone(),
+            action: action[i].clone(),
+            metrics: [metrics[0][i], metrics[1][i], metrics[2][i]],
+            train_seconds: train[i],
+            rollout_seconds: rollout[i],
+            total_steps: steps[i],
+            torch_threads: threads[i],
+            machine: by_id.get(&ids[i]).and_then(|d| read_machine(d)),
+        })
+        .collect())
 }
 
 fn write_tables(df: &mut DataFrame, out: &Path, stem: &str) -> Result<Vec<PathBuf>> {
@@ -103,42 +267,95 @@ fn column_f64(df: &DataFrame, name: &str) -> Result<Vec<Option<f64>>> {
     Ok(s.f64()?.to_vec())
 }
 
-/// Write every table and figure for the sweeps under `input` into `out/<sweep>/`; returns the files.
-pub fn report(input: &Path, out: &Path) -> Result<Vec<PathBuf>> {
-    let mut written = Vec::new();
-    for (name, dir) in find_sweeps(input)? {
-        let Some(mut jobs) = jobs_table(&dir)? else {
-            eprintln!("{name}: no finished jobs in {} yet; nothing to report", dir.display());
-            continue;
-        };
-        let target = out.join(&name);
-        fs::create_dir_all(&target).with_context(|| format!("creating {}", target.display()))?;
-        written.extend(write_tables(&mut jobs, &target, "jobs")?);
-        let mut cells = cells_table(&jobs)?;
-        written.extend(write_tables(&mut cells, &target, "cells")?);
+/// How the report is made: which learning curves to draw and how the bootstrap runs.
+#[derive(Debug, Clone)]
+pub struct ReportOptions {
+    pub curves: Vec<Combination>,
+    pub bootstrap: Bootstrap,
+}
 
-        let tasks = column_strings(&cells, "task")?;
-        let states = column_strings(&cells, "state_repr")?;
-        let actions = column_strings(&cells, "action_repr")?;
-        let seeds = column_f64(&cells, "seeds")?;
-        let mut task_names = tasks.clone();
-        task_names.dedup();
-        for metric in METRICS {
-            let values = column_f64(&cells, metric.column)?;
-            for task in &task_names {
-                let mut map = Heatmap::new(&name, task, metric);
-                for i in 0..tasks.len() {
-                    if &tasks[i] == task {
-                        map.set(&states[i], &actions[i], values[i], seeds[i].unwrap_or(0.0) as u64);
-                    }
-                }
-                for ext in ["png", "svg"] {
-                    let path = target.join(format!("heatmap_{task}_{}.{ext}", metric.column));
-                    map.draw(&path)?;
-                    written.push(path);
+impl Default for ReportOptions {
+    fn default() -> ReportOptions {
+        ReportOptions { curves: Combination::paper_defaults(), bootstrap: Bootstrap::default() }
+    }
+}
+
+/// What the report did for one sweep.
+#[derive(Debug)]
+pub struct SweepReport {
+    pub name: String,
+    pub scan: JobScan,
+    pub files: Vec<PathBuf>,
+    /// Things worth telling: figures left out and why.
+    pub notes: Vec<String>,
+}
+
+/// Write every table and figure for the sweeps under `input` into `out/<sweep>/`.
+pub fn report(input: &Path, out: &Path, options: &ReportOptions) -> Result<Vec<SweepReport>> {
+    find_sweeps(input)?.into_iter().map(|(name, dir)| report_sweep(&name, &dir, out, options)).collect()
+}
+
+fn report_sweep(name: &str, dir: &Path, out: &Path, options: &ReportOptions) -> Result<SweepReport> {
+    let scan = scan_jobs(dir)?;
+    let mut report = SweepReport { name: name.into(), files: Vec::new(), notes: Vec::new(), scan };
+    let dirs = &report.scan.finished;
+    let Some(mut jobs) = jobs_table(dirs)? else {
+        report.notes.push(format!("no finished jobs in {} yet; nothing to report", dir.display()));
+        return Ok(report);
+    };
+    let target = out.join(name);
+    fs::create_dir_all(&target).with_context(|| format!("creating {}", target.display()))?;
+    let files = &mut report.files;
+    files.extend(write_tables(&mut jobs, &target, "jobs")?);
+
+    let rows = job_rows(&jobs, dirs)?;
+    let boot = &options.bootstrap;
+    let cells = Cells::new(&rows);
+    files.extend(write_tables(&mut aggregate::cells_table(&cells, boot)?, &target, "cells")?);
+    files.extend(write_tables(&mut aggregate::marginals_table(&cells, boot)?, &target, "marginals")?);
+    files.extend(write_tables(&mut aggregate::improvement_table(&cells)?, &target, "probability_of_improvement")?);
+    let summary = target.join("summary.md");
+    fs::write(&summary, aggregate::summary_markdown(name, &cells, boot, &format!("{name}: {}.", report.scan.describe())))
+        .with_context(|| format!("writing {}", summary.display()))?;
+    files.push(summary);
+
+    for task in cells.tasks() {
+        for (m, metric) in METRICS.iter().enumerate() {
+            let mut map = Heatmap::new(name, &task, *metric);
+            for ((t, s, a), (_, n)) in &cells.values {
+                if *t == task {
+                    map.set(aggregate::state_name(*s), aggregate::action_name(*a), cells.cell(&task, m, *s, *a, boot), *n);
                 }
             }
+            for (axis, index) in [Axis::Action, Axis::State].into_iter().flat_map(|ax| cells.present(&task, ax).into_iter().map(move |i| (ax, i))) {
+                if let Some(summary) = cells.marginal(&task, m, axis, index, boot) {
+                    match axis {
+                        Axis::Action => map.set_action_marginal(axis.name(index), summary),
+                        Axis::State => map.set_state_marginal(axis.name(index), summary),
+                    }
+                }
+            }
+            for ext in ["png", "svg"] {
+                let path = target.join(format!("heatmap_{task}_{}.{ext}", metric.column));
+                map.draw(&path)?;
+                files.push(path);
+            }
+        }
+        match TimeTable::new(&task, &rows) {
+            Some(table) => files.extend(table.write(&target)?),
+            None => report.notes.push(format!("task {task}: no run with the same state and action representation (or RM); no time table")),
         }
     }
-    Ok(written)
+
+    let evals = eval_points(dirs)?;
+    for task in cells.tasks() {
+        match Curves::new(name, &task, &options.curves, &evals, boot) {
+            Some(curves) => files.extend(curves.write(&target)?),
+            None => report.notes.push(format!(
+                "task {task}: none of the curve combinations ({}) ran; no learning curves (choose others with --curves)",
+                options.curves.iter().map(|c| c.to_string()).collect::<Vec<_>>().join(", ")
+            )),
+        }
+    }
+    Ok(report)
 }

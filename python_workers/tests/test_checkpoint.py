@@ -1,0 +1,156 @@
+"""Checkpoints: a worker killed mid-run and started again on its job ends exactly as an uninterrupted run."""
+
+import copy
+import csv
+import json
+import signal
+import subprocess
+import sys
+
+import pytest
+import torch
+
+from lierl_worker import checkpoint
+from lierl_worker.job import JobError, parse
+from test_job import VALID, with_change
+
+# Small and quick (a few seconds a run on 2 cores): 8 envs, a training call every 160 env steps.
+# Training starts once every env finished an episode (HER samples from finished ones only).
+# A checkpoint every 2,500 env steps falls at the end of the interval at 2,560, in the middle of
+# every env's 7th episode (2,560 / 8 = 320 steps, episodes of 50), and is the run's only one.
+SMALL = {
+    "total_steps": 4800,
+    "algorithm": {"n_envs": 8, "train_freq": 160, "gradient_steps": 10, "batch_size": 64, "learning_starts": 400,
+                  "net_arch": [32, 32], "buffer_size": 4800},
+    "eval": {"every": 800, "episodes": 16},
+    "checkpoint": {"every": 2500},
+}
+EVALS = list(range(800, 4801, 800))
+CHECKPOINT_AT = 2560
+
+
+def small_job(tmp_path, name, algorithm="ddpg", **checkpoint_table):
+    job = copy.deepcopy(VALID)
+    job["action_repr"] = "tangent"
+    for key, value in SMALL.items():
+        if isinstance(value, dict):
+            job[key].update(value)
+        else:
+            job[key] = value
+    job["algorithm"]["name"] = algorithm
+    job["checkpoint"].update(checkpoint_table)
+    directory = tmp_path / name
+    directory.mkdir()
+    (directory / "job.json").write_text(json.dumps(job))
+    return directory
+
+
+def command(directory):
+    return [sys.executable, "-m", "lierl_worker", "run", "--job", str(directory / "job.json")]
+
+
+def run_to_end(directory):
+    done = subprocess.run(command(directory), capture_output=True, text=True, timeout=300)
+    assert done.returncode == 0, done.stderr
+    return [json.loads(line) for line in done.stdout.splitlines()]
+
+
+def eval_rows(directory):
+    with open(directory / "eval.csv", newline="") as f:
+        return list(csv.DictReader(f))
+
+
+def without_wall(rows):
+    return [{k: v for k, v in row.items() if k != "wall_seconds"} for row in rows]
+
+
+METRICS = ("total_steps", "evaluations", "final_success_rate", "final_mean_reward", "final_mean_final_angle")
+
+
+@pytest.mark.parametrize("algorithm", ["ddpg", "td3"])
+def test_a_killed_run_resumes_from_its_checkpoint_and_ends_as_an_uninterrupted_run(tmp_path, algorithm):
+    # The reference never checkpoints: saving must not change the run either.
+    reference = small_job(tmp_path, "reference", algorithm, every=0)
+    run_to_end(reference)
+    assert not (reference / "checkpoint").exists()
+
+    killed = small_job(tmp_path, "killed", algorithm)
+    with open(killed / "stderr.log", "w") as stderr:
+        worker = subprocess.Popen(command(killed), stdout=subprocess.PIPE, stderr=stderr, text=True)
+        events = []
+        for line in worker.stdout:
+            events.append(json.loads(line))
+            # Kill past the checkpoint, with an evaluation row written after it.
+            if events[-1]["event"] == "eval" and events[-1]["env_steps"] == 3200:
+                worker.send_signal(signal.SIGKILL)
+                break
+        worker.wait(timeout=60)
+        worker.stdout.close()
+    assert worker.returncode == -signal.SIGKILL
+    assert [e["env_steps"] for e in events if e["event"] == "checkpoint"] == [CHECKPOINT_AT]
+    assert not (killed / "DONE").exists()
+    assert [int(r["env_steps"]) for r in eval_rows(killed)] == [800, 1600, 2400, 3200]
+    assert [p.name for p in (killed / "checkpoint").iterdir()] == [f"step-{CHECKPOINT_AT}"]
+
+    events = run_to_end(killed)
+    assert events[0]["event"] == "start" and events[0]["resumed_from"] == CHECKPOINT_AT
+    # Evaluated again from the checkpoint on: 2,400 was before it, so the first is 3,200.
+    assert [e["env_steps"] for e in events if e["event"] == "eval"] == [3200, 4000, 4800]
+    rows = eval_rows(killed)
+    assert [int(r["env_steps"]) for r in rows] == EVALS  # none lost, none duplicated
+    # Exact: every evaluation and total equals the uninterrupted run's, to the last digit.
+    assert without_wall(rows) == without_wall(eval_rows(reference))
+    result, expected = (json.loads((d / "result.json").read_text()) for d in (killed, reference))
+    assert {k: result[k] for k in METRICS} == {k: expected[k] for k in METRICS}
+    assert result["total_steps"] == 4800 and result["evaluations"] == len(EVALS)
+    assert result["resumed_from"] == [CHECKPOINT_AT] and expected["resumed_from"] == []
+    assert result["checkpoint_seconds"] > 0 and expected["checkpoint_seconds"] == 0
+    # DONE last, then the checkpoint goes.
+    assert (killed / "DONE").read_text().strip() == VALID["job_id"]
+    assert not (killed / "checkpoint").exists()
+
+
+def test_the_newest_complete_checkpoint_is_found_and_unfinished_ones_are_removed(tmp_path):
+    job = parse(VALID, tmp_path / "job.json")
+    base = tmp_path / "checkpoint"
+    state = {"format": checkpoint.FORMAT_VERSION, "job_id": job.job_id, "env_steps": 0}
+    for name in ("step-1600", "step-3200", "step-4800.tmp"):  # 4800: killed while writing it
+        (base / name).mkdir(parents=True)
+        torch.save(state, base / name / "state.pt")
+    state = checkpoint.find(job)
+    assert state["path"] == base / "step-3200"
+    assert sorted(p.name for p in base.iterdir()) == ["step-1600", "step-3200"]
+
+
+@pytest.mark.parametrize("state", [{"format": checkpoint.FORMAT_VERSION, "job_id": "fedcba9876543210"},
+                                   {"format": 99, "job_id": VALID["job_id"]}, None])
+def test_a_checkpoint_of_another_job_or_format_or_unreadable_is_removed(tmp_path, state, capfd):
+    job = parse(VALID, tmp_path / "job.json")
+    path = tmp_path / "checkpoint" / "step-1600"
+    path.mkdir(parents=True)
+    if state is None:
+        (path / "state.pt").write_bytes(b"torn")
+    else:
+        torch.save(state, path / "state.pt")
+    assert checkpoint.find(job) is None
+    assert not (tmp_path / "checkpoint").exists()
+    assert "starting over" in capfd.readouterr().err
+
+
+@pytest.mark.parametrize(
+    "path,value,message",
+    [
+        ("checkpoint", KeyError, "checkpoint: missing field"),
+        ("checkpoint.every", KeyError, "checkpoint.every: missing field"),
+        ("checkpoint.every", -1, "checkpoint.every: must be 0 (off) or positive"),
+        ("checkpoint.every", 1.5, "checkpoint.every: expected an integer"),
+        ("checkpoint.keep", 2, "checkpoint.keep: unknown field"),
+    ],
+)
+def test_bad_checkpoint_fields_are_named(tmp_path, path, value, message):
+    with pytest.raises(JobError, match=message.replace("(", r"\(").replace(")", r"\)")):
+        parse(with_change(path, value), tmp_path / "job.json")
+
+
+def test_checkpoints_can_be_turned_off(tmp_path):
+    assert parse(with_change("checkpoint.every", 0), tmp_path / "job.json").checkpoint.every == 0

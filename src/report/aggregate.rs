@@ -1,0 +1,351 @@
+//! Aggregates over seeds: per cell (task, state, action) the mean with its 95 % bootstrap interval,
+//! the interquartile mean and the seed count; the marginals per action representation (over the
+//! states) and per state representation (over the actions), with the bootstrap stratified by cell;
+//! and the probability of improvement of each action representation over each other one.
+//!
+//! The marginals are how the paper's claim "the action representation matters more than the state
+//! one" is read: the action marginals spread further apart than the state marginals.
+
+use std::collections::BTreeMap;
+
+use polars::prelude::*;
+
+use super::heatmap::{Metric, ACTION_ORDER, METRICS, STATE_ORDER};
+use super::stats::{probability_of_improvement, Bootstrap, Statistic};
+use super::JobRow;
+
+/// One aggregate of a metric over seeds (a cell) or over cells (a marginal).
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Summary {
+    pub mean: f64,
+    pub ci: (f64, f64),
+    pub iqm: f64,
+    /// Seeds (runs) that went in.
+    pub seeds: usize,
+    /// Cells (strata) that went in: 1 for a cell.
+    pub cells: usize,
+}
+
+pub fn summarize(strata: &[&[f64]], bootstrap: &Bootstrap, label: &str) -> Option<Summary> {
+    let mean = Statistic::MeanOfMeans.of(strata)?;
+    Some(Summary {
+        mean,
+        ci: bootstrap.interval(strata, Statistic::MeanOfMeans, label)?,
+        iqm: Statistic::PooledIqm.of(strata)?,
+        seeds: strata.iter().map(|s| s.len()).sum(),
+        cells: strata.iter().filter(|s| !s.is_empty()).count(),
+    })
+}
+
+/// The values of every metric per cell, in a fixed order: by task, then the paper's figure order.
+pub struct Cells {
+    /// (task, state, action) → per metric the values over seeds (NaN-free), and the job count.
+    pub values: BTreeMap<(String, usize, usize), ([Vec<f64>; 3], usize)>,
+}
+
+fn order(list: &[&str], name: &str) -> usize {
+    list.iter().position(|n| *n == name).unwrap_or(list.len())
+}
+
+pub fn state_name(i: usize) -> &'static str {
+    STATE_ORDER.get(i).copied().unwrap_or("?")
+}
+
+pub fn action_name(i: usize) -> &'static str {
+    ACTION_ORDER.get(i).copied().unwrap_or("?")
+}
+
+impl Cells {
+    pub fn new(jobs: &[JobRow]) -> Cells {
+        let mut values: BTreeMap<_, ([Vec<f64>; 3], usize)> = BTreeMap::new();
+        for job in jobs {
+            let key = (job.task.clone(), order(&STATE_ORDER, &job.state), order(&ACTION_ORDER, &job.action));
+            let entry = values.entry(key).or_default();
+            entry.1 += 1;
+            for (m, v) in job.metrics.iter().enumerate() {
+                if let Some(v) = v.filter(|v| v.is_finite()) {
+                    entry.0[m].push(v);
+                }
+            }
+        }
+        Cells { values }
+    }
+
+    pub fn tasks(&self) -> Vec<String> {
+        let mut tasks: Vec<String> = self.values.keys().map(|k| k.0.clone()).collect();
+        tasks.dedup();
+        tasks
+    }
+
+    fn of_task<'a>(&'a self, task: &'a str) -> impl Iterator<Item = (usize, usize, &'a [Vec<f64>; 3])> + 'a {
+        self.values.iter().filter(move |(k, _)| k.0 == task).map(|(k, (v, _))| (k.1, k.2, v))
+    }
+
+    pub fn cell(&self, task: &str, metric: usize, state: usize, action: usize, bootstrap: &Bootstrap) -> Option<Summary> {
+        let (values, _) = self.values.get(&(task.to_string(), state, action))?;
+        let label = format!("cell/{task}/{}/{}/{}", state_name(state), action_name(action), METRICS[metric].column);
+        summarize(&[&values[metric]], bootstrap, &label)
+    }
+
+    /// The marginal of one action representation over the states (`by_action`), or of one state
+    /// representation over the actions, stratified by cell.
+    pub fn marginal(&self, task: &str, metric: usize, axis: Axis, index: usize, bootstrap: &Bootstrap) -> Option<Summary> {
+        let strata: Vec<&[f64]> = self
+            .of_task(task)
+            .filter(|(s, a, _)| match axis {
+                Axis::Action => *a == index,
+                Axis::State => *s == index,
+            })
+            .map(|(_, _, v)| v[metric].as_slice())
+            .collect();
+        let name = match axis {
+            Axis::Action => action_name(index),
+            Axis::State => state_name(index),
+        };
+        summarize(&strata, bootstrap, &format!("marginal/{task}/{}/{name}/{}", axis.column(), METRICS[metric].column))
+    }
+
+    /// The representations present in a task along an axis, in the paper's order.
+    pub fn present(&self, task: &str, axis: Axis) -> Vec<usize> {
+        let mut seen: Vec<usize> = self
+            .of_task(task)
+            .map(|(s, a, _)| match axis {
+                Axis::Action => a,
+                Axis::State => s,
+            })
+            .collect();
+        seen.sort();
+        seen.dedup();
+        seen
+    }
+
+    /// P(action x beats action y) on a metric, averaged over the states both were run with.
+    pub fn probability_of_improvement(&self, task: &str, metric: usize, x: usize, y: usize) -> Option<(f64, usize)> {
+        let cells: BTreeMap<(usize, usize), &[f64]> =
+            self.of_task(task).map(|(s, a, v)| ((s, a), v[metric].as_slice())).collect();
+        let pairs: Vec<(&[f64], &[f64])> = self
+            .present(task, Axis::State)
+            .into_iter()
+            .filter_map(|s| Some((*cells.get(&(s, x))?, *cells.get(&(s, y))?)))
+            .collect();
+        probability_of_improvement(&pairs)
+    }
+}
+
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Axis {
+    Action,
+    State,
+}
+
+impl Axis {
+    pub fn column(self) -> &'static str {
+        match self {
+            Axis::Action => "action_repr",
+            Axis::State => "state_repr",
+        }
+    }
+
+    pub fn name(self, index: usize) -> &'static str {
+        match self {
+            Axis::Action => action_name(index),
+            Axis::State => state_name(index),
+        }
+    }
+}
+
+fn metric_columns(metric: &Metric) -> [String; 4] {
+    let c = metric.column;
+    [c.to_string(), format!("{c}_ci_low"), format!("{c}_ci_high"), format!("{c}_iqm")]
+}
+
+/// One row per cell: the grid columns, the job count (`seeds`), and per metric its mean over seeds
+/// (named like the per-job column), the 95 % interval, and the interquartile mean.
+pub fn cells_table(cells: &Cells, bootstrap: &Bootstrap) -> PolarsResult<DataFrame> {
+    let mut task = Vec::new();
+    let mut state = Vec::new();
+    let mut action = Vec::new();
+    let mut seeds = Vec::new();
+    let mut stats: Vec<[Vec<Option<f64>>; 4]> = vec![Default::default(); METRICS.len()];
+    for ((t, s, a), (_, jobs)) in &cells.values {
+        task.push(t.clone());
+        state.push(state_name(*s));
+        action.push(action_name(*a));
+        seeds.push(*jobs as u32);
+        for (m, columns) in stats.iter_mut().enumerate() {
+            let summary = cells.cell(t, m, *s, *a, bootstrap);
+            columns[0].push(summary.map(|x| x.mean));
+            columns[1].push(summary.map(|x| x.ci.0));
+            columns[2].push(summary.map(|x| x.ci.1));
+            columns[3].push(summary.map(|x| x.iqm));
+        }
+    }
+    let mut columns = vec![
+        Column::new("task".into(), task),
+        Column::new("state_repr".into(), state),
+        Column::new("action_repr".into(), action),
+        Column::new("seeds".into(), seeds),
+    ];
+    for (metric, values) in METRICS.iter().zip(stats) {
+        for (name, v) in metric_columns(metric).into_iter().zip(values) {
+            columns.push(Column::new(name.into(), v));
+        }
+    }
+    DataFrame::new_infer_height(columns)
+}
+
+/// One row per (task, metric, axis, representation): the marginal over the other axis.
+pub fn marginals_table(cells: &Cells, bootstrap: &Bootstrap) -> PolarsResult<DataFrame> {
+    let (mut task, mut metric, mut axis, mut repr) = (Vec::new(), Vec::new(), Vec::new(), Vec::new());
+    let (mut n_cells, mut seeds, mut mean, mut lo, mut hi, mut iqm) = (Vec::new(), Vec::new(), Vec::new(), Vec::new(), Vec::new(), Vec::new());
+    for t in cells.tasks() {
+        for (m, met) in METRICS.iter().enumerate() {
+            for ax in [Axis::Action, Axis::State] {
+                for i in cells.present(&t, ax) {
+                    let Some(s) = cells.marginal(&t, m, ax, i, bootstrap) else { continue };
+                    task.push(t.clone());
+                    metric.push(met.column);
+                    axis.push(ax.column());
+                    repr.push(ax.name(i));
+                    n_cells.push(s.cells as u32);
+                    seeds.push(s.seeds as u32);
+                    mean.push(s.mean);
+                    lo.push(s.ci.0);
+                    hi.push(s.ci.1);
+                    iqm.push(s.iqm);
+                }
+            }
+        }
+    }
+    DataFrame::new_infer_height(vec![
+        Column::new("task".into(), task),
+        Column::new("metric".into(), metric),
+        Column::new("axis".into(), axis),
+        Column::new("repr".into(), repr),
+        Column::new("cells".into(), n_cells),
+        Column::new("seeds".into(), seeds),
+        Column::new("mean".into(), mean),
+        Column::new("ci_low".into(), lo),
+        Column::new("ci_high".into(), hi),
+        Column::new("iqm".into(), iqm),
+    ])
+}
+
+/// One row per (task, metric, action x, action y ≠ x): P(x beats y) and the states it averages.
+pub fn improvement_table(cells: &Cells) -> PolarsResult<DataFrame> {
+    let (mut task, mut metric, mut xs, mut ys, mut p, mut states) = (Vec::new(), Vec::new(), Vec::new(), Vec::new(), Vec::new(), Vec::new());
+    for t in cells.tasks() {
+        let actions = cells.present(&t, Axis::Action);
+        for (m, met) in METRICS.iter().enumerate() {
+            for &x in &actions {
+                for &y in actions.iter().filter(|&&y| y != x) {
+                    let Some((prob, n)) = cells.probability_of_improvement(&t, m, x, y) else { continue };
+                    task.push(t.clone());
+                    metric.push(met.column);
+                    xs.push(action_name(x));
+                    ys.push(action_name(y));
+                    p.push(prob);
+                    states.push(n as u32);
+                }
+            }
+        }
+    }
+    DataFrame::new_infer_height(vec![
+        Column::new("task".into(), task),
+        Column::new("metric".into(), metric),
+        Column::new("action_repr".into(), xs),
+        Column::new("over_action_repr".into(), ys),
+        Column::new("probability".into(), p),
+        Column::new("states".into(), states),
+    ])
+}
+
+/// The spread (largest minus smallest marginal mean) along an axis, over the six representations
+/// both axes share (the RM action is left out, so both spreads compare like with like).
+pub fn spread(cells: &Cells, task: &str, metric: usize, axis: Axis, bootstrap: &Bootstrap) -> Option<(f64, usize)> {
+    let means: Vec<f64> = cells
+        .present(task, axis)
+        .into_iter()
+        .filter(|&i| axis.name(i) != "rm")
+        .filter_map(|i| Some(cells.marginal(task, metric, axis, i, bootstrap)?.mean))
+        .collect();
+    if means.len() < 2 {
+        return None;
+    }
+    let max = means.iter().copied().fold(f64::NEG_INFINITY, f64::max);
+    let min = means.iter().copied().fold(f64::INFINITY, f64::min);
+    Some((max - min, means.len()))
+}
+
+/// The Markdown summary: the marginals side by side, the spread along each axis, and the
+/// probability-of-improvement matrix of the action representations.
+pub fn summary_markdown(sweep: &str, cells: &Cells, bootstrap: &Bootstrap, counts: &str) -> String {
+    use std::fmt::Write;
+    let mut md = format!("# {sweep}: aggregates over seeds\n\n{counts}\n\n");
+    let _ = writeln!(
+        md,
+        "Means over seeds with {:.0} % stratified bootstrap intervals ({} resamples, seed {}); IQM = \
+         interquartile mean. A marginal averages its cells' means (each cell weighs the same) and \
+         resamples seeds within each cell.\n",
+        bootstrap.confidence * 100.0,
+        bootstrap.resamples,
+        bootstrap.seed
+    );
+    let fmt = |s: Option<Summary>| match s {
+        Some(s) => format!("{:.3} [{:.3}, {:.3}] (IQM {:.3}, {} cells, {} seeds)", s.mean, s.ci.0, s.ci.1, s.iqm, s.cells, s.seeds),
+        None => "–".into(),
+    };
+    for task in cells.tasks() {
+        let _ = writeln!(md, "## Task {task}\n");
+        for (m, metric) in METRICS.iter().enumerate() {
+            let _ = writeln!(md, "### {} (`{}`)\n", metric.title, metric.column);
+            let action_spread = spread(cells, &task, m, Axis::Action, bootstrap);
+            let state_spread = spread(cells, &task, m, Axis::State, bootstrap);
+            match (action_spread, state_spread) {
+                (Some((a, na)), Some((s, ns))) => {
+                    let verdict = if a > s { "the action representation matters more" } else { "the state representation matters as much or more" };
+                    let _ = writeln!(
+                        md,
+                        "Spread of the marginal means: {a:.3} over {na} action representations, {s:.3} over {ns} state \
+                         representations (RM left out): {verdict}.\n"
+                    );
+                }
+                _ => {
+                    let _ = writeln!(md, "Too few representations along an axis to compare the spreads.\n");
+                }
+            }
+            let _ = writeln!(md, "| marginal | representation | mean [95 % CI] |\n|---|---|---|");
+            for axis in [Axis::Action, Axis::State] {
+                for i in cells.present(&task, axis) {
+                    let label = if axis == Axis::Action { "action, over states" } else { "state, over actions" };
+                    let _ = writeln!(md, "| {label} | {} | {} |", axis.name(i), fmt(cells.marginal(&task, m, axis, i, bootstrap)));
+                }
+            }
+            let actions = cells.present(&task, Axis::Action);
+            if actions.len() > 1 {
+                let _ = writeln!(md, "\nProbability of improvement, P(row action beats column action), averaged over the states both ran with:\n");
+                let header: Vec<&str> = actions.iter().map(|&a| action_name(a)).collect();
+                let _ = writeln!(md, "| action | {} | vs all others |", header.join(" | "));
+                let _ = writeln!(md, "|---|{}---|", "---|".repeat(actions.len()));
+                for &x in &actions {
+                    let mut row = Vec::new();
+                    let mut others = Vec::new();
+                    for &y in &actions {
+                        if x == y {
+                            row.push("–".to_string());
+                        } else if let Some((p, _)) = cells.probability_of_improvement(&task, m, x, y) {
+                            others.push(p);
+                            row.push(format!("{p:.2}"));
+                        } else {
+                            row.push("n/a".to_string());
+                        }
+                    }
+                    let all = super::stats::mean(&others).map_or("n/a".to_string(), |p| format!("{p:.2}"));
+                    let _ = writeln!(md, "| {} | {} | {all} |", action_name(x), row.join(" | "));
+                }
+            }
+            md.push('\n');
+        }
+    }
+    md
+}

@@ -1,0 +1,244 @@
+//! Learning curves (the paper's pick-and-place figure): success rate over env steps for chosen
+//! (state, action) combinations, the mean over seeds with its 95 % bootstrap band; on task
+//! pickplace the paper's own curves are drawn dashed beside ours. PNG, SVG, and the points as CSV.
+
+use std::collections::BTreeMap;
+use std::fmt::{self, Write};
+use std::fs;
+use std::path::{Path, PathBuf};
+use std::str::FromStr;
+
+use anyhow::{anyhow, Context, Result};
+use plotters::element::DashedPathElement;
+use plotters::prelude::*;
+
+use super::heatmap::font_ready;
+use super::reference::{paper_curve, CURVES_RUNS, CURVES_TASK};
+use super::stats::{mean, Bootstrap, Statistic};
+use crate::repr::{symbol, ACTION_REPRS, STATE_REPRS};
+
+/// A state and an action representation, written `state/action` (or one name for both).
+#[derive(Debug, Clone, PartialEq, Eq)]
+pub struct Combination {
+    pub state: String,
+    pub action: String,
+}
+
+impl Combination {
+    pub fn same(repr: &str) -> Combination {
+        Combination { state: repr.into(), action: repr.into() }
+    }
+
+    /// The paper's pick-and-place figure: tangent, matrix and quat_plus for state and action.
+    pub fn paper_defaults() -> Vec<Combination> {
+        ["tangent", "matrix", "quat_plus"].into_iter().map(Combination::same).collect()
+    }
+
+    fn label(&self) -> String {
+        if self.state == self.action {
+            symbol(&self.state).to_string()
+        } else {
+            format!("state {}, action {}", symbol(&self.state), symbol(&self.action))
+        }
+    }
+}
+
+impl fmt::Display for Combination {
+    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
+        write!(f, "{}/{}", self.state, self.action)
+    }
+}
+
+impl FromStr for Combination {
+    type Err = String;
+
+    fn from_str(s: &str) -> Result<Combination, String> {
+        let (state, action) = s.split_once('/').unwrap_or((s, s));
+        let (state, action) = (state.trim(), action.trim());
+        if !STATE_REPRS.contains(&state) {
+            return Err(format!("unknown state representation \"{state}\" in \"{s}\" (known: {})", STATE_REPRS.join(", ")));
+        }
+        if !ACTION_REPRS.contains(&action) {
+            return Err(format!("unknown action representation \"{action}\" in \"{s}\" (known: {})", ACTION_REPRS.join(", ")));
+        }
+        Ok(Combination { state: state.into(), action: action.into() })
+    }
+}
+
+/// One evaluation of one finished job.
+#[derive(Debug, Clone)]
+pub struct EvalPoint {
+    pub task: String,
+    pub state: String,
+    pub action: String,
+    pub env_steps: f64,
+    pub success_rate: f64,
+}
+
+/// One point of a curve: the mean over seeds and its interval.
+#[derive(Debug, Clone, Copy)]
+pub struct CurvePoint {
+    pub env_steps: f64,
+    pub seeds: usize,
+    pub mean: f64,
+    pub ci: (f64, f64),
+}
+
+pub struct Curves {
+    pub task: String,
+    pub sweep: String,
+    pub curves: Vec<(Combination, Vec<CurvePoint>)>,
+    /// The paper's curves (pickplace only), per combination drawn.
+    pub paper: Vec<(Combination, Vec<(f64, f64)>)>,
+}
+
+/// Okabe–Ito, colour-blind safe; the first three are the paper's blue, red and green.
+const PALETTE: [RGBColor; 7] = [
+    RGBColor(0, 114, 178),
+    RGBColor(213, 94, 0),
+    RGBColor(0, 158, 115),
+    RGBColor(230, 159, 0),
+    RGBColor(204, 121, 167),
+    RGBColor(86, 180, 233),
+    RGBColor(0, 0, 0),
+];
+
+impl Curves {
+    /// The curves of the chosen combinations that ran in `task`; None if none did.
+    pub fn new(sweep: &str, task: &str, chosen: &[Combination], evals: &[EvalPoint], bootstrap: &Bootstrap) -> Option<Curves> {
+        let mut curves = Vec::new();
+        let mut paper = Vec::new();
+        for combo in chosen {
+            let mut by_step: BTreeMap<u64, Vec<f64>> = BTreeMap::new();
+            for e in evals.iter().filter(|e| e.task == task && e.state == combo.state && e.action == combo.action) {
+                if e.success_rate.is_finite() {
+                    by_step.entry(e.env_steps as u64).or_default().push(e.success_rate);
+                }
+            }
+            if by_step.is_empty() {
+                continue;
+            }
+            let points = by_step
+                .into_iter()
+                .filter_map(|(steps, values)| {
+                    let label = format!("curve/{task}/{combo}/{steps}");
+                    Some(CurvePoint {
+                        env_steps: steps as f64,
+                        seeds: values.len(),
+                        mean: mean(&values)?,
+                        ci: bootstrap.interval(&[&values], Statistic::MeanOfMeans, &label)?,
+                    })
+                })
+                .collect();
+            if task == CURVES_TASK && combo.state == combo.action {
+                if let Some(reference) = paper_curve(&combo.state) {
+                    paper.push((combo.clone(), reference));
+                }
+            }
+            curves.push((combo.clone(), points));
+        }
+        (!curves.is_empty()).then(|| Curves { task: task.into(), sweep: sweep.into(), curves, paper })
+    }
+
+    pub fn csv(&self) -> String {
+        let mut csv = String::from("source,task,state_repr,action_repr,env_steps,seeds,mean,ci_low,ci_high\n");
+        for (combo, points) in &self.curves {
+            for p in points {
+                let _ = writeln!(
+                    csv,
+                    "sweep,{},{},{},{},{},{},{},{}",
+                    self.task, combo.state, combo.action, p.env_steps, p.seeds, p.mean, p.ci.0, p.ci.1
+                );
+            }
+        }
+        for (combo, points) in &self.paper {
+            for (steps, rate) in points {
+                let _ = writeln!(csv, "paper,{},{},{},{steps},{CURVES_RUNS},{rate},,", self.task, combo.state, combo.action);
+            }
+        }
+        csv
+    }
+
+    pub fn write(&self, dir: &Path) -> Result<Vec<PathBuf>> {
+        let stem = format!("curves_{}", self.task);
+        let csv = dir.join(format!("{stem}.csv"));
+        fs::write(&csv, self.csv()).with_context(|| format!("writing {}", csv.display()))?;
+        let mut written = vec![csv];
+        for ext in ["png", "svg"] {
+            let path = dir.join(format!("{stem}.{ext}"));
+            font_ready();
+            let size = (900, 600);
+            match ext {
+                "svg" => self.render(SVGBackend::new(&path, size).into_drawing_area()),
+                _ => self.render(BitMapBackend::new(&path, size).into_drawing_area()),
+            }
+            .map_err(|e| anyhow!("drawing {}: {e}", path.display()))?;
+            written.push(path);
+        }
+        Ok(written)
+    }
+
+    fn render<DB: DrawingBackend>(&self, root: DrawingArea<DB, plotters::coord::Shift>) -> Result<(), Box<dyn std::error::Error + '_>>
+    where
+        DB::ErrorType: 'static,
+    {
+        root.fill(&WHITE)?;
+        let ours = self.curves.iter().flat_map(|(_, p)| p.iter().map(|p| p.env_steps)).fold(1.0, f64::max);
+        let theirs = self.paper.iter().flat_map(|(_, p)| p.iter().map(|p| p.0)).fold(0.0, f64::max);
+        let x_max = ours.max(theirs);
+        // Both budgets in the axis title: a short sweep's curves sit at the left of the paper's.
+        let x_desc = if self.paper.is_empty() {
+            "env steps".to_string()
+        } else {
+            format!("env steps (this sweep: up to {ours:.0}; paper: up to {theirs:.0})")
+        };
+        let max_seeds = self.curves.iter().flat_map(|(_, p)| p.iter().map(|p| p.seeds)).max().unwrap_or(0);
+        let mut chart = ChartBuilder::on(&root)
+            .caption(
+                format!("{} — task {}: success rate during training (mean over ≤{max_seeds} seeds, 95 % CI band)", self.sweep, self.task),
+                ("sans-serif", 18),
+            )
+            .margin(16)
+            .x_label_area_size(48)
+            .y_label_area_size(60)
+            .build_cartesian_2d(0.0..x_max, 0.0..1.0)?;
+        chart
+            .configure_mesh()
+            .x_desc(x_desc)
+            .y_desc("success rate")
+            .x_label_formatter(&|x| match x_max {
+                m if m >= 1e6 => format!("{:.1}M", x / 1e6),
+                m if m >= 1e4 => format!("{:.0}k", x / 1e3),
+                _ => format!("{x:.0}"),
+            })
+            .label_style(("sans-serif", 14))
+            .draw()?;
+        for (i, (combo, points)) in self.curves.iter().enumerate() {
+            let colour = PALETTE[i % PALETTE.len()];
+            let mut band: Vec<(f64, f64)> = points.iter().map(|p| (p.env_steps, p.ci.1)).collect();
+            band.extend(points.iter().rev().map(|p| (p.env_steps, p.ci.0)));
+            chart.draw_series(std::iter::once(Polygon::new(band, colour.mix(0.2).filled())))?;
+            chart
+                .draw_series(LineSeries::new(points.iter().map(|p| (p.env_steps, p.mean)), colour.stroke_width(2)))?
+                .label(format!("{} (this sweep)", combo.label()))
+                .legend(move |(x, y)| PathElement::new(vec![(x, y), (x + 20, y)], colour.stroke_width(2)));
+        }
+        for (combo, points) in &self.paper {
+            let i = self.curves.iter().position(|(c, _)| c == combo).unwrap_or(0);
+            let colour = PALETTE[i % PALETTE.len()];
+            chart
+                .draw_series(DashedLineSeries::new(points.iter().copied(), 6, 4, colour.stroke_width(2)))?
+                .label(format!("{} (paper, mean of {CURVES_RUNS} runs)", combo.label()))
+                .legend(move |(x, y)| DashedPathElement::new(vec![(x, y), (x + 20, y)], 4, 3, colour.stroke_width(2)));
+        }
+        chart
+            .configure_series_labels()
+            .position(SeriesLabelPosition::UpperLeft)
+            .background_style(WHITE.mix(0.85))
+            .border_style(BLACK)
+            .label_font(("sans-serif", 14))
+            .draw()?;
+        root.present()?;
+        Ok(())
+    }
+}

@@ -1,0 +1,261 @@
+//! The report's statistics, written out so every number can be traced: means, quantiles, the
+//! interquartile mean, a seeded stratified bootstrap for 95 % confidence intervals and the
+//! probability of improvement (as in Agarwal et al., "Deep RL at the edge of the statistical
+//! precipice", and their `rliable` library).
+//!
+//! Everything here is deterministic: the bootstrap draws from a SplitMix64 generator seeded by the
+//! caller, so a report run twice on the same results writes the same intervals.
+
+/// SplitMix64 (Steele, Lea, Flood 2014): tiny, fast, and good enough for resampling indices.
+#[derive(Debug, Clone)]
+pub struct SplitMix64(u64);
+
+impl SplitMix64 {
+    pub fn new(seed: u64) -> SplitMix64 {
+        SplitMix64(seed)
+    }
+
+    pub fn next_u64(&mut self) -> u64 {
+        self.0 = self.0.wrapping_add(0x9E37_79B9_7F4A_7C15);
+        let mut z = self.0;
+        z = (z ^ (z >> 30)).wrapping_mul(0xBF58_476D_1CE4_E5B9);
+        z = (z ^ (z >> 27)).wrapping_mul(0x94D0_49BB_1331_11EB);
+        z ^ (z >> 31)
+    }
+
+    /// A uniform index in `0..n` (multiply-shift; the bias is below 2⁻³² for any n a report sees).
+    pub fn below(&mut self, n: usize) -> usize {
+        ((self.next_u64() >> 32) * n as u64 >> 32) as usize
+    }
+}
+
+/// A stable 64-bit hash (FNV-1a) of a label, to give every cell its own bootstrap stream: a cell's
+/// interval then does not depend on which other cells the report happens to see.
+pub fn stream_seed(seed: u64, label: &str) -> u64 {
+    let mut h: u64 = 0xCBF2_9CE4_8422_2325;
+    for b in label.bytes() {
+        h ^= b as u64;
+        h = h.wrapping_mul(0x0000_0100_0000_01B3);
+    }
+    h ^ seed.wrapping_mul(0x9E37_79B9_7F4A_7C15)
+}
+
+pub fn mean(values: &[f64]) -> Option<f64> {
+    (!values.is_empty()).then(|| values.iter().sum::<f64>() / values.len() as f64)
+}
+
+fn sorted(values: &[f64]) -> Vec<f64> {
+    let mut v = values.to_vec();
+    v.sort_by(f64::total_cmp);
+    v
+}
+
+/// The q-quantile of already sorted values, interpolated linearly between order statistics
+/// (numpy's default, "type 7").
+pub fn quantile_sorted(sorted: &[f64], q: f64) -> Option<f64> {
+    if sorted.is_empty() {
+        return None;
+    }
+    let h = (sorted.len() - 1) as f64 * q.clamp(0.0, 1.0);
+    let (lo, hi) = (h.floor() as usize, h.ceil() as usize);
+    Some(sorted[lo] + (h - lo as f64) * (sorted[hi] - sorted[lo]))
+}
+
+pub fn quantile(values: &[f64], q: f64) -> Option<f64> {
+    quantile_sorted(&sorted(values), q)
+}
+
+pub fn median(values: &[f64]) -> Option<f64> {
+    quantile(values, 0.5)
+}
+
+/// The first and third quartiles.
+pub fn quartiles(values: &[f64]) -> Option<(f64, f64)> {
+    let s = sorted(values);
+    Some((quantile_sorted(&s, 0.25)?, quantile_sorted(&s, 0.75)?))
+}
+
+fn iqm_sorted(sorted: &[f64]) -> Option<f64> {
+    // scipy.stats.trim_mean(x, 0.25), as rliable computes it: drop ⌊n/4⌋ values at each end.
+    let cut = sorted.len() / 4;
+    mean(&sorted[cut..sorted.len() - cut])
+}
+
+/// The interquartile mean: the mean of the middle half of the values (robust to a few outlying
+/// seeds, less noisy than the median).
+pub fn iqm(values: &[f64]) -> Option<f64> {
+    iqm_sorted(&sorted(values))
+}
+
+/// What a bootstrap interval is computed for.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Statistic {
+    /// The mean of the strata's means: every stratum (cell) weighs the same, however many seeds
+    /// it has finished so far.
+    MeanOfMeans,
+    /// The interquartile mean of all values pooled over the strata.
+    PooledIqm,
+}
+
+impl Statistic {
+    pub fn of(self, strata: &[&[f64]]) -> Option<f64> {
+        let strata: Vec<&[f64]> = strata.iter().copied().filter(|s| !s.is_empty()).collect();
+        if strata.is_empty() {
+            return None;
+        }
+        match self {
+            Statistic::MeanOfMeans => mean(&strata.iter().map(|s| mean(s).expect("non-empty")).collect::<Vec<_>>()),
+            Statistic::PooledIqm => iqm(&strata.concat()),
+        }
+    }
+}
+
+/// How the bootstrap runs: the number of resamples, the confidence level and the seed.
+#[derive(Debug, Clone, Copy)]
+pub struct Bootstrap {
+    pub resamples: usize,
+    pub confidence: f64,
+    pub seed: u64,
+}
+
+impl Default for Bootstrap {
+    fn default() -> Bootstrap {
+        Bootstrap { resamples: 2000, confidence: 0.95, seed: 0 }
+    }
+}
+
+impl Bootstrap {
+    /// The percentile interval of `statistic` under the stratified bootstrap: each resample draws,
+    /// within every stratum independently, as many values as it holds, with replacement. A single
+    /// stratum is the ordinary bootstrap over seeds. `label` names the stream (see `stream_seed`).
+    pub fn interval(&self, strata: &[&[f64]], statistic: Statistic, label: &str) -> Option<(f64, f64)> {
+        let strata: Vec<&[f64]> = strata.iter().copied().filter(|s| !s.is_empty()).collect();
+        statistic.of(&strata)?;
+        let mut rng = SplitMix64::new(stream_seed(self.seed, label));
+        let mut buffers: Vec<Vec<f64>> = strata.iter().map(|s| vec![0.0; s.len()]).collect();
+        let mut draws = Vec::with_capacity(self.resamples.max(1));
+        for _ in 0..self.resamples.max(1) {
+            for (stratum, buffer) in strata.iter().zip(buffers.iter_mut()) {
+                for slot in buffer.iter_mut() {
+                    *slot = stratum[rng.below(stratum.len())];
+                }
+            }
+            let views: Vec<&[f64]> = buffers.iter().map(|b| b.as_slice()).collect();
+            draws.push(statistic.of(&views).expect("non-empty"));
+        }
+        draws.sort_by(f64::total_cmp);
+        let tail = (1.0 - self.confidence) / 2.0;
+        Some((quantile_sorted(&draws, tail)?, quantile_sorted(&draws, 1.0 - tail)?))
+    }
+}
+
+/// P(X > Y) for one value drawn from each set, ties counting half (the Mann–Whitney U statistic
+/// over |x|·|y|).
+pub fn prob_greater(x: &[f64], y: &[f64]) -> Option<f64> {
+    if x.is_empty() || y.is_empty() {
+        return None;
+    }
+    let mut wins = 0.0;
+    for a in x {
+        for b in y {
+            wins += if a > b { 1.0 } else if a == b { 0.5 } else { 0.0 };
+        }
+    }
+    Some(wins / (x.len() * y.len()) as f64)
+}
+
+/// The probability of improvement of X over Y, averaged over the strata where both have values
+/// (here: the state representations both action representations were run with). Returns the
+/// probability and the number of strata it averages.
+pub fn probability_of_improvement(pairs: &[(&[f64], &[f64])]) -> Option<(f64, usize)> {
+    let per_stratum: Vec<f64> = pairs.iter().filter_map(|(x, y)| prob_greater(x, y)).collect();
+    Some((mean(&per_stratum)?, per_stratum.len()))
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn splitmix_is_deterministic_and_covers_the_range() {
+        let mut a = SplitMix64::new(7);
+        let mut b = SplitMix64::new(7);
+        let xs: Vec<u64> = (0..5).map(|_| a.next_u64()).collect();
+        let ys: Vec<u64> = (0..5).map(|_| b.next_u64()).collect();
+        assert_eq!(xs, ys);
+        // The reference values of SplitMix64 seeded with 0.
+        let mut z = SplitMix64::new(0);
+        assert_eq!(z.next_u64(), 0xE220_A839_7B1D_CDAF);
+        let mut seen = [0usize; 5];
+        for _ in 0..10_000 {
+            seen[a.below(5)] += 1;
+        }
+        assert!(seen.iter().all(|&n| n > 1_800 && n < 2_200), "{seen:?}");
+    }
+
+    #[test]
+    fn quantiles_interpolate_like_numpy() {
+        let v = [4.0, 1.0, 3.0, 2.0];
+        assert_eq!(median(&v), Some(2.5));
+        assert_eq!(quartiles(&v), Some((1.75, 3.25)));
+        assert_eq!(quantile(&[5.0], 0.9), Some(5.0));
+        assert_eq!(median(&[]), None);
+    }
+
+    #[test]
+    fn iqm_is_the_mean_of_the_middle_half() {
+        // ⌊8/4⌋ = 2 dropped at each end: the outlier 100 does not count.
+        assert_eq!(iqm(&[100.0, 0.0, 1.0, 2.0, 3.0, 4.0, 5.0, 6.0]), Some(3.5));
+        assert_eq!(iqm(&[1.0, 2.0, 3.0]), Some(2.0), "fewer than 4 values: nothing dropped");
+        assert_eq!(iqm(&[2.0]), Some(2.0));
+        assert_eq!(iqm(&[]), None);
+        // 10 values: 2 dropped at each end, the mean of the middle 6.
+        let v: Vec<f64> = (1..=10).map(f64::from).collect();
+        assert_eq!(iqm(&v), Some(5.5));
+    }
+
+    #[test]
+    fn bootstrap_interval_is_reproducible_and_holds_the_mean() {
+        let data: Vec<f64> = (0..40).map(|i| ((i * 37) % 17) as f64 / 17.0).collect();
+        let boot = Bootstrap { resamples: 2000, confidence: 0.95, seed: 42 };
+        let a = boot.interval(&[&data], Statistic::MeanOfMeans, "cell").unwrap();
+        let b = boot.interval(&[&data], Statistic::MeanOfMeans, "cell").unwrap();
+        assert_eq!(a, b, "same seed and label, same interval");
+        let m = mean(&data).unwrap();
+        assert!(a.0 < m && m < a.1, "{a:?} holds {m}");
+        // Roughly ±1.96 standard errors.
+        let sd = (data.iter().map(|x| (x - m).powi(2)).sum::<f64>() / (data.len() - 1) as f64).sqrt();
+        let half = 1.96 * sd / (data.len() as f64).sqrt();
+        assert!(((a.1 - a.0) / 2.0 - half).abs() < 0.25 * half, "{a:?} vs ±{half}");
+        let other = Bootstrap { seed: 43, ..boot }.interval(&[&data], Statistic::MeanOfMeans, "cell").unwrap();
+        assert_ne!(a, other, "another seed, another stream");
+    }
+
+    #[test]
+    fn stratified_bootstrap_keeps_each_stratum_apart() {
+        // Two strata far apart: resampling within each keeps the mean of means near 0.5; pooling
+        // them would let a resample land near 0 or 1.
+        let low = [0.0, 0.01, 0.02, 0.0];
+        let high = [1.0, 0.99, 0.98, 1.0];
+        let (lo, hi) = Bootstrap::default().interval(&[&low, &high], Statistic::MeanOfMeans, "m").unwrap();
+        assert!(lo > 0.49 && hi < 0.51, "({lo}, {hi})");
+        // Constant data: a zero-width interval at the value.
+        assert_eq!(Bootstrap::default().interval(&[&[0.3, 0.3]], Statistic::PooledIqm, "c"), Some((0.3, 0.3)));
+        assert_eq!(Bootstrap::default().interval(&[&[]], Statistic::MeanOfMeans, "e"), None);
+    }
+
+    #[test]
+    fn probability_of_improvement_of_a_clearly_better_set_is_one() {
+        let better = [0.9, 0.95, 0.85, 0.92];
+        let worse = [0.1, 0.2, 0.15, 0.05];
+        assert_eq!(prob_greater(&better, &worse), Some(1.0));
+        assert_eq!(prob_greater(&worse, &better), Some(0.0));
+        assert_eq!(prob_greater(&[0.5], &[0.5]), Some(0.5), "ties count half");
+        let (p, strata) = probability_of_improvement(&[(&better, &worse), (&better, &worse[..2])]).unwrap();
+        assert!((p - 1.0).abs() < 1e-12 && strata == 2);
+        // Overlapping sets: 0.5 when identical, in between otherwise.
+        let (p, _) = probability_of_improvement(&[(&better, &better)]).unwrap();
+        assert!((p - 0.5).abs() < 1e-12);
+        assert_eq!(probability_of_improvement(&[(&better, &[])]), None);
+    }
+}

@@ -1,0 +1,321 @@
+//! The time table (the paper's Table "Time spent during training"): train and rollout wall seconds
+//! per run for each representation used for both state and action, plus the RM action, as median
+//! and interquartile range over runs, beside the paper's numbers (task A only), with the hardware
+//! and thread count the runs had. Written as Markdown, LaTeX (booktabs), CSV and an image.
+
+use std::collections::BTreeSet;
+use std::fmt::Write;
+use std::fs;
+use std::path::{Path, PathBuf};
+
+use anyhow::{anyhow, Context, Result};
+use plotters::prelude::*;
+use plotters::style::text_anchor::{HPos, Pos, VPos};
+
+use super::heatmap::{font_ready, ACTION_ORDER};
+use super::reference::{paper_times, TIME_TABLE_STEPS, TIME_TABLE_TASK};
+use super::stats::{median, quartiles};
+use super::JobRow;
+use crate::repr::symbol;
+
+/// Median and quartiles of one time over runs.
+#[derive(Debug, Clone, Copy)]
+pub struct Spread {
+    pub median: f64,
+    pub q1: f64,
+    pub q3: f64,
+}
+
+fn spread(values: &[f64]) -> Option<Spread> {
+    let (q1, q3) = quartiles(values)?;
+    Some(Spread { median: median(values)?, q1, q3 })
+}
+
+pub struct TimeRow {
+    pub repr: &'static str,
+    pub runs: usize,
+    pub train: Option<Spread>,
+    pub rollout: Option<Spread>,
+    /// The paper's (train, rollout) seconds, where the task has them.
+    pub paper: Option<(f64, f64)>,
+}
+
+pub struct TimeTable {
+    pub task: String,
+    pub rows: Vec<TimeRow>,
+    /// What the runs ran on, in words (hardware, threads, budget).
+    pub setting: String,
+}
+
+/// The LaTeX symbols of the paper's table header.
+fn latex_symbol(repr: &str) -> &str {
+    match repr {
+        "tangent" => r"$\mathfrak{m}$",
+        "matrix" => r"$SO_3$",
+        "r6" => r"$SO_3^{1:2}$",
+        "quat_plus" => r"$\mathcal{S}^{3+}$",
+        "quat" => r"$\mathcal{S}^{3}$",
+        "euler" => r"$\measuredangle$",
+        "rm" => "RM",
+        other => other,
+    }
+}
+
+/// The paper's symbol with the config name, once.
+fn label(repr: &str) -> String {
+    let symbol = symbol(repr);
+    if symbol.contains(repr) { symbol.to_string() } else { format!("{symbol} ({repr})") }
+}
+
+fn join_sorted(set: &BTreeSet<String>) -> String {
+    set.iter().cloned().collect::<Vec<_>>().join(", ")
+}
+
+fn thousands(n: u64) -> String {
+    let s = n.to_string();
+    let mut out = String::new();
+    for (i, ch) in s.chars().enumerate() {
+        if i > 0 && (s.len() - i) % 3 == 0 {
+            out.push(',');
+        }
+        out.push(ch);
+    }
+    out
+}
+
+impl TimeTable {
+    /// The table of one task, or None if it ran no representation for both state and action.
+    pub fn new(task: &str, jobs: &[JobRow]) -> Option<TimeTable> {
+        let in_task: Vec<&JobRow> = jobs.iter().filter(|j| j.task == task).collect();
+        let mut rows = Vec::new();
+        let mut used: Vec<&JobRow> = Vec::new();
+        for repr in ACTION_ORDER {
+            // RM is an action only: its runs with every state representation count.
+            let runs: Vec<&JobRow> =
+                in_task.iter().copied().filter(|j| j.action == repr && (repr == "rm" || j.state == repr)).collect();
+            if runs.is_empty() {
+                continue;
+            }
+            let train: Vec<f64> = runs.iter().filter_map(|j| j.train_seconds).collect();
+            let rollout: Vec<f64> = runs.iter().filter_map(|j| j.rollout_seconds).collect();
+            rows.push(TimeRow {
+                repr,
+                runs: runs.len(),
+                train: spread(&train),
+                rollout: spread(&rollout),
+                paper: if task == TIME_TABLE_TASK { paper_times(repr) } else { None },
+            });
+            used.extend(runs);
+        }
+        if rows.is_empty() {
+            return None;
+        }
+        Some(TimeTable { task: task.into(), rows, setting: setting(task, &used) })
+    }
+
+    pub fn markdown(&self) -> String {
+        let mut md = format!("# Time per run, task {}\n\n", self.task);
+        md.push_str(
+            "Wall seconds per run spent in gradient updates (train) and in env interaction (rollout): median and \
+             interquartile range (q1–q3) over runs, with the same representation for state and action; RM: the \
+             RM action with every state representation run.\n\n",
+        );
+        let _ = writeln!(md, "{}\n", self.setting);
+        md.push_str("| representation | runs | train median (s) | train IQR (s) | train, paper (s) | rollout median (s) | rollout IQR (s) | rollout, paper (s) |\n");
+        md.push_str("|---|---:|---:|---:|---:|---:|---:|---:|\n");
+        for row in &self.rows {
+            let cells = self.cells(row, "–");
+            let _ = writeln!(md, "| {} | {} |", label(row.repr), cells.join(" | "));
+        }
+        md
+    }
+
+    /// runs, then median, IQR and paper value for train and for rollout, formatted.
+    fn cells(&self, row: &TimeRow, range_dash: &str) -> Vec<String> {
+        let part = |s: Option<Spread>, paper: Option<f64>| {
+            let (m, iqr) = match s {
+                Some(s) => (format!("{:.2}", s.median), format!("{:.2}{range_dash}{:.2}", s.q1, s.q3)),
+                None => ("n/a".into(), "n/a".into()),
+            };
+            [m, iqr, paper.map_or("–".into(), |p| format!("{p:.1}"))]
+        };
+        let mut cells = vec![row.runs.to_string()];
+        cells.extend(part(row.train, row.paper.map(|p| p.0)));
+        cells.extend(part(row.rollout, row.paper.map(|p| p.1)));
+        cells
+    }
+
+    pub fn latex(&self) -> String {
+        let mut tex = String::from("% Written by `lierl report`; needs \\usepackage{booktabs} (and amssymb for \\measuredangle).\n");
+        tex.push_str("\\begin{table}[!htb]\n\\centering\n\\begin{tabular}{l r r r r r r r}\n\\toprule\n");
+        tex.push_str("Time (s) & Runs & \\multicolumn{3}{c}{Train} & \\multicolumn{3}{c}{Rollout} \\\\\n");
+        tex.push_str("\\cmidrule(lr){3-5} \\cmidrule(lr){6-8}\n");
+        tex.push_str(" & & Median & IQR & Paper & Median & IQR & Paper \\\\\n\\midrule\n");
+        for row in &self.rows {
+            let cells = self.cells(row, "--");
+            let cells: Vec<String> = cells.into_iter().map(|c| if c == "–" { "--".into() } else { c }).collect();
+            let _ = writeln!(tex, "{} & {} \\\\", latex_symbol(row.repr), cells.join(" & "));
+        }
+        tex.push_str("\\bottomrule\n\\end{tabular}\n");
+        let setting = self.setting.replace('%', "\\%").replace('_', "\\_").replace('#', "\\#").replace('&', "\\&");
+        let _ = writeln!(
+            tex,
+            "\\caption{{Time spent during training, task {}: median and interquartile range over runs, same \
+             representation for state and action. {setting}}}\\label{{tab:times_{}}}",
+            self.task, self.task
+        );
+        tex.push_str("\\end{table}\n");
+        tex
+    }
+
+    pub fn csv(&self) -> String {
+        let mut csv = String::from("task,repr,runs,train_median,train_q1,train_q3,train_paper,rollout_median,rollout_q1,rollout_q3,rollout_paper\n");
+        let opt = |v: Option<f64>| v.map_or(String::new(), |v| v.to_string());
+        for r in &self.rows {
+            let _ = writeln!(
+                csv,
+                "{},{},{},{},{},{},{},{},{},{},{}",
+                self.task,
+                r.repr,
+                r.runs,
+                opt(r.train.map(|s| s.median)),
+                opt(r.train.map(|s| s.q1)),
+                opt(r.train.map(|s| s.q3)),
+                opt(r.paper.map(|p| p.0)),
+                opt(r.rollout.map(|s| s.median)),
+                opt(r.rollout.map(|s| s.q1)),
+                opt(r.rollout.map(|s| s.q3)),
+                opt(r.paper.map(|p| p.1)),
+            );
+        }
+        csv
+    }
+
+    /// Write the Markdown, LaTeX, CSV, PNG and SVG files into `dir`.
+    pub fn write(&self, dir: &Path) -> Result<Vec<PathBuf>> {
+        let stem = format!("time_table_{}", self.task);
+        let mut written = Vec::new();
+        for (ext, text) in [("md", self.markdown()), ("tex", self.latex()), ("csv", self.csv())] {
+            let path = dir.join(format!("{stem}.{ext}"));
+            fs::write(&path, text).with_context(|| format!("writing {}", path.display()))?;
+            written.push(path);
+        }
+        for ext in ["png", "svg"] {
+            let path = dir.join(format!("{stem}.{ext}"));
+            self.draw(&path)?;
+            written.push(path);
+        }
+        Ok(written)
+    }
+
+    fn draw(&self, path: &Path) -> Result<()> {
+        font_ready();
+        let size = (1000u32, 150 + 34 * self.rows.len() as u32);
+        match path.extension().and_then(|e| e.to_str()) {
+            Some("svg") => self.render(SVGBackend::new(path, size).into_drawing_area()),
+            _ => self.render(BitMapBackend::new(path, size).into_drawing_area()),
+        }
+        .map_err(|e| anyhow!("drawing {}: {e}", path.display()))
+    }
+
+    fn render<DB: DrawingBackend>(&self, root: DrawingArea<DB, plotters::coord::Shift>) -> Result<(), Box<dyn std::error::Error + '_>>
+    where
+        DB::ErrorType: 'static,
+    {
+        root.fill(&WHITE)?;
+        let text = |size: u32| TextStyle::from(("sans-serif", size).into_font()).color(&BLACK);
+        root.draw(&Text::new(format!("Time per run (s), task {}: median, IQR (q1–q3), paper", self.task), (20, 16), text(19)))?;
+        // Column right edges (the first column is left-aligned at 20).
+        let xs = [20, 260, 360, 480, 560, 680, 800, 880];
+        let headers = ["representation", "runs", "train", "train IQR", "paper", "rollout", "rollout IQR", "paper"];
+        let right = |size: u32| text(size).pos(Pos::new(HPos::Right, VPos::Center));
+        let y0 = 66;
+        for (i, h) in headers.iter().enumerate() {
+            let style = if i == 0 { text(15).pos(Pos::new(HPos::Left, VPos::Center)) } else { right(15) };
+            root.draw(&Text::new(h.to_string(), (xs[i] + if i == 0 { 0 } else { 60 }, y0), style))?;
+        }
+        root.draw(&PathElement::new(vec![(20, y0 - 16), (960, y0 - 16)], BLACK.stroke_width(2)))?;
+        root.draw(&PathElement::new(vec![(20, y0 + 16), (960, y0 + 16)], BLACK.stroke_width(1)))?;
+        for (r, row) in self.rows.iter().enumerate() {
+            let y = y0 + 34 * (r as i32 + 1);
+            if r % 2 == 1 {
+                root.draw(&Rectangle::new([(20, y - 16), (960, y + 16)], RGBColor(240, 240, 240).filled()))?;
+            }
+            root.draw(&Text::new(label(row.repr), (xs[0], y), text(15).pos(Pos::new(HPos::Left, VPos::Center))))?;
+            for (i, cell) in self.cells(row, "–").into_iter().enumerate() {
+                let paper = i == 3 || i == 6;
+                let colour = if paper { RGBColor(90, 90, 90) } else { BLACK };
+                root.draw(&Text::new(cell, (xs[i + 1] + 60, y), right(15).color(&colour)))?;
+            }
+        }
+        let bottom = y0 + 34 * self.rows.len() as i32 + 16;
+        root.draw(&PathElement::new(vec![(20, bottom), (960, bottom)], BLACK.stroke_width(2)))?;
+        // The setting can be long: wrap it at about 140 characters.
+        let mut line = String::new();
+        let mut y = bottom + 20;
+        for word in self.setting.split(' ') {
+            if line.len() + word.len() > 140 {
+                root.draw(&Text::new(std::mem::take(&mut line), (20, y), text(12)))?;
+                y += 16;
+            }
+            if !line.is_empty() {
+                line.push(' ');
+            }
+            line.push_str(word);
+        }
+        root.draw(&Text::new(line, (20, y), text(12)))?;
+        root.present()?;
+        Ok(())
+    }
+}
+
+/// The hardware, thread count and budget of the runs in the table, in one sentence each.
+fn setting(task: &str, runs: &[&JobRow]) -> String {
+    let mut processors = BTreeSet::new();
+    let mut hosts = BTreeSet::new();
+    let mut cores = BTreeSet::new();
+    let mut threads = BTreeSet::new();
+    let mut steps = BTreeSet::new();
+    let mut unrecorded = 0;
+    for job in runs {
+        match &job.machine {
+            Some(m) => {
+                processors.insert(m.processor.clone());
+                hosts.insert(m.hostname.clone());
+                if let Some(c) = m.cores {
+                    cores.insert(c.to_string());
+                }
+            }
+            None => unrecorded += 1,
+        }
+        if let Some(t) = job.torch_threads {
+            threads.insert(format!("{t:.0}"));
+        }
+        if let Some(s) = job.total_steps {
+            steps.insert(s as u64);
+        }
+    }
+    let mut text = if processors.is_empty() {
+        "Hardware: not recorded (no result.json).".to_string()
+    } else {
+        format!(
+            "Hardware: {} on {} host(s) ({}){}.",
+            join_sorted(&processors),
+            hosts.len(),
+            join_sorted(&hosts),
+            if unrecorded > 0 { format!("; {unrecorded} run(s) without a record") } else { String::new() }
+        )
+    };
+    if !cores.is_empty() {
+        let _ = write!(text, " CPU cores per run: {}.", join_sorted(&cores));
+    }
+    let _ = write!(text, " Torch threads per run: {}.", if threads.is_empty() { "not recorded".into() } else { join_sorted(&threads) });
+    let steps: Vec<String> = steps.into_iter().map(thousands).collect();
+    let _ = write!(text, " Env steps per run: {}", if steps.is_empty() { "not recorded".into() } else { steps.join(", ") });
+    if task == TIME_TABLE_TASK {
+        let _ = write!(text, " (paper: {}, its own hardware; times scale with the budget).", thousands(TIME_TABLE_STEPS));
+    } else {
+        text.push_str(" (the paper's time table is of task direct only).");
+    }
+    text
+}

@@ -1,0 +1,223 @@
+//! `lierl report` against sweeps of the fake worker with representation-dependent numbers
+//! (FAKE_WORKER_METRICS=by_repr): the tables' contents, the aggregates, the figures, the time table,
+//! the learning curves beside the paper's, and a report written while jobs are unfinished.
+
+mod common;
+
+use std::collections::HashMap;
+use std::path::{Path, PathBuf};
+
+use common::*;
+
+/// Task A with 2 states × 4 actions × 3 seeds, and pick-and-place with 2 × 2 × 2.
+const GRID: &str = r#"
+state_reprs = ["tangent", "quat"]
+action_reprs = ["tangent", "matrix", "quat", "rm"]
+seeds = 3
+[eval]
+every = 64
+episodes = 8
+[[tasks]]
+name = "direct"
+total_steps = 256
+[[tasks]]
+name = "pickplace"
+total_steps = 128
+state_reprs = ["tangent", "matrix"]
+action_reprs = ["tangent", "matrix"]
+seeds = 2
+"#;
+
+const SMALL: &str = r#"
+state_reprs = ["tangent", "quat"]
+action_reprs = ["tangent", "quat"]
+seeds = 2
+[eval]
+every = 64
+episodes = 8
+[[tasks]]
+name = "direct"
+total_steps = 128
+"#;
+
+/// Run a sweep with the fake worker and return (tempdir, results dir).
+fn sweep(name: &str, body: &str) -> (tempfile::TempDir, PathBuf) {
+    let dir = tempfile::tempdir().unwrap();
+    let grid = fake_grid(dir.path(), name, body);
+    let out = lierl().arg("run").arg(&grid).env("FAKE_WORKER_METRICS", "by_repr").output().unwrap();
+    assert!(out.status.success(), "{}", stderr(&out));
+    let results = dir.path().join("results");
+    (dir, results)
+}
+
+fn report(results: &Path, figures: &Path, extra: &[&str]) -> std::process::Output {
+    lierl().arg("report").arg(results).arg("--out").arg(figures).args(extra).output().unwrap()
+}
+
+/// A CSV file as rows of column → value.
+fn read_csv(path: &Path) -> Vec<HashMap<String, String>> {
+    let text = std::fs::read_to_string(path).unwrap_or_else(|e| panic!("{}: {e}", path.display()));
+    let mut lines = text.lines();
+    let header: Vec<String> = lines.next().unwrap().split(',').map(str::to_string).collect();
+    lines.map(|l| header.iter().cloned().zip(l.split(',').map(str::to_string)).collect()).collect()
+}
+
+fn find<'a>(rows: &'a [HashMap<String, String>], keys: &[(&str, &str)]) -> &'a HashMap<String, String> {
+    rows.iter()
+        .find(|r| keys.iter().all(|(k, v)| r.get(*k).map(String::as_str) == Some(*v)))
+        .unwrap_or_else(|| panic!("no row with {keys:?}"))
+}
+
+fn num(row: &HashMap<String, String>, key: &str) -> f64 {
+    row[key].parse().unwrap_or_else(|_| panic!("{key} = {:?} is not a number", row[key]))
+}
+
+fn is_png(path: &Path) -> bool {
+    std::fs::read(path).map(|b| b.starts_with(b"\x89PNG\r\n\x1a\n") && b.len() > 5_000).unwrap_or(false)
+}
+
+#[test]
+fn report_writes_aggregates_figures_time_table_and_curves() {
+    let (dir, results) = sweep("agg", GRID);
+    let figures = dir.path().join("figures");
+    let out = report(&results, &figures, &[]);
+    assert!(out.status.success(), "{}", stderr(&out));
+    assert!(stderr(&out).contains("agg: read 32 finished job(s), skipped 0"), "{}", stderr(&out));
+    let figs = figures.join("agg");
+
+    // Per job: the grid columns and SPEC §5's metrics.
+    let jobs = read_csv(&figs.join("jobs.csv"));
+    assert_eq!(jobs.len(), 32);
+    for column in ["task", "state_repr", "action_repr", "seed", "avg_success_rate", "final_success_rate", "final_mean_reward", "train_seconds", "rollout_seconds"] {
+        assert!(jobs[0].contains_key(column), "jobs.csv has {column}");
+    }
+    let job = find(&jobs, &[("task", "direct"), ("state_repr", "quat"), ("action_repr", "tangent"), ("seed", "2")]);
+    // 0.9 (tangent action) − 0.02 (quat state) + 0.01 (seed 2); 4 evaluations rising linearly to it.
+    assert!((num(job, "final_success_rate") - 0.89).abs() < 1e-9, "{job:?}");
+    assert!((num(job, "avg_success_rate") - 0.89 * 2.5 / 4.0).abs() < 1e-9, "{job:?}");
+    assert!(figs.join("jobs.parquet").exists());
+
+    // Per cell: the mean over 3 seeds (0.87, 0.88, 0.89), its interval around it, the IQM.
+    let cells = read_csv(&figs.join("cells.csv"));
+    assert_eq!(cells.len(), 8 + 4);
+    let cell = find(&cells, &[("task", "direct"), ("state_repr", "quat"), ("action_repr", "tangent")]);
+    assert_eq!(cell["seeds"], "3");
+    let (mean, lo, hi) = (num(cell, "final_success_rate"), num(cell, "final_success_rate_ci_low"), num(cell, "final_success_rate_ci_high"));
+    assert!((mean - 0.88).abs() < 1e-9, "{cell:?}");
+    assert!(lo <= mean && mean <= hi && lo >= 0.87 - 1e-9 && hi <= 0.89 + 1e-9 && hi > lo, "{cell:?}");
+    assert!((num(cell, "final_success_rate_iqm") - 0.88).abs() < 1e-9, "{cell:?}");
+    assert!(figs.join("cells.parquet").exists());
+
+    // Marginals: the tangent action over both states (0.92 and 0.88 → 0.90); the action marginals
+    // spread far wider than the state ones.
+    let marginals = read_csv(&figs.join("marginals.csv"));
+    let tangent = find(&marginals, &[("task", "direct"), ("metric", "final_success_rate"), ("axis", "action_repr"), ("repr", "tangent")]);
+    assert!((num(tangent, "mean") - 0.90).abs() < 1e-9, "{tangent:?}");
+    assert_eq!((tangent["cells"].as_str(), tangent["seeds"].as_str()), ("2", "6"));
+    assert!(num(tangent, "ci_low") <= 0.90 && num(tangent, "ci_high") >= 0.90);
+    let quat_state = find(&marginals, &[("task", "direct"), ("metric", "final_success_rate"), ("axis", "state_repr"), ("repr", "quat")]);
+    assert_eq!(quat_state["cells"], "4", "a state marginal runs over the 4 actions, RM included");
+
+    // Probability of improvement: tangent actions always beat quat actions, never the reverse.
+    let poi = read_csv(&figs.join("probability_of_improvement.csv"));
+    let better = find(&poi, &[("task", "direct"), ("metric", "final_success_rate"), ("action_repr", "tangent"), ("over_action_repr", "quat")]);
+    assert!((num(better, "probability") - 1.0).abs() < 1e-12 && better["states"] == "2", "{better:?}");
+    let worse = find(&poi, &[("task", "direct"), ("metric", "final_success_rate"), ("action_repr", "quat"), ("over_action_repr", "tangent")]);
+    assert!(num(worse, "probability").abs() < 1e-12, "{worse:?}");
+
+    let summary = std::fs::read_to_string(figs.join("summary.md")).unwrap();
+    assert!(summary.contains("the action representation matters more"), "{summary}");
+    assert!(summary.contains("read 32 finished job(s)"), "{summary}");
+
+    // Heatmaps: every task and metric, PNG and SVG, with both axis labels.
+    for task in ["direct", "pickplace"] {
+        for metric in ["avg_success_rate", "final_success_rate", "final_mean_reward"] {
+            assert!(is_png(&figs.join(format!("heatmap_{task}_{metric}.png"))), "{task} {metric}");
+            let svg = std::fs::read_to_string(figs.join(format!("heatmap_{task}_{metric}.svg"))).unwrap();
+            assert!(svg.contains("action representation") && svg.contains("state representation"));
+        }
+    }
+
+    // The time table: same state and action, plus RM (over both states), beside the paper.
+    let md = std::fs::read_to_string(figs.join("time_table_direct.md")).unwrap();
+    // Tangent's train seconds over seeds: 1.692, 1.88, 2.068 → median 1.88, quartiles 1.786–1.974.
+    assert!(md.contains("| m (tangent) | 3 | 1.88 | 1.79–1.97 | 18.8 | 1.95 |"), "{md}");
+    assert!(md.contains("| S3 (quat) | 3 | 2.59 |"), "{md}");
+    assert!(md.contains("| RM (rm) | 6 | 2.89 |") && md.contains("| 28.9 |"), "{md}");
+    assert!(!md.contains("SO(3) (matrix)"), "matrix ran only as an action with other states: {md}");
+    assert!(md.contains("fake-cpu") && md.contains("Torch threads per run: 1"), "{md}");
+    let tex = std::fs::read_to_string(figs.join("time_table_direct.tex")).unwrap();
+    for needle in ["\\toprule", "\\midrule", "\\bottomrule", "$\\mathfrak{m}$ & 3 & 1.88", "\\mathcal{S}^{3}"] {
+        assert!(tex.contains(needle), "{needle} in {tex}");
+    }
+    assert!(is_png(&figs.join("time_table_direct.png")));
+    // Pick-and-place has no paper time table: no paper column values.
+    let pp = std::fs::read_to_string(figs.join("time_table_pickplace.md")).unwrap();
+    assert!(pp.contains("| m (tangent) | 2 |") && pp.contains("| SO(3) (matrix) | 2 |") && !pp.contains("18.8"), "{pp}");
+
+    // Learning curves: the default combinations that ran; on pickplace the paper's beside them.
+    assert!(is_png(&figs.join("curves_direct.png")) && figs.join("curves_direct.svg").exists());
+    let direct = read_csv(&figs.join("curves_direct.csv"));
+    assert_eq!(direct.len(), 4, "tangent/tangent only (matrix and quat_plus states did not run): {direct:?}");
+    let last = find(&direct, &[("env_steps", "256")]);
+    assert!((num(last, "mean") - 0.92).abs() < 1e-9 && last["seeds"] == "3", "{last:?}");
+    assert!(direct.iter().all(|r| r["source"] == "sweep"));
+    let pick = read_csv(&figs.join("curves_pickplace.csv"));
+    assert_eq!(pick.iter().filter(|r| r["source"] == "sweep").count(), 2 * 2);
+    assert_eq!(pick.iter().filter(|r| r["source"] == "paper").count(), 2 * 80, "the paper's tangent and matrix curves");
+    assert!(is_png(&figs.join("curves_pickplace.png")));
+    let svg = std::fs::read_to_string(figs.join("curves_pickplace.svg")).unwrap();
+    assert!(svg.contains("paper, mean of 5 runs"), "the paper's curves are in the legend");
+}
+
+#[test]
+fn report_is_reproducible_and_counts_unfinished_jobs() {
+    let (dir, results) = sweep("live", SMALL);
+    let first = dir.path().join("first");
+    assert!(report(&results, &first, &[]).status.success());
+    let again = dir.path().join("again");
+    assert!(report(&results, &again, &[]).status.success());
+    for file in ["cells.csv", "marginals.csv", "probability_of_improvement.csv", "time_table_direct.md", "curves_direct.csv"] {
+        assert_eq!(
+            std::fs::read(first.join("live").join(file)).unwrap(),
+            std::fs::read(again.join("live").join(file)).unwrap(),
+            "{file} is the same on a second report"
+        );
+    }
+
+    // As if the sweep were still running: one job without DONE, one failed.
+    std::fs::remove_file(results.join("direct/quat/quat/seed-1/DONE")).unwrap();
+    let failed = results.join("direct/tangent/quat/seed-0");
+    std::fs::remove_file(failed.join("DONE")).unwrap();
+    std::fs::write(failed.join("FAILED.json"), "{}").unwrap();
+    // A stale DONE from other settings does not count either.
+    std::fs::write(results.join("direct/quat/tangent/seed-0/DONE"), "0123456789abcdef\n").unwrap();
+    let figures = dir.path().join("figures");
+    let out = report(&results, &figures, &[]);
+    assert!(out.status.success(), "{}", stderr(&out));
+    assert!(stderr(&out).contains("live: read 5 finished job(s), skipped 3 (2 running or interrupted, 1 failed)"), "{}", stderr(&out));
+    assert_eq!(read_csv(&figures.join("live/jobs.csv")).len(), 5);
+    let cells = read_csv(&figures.join("live/cells.csv"));
+    assert_eq!(find(&cells, &[("state_repr", "quat"), ("action_repr", "quat")])["seeds"], "1");
+    assert_eq!(find(&cells, &[("state_repr", "tangent"), ("action_repr", "tangent")])["seeds"], "2");
+}
+
+#[test]
+fn curves_option_picks_combinations_and_rejects_unknown_names() {
+    let (dir, results) = sweep("pick", SMALL);
+    let figures = dir.path().join("figures");
+    let out = report(&results, &figures, &["--curves", "quat/tangent,quat"]);
+    assert!(out.status.success(), "{}", stderr(&out));
+    let curves = read_csv(&figures.join("pick/curves_direct.csv"));
+    assert_eq!(curves.len(), 2 * 2, "two combinations × two evaluations");
+    assert!(curves.iter().any(|r| r["state_repr"] == "quat" && r["action_repr"] == "tangent"));
+    assert!(curves.iter().any(|r| r["state_repr"] == "quat" && r["action_repr"] == "quat"));
+
+    let out = report(&results, &figures, &["--curves", "matrix/matrix"]);
+    assert!(out.status.success());
+    assert!(stderr(&out).contains("none of the curve combinations (matrix/matrix) ran"), "{}", stderr(&out));
+
+    let out = report(&results, &figures, &["--curves", "tangent/quaternion"]);
+    assert_eq!(out.status.code(), Some(2));
+    assert!(stderr(&out).contains("unknown action representation \"quaternion\""), "{}", stderr(&out));
+}
