@@ -72,6 +72,9 @@ struct RunArgs {
     /// Per-job wall-clock limit in seconds.
     #[arg(long)]
     timeout: Option<u64>,
+    /// Move job directories whose settings changed under RESULTS/replaced/ and run the new settings.
+    #[arg(long)]
+    set_aside_changed: bool,
     /// Python interpreter for the worker (default: $LIERL_PYTHON, ./.venv/bin/python, $VIRTUAL_ENV, python3).
     #[arg(long)]
     python: Option<PathBuf>,
@@ -139,18 +142,34 @@ fn load_grid(path: &Path, results: Option<PathBuf>) -> Result<Grid, BadInput> {
 }
 
 fn classify(grid: &Grid) -> Result<Vec<(Job, JobState)>, BadInput> {
+    classify_or_set_aside(grid, false)
+}
+
+/// The state of every job; a job directory holding other settings is an error, or with
+/// `set_aside` is moved under the results' `replaced/` folder (nothing is deleted) and run anew.
+fn classify_or_set_aside(grid: &Grid, set_aside: bool) -> Result<Vec<(Job, JobState)>, BadInput> {
     let mut states = Vec::new();
     let mut conflicts = Vec::new();
     for job in &grid.jobs {
         match store::state_of(job, &grid.results) {
             Ok(state) => states.push((job.clone(), state)),
+            Err(store::StoreError::Conflict { dir, found, .. }) if set_aside => {
+                let target = grid.results.join("replaced").join(&found);
+                std::fs::create_dir_all(target.parent().expect("has a parent")).map_err(|e| BadInput(e.into()))?;
+                std::fs::rename(&dir, &target).map_err(|e| BadInput(anyhow::anyhow!("moving {} aside: {e}", dir.display())))?;
+                eprintln!("set aside {} (other settings, id {found}) as {}", dir.display(), target.display());
+                states.push((job.clone(), JobState::New));
+            }
             Err(e) => conflicts.push(e.to_string()),
         }
     }
     if !conflicts.is_empty() {
         let n = conflicts.len();
         let shown: Vec<_> = conflicts.into_iter().take(5).collect();
-        return Err(BadInput(anyhow::anyhow!("{n} job(s) cannot be run:\n  {}", shown.join("\n  "))));
+        return Err(BadInput(anyhow::anyhow!(
+            "{n} job(s) cannot be run:\n  {}\n(`lierl run --set-aside-changed` moves such directories under replaced/ and runs the new settings)",
+            shown.join("\n  ")
+        )));
     }
     Ok(states)
 }
@@ -264,7 +283,7 @@ async fn run(args: RunArgs) -> Result<ExitCode, BadInput> {
     let grid = load_grid(&args.grid, args.results)?;
     // Held until this function returns; a second `lierl run` on the same results is refused.
     let _lock = store::lock(&grid.results).map_err(|e| BadInput(anyhow::anyhow!(e)))?;
-    let states = classify(&grid)?;
+    let states = classify_or_set_aside(&grid, args.set_aside_changed)?;
     let (done, partial, new) = counts(&states);
     let todo: Vec<Job> = states.into_iter().filter(|(_, s)| !matches!(s, JobState::Done)).map(|(j, _)| j).collect();
     eprintln!(

@@ -42,22 +42,9 @@ pub struct SweepStatus {
     pub jobs: Vec<JobStatus>,
 }
 
-/// Every directory under `root` holding a job file, sorted.
+/// Every job directory under `root` (see [`store::job_dirs`]).
 pub fn job_dirs(root: &Path) -> std::io::Result<Vec<PathBuf>> {
-    let mut found = Vec::new();
-    let mut stack = vec![root.to_owned()];
-    while let Some(dir) = stack.pop() {
-        for entry in std::fs::read_dir(&dir)? {
-            let entry = entry?;
-            if entry.file_type()?.is_dir() {
-                stack.push(entry.path());
-            } else if entry.file_name() == store::JOB_FILE {
-                found.push(dir.clone());
-            }
-        }
-    }
-    found.sort();
-    Ok(found)
+    store::job_dirs(root).map_err(std::io::Error::other)
 }
 
 pub fn sweep_status(name: &str, results: &Path) -> std::io::Result<SweepStatus> {

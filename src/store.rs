@@ -227,24 +227,39 @@ pub fn read_sweep(dir: &Path) -> Option<SweepRecord> {
     serde_json::from_str(&fs::read_to_string(dir.join(SWEEP_FILE)).ok()?).ok()
 }
 
-/// Every finished job directory under `root` (any depth), sorted.
-pub fn finished_job_dirs(root: &Path) -> Result<Vec<PathBuf>, StoreError> {
+/// Folders under a results directory that never hold jobs of the sweep: jobs whose settings changed
+/// (set aside by `lierl run --set-aside-changed`) and the workers' checkpoints.
+pub const NOT_JOBS: [&str; 2] = ["replaced", "checkpoint"];
+
+/// Every job directory (one holding a job file or a DONE marker) under `root`, at any depth, sorted.
+pub fn job_dirs(root: &Path) -> Result<Vec<PathBuf>, StoreError> {
     let mut found = Vec::new();
     let mut stack = vec![root.to_owned()];
     while let Some(dir) = stack.pop() {
+        let mut is_job = false;
         let entries = fs::read_dir(&dir).map_err(io_err(&dir))?;
         for entry in entries {
             let entry = entry.map_err(io_err(&dir))?;
             let path = entry.path();
             if entry.file_type().map_err(io_err(&path))?.is_dir() {
-                stack.push(path);
-            } else if path.file_name().is_some_and(|n| n == DONE_FILE) {
-                found.push(dir.clone());
+                if !entry.file_name().to_str().is_some_and(|n| NOT_JOBS.contains(&n)) {
+                    stack.push(path);
+                }
+            } else if entry.file_name() == JOB_FILE || entry.file_name() == DONE_FILE {
+                is_job = true;
             }
+        }
+        if is_job {
+            found.push(dir);
         }
     }
     found.sort();
     Ok(found)
+}
+
+/// Every job directory under `root` with a DONE marker, sorted.
+pub fn finished_job_dirs(root: &Path) -> Result<Vec<PathBuf>, StoreError> {
+    Ok(job_dirs(root)?.into_iter().filter(|d| d.join(DONE_FILE).is_file()).collect())
 }
 
 /// Seconds since the Unix epoch as an RFC 3339 UTC timestamp ("2026-12-12T19:03:46Z").

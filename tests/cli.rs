@@ -100,6 +100,12 @@ fn changed_settings_in_the_same_results_dir_are_refused() {
     let out = lierl().arg("run").arg(&grid).output().unwrap();
     assert_eq!(out.status.code(), Some(2));
     assert!(stderr(&out).contains("holds a job with other settings"), "{}", stderr(&out));
+    // Asked for explicitly, the old results are moved aside (kept) and the new settings run.
+    let out = lierl().arg("run").arg(&grid).arg("--set-aside-changed").output().unwrap();
+    assert!(out.status.success(), "{}", stderr(&out));
+    let replaced = std::fs::read_dir(dir.path().join("results/replaced")).unwrap().count();
+    assert_eq!(replaced, 4);
+    assert_eq!(done_dirs(&dir.path().join("results/direct")).len(), 4);
 }
 
 #[test]

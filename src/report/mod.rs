@@ -100,21 +100,7 @@ fn job_id_in(path: &Path) -> Option<String> {
 /// Walk a sweep's results directory for job directories (those with a job file or a `DONE`).
 pub fn scan_jobs(sweep_dir: &Path) -> Result<JobScan> {
     let mut scan = JobScan::default();
-    let mut stack = vec![sweep_dir.to_owned()];
-    while let Some(dir) = stack.pop() {
-        let mut is_job = false;
-        for entry in fs::read_dir(&dir).with_context(|| format!("reading {}", dir.display()))? {
-            let entry = entry.with_context(|| format!("reading {}", dir.display()))?;
-            let path = entry.path();
-            if entry.file_type().with_context(|| format!("reading {}", path.display()))?.is_dir() {
-                stack.push(path);
-            } else if path.file_name().is_some_and(|n| n == store::JOB_FILE || n == store::DONE_FILE) {
-                is_job = true;
-            }
-        }
-        if !is_job {
-            continue;
-        }
+    for dir in store::job_dirs(sweep_dir)? {
         // As `store::state_of`: only a DONE holding the job's id counts (a stale DONE from other
         // settings does not); the worker writes it after its metrics, so those are complete.
         let done = fs::read_to_string(dir.join(store::DONE_FILE)).ok().map(|t| t.trim().to_string());

@@ -1,0 +1,188 @@
+"""Benchmark: a task-A run (tangent/tangent) through the lierl worker against a plain SB3 baseline
+with the same hyperparameters (SB3 DDPG + HerReplayBuffer + a numpy/scipy gymnasium env in a
+DummyVecEnv, no wheel), side by side in one run, each as its own process pinned like lierl pins a
+worker. Also: how much of the worker's run is outside the gradient updates, and the GFLOP/s of the
+updates against this machine's measured float32 matmul rate. Writes results/worker.md.
+
+The budget defaults to the paper's 200,000 env steps (about 5 minutes per run on 2 cores);
+LIERL_BENCH_WORKER_STEPS makes it shorter for a quick look (the table says which budget ran).
+"""
+
+from __future__ import annotations
+
+import json
+import math
+import os
+import subprocess
+import sys
+import tempfile
+import time
+from pathlib import Path
+
+OUT = Path(__file__).parent / "results" / "worker.md"
+STEPS = int(os.environ.get("LIERL_BENCH_WORKER_STEPS", "200000"))
+HIDDEN = [256, 256, 256]
+BATCH = 4096
+GRADIENT_STEPS_PER_1600 = 40
+
+
+def paper_job(steps: int) -> dict:
+    return {
+        "schema_version": 1, "job_id": "bench000000000000", "sweep": "bench", "task": "direct",
+        "state_repr": "tangent", "action_repr": "tangent", "seed": 0, "total_steps": steps,
+        "algorithm": {
+            "name": "ddpg", "n_envs": 32, "train_freq": 1600, "gradient_steps": GRADIENT_STEPS_PER_1600,
+            "learning_starts": 0, "batch_size": BATCH, "learning_rate": 1e-3, "tau": 0.05, "gamma": 0.98,
+            "net_arch": HIDDEN, "buffer_size": steps, "her_n_sampled_goal": 4, "noise_sigma": 0.2,
+            "noise_uniform_prob": 0.3, "td_target_clamp": True, "grad_clip_norm": 5.0,
+            "target_update": "per_train_call", "device": "cpu",
+        },
+        "env": {"max_angle": 0.1 * math.pi, "success_threshold": 0.1, "episode_steps": 50,
+                "tangent_scale": math.pi / math.sqrt(3)},
+        "eval": {"every": 6400, "episodes": 160},
+        "checkpoint": {"every": 32000},
+    }
+
+
+BASELINE = r'''
+import json, math, sys, time
+import gymnasium as gym
+import numpy as np
+import torch
+from gymnasium import spaces
+from scipy.spatial.transform import Rotation as R
+from stable_baselines3 import DDPG, HerReplayBuffer
+from stable_baselines3.common.logger import Logger
+from stable_baselines3.common.noise import NormalActionNoise
+from stable_baselines3.common.vec_env import DummyVecEnv
+
+torch.set_num_threads(len(__import__("os").sched_getaffinity(0)))
+steps = int(sys.argv[1])
+SCALE, LIMIT, THRESH = math.sqrt(3) / math.pi, 0.1 * math.pi, 0.1
+
+class Direct(gym.Env):
+    """Task A in numpy/scipy: tangent observations, tangent actions, geodesic truncation."""
+    def __init__(self):
+        box = spaces.Box(-math.sqrt(3), math.sqrt(3), (3,), np.float32)
+        self.observation_space = spaces.Dict({"observation": box, "achieved_goal": box, "desired_goal": box})
+        self.action_space = spaces.Box(-1, 1, (3,), np.float32)
+    def _obs(self):
+        s = (self.s.as_rotvec() * SCALE).astype(np.float32)
+        return {"observation": s, "achieved_goal": s.copy(), "desired_goal": (self.g.as_rotvec() * SCALE).astype(np.float32)}
+    def reset(self, *, seed=None, options=None):
+        super().reset(seed=seed)
+        self.s, self.g, self.t = R.random(random_state=self.np_random), R.random(random_state=self.np_random), 0
+        return self._obs(), {}
+    def step(self, a):
+        delta = R.from_rotvec(np.asarray(a, np.float64) * (math.pi / math.sqrt(3))).as_rotvec()
+        angle = np.linalg.norm(delta)
+        if angle > LIMIT:
+            delta *= LIMIT / angle
+        self.s = self.s * R.from_rotvec(delta)
+        self.t += 1
+        r = 0.0 if (self.s.inv() * self.g).magnitude() <= THRESH else -1.0
+        return self._obs(), r, False, self.t >= 50, {"is_success": r == 0.0}
+    def compute_reward(self, achieved, desired, info):
+        a, d = R.from_rotvec(np.asarray(achieved).reshape(-1, 3) / SCALE), R.from_rotvec(np.asarray(desired).reshape(-1, 3) / SCALE)
+        return np.where((a.inv() * d).magnitude() <= THRESH, 0.0, -1.0).astype(np.float32)
+
+env = DummyVecEnv([Direct for _ in range(32)])
+model = DDPG("MultiInputPolicy", env, learning_rate=1e-3, buffer_size=steps, learning_starts=0, batch_size=4096,
+             tau=0.05, gamma=0.98, train_freq=(50, "step"), gradient_steps=40, replay_buffer_class=HerReplayBuffer,
+             replay_buffer_kwargs={"n_sampled_goal": 4, "goal_selection_strategy": "future"},
+             action_noise=NormalActionNoise(np.zeros(3), 0.2 * np.ones(3)), policy_kwargs={"net_arch": [256, 256, 256]},
+             seed=0, device="cpu", verbose=0)
+model.set_logger(Logger(None, []))
+train_seconds = 0.0
+original = model.train
+def timed(*args, **kwargs):
+    global train_seconds
+    t = time.perf_counter(); original(*args, **kwargs); train_seconds += time.perf_counter() - t
+model.train = timed
+start = time.perf_counter()
+model.learn(total_timesteps=steps)
+print(json.dumps({"wall_seconds": time.perf_counter() - start, "train_seconds": train_seconds}))
+'''
+
+
+def pinned(cmd: list[str]) -> subprocess.CompletedProcess:
+    cores = sorted(os.sched_getaffinity(0))[:2]
+    env = {**os.environ, "OMP_NUM_THREADS": str(len(cores)), "MKL_NUM_THREADS": str(len(cores))}
+    return subprocess.run(["taskset", "-c", ",".join(map(str, cores)), *cmd], capture_output=True, text=True, env=env)
+
+
+def matmul_gflops() -> float:
+    import torch
+
+    torch.set_num_threads(len(sorted(os.sched_getaffinity(0))[:2]))
+    a, b = torch.randn(BATCH, 256), torch.randn(256, 256)
+    for _ in range(10):
+        a @ b
+    n, start = 200, time.perf_counter()
+    for _ in range(n):
+        a @ b
+    return 2 * BATCH * 256 * 256 * n / (time.perf_counter() - start) / 1e9
+
+
+def update_flops() -> float:
+    """FLOPs of one DDPG gradient step: 4 actor and 7 critic forward passes' worth per sample."""
+    def forward(sizes):
+        return sum(2 * i * o for i, o in zip(sizes, sizes[1:]))
+    actor = forward([6, *HIDDEN, 3])
+    critic = forward([9, *HIDDEN, 1])
+    return BATCH * (4 * actor + 7 * critic)
+
+
+def main() -> int:
+    tmp = Path(tempfile.mkdtemp(prefix="lierl-bench-worker-"))
+    job_path = tmp / "job.json"
+    job_path.write_text(json.dumps(paper_job(STEPS)))
+    start = time.perf_counter()
+    worker = pinned([sys.executable, "-m", "lierl_worker", "run", "--job", str(job_path)])
+    worker_wall = time.perf_counter() - start
+    if worker.returncode != 0:
+        raise SystemExit(f"worker failed:\n{worker.stderr[-3000:]}")
+    result = json.loads((tmp / "result.json").read_text())
+    baseline_proc = pinned([sys.executable, "-c", BASELINE, str(STEPS)])
+    if baseline_proc.returncode != 0:
+        raise SystemExit(f"baseline failed:\n{baseline_proc.stderr[-3000:]}")
+    baseline = json.loads(baseline_proc.stdout.strip().splitlines()[-1])
+    gflops_peak = matmul_gflops()
+    updates = STEPS // 1600 * GRADIENT_STEPS_PER_1600
+    achieved = update_flops() * updates / result["train_seconds"] / 1e9
+    outside = 1 - result["train_seconds"] / result["wall_seconds"]
+    ratio = result["wall_seconds"] / baseline["wall_seconds"]
+    lines = [
+        "# Worker vs plain SB3",
+        "",
+        "Written by `python_workers/benchmarks/bench_worker.py` (`make bench`): task A, tangent state and action,",
+        f"{STEPS:,} env steps (paper: 200,000), the authors' settings (32 envs, 40 gradient steps per 1,600 env steps,",
+        "batch 4,096, 3×256 networks), both runs pinned to the same 2 cores, one after the other in one run.",
+        "The baseline is SB3 DDPG + HerReplayBuffer + a numpy/scipy env in a DummyVecEnv (Gaussian noise, SB3's",
+        "per-step target update), so the worker does the same number of gradient updates.",
+        "",
+        "| | wall s | train s | outside updates |",
+        "|---|---|---|---|",
+        f"| lierl worker | {result['wall_seconds']:.1f} | {result['train_seconds']:.1f} | {outside:.1%} "
+        f"(rollout {result['rollout_seconds']:.1f} s, eval {result['eval_seconds']:.1f} s, checkpoint "
+        f"{result.get('checkpoint_seconds', 0):.1f} s) |",
+        f"| plain SB3 baseline | {baseline['wall_seconds']:.1f} | {baseline['train_seconds']:.1f} | "
+        f"{1 - baseline['train_seconds'] / baseline['wall_seconds']:.1%} (no evaluations) |",
+        "",
+        f"- Wall-time ratio worker / baseline: **{ratio:.2f}×** (target ≤ 0.8×: {'met' if ratio <= 0.8 else 'missed'}).",
+        f"- Outside the gradient updates: **{outside:.1%}** of the worker's run (target < 10 %: "
+        f"{'met' if outside < 0.10 else 'missed'}).",
+        f"- Gradient updates: {achieved:.1f} GFLOP/s achieved ({updates:,} updates × {update_flops() / 1e9:.2f} GFLOP) "
+        f"against {gflops_peak:.1f} GFLOP/s measured for a float32 4096×256 · 256×256 matmul on the same cores "
+        f"({achieved / gflops_peak:.0%}).",
+        f"- Final success rate of the worker's run: {result['final_success_rate']:.3f}.",
+    ]
+    text = "\n".join(lines) + "\n"
+    OUT.parent.mkdir(parents=True, exist_ok=True)
+    OUT.write_text(text)
+    print(text)
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
