@@ -3,10 +3,11 @@
 A checkpoint is taken between two training intervals (after a training call, before the next rollout),
 the one point of SB3's learn loop with no half-done step. It holds everything the rest of the run
 depends on: the networks and their Adam states, the HER replay buffer (with its episode bookkeeping, so
-unfinished episodes go on), the counters, the last observation, the training envs' orientations, goals,
-step counts and generator, every random generator in play (exploration, numpy's global one that HER
-samples with, torch's, Python's), the evaluation rows so far and the seconds spent. Restored into a
-freshly built model, the run continues bit for bit (on CPU, with the same torch thread count).
+unfinished episodes go on), the counters, the last observation, the training envs' state (orientations
+or, for task B, every copy's MuJoCo integration state; goals, step counts and generator), every random
+generator in play (exploration, numpy's global one that HER samples with, torch's, Python's), the
+evaluation rows so far and the seconds spent. Restored into a freshly built model, the run continues
+bit for bit (on CPU, with the same torch thread count).
 
 Layout: ``DIR/checkpoint/step-<env steps>/`` holding ``state.pt`` and ``replay_buffer.pkl``. Each is
 written as ``step-<n>.tmp/``, flushed to disk, renamed (atomic), and only then are older ones removed,
@@ -29,7 +30,7 @@ import torch
 CHECKPOINT_DIR = "checkpoint"
 STATE_FILE = "state.pt"
 BUFFER_FILE = "replay_buffer.pkl"
-FORMAT_VERSION = 1
+FORMAT_VERSION = 2  # 2: task A's env generator is the wheel's (was numpy's); older ones start over
 _COMPLETE = re.compile(r"step-(\d+)")
 
 # The model's counters and bookkeeping that SB3's learn loop and the paper's updates read.
@@ -98,23 +99,28 @@ def find(job) -> dict[str, Any] | None:
 
 
 def env_state(env) -> dict[str, Any]:
-    """The training VecEnv's dynamic state, read from its batched core (task A's `DirectOrientationCore`)."""
+    """The training VecEnv's dynamic state: its own ``get_state()`` where it has one (task B's physics),
+    else read from its batched core (task A's `DirectOrientationCore`)."""
+    if hasattr(env, "get_state"):
+        return env.get_state()
     core = env.core
     return {
-        "state": core.state.copy(), "goal": core.goal.copy(), "t": core.t.copy(),
-        "rng": core.rng.bit_generator.state,
+        "state": core.state, "goal": core.goal, "t": core.t,  # the core hands out copies
+        "rng": core.rng_state,  # the wheel's generator: ((4 xoshiro256++ words), spare normal)
     }
 
 
 def set_env_state(env, saved: dict[str, Any]) -> None:
+    if hasattr(env, "set_state"):
+        env.set_state(saved)
+        return
     core = env.core
     if saved["state"].shape != core.state.shape:
         raise ValueError(f"checkpoint has {saved['state'].shape[0]} envs, the job {core.state.shape[0]}")
-    core.state = saved["state"].copy()
-    core.goal = saved["goal"].copy()
-    core.t = saved["t"].copy()
-    core.rng = np.random.default_rng()
-    core.rng.bit_generator.state = saved["rng"]
+    core.state = saved["state"]  # copied in, bit for bit
+    core.goal = saved["goal"]
+    core.t = saved["t"]
+    core.rng_state = saved["rng"]
 
 
 def _rng_states(model) -> dict[str, Any]:

@@ -64,12 +64,15 @@ def _pin_threads() -> int:
 
 
 def make_vec_env_factory(job: Job):
-    if job.task != "direct":
-        raise JobError(f"task: {job.task!r} is not implemented in this worker yet (only 'direct')")
-    from lierl_worker.envs.direct import DirectOrientationVecEnv
+    if job.task == "direct":
+        from lierl_worker.envs.direct import DirectOrientationVecEnv as VecEnvClass
+    elif job.task == "arm":
+        from lierl_worker.envs.arm import ArmOrientationVecEnv as VecEnvClass
+    else:
+        raise JobError(f"task: {job.task!r} is not implemented in this worker yet (only 'direct' and 'arm')")
 
     def make(n: int):
-        return DirectOrientationVecEnv(
+        return VecEnvClass(
             n,
             state_repr=job.state_repr,
             action_repr=job.action_repr,

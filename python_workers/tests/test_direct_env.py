@@ -1,8 +1,11 @@
-"""Task A (direct orientation control): both env checkers, dynamics, rewards and truncation."""
+"""Task A (direct orientation control): both env checkers, dynamics, rewards and truncation, and the
+wheel's batched stepper against a numpy/scipy reference, autoreset and determinism."""
 
+import importlib.util
 import itertools
 import json
 import math
+from pathlib import Path
 
 import gymnasium as gym
 import lierl_orientation as lo
@@ -102,3 +105,119 @@ def test_observations_use_the_authors_scaling():
     env = DirectOrientationVecEnv(8, state_repr="euler")
     obs = env.reset()
     assert np.all(np.abs(obs["observation"]) <= 1.0)
+
+
+# --- the wheel's batched stepper against the numpy/scipy reference --------------------------------
+
+def _load_reference():
+    """The numpy/scipy task A of the environment benchmark: testing against it also proves the
+    benchmark compares like with like."""
+    path = Path(__file__).resolve().parents[1] / "benchmarks" / "bench_envs.py"
+    spec = importlib.util.spec_from_file_location("bench_envs", path)
+    module = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(module)
+    return module
+
+
+reference = _load_reference()
+
+
+def _random_actions(env, rng):
+    space = env.action_space
+    return rng.uniform(space.low, space.high, (env.num_envs, space.shape[0])).astype(np.float32)
+
+
+@pytest.mark.parametrize("state_repr,action_repr", PAIRS)
+def test_the_wheel_steps_as_the_numpy_scipy_reference(state_repr, action_repr):
+    n, steps = 16, 5
+    env = DirectOrientationVecEnv(n, state_repr=state_repr, action_repr=action_repr, episode_steps=steps)
+    env.seed(7)
+    env.reset()
+    core, rng = env.core, np.random.default_rng(0)
+    for _ in range(2 * steps + 2):
+        state, goal, t = core.state, core.goal, core.t
+        actions = _random_actions(env, rng)
+        after, angle, reward = reference.dynamics(
+            state, goal, actions.astype(np.float64), action_repr, core.max_angle, core.tangent_scale,
+            core.success_threshold)
+        final_obs, goal_obs = reference.encode(after, state_repr), reference.encode(goal, state_repr)
+
+        obs, rewards, dones, infos = env.step(actions)
+
+        np.testing.assert_array_equal(rewards, reward)
+        np.testing.assert_array_equal(dones, t + 1 >= steps)
+        np.testing.assert_allclose([info["angle"] for info in infos], angle, rtol=0, atol=1e-9)
+        assert [info["is_success"] for info in infos] == (reward == 0).tolist()
+        kept, reset = ~dones, np.flatnonzero(dones)
+        np.testing.assert_allclose(core.state[kept], after[kept], rtol=0, atol=1e-9)
+        for key, expected in (("observation", final_obs), ("achieved_goal", final_obs), ("desired_goal", goal_obs)):
+            np.testing.assert_allclose(obs[key][kept], expected[kept], rtol=0, atol=2e-6)  # float32
+            for i in reset:  # autoreset: the true final observation is in the info
+                np.testing.assert_allclose(infos[i]["terminal_observation"][key], expected[i], rtol=0, atol=2e-6)
+        for i in reset:
+            assert infos[i]["TimeLimit.truncated"]
+        assert all("terminal_observation" not in infos[i] for i in np.flatnonzero(kept))
+        # ... and the returned observation is the new episode's first.
+        assert (core.t[reset] == 0).all() and (core.t[kept] == t[kept] + 1).all()
+        np.testing.assert_array_equal(obs["observation"][reset], core.encode(core.state[reset]))
+        np.testing.assert_array_equal(obs["desired_goal"][reset], core.encode(core.goal[reset]))
+        np.testing.assert_array_equal(obs["achieved_goal"], obs["observation"])
+
+
+def _trajectory(env, steps, rng):
+    out = [env.reset()["observation"].copy()]
+    for _ in range(steps):
+        obs, reward, done, _ = env.step(_random_actions(env, rng))
+        out += [obs["observation"].copy(), obs["desired_goal"].copy(), reward.copy(), done.copy()]
+    return out
+
+
+def test_a_seed_fixes_every_step_and_the_generator_state_resumes_exactly():
+    def run(seed):
+        env = DirectOrientationVecEnv(8, state_repr="quat", action_repr="rm", episode_steps=4)
+        env.seed(seed)
+        return _trajectory(env, 13, np.random.default_rng(1))
+
+    first, again, other = run(3), run(3), run(4)
+    assert all(np.array_equal(a, b) for a, b in zip(first, again))
+    assert not np.array_equal(first[0], other[0])
+
+    # The state the checkpoint saves (state, goal, t, generator) continues a run bit for bit.
+    env, resumed = (DirectOrientationVecEnv(8, state_repr="quat", action_repr="rm", episode_steps=4) for _ in range(2))
+    env.seed(5)
+    _trajectory(env, 6, np.random.default_rng(2))
+    resumed.core.state, resumed.core.goal, resumed.core.t = env.core.state, env.core.goal, env.core.t
+    resumed.core.rng_state = env.core.rng_state
+    for _ in range(9):
+        actions = _random_actions(env, np.random.default_rng(3))
+        a, b = env.step(actions), resumed.step(actions)
+        assert all(np.array_equal(a[0][k], b[0][k]) for k in a[0])
+        assert np.array_equal(a[1], b[1]) and np.array_equal(a[2], b[2])
+    assert np.array_equal(env.core.state, resumed.core.state)
+
+
+def test_the_wheel_stepper_rejects_bad_input_and_changes_nothing():
+    batch = lo.DirectOrientationBatch(4, "matrix", "tangent", seed=0)
+    obs = np.zeros((3, 4, 9), dtype=np.float32)
+    term, rewards, dones, angles = np.zeros_like(obs), np.zeros(4, np.float32), np.zeros(4, bool), np.zeros(4)
+    batch.reset(obs)
+    state, t = batch.state, batch.t
+    actions = np.zeros((4, 3))
+    actions[2, 1] = np.nan
+    with pytest.raises(ValueError, match="non-finite"):
+        batch.step(actions, obs, rewards, dones, angles, term)
+    with pytest.raises(ValueError, match=r"actions: expected shape \(4, 3\)"):
+        batch.step(np.zeros((4, 4)), obs, rewards, dones, angles, term)
+    with pytest.raises(TypeError, match="float32"):
+        batch.step(np.zeros((4, 3)), obs.astype(np.float64), rewards, dones, angles, term)
+    with pytest.raises(ValueError, match="terminal_observations"):
+        batch.step(np.zeros((4, 3)), obs, rewards, dones, angles, obs)  # the same buffer twice
+    frozen = obs.copy()
+    frozen.flags.writeable = False
+    with pytest.raises(ValueError, match="observations"):
+        batch.step(np.zeros((4, 3)), frozen, rewards, dones, angles, term)
+    assert np.array_equal(batch.state, state) and np.array_equal(batch.t, t)
+    with pytest.raises(ValueError, match="episode_steps"):
+        lo.DirectOrientationBatch(4, episode_steps=0)
+    with pytest.raises(ValueError, match="rng_state"):
+        batch.rng_state = ((0, 0, 0, 0), None)

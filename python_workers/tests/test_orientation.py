@@ -563,6 +563,7 @@ def test_stub_matches_module():
     tree = ast.parse(stub.read_text())
     names = {n.name for n in tree.body if isinstance(n, ast.FunctionDef)}
     names |= {n.target.id for n in tree.body if isinstance(n, ast.AnnAssign)}
+    names |= {n.name for n in tree.body if isinstance(n, ast.ClassDef)}
     exported = {n for n in dir(lo._core) if not n.startswith("__") or n == "__version__"}
     assert names == exported
     assert (stub.parent / "py.typed").exists()

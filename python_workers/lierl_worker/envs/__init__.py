@@ -10,3 +10,5 @@ def register() -> None:
 
     if "lierl/DirectOrientation-v0" not in gym.registry:
         gym.register(id="lierl/DirectOrientation-v0", entry_point="lierl_worker.envs.direct:DirectOrientationEnv")
+    if "lierl/ArmOrientation-v0" not in gym.registry:
+        gym.register(id="lierl/ArmOrientation-v0", entry_point="lierl_worker.envs.arm:ArmOrientationEnv")

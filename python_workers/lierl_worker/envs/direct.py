@@ -1,9 +1,11 @@
 """Task A, direct orientation control (SPEC §3 A): the state is an orientation, the action rotates it.
 
-This module owns the task's dynamics, reward and observation encoding, in two forms that share one
-batched core: `DirectOrientationVecEnv`, an SB3 `VecEnv` stepping n copies in one call each to the
-orientation wheel (what training uses), and `DirectOrientationEnv`, the single gymnasium goal
-environment registered as ``lierl/DirectOrientation-v0``. All orientation math is in the wheel.
+This module owns the task's spaces and its Python faces, in two forms that share one batched core:
+`DirectOrientationVecEnv`, an SB3 `VecEnv` stepping n copies in a single call to the orientation
+wheel's `DirectOrientationBatch` (action map, truncation, reward, autoreset and observation encoding
+all in Rust; what training uses), and `DirectOrientationEnv`, the single gymnasium goal environment
+registered as ``lierl/DirectOrientation-v0`` (the same core with n = 1, no autoreset). All
+orientation math is in the wheel.
 """
 
 from __future__ import annotations
@@ -43,7 +45,13 @@ def action_space(action_repr: str) -> spaces.Box:
 
 
 class DirectOrientationCore:
-    """n copies of task A as arrays: orientations and goals as (n, 4) quaternions (x, y, z, w)."""
+    """n copies of task A: a thin view of the wheel's `DirectOrientationBatch` (`batch`), which holds
+    the orientations and goals as (n, 4) quaternions (x, y, z, w), the step counters and the
+    generator, and steps every copy in one call.
+
+    `state`, `goal` and `t` read as copies and can be assigned (bit for bit: checkpoints resume
+    exactly); `rng_state` is the generator's state, assignable likewise.
+    """
 
     render_mode = None  # nothing to render; SB3 asks
 
@@ -71,30 +79,63 @@ class DirectOrientationCore:
         self.episode_steps = int(episode_steps)
         self.tangent_scale = float(tangent_scale)
         self.bound = observation_bound(state_repr)
-        self.state = np.tile(np.array([0.0, 0.0, 0.0, 1.0]), (n, 1))
-        self.goal = self.state.copy()
-        self.t = np.zeros(n, dtype=np.int64)
-        self.rng = np.random.default_rng()
+        self.batch = lo.DirectOrientationBatch(
+            n, state_repr, action_repr, self.max_angle, self.success_threshold, self.episode_steps,
+            self.tangent_scale,
+        )
+        self.obs_shape = (3, n, lo.size(state_repr))
+        # The final observations of the copies reset in a step; read (copied) only on such steps.
+        self.terminal = np.zeros(self.obs_shape, dtype=np.float32)
+
+    @property
+    def state(self) -> np.ndarray:
+        return self.batch.state
+
+    @state.setter
+    def state(self, value: np.ndarray) -> None:
+        self.batch.state = value
+
+    @property
+    def goal(self) -> np.ndarray:
+        return self.batch.goal
+
+    @goal.setter
+    def goal(self, value: np.ndarray) -> None:
+        self.batch.goal = value
+
+    @property
+    def t(self) -> np.ndarray:
+        return self.batch.t
+
+    @t.setter
+    def t(self, value: np.ndarray) -> None:
+        self.batch.t = np.asarray(value, dtype=np.int64).tolist()
+
+    @property
+    def rng_state(self):
+        return self.batch.rng_state
+
+    @rng_state.setter
+    def rng_state(self, value) -> None:
+        self.batch.rng_state = value
 
     def seed(self, seed: int | None) -> None:
-        self.rng = np.random.default_rng(seed)
+        self.batch.seed(seed)
 
-    def _random_quats(self, k: int) -> np.ndarray:
-        return lo.random_quat(k, int(self.rng.integers(2**63 - 1)))
-
-    def reset(self, index: np.ndarray | slice = slice(None)) -> None:
-        k = len(self.t[index])
-        self.state[index] = self._random_quats(k)
-        self.goal[index] = self._random_quats(k)
-        self.t[index] = 0
+    def reset(self) -> np.ndarray:
+        """New uniform states and goals in every copy; their first observations, (3, n, d)."""
+        obs = np.empty(self.obs_shape, dtype=np.float32)
+        self.batch.reset(obs)
+        return obs
 
     def encode(self, quats: np.ndarray) -> np.ndarray:
         obs = lo.from_quat(quats, self.state_repr, observation=True).astype(np.float32)
         return np.clip(obs, -self.bound, self.bound, out=obs)
 
     def observation(self) -> dict[str, np.ndarray]:
-        current = self.encode(self.state)
-        return {"observation": current, "achieved_goal": current.copy(), "desired_goal": self.encode(self.goal)}
+        obs = np.empty(self.obs_shape, dtype=np.float32)
+        self.batch.observe(obs)
+        return as_dict(obs)
 
     def reward_from_quats(self, state: np.ndarray, goal: np.ndarray) -> np.ndarray:
         angle = lo.distance(state, goal)
@@ -106,20 +147,38 @@ class DirectOrientationCore:
         desired = lo.to_quat(np.asarray(desired_goal, dtype=np.float64), self.state_repr, observation=True)
         return self.reward_from_quats(achieved, desired)
 
-    def step(self, actions: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-        """Apply one action per copy; return (reward, angle to goal, truncated)."""
-        actions = np.asarray(actions, dtype=np.float64).reshape(self.n, -1)
-        self.state = lo.apply_action(
-            self.state, actions, self.action_repr, self.max_angle, tangent_scale=self.tangent_scale
-        )
-        self.t += 1
-        angle = lo.distance(self.state, self.goal)
-        reward = np.where(angle <= self.success_threshold, 0.0, -1.0).astype(np.float32)
-        return reward, angle, self.t >= self.episode_steps
+    def step(self, actions: np.ndarray, autoreset: bool = True):
+        """One action per copy, in one call to the wheel: (observations (3, n, d), reward, truncated,
+        angle to the goal, copies reset). Reward, truncation and angle are those of the step, before
+        any reset; with `autoreset` the finished copies start over and their final observations are
+        in `self.terminal`."""
+        n = self.n
+        obs = np.empty(self.obs_shape, dtype=np.float32)
+        reward = np.empty(n, dtype=np.float32)
+        done = np.empty(n, dtype=np.bool_)
+        angle = np.empty(n, dtype=np.float64)
+        actions = np.asarray(actions)
+        if actions.ndim != 2:
+            actions = actions.reshape(n, -1)
+        try:
+            resets = self.batch.step(actions, obs, reward, done, angle, self.terminal, autoreset)
+        except TypeError:  # a dtype other than float32/float64 (ints, say): as float64
+            resets = self.batch.step(actions.astype(np.float64), obs, reward, done, angle, self.terminal, autoreset)
+        return obs, reward, done, angle, resets
+
+
+def as_dict(obs: np.ndarray) -> dict[str, np.ndarray]:
+    """A (3, n, d) observation buffer as the goal-environment dict of its three (n, d) parts."""
+    return {"observation": obs[0], "achieved_goal": obs[1], "desired_goal": obs[2]}
 
 
 class DirectOrientationVecEnv(VecEnv):
-    """n parallel task-A environments stepped in one batched call; autoreset keeps the final observation."""
+    """n parallel task-A environments stepped in one batched call; autoreset keeps the final observation.
+
+    Infos hold ``is_success`` and ``angle`` (to the goal, after the step) for every copy, plus
+    ``terminal_observation`` and ``TimeLimit.truncated`` for those that finished: what SB3's
+    off-policy loop (success buffer, next observations, timeouts) and the evaluation read.
+    """
 
     def __init__(self, n_envs: int, **task: Any):
         self.core = DirectOrientationCore(n_envs, **task)
@@ -138,29 +197,27 @@ class DirectOrientationVecEnv(VecEnv):
         if seed is not None:
             self.core.seed(seed)
         self._reset_seeds()
-        self.core.reset()
-        return self.core.observation()
+        return as_dict(self.core.reset())
 
     def step_async(self, actions: np.ndarray) -> None:
         self._actions = actions
 
     def step_wait(self):
-        reward, angle, truncated = self.core.step(self._actions)
-        obs = self.core.observation()
+        obs, reward, done, angle, resets = self.core.step(self._actions)
+        # Fresh dicts every step (callers may keep them), built from Python lists: the cheapest way.
         infos: list[dict[str, Any]] = [
-            {"is_success": bool(r == 0.0), "angle": float(a)} for r, a in zip(reward, angle)
+            {"is_success": success, "angle": a}
+            for success, a in zip((reward == 0.0).tolist(), angle.tolist())
         ]
-        done = truncated.copy()
-        if done.any():
-            finished = np.flatnonzero(done)
-            for i in finished:
-                infos[i]["terminal_observation"] = {key: value[i].copy() for key, value in obs.items()}
-                infos[i]["TimeLimit.truncated"] = True
-            self.core.reset(finished)
-            fresh = self.core.observation()
-            for key in obs:
-                obs[key][finished] = fresh[key][finished]
-        return obs, reward, done, infos
+        if resets:
+            terminal = self.core.terminal.copy()  # rows of the finished copies; views below share it
+            for i in np.flatnonzero(done).tolist():
+                info = infos[i]
+                info["terminal_observation"] = {
+                    "observation": terminal[0, i], "achieved_goal": terminal[1, i], "desired_goal": terminal[2, i],
+                }
+                info["TimeLimit.truncated"] = True
+        return as_dict(obs), reward, done, infos
 
     def close(self) -> None:
         pass
@@ -203,19 +260,20 @@ class DirectOrientationEnv(gym.Env):
         )
         self.action_space = action_space(self.core.action_repr)
 
-    def _obs(self) -> dict[str, np.ndarray]:
-        return {key: value[0] for key, value in self.core.observation().items()}
+    @staticmethod
+    def _obs(obs: np.ndarray) -> dict[str, np.ndarray]:
+        return {"observation": obs[0, 0], "achieved_goal": obs[1, 0], "desired_goal": obs[2, 0]}
 
     def reset(self, *, seed: int | None = None, options: dict | None = None):
         super().reset(seed=seed)
-        self.core.rng = self.np_random
-        self.core.reset()
-        return self._obs(), {}
+        if seed is not None:
+            self.core.seed(seed)  # unseeded, the wheel's generator goes on (seeded from the OS at first)
+        return self._obs(self.core.reset()), {}
 
     def step(self, action):
-        reward, angle, truncated = self.core.step(np.asarray(action)[None])
+        obs, reward, truncated, angle, _ = self.core.step(np.asarray(action).reshape(1, -1), autoreset=False)
         info = {"is_success": bool(reward[0] == 0.0), "angle": float(angle[0])}
-        return self._obs(), float(reward[0]), False, bool(truncated[0]), info
+        return self._obs(obs), float(reward[0]), False, bool(truncated[0]), info
 
     def compute_reward(self, achieved_goal, desired_goal, info):
         reward = self.core.compute_reward(achieved_goal, desired_goal)

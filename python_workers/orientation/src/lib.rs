@@ -1,7 +1,8 @@
 //! lierl-orientation: orientation representations on SO(3) for the lierl study — conversions
 //! between the six state representations, Exp/Log and the group operations, projection of raw
 //! network outputs onto each manifold, the seven action maps with max-angle truncation, and seeded
-//! uniform random rotations.
+//! uniform random rotations; and task A (direct orientation control) as a batch of environments
+//! stepped in one call (`direct`).
 //!
 //! The core is plain Rust on f64 and flat slices; it knows nothing of Python. The `python` feature
 //! adds the bindings (module `lierl_orientation._core`, see `python.rs`).
@@ -17,6 +18,7 @@
 
 pub mod action;
 pub mod batch;
+pub mod direct;
 pub mod error;
 pub mod project;
 pub mod quat;

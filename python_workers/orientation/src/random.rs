@@ -33,6 +33,21 @@ impl Rng {
         Rng { s, spare: None }
     }
 
+    /// The generator's whole state: the four xoshiro words and the spare Box–Muller normal.
+    /// [`Rng::from_state`] of it continues the stream exactly (checkpoints).
+    pub fn state(&self) -> ([u64; 4], Option<f64>) {
+        (self.s, self.spare)
+    }
+
+    /// A generator continuing from a [`Rng::state`]; None for the all-zero words, which
+    /// xoshiro never reaches (it would output zeros forever).
+    pub fn from_state(s: [u64; 4], spare: Option<f64>) -> Option<Self> {
+        if s == [0; 4] {
+            return None;
+        }
+        Some(Rng { s, spare })
+    }
+
     pub fn next_u64(&mut self) -> u64 {
         let s = &mut self.s;
         let result = s[0].wrapping_add(s[3]).rotate_left(23).wrapping_add(s[0]);

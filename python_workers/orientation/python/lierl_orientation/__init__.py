@@ -36,6 +36,14 @@ Python API::
     project(raw, repr)                             # (..., size(repr)) -> (..., size(repr))
     apply_action(q, action, action_repr, max_angle, tangent_scale=DEFAULT_TANGENT_SCALE)
     random_quat(n, seed)                           # (n, 4) float64
+
+Task A (direct orientation control) for n environments, stepped in one call (see its docstring)::
+
+    batch = DirectOrientationBatch(n, state_repr, action_repr, max_angle, success_threshold,
+                                   episode_steps, tangent_scale, seed=None)
+    batch.reset(obs)                               # obs: float32 (3, n, d): observation, achieved, desired
+    batch.step(actions, obs, rewards, dones, angles, terminal_obs, autoreset=True) -> copies reset
+    batch.state, batch.goal (n, 4), batch.t (n,), batch.rng_state   # read as copies, assignable
 """
 
 # The functions are the compiled ones, re-exported as they are: the binding converts arrays and
@@ -44,6 +52,7 @@ from ._core import (
     ACTION_REPRESENTATIONS,
     DEFAULT_TANGENT_SCALE,
     REPRESENTATIONS,
+    DirectOrientationBatch,
     __version__,
     action_size,
     apply_action,
@@ -66,6 +75,7 @@ __all__ = [
     "ACTION_REPRESENTATIONS",
     "DEFAULT_TANGENT_SCALE",
     "REPRESENTATIONS",
+    "DirectOrientationBatch",
     "__version__",
     "action_size",
     "apply_action",

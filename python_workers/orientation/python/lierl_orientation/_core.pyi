@@ -54,3 +54,84 @@ def apply_action(
     the geodesic from s by at most ``max_angle`` radians (>= 0, inf = no limit)."""
 def random_quat(n: int, seed: int) -> NDArray[np.float64]:
     """``n`` uniform random unit quaternions (n, 4), float64, reproducible from ``seed``."""
+
+RngState = tuple[tuple[int, int, int, int], float | None]
+
+class DirectOrientationBatch:
+    """Task A (direct orientation control) for ``n`` environments, stepped in one call.
+
+    States and goals are unit quaternions (x, y, z, w), at the identity until ``reset``.
+    Observation buffers are float32 arrays of shape (3, n, d), d = size(state_repr): observation,
+    achieved_goal (both the current orientation) and desired_goal (the goal), in the authors'
+    observation encoding, clipped to +-observation_bound (sqrt(3) for tangent, else 1). The reward
+    is 0 when the geodesic angle to the goal is <= success_threshold, else -1; a copy is done
+    (truncated, never terminated) at its episode_steps-th step. Autoreset draws a new uniform
+    state, then goal, per finished copy in copy order. ``seed=None`` seeds from the OS.
+    """
+
+    def __init__(
+        self,
+        n: int,
+        state_repr: str = "tangent",
+        action_repr: str = "tangent",
+        max_angle: float = ...,  # 0.1 * pi
+        success_threshold: float = 0.1,
+        episode_steps: int = 50,
+        tangent_scale: float = ...,  # pi / sqrt(3)
+        seed: int | None = None,
+    ) -> None: ...
+    def __len__(self) -> int: ...
+    @property
+    def state_repr(self) -> str: ...
+    @property
+    def action_repr(self) -> str: ...
+    @property
+    def max_angle(self) -> float: ...
+    @property
+    def success_threshold(self) -> float: ...
+    @property
+    def episode_steps(self) -> int: ...
+    @property
+    def tangent_scale(self) -> float: ...
+    @property
+    def observation_bound(self) -> float: ...
+    def seed(self, seed: int | None = None) -> None:
+        """Restart the generator (states, goals and counters stay)."""
+    def reset(self, observations: NDArray[np.float32]) -> None:
+        """New uniform state and goal in every copy, counters to 0; writes the first observations."""
+    def observe(self, observations: NDArray[np.float32]) -> None:
+        """Writes the current observations."""
+    def step(
+        self,
+        actions: NDArray[np.float32] | NDArray[np.float64],
+        observations: NDArray[np.float32],
+        rewards: NDArray[np.float32],
+        dones: NDArray[np.bool_],
+        angles: NDArray[np.float64],
+        terminal_observations: NDArray[np.float32],
+        autoreset: bool = True,
+    ) -> int:
+        """One step of every copy with actions (n, action_size(action_repr)); returns how many were
+        reset. rewards, dones, angles (n,) are the step's, before any reset; observations are after
+        it; terminal_observations gets, in the rows of the copies reset, their final observation.
+        Without ``autoreset`` done copies stay and their counters go on. Nothing changes on error."""
+    @property
+    def state(self) -> NDArray[np.float64]:
+        """(n, 4) current orientations, a copy; assignable (stored bit for bit)."""
+    @state.setter
+    def state(self, value: ArrayLike) -> None: ...
+    @property
+    def goal(self) -> NDArray[np.float64]:
+        """(n, 4) goals, a copy; assignable."""
+    @goal.setter
+    def goal(self, value: ArrayLike) -> None: ...
+    @property
+    def t(self) -> NDArray[np.int64]:
+        """(n,) steps taken in the current episode, a copy; assignable."""
+    @t.setter
+    def t(self, value: ArrayLike) -> None: ...
+    @property
+    def rng_state(self) -> RngState:
+        """The generator's state (xoshiro256++ words, spare normal); assigning it continues exactly."""
+    @rng_state.setter
+    def rng_state(self, value: RngState) -> None: ...

@@ -1,0 +1,411 @@
+"""Task B, end-effector orientation control (SPEC §3 B): a 7-DoF arm turns its hand to a goal orientation.
+
+Robot: the **Franka Emika Panda** of gymnasium-robotics' kitchen assets
+(``gymnasium_robotics/envs/assets/kitchen_franka/franka_assets``, meshes and kinematic chain used as
+they ship), standing in for the authors' Franka FR3 (same kinematics family, 7 revolute joints). The
+model is assembled here, in memory, from those files with these changes, each for a stated reason:
+
+- no actuators and the finger joints removed (fingers rigid, closed): the arm is driven only by a
+  mocap body welded to the end effector, as in gymnasium-robotics' Fetch tasks, and task B has no
+  gripper;
+- gravity compensation on every link (as the real arm's controller does), so the weld only turns
+  the hand and does not also hold the arm up;
+- joint damping 10 (shoulder, elbow) and 1 (wrist) instead of the kitchen's 100 and 10: with those
+  the hand turns only 10-15 % of a commanded 0.1π in the first step (21-46 % with ours, the weld's
+  own time constant being the rest), and the scripted controller of the tests reaches 35 % of 20
+  goals instead of 70 % (measured);
+- an ``ee`` frame at the kitchen model's ``end_effector`` site (between the fingertips, 0.21 m past
+  link 7, z along the fingers) and a mocap body welded to it (Fetch's weld settings, solref 0.02).
+
+Dynamics. Physics step 2 ms, 20 substeps per env step (0.04 s). One fixed initial configuration,
+``HOME_QPOS`` (the Panda's usual ready pose, hand pointing down, at (0.31, 0, 0.49) m), at rest; the goal
+orientation is uniform on SO(3) (not every goal is reachable within the joint limits: the wrist's
+±2.9 rad stops some). The mocap's position stays at the start pose for the whole episode (SPEC:
+position unrestricted for this task, so the policy does not control it).
+
+Action. Applied relative to the **current end-effector frame** (SPEC §3 B), not to the previous mocap
+target: the mocap's orientation is set to ``lo.apply_action(ee, a, action_repr, max_angle)``, i.e.
+ee · ΔR moved along the geodesic by at most ``max_angle`` (0.1π, the wheel's truncation), then 20
+substeps run. As the hand lags its target, the target never runs ahead of the hand by more than
+``max_angle``; the hand turns less than that per step.
+
+Observation (``observation``, float32), in this order:
+
+- the end-effector orientation in the state representation's observation encoding (`lo.from_quat`
+  with ``observation=True``; ``lo.size(state_repr)`` numbers);
+- its angular velocity in the end-effector frame (body frame, matching the right-multiplied action),
+  scaled by dt / max_angle so that turning ``max_angle`` per env step reads 1; clipped to ±3 (3);
+- the 7 joint positions mapped linearly from their limits to [-1, 1] (what the policy needs to learn
+  which way round a goal is reachable).
+
+``achieved_goal`` is the end-effector orientation and ``desired_goal`` the goal, both in the same
+encoding. Reward 0 if the geodesic angle to the goal is at most ``success_threshold`` (0.1 rad), else
+−1; ``compute_reward`` decodes from the encoding, so HER relabelling works for every representation.
+Episodes truncate after ``episode_steps`` (100) and never terminate.
+
+Two forms share one core: `ArmOrientationVecEnv`, an SB3 ``VecEnv`` over n MuJoCo copies (training),
+and `ArmOrientationEnv`, the gymnasium env registered as ``lierl/ArmOrientation-v0``.
+"""
+
+from __future__ import annotations
+
+import importlib.util
+import math
+import re
+from functools import lru_cache
+from pathlib import Path
+from typing import Any
+
+import gymnasium as gym
+import lierl_orientation as lo
+import mujoco
+import numpy as np
+from gymnasium import spaces
+from stable_baselines3.common.vec_env.base_vec_env import VecEnv
+
+from lierl_worker.envs.direct import action_space, goal_space, observation_bound
+
+PAPER_MAX_ANGLE = 0.1 * math.pi
+PAPER_SUCCESS_THRESHOLD = 0.1  # rad, geodesic angle to the goal
+PAPER_EPISODE_STEPS = 100
+PAPER_TANGENT_SCALE = math.pi / math.sqrt(3.0)
+SUBSTEPS = 20
+TIMESTEP = 0.002  # s, the kitchen Panda's physics step
+# The Panda's ready pose in the kitchen model's joint conventions (its joint 6 is offset by π/2
+# from Franka's): hand pointing straight down, fingers along the world's ±y diagonal.
+HOME_QPOS = np.array([0.0, -0.785, 0.0, -2.356, 0.0, 0.0, 0.785])
+ANGULAR_VELOCITY_CLIP = 3.0
+# What a checkpoint needs to continue the physics bit for bit (positions, velocities, warm start, mocap, time).
+_STATE_SPEC = mujoco.mjtState.mjSTATE_INTEGRATION
+
+
+def franka_assets() -> Path:
+    """gymnasium-robotics' kitchen Panda folder, found without importing the package (it prints warnings)."""
+    spec = importlib.util.find_spec("gymnasium_robotics")
+    if spec is None or not spec.submodule_search_locations:
+        raise RuntimeError("gymnasium_robotics is not installed; task 'arm' uses its Franka Panda assets")
+    path = Path(spec.submodule_search_locations[0]) / "envs" / "assets" / "kitchen_franka" / "franka_assets"
+    if not (path / "chain.xml").is_file():
+        raise RuntimeError(f"the Franka Panda assets are missing from {path}")
+    return path
+
+
+def _include_body(text: str) -> str:
+    text = re.sub(r"<!--.*?-->", "", text, flags=re.S)
+    match = re.search(r"<mujocoinclude>(.*)</mujocoinclude>", text, flags=re.S)
+    if match is None:
+        raise RuntimeError("unexpected layout of a Franka Panda asset file (no <mujocoinclude>)")
+    return match.group(1)
+
+
+def model_xml() -> str:
+    """The task's MJCF, built from the kitchen Panda's asset and chain files (see the module docs)."""
+    base = franka_assets()
+    assets = _include_body((base / "assets.xml").read_text())
+    # Their compiler, option and size elements are replaced by ours (absolute mesh folder, no user data).
+    assets = re.sub(r"<(compiler|option|size)\b[^>]*/>", "", assets)
+    assets, arm = re.subn(r'(<default class="panda_arm">\s*<joint damping=)"100"', r'\1"10"', assets)
+    assets, wrist = re.subn(r'(<default class="panda_forearm">\s*<joint damping=)"10"', r'\1"1"', assets)
+    chain = _include_body((base / "chain.xml").read_text())
+    chain, fingers = re.subn(r"<joint name=\"robot:panda0_finger_joint\d\"[^>]*/>", "", chain)
+    chain, links = re.subn(r'<body name="panda0_link', '<body gravcomp="1" name="panda0_link', chain)
+    chain, sites = re.subn(
+        r"<site name='end_effector' pos='0 0 .210' size='0.01' euler='0 0 -0.785398'/>",
+        "<body name='ee' pos='0 0 .210' euler='0 0 -0.785398'><site name='ee' size='0.01'/></body>",
+        chain,
+    )
+    if (arm, wrist, fingers, links, sites) != (1, 1, 2, 8, 1):
+        raise RuntimeError("unexpected layout of the Franka Panda assets (damping defaults, finger joints, links, "
+                           "end-effector site)")
+    return f"""<mujoco model="lierl_panda_orientation">
+  <compiler angle="radian" meshdir="{base / 'meshes'}"/>
+  <option timestep="{TIMESTEP}"/>
+  {assets}
+  <worldbody>
+    <light pos="0 0 3" dir="0 0 -1"/>
+    <geom name="floor" type="plane" size="2 2 0.1" rgba=".3 .3 .3 1"/>
+    {chain}
+    <body mocap="true" name="mocap"><site name="mocap" size="0.005" rgba="1 0 0 0.5"/></body>
+  </worldbody>
+  <equality>
+    <weld body1="mocap" body2="ee" relpose="0 0 0 1 0 0 0" solimp="0.9 0.95 0.001" solref="0.02 1"/>
+  </equality>
+</mujoco>"""
+
+
+@lru_cache(maxsize=1)
+def load_model() -> mujoco.MjModel:
+    """The compiled model, shared by every copy in the process (it is read-only during simulation)."""
+    model = mujoco.MjModel.from_xml_string(model_xml())
+    arm = model.jnt_dofadr[:7]
+    shoulder, wrist = model.dof_damping[arm[:4]], model.dof_damping[arm[4:]]
+    if not (np.all(shoulder == 10.0) and np.all(wrist == 1.0)):
+        raise RuntimeError(f"joint damping not as intended: {model.dof_damping}")
+    return model
+
+
+def _wxyz_to_xyzw(q: np.ndarray) -> np.ndarray:
+    return np.concatenate([q[..., 1:], q[..., :1]], axis=-1)
+
+
+class ArmOrientationCore:
+    """n copies of task B: one `MjData` each, goals as (n, 4) quaternions (x, y, z, w)."""
+
+    render_mode = None
+
+    def __init__(
+        self,
+        n: int,
+        state_repr: str = "tangent",
+        action_repr: str = "tangent",
+        max_angle: float = PAPER_MAX_ANGLE,
+        success_threshold: float = PAPER_SUCCESS_THRESHOLD,
+        episode_steps: int = PAPER_EPISODE_STEPS,
+        tangent_scale: float = PAPER_TANGENT_SCALE,
+    ):
+        if state_repr not in lo.REPRESENTATIONS:
+            raise ValueError(f"unknown state_repr {state_repr!r} (known: {', '.join(lo.REPRESENTATIONS)})")
+        if action_repr not in lo.ACTION_REPRESENTATIONS:
+            raise ValueError(
+                f"unknown action_repr {action_repr!r} (known: {', '.join(lo.ACTION_REPRESENTATIONS)})"
+            )
+        self.n = n
+        self.state_repr = state_repr
+        self.action_repr = action_repr
+        self.max_angle = float(max_angle)
+        self.success_threshold = float(success_threshold)
+        self.episode_steps = int(episode_steps)
+        self.tangent_scale = float(tangent_scale)
+        self.bound = observation_bound(state_repr)
+        self.model = load_model()
+        self.data = [mujoco.MjData(self.model) for _ in range(n)]
+        self.ee = self.model.body("ee").id
+        self.mocap = self.model.body("mocap").mocapid[0]
+        self.arm_joints = np.arange(7)
+        self.arm_dofs = self.model.jnt_dofadr[self.arm_joints]
+        self.arm_qpos = self.model.jnt_qposadr[self.arm_joints]
+        low, high = self.model.jnt_range[self.arm_joints].T
+        self.joint_mid, self.joint_half = (high + low) / 2, (high - low) / 2
+        # Angular velocity in units of "max_angle per env step".
+        self.velocity_scale = SUBSTEPS * self.model.opt.timestep / self.max_angle if self.max_angle > 0 else 1.0
+        self.goal = np.tile(np.array([0.0, 0.0, 0.0, 1.0]), (n, 1))
+        self.t = np.zeros(n, dtype=np.int64)
+        self.rng = np.random.default_rng()
+        # The start state, computed once: home pose at rest, mocap on the end effector.
+        start = mujoco.MjData(self.model)
+        start.qpos[self.arm_qpos] = HOME_QPOS
+        mujoco.mj_forward(self.model, start)
+        start.mocap_pos[self.mocap] = start.xpos[self.ee]
+        start.mocap_quat[self.mocap] = start.xquat[self.ee]
+        self._start_state = self._get(start)
+        for d in self.data:
+            self._set(d, self._start_state)
+
+    # --- MuJoCo state ------------------------------------------------------------------------
+    def _get(self, d: mujoco.MjData) -> np.ndarray:
+        state = np.empty(mujoco.mj_stateSize(self.model, _STATE_SPEC))
+        mujoco.mj_getState(self.model, d, state, _STATE_SPEC)
+        return state
+
+    def _set(self, d: mujoco.MjData, state: np.ndarray) -> None:
+        mujoco.mj_setState(self.model, d, state, _STATE_SPEC)
+        mujoco.mj_kinematics(self.model, d)  # the frames the observation reads
+
+    def seed(self, seed: int | None) -> None:
+        self.rng = np.random.default_rng(seed)
+
+    def reset(self, index: np.ndarray | slice = slice(None)) -> None:
+        chosen = np.arange(self.n)[index]
+        for i in chosen:
+            self._set(self.data[i], self._start_state)
+        self.goal[chosen] = lo.random_quat(len(chosen), int(self.rng.integers(2**63 - 1)))
+        self.t[chosen] = 0
+
+    # --- observation and reward --------------------------------------------------------------
+    def ee_quat(self) -> np.ndarray:
+        """(n, 4) end-effector orientations, (x, y, z, w), from the last computed kinematics."""
+        return _wxyz_to_xyzw(np.stack([d.xquat[self.ee] for d in self.data]))
+
+    def mocap_quat(self) -> np.ndarray:
+        return _wxyz_to_xyzw(np.stack([d.mocap_quat[self.mocap] for d in self.data]))
+
+    def angular_velocity(self) -> np.ndarray:
+        """(n, 3) end-effector angular velocity in its own frame (rad/s): Σ joint axis · joint rate, rotated."""
+        out = np.empty((self.n, 3))
+        for i, d in enumerate(self.data):
+            world = d.xaxis[self.arm_joints].T @ d.qvel[self.arm_dofs]
+            out[i] = d.xmat[self.ee].reshape(3, 3).T @ world
+        return out
+
+    def joint_positions(self) -> np.ndarray:
+        q = np.stack([d.qpos[self.arm_qpos] for d in self.data])
+        return np.clip((q - self.joint_mid) / self.joint_half, -1.0, 1.0)
+
+    def encode(self, quats: np.ndarray) -> np.ndarray:
+        obs = lo.from_quat(quats, self.state_repr, observation=True).astype(np.float32)
+        return np.clip(obs, -self.bound, self.bound, out=obs)
+
+    def observation(self) -> dict[str, np.ndarray]:
+        current = self.encode(self.ee_quat())
+        velocity = np.clip(self.angular_velocity() * self.velocity_scale, -ANGULAR_VELOCITY_CLIP, ANGULAR_VELOCITY_CLIP)
+        proprio = np.concatenate([velocity, self.joint_positions()], axis=1).astype(np.float32)
+        return {
+            "observation": np.concatenate([current, proprio], axis=1),
+            "achieved_goal": current.copy(),
+            "desired_goal": self.encode(self.goal),
+        }
+
+    def reward_from_quats(self, state: np.ndarray, goal: np.ndarray) -> np.ndarray:
+        angle = lo.distance(state, goal)
+        return np.where(angle <= self.success_threshold, 0.0, -1.0).astype(np.float32)
+
+    def compute_reward(self, achieved_goal: np.ndarray, desired_goal: np.ndarray) -> np.ndarray:
+        """Sparse reward decoded from the observation encoding, so HER relabelling works."""
+        achieved = lo.to_quat(np.asarray(achieved_goal, dtype=np.float64), self.state_repr, observation=True)
+        desired = lo.to_quat(np.asarray(desired_goal, dtype=np.float64), self.state_repr, observation=True)
+        return self.reward_from_quats(achieved, desired)
+
+    # --- dynamics ------------------------------------------------------------------------------
+    def step(self, actions: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """Turn each mocap target from the current hand frame, simulate; return (reward, angle, truncated)."""
+        actions = np.asarray(actions, dtype=np.float64).reshape(self.n, -1)
+        target = lo.apply_action(
+            self.ee_quat(), actions, self.action_repr, self.max_angle, tangent_scale=self.tangent_scale
+        )
+        for i, d in enumerate(self.data):
+            d.mocap_quat[self.mocap] = target[i, [3, 0, 1, 2]]
+            mujoco.mj_step(self.model, d, nstep=SUBSTEPS)
+            # mj_step leaves the frames one substep behind the state it integrated to.
+            mujoco.mj_kinematics(self.model, d)
+        self.t += 1
+        angle = lo.distance(self.ee_quat(), self.goal)
+        reward = np.where(angle <= self.success_threshold, 0.0, -1.0).astype(np.float32)
+        return reward, angle, self.t >= self.episode_steps
+
+    # --- checkpoints ---------------------------------------------------------------------------
+    def get_state(self) -> dict[str, Any]:
+        return {
+            "physics": np.stack([self._get(d) for d in self.data]),
+            "goal": self.goal.copy(), "t": self.t.copy(), "rng": self.rng.bit_generator.state,
+        }
+
+    def set_state(self, saved: dict[str, Any]) -> None:
+        if saved["physics"].shape != (self.n, len(self._start_state)):
+            raise ValueError(f"checkpoint has physics state {saved['physics'].shape}, the job's envs need "
+                             f"{(self.n, len(self._start_state))}")
+        for d, state in zip(self.data, saved["physics"]):
+            self._set(d, state)
+        self.goal = saved["goal"].copy()
+        self.t = saved["t"].copy()
+        self.rng = np.random.default_rng()
+        self.rng.bit_generator.state = saved["rng"]
+
+
+def observation_space(state_repr: str) -> spaces.Dict:
+    bound = observation_bound(state_repr)
+    k = lo.size(state_repr)
+    low = np.concatenate([np.full(k, -bound), np.full(3, -ANGULAR_VELOCITY_CLIP), -np.ones(7)]).astype(np.float32)
+    return spaces.Dict(
+        {
+            "observation": spaces.Box(low, -low, dtype=np.float32),
+            "achieved_goal": goal_space(state_repr),
+            "desired_goal": goal_space(state_repr),
+        }
+    )
+
+
+class ArmOrientationVecEnv(VecEnv):
+    """n task-B environments stepped in a loop; autoreset keeps the final observation."""
+
+    def __init__(self, n_envs: int, **task: Any):
+        self.core = ArmOrientationCore(n_envs, **task)
+        super().__init__(n_envs, observation_space(self.core.state_repr), action_space(self.core.action_repr))
+        self._actions: np.ndarray | None = None
+
+    def reset(self):
+        seed = self._seeds[0] if self._seeds and self._seeds[0] is not None else None
+        if seed is not None:
+            self.core.seed(seed)
+        self._reset_seeds()
+        self.core.reset()
+        return self.core.observation()
+
+    def step_async(self, actions: np.ndarray) -> None:
+        self._actions = actions
+
+    def step_wait(self):
+        reward, angle, truncated = self.core.step(self._actions)
+        obs = self.core.observation()
+        infos: list[dict[str, Any]] = [
+            {"is_success": bool(r == 0.0), "angle": float(a)} for r, a in zip(reward, angle)
+        ]
+        done = truncated.copy()
+        if done.any():
+            finished = np.flatnonzero(done)
+            for i in finished:
+                infos[i]["terminal_observation"] = {key: value[i].copy() for key, value in obs.items()}
+                infos[i]["TimeLimit.truncated"] = True
+            self.core.reset(finished)
+            fresh = self.core.observation()
+            for key in obs:
+                obs[key][finished] = fresh[key][finished]
+        return obs, reward, done, infos
+
+    def get_state(self) -> dict[str, Any]:
+        """The envs' dynamic state for a checkpoint: physics of every copy, goals, step counts, generator."""
+        return self.core.get_state()
+
+    def set_state(self, saved: dict[str, Any]) -> None:
+        self.core.set_state(saved)
+
+    def close(self) -> None:
+        pass
+
+    def get_attr(self, attr_name: str, indices=None) -> list[Any]:
+        return [getattr(self.core, attr_name)] * len(list(self._get_indices(indices)))
+
+    def set_attr(self, attr_name: str, value: Any, indices=None) -> None:
+        setattr(self.core, attr_name, value)
+
+    def env_method(self, method_name: str, *method_args, indices=None, **method_kwargs) -> list[Any]:
+        if method_name == "compute_reward":
+            achieved, desired = method_args[0], method_args[1]
+            reward = self.core.compute_reward(achieved, desired)
+            return [reward] * len(list(self._get_indices(indices)))
+        raise AttributeError(f"ArmOrientationVecEnv has no per-env method {method_name!r}")
+
+    def env_is_wrapped(self, wrapper_class, indices=None) -> list[bool]:
+        return [False] * len(list(self._get_indices(indices)))
+
+
+class ArmOrientationEnv(gym.Env):
+    """One task-B environment: ``gymnasium.make("lierl/ArmOrientation-v0", state_repr=..., action_repr=...)``.
+
+    Keyword arguments (paper values as defaults): ``state_repr``, ``action_repr``, ``max_angle``
+    (0.1π), ``success_threshold`` (0.1 rad), ``episode_steps`` (100), ``tangent_scale`` (π/√3).
+    """
+
+    metadata = {"render_modes": []}
+
+    def __init__(self, **task: Any):
+        self.core = ArmOrientationCore(1, **task)
+        self.observation_space = observation_space(self.core.state_repr)
+        self.action_space = action_space(self.core.action_repr)
+
+    def _obs(self) -> dict[str, np.ndarray]:
+        return {key: value[0] for key, value in self.core.observation().items()}
+
+    def reset(self, *, seed: int | None = None, options: dict | None = None):
+        super().reset(seed=seed)
+        self.core.rng = self.np_random
+        self.core.reset()
+        return self._obs(), {}
+
+    def step(self, action):
+        reward, angle, truncated = self.core.step(np.asarray(action)[None])
+        info = {"is_success": bool(reward[0] == 0.0), "angle": float(angle[0])}
+        return self._obs(), float(reward[0]), False, bool(truncated[0]), info
+
+    def compute_reward(self, achieved_goal, desired_goal, info):
+        reward = self.core.compute_reward(achieved_goal, desired_goal)
+        return reward if np.ndim(achieved_goal) > 1 else float(reward)
