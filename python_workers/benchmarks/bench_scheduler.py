@@ -31,10 +31,10 @@ FAKE = r"""#!/bin/sh
 # $1 = --job, $2 = path/job.json
 dir=$(dirname "$2")
 id=$(sed -n 's/.*"job_id": "\([0-9a-f]*\)".*/\1/p' "$2")
-sleep {seconds}
+sleep @SECONDS@
 printf 'job_id,env_steps,success_rate\n%s,1,0\n' "$id" > "$dir/eval.csv"
 printf 'job_id,total_steps\n%s,1\n' "$id" > "$dir/summary.csv"
-printf '{"job_id": "%s", "total_steps": 32, "wall_seconds": {seconds}}\n' "$id" > "$dir/result.json"
+printf '{"job_id": "%s", "total_steps": 32, "wall_seconds": @SECONDS@}\n' "$id" > "$dir/result.json"
 printf '%s\n' "$id" > "$dir/DONE"
 """
 
@@ -50,7 +50,7 @@ def grid(path: Path, name: str, results: Path, seeds: int, worker: Path) -> Path
 
 def scheduling(tmp: Path) -> dict:
     worker = tmp / "fake.sh"
-    worker.write_text(FAKE.format(seconds=JOB_SECONDS))
+    worker.write_text(FAKE.replace("@SECONDS@", str(JOB_SECONDS)))
     worker.chmod(0o755)
     # 6 states × 7 actions × 24 seeds = 1,008 jobs.
     g = grid(tmp / "sched.toml", "sched", tmp / "sched", 24, worker)
@@ -64,7 +64,15 @@ def scheduling(tmp: Path) -> dict:
     if done.returncode != 0:
         raise SystemExit(f"lierl run failed:\n{done.stderr[-2000:]}")
     ideal = jobs * JOB_SECONDS / WORKERS
-    return {"jobs": jobs, "wall": wall, "ideal": ideal, "overhead_ms": (wall - ideal) / (jobs / WORKERS) * 1e3}
+    # The fake worker's own cost beyond its sleep (sh, sed, file writes), run directly on one job dir.
+    probe = next((tmp / "sched").rglob("job.json"))
+    worker.write_text(FAKE.replace("@SECONDS@", "0"))
+    start = time.perf_counter()
+    for _ in range(50):
+        subprocess.run([str(worker), "--job", str(probe)], check=True)
+    fake_ms = (time.perf_counter() - start) / 50 * 1e3
+    per_job_ms = (wall - ideal) / (jobs / WORKERS) * 1e3
+    return {"jobs": jobs, "wall": wall, "ideal": ideal, "overhead_ms": per_job_ms, "fake_ms": fake_ms}
 
 
 def scan(tmp: Path) -> dict:
@@ -115,14 +123,18 @@ def main() -> int:
         "|---|---|---|",
         f"| {s['jobs']} jobs × {JOB_SECONDS} s on {WORKERS} workers | {s['wall']:.1f} s vs ideal {s['ideal']:.1f} s "
         f"({s['wall'] / s['ideal']:.3f}×) | within 5 %: {'met' if within else 'missed'} |",
-        f"| scheduling overhead per job | {s['overhead_ms']:.1f} ms | — |",
+        f"| overhead per job (wall − ideal, per worker slot) | {s['overhead_ms']:.1f} ms | — |",
+        f"| of which the fake worker's own start-up and writes (measured alone) | {s['fake_ms']:.1f} ms | — |",
+        f"| lierl's own scheduling overhead per job | {s['overhead_ms'] - s['fake_ms']:.1f} ms | — |",
         f"| `lierl plan` over {c['jobs']:,} finished jobs | {c['plan']:.2f} s | under 1 s: "
         f"{'met' if c['plan'] < 1 else 'missed'} |",
         f"| `lierl run` resume over the same (nothing to run) | {c['resume']:.2f} s | — |",
     ]
     if not within:
-        lines += ["", "The per-job overhead is process start-up, the job file write and the progress display; "
-                  "with real jobs of minutes it is far below 0.1 %."]
+        lines += ["", f"Missed at {JOB_SECONDS} s jobs: within 5 % needs under {0.05 * JOB_SECONDS * 1e3:.0f} ms per job. "
+                  "lierl's part is spawning the pinned worker, writing job.json, RUNNING.json and provenance.json "
+                  "atomically and reading the pipes; jobs of one second or more (real ones take minutes) are "
+                  "within 5 %."]
     text = "\n".join(lines) + "\n"
     OUT.parent.mkdir(parents=True, exist_ok=True)
     OUT.write_text(text)
