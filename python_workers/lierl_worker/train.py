@@ -63,6 +63,19 @@ def _pin_threads() -> int:
     return cores
 
 
+def _package_versions() -> dict[str, str]:
+    """The installed versions of what produced the result (provenance)."""
+    from importlib import metadata
+
+    versions = {"lierl-worker": __import__("lierl_worker").__version__}
+    for name in ("lierl-orientation", "stable-baselines3", "gymnasium", "gymnasium-robotics", "mujoco", "torch", "numpy"):
+        try:
+            versions[name] = metadata.version(name)
+        except metadata.PackageNotFoundError:
+            versions[name] = "not installed"
+    return versions
+
+
 def make_vec_env_factory(job: Job):
     if job.task == "direct":
         from lierl_worker.envs.direct import DirectOrientationVecEnv as VecEnvClass
@@ -242,6 +255,7 @@ def run(job: Job) -> dict:
             "cpu_affinity": sorted(os.sched_getaffinity(0)), "python": platform.python_version(),
             "torch": torch.__version__, "numpy": np.__version__,
         },
+        "packages": _package_versions(),
     }
     _write_atomic(job.dir / "result.json", json.dumps(result, indent=2) + "\n")
     _write_atomic(job.dir / "DONE", job.job_id + "\n")  # the completion marker, always last

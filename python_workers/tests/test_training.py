@@ -45,5 +45,6 @@ def test_a_short_run_learns_and_writes_its_metrics(tmp_path):
     result = json.loads((tmp_path / "result.json").read_text())
     assert result["evaluations"] == 8 and result["total_steps"] == 25600
     assert result["train_seconds"] > result["rollout_seconds"] > 0
+    assert result["packages"]["stable-baselines3"] == "2.9.2" and "lierl-orientation" in result["packages"]
     events = [json.loads(line)["event"] for line in done.stdout.splitlines()]
     assert events[0] == "start" and events[-1] == "done" and events.count("eval") == 8

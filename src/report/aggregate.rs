@@ -303,7 +303,15 @@ pub fn summary_markdown(sweep: &str, cells: &Cells, bootstrap: &Bootstrap, count
             let state_spread = spread(cells, &task, m, Axis::State, bootstrap);
             match (action_spread, state_spread) {
                 (Some((a, na)), Some((s, ns))) => {
-                    let verdict = if a > s { "the action representation matters more" } else { "the state representation matters as much or more" };
+                    // Spreads within a few hundredths of each other (on a [0, 1] or [-1, 0] scale) are
+                    // no finding either way; say so instead of naming a winner.
+                    let verdict = if (a - s).abs() < 0.02 {
+                        "no clear difference between the two at this budget"
+                    } else if a > s {
+                        "the action representation matters more"
+                    } else {
+                        "the state representation matters as much or more"
+                    };
                     let _ = writeln!(
                         md,
                         "Spread of the marginal means: {a:.3} over {na} action representations, {s:.3} over {ns} state \
