@@ -34,7 +34,10 @@ fn unknown_key_in_grid_is_an_error() {
     let grid = fake_grid(dir.path(), "typo", &TWO_BY_TWO.replace("[eval]", "[eval]\nevery_steps = 3"));
     let out = lierl().arg("plan").arg(&grid).output().unwrap();
     assert_eq!(out.status.code(), Some(2));
-    assert!(stderr(&out).contains("every_steps"), "{}", stderr(&out));
+    let err = stderr(&out);
+    // The file, the line and column, the unknown key and the keys that are allowed there.
+    assert!(err.contains("typo.toml") && err.contains("line 8, column 1"), "{err}");
+    assert!(err.contains("every_steps") && err.contains("expected `every` or `episodes`"), "{err}");
 }
 
 #[test]
