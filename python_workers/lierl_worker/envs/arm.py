@@ -61,9 +61,9 @@ import lierl_orientation as lo
 import mujoco
 import numpy as np
 from gymnasium import spaces
-from stable_baselines3.common.vec_env.base_vec_env import VecEnv
 
 from lierl_worker.envs.direct import action_space, goal_space, observation_bound
+from lierl_worker.envs.goal import BatchedGoalVecEnv, TaskParameters
 
 PAPER_MAX_ANGLE = 0.1 * math.pi
 PAPER_SUCCESS_THRESHOLD = 0.1  # rad, geodesic angle to the goal
@@ -148,10 +148,8 @@ def _wxyz_to_xyzw(q: np.ndarray) -> np.ndarray:
     return np.concatenate([q[..., 1:], q[..., :1]], axis=-1)
 
 
-class ArmOrientationCore:
+class ArmOrientationCore(TaskParameters):
     """n copies of task B: one `MjData` each, goals as (n, 4) quaternions (x, y, z, w)."""
-
-    render_mode = None
 
     def __init__(
         self,
@@ -163,19 +161,7 @@ class ArmOrientationCore:
         episode_steps: int = PAPER_EPISODE_STEPS,
         tangent_scale: float = PAPER_TANGENT_SCALE,
     ):
-        if state_repr not in lo.REPRESENTATIONS:
-            raise ValueError(f"unknown state_repr {state_repr!r} (known: {', '.join(lo.REPRESENTATIONS)})")
-        if action_repr not in lo.ACTION_REPRESENTATIONS:
-            raise ValueError(
-                f"unknown action_repr {action_repr!r} (known: {', '.join(lo.ACTION_REPRESENTATIONS)})"
-            )
-        self.n = n
-        self.state_repr = state_repr
-        self.action_repr = action_repr
-        self.max_angle = float(max_angle)
-        self.success_threshold = float(success_threshold)
-        self.episode_steps = int(episode_steps)
-        self.tangent_scale = float(tangent_scale)
+        self.init_task(n, state_repr, action_repr, max_angle, success_threshold, episode_steps, tangent_scale)
         self.bound = observation_bound(state_repr)
         self.model = load_model()
         self.data = [mujoco.MjData(self.model) for _ in range(n)]
@@ -314,7 +300,7 @@ def observation_space(state_repr: str) -> spaces.Dict:
     )
 
 
-class ArmOrientationVecEnv(VecEnv):
+class ArmOrientationVecEnv(BatchedGoalVecEnv):
     """n task-B environments stepped in a loop; autoreset keeps the final observation."""
 
     def __init__(self, n_envs: int, **task: Any):
@@ -322,16 +308,9 @@ class ArmOrientationVecEnv(VecEnv):
         super().__init__(n_envs, observation_space(self.core.state_repr), action_space(self.core.action_repr))
         self._actions: np.ndarray | None = None
 
-    def reset(self):
-        seed = self._seeds[0] if self._seeds and self._seeds[0] is not None else None
-        if seed is not None:
-            self.core.seed(seed)
-        self._reset_seeds()
+    def _reset_all(self):
         self.core.reset()
         return self.core.observation()
-
-    def step_async(self, actions: np.ndarray) -> None:
-        self._actions = actions
 
     def step_wait(self):
         reward, angle, truncated = self.core.step(self._actions)
@@ -358,24 +337,6 @@ class ArmOrientationVecEnv(VecEnv):
     def set_state(self, saved: dict[str, Any]) -> None:
         self.core.set_state(saved)
 
-    def close(self) -> None:
-        pass
-
-    def get_attr(self, attr_name: str, indices=None) -> list[Any]:
-        return [getattr(self.core, attr_name)] * len(list(self._get_indices(indices)))
-
-    def set_attr(self, attr_name: str, value: Any, indices=None) -> None:
-        setattr(self.core, attr_name, value)
-
-    def env_method(self, method_name: str, *method_args, indices=None, **method_kwargs) -> list[Any]:
-        if method_name == "compute_reward":
-            achieved, desired = method_args[0], method_args[1]
-            reward = self.core.compute_reward(achieved, desired)
-            return [reward] * len(list(self._get_indices(indices)))
-        raise AttributeError(f"ArmOrientationVecEnv has no per-env method {method_name!r}")
-
-    def env_is_wrapped(self, wrapper_class, indices=None) -> list[bool]:
-        return [False] * len(list(self._get_indices(indices)))
 
 
 class ArmOrientationEnv(gym.Env):

@@ -17,7 +17,8 @@ import gymnasium as gym
 import lierl_orientation as lo
 import numpy as np
 from gymnasium import spaces
-from stable_baselines3.common.vec_env.base_vec_env import VecEnv
+
+from lierl_worker.envs.goal import BatchedGoalVecEnv, TaskParameters
 
 PAPER_MAX_ANGLE = 0.1 * math.pi
 PAPER_SUCCESS_THRESHOLD = 0.1  # rad, geodesic angle to the goal
@@ -44,7 +45,7 @@ def action_space(action_repr: str) -> spaces.Box:
     return spaces.Box(low, np.ones(size, dtype=np.float32), dtype=np.float32)
 
 
-class DirectOrientationCore:
+class DirectOrientationCore(TaskParameters):
     """n copies of task A: a thin view of the wheel's `DirectOrientationBatch` (`batch`), which holds
     the orientations and goals as (n, 4) quaternions (x, y, z, w), the step counters and the
     generator, and steps every copy in one call.
@@ -52,8 +53,6 @@ class DirectOrientationCore:
     `state`, `goal` and `t` read as copies and can be assigned (bit for bit: checkpoints resume
     exactly); `rng_state` is the generator's state, assignable likewise.
     """
-
-    render_mode = None  # nothing to render; SB3 asks
 
     def __init__(
         self,
@@ -65,19 +64,7 @@ class DirectOrientationCore:
         episode_steps: int = PAPER_EPISODE_STEPS,
         tangent_scale: float = PAPER_TANGENT_SCALE,
     ):
-        if state_repr not in lo.REPRESENTATIONS:
-            raise ValueError(f"unknown state_repr {state_repr!r} (known: {', '.join(lo.REPRESENTATIONS)})")
-        if action_repr not in lo.ACTION_REPRESENTATIONS:
-            raise ValueError(
-                f"unknown action_repr {action_repr!r} (known: {', '.join(lo.ACTION_REPRESENTATIONS)})"
-            )
-        self.n = n
-        self.state_repr = state_repr
-        self.action_repr = action_repr
-        self.max_angle = float(max_angle)
-        self.success_threshold = float(success_threshold)
-        self.episode_steps = int(episode_steps)
-        self.tangent_scale = float(tangent_scale)
+        self.init_task(n, state_repr, action_repr, max_angle, success_threshold, episode_steps, tangent_scale)
         self.bound = observation_bound(state_repr)
         self.batch = lo.DirectOrientationBatch(
             n, state_repr, action_repr, self.max_angle, self.success_threshold, self.episode_steps,
@@ -172,7 +159,7 @@ def as_dict(obs: np.ndarray) -> dict[str, np.ndarray]:
     return {"observation": obs[0], "achieved_goal": obs[1], "desired_goal": obs[2]}
 
 
-class DirectOrientationVecEnv(VecEnv):
+class DirectOrientationVecEnv(BatchedGoalVecEnv):
     """n parallel task-A environments stepped in one batched call; autoreset keeps the final observation.
 
     Infos hold ``is_success`` and ``angle`` (to the goal, after the step) for every copy, plus
@@ -192,15 +179,8 @@ class DirectOrientationVecEnv(VecEnv):
         super().__init__(n_envs, obs_space, action_space(self.core.action_repr))
         self._actions: np.ndarray | None = None
 
-    def reset(self):
-        seed = self._seeds[0] if self._seeds and self._seeds[0] is not None else None
-        if seed is not None:
-            self.core.seed(seed)
-        self._reset_seeds()
+    def _reset_all(self):
         return as_dict(self.core.reset())
-
-    def step_async(self, actions: np.ndarray) -> None:
-        self._actions = actions
 
     def step_wait(self):
         obs, reward, done, angle, resets = self.core.step(self._actions)
@@ -219,24 +199,6 @@ class DirectOrientationVecEnv(VecEnv):
                 info["TimeLimit.truncated"] = True
         return as_dict(obs), reward, done, infos
 
-    def close(self) -> None:
-        pass
-
-    def get_attr(self, attr_name: str, indices=None) -> list[Any]:
-        return [getattr(self.core, attr_name)] * len(list(self._get_indices(indices)))
-
-    def set_attr(self, attr_name: str, value: Any, indices=None) -> None:
-        setattr(self.core, attr_name, value)
-
-    def env_method(self, method_name: str, *method_args, indices=None, **method_kwargs) -> list[Any]:
-        if method_name == "compute_reward":
-            achieved, desired = method_args[0], method_args[1]
-            reward = self.core.compute_reward(achieved, desired)
-            return [reward] * len(list(self._get_indices(indices)))
-        raise AttributeError(f"DirectOrientationVecEnv has no per-env method {method_name!r}")
-
-    def env_is_wrapped(self, wrapper_class, indices=None) -> list[bool]:
-        return [False] * len(list(self._get_indices(indices)))
 
 
 class DirectOrientationEnv(gym.Env):

@@ -1,0 +1,79 @@
+"""What every task's batched goal environment shares: the task parameters with their checks, and the
+SB3 `VecEnv` plumbing over a batched core (seeding, the per-env methods HER calls, attributes).
+
+A task provides a core (n copies as arrays, with `compute_reward(achieved, desired)`, `seed`, and the
+parameters set by `TaskParameters.init_task`) and a VecEnv subclass of `BatchedGoalVecEnv` that
+implements `_reset_all` and `step_wait`.
+"""
+
+from __future__ import annotations
+
+from typing import Any
+
+import lierl_orientation as lo
+from stable_baselines3.common.vec_env.base_vec_env import VecEnv
+
+
+def check_representations(state_repr: str, action_repr: str) -> None:
+    if state_repr not in lo.REPRESENTATIONS:
+        raise ValueError(f"unknown state_repr {state_repr!r} (known: {', '.join(lo.REPRESENTATIONS)})")
+    if action_repr not in lo.ACTION_REPRESENTATIONS:
+        raise ValueError(f"unknown action_repr {action_repr!r} (known: {', '.join(lo.ACTION_REPRESENTATIONS)})")
+
+
+class TaskParameters:
+    """The parameters every task takes (SPEC §2–3), checked and stored on the core."""
+
+    render_mode = None  # nothing to render; SB3 asks
+
+    def init_task(
+        self, n: int, state_repr: str, action_repr: str, max_angle: float, success_threshold: float,
+        episode_steps: int, tangent_scale: float,
+    ) -> None:
+        check_representations(state_repr, action_repr)
+        self.n = n
+        self.state_repr = state_repr
+        self.action_repr = action_repr
+        self.max_angle = float(max_angle)
+        self.success_threshold = float(success_threshold)
+        self.episode_steps = int(episode_steps)
+        self.tangent_scale = float(tangent_scale)
+
+
+class BatchedGoalVecEnv(VecEnv):
+    """SB3 VecEnv over a batched core `self.core`; subclasses implement `_reset_all` and `step_wait`."""
+
+    core: Any
+
+    def _reset_all(self):
+        raise NotImplementedError
+
+    def reset(self):
+        seed = self._seeds[0] if self._seeds and self._seeds[0] is not None else None
+        if seed is not None:
+            self.core.seed(seed)
+        self._reset_seeds()
+        return self._reset_all()
+
+    def step_async(self, actions) -> None:
+        self._actions = actions
+
+    def close(self) -> None:
+        pass
+
+    def get_attr(self, attr_name: str, indices=None) -> list[Any]:
+        return [getattr(self.core, attr_name)] * len(list(self._get_indices(indices)))
+
+    def set_attr(self, attr_name: str, value: Any, indices=None) -> None:
+        setattr(self.core, attr_name, value)
+
+    def env_method(self, method_name: str, *method_args, indices=None, **method_kwargs) -> list[Any]:
+        # HER recomputes rewards of relabelled goals through the first env's compute_reward; every copy
+        # shares the core, so one vectorised call answers for all.
+        if method_name == "compute_reward":
+            reward = self.core.compute_reward(method_args[0], method_args[1])
+            return [reward] * len(list(self._get_indices(indices)))
+        raise AttributeError(f"{type(self).__name__} has no per-env method {method_name!r}")
+
+    def env_is_wrapped(self, wrapper_class, indices=None) -> list[bool]:
+        return [False] * len(list(self._get_indices(indices)))
