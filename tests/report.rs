@@ -221,3 +221,39 @@ fn curves_option_picks_combinations_and_rejects_unknown_names() {
     assert_eq!(out.status.code(), Some(2));
     assert!(stderr(&out).contains("unknown action representation \"quaternion\""), "{}", stderr(&out));
 }
+
+/// A job id of only digits, or a metric that happens to be integral, must not change a column's type
+/// between files (per-file inference would read "0000000000000001" as an integer and fail the concat).
+#[test]
+fn column_types_do_not_depend_on_the_values_of_one_file() {
+    let dir = tempfile::tempdir().unwrap();
+    let results = dir.path().join("results");
+    std::fs::create_dir_all(&results).unwrap();
+    std::fs::write(results.join("sweep.json"), r#"{"name": "types", "grid": "x", "lierl_version": "t"}"#).unwrap();
+    let summary_cols = "schema_version,job_id,sweep,task,state_repr,action_repr,seed,total_steps,evaluations,\
+final_success_rate,final_mean_reward,final_mean_final_angle,train_seconds,rollout_seconds,eval_seconds,\
+checkpoint_seconds,wall_seconds,torch_threads";
+    for (id, action, value) in [("0000000000000001", "tangent", "1"), ("abcdef0123456789", "quat", "0.5")] {
+        let d = results.join(format!("direct/tangent/{action}/seed-0"));
+        std::fs::create_dir_all(&d).unwrap();
+        std::fs::write(
+            d.join("eval.csv"),
+            format!("job_id,task,state_repr,action_repr,seed,env_steps,success_rate,mean_reward,mean_final_angle,wall_seconds\n\
+                     {id},direct,tangent,{action},0,64,{value},0,1,2\n"),
+        )
+        .unwrap();
+        std::fs::write(
+            d.join("summary.csv"),
+            format!("{summary_cols}\n1,{id},types,direct,tangent,{action},0,64,1,{value},0,1,2,1,0,0,3,2\n"),
+        )
+        .unwrap();
+        std::fs::write(d.join("result.json"), format!(r#"{{"job_id": "{id}", "machine": {{"cpu_affinity": [0, 1]}}}}"#)).unwrap();
+        std::fs::write(d.join("job.json"), format!(r#"{{"job_id": "{id}"}}"#)).unwrap();
+        std::fs::write(d.join("DONE"), format!("{id}\n")).unwrap();
+    }
+    let figures = dir.path().join("figures");
+    let out = lierl().arg("report").arg(&results).arg("--out").arg(&figures).output().unwrap();
+    assert!(out.status.success(), "{}", stderr(&out));
+    let jobs = std::fs::read_to_string(figures.join("types/jobs.csv")).unwrap();
+    assert!(jobs.contains("0000000000000001") && jobs.contains("abcdef0123456789"), "{jobs}");
+}

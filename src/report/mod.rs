@@ -51,12 +51,38 @@ pub fn find_sweeps(input: &Path) -> Result<Vec<(String, PathBuf)>> {
     Ok(sweeps)
 }
 
+/// Columns whose type must not be left to per-file inference: a hex job id of only digits would read
+/// as an integer, a metric that happens to be integral ("1") as Int64, and files would not concatenate.
+const STRING_COLUMNS: [&str; 5] = ["job_id", "sweep", "task", "state_repr", "action_repr"];
+const FLOAT_COLUMNS: [&str; 11] = [
+    "success_rate", "mean_reward", "mean_final_angle", "wall_seconds", "final_success_rate", "final_mean_reward",
+    "final_mean_final_angle", "train_seconds", "rollout_seconds", "eval_seconds", "checkpoint_seconds",
+];
+
+/// The fixed types of the columns a CSV file's header names.
+fn fixed_dtypes(path: &Path) -> Option<SchemaRef> {
+    let text = fs::read_to_string(path).ok()?;
+    let header = text.lines().next()?;
+    let fields = header.split(',').filter_map(|name| {
+        let dtype = if STRING_COLUMNS.contains(&name) {
+            DataType::String
+        } else if FLOAT_COLUMNS.contains(&name) {
+            DataType::Float64
+        } else {
+            return None;
+        };
+        Some(Field::new(name.into(), dtype))
+    });
+    Some(std::sync::Arc::new(Schema::from_iter(fields)))
+}
+
 fn scan_csvs(paths: &[PathBuf]) -> Result<LazyFrame> {
     let frames = paths
         .iter()
         .map(|p| {
             LazyCsvReader::new(PlRefPath::new(p.to_string_lossy().as_ref()))
                 .with_has_header(true)
+                .with_dtype_overwrite(fixed_dtypes(p))
                 .finish()
                 .map_err(|e| anyhow::anyhow!("scanning {}: {e}", p.display()))
         })
