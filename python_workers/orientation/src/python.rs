@@ -328,6 +328,21 @@ fn two_quats<'py>(
     Ok((a, b))
 }
 
+/// An operation on two quaternion batches of equal shape: checks, then `f` over the flat data.
+fn quat_pair_op<'py>(
+    py: Python<'py>,
+    names: (&'static str, &'static str),
+    a: &Bound<'py, PyAny>,
+    b: &Bound<'py, PyAny>,
+    d_out: Option<usize>,
+    f: fn(&[f64], &[f64], &mut [f64]) -> Result<(), Error>,
+) -> PyResult<Bound<'py, PyAny>> {
+    let (a, b) = two_quats(names, a, b)?;
+    let (va, vb) = (a.values(), b.values());
+    let f32 = a.is_f32() && b.is_f32();
+    run(py, &a.shape[..a.shape.len() - 1], d_out, f32, |out| f(&va, &vb, out))
+}
+
 /// Item-wise product a * b (apply b, then a); equal shapes (..., 4).
 #[pyfunction]
 fn compose<'py>(
@@ -335,12 +350,7 @@ fn compose<'py>(
     a: &Bound<'py, PyAny>,
     b: &Bound<'py, PyAny>,
 ) -> PyResult<Bound<'py, PyAny>> {
-    let (a, b) = two_quats(("a", "b"), a, b)?;
-    let (va, vb) = (a.values(), b.values());
-    let f32 = a.is_f32() && b.is_f32();
-    run(py, &a.shape[..a.shape.len() - 1], Some(4), f32, |out| {
-        batch::compose(&va, &vb, out)
-    })
+    quat_pair_op(py, ("a", "b"), a, b, Some(4), batch::compose)
 }
 
 /// q1 (-) q2 = Log(q1^-1 * q2), (..., 3), so that q1 (+) (q1 (-) q2) = q2.
@@ -350,12 +360,7 @@ fn ominus<'py>(
     q1: &Bound<'py, PyAny>,
     q2: &Bound<'py, PyAny>,
 ) -> PyResult<Bound<'py, PyAny>> {
-    let (a, b) = two_quats(("q1", "q2"), q1, q2)?;
-    let (va, vb) = (a.values(), b.values());
-    let f32 = a.is_f32() && b.is_f32();
-    run(py, &a.shape[..a.shape.len() - 1], Some(3), f32, |out| {
-        batch::ominus(&va, &vb, out)
-    })
+    quat_pair_op(py, ("q1", "q2"), q1, q2, Some(3), batch::ominus)
 }
 
 /// Geodesic distance: the rotation angle of q1^-1 * q2 in [0, pi], shape (...).
@@ -365,12 +370,7 @@ fn distance<'py>(
     q1: &Bound<'py, PyAny>,
     q2: &Bound<'py, PyAny>,
 ) -> PyResult<Bound<'py, PyAny>> {
-    let (a, b) = two_quats(("q1", "q2"), q1, q2)?;
-    let (va, vb) = (a.values(), b.values());
-    let f32 = a.is_f32() && b.is_f32();
-    run(py, &a.shape[..a.shape.len() - 1], None, f32, |out| {
-        batch::distance(&va, &vb, out)
-    })
+    quat_pair_op(py, ("q1", "q2"), q1, q2, None, batch::distance)
 }
 
 /// q (+) tau = q * Exp(tau) (tau in q's body frame); q (..., 4), tau (..., 3).
