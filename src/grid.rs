@@ -97,6 +97,8 @@ pub struct AlgorithmOverrides {
     pub td_target_clamp: Option<bool>,
     pub grad_clip_norm: Option<f64>,
     pub target_update: Option<String>,
+    pub actor_head: Option<String>,
+    pub update_precision: Option<String>,
     pub device: Option<String>,
 }
 
@@ -216,6 +218,8 @@ pub fn task_defaults(task: &str) -> (u64, Algorithm, Env, Eval) {
         td_target_clamp: true,
         grad_clip_norm: 5.0,
         target_update: "per_train_call".into(),
+        actor_head: "manifold".into(),
+        update_precision: "float32".into(),
         device: "cpu".into(),
     };
     let env = Env { max_angle, success_threshold: 0.1, episode_steps, tangent_scale: PI / 3f64.sqrt() };
@@ -231,7 +235,7 @@ macro_rules! apply {
 fn apply_algorithm(a: &mut Algorithm, o: &AlgorithmOverrides) {
     apply!(a, o, [name, n_envs, train_freq, gradient_steps, learning_starts, batch_size, learning_rate,
         tau, gamma, net_arch, buffer_size, her_n_sampled_goal, noise_sigma, noise_uniform_prob,
-        td_target_clamp, grad_clip_norm, target_update, device]);
+        td_target_clamp, grad_clip_norm, target_update, actor_head, update_precision, device]);
 }
 
 fn apply_env(e: &mut Env, o: &EnvOverrides) {
@@ -304,6 +308,14 @@ fn check_job(job: &Job) -> Result<(), String> {
             "algorithm.target_update: unknown value \"{}\" (known: per_train_call, per_gradient_step)",
             a.target_update
         ));
+    }
+    for (field, value, known) in [
+        ("algorithm.actor_head", &a.actor_head, &["manifold", "tanh"]),
+        ("algorithm.update_precision", &a.update_precision, &["float32", "bfloat16"]),
+    ] {
+        if !known.contains(&value.as_str()) {
+            return Err(format!("{field}: unknown value \"{value}\" (known: {})", known.join(", ")));
+        }
     }
     if !(0.0..=1.0).contains(&a.noise_uniform_prob) {
         return Err(format!("algorithm.noise_uniform_prob = {} must be in [0, 1]", a.noise_uniform_prob));

@@ -35,6 +35,10 @@ pub struct Algorithm {
     pub grad_clip_norm: f64,
     /// "per_train_call" (the authors') or "per_gradient_step" (SB3's).
     pub target_update: String,
+    /// "manifold" (the paper's per-representation heads after the tanh, SPEC §2) or "tanh".
+    pub actor_head: String,
+    /// Precision of the gradient updates: "float32", or "bfloat16" (autocast, opt-in).
+    pub update_precision: String,
     pub device: String,
 }
 

@@ -5,7 +5,9 @@
 - The update (`train`): TD targets clamped to [−1/(1−γ), 0] (the range of the sparse return),
   gradient-norm clipping of actor and critic, and the target networks soft-updated once per training
   call (the authors') or after every gradient step (SB3's), by `target_update`. It also measures the
-  wall seconds spent in gradient updates (SPEC §5 "train time").
+  wall seconds spent in gradient updates (SPEC §5 "train time"). With ``update_precision =
+  "bfloat16"`` the forward passes of the updates run under CPU/CUDA autocast (an opt-in; float32 is
+  the default and what the paper used).
 - The learn loop (`learn_in_intervals`): SB3's, with a hook between training intervals, where the
   run can be checkpointed and later continued exactly (`checkpoint`).
 """
@@ -29,12 +31,13 @@ class PaperUpdates:
     td_target_clamp: bool = True
     grad_clip_norm: float = 5.0
     target_update: str = "per_train_call"
+    update_precision: str = "float32"
     train_seconds: float = 0.0  # in gradient updates
     collect_seconds: float = 0.0  # in collect_rollouts: env steps, action selection, HER storage, callbacks
 
     def configure_paper(
         self, *, sigma: float, uniform_prob: float, seed: int, td_target_clamp: bool,
-        grad_clip_norm: float, target_update: str,
+        grad_clip_norm: float, target_update: str, update_precision: str = "float32",
     ) -> None:
         self.noise_sigma = sigma
         self.noise_uniform_prob = uniform_prob
@@ -42,6 +45,7 @@ class PaperUpdates:
         self.td_target_clamp = td_target_clamp
         self.grad_clip_norm = grad_clip_norm
         self.target_update = target_update
+        self.update_precision = update_precision
         self.train_seconds = 0.0
         self.collect_seconds = 0.0
 
@@ -76,6 +80,10 @@ class PaperUpdates:
             targets = targets.clamp(-1.0 / (1.0 - self.gamma), 0.0)
         return targets
 
+    def _autocast(self):
+        enabled = self.update_precision == "bfloat16"
+        return th.autocast(device_type=self.device.type, dtype=th.bfloat16, enabled=enabled)
+
     def train(self, gradient_steps: int, batch_size: int = 100) -> None:
         start = time.perf_counter()
         self.policy.set_training_mode(True)
@@ -83,7 +91,7 @@ class PaperUpdates:
         for _ in range(gradient_steps):
             self._n_updates += 1
             data = self.replay_buffer.sample(batch_size, env=self._vec_normalize_env)
-            with th.no_grad():
+            with th.no_grad(), self._autocast():
                 next_actions = self.actor_target(data.next_observations)
                 if self.target_policy_noise > 0:  # TD3's target smoothing
                     noise = th.randn_like(next_actions) * self.target_policy_noise
@@ -91,16 +99,19 @@ class PaperUpdates:
                     next_actions = (next_actions + noise).clamp(-1, 1)
                 next_q = th.cat(self.critic_target(data.next_observations, next_actions), dim=1)
                 next_q, _ = th.min(next_q, dim=1, keepdim=True)
-                targets = self.td_targets(data.rewards, data.dones, next_q)
-            current = self.critic(data.observations, data.actions)
-            critic_loss = sum(F.mse_loss(q, targets) for q in current)
+                targets = self.td_targets(data.rewards, data.dones, next_q.float())
+            with self._autocast():
+                current = self.critic(data.observations, data.actions)
+            critic_loss = sum(F.mse_loss(q.float(), targets) for q in current)
             self.critic.optimizer.zero_grad()
             critic_loss.backward()
             self._clip(self.critic.parameters())
             self.critic.optimizer.step()
 
             if self._n_updates % self.policy_delay == 0:
-                actor_loss = -self.critic.q1_forward(data.observations, self.actor(data.observations)).mean()
+                with self._autocast():
+                    q = self.critic.q1_forward(data.observations, self.actor(data.observations))
+                actor_loss = -q.float().mean()
                 self.actor.optimizer.zero_grad()
                 actor_loss.backward()
                 self._clip(self.actor.parameters())

@@ -20,6 +20,8 @@ SCHEMA_VERSION = 1
 TASKS = ("direct", "arm", "pickplace")
 ALGORITHMS = ("ddpg", "td3")
 TARGET_UPDATES = ("per_train_call", "per_gradient_step")
+ACTOR_HEADS = ("manifold", "tanh")
+UPDATE_PRECISIONS = ("float32", "bfloat16")
 
 
 class JobError(ValueError):
@@ -45,6 +47,8 @@ class Algorithm:
     td_target_clamp: bool  # clamp TD targets to [-1/(1-gamma), 0], the range of the sparse return
     grad_clip_norm: float  # 0 disables
     target_update: str  # "per_train_call" (authors) or "per_gradient_step" (SB3)
+    actor_head: str  # "manifold" (the paper's per-representation heads, SPEC §2) or "tanh"
+    update_precision: str  # "float32", or "bfloat16" autocast of the gradient updates (opt-in)
     device: str
 
 
@@ -165,11 +169,12 @@ def parse(raw: dict, path: Path) -> Job:
         _positive(where, value)
     if job.checkpoint.every < 0:
         raise JobError(f"checkpoint.every: must be 0 (off) or positive, got {job.checkpoint.every!r}")
-    if job.algorithm.target_update not in TARGET_UPDATES:
-        raise JobError(
-            f"algorithm.target_update: unknown value {job.algorithm.target_update!r} "
-            f"(known: {', '.join(TARGET_UPDATES)})"
-        )
+    for field, known in (
+        ("target_update", TARGET_UPDATES), ("actor_head", ACTOR_HEADS), ("update_precision", UPDATE_PRECISIONS),
+    ):
+        value = getattr(job.algorithm, field)
+        if value not in known:
+            raise JobError(f"algorithm.{field}: unknown value {value!r} (known: {', '.join(known)})")
     if job.algorithm.train_freq % job.algorithm.n_envs:
         raise JobError(
             f"algorithm.train_freq: {job.algorithm.train_freq} env steps is not a multiple of "

@@ -106,6 +106,7 @@ def run(job: Job) -> dict:
 
     from lierl_worker.algorithm import ALGORITHM_CLASSES
     from lierl_worker.evaluation import evaluate
+    from lierl_worker.heads import HeadPolicy
 
     process_start = time.perf_counter()
     if job.total_steps % job.algorithm.n_envs:
@@ -127,7 +128,7 @@ def run(job: Job) -> dict:
     env.seed(job.seed)
     alg = job.algorithm
     model = ALGORITHM_CLASSES[alg.name](
-        "MultiInputPolicy",
+        HeadPolicy,
         env,
         learning_rate=alg.learning_rate,
         buffer_size=alg.buffer_size,
@@ -139,7 +140,9 @@ def run(job: Job) -> dict:
         gradient_steps=alg.gradient_steps,
         replay_buffer_class=HerReplayBuffer,
         replay_buffer_kwargs={"n_sampled_goal": alg.her_n_sampled_goal, "goal_selection_strategy": "future"},
-        policy_kwargs={"net_arch": list(alg.net_arch)},
+        policy_kwargs={
+            "net_arch": list(alg.net_arch), "action_repr": job.action_repr, "actor_head": alg.actor_head,
+        },
         seed=job.seed,
         device=alg.device,
         verbose=0,
@@ -148,7 +151,7 @@ def run(job: Job) -> dict:
     model.configure_paper(
         sigma=alg.noise_sigma, uniform_prob=alg.noise_uniform_prob, seed=job.seed,
         td_target_clamp=alg.td_target_clamp, grad_clip_norm=alg.grad_clip_norm,
-        target_update=alg.target_update,
+        target_update=alg.target_update, update_precision=alg.update_precision,
     )
 
     # What this run carries over from a checkpoint: its evaluation rows and seconds, and its resumes.

@@ -1,0 +1,104 @@
+"""The actor's per-representation heads (SPEC §2): what comes after the trunk's tanh.
+
+With ``actor_head = "manifold"`` (the paper's) the actor outputs a point of the action
+representation's manifold, so the critic is trained on, and the actor's gradient flows through,
+valid actions:
+
+- ``quat``: tanh, 4, then normalise;
+- ``quat_plus``: tanh on x, y, z and a sigmoid on w, then normalise (so w ≥ 0);
+- ``matrix``: tanh, 9, then the nearest rotation U·diag(1, 1, det(UVᵀ))·Vᵀ (SVD);
+- ``r6``: tanh, 6, then Gram–Schmidt of the two columns;
+- ``tangent``, ``euler``, ``rm``: tanh only (every value is valid).
+
+``actor_head = "tanh"`` keeps SB3's plain tanh for every representation (the env still projects).
+
+The heads work in SB3's scaled action space [-1, 1]^d. For quat_plus, whose w lives in [0, 1], SB3
+maps scaled w' to w = (w' + 1)/2, so the tanh output's w' gives the sigmoid w = σ(2z); the head
+normalises (x, y, z, w) and returns w scaled back, 2w − 1. The same layouts and the same degenerate
+rules as the wheel's `project` (quaternions (x, y, z, w), matrix row-major, r6 = [column 1,
+column 2]; a zero quaternion is the identity), which the tests check against it.
+"""
+
+from __future__ import annotations
+
+import torch as th
+from stable_baselines3.td3.policies import Actor, MultiInputPolicy
+
+ACTOR_HEADS = ("manifold", "tanh")
+_EPS = 1e-12
+
+
+def _normalise(x: th.Tensor) -> th.Tensor:
+    norm = x.norm(dim=-1, keepdim=True)
+    return x / norm.clamp_min(_EPS)
+
+
+def _quat(y: th.Tensor) -> th.Tensor:
+    norm = y.norm(dim=-1, keepdim=True)
+    identity = th.zeros_like(y)
+    identity[..., 3] = 1.0
+    return th.where(norm > _EPS, y / norm.clamp_min(_EPS), identity)
+
+
+def _quat_plus(y: th.Tensor) -> th.Tensor:
+    q = th.cat([y[..., :3], (y[..., 3:] + 1.0) * 0.5], dim=-1)  # w in [0, 1]
+    q = _quat(q)
+    return th.cat([q[..., :3], 2.0 * q[..., 3:] - 1.0], dim=-1)
+
+
+def _matrix(y: th.Tensor) -> th.Tensor:
+    m = y.reshape(*y.shape[:-1], 3, 3)
+    u, _, vh = th.linalg.svd(m)
+    d = th.linalg.det(u @ vh).sign()
+    d = th.where(d == 0, th.ones_like(d), d)
+    ones = th.ones_like(d)
+    u = u * th.stack([ones, ones, d], dim=-1).unsqueeze(-2)  # U·diag(1, 1, det)
+    return (u @ vh).reshape(y.shape)
+
+
+def _r6(y: th.Tensor) -> th.Tensor:
+    a1, a2 = y[..., :3], y[..., 3:]
+    b1 = _normalise(a1)
+    b2 = _normalise(a2 - (a2 * b1).sum(dim=-1, keepdim=True) * b1)
+    return th.cat([b1, b2], dim=-1)
+
+
+_HEADS = {"quat": _quat, "quat_plus": _quat_plus, "matrix": _matrix, "r6": _r6}
+
+
+def head(action_repr: str, actor_head: str = "manifold"):
+    """The function applied to the trunk's tanh output, or None for a plain tanh."""
+    if actor_head not in ACTOR_HEADS:
+        raise ValueError(f"unknown actor head {actor_head!r} (known: {', '.join(ACTOR_HEADS)})")
+    return _HEADS.get(action_repr) if actor_head == "manifold" else None
+
+
+class HeadActor(Actor):
+    """SB3's TD3/DDPG actor with a head after its tanh."""
+
+    def __init__(self, *args, head_fn=None, **kwargs):
+        super().__init__(*args, **kwargs)
+        self.head_fn = head_fn
+
+    def forward(self, obs: th.Tensor) -> th.Tensor:
+        out = super().forward(obs)
+        if self.head_fn is None:
+            return out
+        with th.autocast(device_type=out.device.type, enabled=False):  # SVD and norms in float32
+            return self.head_fn(out.float())
+
+
+class HeadPolicy(MultiInputPolicy):
+    """SB3's MultiInputPolicy (dict observations) whose actors carry the representation's head."""
+
+    def __init__(self, *args, action_repr: str, actor_head: str = "manifold", **kwargs):
+        self.head_fn = head(action_repr, actor_head)
+        super().__init__(*args, **kwargs)
+        self.action_repr, self.actor_head = action_repr, actor_head
+
+    def _get_constructor_parameters(self) -> dict:
+        return {**super()._get_constructor_parameters(), "action_repr": self.action_repr, "actor_head": self.actor_head}
+
+    def make_actor(self, features_extractor=None) -> HeadActor:
+        kwargs = self._update_features_extractor(self.actor_kwargs, features_extractor)
+        return HeadActor(**kwargs, head_fn=self.head_fn).to(self.device)
