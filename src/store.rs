@@ -224,7 +224,17 @@ pub fn write_sweep(grid: &Grid, provenance: &Provenance) -> Result<(), StoreErro
 }
 
 pub fn read_sweep(dir: &Path) -> Option<SweepRecord> {
-    serde_json::from_str(&fs::read_to_string(dir.join(SWEEP_FILE)).ok()?).ok()
+    load_sweep(dir).ok().flatten()
+}
+
+/// The sweep record of `dir`: None where there is none, an error naming the file where one is
+/// there but is not a sweep record (so a damaged file is not mistaken for "no sweep here").
+pub fn load_sweep(dir: &Path) -> Result<Option<SweepRecord>, String> {
+    let path = dir.join(SWEEP_FILE);
+    let Ok(text) = fs::read_to_string(&path) else { return Ok(None) };
+    serde_json::from_str(&text).map(Some).map_err(|e| {
+        format!("{} is not a lierl sweep record ({e}); `lierl run` on the sweep's grid rewrites it", path.display())
+    })
 }
 
 /// Folders under a results directory that never hold jobs of the sweep: jobs whose settings changed

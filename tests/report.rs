@@ -72,6 +72,13 @@ fn num(row: &HashMap<String, String>, key: &str) -> f64 {
     row[key].parse().unwrap_or_else(|_| panic!("{key} = {:?} is not a number", row[key]))
 }
 
+/// A PNG's (width, height), from its IHDR chunk.
+fn png_size(path: &Path) -> (u32, u32) {
+    let b = std::fs::read(path).unwrap();
+    assert!(b.starts_with(b"\x89PNG\r\n\x1a\n") && &b[12..16] == b"IHDR", "{} is not a PNG", path.display());
+    (u32::from_be_bytes(b[16..20].try_into().unwrap()), u32::from_be_bytes(b[20..24].try_into().unwrap()))
+}
+
 fn is_png(path: &Path) -> bool {
     std::fs::read(path).map(|b| b.starts_with(b"\x89PNG\r\n\x1a\n") && b.len() > 5_000).unwrap_or(false)
 }
@@ -135,6 +142,22 @@ fn report_writes_aggregates_figures_time_table_and_curves() {
             assert!(is_png(&figs.join(format!("heatmap_{task}_{metric}.png"))), "{task} {metric}");
             let svg = std::fs::read_to_string(figs.join(format!("heatmap_{task}_{metric}.svg"))).unwrap();
             assert!(svg.contains("action representation") && svg.contains("state representation"));
+            // The PNG and the SVG have one size, the SVG's text layer holds every ran cell's value,
+            // interval and seed count as cells.csv has them, and the representations' names.
+            let (w, h) = png_size(&figs.join(format!("heatmap_{task}_{metric}.png")));
+            assert!(w >= 600 && h >= 400, "{w}×{h}");
+            assert!(svg.starts_with(&format!("<svg width=\"{w}\" height=\"{h}\"")), "{}", &svg[..80]);
+            let texts: Vec<&str> = svg.split("<text").skip(1).map(|t| t.split('>').nth(1).unwrap().split('<').next().unwrap().trim()).collect();
+            for cell in cells.iter().filter(|c| c["task"] == task) {
+                let (mean, lo, hi) = (num(cell, metric), num(cell, &format!("{metric}_ci_low")), num(cell, &format!("{metric}_ci_high")));
+                assert!(texts.contains(&format!("{mean:.2}").as_str()), "{task} {metric}: {mean:.2} in {texts:?}");
+                assert!(texts.contains(&format!("[{lo:.2}, {hi:.2}]").as_str()), "{task} {metric}: [{lo:.2}, {hi:.2}]");
+                assert!(texts.contains(&format!("n={}", cell["seeds"]).as_str()), "{task} {metric}: n={}", cell["seeds"]);
+            }
+            let labels: &[&str] = if task == "direct" { &["m (tangent)", "S3", "RM"] } else { &["m (tangent)", "SO(3)"] };
+            for label in labels {
+                assert!(texts.contains(label), "{label} in {texts:?}");
+            }
         }
     }
 
@@ -223,7 +246,8 @@ fn curves_option_picks_combinations_and_rejects_unknown_names() {
 }
 
 /// A job id of only digits, or a metric that happens to be integral, must not change a column's type
-/// between files (per-file inference would read "0000000000000001" as an integer and fail the concat).
+/// between files (per-file inference would read "0000000000000001" as an integer and fail the concat);
+/// a file without a final newline must not run into the next one (the files are read as one CSV).
 #[test]
 fn column_types_do_not_depend_on_the_values_of_one_file() {
     let dir = tempfile::tempdir().unwrap();
@@ -239,7 +263,7 @@ checkpoint_seconds,wall_seconds,torch_threads";
         std::fs::write(
             d.join("eval.csv"),
             format!("job_id,task,state_repr,action_repr,seed,env_steps,success_rate,mean_reward,mean_final_angle,wall_seconds\n\
-                     {id},direct,tangent,{action},0,64,{value},0,1,2\n"),
+                     {id},direct,tangent,{action},0,64,{value},0,1,2{}", if action == "tangent" { "" } else { "\n" }),
         )
         .unwrap();
         std::fs::write(
@@ -254,6 +278,35 @@ checkpoint_seconds,wall_seconds,torch_threads";
     let figures = dir.path().join("figures");
     let out = lierl().arg("report").arg(&results).arg("--out").arg(&figures).output().unwrap();
     assert!(out.status.success(), "{}", stderr(&out));
-    let jobs = std::fs::read_to_string(figures.join("types/jobs.csv")).unwrap();
-    assert!(jobs.contains("0000000000000001") && jobs.contains("abcdef0123456789"), "{jobs}");
+    let jobs = read_csv(&figures.join("types/jobs.csv"));
+    assert_eq!(jobs.len(), 2);
+    let one = find(&jobs, &[("job_id", "0000000000000001")]);
+    assert_eq!((num(one, "avg_success_rate"), num(one, "final_success_rate")), (1.0, 1.0));
+    assert_eq!(num(find(&jobs, &[("job_id", "abcdef0123456789")]), "avg_success_rate"), 0.5);
+}
+
+#[test]
+fn a_damaged_metrics_file_is_named() {
+    let (dir, results) = sweep("damaged", SMALL);
+    let bad = results.join("direct/tangent/quat/seed-1/eval.csv");
+    let text = std::fs::read_to_string(&bad).unwrap();
+    let header = text.lines().next().unwrap();
+    assert!(header.starts_with("job_id,task,state_repr,action_repr,seed,env_steps,success_rate,"), "{header}");
+    std::fs::write(&bad, format!("{header}\n0123456789abcdef,direct,tangent,quat,1,64,oops,0,1,2\n")).unwrap();
+    let out = report(&results, &dir.path().join("figures"), &[]);
+    assert!(!out.status.success(), "a damaged file must fail the report");
+    let err = stderr(&out);
+    assert!(err.contains("direct/tangent/quat/seed-1/eval.csv") && err.contains("delete its job directory"), "{err}");
+}
+
+#[test]
+fn a_damaged_sweep_record_is_named_not_taken_for_no_sweep() {
+    let dir = tempfile::tempdir().unwrap();
+    let sweep = dir.path().join("results/broken");
+    std::fs::create_dir_all(&sweep).unwrap();
+    std::fs::write(sweep.join("sweep.json"), r#"{"name": "broken""#).unwrap();
+    let out = report(&dir.path().join("results"), &dir.path().join("figures"), &[]);
+    assert_eq!(out.status.code(), Some(2), "{}", stderr(&out));
+    let err = stderr(&out);
+    assert!(err.contains("broken/sweep.json is not a lierl sweep record") && err.contains("lierl run"), "{err}");
 }

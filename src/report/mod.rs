@@ -34,13 +34,13 @@ pub fn find_sweeps(input: &Path) -> Result<Vec<(String, PathBuf)>> {
     if !input.is_dir() {
         bail!("{} is not a results directory (run `lierl run GRID.toml` first, or pass the sweep's results directory)", input.display());
     }
-    if let Some(record) = store::read_sweep(input) {
+    if let Some(record) = store::load_sweep(input).map_err(anyhow::Error::msg)? {
         return Ok(vec![(record.name, input.to_owned())]);
     }
     let mut sweeps = Vec::new();
     for entry in fs::read_dir(input).with_context(|| format!("reading {}", input.display()))? {
         let path = entry?.path();
-        if let Some(record) = store::read_sweep(&path) {
+        if let Some(record) = store::load_sweep(&path).map_err(anyhow::Error::msg)? {
             sweeps.push((record.name, path));
         }
     }
@@ -53,43 +53,87 @@ pub fn find_sweeps(input: &Path) -> Result<Vec<(String, PathBuf)>> {
 
 /// Columns whose type must not be left to per-file inference: a hex job id of only digits would read
 /// as an integer, a metric that happens to be integral ("1") as Int64, and files would not concatenate.
-const STRING_COLUMNS: [&str; 5] = ["job_id", "sweep", "task", "state_repr", "action_repr"];
+const INT_COLUMNS: [&str; 6] = ["schema_version", "seed", "env_steps", "total_steps", "evaluations", "torch_threads"];
 const FLOAT_COLUMNS: [&str; 11] = [
     "success_rate", "mean_reward", "mean_final_angle", "wall_seconds", "final_success_rate", "final_mean_reward",
     "final_mean_final_angle", "train_seconds", "rollout_seconds", "eval_seconds", "checkpoint_seconds",
 ];
 
-/// The fixed types of the columns a CSV file's header names.
-fn fixed_dtypes(path: &Path) -> Option<SchemaRef> {
-    let text = fs::read_to_string(path).ok()?;
-    let header = text.lines().next()?;
-    let fields = header.split(',').filter_map(|name| {
-        let dtype = if STRING_COLUMNS.contains(&name) {
-            DataType::String
-        } else if FLOAT_COLUMNS.contains(&name) {
-            DataType::Float64
-        } else {
-            return None;
-        };
-        Some(Field::new(name.into(), dtype))
-    });
-    Some(std::sync::Arc::new(Schema::from_iter(fields)))
+/// A CSV file's text, split into its header line and the rest (ending in a newline).
+fn read_csv_parts(path: &Path) -> Result<(String, Vec<u8>)> {
+    let bytes = fs::read(path).map_err(|e| anyhow::anyhow!("reading {}: {e}", path.display()))?;
+    let split = bytes.iter().position(|&b| b == b'\n').unwrap_or(bytes.len());
+    let header = String::from_utf8_lossy(&bytes[..split]).trim_end().to_string();
+    let mut body = bytes.get(split + 1..).unwrap_or_default().to_vec();
+    if !body.is_empty() && body.last() != Some(&b'\n') {
+        body.push(b'\n'); // a file without a final newline must not glue its last row to the next file's first
+    }
+    Ok((header, body))
 }
 
+/// The types of the columns a CSV header names: given, not inferred (inference costs a pass over
+/// each file, and per file it could disagree). Columns the worker does not write read as strings.
+fn header_schema(header: &str) -> SchemaRef {
+    let fields = header.split(',').map(|name| {
+        let dtype = if FLOAT_COLUMNS.contains(&name) {
+            DataType::Float64
+        } else if INT_COLUMNS.contains(&name) {
+            DataType::Int64
+        } else {
+            DataType::String // job_id, sweep, task, state_repr, action_repr, and columns this version does not know
+        };
+        Field::new(name.into(), dtype)
+    });
+    std::sync::Arc::new(Schema::from_iter(fields))
+}
+
+/// One lazy frame over many CSV files. Files with the same header are joined into one in-memory
+/// CSV and scanned once: one polars plan for thousands of jobs, not one per file (which costs
+/// ~0.3 ms of planning and thread hand-offs each), and the groups are concatenated.
 fn scan_csvs(paths: &[PathBuf]) -> Result<LazyFrame> {
-    let frames = paths
-        .iter()
-        .map(|p| {
-            LazyCsvReader::new(PlRefPath::new(p.to_string_lossy().as_ref()))
+    let mut groups: Vec<(String, Vec<u8>)> = Vec::new();
+    for p in paths {
+        let (header, body) = read_csv_parts(p)?;
+        let group = match groups.iter().position(|(h, _)| *h == header) {
+            Some(i) => i,
+            None => {
+                groups.push((header.clone(), format!("{header}\n").into_bytes()));
+                groups.len() - 1
+            }
+        };
+        groups[group].1.extend_from_slice(&body);
+    }
+    let frames = groups
+        .into_iter()
+        .map(|(header, text)| {
+            LazyCsvReader::new_with_sources(ScanSources::Buffers(std::sync::Arc::from([text.into()])))
                 .with_has_header(true)
-                .with_dtype_overwrite(fixed_dtypes(p))
+                .with_schema(Some(header_schema(&header)))
                 .finish()
-                .map_err(|e| anyhow::anyhow!("scanning {}: {e}", p.display()))
+                .map_err(|e| anyhow::anyhow!("scanning the CSV files with header {header:?}: {e}"))
         })
         .collect::<Result<Vec<_>>>()?;
     Ok(concat(frames, UnionArgs::default())?)
 }
 
+
+/// The error of reading `paths` as one table, naming the first file that fails on its own (the
+/// joined scan cannot say which file a bad value came from). Only runs once a joined read failed.
+fn name_bad_file(error: PolarsError, paths: &[PathBuf]) -> anyhow::Error {
+    for p in paths {
+        let alone = read_csv_parts(p).and_then(|(header, _)| {
+            Ok(LazyCsvReader::new(PlRefPath::new(p.to_string_lossy().as_ref()))
+                .with_has_header(true)
+                .with_schema(Some(header_schema(&header)))
+                .finish()?
+                .collect()?)
+        });
+        if let Err(e) = alone {
+            return anyhow::anyhow!("reading {}: {e}\n(a damaged metrics file: delete its job directory and `lierl run` the grid again to redo that job)", p.display());
+        }
+    }
+    anyhow::anyhow!("reading the metrics files: {error}")
+}
 
 /// What a sweep's results directory holds right now: only finished jobs are read, so a report can
 /// be written while the sweep still runs.
@@ -153,19 +197,25 @@ pub fn jobs_table(dirs: &[PathBuf]) -> Result<Option<DataFrame>> {
     if dirs.is_empty() {
         return Ok(None);
     }
-    let summaries = scan_csvs(&dirs.iter().map(|d| d.join("summary.csv")).collect::<Vec<_>>())?;
+    let summary_paths: Vec<PathBuf> = dirs.iter().map(|d| d.join("summary.csv")).collect();
+    let summaries = scan_csvs(&summary_paths)?;
     let average = eval_scan(dirs)?
         .group_by([col("job_id")])
         .agg([col("success_rate").mean().alias("avg_success_rate")]);
     let jobs = summaries
         .join(average, [col("job_id")], [col("job_id")], JoinArgs::new(JoinType::Left))
         .sort(["task", "state_repr", "action_repr", "seed"], SortMultipleOptions::default())
-        .collect()?;
+        .collect()
+        .map_err(|e| name_bad_file(e, &[summary_paths, eval_paths(dirs)].concat()))?;
     Ok(Some(jobs))
 }
 
+fn eval_paths(dirs: &[PathBuf]) -> Vec<PathBuf> {
+    dirs.iter().map(|d| d.join("eval.csv")).collect()
+}
+
 fn eval_scan(dirs: &[PathBuf]) -> Result<LazyFrame> {
-    scan_csvs(&dirs.iter().map(|d| d.join("eval.csv")).collect::<Vec<_>>())
+    scan_csvs(&eval_paths(dirs))
 }
 
 /// Every evaluation of the finished jobs, for the learning curves.
@@ -175,7 +225,8 @@ pub fn eval_points(dirs: &[PathBuf]) -> Result<Vec<EvalPoint>> {
     }
     let evals = eval_scan(dirs)?
         .select([col("task"), col("state_repr"), col("action_repr"), col("env_steps"), col("success_rate")])
-        .collect()?;
+        .collect()
+        .map_err(|e| name_bad_file(e, &eval_paths(dirs)))?;
     let (task, state, action) = (column_strings(&evals, "task")?, column_strings(&evals, "state_repr")?, column_strings(&evals, "action_repr")?);
     let (steps, rate) = (column_f64(&evals, "env_steps")?, column_f64(&evals, "success_rate")?);
     Ok((0..evals.height())

@@ -1,0 +1,149 @@
+"""`lierl report`'s statistics against an independent numpy/scipy computation on the same data (issue 7).
+
+A hand-made results set (task A, skewed success rates, cells with 12, 7 and 3 seeds) goes through the
+real `lierl report` binary; its means and IQMs must equal numpy's and scipy's `trim_mean(x, 0.25)`
+(rliable's IQM) to rounding, and its 95 % percentile bootstrap intervals (per cell; stratified over
+cells for the marginals) must agree with numpy's within Monte-Carlo tolerance. The probability of
+improvement is checked against the Mann–Whitney count.
+"""
+
+from __future__ import annotations
+
+import csv
+import json
+import os
+import subprocess
+from pathlib import Path
+
+import numpy as np
+import pytest
+from scipy.stats import trim_mean
+
+ROOT = Path(__file__).resolve().parents[2]
+EVAL_COLS = ["job_id", "task", "state_repr", "action_repr", "seed", "env_steps", "success_rate", "mean_reward",
+             "mean_final_angle", "wall_seconds"]
+SUMMARY_COLS = ["schema_version", "job_id", "sweep", "task", "state_repr", "action_repr", "seed", "total_steps",
+                "evaluations", "final_success_rate", "final_mean_reward", "final_mean_final_angle", "train_seconds",
+                "rollout_seconds", "eval_seconds", "checkpoint_seconds", "wall_seconds", "torch_threads"]
+CELLS = {("tangent", "tangent"): 12, ("tangent", "quat"): 7, ("matrix", "quat"): 3, ("matrix", "tangent"): 9}
+RESAMPLES = 20000
+
+
+def lierl_binary() -> Path:
+    target = Path(os.environ.get("CARGO_TARGET_DIR", ROOT / "target"))
+    binary = target / "debug" / "lierl"
+    assert binary.exists(), f"{binary} is missing: build it with `make setup` (cargo build) before the Python tests"
+    return binary
+
+
+def write_results(root: Path) -> dict:
+    """Finished jobs with skewed final success rates; returns {(state, action): values}."""
+    rng = np.random.default_rng(7)
+    values = {}
+    n = 0
+    for (state, action), seeds in CELLS.items():
+        level = {"tangent": 0.8, "quat": 0.3}[action]
+        finals = np.round(np.clip(rng.beta(2, 5, seeds) * 0.5 + level - 0.2, 0, 1), 6)
+        values[(state, action)] = finals
+        for seed, final in enumerate(finals):
+            job_id = f"{n:016x}"
+            n += 1
+            d = root / "direct" / state / action / f"seed-{seed}"
+            d.mkdir(parents=True)
+            with open(d / "eval.csv", "w", newline="") as f:
+                w = csv.writer(f)
+                w.writerow(EVAL_COLS)
+                for k, rate in enumerate([final / 2, final]):
+                    w.writerow([job_id, "direct", state, action, seed, 6400 * (k + 1), *(repr(float(x)) for x in (rate, rate - 1, 1 - rate)), k])
+            summary = dict(schema_version=1, job_id=job_id, sweep="stats", task="direct", state_repr=state,
+                           action_repr=action, seed=seed, total_steps=12800, evaluations=2, final_success_rate=final,
+                           final_mean_reward=final - 1, final_mean_final_angle=1 - final, train_seconds=10.0,
+                           rollout_seconds=1.0, eval_seconds=0.5, checkpoint_seconds=0.0, wall_seconds=12.0,
+                           torch_threads=2)
+            with open(d / "summary.csv", "w", newline="") as f:
+                w = csv.writer(f)
+                w.writerow(SUMMARY_COLS)
+                w.writerow([repr(float(summary[c])) if isinstance(summary[c], float) else summary[c] for c in SUMMARY_COLS])
+            (d / "result.json").write_text(json.dumps({**summary, "machine": {"processor": "test", "cpu_affinity": [0, 1]}}))
+            (d / "job.json").write_text(json.dumps({"job_id": job_id}))
+            (d / "DONE").write_text(job_id + "\n")
+    (root / "sweep.json").write_text(json.dumps({"name": "stats", "grid": "handmade", "lierl_version": "test"}))
+    return values
+
+
+def percentile_interval(strata: list[np.ndarray], rng, resamples: int = 100_000) -> tuple[float, float]:
+    """numpy's stratified percentile bootstrap of the mean of the strata's means."""
+    draws = np.mean([s[rng.integers(0, len(s), (resamples, len(s)))].mean(axis=1) for s in strata], axis=0)
+    return tuple(np.percentile(draws, [2.5, 97.5]))
+
+
+def read_rows(path: Path) -> list[dict]:
+    with open(path) as f:
+        return list(csv.DictReader(f))
+
+
+@pytest.fixture(scope="module")
+def report(tmp_path_factory):
+    tmp = tmp_path_factory.mktemp("stats")
+    values = write_results(tmp / "results" / "stats")
+    done = subprocess.run(
+        [str(lierl_binary()), "report", str(tmp / "results"), "--out", str(tmp / "figures"),
+         "--resamples", str(RESAMPLES), "--bootstrap-seed", "3"],
+        capture_output=True, text=True, timeout=300,
+    )
+    assert done.returncode == 0, done.stderr
+    return values, tmp / "figures" / "stats"
+
+
+def tolerance(low: float, high: float) -> float:
+    # Monte-Carlo error of a 2.5 % quantile from 20,000 resamples is ~1 % of the interval's width;
+    # 5 % of the width (and an absolute floor for tiny intervals) is far outside that noise.
+    return max(0.05 * (high - low), 1e-3)
+
+
+def test_cell_means_iqms_and_intervals_match_numpy(report):
+    values, out = report
+    rows = {(r["state_repr"], r["action_repr"]): r for r in read_rows(out / "cells.csv")}
+    rng = np.random.default_rng(0)
+    for cell, finals in values.items():
+        row = rows[cell]
+        assert int(row["seeds"]) == len(finals)
+        assert float(row["final_success_rate"]) == pytest.approx(finals.mean(), abs=1e-12)
+        assert float(row["final_success_rate_iqm"]) == pytest.approx(trim_mean(finals, 0.25), abs=1e-12)
+        low, high = percentile_interval([finals], rng)
+        tol = tolerance(low, high)
+        assert float(row["final_success_rate_ci_low"]) == pytest.approx(low, abs=tol), cell
+        assert float(row["final_success_rate_ci_high"]) == pytest.approx(high, abs=tol), cell
+        averages = (finals / 2 + finals) / 2  # the mean over the two evaluations of each job
+        assert float(row["avg_success_rate"]) == pytest.approx(averages.mean(), abs=1e-12)
+
+
+def test_marginals_are_stratified_bootstraps_over_cells(report):
+    values, out = report
+    rows = [r for r in read_rows(out / "marginals.csv") if r["metric"] == "final_success_rate"]
+    rng = np.random.default_rng(1)
+    checked = 0
+    for row in rows:
+        axis = 1 if row["axis"] == "action_repr" else 0
+        strata = [v for cell, v in values.items() if cell[axis] == row["repr"]]
+        assert int(row["cells"]) == len(strata) and int(row["seeds"]) == sum(map(len, strata))
+        assert float(row["mean"]) == pytest.approx(np.mean([s.mean() for s in strata]), abs=1e-12)
+        assert float(row["iqm"]) == pytest.approx(trim_mean(np.concatenate(strata), 0.25), abs=1e-12)
+        low, high = percentile_interval(strata, rng)
+        tol = tolerance(low, high)
+        assert float(row["ci_low"]) == pytest.approx(low, abs=tol), row
+        assert float(row["ci_high"]) == pytest.approx(high, abs=tol), row
+        checked += 1
+    assert checked == 4  # two action and two state marginals
+
+
+def test_probability_of_improvement_is_the_mann_whitney_fraction(report):
+    values, out = report
+    row = next(r for r in read_rows(out / "probability_of_improvement.csv")
+               if r["metric"] == "final_success_rate" and r["action_repr"] == "tangent" and r["over_action_repr"] == "quat")
+    per_state = []
+    for state in ("tangent", "matrix"):
+        x, y = values[(state, "tangent")], values[(state, "quat")]
+        per_state.append(((x[:, None] > y[None, :]) + 0.5 * (x[:, None] == y[None, :])).mean())
+    assert float(row["probability"]) == pytest.approx(np.mean(per_state), abs=1e-12)
+    assert int(row["states"]) == 2
