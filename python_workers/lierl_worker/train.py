@@ -10,6 +10,12 @@ rewritten with the rows up to the checkpoint (so none is duplicated) and the run
 same evaluations, env steps and metrics as an uninterrupted one. The checkpoint is deleted once
 ``DONE`` is written. The seconds in the totals are those of the work kept: time lost between a
 checkpoint and a kill is not counted.
+
+SIGTERM or SIGUSR1 during training asks for a clean stop: at the end of the current training
+interval (seconds at the paper's settings) the run checkpoints, says ``interrupted`` on stdout and
+exits with `EXIT_INTERRUPTED`, so that a job stopped by a scheduler (a Slurm time limit or
+preemption, `lierl run`'s Ctrl-C) continues where it stopped. A second signal, or one during the
+final evaluation, is not waited for.
 """
 
 from __future__ import annotations
@@ -19,6 +25,7 @@ import io
 import json
 import os
 import platform
+import signal
 import time
 from pathlib import Path
 
@@ -28,6 +35,7 @@ from lierl_worker import checkpoint, protocol
 from lierl_worker.job import Job, JobError
 
 METRICS_SCHEMA_VERSION = 1
+EXIT_INTERRUPTED = 75  # stopped on request after a checkpoint (EX_TEMPFAIL): run the job again to continue
 EVAL_COLUMNS = [
     "job_id", "task", "state_repr", "action_repr", "seed",
     "env_steps", "success_rate", "mean_reward", "mean_final_angle", "wall_seconds",
@@ -37,6 +45,32 @@ SUMMARY_COLUMNS = [
     "evaluations", "final_success_rate", "final_mean_reward", "final_mean_final_angle",
     "train_seconds", "rollout_seconds", "eval_seconds", "checkpoint_seconds", "wall_seconds", "torch_threads",
 ]
+
+
+class StopRequest:
+    """SIGTERM/SIGUSR1 → stop at the next training interval; a second signal stops at once."""
+
+    def __init__(self) -> None:
+        self.signal: int | None = None
+        self._previous = {}
+
+    def install(self) -> None:
+        for sig in (signal.SIGTERM, signal.SIGUSR1):
+            self._previous[sig] = signal.signal(sig, self._handle)
+
+    def uninstall(self) -> None:
+        for sig, handler in self._previous.items():
+            signal.signal(sig, handler)
+        self._previous.clear()
+
+    def _handle(self, signum, frame) -> None:
+        if self.signal is not None:
+            raise SystemExit(128 + signum)
+        self.signal = signum
+
+
+class Interrupted(Exception):
+    """Raised out of the learn loop after the stop checkpoint."""
 
 
 def _write_atomic(path: Path, text: str) -> None:
@@ -210,13 +244,23 @@ def run(job: Job) -> dict:
 
     every = job.checkpoint.every
     next_checkpoint = (model.num_timesteps // every + 1) * every if every else None
+    stop = StopRequest()
 
     def after_interval() -> None:
-        nonlocal next_checkpoint
         steps = model.num_timesteps
+        if stop.signal is not None and steps < job.total_steps:
+            if every:
+                save_checkpoint(steps)
+            protocol.emit("interrupted", job.job_id, env_steps=steps, signal=signal.Signals(stop.signal).name,
+                          checkpointed=bool(every))
+            raise Interrupted
         # No checkpoint after the run's last interval: what is left (final evaluation, totals) is quicker to redo.
         if next_checkpoint is None or steps < next_checkpoint or steps >= job.total_steps:
             return
+        save_checkpoint(steps)
+
+    def save_checkpoint(steps: int) -> None:
+        nonlocal next_checkpoint
         start = time.perf_counter()
         seconds["wall"] = wall_seconds()
         checkpoint.save(job, model, env, {"rows": rows, "seconds": seconds, "resumed_from": resumed_from})
@@ -225,7 +269,14 @@ def run(job: Job) -> dict:
         next_checkpoint = (steps // every + 1) * every
         protocol.emit("checkpoint", job.job_id, env_steps=steps, seconds=round(spent, 4))
 
-    model.learn_in_intervals(job.total_steps, Schedule(), after_interval, resumed=saved is not None)
+    stop.install()
+    try:
+        model.learn_in_intervals(job.total_steps, Schedule(), after_interval, resumed=saved is not None)
+    except Interrupted:
+        eval_file.close()
+        raise SystemExit(EXIT_INTERRUPTED) from None
+    finally:
+        stop.uninstall()
     # Rollout = env interaction, action selection and HER storage: collect_rollouts minus the evaluations in it.
     rollout_seconds = model.collect_seconds - seconds["eval"]
     if not rows or rows[-1]["env_steps"] != model.num_timesteps:

@@ -154,3 +154,33 @@ def test_bad_checkpoint_fields_are_named(tmp_path, path, value, message):
 
 def test_checkpoints_can_be_turned_off(tmp_path):
     assert parse(with_change("checkpoint.every", 0), tmp_path / "job.json").checkpoint.every == 0
+
+
+@pytest.mark.parametrize("sig", [signal.SIGTERM, signal.SIGUSR1])
+def test_a_signalled_run_checkpoints_exits_75_and_resumes_exactly(tmp_path, sig):
+    """A scheduler's stop request (Slurm's time-limit signal, preemption, Ctrl-C) loses no work."""
+    reference = small_job(tmp_path, "reference", every=0)
+    run_to_end(reference)
+
+    stopped = small_job(tmp_path, "stopped", every=100_000)  # no regular checkpoint in this run
+    with open(stopped / "stderr.log", "w") as stderr:
+        worker = subprocess.Popen(command(stopped), stdout=subprocess.PIPE, stderr=stderr, text=True)
+        events = []
+        for line in worker.stdout:
+            events.append(json.loads(line))
+            if events[-1]["event"] == "eval" and events[-1]["env_steps"] == 1600:
+                worker.send_signal(sig)
+        worker.wait(timeout=60)
+        worker.stdout.close()
+    assert worker.returncode == 75, (stopped / "stderr.log").read_text()
+    stop = events[-1]
+    assert stop["event"] == "interrupted" and stop["signal"] == sig.name and stop["checkpointed"] is True
+    assert 1600 <= stop["env_steps"] < 4800
+    assert [e["env_steps"] for e in events if e["event"] == "checkpoint"] == [stop["env_steps"]]
+    assert not (stopped / "DONE").exists()
+
+    events = run_to_end(stopped)
+    assert events[0]["resumed_from"] == stop["env_steps"]
+    assert without_wall(eval_rows(stopped)) == without_wall(eval_rows(reference))
+    result = json.loads((stopped / "result.json").read_text())
+    assert result["resumed_from"] == [stop["env_steps"]] and result["total_steps"] == 4800
