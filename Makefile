@@ -13,6 +13,8 @@ PY := $(VENV)/bin/python
 TARGET_DIR := $(or $(CARGO_TARGET_DIR),$(CURDIR)/target)
 LIERL := $(TARGET_DIR)/debug/lierl
 GRID ?= experiments/quick.toml
+# The single-node Slurm that the Slurm backend's tests run against (tests/slurm/up.sh).
+SLURM_DIR ?= $(HOME)/.cache/lierl/slurm
 
 ORIENTATION_SRC := $(shell find python_workers/orientation -type f \( -name '*.rs' -o -name '*.toml' -o -name '*.py' -o -name '*.pyi' \) 2>/dev/null)
 
@@ -20,7 +22,7 @@ ORIENTATION_SRC := $(shell find python_workers/orientation -type f \( -name '*.r
 
 help:
 	@echo "make run    - set up, run the quick default sweep ($(GRID)) and write its report to figures/"
-	@echo "make test   - set up and run every test suite (cargo test, pytest)"
+	@echo "make test   - set up and run every test suite (cargo test incl. a real single-node Slurm, pytest)"
 	@echo "make setup  - build lierl, create $(VENV), build and install the orientation wheel"
 	@echo "make bench  - run the benchmarks and write their tables under benchmarks/"
 
@@ -49,7 +51,15 @@ run: setup
 	$(LIERL) run $(GRID)
 	$(LIERL) report $(GRID) --out figures
 
-test: setup test-rust test-python
+# Brings up the test Slurm (installing it with apt where it is missing and the machine allows it),
+# runs every suite against it, and stops the daemons it started, pass or fail.
+test: setup
+	tests/slurm/up.sh $(SLURM_DIR)
+	@status=$$(cat $(SLURM_DIR)/status); if [ "$$status" = ready ]; then \
+		echo "Slurm tests: on the test cluster in $(SLURM_DIR)"; \
+	else echo "Slurm tests: SKIPPED ($$status)"; fi
+	trap 'tests/slurm/down.sh $(SLURM_DIR)' EXIT; \
+		env SLURM_CONF=$(SLURM_DIR)/slurm.conf LIERL_SLURM_DIR=$(SLURM_DIR) $(MAKE) --no-print-directory test-rust test-python
 
 test-rust:
 	cargo test --workspace

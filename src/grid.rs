@@ -154,6 +154,33 @@ pub struct WorkerSpec {
     pub command: Option<Vec<String>>,
 }
 
+/// Where the jobs run: `name = "local"` (this machine, the default) or `"slurm"` (job arrays via
+/// sbatch; see `slurm`). `lierl run --backend` overrides `name`. Not part of any job's identity.
+#[derive(Debug, Clone, Default, Deserialize, Serialize)]
+#[serde(deny_unknown_fields)]
+pub struct BackendSpec {
+    pub name: Option<String>,
+    /// Slurm partition (`--partition`); default: the cluster's default partition.
+    pub partition: Option<String>,
+    /// Slurm account (`--account`).
+    pub account: Option<String>,
+    /// Time limit per array task in Slurm's format ("30", "4:00:00", "1-12:00:00").
+    pub time_limit: Option<String>,
+    /// Memory per array task in Slurm's format ("8G").
+    pub memory: Option<String>,
+    /// Cores per array task (`--cpus-per-task`, default 2); the worker uses as many torch threads.
+    pub cpus_per_task: Option<u32>,
+    /// At most this many array tasks running at once (the array's `%N` throttle).
+    pub max_running: Option<u32>,
+    /// Seconds before the time limit at which the worker is told to checkpoint and stop; the
+    /// array task is then requeued and continues from the checkpoint (default 300).
+    pub checkpoint_signal_seconds: Option<u32>,
+    /// Further sbatch options, one argument each (e.g. ["--qos=long", "--constraint=avx512"]).
+    pub sbatch_options: Option<Vec<String>>,
+}
+
+pub const BACKENDS: [&str; 2] = ["local", "slurm"];
+
 #[derive(Debug, Clone, Deserialize, Serialize)]
 #[serde(deny_unknown_fields)]
 pub struct GridFile {
@@ -174,6 +201,8 @@ pub struct GridFile {
     #[serde(default)]
     pub worker: WorkerSpec,
     #[serde(default)]
+    pub backend: BackendSpec,
+    #[serde(default)]
     pub include: Vec<Include>,
     #[serde(default)]
     pub exclude: Vec<Exclude>,
@@ -188,6 +217,7 @@ pub struct Grid {
     pub name: String,
     pub results: PathBuf,
     pub worker: WorkerSpec,
+    pub backend: BackendSpec,
     pub jobs: Vec<Job>,
     /// The grid file's text, copied into the results directory for traceability.
     pub source: String,
@@ -429,7 +459,15 @@ impl Grid {
             return Err(invalid("the [[exclude]] rules leave no job to run".into()));
         }
         let results = file.results.clone().unwrap_or_else(|| PathBuf::from("results").join(&file.name));
-        Ok(Grid { path: path.to_owned(), name: file.name, results, worker: file.worker, jobs, source })
+        if let Some(name) = &file.backend.name {
+            if !BACKENDS.contains(&name.as_str()) {
+                return Err(invalid(format!("backend.name: unknown backend \"{name}\" (known: {})", BACKENDS.join(", "))));
+            }
+        }
+        if file.backend.cpus_per_task == Some(0) {
+            return Err(invalid("backend.cpus_per_task: must be at least 1".into()));
+        }
+        Ok(Grid { path: path.to_owned(), name: file.name, results, worker: file.worker, backend: file.backend, jobs, source })
     }
 }
 
@@ -443,6 +481,18 @@ mod tests {
 
     fn keys(grid: &Grid) -> Vec<String> {
         grid.jobs.iter().map(|j| j.key()).collect()
+    }
+
+    #[test]
+    fn backend_table_is_checked() {
+        let base = "state_reprs = [\"tangent\"]\naction_reprs = [\"rm\"]\n[[tasks]]\nname = \"direct\"\n";
+        let grid = parse(&format!("{base}[backend]\nname = \"slurm\"\npartition = \"cpu\"\ncpus_per_task = 4\nsbatch_options = [\"--qos=long\"]")).unwrap();
+        assert_eq!(grid.backend.name.as_deref(), Some("slurm"));
+        assert_eq!(grid.backend.cpus_per_task, Some(4));
+        let err = |t: &str| parse(&format!("{base}[backend]\n{t}")).unwrap_err().to_string();
+        assert!(err("name = \"pbs\"").contains("unknown backend \"pbs\" (known: local, slurm)"));
+        assert!(err("cpus_per_task = 0").contains("cpus_per_task"));
+        assert!(err("queue = \"x\"").contains("queue"));
     }
 
     #[test]

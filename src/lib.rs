@@ -11,5 +11,6 @@ pub mod progress;
 pub mod report;
 pub mod repr;
 pub mod scheduler;
+pub mod slurm;
 pub mod status;
 pub mod store;

@@ -45,6 +45,9 @@ enum Command {
     },
     /// Write tables, heatmaps, the time table and learning curves from a results directory.
     Report(ReportArgs),
+    /// Cancel the sweep's Slurm array tasks that are still queued or running (finished jobs stay).
+    #[command(after_help = "Example:\n  lierl cancel experiments/paper_direct.toml\n\n`lierl run --backend slurm` later submits what is not finished; checkpoints are kept.")]
+    Cancel(CancelArgs),
 }
 
 #[derive(Args)]
@@ -78,6 +81,19 @@ struct RunArgs {
     /// Python interpreter for the worker (default: $LIERL_PYTHON, ./.venv/bin/python, $VIRTUAL_ENV, python3).
     #[arg(long)]
     python: Option<PathBuf>,
+    /// Where the jobs run: this machine, or Slurm job arrays (default: the grid's [backend] name, else local).
+    #[arg(long, value_parser = ["local", "slurm"])]
+    backend: Option<String>,
+    /// With --backend slurm: follow the sweep until its jobs have left Slurm's queue, with the same
+    /// progress display as the local backend (without it, lierl returns once the arrays are submitted).
+    #[arg(long)]
+    wait: bool,
+}
+
+#[derive(Args)]
+struct CancelArgs {
+    /// The grid file, or the sweep's results directory.
+    input: PathBuf,
 }
 
 #[derive(Args)]
@@ -256,12 +272,23 @@ fn status(args: StatusArgs) -> Result<ExitCode, BadInput> {
             Some(h) => format!("; `lierl run` is running (pid {} on {}, since {})", h.pid, h.host, h.since),
             None => String::new(),
         };
+        let pending = if sweep.pending > 0 { format!(", {} pending", sweep.pending) } else { String::new() };
         println!(
-            "sweep {} in {}: {} done, {} running, {} failed, {} interrupted{running}",
+            "sweep {} in {}: {} done, {} running{pending}, {} failed, {} interrupted{running}",
             sweep.name, sweep.results.display(), sweep.done, sweep.running, sweep.failed, sweep.interrupted
         );
+        if let Some(note) = &sweep.slurm_note {
+            println!("  ({note})");
+        }
         for job in &sweep.jobs {
             match job.state {
+                lierl::status::State::Running | lierl::status::State::Pending if job.slurm.is_some() => {
+                    let t = job.slurm.as_ref().expect("slurm");
+                    let why = if t.reason != "None" { format!(" ({})", t.reason) } else { String::new() };
+                    let word = if job.state == lierl::status::State::Running { "running" } else { "pending" };
+                    println!("  {word:<12} {} [{}] Slurm task {} {}{why}", job.key, job.job_id, t.slurm_id, t.state);
+                }
+                lierl::status::State::Pending => println!("  pending      {} [{}]", job.key, job.job_id),
                 lierl::status::State::Running => {
                     let r = job.running.as_ref().expect("running");
                     println!("  running      {} [{}] pid {} on cores {:?} since {}", job.key, job.job_id, r.pid, r.cores, r.started);
@@ -271,7 +298,10 @@ fn status(args: StatusArgs) -> Result<ExitCode, BadInput> {
                     let last = f.stderr_tail.lines().last().unwrap_or("");
                     println!("  failed       {} [{}]: {} after {} attempt(s): {last}", job.key, job.job_id, f.exit, f.attempts);
                 }
-                lierl::status::State::Interrupted => println!("  interrupted  {} [{}]", job.key, job.job_id),
+                lierl::status::State::Interrupted => match &job.slurm_end {
+                    Some(end) => println!("  interrupted  {} [{}]: its Slurm task ended {end}; `lierl run` resubmits it", job.key, job.job_id),
+                    None => println!("  interrupted  {} [{}]", job.key, job.job_id),
+                },
                 lierl::status::State::Done => {}
             }
         }
@@ -292,14 +322,21 @@ async fn run(args: RunArgs) -> Result<ExitCode, BadInput> {
     );
     let provenance = store::Provenance::here();
     store::write_sweep(&grid, &provenance).map_err(|e| BadInput(e.into()))?;
+    let command = match &grid.worker.command {
+        Some(c) if !c.is_empty() => c.clone(),
+        _ => vec![python(args.python.clone()).to_string_lossy().into_owned(), "-m".into(), "lierl_worker".into(), "run".into()],
+    };
+    let backend = args.backend.clone().or_else(|| grid.backend.name.clone()).unwrap_or_else(|| "local".into());
+    if backend == "slurm" {
+        return run_slurm(&grid, todo, &command, args.wait).await;
+    }
+    if args.wait {
+        return Err(BadInput(anyhow::anyhow!("--wait is for --backend slurm (the local backend always waits)")));
+    }
     if todo.is_empty() {
         eprintln!("nothing to run");
         return Ok(ExitCode::SUCCESS);
     }
-    let command = match &grid.worker.command {
-        Some(c) if !c.is_empty() => c.clone(),
-        _ => vec![python(args.python).to_string_lossy().into_owned(), "-m".into(), "lierl_worker".into(), "run".into()],
-    };
     let slots = scheduler::core_slots(&scheduler::available_cores(), args.cores_per_worker, args.workers);
     let slots: Vec<_> = slots.into_iter().take(todo.len()).collect();
     eprintln!(
@@ -387,6 +424,171 @@ fn report(args: ReportArgs) -> Result<ExitCode, BadInput> {
     Ok(ExitCode::SUCCESS)
 }
 
+/// `lierl run --backend slurm`: submit the unfinished jobs that Slurm does not already hold, then
+/// (with --wait) follow them.
+async fn run_slurm(grid: &Grid, todo: Vec<Job>, command: &[String], wait: bool) -> Result<ExitCode, BadInput> {
+    let queued = lierl::slurm::active(&grid.results).map_err(BadInput)?;
+    let (held, submit): (Vec<Job>, Vec<Job>) = todo.into_iter().partition(|j| queued.contains_key(&j.job_id));
+    if !held.is_empty() {
+        eprintln!("{} job(s) are already queued or running in Slurm; not submitted again", held.len());
+    }
+    for job in &submit {
+        store::prepare(job, &grid.results).map_err(|e| BadInput(e.into()))?;
+        store::clear_failure(job, &grid.results);
+    }
+    if submit.is_empty() && held.is_empty() {
+        eprintln!("nothing to run");
+        return Ok(ExitCode::SUCCESS);
+    }
+    if !submit.is_empty() {
+        let made = lierl::slurm::submit(grid, &submit, command).map_err(BadInput)?;
+        for s in &made {
+            eprintln!("submitted Slurm array {} ({} task(s)); script {}", s.array_id, s.job_ids.len(), s.script.display());
+        }
+    }
+    let watched: Vec<Job> = held.into_iter().chain(submit).collect();
+    if !wait {
+        eprintln!(
+            "follow it with `lierl status {0}` (or `lierl run ... --backend slurm --wait`); stop it with `lierl cancel {0}`",
+            grid.results.display()
+        );
+        return Ok(ExitCode::SUCCESS);
+    }
+    follow_slurm(grid, watched).await
+}
+
+/// Follow Slurm array tasks until every watched job is done or has left the queue unfinished,
+/// feeding the workers' progress lines (read from their stdout.log) to the same display as the
+/// local backend.
+async fn follow_slurm(grid: &Grid, watched: Vec<Job>) -> Result<ExitCode, BadInput> {
+    use std::collections::HashMap;
+    use std::io::{Read, Seek, SeekFrom};
+    let slots = watched.len().clamp(1, grid.backend.max_running.map_or(8, |n| n as usize).min(16));
+    let progress = Progress::new(watched.len() as u64, slots);
+    let mut free: Vec<usize> = (0..slots).rev().collect();
+    let mut slot_of: HashMap<String, usize> = HashMap::new();
+    let mut offsets: HashMap<String, u64> = HashMap::new();
+    let mut started: HashMap<String, std::time::Instant> = HashMap::new();
+    let mut remaining = watched;
+    let mut failures = Vec::new();
+    let mut squeue_errors = 0;
+    while !remaining.is_empty() {
+        let queue = match lierl::slurm::active(&grid.results) {
+            Ok(q) => {
+                squeue_errors = 0;
+                q
+            }
+            Err(e) if squeue_errors < 5 => {
+                squeue_errors += 1;
+                eprintln!("warning: {e} (trying again)");
+                tokio::time::sleep(Duration::from_secs(2)).await;
+                continue;
+            }
+            Err(e) => return Err(BadInput(e)),
+        };
+        let mut still = Vec::new();
+        for job in remaining {
+            let dir = job.dir(&grid.results);
+            let running = queue.get(&job.job_id).is_some_and(|t| t.state == "RUNNING" || t.state == "COMPLETING");
+            if running && !slot_of.contains_key(&job.job_id) {
+                if let Some(slot) = free.pop() {
+                    slot_of.insert(job.job_id.clone(), slot);
+                    progress.job_started(slot, &job);
+                }
+                started.entry(job.job_id.clone()).or_insert_with(std::time::Instant::now);
+            }
+            if let Some(&slot) = slot_of.get(&job.job_id) {
+                // New whole lines of the worker's stdout since the last look.
+                let offset = offsets.entry(job.job_id.clone()).or_insert(0);
+                if let Ok(mut f) = std::fs::File::open(dir.join("stdout.log")) {
+                    let mut text = String::new();
+                    if f.seek(SeekFrom::Start(*offset)).is_ok() && f.read_to_string(&mut text).is_ok() {
+                        let complete = text.rfind('\n').map_or(0, |i| i + 1);
+                        for line in text[..complete].lines() {
+                            if let Some(event) = lierl::progress::WorkerEvent::parse(line, &job.job_id) {
+                                progress.worker_event(slot, event);
+                            }
+                        }
+                        *offset += complete as u64;
+                    }
+                }
+            }
+            let done = std::fs::read_to_string(dir.join(store::DONE_FILE)).is_ok_and(|d| d.trim() == job.job_id);
+            let gone = !queue.contains_key(&job.job_id);
+            if done || gone {
+                let seconds = started.get(&job.job_id).map_or(0.0, |t| t.elapsed().as_secs_f64());
+                let failure = (!done).then(|| {
+                    let tail = std::fs::read_to_string(dir.join("stderr.log")).unwrap_or_default();
+                    let tail: Vec<&str> = tail.lines().rev().take(20).collect();
+                    store::Failure {
+                        job_id: job.job_id.clone(),
+                        attempts: 1,
+                        exit: "left Slurm's queue without finishing (cancelled, failed or timed out)".into(),
+                        stderr_tail: tail.into_iter().rev().collect::<Vec<_>>().join("\n"),
+                    }
+                });
+                let outcome = scheduler::Outcome { job, failure, seconds };
+                match slot_of.remove(&outcome.job.job_id) {
+                    Some(slot) => {
+                        progress.job_finished(slot, &outcome);
+                        free.push(slot);
+                    }
+                    None => progress.job_finished_elsewhere(&outcome),
+                }
+                if outcome.failure.is_some() {
+                    failures.push(outcome);
+                }
+            } else {
+                still.push(job);
+            }
+        }
+        remaining = still;
+        if remaining.is_empty() {
+            break;
+        }
+        tokio::select! {
+            _ = tokio::time::sleep(Duration::from_secs(2)) => {}
+            _ = tokio::signal::ctrl_c() => {
+                progress.finish();
+                eprintln!("stopped following; the jobs go on in Slurm (`lierl status {0}`, `lierl cancel {0}`)", grid.results.display());
+                return Ok(ExitCode::from(130));
+            }
+        }
+    }
+    progress.finish();
+    for outcome in &failures {
+        let f = outcome.failure.as_ref().expect("failed");
+        eprintln!(
+            "\njob {} ({}) {}; logs in {}\n--- stderr tail ---\n{}\n-------------------",
+            outcome.job.job_id, outcome.job.key(), f.exit, outcome.job.dir(&grid.results).display(), f.stderr_tail
+        );
+    }
+    if failures.is_empty() {
+        eprintln!("report: lierl report {}", grid.results.display());
+        Ok(ExitCode::SUCCESS)
+    } else {
+        eprintln!("\nrun the same command again to resubmit what did not finish; finished jobs and checkpoints are kept");
+        Ok(ExitCode::from(1))
+    }
+}
+
+fn cancel(args: CancelArgs) -> Result<ExitCode, BadInput> {
+    let results = if args.input.extension().is_some_and(|e| e == "toml") { load_grid(&args.input, None)?.results } else { args.input };
+    if lierl::slurm::submissions(&results).map_err(BadInput)?.is_empty() {
+        return Err(BadInput(anyhow::anyhow!(
+            "{} has no Slurm submissions (only sweeps run with --backend slurm can be cancelled; stop a local `lierl run` with Ctrl-C)",
+            results.display()
+        )));
+    }
+    let cancelled = lierl::slurm::cancel(&results).map_err(BadInput)?;
+    if cancelled.is_empty() {
+        eprintln!("nothing to cancel: none of the sweep's Slurm tasks is queued or running");
+    } else {
+        eprintln!("cancelled Slurm array(s) {}; `lierl run --backend slurm` submits the unfinished jobs again", cancelled.join(", "));
+    }
+    Ok(ExitCode::SUCCESS)
+}
+
 /// Ctrl-C or SIGTERM: stop the workers (their checkpoints stay), say how to resume.
 async fn interrupted(children: &scheduler::Children, progress: &Progress) -> ExitCode {
     children.terminate(Duration::from_secs(5)).await;
@@ -416,6 +618,7 @@ fn main() -> ExitCode {
             .and_then(|rt| rt.block_on(run(args))),
         Command::Plan(args) => plan(args),
         Command::Report(args) => report(args),
+        Command::Cancel(args) => cancel(args),
     };
     match result {
         Ok(code) => code,

@@ -155,6 +155,30 @@ impl Progress {
         }
     }
 
+    /// A job that finished without ever having a display line (the Slurm backend follows more
+    /// jobs than it has lines).
+    pub fn job_finished_elsewhere(&self, outcome: &Outcome) {
+        let mut inner = self.0.lock().unwrap();
+        let line = match &outcome.failure {
+            None => {
+                inner.done += 1;
+                format!("done   {} [{}]", outcome.job.label(), outcome.job.job_id)
+            }
+            Some(f) => {
+                inner.failed += 1;
+                format!("FAILED {} [{}]: {}", outcome.job.label(), outcome.job.job_id, f.exit)
+            }
+        };
+        inner.redraw_overall();
+        match &inner.bars {
+            Some((multi, overall, _)) => {
+                let _ = multi.println(line);
+                overall.inc(1);
+            }
+            None => eprintln!("[{}/{}] {line}", inner.done + inner.failed, inner.total),
+        }
+    }
+
     pub fn finish(&self) {
         let inner = self.0.lock().unwrap();
         if let Some((_, overall, workers)) = &inner.bars {

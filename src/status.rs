@@ -1,6 +1,8 @@
 //! `lierl status`: what a sweep's results directory says about its jobs — done, running, failed
 //! (with the failure's message), interrupted — read from the files alone, so it works for a sweep
-//! running now, one that crashed, and one on another machine's shared filesystem.
+//! running now, one that crashed, and one on another machine's shared filesystem. For a sweep
+//! submitted to Slurm it adds what `squeue` says (pending with the reason, running) and, where the
+//! cluster keeps accounting, how the tasks that left the queue ended (`sacct`).
 
 use std::path::{Path, PathBuf};
 
@@ -13,6 +15,8 @@ use crate::store::{self, Failure};
 pub enum State {
     Done,
     Running,
+    /// Waiting in Slurm's queue (`slurm.reason` says why).
+    Pending,
     Failed,
     /// Started and not finished, with no worker running it now: `lierl run` resumes it.
     Interrupted,
@@ -28,6 +32,12 @@ pub struct JobStatus {
     pub failure: Option<Failure>,
     #[serde(skip_serializing_if = "Option::is_none")]
     pub running: Option<store::Running>,
+    /// The Slurm array task running or holding this job, while it is in Slurm's queue.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub slurm: Option<crate::slurm::TaskState>,
+    /// How its last Slurm task ended (sacct), for a job that left the queue unfinished.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub slurm_end: Option<String>,
 }
 
 #[derive(Debug, Clone, Serialize)]
@@ -39,6 +49,10 @@ pub struct SweepStatus {
     pub running: usize,
     pub failed: usize,
     pub interrupted: usize,
+    pub pending: usize,
+    /// What the Slurm part of the status rests on, or why it is missing.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub slurm_note: Option<String>,
     pub jobs: Vec<JobStatus>,
 }
 
@@ -49,6 +63,22 @@ pub fn job_dirs(root: &Path) -> std::io::Result<Vec<PathBuf>> {
 
 pub fn sweep_status(name: &str, results: &Path) -> std::io::Result<SweepStatus> {
     let locked_by = store::is_locked(results);
+    let submitted = crate::slurm::submissions(results).map(|s| !s.is_empty()).unwrap_or(false);
+    let (queue, ended, slurm_note) = if submitted {
+        match crate::slurm::active(results) {
+            Ok(queue) => {
+                let ended = crate::slurm::ended(results);
+                let note = match &ended {
+                    Some(_) => "Slurm: squeue and sacct".to_string(),
+                    None => "Slurm: squeue (sacct has no accounting here; ended tasks are read from the results directory)".to_string(),
+                };
+                (queue, ended.unwrap_or_default(), Some(note))
+            }
+            Err(e) => (Default::default(), Default::default(), Some(format!("Slurm state unavailable ({e}); states from the results directory only"))),
+        }
+    } else {
+        (Default::default(), Default::default(), None)
+    };
     let mut jobs = Vec::new();
     for dir in job_dirs(results)? {
         let Ok(text) = std::fs::read_to_string(dir.join(store::JOB_FILE)) else { continue };
@@ -57,8 +87,11 @@ pub fn sweep_status(name: &str, results: &Path) -> std::io::Result<SweepStatus> 
         let running = store::read_running(&dir);
         let failure: Option<Failure> =
             std::fs::read_to_string(dir.join(store::FAILED_FILE)).ok().and_then(|t| serde_json::from_str(&t).ok());
+        let slurm = queue.get(&job.job_id).filter(|_| !done).cloned();
         let state = if done {
             State::Done
+        } else if let Some(task) = &slurm {
+            if task.state == "RUNNING" || task.state == "COMPLETING" { State::Running } else { State::Pending }
         } else if running.is_some() && locked_by.is_some() {
             State::Running
         } else if failure.is_some() {
@@ -72,7 +105,9 @@ pub fn sweep_status(name: &str, results: &Path) -> std::io::Result<SweepStatus> 
             dir: dir.clone(),
             state,
             failure: failure.filter(|_| !done),
-            running: running.filter(|_| !done),
+            running: running.filter(|_| !done && slurm.is_none()),
+            slurm_end: ended.get(&job.job_id).filter(|_| !done && slurm.is_none()).cloned(),
+            slurm,
         });
     }
     let count = |s: State| jobs.iter().filter(|j| j.state == s).count();
@@ -84,6 +119,8 @@ pub fn sweep_status(name: &str, results: &Path) -> std::io::Result<SweepStatus> 
         running: count(State::Running),
         failed: count(State::Failed),
         interrupted: count(State::Interrupted),
+        pending: count(State::Pending),
+        slurm_note,
         jobs,
     })
 }

@@ -238,8 +238,8 @@ pub fn load_sweep(dir: &Path) -> Result<Option<SweepRecord>, String> {
 }
 
 /// Folders under a results directory that never hold jobs of the sweep: jobs whose settings changed
-/// (set aside by `lierl run --set-aside-changed`) and the workers' checkpoints.
-pub const NOT_JOBS: [&str; 2] = ["replaced", "checkpoint"];
+/// (set aside by `lierl run --set-aside-changed`), the workers' checkpoints, the Slurm backend's files.
+pub const NOT_JOBS: [&str; 3] = ["replaced", "checkpoint", "slurm"];
 
 /// Every job directory (one holding a job file or a DONE marker) under `root`, at any depth, sorted.
 pub fn job_dirs(root: &Path) -> Result<Vec<PathBuf>, StoreError> {

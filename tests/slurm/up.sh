@@ -103,7 +103,7 @@ PartitionName=debug Nodes=$host Default=YES MaxTime=INFINITE State=UP
 EOF
 # `slurmd -C` prints an UpTime line too; the node line is its first.
 
-/usr/sbin/slurmctld -i -f "$SLURM_CONF"
+/usr/sbin/slurmctld -c -f "$SLURM_CONF"  # -c: no jobs left over from an earlier run
 /usr/sbin/slurmd -f "$SLURM_CONF"
 for _ in $(seq 120); do
     if sinfo --noheader --responding -o '%T' 2>/dev/null | grep -qx idle; then
