@@ -302,6 +302,13 @@ fn expand_seeds(seeds: &Seeds) -> Result<Vec<u64>, String> {
     }
 }
 
+/// HER samples goals from finished episodes only, so the first training call must come after every
+/// env has ended one: with train_freq / n_envs ≥ episode_steps (task A: 1,600 / 32 = 50) from the
+/// start, else (tasks B and C: 100-step episodes) after n_envs × episode_steps env steps.
+fn default_learning_starts(a: &Algorithm, env: &Env) -> u64 {
+    if a.n_envs > 0 && a.train_freq / a.n_envs >= env.episode_steps { 0 } else { a.n_envs * env.episode_steps }
+}
+
 fn check_job(job: &Job) -> Result<(), String> {
     let a = &job.algorithm;
     if !["ddpg", "td3"].contains(&a.name.as_str()) {
@@ -329,6 +336,17 @@ fn check_job(job: &Job) -> Result<(), String> {
                 a.n_envs
             ));
         }
+    }
+    // SB3 trains once num_timesteps > learning_starts, at the end of a train_freq interval.
+    let first_training = (a.learning_starts / a.train_freq + 1) * a.train_freq;
+    let episode_end = a.n_envs * job.env.episode_steps;
+    if first_training < episode_end {
+        return Err(format!(
+            "algorithm.learning_starts = {}: the first training call (after {first_training} env steps) comes before the \
+             parallel envs have finished an episode ({} × {} = {episode_end} env steps), and HER has no goals to sample; \
+             set learning_starts to at least {} (or leave it out for that default)",
+            a.learning_starts, a.n_envs, job.env.episode_steps, episode_end - a.train_freq.min(episode_end)
+        ));
     }
     if !(job.env.max_angle > 0.0 && job.env.max_angle <= PI) {
         return Err(format!("env.max_angle = {} must be in (0, π]", job.env.max_angle));
@@ -411,6 +429,9 @@ impl Grid {
             apply_env(&mut env, &task.env);
             apply_eval(&mut eval, &file.eval);
             apply_eval(&mut eval, &task.eval);
+            if file.algorithm.learning_starts.is_none() && task.algorithm.learning_starts.is_none() {
+                algorithm.learning_starts = default_learning_starts(&algorithm, &env);
+            }
             let checkpoint = Checkpoint {
                 every: task.checkpoint.every.or(file.checkpoint.every).unwrap_or(DEFAULT_CHECKPOINT_EVERY),
             };
@@ -481,6 +502,18 @@ mod tests {
 
     fn keys(grid: &Grid) -> Vec<String> {
         grid.jobs.iter().map(|j| j.key()).collect()
+    }
+
+    #[test]
+    fn learning_starts_waits_for_a_finished_episode() {
+        let direct = parse("state_reprs = [\"tangent\"]\naction_reprs = [\"rm\"]\n[[tasks]]\nname = \"direct\"").unwrap();
+        assert_eq!(direct.jobs[0].algorithm.learning_starts, 0, "1,600 / 32 = 50 steps per env = one episode");
+        let arm = parse("state_reprs = [\"tangent\"]\naction_reprs = [\"rm\"]\n[[tasks]]\nname = \"arm\"").unwrap();
+        assert_eq!(arm.jobs[0].algorithm.learning_starts, 3200, "32 envs × 100 steps");
+        let err = parse("state_reprs = [\"tangent\"]\naction_reprs = [\"rm\"]\n[algorithm]\nlearning_starts = 0\n[[tasks]]\nname = \"arm\"")
+            .unwrap_err()
+            .to_string();
+        assert!(err.contains("algorithm.learning_starts = 0") && err.contains("at least 1600"), "{err}");
     }
 
     #[test]

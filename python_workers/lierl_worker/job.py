@@ -180,6 +180,16 @@ def parse(raw: dict, path: Path) -> Job:
             f"algorithm.train_freq: {job.algorithm.train_freq} env steps is not a multiple of "
             f"algorithm.n_envs = {job.algorithm.n_envs}"
         )
+    alg = job.algorithm
+    first_training = (alg.learning_starts // alg.train_freq + 1) * alg.train_freq
+    episode_end = alg.n_envs * job.env.episode_steps
+    if first_training < episode_end:
+        raise JobError(
+            f"algorithm.learning_starts: {alg.learning_starts}: the first training call (after {first_training} env "
+            f"steps) comes before the parallel envs have finished an episode ({alg.n_envs} × {job.env.episode_steps} = "
+            f"{episode_end} env steps), and HER has no goals to sample; set it to at least "
+            f"{episode_end - min(alg.train_freq, episode_end)}"
+        )
     if job.eval.every % job.algorithm.n_envs:
         raise JobError(
             f"eval.every: {job.eval.every} env steps is not a multiple of "

@@ -59,6 +59,8 @@ def test_a_valid_job_parses(tmp_path):
         ("algorithm.target_update", "sometimes", "algorithm.target_update: unknown value 'sometimes'"),
         ("algorithm.actor_head", "sigmoid", "algorithm.actor_head: unknown value 'sigmoid' .known: manifold, tanh."),
         ("algorithm.update_precision", "float16", "algorithm.update_precision: unknown value 'float16'"),
+        ("env.episode_steps", 100, "algorithm.learning_starts: 0: the first training call .after 1600 env steps. comes "
+                                   "before the parallel envs have finished an episode .32 × 100 = 3200"),
         ("schema_version", 7, "schema_version: this worker reads version 1"),
     ],
 )
