@@ -115,8 +115,10 @@ def make_vec_env_factory(job: Job):
         from lierl_worker.envs.direct import DirectOrientationVecEnv as VecEnvClass
     elif job.task == "arm":
         from lierl_worker.envs.arm import ArmOrientationVecEnv as VecEnvClass
+    elif job.task == "pickplace":
+        from lierl_worker.envs.pickplace import PickPlaceVecEnv as VecEnvClass
     else:
-        raise JobError(f"task: {job.task!r} is not implemented in this worker yet (only 'direct' and 'arm')")
+        raise JobError(f"task: unknown task {job.task!r} (known: direct, arm, pickplace)")
 
     def make(n: int):
         return VecEnvClass(

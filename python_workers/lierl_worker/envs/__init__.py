@@ -12,3 +12,5 @@ def register() -> None:
         gym.register(id="lierl/DirectOrientation-v0", entry_point="lierl_worker.envs.direct:DirectOrientationEnv")
     if "lierl/ArmOrientation-v0" not in gym.registry:
         gym.register(id="lierl/ArmOrientation-v0", entry_point="lierl_worker.envs.arm:ArmOrientationEnv")
+    if "lierl/PickPlaceOrientation-v0" not in gym.registry:
+        gym.register(id="lierl/PickPlaceOrientation-v0", entry_point="lierl_worker.envs.pickplace:PickPlaceEnv")

@@ -98,8 +98,12 @@ def _include_body(text: str) -> str:
     return match.group(1)
 
 
-def model_xml() -> str:
-    """The task's MJCF, built from the kitchen Panda's asset and chain files (see the module docs)."""
+def model_xml(gripper: bool = False, scene: str = "", actuators: str = "") -> str:
+    """The task's MJCF, built from the kitchen Panda's asset and chain files (see the module docs).
+
+    ``gripper=True`` (task C) keeps the two finger joints (with gravity compensation like the links);
+    ``scene`` is more worldbody XML (task C's table and cube) and ``actuators`` an actuator block.
+    """
     base = franka_assets()
     assets = _include_body((base / "assets.xml").read_text())
     # Their compiler, option and size elements are replaced by ours (absolute mesh folder, no user data).
@@ -107,7 +111,10 @@ def model_xml() -> str:
     assets, arm = re.subn(r'(<default class="panda_arm">\s*<joint damping=)"100"', r'\1"10"', assets)
     assets, wrist = re.subn(r'(<default class="panda_forearm">\s*<joint damping=)"10"', r'\1"1"', assets)
     chain = _include_body((base / "chain.xml").read_text())
-    chain, fingers = re.subn(r"<joint name=\"robot:panda0_finger_joint\d\"[^>]*/>", "", chain)
+    if gripper:
+        chain, fingers = re.subn(r'<body name="(panda0_(left|right)finger)"', r'<body gravcomp="1" name="\1"', chain)
+    else:
+        chain, fingers = re.subn(r"<joint name=\"robot:panda0_finger_joint\d\"[^>]*/>", "", chain)
     chain, links = re.subn(r'<body name="panda0_link', '<body gravcomp="1" name="panda0_link', chain)
     chain, sites = re.subn(
         r"<site name='end_effector' pos='0 0 .210' size='0.01' euler='0 0 -0.785398'/>",
@@ -126,10 +133,12 @@ def model_xml() -> str:
     <geom name="floor" type="plane" size="2 2 0.1" rgba=".3 .3 .3 1"/>
     {chain}
     <body mocap="true" name="mocap"><site name="mocap" size="0.005" rgba="1 0 0 0.5"/></body>
+    {scene}
   </worldbody>
   <equality>
     <weld body1="mocap" body2="ee" relpose="0 0 0 1 0 0 0" solimp="0.9 0.95 0.001" solref="0.02 1"/>
   </equality>
+  {actuators}
 </mujoco>"""
 
 
