@@ -99,6 +99,7 @@ pub struct AlgorithmOverrides {
     pub target_update: Option<String>,
     pub actor_head: Option<String>,
     pub update_precision: Option<String>,
+    pub expert_fraction: Option<f64>,
     pub device: Option<String>,
 }
 
@@ -250,6 +251,8 @@ pub fn task_defaults(task: &str) -> (u64, Algorithm, Env, Eval) {
         target_update: "per_train_call".into(),
         actor_head: "manifold".into(),
         update_precision: "float32".into(),
+        // Task C's guidance (SPEC §3 C): a fifth of the training episodes acted by the scripted expert.
+        expert_fraction: if task == "pickplace" { 0.2 } else { 0.0 },
         device: "cpu".into(),
     };
     let env = Env { max_angle, success_threshold: 0.1, episode_steps, tangent_scale: PI / 3f64.sqrt() };
@@ -265,7 +268,7 @@ macro_rules! apply {
 fn apply_algorithm(a: &mut Algorithm, o: &AlgorithmOverrides) {
     apply!(a, o, [name, n_envs, train_freq, gradient_steps, learning_starts, batch_size, learning_rate,
         tau, gamma, net_arch, buffer_size, her_n_sampled_goal, noise_sigma, noise_uniform_prob,
-        td_target_clamp, grad_clip_norm, target_update, actor_head, update_precision, device]);
+        td_target_clamp, grad_clip_norm, target_update, actor_head, update_precision, expert_fraction, device]);
 }
 
 fn apply_env(e: &mut Env, o: &EnvOverrides) {
@@ -364,6 +367,15 @@ fn check_job(job: &Job) -> Result<(), String> {
         if !known.contains(&value.as_str()) {
             return Err(format!("{field}: unknown value \"{value}\" (known: {})", known.join(", ")));
         }
+    }
+    if !(0.0..=1.0).contains(&a.expert_fraction) {
+        return Err(format!("algorithm.expert_fraction = {} must be in [0, 1]", a.expert_fraction));
+    }
+    if a.expert_fraction > 0.0 && job.task != "pickplace" {
+        return Err(format!(
+            "algorithm.expert_fraction = {}: task {} has no scripted expert (only pickplace has one); set it to 0",
+            a.expert_fraction, job.task
+        ));
     }
     if !(0.0..=1.0).contains(&a.noise_uniform_prob) {
         return Err(format!("algorithm.noise_uniform_prob = {} must be in [0, 1]", a.noise_uniform_prob));
@@ -605,5 +617,21 @@ mod tests {
         assert_eq!(a.jobs[0].job_id, checkpointed.jobs[0].job_id, "checkpointing never changes a result");
         assert_ne!(a.jobs[0].job_id, longer.jobs[0].job_id);
         assert_eq!(a.jobs[0].job_id.len(), 16);
+        let guided = parse("state_reprs = [\"tangent\"]\naction_reprs = [\"rm\"]\n[algorithm]\nexpert_fraction = 0.5\n[[tasks]]\nname = \"pickplace\"").unwrap();
+        let default = parse("state_reprs = [\"tangent\"]\naction_reprs = [\"rm\"]\n[[tasks]]\nname = \"pickplace\"").unwrap();
+        assert_eq!(default.jobs[0].algorithm.expert_fraction, 0.2);
+        assert_ne!(guided.jobs[0].job_id, default.jobs[0].job_id);
+        let err = parse("state_reprs = [\"tangent\"]\naction_reprs = [\"rm\"]\n[algorithm]\nexpert_fraction = 0.5\n[[tasks]]\nname = \"direct\"").unwrap_err();
+        assert!(err.to_string().contains("task direct has no scripted expert"), "{err}");
+    }
+
+    /// The committed reproduction (experiments/results/) keeps its job ids: settings added since
+    /// count in an id only where they differ from what those runs did.
+    #[test]
+    fn the_committed_reproduction_keeps_its_job_ids() {
+        let grid = Grid::load(&Path::new(env!("CARGO_MANIFEST_DIR")).join("experiments/quick_direct.toml")).unwrap();
+        let first = &grid.jobs[0];
+        assert_eq!((first.state_repr.as_str(), first.action_repr.as_str(), first.seed), ("tangent", "tangent", 0));
+        assert_eq!(first.job_id, "fd1822f5720f9a66");
     }
 }

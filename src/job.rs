@@ -39,6 +39,8 @@ pub struct Algorithm {
     pub actor_head: String,
     /// Precision of the gradient updates: "float32", or "bfloat16" (autocast, opt-in).
     pub update_precision: String,
+    /// Fraction of training episodes acted by the task's scripted expert (task C's guidance; 0 = none).
+    pub expert_fraction: f64,
     pub device: String,
 }
 
@@ -111,6 +113,13 @@ impl Job {
         map.remove("job_id");
         map.remove("sweep");
         map.remove("checkpoint");
+        // Settings added after the first results were made count only where they change something,
+        // so that results made before they existed keep their ids.
+        if let Some(algorithm) = map.get_mut("algorithm").and_then(|a| a.as_object_mut()) {
+            if algorithm.get("expert_fraction").and_then(|v| v.as_f64()) == Some(0.0) {
+                algorithm.remove("expert_fraction");
+            }
+        }
         let canonical = serde_json::to_string(&value).expect("a value serialises");
         let digest = Sha256::digest(canonical.as_bytes());
         digest.iter().take(8).map(|b| format!("{b:02x}")).collect()

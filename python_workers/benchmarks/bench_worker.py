@@ -36,7 +36,7 @@ def paper_job(steps: int) -> dict:
             "net_arch": HIDDEN, "buffer_size": steps, "her_n_sampled_goal": 4, "noise_sigma": 0.2,
             "noise_uniform_prob": 0.3, "td_target_clamp": True, "grad_clip_norm": 5.0,
             "target_update": "per_train_call", "actor_head": "manifold", "update_precision": "float32",
-            "device": "cpu",
+            "expert_fraction": 0.0, "device": "cpu",
         },
         "env": {"max_angle": 0.1 * math.pi, "success_threshold": 0.1, "episode_steps": 50,
                 "tangent_scale": math.pi / math.sqrt(3)},

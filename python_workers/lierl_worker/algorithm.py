@@ -8,6 +8,10 @@
   wall seconds spent in gradient updates (SPEC §5 "train time"). With ``update_precision =
   "bfloat16"`` the forward passes of the updates run under CPU/CUDA autocast (an opt-in; float32 is
   the default and what the paper used).
+- Expert guidance (task C, SPEC §3 C; `configure_expert`): at the start of each training episode an
+  env is handed, with probability ``expert_fraction``, to the task's scripted expert for that whole
+  episode; its actions go into the replay buffer like the agent's (whole expert episodes, so HER
+  relabels successful demonstrations). The draw uses the exploration generator (checkpointed).
 - The learn loop (`learn_in_intervals`): SB3's, with a hook between training intervals, where the
   run can be checkpointed and later continued exactly (`checkpoint`).
 """
@@ -32,6 +36,9 @@ class PaperUpdates:
     grad_clip_norm: float = 5.0
     target_update: str = "per_train_call"
     update_precision: str = "float32"
+    expert = None  # a policy object with act() -> env-space actions for every env
+    expert_fraction: float = 0.0
+    expert_envs: np.ndarray | None = None  # which envs the expert acts in this episode
     train_seconds: float = 0.0  # in gradient updates
     collect_seconds: float = 0.0  # in collect_rollouts: env steps, action selection, HER storage, callbacks
 
@@ -49,6 +56,21 @@ class PaperUpdates:
         self.train_seconds = 0.0
         self.collect_seconds = 0.0
 
+    def configure_expert(self, expert, fraction: float) -> None:
+        self.expert, self.expert_fraction = expert, fraction
+        self.expert_envs = np.zeros(self.n_envs, dtype=bool)
+
+    def _expert_mix(self, scaled: np.ndarray) -> np.ndarray:
+        if self.expert is None or self.expert_fraction <= 0:
+            return scaled
+        fresh = np.asarray(self.env.core.t) == 0  # the first step of a new episode
+        if fresh.any():
+            self.expert_envs[fresh] = self.exploration_rng.random(int(fresh.sum())) < self.expert_fraction
+        if not self.expert_envs.any():
+            return scaled
+        expert = np.clip(self.policy.scale_action(self.expert.act()), -1.0, 1.0)
+        return np.where(self.expert_envs[:, None], expert, scaled).astype(np.float32)
+
     def _sample_action(self, learning_starts, action_noise=None, n_envs=1):
         rng = self.exploration_rng
         shape = (n_envs, *self.action_space.shape)
@@ -61,6 +83,7 @@ class PaperUpdates:
             noisy = greedy + rng.normal(0.0, self.noise_sigma, shape).astype(np.float32)
             replace = rng.random((n_envs, 1)) < self.noise_uniform_prob
             scaled = np.clip(np.where(replace, uniform, noisy), -1.0, 1.0)
+        scaled = self._expert_mix(scaled)
         # Scaled actions live in [-1, 1]; unscaling maps quat_plus's w onto [0, 1].
         return self.policy.unscale_action(scaled), scaled
 

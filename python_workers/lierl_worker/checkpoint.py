@@ -36,7 +36,7 @@ _COMPLETE = re.compile(r"step-(\d+)")
 # The model's counters and bookkeeping that SB3's learn loop and the paper's updates read.
 _MODEL_ATTRIBUTES = (
     "num_timesteps", "_episode_num", "_n_updates", "_current_progress_remaining",
-    "_last_obs", "_last_episode_starts", "train_seconds", "collect_seconds",
+    "_last_obs", "_last_episode_starts", "train_seconds", "collect_seconds", "expert_envs",
 )
 
 

@@ -49,6 +49,7 @@ class Algorithm:
     target_update: str  # "per_train_call" (authors) or "per_gradient_step" (SB3)
     actor_head: str  # "manifold" (the paper's per-representation heads, SPEC §2) or "tanh"
     update_precision: str  # "float32", or "bfloat16" autocast of the gradient updates (opt-in)
+    expert_fraction: float  # fraction of training episodes acted by the task's scripted expert (task C)
     device: str
 
 
@@ -181,6 +182,11 @@ def parse(raw: dict, path: Path) -> Job:
             f"algorithm.n_envs = {job.algorithm.n_envs}"
         )
     alg = job.algorithm
+    if not 0.0 <= alg.expert_fraction <= 1.0:
+        raise JobError(f"algorithm.expert_fraction: {alg.expert_fraction} must be in [0, 1]")
+    if alg.expert_fraction > 0 and job.task != "pickplace":
+        raise JobError(f"algorithm.expert_fraction: {alg.expert_fraction}: task {job.task!r} has no scripted expert "
+                       "(only pickplace has one); set it to 0")
     first_training = (alg.learning_starts // alg.train_freq + 1) * alg.train_freq
     episode_end = alg.n_envs * job.env.episode_steps
     if first_training < episode_end:

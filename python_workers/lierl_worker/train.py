@@ -189,6 +189,10 @@ def run(job: Job) -> dict:
         td_target_clamp=alg.td_target_clamp, grad_clip_norm=alg.grad_clip_norm,
         target_update=alg.target_update, update_precision=alg.update_precision,
     )
+    if alg.expert_fraction > 0:
+        from lierl_worker.envs.pickplace import PickPlaceExpert
+
+        model.configure_expert(PickPlaceExpert(env.core), alg.expert_fraction)
 
     # What this run carries over from a checkpoint: its evaluation rows and seconds, and its resumes.
     rows: list[dict] = []

@@ -74,3 +74,27 @@ def test_update_precision_sets_the_dtype_of_the_updates_forward_passes(precision
     assert seen and set(seen) == {dtype}
     assert all(p.dtype == th.float32 for p in model.actor.parameters())  # the weights stay float32
     assert any(not th.equal(a, b) for a, b in zip(before, model.actor.parameters()))  # and were updated
+
+
+@pytest.mark.parametrize("fraction", [0.0, 1.0])
+def test_expert_guidance_puts_expert_episodes_into_the_replay_buffer(fraction):
+    from lierl_worker.envs.pickplace import CUBE_HALF, TABLE_TOP, PickPlaceExpert, PickPlaceVecEnv
+
+    env = PickPlaceVecEnv(4, state_repr="tangent", action_repr="tangent")
+    env.seed(0)
+    model = PaperDDPG(
+        HeadPolicy, env, batch_size=64, buffer_size=1000, learning_starts=0, train_freq=(50, "step"),
+        gradient_steps=0, gamma=0.99, replay_buffer_class=HerReplayBuffer, seed=0,
+        policy_kwargs={"net_arch": [32], "action_repr": "tangent", "actor_head": "manifold"},
+    )
+    model.configure_paper(sigma=0.2, uniform_prob=0.3, seed=0, td_target_clamp=True, grad_clip_norm=5.0,
+                          target_update="per_train_call")
+    model.configure_expert(PickPlaceExpert(env.core), fraction)
+    model.learn(400)  # one 100-step episode in each of the 4 envs
+    heights = model.replay_buffer.next_observations["achieved_goal"][:100, :, 2]
+    lifted = (heights > TABLE_TOP + CUBE_HALF + 0.05).any(axis=0)
+    assert model.expert_envs.all() == (fraction == 1.0)
+    if fraction == 1.0:
+        assert lifted.sum() >= 3, heights.max(axis=0)  # the expert picks most cubes up
+    else:
+        assert not lifted.any()  # noise does not

@@ -29,7 +29,7 @@ EVALS = list(range(800, 4801, 800))
 CHECKPOINT_AT = 2560
 
 
-def small_job(tmp_path, name, algorithm="ddpg", **checkpoint_table):
+def small_job(tmp_path, name, algorithm="ddpg", task="direct", **checkpoint_table):
     job = copy.deepcopy(VALID)
     job["action_repr"] = "tangent"
     for key, value in SMALL.items():
@@ -38,6 +38,10 @@ def small_job(tmp_path, name, algorithm="ddpg", **checkpoint_table):
         else:
             job[key] = value
     job["algorithm"]["name"] = algorithm
+    if task == "pickplace":  # 100-step episodes, the expert acting half of them
+        job["task"] = "pickplace"
+        job["algorithm"].update(learning_starts=800, gamma=0.99, expert_fraction=0.5)
+        job["env"].update(episode_steps=100, max_angle=0.2 * 3.141592653589793)
     job["checkpoint"].update(checkpoint_table)
     directory = tmp_path / name
     directory.mkdir()
@@ -156,13 +160,14 @@ def test_checkpoints_can_be_turned_off(tmp_path):
     assert parse(with_change("checkpoint.every", 0), tmp_path / "job.json").checkpoint.every == 0
 
 
-@pytest.mark.parametrize("sig", [signal.SIGTERM, signal.SIGUSR1])
-def test_a_signalled_run_checkpoints_exits_75_and_resumes_exactly(tmp_path, sig):
-    """A scheduler's stop request (Slurm's time-limit signal, preemption, Ctrl-C) loses no work."""
-    reference = small_job(tmp_path, "reference", every=0)
+@pytest.mark.parametrize("sig, task", [(signal.SIGTERM, "direct"), (signal.SIGUSR1, "direct"), (signal.SIGTERM, "pickplace")])
+def test_a_signalled_run_checkpoints_exits_75_and_resumes_exactly(tmp_path, sig, task):
+    """A scheduler's stop request (Slurm's time-limit signal, preemption, Ctrl-C) loses no work; on
+    task C also with the expert acting some episodes (its per-env choice is part of the checkpoint)."""
+    reference = small_job(tmp_path, "reference", task=task, every=0)
     run_to_end(reference)
 
-    stopped = small_job(tmp_path, "stopped", every=100_000)  # no regular checkpoint in this run
+    stopped = small_job(tmp_path, "stopped", task=task, every=100_000)  # no regular checkpoint in this run
     with open(stopped / "stderr.log", "w") as stderr:
         worker = subprocess.Popen(command(stopped), stdout=subprocess.PIPE, stderr=stderr, text=True)
         events = []

@@ -17,7 +17,8 @@ VALID = {
         "batch_size": 256, "learning_rate": 0.001, "tau": 0.05, "gamma": 0.98, "net_arch": [64, 64],
         "buffer_size": 3200, "her_n_sampled_goal": 4, "noise_sigma": 0.2, "noise_uniform_prob": 0.3,
         "td_target_clamp": True, "grad_clip_norm": 5.0, "target_update": "per_train_call",
-        "actor_head": "manifold", "update_precision": "float32", "device": "cpu",
+        "actor_head": "manifold", "update_precision": "float32", "expert_fraction": 0.0,
+        "device": "cpu",
     },
     "env": {"max_angle": 0.314, "success_threshold": 0.1, "episode_steps": 50, "tangent_scale": 1.81},
     "eval": {"every": 1600, "episodes": 32},
@@ -59,6 +60,7 @@ def test_a_valid_job_parses(tmp_path):
         ("algorithm.target_update", "sometimes", "algorithm.target_update: unknown value 'sometimes'"),
         ("algorithm.actor_head", "sigmoid", "algorithm.actor_head: unknown value 'sigmoid' .known: manifold, tanh."),
         ("algorithm.update_precision", "float16", "algorithm.update_precision: unknown value 'float16'"),
+        ("algorithm.expert_fraction", 0.5, "algorithm.expert_fraction: 0.5: task 'direct' has no scripted expert"),
         ("env.episode_steps", 100, "algorithm.learning_starts: 0: the first training call .after 1600 env steps. comes "
                                    "before the parallel envs have finished an episode .32 × 100 = 3200"),
         ("schema_version", 7, "schema_version: this worker reads version 1"),
