@@ -1,6 +1,8 @@
 """Benchmark: env steps per second of task B's arm env (`lierl_worker.envs.arm`, Franka Panda, 20
-substeps) beside gymnasium-robotics' FetchReach-v4 (Fetch arm, also a mocap weld and 20 substeps),
-in the same process, single thread on one core. Writes results/arm.md and prints it.
+substeps) beside gymnasium-robotics' FetchReach-v4 (Fetch arm, also a mocap weld and 20 substeps), and
+of task C's pick-and-place env (`lierl_worker.envs.pickplace`, the Panda with gripper and a cube)
+beside FetchPickAndPlace-v4, in the same process, single thread on one core. Writes results/arm.md
+and prints it.
 
 Rows: each env through ``gymnasium.make`` (its wrappers included) with uniform random actions and a
 reset at every truncation; lierl's batched ``ArmOrientationVecEnv`` with 32 copies (what training
@@ -75,6 +77,10 @@ def main() -> int:
         gym.register_envs(gymnasium_robotics)
         fetch = gym.make("FetchReach-v4")
     arm = gym.make("lierl/ArmOrientation-v0", state_repr="quat_plus", action_repr="tangent")
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")
+        fetch_pick = gym.make("FetchPickAndPlace-v4")
+    pick = gym.make("lierl/PickPlaceOrientation-v0", state_repr="quat_plus", action_repr="tangent")
 
     rows = []
     rows.append(("lierl ArmOrientation-v0 (gym.make, 1 env)", rate(*gym_loop(arm))))
@@ -88,6 +94,23 @@ def main() -> int:
         vec.step(rng.uniform(-1, 1, (32, 3)))
 
     rows.append(("lierl ArmOrientationVecEnv (32 copies, one step_wait)", rate(vec_step, 32)))
+    rows.append(("lierl PickPlaceOrientation-v0 (gym.make, 1 env)", rate(*gym_loop(pick))))
+    rows.append(("gymnasium-robotics FetchPickAndPlace-v4 (gym.make, 1 env)", rate(*gym_loop(fetch_pick))))
+    from lierl_worker.envs.pickplace import PickPlaceExpert, PickPlaceVecEnv
+
+    pick_vec = PickPlaceVecEnv(32, state_repr="quat_plus", action_repr="tangent")
+    pick_vec.seed(0)
+    pick_vec.reset()
+    expert = PickPlaceExpert(pick_vec.core)
+
+    def pick_vec_step():
+        pick_vec.step(rng.uniform(pick_vec.action_space.low, pick_vec.action_space.high, (32, pick_vec.action_space.shape[0])))
+
+    def pick_expert_step():
+        pick_vec.step(expert.act())
+
+    rows.append(("lierl PickPlaceVecEnv (32 copies, one step_wait)", rate(pick_vec_step, 32)))
+    rows.append(("lierl PickPlaceVecEnv, the expert acting (32 copies, act + step_wait)", rate(pick_expert_step, 32)))
     core = arm.unwrapped.core
     arm.reset(seed=0)
     rows.append(("physics only: Panda model, 20 mj_step", rate(*physics_loop(core.model, core.data[0]))))
@@ -97,7 +120,7 @@ def main() -> int:
 
     text = "\n".join(
         [
-            "# Task B arm env: env steps per second",
+            "# Tasks B and C (arm, pick-and-place): env steps per second",
             "",
             "Single process, single thread, one core, measured in the same run (median of "
             f"{REPEATS} × {BUDGET:.0f} s). Machine: {platform.processor() or platform.machine()}, "

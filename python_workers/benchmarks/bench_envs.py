@@ -260,6 +260,47 @@ def rate(seconds: float) -> str:
     return f"{N_ENVS / seconds / 1e3:,.0f} k"
 
 
+def mujoco_rows() -> list[str]:
+    """Tasks B and C beside their gymnasium-robotics counterparts, measured in this run (bench_arm's loops)."""
+    import warnings
+
+    import gymnasium as gym
+    import lierl_worker  # noqa: F401  (registers the lierl/ envs)
+    from bench_arm import gym_loop
+    from bench_arm import rate as steps_per_second
+    from lierl_worker.envs.arm import ArmOrientationVecEnv
+    from lierl_worker.envs.pickplace import PickPlaceVecEnv
+
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")
+        import gymnasium_robotics
+
+        gym.register_envs(gymnasium_robotics)
+        fetch = {"arm": gym.make("FetchReach-v4"), "pickplace": gym.make("FetchPickAndPlace-v4")}
+    ours = {"arm": ("lierl/ArmOrientation-v0", ArmOrientationVecEnv), "pickplace": ("lierl/PickPlaceOrientation-v0", PickPlaceVecEnv)}
+    rng = np.random.default_rng(0)
+    out = [
+        "Tasks B and C (MuJoCo, 20 substeps of 2 ms per env step), quat_plus state, tangent action: env-steps/s "
+        "of one env through `gymnasium.make` (random actions, reset at truncation), of the 32-copy VecEnv that "
+        "training steps, and of gymnasium-robotics' counterpart (one env, `gymnasium.make`), in this run.",
+        "",
+        "| task | lierl, 1 env | lierl VecEnv, 32 copies | gymnasium-robotics | lierl 1 env vs it |",
+        "|---|---:|---:|---|---:|",
+    ]
+    for task, name in (("arm", "FetchReach-v4"), ("pickplace", "FetchPickAndPlace-v4")):
+        env_id, vec_class = ours[task]
+        single = steps_per_second(*gym_loop(gym.make(env_id, state_repr="quat_plus", action_repr="tangent")))
+        vec = vec_class(32, state_repr="quat_plus", action_repr="tangent")
+        vec.seed(0)
+        vec.reset()
+        low, high = vec.action_space.low, vec.action_space.high
+        batched = steps_per_second(lambda: vec.step(rng.uniform(low, high, (32, len(low)))), 32)
+        theirs = steps_per_second(*gym_loop(fetch[task]))
+        label = "B arm" if task == "arm" else "C pickplace"
+        out.append(f"| {label} | {single:,.0f} | {batched:,.0f} | {name}: {theirs:,.0f} | {single / theirs:.2f}× |")
+    return out + [""]
+
+
 def main() -> int:
     try:
         os.sched_setaffinity(0, {sorted(os.sched_getaffinity(0))[0]})  # single thread, single core
@@ -312,12 +353,8 @@ def main() -> int:
             f"**{m['numpy_vecenv'] / m['vecenv']:.1f}×** | "
             f"{rate(m['wheel'])} / {rate(m['vecenv'])} / {rate(m['numpy_vecenv'])} |"
         )
-    lines += [
-        "| B arm | TODO: task B (`envs/arm.py`) against gymnasium-robotics FetchReach-v4 | | | | | | | |",
-        "| C pickplace | TODO: task C against gymnasium-robotics FetchPickAndPlace-v4 | | | | | | | |",
-        "",
-        "Missed targets: " + ("; ".join(misses) if misses else "none."),
-    ]
+    lines += ["", "Missed targets: " + ("; ".join(misses) if misses else "none."), ""]
+    lines += mujoco_rows()
     text = "\n".join(lines) + "\n"
     OUT.parent.mkdir(parents=True, exist_ok=True)
     OUT.write_text(text)
