@@ -1,0 +1,88 @@
+"""Benchmark: bfloat16 autocast of the gradient updates (`algorithm.update_precision`, issue 5) against
+float32, side by side in one run: the same task-A jobs (tangent/tangent, the authors' settings but
+64,000 env steps) for 3 seeds in each precision, through the worker, pinned to the same 2 cores.
+
+Reported: the seconds in gradient updates (speed) and the final success rate and mean final angle
+(does it change learning?), per seed and as means. Writes results/bf16.md and prints it. About
+8 minutes on 2 idle cores.
+"""
+
+from __future__ import annotations
+
+import json
+import os
+import platform
+import statistics
+import subprocess
+import sys
+import tempfile
+from pathlib import Path
+
+from bench_worker import paper_job, pinned
+
+OUT = Path(__file__).parent / "results" / "bf16.md"
+STEPS = 64_000
+SEEDS = (0, 1, 2)
+PRECISIONS = ("float32", "bfloat16")
+
+
+def run(tmp: Path, precision: str, seed: int) -> dict:
+    job = paper_job(STEPS)
+    job["seed"] = seed
+    job["job_id"] = f"bf16{int(precision == 'bfloat16'):01x}{seed:011x}"
+    job["algorithm"]["update_precision"] = precision
+    job["eval"]["every"] = 6400
+    directory = tmp / f"{precision}-{seed}"
+    directory.mkdir()
+    (directory / "job.json").write_text(json.dumps(job))
+    done = pinned([sys.executable, "-m", "lierl_worker", "run", "--job", str(directory / "job.json")])
+    if done.returncode != 0:
+        raise SystemExit(f"the {precision} run failed:\n{done.stderr[-3000:]}")
+    return json.loads((directory / "result.json").read_text())
+
+
+def main() -> int:
+    tmp = Path(tempfile.mkdtemp(prefix="lierl-bench-bf16-"))
+    results = {p: [] for p in PRECISIONS}
+    for seed in SEEDS:  # interleaved, so that drifts of the machine hit both precisions alike
+        for precision in PRECISIONS:
+            results[precision].append(run(tmp, precision, seed))
+            r = results[precision][-1]
+            print(f"{precision} seed {seed}: train {r['train_seconds']:.1f} s, final success {r['final_success_rate']:.3f}",
+                  file=sys.stderr)
+    mean = {p: {k: statistics.mean(r[k] for r in results[p]) for k in ("train_seconds", "wall_seconds", "final_success_rate", "final_mean_final_angle")} for p in PRECISIONS}
+    speedup = mean["float32"]["train_seconds"] / mean["bfloat16"]["train_seconds"]
+    lines = [
+        "# bfloat16 autocast of the gradient updates",
+        "",
+        f"Written by `python_workers/benchmarks/bench_bf16.py` (`make bench`): task A, tangent/tangent, the authors' "
+        f"settings (batch 4,096, 3×256) but {STEPS:,} env steps, seeds {', '.join(map(str, SEEDS))}, each precision "
+        f"through the worker, pinned to the same 2 cores, interleaved. Machine: {platform.processor() or platform.machine()}, "
+        f"{os.cpu_count()} logical CPUs.",
+        "",
+        "| precision | seed | train s | wall s | final success | mean final angle (rad) |",
+        "|---|---|---:|---:|---:|---:|",
+    ]
+    for p in PRECISIONS:
+        for seed, r in zip(SEEDS, results[p]):
+            lines.append(f"| {p} | {seed} | {r['train_seconds']:.1f} | {r['wall_seconds']:.1f} | {r['final_success_rate']:.3f} | "
+                         f"{r['final_mean_final_angle']:.3f} |")
+        m = mean[p]
+        lines.append(f"| {p} | mean | {m['train_seconds']:.1f} | {m['wall_seconds']:.1f} | {m['final_success_rate']:.3f} | "
+                     f"{m['final_mean_final_angle']:.3f} |")
+    lines += [
+        "",
+        f"Gradient updates: bfloat16 takes {1 / speedup:.2f}× the float32 time ({speedup:.2f}× faster). "
+        f"Final success {mean['bfloat16']['final_success_rate']:.3f} vs {mean['float32']['final_success_rate']:.3f} "
+        f"(float32) over {len(SEEDS)} seeds: too few seeds to call a small difference; float32 stays the default.",
+        "",
+    ]
+    text = "\n".join(lines)
+    OUT.parent.mkdir(parents=True, exist_ok=True)
+    OUT.write_text(text)
+    print(text)
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
