@@ -157,7 +157,44 @@ def _wxyz_to_xyzw(q: np.ndarray) -> np.ndarray:
     return np.concatenate([q[..., 1:], q[..., :1]], axis=-1)
 
 
-class ArmOrientationCore(TaskParameters):
+class MujocoCopies:
+    """n `MjData` copies of one model (`self.model`, `self.data`): their exact states for checkpoints,
+    and the generator that draws resets (`self.rng`). Shared by tasks B and C."""
+
+    model: mujoco.MjModel
+    data: list
+    rng: np.random.Generator
+
+    def _get(self, d: mujoco.MjData) -> np.ndarray:
+        state = np.empty(mujoco.mj_stateSize(self.model, _STATE_SPEC))
+        mujoco.mj_getState(self.model, d, state, _STATE_SPEC)
+        return state
+
+    def _set(self, d: mujoco.MjData, state: np.ndarray) -> None:
+        mujoco.mj_setState(self.model, d, state, _STATE_SPEC)
+        mujoco.mj_kinematics(self.model, d)  # the frames the observation reads
+
+    def seed(self, seed: int | None) -> None:
+        self.rng = np.random.default_rng(seed)
+
+    def physics(self) -> np.ndarray:
+        return np.stack([self._get(d) for d in self.data])
+
+    def set_physics(self, physics: np.ndarray, size: int) -> None:
+        if physics.shape != (len(self.data), size):
+            raise ValueError(f"checkpoint has physics state {physics.shape}, the job's envs need {(len(self.data), size)}")
+        for d, state in zip(self.data, physics):
+            self._set(d, state)
+
+    def rng_state(self) -> dict:
+        return self.rng.bit_generator.state
+
+    def set_rng_state(self, state: dict) -> None:
+        self.rng = np.random.default_rng()
+        self.rng.bit_generator.state = state
+
+
+class ArmOrientationCore(MujocoCopies, TaskParameters):
     """n copies of task B: one `MjData` each, goals as (n, 4) quaternions (x, y, z, w)."""
 
     def __init__(
@@ -195,19 +232,6 @@ class ArmOrientationCore(TaskParameters):
         self._start_state = self._get(start)
         for d in self.data:
             self._set(d, self._start_state)
-
-    # --- MuJoCo state ------------------------------------------------------------------------
-    def _get(self, d: mujoco.MjData) -> np.ndarray:
-        state = np.empty(mujoco.mj_stateSize(self.model, _STATE_SPEC))
-        mujoco.mj_getState(self.model, d, state, _STATE_SPEC)
-        return state
-
-    def _set(self, d: mujoco.MjData, state: np.ndarray) -> None:
-        mujoco.mj_setState(self.model, d, state, _STATE_SPEC)
-        mujoco.mj_kinematics(self.model, d)  # the frames the observation reads
-
-    def seed(self, seed: int | None) -> None:
-        self.rng = np.random.default_rng(seed)
 
     def reset(self, index: np.ndarray | slice = slice(None)) -> None:
         chosen = np.arange(self.n)[index]
@@ -279,21 +303,13 @@ class ArmOrientationCore(TaskParameters):
 
     # --- checkpoints ---------------------------------------------------------------------------
     def get_state(self) -> dict[str, Any]:
-        return {
-            "physics": np.stack([self._get(d) for d in self.data]),
-            "goal": self.goal.copy(), "t": self.t.copy(), "rng": self.rng.bit_generator.state,
-        }
+        return {"physics": self.physics(), "goal": self.goal.copy(), "t": self.t.copy(), "rng": self.rng_state()}
 
     def set_state(self, saved: dict[str, Any]) -> None:
-        if saved["physics"].shape != (self.n, len(self._start_state)):
-            raise ValueError(f"checkpoint has physics state {saved['physics'].shape}, the job's envs need "
-                             f"{(self.n, len(self._start_state))}")
-        for d, state in zip(self.data, saved["physics"]):
-            self._set(d, state)
+        self.set_physics(saved["physics"], len(self._start_state))
         self.goal = saved["goal"].copy()
         self.t = saved["t"].copy()
-        self.rng = np.random.default_rng()
-        self.rng.bit_generator.state = saved["rng"]
+        self.set_rng_state(saved["rng"])
 
 
 def observation_space(state_repr: str) -> spaces.Dict:
@@ -328,16 +344,7 @@ class ArmOrientationVecEnv(BatchedGoalVecEnv):
             {"is_success": bool(r == 0.0), "angle": float(a)} for r, a in zip(reward, angle)
         ]
         done = truncated.copy()
-        if done.any():
-            finished = np.flatnonzero(done)
-            for i in finished:
-                infos[i]["terminal_observation"] = {key: value[i].copy() for key, value in obs.items()}
-                infos[i]["TimeLimit.truncated"] = True
-            self.core.reset(finished)
-            fresh = self.core.observation()
-            for key in obs:
-                obs[key][finished] = fresh[key][finished]
-        return obs, reward, done, infos
+        return self._autoreset(obs, done, infos), reward, done, infos
 
     def get_state(self) -> dict[str, Any]:
         """The envs' dynamic state for a checkpoint: physics of every copy, goals, step counts, generator."""

@@ -10,6 +10,8 @@ from __future__ import annotations
 
 from typing import Any
 
+import numpy as np
+
 import lierl_orientation as lo
 from stable_baselines3.common.vec_env.base_vec_env import VecEnv
 
@@ -57,6 +59,20 @@ class BatchedGoalVecEnv(VecEnv):
 
     def step_async(self, actions) -> None:
         self._actions = actions
+
+    def _autoreset(self, obs: dict, done, infos: list[dict]) -> dict:
+        """Reset the copies whose episode ended (`done`), keeping their final observation in their
+        infos (SB3's convention), and return the observations with theirs replaced by fresh ones."""
+        finished = np.flatnonzero(done)
+        if len(finished):
+            for i in finished:
+                infos[i]["terminal_observation"] = {key: value[i].copy() for key, value in obs.items()}
+                infos[i]["TimeLimit.truncated"] = True
+            self.core.reset(finished)
+            fresh = self.core.observation()
+            for key in obs:
+                obs[key][finished] = fresh[key][finished]
+        return obs
 
     def close(self) -> None:
         pass

@@ -45,7 +45,7 @@ import numpy as np
 from gymnasium import spaces
 
 from lierl_worker.envs.arm import (
-    ANGULAR_VELOCITY_CLIP, HOME_QPOS, PAPER_SUCCESS_THRESHOLD, PAPER_TANGENT_SCALE, SUBSTEPS, _STATE_SPEC,
+    ANGULAR_VELOCITY_CLIP, HOME_QPOS, PAPER_SUCCESS_THRESHOLD, PAPER_TANGENT_SCALE, SUBSTEPS, MujocoCopies,
     _wxyz_to_xyzw, model_xml,
 )
 from lierl_worker.envs.direct import action_space as rotation_space
@@ -116,7 +116,7 @@ def _yaw_quat(yaw: np.ndarray) -> np.ndarray:
     return np.stack([np.zeros_like(yaw), np.zeros_like(yaw), np.sin(yaw / 2), np.cos(yaw / 2)], axis=-1)
 
 
-class PickPlaceCore(TaskParameters):
+class PickPlaceCore(MujocoCopies, TaskParameters):
     """n copies of task C: one `MjData` each, goals as positions (n, 3) and quaternions (n, 4)."""
 
     def __init__(
@@ -162,19 +162,6 @@ class PickPlaceCore(TaskParameters):
         self.finger_axis = start.xmat[self.ee].reshape(3, 3).T @ between
         for d in self.data:
             self._set(d, self._start_state)
-
-    # --- MuJoCo state ------------------------------------------------------------------------
-    def _get(self, d: mujoco.MjData) -> np.ndarray:
-        state = np.empty(mujoco.mj_stateSize(self.model, _STATE_SPEC))
-        mujoco.mj_getState(self.model, d, state, _STATE_SPEC)
-        return state
-
-    def _set(self, d: mujoco.MjData, state: np.ndarray) -> None:
-        mujoco.mj_setState(self.model, d, state, _STATE_SPEC)
-        mujoco.mj_kinematics(self.model, d)
-
-    def seed(self, seed: int | None) -> None:
-        self.rng = np.random.default_rng(seed)
 
     def reset(self, index: np.ndarray | slice = slice(None)) -> None:
         chosen = np.arange(self.n)[index]
@@ -269,20 +256,13 @@ class PickPlaceCore(TaskParameters):
 
     # --- checkpoints ---------------------------------------------------------------------------
     def get_state(self) -> dict[str, Any]:
-        return {
-            "physics": np.stack([self._get(d) for d in self.data]), "goal_pos": self.goal_pos.copy(),
-            "goal": self.goal.copy(), "t": self.t.copy(), "rng": self.rng.bit_generator.state,
-        }
+        return {"physics": self.physics(), "goal_pos": self.goal_pos.copy(), "goal": self.goal.copy(),
+                "t": self.t.copy(), "rng": self.rng_state()}
 
     def set_state(self, saved: dict[str, Any]) -> None:
-        if saved["physics"].shape != (self.n, len(self._start_state)):
-            raise ValueError(f"checkpoint has physics state {saved['physics'].shape}, the job's envs need "
-                             f"{(self.n, len(self._start_state))}")
-        for d, state in zip(self.data, saved["physics"]):
-            self._set(d, state)
+        self.set_physics(saved["physics"], len(self._start_state))
         self.goal_pos, self.goal, self.t = saved["goal_pos"].copy(), saved["goal"].copy(), saved["t"].copy()
-        self.rng = np.random.default_rng()
-        self.rng.bit_generator.state = saved["rng"]
+        self.set_rng_state(saved["rng"])
 
 
 def _wrap(angle: np.ndarray) -> np.ndarray:
@@ -406,16 +386,7 @@ class PickPlaceVecEnv(BatchedGoalVecEnv):
             {"is_success": bool(r == 0.0), "distance": float(p), "angle": float(a)} for r, p, a in zip(reward, distance, angle)
         ]
         done = truncated.copy()
-        if done.any():
-            finished = np.flatnonzero(done)
-            for i in finished:
-                infos[i]["terminal_observation"] = {key: value[i].copy() for key, value in obs.items()}
-                infos[i]["TimeLimit.truncated"] = True
-            self.core.reset(finished)
-            fresh = self.core.observation()
-            for key in obs:
-                obs[key][finished] = fresh[key][finished]
-        return obs, reward, done, infos
+        return self._autoreset(obs, done, infos), reward, done, infos
 
     def get_state(self) -> dict[str, Any]:
         return self.core.get_state()
