@@ -56,14 +56,13 @@ from functools import lru_cache
 from pathlib import Path
 from typing import Any
 
-import gymnasium as gym
 import lierl_orientation as lo
 import mujoco
 import numpy as np
 from gymnasium import spaces
 
 from lierl_worker.envs.direct import action_space, goal_space, observation_bound
-from lierl_worker.envs.goal import BatchedGoalVecEnv, TaskParameters
+from lierl_worker.envs.goal import BatchedGoalVecEnv, SingleGoalEnv, TaskParameters
 
 PAPER_MAX_ANGLE = 0.1 * math.pi
 PAPER_SUCCESS_THRESHOLD = 0.1  # rad, geodesic angle to the goal
@@ -355,34 +354,19 @@ class ArmOrientationVecEnv(BatchedGoalVecEnv):
 
 
 
-class ArmOrientationEnv(gym.Env):
+class ArmOrientationEnv(SingleGoalEnv):
     """One task-B environment: ``gymnasium.make("lierl/ArmOrientation-v0", state_repr=..., action_repr=...)``.
 
     Keyword arguments (paper values as defaults): ``state_repr``, ``action_repr``, ``max_angle``
     (0.1π), ``success_threshold`` (0.1 rad), ``episode_steps`` (100), ``tangent_scale`` (π/√3).
     """
 
-    metadata = {"render_modes": []}
+    core_class = ArmOrientationCore
 
-    def __init__(self, **task: Any):
-        self.core = ArmOrientationCore(1, **task)
-        self.observation_space = observation_space(self.core.state_repr)
-        self.action_space = action_space(self.core.action_repr)
-
-    def _obs(self) -> dict[str, np.ndarray]:
-        return {key: value[0] for key, value in self.core.observation().items()}
-
-    def reset(self, *, seed: int | None = None, options: dict | None = None):
-        super().reset(seed=seed)
-        self.core.rng = self.np_random
-        self.core.reset()
-        return self._obs(), {}
+    def make_spaces(self, state_repr: str, action_repr: str):
+        return observation_space(state_repr), action_space(action_repr)
 
     def step(self, action):
         reward, angle, truncated = self.core.step(np.asarray(action)[None])
         info = {"is_success": bool(reward[0] == 0.0), "angle": float(angle[0])}
         return self._obs(), float(reward[0]), False, bool(truncated[0]), info
-
-    def compute_reward(self, achieved_goal, desired_goal, info):
-        reward = self.core.compute_reward(achieved_goal, desired_goal)
-        return reward if np.ndim(achieved_goal) > 1 else float(reward)

@@ -10,6 +10,7 @@ from __future__ import annotations
 
 from typing import Any
 
+import gymnasium as gym
 import numpy as np
 
 import lierl_orientation as lo
@@ -93,3 +94,31 @@ class BatchedGoalVecEnv(VecEnv):
 
     def env_is_wrapped(self, wrapper_class, indices=None) -> list[bool]:
         return [False] * len(list(self._get_indices(indices)))
+
+
+class SingleGoalEnv(gym.Env):
+    """One environment over a core of one copy, for users who want a plain gymnasium env (the MuJoCo
+    tasks' ``gymnasium.make`` entry points). Subclasses set `core_class`, `make_spaces` and `step`."""
+
+    metadata = {"render_modes": []}
+    core_class: type
+
+    def make_spaces(self, state_repr: str, action_repr: str):
+        raise NotImplementedError
+
+    def __init__(self, **task: Any):
+        self.core = self.core_class(1, **task)
+        self.observation_space, self.action_space = self.make_spaces(self.core.state_repr, self.core.action_repr)
+
+    def _obs(self) -> dict[str, np.ndarray]:
+        return {key: value[0] for key, value in self.core.observation().items()}
+
+    def reset(self, *, seed: int | None = None, options: dict | None = None):
+        super().reset(seed=seed)
+        self.core.rng = self.np_random
+        self.core.reset()
+        return self._obs(), {}
+
+    def compute_reward(self, achieved_goal, desired_goal, info):
+        reward = self.core.compute_reward(achieved_goal, desired_goal)
+        return reward if np.ndim(achieved_goal) > 1 else float(reward)

@@ -38,7 +38,6 @@ import math
 from functools import lru_cache
 from typing import Any
 
-import gymnasium as gym
 import lierl_orientation as lo
 import mujoco
 import numpy as np
@@ -50,7 +49,7 @@ from lierl_worker.envs.arm import (
 )
 from lierl_worker.envs.direct import action_space as rotation_space
 from lierl_worker.envs.direct import observation_bound
-from lierl_worker.envs.goal import BatchedGoalVecEnv, TaskParameters
+from lierl_worker.envs.goal import BatchedGoalVecEnv, SingleGoalEnv, TaskParameters
 
 PAPER_MAX_ANGLE = 0.2 * math.pi
 PAPER_EPISODE_STEPS = 100
@@ -395,7 +394,7 @@ class PickPlaceVecEnv(BatchedGoalVecEnv):
         self.core.set_state(saved)
 
 
-class PickPlaceEnv(gym.Env):
+class PickPlaceEnv(SingleGoalEnv):
     """One task-C environment: ``gymnasium.make("lierl/PickPlaceOrientation-v0", state_repr=..., action_repr=...)``.
 
     Keyword arguments (paper values as defaults): ``state_repr``, ``action_repr``, ``max_angle``
@@ -403,27 +402,12 @@ class PickPlaceEnv(gym.Env):
     ``tangent_scale`` (π/√3).
     """
 
-    metadata = {"render_modes": []}
+    core_class = PickPlaceCore
 
-    def __init__(self, **task: Any):
-        self.core = PickPlaceCore(1, **task)
-        self.observation_space = observation_space(self.core.state_repr)
-        self.action_space = action_space(self.core.action_repr)
-
-    def _obs(self) -> dict[str, np.ndarray]:
-        return {key: value[0] for key, value in self.core.observation().items()}
-
-    def reset(self, *, seed: int | None = None, options: dict | None = None):
-        super().reset(seed=seed)
-        self.core.rng = self.np_random
-        self.core.reset()
-        return self._obs(), {}
+    def make_spaces(self, state_repr: str, action_repr: str):
+        return observation_space(state_repr), action_space(action_repr)
 
     def step(self, action):
         reward, distance, angle, truncated = self.core.step(np.asarray(action)[None])
         info = {"is_success": bool(reward[0] == 0.0), "distance": float(distance[0]), "angle": float(angle[0])}
         return self._obs(), float(reward[0]), False, bool(truncated[0]), info
-
-    def compute_reward(self, achieved_goal, desired_goal, info):
-        reward = self.core.compute_reward(achieved_goal, desired_goal)
-        return reward if np.ndim(achieved_goal) > 1 else float(reward)
