@@ -21,6 +21,7 @@ column 2]; a zero quaternion is the identity), which the tests check against it.
 
 from __future__ import annotations
 
+import lierl_orientation as lo
 import torch as th
 from stable_baselines3.td3.policies import Actor, MultiInputPolicy
 
@@ -66,11 +67,21 @@ def _r6(y: th.Tensor) -> th.Tensor:
 _HEADS = {"quat": _quat, "quat_plus": _quat_plus, "matrix": _matrix, "r6": _r6}
 
 
-def head(action_repr: str, actor_head: str = "manifold"):
-    """The function applied to the trunk's tanh output, or None for a plain tanh."""
+def head(action_repr: str, actor_head: str = "manifold", offset: int = 0):
+    """The function applied to the trunk's tanh output, or None for a plain tanh. The rotation is the
+    slice ``offset : offset + size`` of the action (task C's action is translation ‖ rotation ‖ gripper,
+    offset 3); the rest passes through unchanged."""
     if actor_head not in ACTOR_HEADS:
         raise ValueError(f"unknown actor head {actor_head!r} (known: {', '.join(ACTOR_HEADS)})")
-    return _HEADS.get(action_repr) if actor_head == "manifold" else None
+    fn = _HEADS.get(action_repr) if actor_head == "manifold" else None
+    if fn is None or offset == 0:
+        return fn
+    end = offset + lo.action_size(action_repr)
+
+    def sliced(y: th.Tensor) -> th.Tensor:
+        return th.cat([y[..., :offset], fn(y[..., offset:end]), y[..., end:]], dim=-1)
+
+    return sliced
 
 
 class HeadActor(Actor):
@@ -91,13 +102,17 @@ class HeadActor(Actor):
 class HeadPolicy(MultiInputPolicy):
     """SB3's MultiInputPolicy (dict observations) whose actors carry the representation's head."""
 
-    def __init__(self, *args, action_repr: str, actor_head: str = "manifold", **kwargs):
-        self.head_fn = head(action_repr, actor_head)
+    def __init__(self, *args, action_repr: str, actor_head: str = "manifold", rotation_offset: int = 0, **kwargs):
+        self.head_fn = head(action_repr, actor_head, rotation_offset)
         super().__init__(*args, **kwargs)
-        self.action_repr, self.actor_head = action_repr, actor_head
+        self.action_repr, self.actor_head, self.rotation_offset = action_repr, actor_head, rotation_offset
+        size = self.action_space.shape[0]
+        if not rotation_offset + lo.action_size(action_repr) <= size:
+            raise ValueError(f"the action has {size} numbers: no {action_repr} rotation at offset {rotation_offset}")
 
     def _get_constructor_parameters(self) -> dict:
-        return {**super()._get_constructor_parameters(), "action_repr": self.action_repr, "actor_head": self.actor_head}
+        return {**super()._get_constructor_parameters(), "action_repr": self.action_repr, "actor_head": self.actor_head,
+                "rotation_offset": self.rotation_offset}
 
     def make_actor(self, features_extractor=None) -> HeadActor:
         kwargs = self._update_features_extractor(self.actor_kwargs, features_extractor)

@@ -178,6 +178,8 @@ def run(job: Job) -> dict:
         replay_buffer_kwargs={"n_sampled_goal": alg.her_n_sampled_goal, "goal_selection_strategy": "future"},
         policy_kwargs={
             "net_arch": list(alg.net_arch), "action_repr": job.action_repr, "actor_head": alg.actor_head,
+            # Task C's action is translation (3) ‖ rotation ‖ gripper (1): the head acts on the rotation.
+            "rotation_offset": 3 if job.task == "pickplace" else 0,
         },
         seed=job.seed,
         device=alg.device,

@@ -95,3 +95,28 @@ def test_the_trained_policy_acts_with_its_head(actor_head):
     m = action.reshape(-1, 3, 3).astype(np.float64)
     on_manifold = np.allclose(np.einsum("nji,njk->nik", m, m), np.eye(3), atol=1e-5)
     assert on_manifold == (actor_head == "manifold")
+
+
+@pytest.mark.parametrize("action_repr", MANIFOLD_HEADS)
+def test_task_c_heads_project_only_the_rotation(action_repr):
+    """Task C's action is translation (3) ‖ rotation ‖ gripper (1): only the rotation is projected."""
+    from stable_baselines3 import HerReplayBuffer
+
+    from lierl_worker.algorithm import PaperDDPG
+    from lierl_worker.envs.pickplace import PickPlaceVecEnv
+    from lierl_worker.heads import HeadPolicy
+
+    k = lo.action_size(action_repr)
+    y = tanh_outputs(action_repr, n=64, seed=5)
+    full = th.cat([th.full((64, 3), 0.3, dtype=y.dtype), y, th.full((64, 1), -0.7, dtype=y.dtype)], dim=1)
+    out = head(action_repr, offset=3)(full)
+    np.testing.assert_array_equal(out[:, :3].numpy(), 0.3)
+    np.testing.assert_array_equal(out[:, -1].numpy(), -0.7)
+    np.testing.assert_allclose(out[:, 3:3 + k].numpy(), head(action_repr)(y).numpy())
+    env = PickPlaceVecEnv(2, state_repr="tangent", action_repr=action_repr)
+    env.seed(0)
+    model = PaperDDPG(HeadPolicy, env, batch_size=32, buffer_size=1000, replay_buffer_class=HerReplayBuffer, seed=0,
+                      policy_kwargs={"net_arch": [16], "action_repr": action_repr, "rotation_offset": 3})
+    action, _ = model.predict(env.reset(), deterministic=True)
+    rotation = action[:, 3:3 + k].astype(np.float64)
+    np.testing.assert_allclose(lo.project(rotation, action_repr), rotation, atol=1e-5)
