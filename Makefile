@@ -18,7 +18,7 @@ SLURM_DIR ?= $(HOME)/.cache/lierl/slurm
 
 ORIENTATION_SRC := $(shell find python_workers/orientation -type f \( -name '*.rs' -o -name '*.toml' -o -name '*.py' -o -name '*.pyi' \) 2>/dev/null)
 
-.PHONY: help setup build run test test-rust test-python bench clean
+.PHONY: help setup build run test test-rust test-slurm test-python bench clean
 
 help:
 	@echo "make run    - set up, run the quick default sweep ($(GRID)) and write its report to figures/"
@@ -55,11 +55,16 @@ run: setup
 # runs every suite against it, and stops the daemons it started, pass or fail.
 test: setup
 	tests/slurm/up.sh $(SLURM_DIR)
-	@status=$$(cat $(SLURM_DIR)/status); if [ "$$status" = ready ]; then \
-		echo "Slurm tests: on the test cluster in $(SLURM_DIR)"; \
-	else echo "Slurm tests: SKIPPED ($$status)"; fi
 	trap 'tests/slurm/down.sh $(SLURM_DIR)' EXIT; \
-		env SLURM_CONF=$(SLURM_DIR)/slurm.conf LIERL_SLURM_DIR=$(SLURM_DIR) $(MAKE) --no-print-directory test-rust test-python
+		env SLURM_CONF=$(SLURM_DIR)/slurm.conf LIERL_SLURM_DIR=$(SLURM_DIR) $(MAKE) --no-print-directory test-rust test-slurm test-python
+
+# The Slurm backend's tests (ignored by a plain `cargo test`), against the cluster tests/slurm/up.sh started.
+test-slurm:
+	@status=$$(cat $(SLURM_DIR)/status 2>/dev/null || echo "unavailable: tests/slurm/up.sh $(SLURM_DIR) has not run"); \
+	if [ "$$status" = ready ]; then \
+		echo "Slurm tests: on the test cluster in $(SLURM_DIR)"; \
+		env SLURM_CONF=$(SLURM_DIR)/slurm.conf LIERL_SLURM_DIR=$(SLURM_DIR) cargo test --test slurm -- --include-ignored; \
+	else echo "Slurm tests: SKIPPED ($$status)"; fi
 
 test-rust:
 	cargo test --workspace

@@ -1,10 +1,11 @@
 //! The Slurm backend against a real single-node Slurm and the real worker (issue 8).
 //!
+//! They are `#[ignore]`d for a plain `cargo test` (which lists them as ignored, with the reason).
 //! `make test` brings the cluster up with tests/slurm/up.sh (installing Slurm with apt where it is
-//! missing and the machine allows it) and exports SLURM_CONF and LIERL_SLURM_DIR. Where Slurm cannot
-//! be started here (not root, no apt), up.sh says so in LIERL_SLURM_DIR/status and these tests print
-//! that they are skipped and why (`make test` prints it too); where it should have started, they fail.
-//! The scenarios share one node, so they run one at a time.
+//! missing and the machine allows it), exports SLURM_CONF and LIERL_SLURM_DIR and runs them with
+//! `--include-ignored`; where Slurm cannot be started here (not root, no apt) it prints that they are
+//! skipped and why instead. Run explicitly, they fail without a working test Slurm. The scenarios
+//! share one node, so they run one at a time.
 
 mod common;
 
@@ -16,25 +17,17 @@ use common::*;
 
 static SERIAL: Mutex<()> = Mutex::new(());
 
-/// The cluster, or None (with the reason printed) where this machine cannot run one.
-fn slurm() -> Option<MutexGuard<'static, ()>> {
+/// The cluster (these tests run one at a time); panics where there is none, since they only run when asked for.
+fn slurm() -> MutexGuard<'static, ()> {
     let guard = SERIAL.lock().unwrap_or_else(|e| e.into_inner());
-    let Some(dir) = std::env::var_os("LIERL_SLURM_DIR") else {
-        eprintln!(
-            "SKIPPED: no test Slurm: LIERL_SLURM_DIR is not set. `make test` starts one; by hand: \
-             tests/slurm/up.sh DIR, then export SLURM_CONF=DIR/slurm.conf LIERL_SLURM_DIR=DIR"
-        );
-        return None;
-    };
+    let dir = std::env::var_os("LIERL_SLURM_DIR").unwrap_or_else(|| {
+        panic!("LIERL_SLURM_DIR is not set: run tests/slurm/up.sh DIR, then export SLURM_CONF=DIR/slurm.conf LIERL_SLURM_DIR=DIR (`make test` does)")
+    });
     let status = std::fs::read_to_string(Path::new(&dir).join("status")).unwrap_or_default();
-    if let Some(why) = status.trim().strip_prefix("unavailable: ") {
-        eprintln!("SKIPPED: Slurm cannot be started on this machine: {why}");
-        return None;
-    }
-    assert_eq!(status.trim(), "ready", "tests/slurm/up.sh did not finish (status {status:?} in {dir:?})");
+    assert_eq!(status.trim(), "ready", "the test Slurm in {dir:?} is not ready: {status:?}");
     let sinfo = std::process::Command::new("sinfo").arg("--noheader").output().expect("sinfo runs");
     assert!(sinfo.status.success(), "the test Slurm does not answer: {}", String::from_utf8_lossy(&sinfo.stderr));
-    Some(guard)
+    guard
 }
 
 fn venv_python() -> PathBuf {
@@ -144,8 +137,9 @@ fn eval_steps(dir: &Path) -> Vec<u64> {
 }
 
 #[test]
+#[ignore = "needs the test Slurm: `make test` brings it up (tests/slurm/up.sh) and runs these"]
 fn a_grid_runs_through_slurm_on_pinned_cores_and_reports() {
-    let Some(_slurm) = slurm() else { return };
+    let _slurm = slurm();
     let dir = tempfile::tempdir().unwrap();
     let (grid, results) = grid(dir.path(), "slurm-basic", &["tangent", "quat"], 3200, 1600, "cpus_per_task = 2");
     let out = lierl_run(&grid, &["--wait"]);
@@ -183,8 +177,9 @@ fn a_grid_runs_through_slurm_on_pinned_cores_and_reports() {
 }
 
 #[test]
+#[ignore = "needs the test Slurm: `make test` brings it up (tests/slurm/up.sh) and runs these"]
 fn a_killed_array_task_resumes_from_its_checkpoint() {
-    let Some(_slurm) = slurm() else { return };
+    let _slurm = slurm();
     let dir = tempfile::tempdir().unwrap();
     let (grid, results) = grid(dir.path(), "slurm-kill", &["tangent"], 9600, 1600, "cpus_per_task = 1");
     let out = lierl_run(&grid, &[]);
@@ -212,8 +207,9 @@ fn a_killed_array_task_resumes_from_its_checkpoint() {
 }
 
 #[test]
+#[ignore = "needs the test Slurm: `make test` brings it up (tests/slurm/up.sh) and runs these"]
 fn the_time_limit_signal_checkpoints_and_requeues_the_task() {
-    let Some(_slurm) = slurm() else { return };
+    let _slurm = slurm();
     let dir = tempfile::tempdir().unwrap();
     // No regular checkpoint in this run: the only one is the stop's.
     let (grid, results) = grid(dir.path(), "slurm-requeue", &["tangent"], 9600, 1_000_000, "cpus_per_task = 1\ntime_limit = \"10:00\"");
@@ -238,8 +234,9 @@ fn the_time_limit_signal_checkpoints_and_requeues_the_task() {
 }
 
 #[test]
+#[ignore = "needs the test Slurm: `make test` brings it up (tests/slurm/up.sh) and runs these"]
 fn a_cancelled_sweep_completes_when_run_again() {
-    let Some(_slurm) = slurm() else { return };
+    let _slurm = slurm();
     let dir = tempfile::tempdir().unwrap();
     let (grid, results) = grid(dir.path(), "slurm-cancel", &["tangent", "quat"], 6400, 1600, "cpus_per_task = 2\nmax_running = 1");
     let out = lierl_run(&grid, &[]);
