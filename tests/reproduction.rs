@@ -1,0 +1,49 @@
+//! The committed reproduction (REPRODUCTION.md, issue 9): `lierl report` on the per-job metrics
+//! committed under experiments/results/ regenerates the figures and tables committed under figures/,
+//! file for file and byte for byte, and no committed figure of those sweeps is left unexplained.
+
+mod common;
+
+use std::collections::BTreeSet;
+use std::path::Path;
+
+use common::*;
+
+fn files(dir: &Path) -> BTreeSet<String> {
+    std::fs::read_dir(dir)
+        .unwrap_or_else(|e| panic!("{}: {e}", dir.display()))
+        .flatten()
+        .filter(|e| e.path().is_file())
+        .map(|e| e.file_name().to_string_lossy().into_owned())
+        .collect()
+}
+
+#[test]
+fn the_committed_figures_regenerate_from_the_committed_metrics() {
+    let results = repo().join("experiments/results");
+    assert!(results.is_dir(), "{} is missing: the reproduction's metrics are committed there", results.display());
+    let out = tempfile::tempdir().unwrap();
+    let report = lierl().arg("report").arg(&results).arg("--out").arg(out.path()).output().unwrap();
+    assert!(report.status.success(), "{}", stderr(&report));
+    let sweeps: Vec<String> = files_or_dirs(out.path());
+    for sweep in ["quick_direct", "reduced_arm", "reduced_pickplace"] {
+        assert!(sweeps.contains(&sweep.to_string()), "{sweep} was not reported: {sweeps:?}\n{}", stderr(&report));
+    }
+    for sweep in &sweeps {
+        let made = out.path().join(sweep);
+        let committed = repo().join("figures").join(sweep);
+        let (new, old) = (files(&made), files(&committed));
+        assert_eq!(new, old, "figures/{sweep} differs from what `lierl report experiments/results` writes");
+        for name in &new {
+            let (a, b) = (std::fs::read(made.join(name)).unwrap(), std::fs::read(committed.join(name)).unwrap());
+            assert!(a == b, "figures/{sweep}/{name} is not what the committed metrics give: regenerate with \
+                             `lierl report experiments/results --out figures`");
+        }
+    }
+}
+
+fn files_or_dirs(dir: &Path) -> Vec<String> {
+    let mut names: Vec<String> = std::fs::read_dir(dir).unwrap().flatten().map(|e| e.file_name().to_string_lossy().into_owned()).collect();
+    names.sort();
+    names
+}
