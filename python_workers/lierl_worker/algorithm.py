@@ -4,7 +4,8 @@
   the action by a uniform one, then clip (`_sample_action`).
 - The update (`train`): TD targets clamped to [−1/(1−γ), 0] (the range of the sparse return),
   gradient-norm clipping of actor and critic, and the target networks soft-updated once per training
-  call (the authors') or after every gradient step (SB3's), by `target_update`. It also measures the
+  call (the authors') or after every gradient step (SB3's), by `target_update`. The actor's loss runs
+  through a frozen critic (the same numbers as SB3's, without the critic weight gradients it discards). It also measures the
   wall seconds spent in gradient updates (SPEC §5 "train time"). With ``update_precision =
   "bfloat16"`` the forward passes of the updates run under CPU/CUDA autocast (an opt-in; float32 is
   the default and what the paper used).
@@ -132,11 +133,18 @@ class PaperUpdates:
             self.critic.optimizer.step()
 
             if self._n_updates % self.policy_delay == 0:
-                with self._autocast():
-                    q = self.critic.q1_forward(data.observations, self.actor(data.observations))
-                actor_loss = -q.float().mean()
-                self.actor.optimizer.zero_grad()
-                actor_loss.backward()
+                # The critic is frozen for the actor's loss: its backward then computes only the
+                # gradients that flow into the actor, not the critic's weight gradients, which SB3
+                # computes and the next critic step zeroes unused (~9 % of an update's FLOPs).
+                self.critic.requires_grad_(False)
+                try:
+                    with self._autocast():
+                        q = self.critic.q1_forward(data.observations, self.actor(data.observations))
+                    actor_loss = -q.float().mean()
+                    self.actor.optimizer.zero_grad()
+                    actor_loss.backward()
+                finally:
+                    self.critic.requires_grad_(True)
                 self._clip(self.actor.parameters())
                 self.actor.optimizer.step()
                 if self.target_update == "per_gradient_step":

@@ -105,6 +105,11 @@ class HeadPolicy(MultiInputPolicy):
     def __init__(self, *args, action_repr: str, actor_head: str = "manifold", rotation_offset: int = 0, **kwargs):
         self.head_fn = head(action_repr, actor_head, rotation_offset)
         super().__init__(*args, **kwargs)
+        # In-place ReLUs: the same values and gradients (a Linear does not keep its output for its
+        # backward), one 4 MB allocation and write fewer per layer and batch of 4,096.
+        for module in self.modules():
+            if isinstance(module, th.nn.ReLU):
+                module.inplace = True
         self.action_repr, self.actor_head, self.rotation_offset = action_repr, actor_head, rotation_offset
         size = self.action_space.shape[0]
         if not rotation_offset + lo.action_size(action_repr) <= size:

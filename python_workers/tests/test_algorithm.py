@@ -98,3 +98,40 @@ def test_expert_guidance_puts_expert_episodes_into_the_replay_buffer(fraction):
         assert lifted.sum() >= 3, heights.max(axis=0)  # the expert picks most cubes up
     else:
         assert not lifted.any()  # noise does not
+
+
+def test_the_actor_step_adds_nothing_to_the_critics_gradients():
+    """The critic is frozen for the actor's loss: its weight gradients are the critic loss's alone."""
+    model = small_model()
+    seen = {}
+    for name in ("critic", "actor"):
+        optimizer = getattr(model, name).optimizer
+        original = optimizer.step
+
+        def step(*args, _name=name, _original=original, **kw):
+            seen[_name] = [None if p.grad is None else p.grad.clone() for p in model.critic.parameters()]
+            return _original(*args, **kw)
+
+        optimizer.step = step
+    model.train(gradient_steps=1, batch_size=64)
+    assert len(seen["critic"]) == len(seen["actor"]) > 0
+    for at_critic_step, at_actor_step in zip(seen["critic"], seen["actor"]):
+        assert at_critic_step is not None and th.equal(at_critic_step, at_actor_step)
+    assert all(p.requires_grad for p in model.critic.parameters())  # unfrozen again
+
+
+def test_the_update_matches_sb3s_without_frozen_critic_and_in_place_relus():
+    """Freezing the critic and in-place ReLUs are speed-ups only: bit-identical weights after training."""
+    fast, reference = small_model(), small_model()
+    assert all(m.inplace for m in fast.policy.modules() if isinstance(m, th.nn.ReLU))
+    for module in reference.policy.modules():
+        if isinstance(module, th.nn.ReLU):
+            module.inplace = False
+    reference.critic.requires_grad_ = lambda requires_grad=True: reference.critic  # SB3's: never frozen
+    for model in (fast, reference):
+        np.random.seed(1)  # the replay buffer samples from numpy's global generator
+        th.manual_seed(1)
+        model.train(gradient_steps=3, batch_size=64)
+    for a, b in zip(fast.policy.state_dict().values(), reference.policy.state_dict().values()):
+        assert th.equal(a, b)
+    assert any(p.grad is not None and p.grad.abs().sum() > 0 for p in reference.critic.parameters())
