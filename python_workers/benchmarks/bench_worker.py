@@ -126,12 +126,14 @@ def matmul_gflops() -> float:
 
 
 def update_flops() -> float:
-    """FLOPs of one DDPG gradient step: 4 actor and 7 critic forward passes' worth per sample."""
+    """FLOPs of one DDPG gradient step, in forward passes' worth per sample (a backward pass with weight
+    gradients is 2): actor 4 (target 1, actor loss 1 + 2), critic 6 (target 1, critic loss 1 + 2, actor
+    loss 1 + 1: frozen there, so input gradients only)."""
     def forward(sizes):
         return sum(2 * i * o for i, o in zip(sizes, sizes[1:]))
     actor = forward([6, *HIDDEN, 3])
     critic = forward([9, *HIDDEN, 1])
-    return BATCH * (4 * actor + 7 * critic)
+    return BATCH * (4 * actor + 6 * critic)
 
 
 def main() -> int:

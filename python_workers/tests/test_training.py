@@ -48,3 +48,34 @@ def test_a_short_run_learns_and_writes_its_metrics(tmp_path):
     assert result["packages"]["stable-baselines3"] == "2.9.2" and "lierl-orientation" in result["packages"]
     events = [json.loads(line)["event"] for line in done.stdout.splitlines()]
     assert events[0] == "start" and events[-1] == "done" and events.count("eval") == 8
+
+
+PAGE_FAULTS = r"""
+import resource, sys
+import torch
+if sys.argv[1] == "kept":
+    from lierl_worker.train import keep_freed_memory
+    assert keep_freed_memory()
+x = torch.randn(4096, 256)
+def update():  # what an update's activations do: allocate, use and free 4 MB buffers
+    buffers = [torch.relu(x) for _ in range(8)]
+    del buffers
+update()
+before = resource.getrusage(resource.RUSAGE_SELF).ru_minflt
+for _ in range(20):
+    update()
+print(resource.getrusage(resource.RUSAGE_SELF).ru_minflt - before)
+"""
+
+
+def test_the_worker_keeps_freed_activation_memory_instead_of_page_faulting_it_back():
+    faults = {
+        mode: int(subprocess.run([sys.executable, "-c", PAGE_FAULTS, mode], capture_output=True, text=True,
+                                 check=True).stdout)
+        for mode in ("default", "kept")
+    }
+    # 20 rounds of 8 freed 4 MB buffers (1,024 pages each). With glibc's defaults many of them are
+    # faulted back (measured 16,000–162,000 pages, depending on where its dynamic thresholds settle);
+    # kept, at most a buffer's first growth (measured 0–1,024).
+    assert faults["default"] > 8 * 1024, faults
+    assert faults["kept"] <= 2 * 1024, faults
