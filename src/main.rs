@@ -328,7 +328,7 @@ async fn run(args: RunArgs) -> Result<ExitCode, BadInput> {
     };
     let backend = args.backend.clone().or_else(|| grid.backend.name.clone()).unwrap_or_else(|| "local".into());
     if backend == "slurm" {
-        return run_slurm(&grid, todo, &command, args.wait).await;
+        return run_slurm(&grid, todo, &command, args.wait, &provenance).await;
     }
     if args.wait {
         return Err(BadInput(anyhow::anyhow!("--wait is for --backend slurm (the local backend always waits)")));
@@ -426,7 +426,13 @@ fn report(args: ReportArgs) -> Result<ExitCode, BadInput> {
 
 /// `lierl run --backend slurm`: submit the unfinished jobs that Slurm does not already hold, then
 /// (with --wait) follow them.
-async fn run_slurm(grid: &Grid, todo: Vec<Job>, command: &[String], wait: bool) -> Result<ExitCode, BadInput> {
+async fn run_slurm(
+    grid: &Grid,
+    todo: Vec<Job>,
+    command: &[String],
+    wait: bool,
+    provenance: &store::Provenance,
+) -> Result<ExitCode, BadInput> {
     let queued = lierl::slurm::active(&grid.results).map_err(BadInput)?;
     let (held, submit): (Vec<Job>, Vec<Job>) = todo.into_iter().partition(|j| queued.contains_key(&j.job_id));
     if !held.is_empty() {
@@ -445,6 +451,7 @@ async fn run_slurm(grid: &Grid, todo: Vec<Job>, command: &[String], wait: bool) 
         for s in &made {
             eprintln!("submitted Slurm array {} ({} task(s)); script {}", s.array_id, s.job_ids.len(), s.script.display());
         }
+        lierl::slurm::record_provenance(grid, &submit, provenance).map_err(BadInput)?;
     }
     let watched: Vec<Job> = held.into_iter().chain(submit).collect();
     if !wait {

@@ -255,10 +255,12 @@ pub async fn run(
                 let record = store::JobProvenance {
                     job_id: job.job_id.clone(),
                     sweep: launch.provenance.clone(),
+                    backend: "local".into(),
                     cores: cores.clone(),
                     attempts,
                     started,
-                    finished: store::now(),
+                    finished: Some(store::now()),
+                    slurm_task: None,
                 };
                 let _ = store::write_job_provenance(&job, &results, &record);
                 if failure.is_some() && launch.fail_fast {

@@ -238,6 +238,36 @@ pub fn submit(grid: &Grid, jobs: &[Job], worker: &[String]) -> Result<Vec<Submis
     Ok(made)
 }
 
+/// Each of `jobs` (just submitted) gets its provenance.json: the submitting `lierl run`'s code and
+/// machine, its array task, and how many times the sweep has submitted it.
+pub fn record_provenance(grid: &Grid, jobs: &[Job], provenance: &store::Provenance) -> Result<()> {
+    let results = absolute(&grid.results)?;
+    let all = submissions(&results)?;
+    for job in jobs {
+        let mut attempts = 0;
+        let mut latest = None;
+        for s in &all {
+            if let Some(index) = s.job_ids.iter().position(|id| *id == job.job_id) {
+                attempts += 1;
+                latest = Some((s, index));
+            }
+        }
+        let Some((submission, index)) = latest else { continue };
+        let record = store::JobProvenance {
+            job_id: job.job_id.clone(),
+            sweep: provenance.clone(),
+            backend: "slurm".into(),
+            cores: Vec::new(),
+            attempts,
+            started: submission.submitted.clone(),
+            finished: None,
+            slurm_task: Some(format!("{}_{index}", submission.array_id)),
+        };
+        store::write_job_provenance(job, &results, &record).map_err(|e| anyhow::anyhow!("{e}"))?;
+    }
+    Ok(())
+}
+
 /// The sweep's array tasks still in Slurm's queue, by job id (the newest submission wins).
 pub fn active(results: &Path) -> Result<BTreeMap<String, TaskState>> {
     let all = submissions(results)?;

@@ -161,6 +161,9 @@ pub struct Provenance {
     pub git_dirty: Option<bool>,
     pub host: String,
     pub cpu_model: String,
+    /// When that `lierl run` started (`started` in records of older versions, where a job's
+    /// provenance.json then held two "started" keys).
+    #[serde(rename = "run_started", alias = "started")]
     pub started: String,
 }
 
@@ -193,16 +196,32 @@ impl Provenance {
     }
 }
 
-/// One job attempt's provenance, kept beside its results.
+/// One job's provenance, kept beside its results: the `lierl run` that ran it (code, machine), and
+/// its attempt. The local backend writes it when the job ends (its cores, attempts, start and end);
+/// the Slurm backend when it submits the job (its array task and how many times it was submitted;
+/// the compute node and its cores are in the worker's result.json).
 #[derive(Debug, Clone, Serialize, Deserialize)]
 pub struct JobProvenance {
     pub job_id: String,
     #[serde(flatten)]
     pub sweep: Provenance,
+    /// "local" or "slurm" (absent in records of older versions: local).
+    #[serde(default = "local_backend")]
+    pub backend: String,
+    #[serde(default, skip_serializing_if = "Vec::is_empty")]
     pub cores: Vec<usize>,
     pub attempts: u32,
+    /// Local: when the job started; Slurm: when it was submitted.
     pub started: String,
-    pub finished: String,
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub finished: Option<String>,
+    /// `<array id>_<index>` of the Slurm array task that runs the job.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub slurm_task: Option<String>,
+}
+
+fn local_backend() -> String {
+    "local".into()
 }
 
 pub fn write_job_provenance(job: &Job, results: &Path, record: &JobProvenance) -> Result<(), StoreError> {

@@ -293,6 +293,11 @@ fn plan_and_status_speak_json_and_runs_record_provenance() {
     .unwrap();
     assert!(provenance["git_commit"].as_str().is_some_and(|c| c.len() == 40), "{provenance}");
     assert!(provenance["started"].as_str().unwrap().ends_with('Z'));
+    assert!(provenance["finished"].as_str().unwrap().ends_with('Z'));
+    assert!(provenance["run_started"].as_str().unwrap().ends_with('Z'), "the run's start, its own key: {provenance}");
+    assert_eq!(provenance["backend"], "local");
+    let text = std::fs::read_to_string(dir.path().join("results/direct/tangent/rm/seed-0/provenance.json")).unwrap();
+    assert_eq!(text.matches("\"started\"").count(), 1, "one \"started\" key: {text}");
     let completions = lierl().args(["completions", "bash"]).output().unwrap();
     assert!(String::from_utf8_lossy(&completions.stdout).contains("complete -F"));
 }

@@ -159,6 +159,15 @@ fn a_grid_runs_through_slurm_on_pinned_cores_and_reports() {
     }
     // The batch script is there to read, with the sbatch command that submitted it.
     let sub = &submissions(&results)[0];
+    // Each job's provenance names the submitting run's code and its array task.
+    for (index, job) in sub.job_ids.iter().enumerate() {
+        let dir = done.iter().find(|d| json(&d.join("job.json"))["job_id"] == job.as_str()).unwrap();
+        let provenance = json(&dir.join("provenance.json"));
+        assert_eq!(provenance["backend"], "slurm", "{provenance}");
+        assert_eq!(provenance["slurm_task"], format!("{}_{index}", sub.array_id).as_str(), "{provenance}");
+        assert_eq!(provenance["attempts"], 1);
+        assert!(provenance["git_commit"].as_str().is_some_and(|c| c.len() == 40), "{provenance}");
+    }
     let script = std::fs::read_to_string(&sub.script).unwrap();
     assert!(script.contains("sbatch --parsable") && script.contains("--cpus-per-task=2") && script.contains("--requeue"), "{script}");
     assert_eq!(sub.job_ids.len(), 2);
@@ -198,6 +207,9 @@ fn a_killed_array_task_resumes_from_its_checkpoint() {
     let out = lierl_run(&grid, &["--wait"]);
     assert!(out.status.success(), "{}", stderr(&out));
     assert_eq!(submissions(&results).len(), 2, "the unfinished job was submitted again");
+    let provenance = json(&job.join("provenance.json"));
+    assert_eq!(provenance["attempts"], 2, "{provenance}");
+    assert_eq!(provenance["slurm_task"], format!("{}_0", submissions(&results)[1].array_id).as_str());
     let result = json(&job.join("result.json"));
     let resumed = result["resumed_from"].as_array().unwrap();
     assert_eq!(resumed.len(), 1, "continued from its checkpoint: {result}");

@@ -106,6 +106,42 @@ print(json.dumps({"wall_seconds": time.perf_counter() - start, "train_seconds": 
 '''
 
 
+UPDATES_AB = r'''
+import json, statistics, sys, time
+from pathlib import Path
+import torch
+from stable_baselines3 import TD3
+from lierl_worker import job as job_module, train
+job = job_module.parse(json.loads(sys.argv[1]), Path("unused/job.json"))
+rounds, steps, batch = int(sys.argv[2]), job.algorithm.gradient_steps, job.algorithm.batch_size
+train._pin_threads()
+train.keep_freed_memory()
+env = train.make_vec_env_factory(job)(job.algorithm.n_envs)
+env.seed(job.seed)
+model = train.build_model(job, env)
+model.learning_starts = 10**9  # 32,000 env steps into the replay buffer, no updates
+model.learn(32_000)
+model.learning_starts = 0
+relus = [m for m in model.policy.modules() if isinstance(m, torch.nn.ReLU)]
+def sb3():  # SB3's own TD3/DDPG update on the same model: its ReLUs, no frozen critic, per-step target update
+    for m in relus:
+        m.inplace = False
+    TD3.train(model, steps, batch)
+def worker():
+    for m in relus:
+        m.inplace = True
+    model.train(steps, batch)
+times = {"sb3": [], "worker": []}
+for _ in range(rounds):
+    for name, update in (("sb3", sb3), ("worker", worker)):
+        start = time.perf_counter()
+        update()
+        times[name].append((time.perf_counter() - start) / steps * 1000)
+print(json.dumps({name: statistics.median(ms) for name, ms in times.items()}))
+'''
+UPDATE_ROUNDS = 8
+
+
 def pinned(cmd: list[str]) -> subprocess.CompletedProcess:
     cores = sorted(os.sched_getaffinity(0))[:2]
     env = {**os.environ, "OMP_NUM_THREADS": str(len(cores)), "MKL_NUM_THREADS": str(len(cores))}
@@ -150,6 +186,10 @@ def main() -> int:
     if baseline_proc.returncode != 0:
         raise SystemExit(f"baseline failed:\n{baseline_proc.stderr[-3000:]}")
     baseline = json.loads(baseline_proc.stdout.strip().splitlines()[-1])
+    ab_proc = pinned([sys.executable, "-c", UPDATES_AB, json.dumps(paper_job(STEPS)), str(UPDATE_ROUNDS)])
+    if ab_proc.returncode != 0:
+        raise SystemExit(f"the interleaved update comparison failed:\n{ab_proc.stderr[-3000:]}")
+    ab = json.loads(ab_proc.stdout.strip().splitlines()[-1])
     gflops_peak = matmul_gflops()
     updates = STEPS // 1600 * GRADIENT_STEPS_PER_1600
     achieved = update_flops() * updates / result["train_seconds"] / 1e9
@@ -178,6 +218,11 @@ def main() -> int:
         f"- Gradient updates: {achieved:.1f} GFLOP/s achieved ({updates:,} updates × {update_flops() / 1e9:.2f} GFLOP) "
         f"against {gflops_peak:.1f} GFLOP/s measured for a float32 4096×256 · 256×256 matmul on the same cores "
         f"({achieved / gflops_peak:.0%}).",
+        f"- The updates alone, interleaved in one process (the worker's model and replay buffer after 32,000 env "
+        f"steps; {UPDATE_ROUNDS} rounds of {GRADIENT_STEPS_PER_1600} updates each way, medians; so machine drift between "
+        f"the two runs above does not enter): SB3's own update {ab['sb3']:.1f} ms, the worker's {ab['worker']:.1f} ms "
+        f"per update (**{ab['worker'] / ab['sb3']:.2f}×**; frozen critic in the actor step, in-place ReLUs, one target "
+        "update per training call, plus the TD clamp and grad clip SB3 lacks).",
         f"- Final success rate of the worker's run: {result['final_success_rate']:.3f}.",
     ]
     text = "\n".join(lines) + "\n"

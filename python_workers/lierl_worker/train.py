@@ -160,35 +160,15 @@ def make_vec_env_factory(job: Job):
     return make
 
 
-def run(job: Job) -> dict:
-    import torch
+def build_model(job: Job, env):
+    """The job's DDPG/TD3 + HER model on `env`, configured as the job says (exploration, update knobs,
+    task C's expert); untrained. `run` trains it; the worker benchmark times its updates."""
     from stable_baselines3 import HerReplayBuffer
-    from stable_baselines3.common.callbacks import BaseCallback
     from stable_baselines3.common.logger import Logger
 
     from lierl_worker.algorithm import ALGORITHM_CLASSES
-    from lierl_worker.evaluation import evaluate
     from lierl_worker.heads import HeadPolicy
 
-    process_start = time.perf_counter()
-    if job.total_steps % job.algorithm.n_envs:
-        raise JobError(
-            f"total_steps: {job.total_steps} is not a multiple of algorithm.n_envs = {job.algorithm.n_envs}"
-        )
-    make_env = make_vec_env_factory(job)
-    threads = _pin_threads()
-    keep_freed_memory()
-    torch.manual_seed(job.seed)
-    load_start = time.perf_counter()
-    saved = checkpoint.find(job)
-    load_seconds = time.perf_counter() - load_start
-    protocol.emit(
-        "start", job.job_id, total_steps=job.total_steps, torch_threads=threads,
-        cpu_affinity=sorted(os.sched_getaffinity(0)), resumed_from=saved["env_steps"] if saved else 0,
-    )
-
-    env = make_env(job.algorithm.n_envs)
-    env.seed(job.seed)
     alg = job.algorithm
     model = ALGORITHM_CLASSES[alg.name](
         HeadPolicy,
@@ -222,6 +202,36 @@ def run(job: Job) -> dict:
         from lierl_worker.envs.pickplace import PickPlaceExpert
 
         model.configure_expert(PickPlaceExpert(env.core), alg.expert_fraction)
+    return model
+
+
+def run(job: Job) -> dict:
+    import torch
+    from stable_baselines3.common.callbacks import BaseCallback
+
+    from lierl_worker.evaluation import evaluate
+
+    process_start = time.perf_counter()
+    if job.total_steps % job.algorithm.n_envs:
+        raise JobError(
+            f"total_steps: {job.total_steps} is not a multiple of algorithm.n_envs = {job.algorithm.n_envs}"
+        )
+    make_env = make_vec_env_factory(job)
+    threads = _pin_threads()
+    keep_freed_memory()
+    torch.manual_seed(job.seed)
+    load_start = time.perf_counter()
+    saved = checkpoint.find(job)
+    load_seconds = time.perf_counter() - load_start
+    protocol.emit(
+        "start", job.job_id, total_steps=job.total_steps, torch_threads=threads,
+        cpu_affinity=sorted(os.sched_getaffinity(0)), resumed_from=saved["env_steps"] if saved else 0,
+    )
+
+    env = make_env(job.algorithm.n_envs)
+    env.seed(job.seed)
+    alg = job.algorithm
+    model = build_model(job, env)
 
     # What this run carries over from a checkpoint: its evaluation rows and seconds, and its resumes.
     rows: list[dict] = []
