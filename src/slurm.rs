@@ -243,16 +243,16 @@ pub fn submit(grid: &Grid, jobs: &[Job], worker: &[String]) -> Result<Vec<Submis
 pub fn record_provenance(grid: &Grid, jobs: &[Job], provenance: &store::Provenance) -> Result<()> {
     let results = absolute(&grid.results)?;
     let all = submissions(&results)?;
-    for job in jobs {
-        let mut attempts = 0;
-        let mut latest = None;
-        for s in &all {
-            if let Some(index) = s.job_ids.iter().position(|id| *id == job.job_id) {
-                attempts += 1;
-                latest = Some((s, index));
-            }
+    // job id → (times submitted, its latest submission and array index)
+    let mut seen: BTreeMap<&str, (u32, &Submission, usize)> = BTreeMap::new();
+    for s in &all {
+        for (index, id) in s.job_ids.iter().enumerate() {
+            let entry = seen.entry(id.as_str()).or_insert((0, s, index));
+            *entry = (entry.0 + 1, s, index);
         }
-        let Some((submission, index)) = latest else { continue };
+    }
+    for job in jobs {
+        let Some(&(attempts, submission, index)) = seen.get(job.job_id.as_str()) else { continue };
         let record = store::JobProvenance {
             job_id: job.job_id.clone(),
             sweep: provenance.clone(),
