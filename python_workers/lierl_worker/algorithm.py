@@ -5,8 +5,8 @@
 - The update (`train`): TD targets clamped to [−1/(1−γ), 0] (the range of the sparse return),
   gradient-norm clipping of actor and critic, and the target networks soft-updated once per training
   call (the authors') or after every gradient step (SB3's), by `target_update`. The actor's loss runs
-  through a frozen critic (the same numbers as SB3's, without the critic weight gradients it discards). It also measures the
-  wall seconds spent in gradient updates (SPEC §5 "train time"). With ``update_precision =
+  through a frozen critic (the same numbers as SB3's, without the critic weight gradients it
+  discards). It also measures the wall seconds spent in gradient updates (SPEC §5 "train time"). With ``update_precision =
   "bfloat16"`` the forward passes of the updates run under CPU/CUDA autocast (an opt-in; float32 is
   the default and what the paper used).
 - Expert guidance (task C, SPEC §3 C; `configure_expert`): at the start of each training episode an
