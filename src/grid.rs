@@ -100,7 +100,39 @@ pub struct AlgorithmOverrides {
     pub actor_head: Option<String>,
     pub update_precision: Option<String>,
     pub expert_fraction: Option<f64>,
+    pub network_inputs: Option<String>,
+    pub minibatches: Option<String>,
+    pub noise_space: Option<String>,
+    pub warmup_actions: Option<String>,
+    pub her_future_start: Option<String>,
     pub device: Option<String>,
+}
+
+/// The tangent action's scale: a number, or one of the authors' names for their two variants.
+#[derive(Debug, Clone, Deserialize, Serialize)]
+#[serde(untagged)]
+pub enum TangentScale {
+    Value(f64),
+    Named(String),
+}
+
+/// The authors' two tangent action scales (SPEC §2): "rel" = π/√3, so that a saturated action
+/// (every component ±1) turns by π; "rel_scale" = 0.1π, the box-bound variant (each component at
+/// most the 0.1π step limit), which the paper's discussion of tangent actions' final reward names.
+pub const TANGENT_SCALES: [(&str, f64); 2] = [("rel", PI / 1.732_050_807_568_877_2), ("rel_scale", 0.1 * PI)];
+
+impl TangentScale {
+    fn value(&self) -> Result<f64, String> {
+        match self {
+            TangentScale::Value(v) => Ok(*v),
+            TangentScale::Named(name) => TANGENT_SCALES.iter().find(|(n, _)| n == name).map(|(_, v)| *v).ok_or_else(|| {
+                format!(
+                    "env.tangent_scale: unknown name \"{name}\" (a number, or one of: {})",
+                    TANGENT_SCALES.iter().map(|(n, _)| format!("\"{n}\"")).collect::<Vec<_>>().join(", ")
+                )
+            }),
+        }
+    }
 }
 
 #[derive(Debug, Clone, Default, Deserialize, Serialize)]
@@ -109,7 +141,7 @@ pub struct EnvOverrides {
     pub max_angle: Option<f64>,
     pub success_threshold: Option<f64>,
     pub episode_steps: Option<u64>,
-    pub tangent_scale: Option<f64>,
+    pub tangent_scale: Option<TangentScale>,
 }
 
 #[derive(Debug, Clone, Default, Deserialize, Serialize)]
@@ -117,6 +149,8 @@ pub struct EnvOverrides {
 pub struct EvalOverrides {
     pub every: Option<u64>,
     pub episodes: Option<u64>,
+    pub at_start: Option<bool>,
+    pub after_training: Option<bool>,
 }
 
 #[derive(Debug, Clone, Default, Deserialize, Serialize)]
@@ -253,10 +287,16 @@ pub fn task_defaults(task: &str) -> (u64, Algorithm, Env, Eval) {
         update_precision: "float32".into(),
         // Task C's guidance (SPEC §3 C): a fifth of the training episodes acted by the scripted expert.
         expert_fraction: if task == "pickplace" { 0.2 } else { 0.0 },
+        // Where SB3 and the authors differ, the authors' (SPEC §4–5; docs/protocol.md).
+        network_inputs: "observation_goal".into(),
+        minibatches: "independent".into(),
+        noise_space: "env".into(),
+        warmup_actions: "policy".into(),
+        her_future_start: "current".into(),
         device: "cpu".into(),
     };
     let env = Env { max_angle, success_threshold: 0.1, episode_steps, tangent_scale: PI / 3f64.sqrt() };
-    (total_steps, algorithm, env, Eval { every: 6400, episodes: 160 })
+    (total_steps, algorithm, env, Eval { every: 6400, episodes: 160, at_start: true, after_training: true })
 }
 
 macro_rules! apply {
@@ -268,15 +308,20 @@ macro_rules! apply {
 fn apply_algorithm(a: &mut Algorithm, o: &AlgorithmOverrides) {
     apply!(a, o, [name, n_envs, train_freq, gradient_steps, learning_starts, batch_size, learning_rate,
         tau, gamma, net_arch, buffer_size, her_n_sampled_goal, noise_sigma, noise_uniform_prob,
-        td_target_clamp, grad_clip_norm, target_update, actor_head, update_precision, expert_fraction, device]);
+        td_target_clamp, grad_clip_norm, target_update, actor_head, update_precision, expert_fraction,
+        network_inputs, minibatches, noise_space, warmup_actions, her_future_start, device]);
 }
 
-fn apply_env(e: &mut Env, o: &EnvOverrides) {
-    apply!(e, o, [max_angle, success_threshold, episode_steps, tangent_scale]);
+fn apply_env(e: &mut Env, o: &EnvOverrides) -> Result<(), String> {
+    apply!(e, o, [max_angle, success_threshold, episode_steps]);
+    if let Some(scale) = &o.tangent_scale {
+        e.tangent_scale = scale.value()?;
+    }
+    Ok(())
 }
 
 fn apply_eval(e: &mut Eval, o: &EvalOverrides) {
-    apply!(e, o, [every, episodes]);
+    apply!(e, o, [every, episodes, at_start, after_training]);
 }
 
 fn expand_names(field: &str, names: &Names, known: &[&str]) -> Result<Vec<String>, String> {
@@ -305,11 +350,18 @@ fn expand_seeds(seeds: &Seeds) -> Result<Vec<u64>, String> {
     }
 }
 
-/// HER samples goals from finished episodes only, so the first training call must come after every
-/// env has ended one: with train_freq / n_envs ≥ episode_steps (task A: 1,600 / 32 = 50) from the
-/// start, else (tasks B and C: 100-step episodes) after n_envs × episode_steps env steps.
+/// SB3's HER samples goals from finished episodes only, so the first training call must come after
+/// every env has ended one: with train_freq / n_envs ≥ episode_steps (task A: 1,600 / 32 = 50) from
+/// the start, else (tasks B and C: 100-step episodes) at the first training call at or after
+/// n_envs × episode_steps env steps (3,200: learning_starts 1,600, as SB3 trains once num_timesteps >
+/// learning_starts). The authors train from the first call (their buffer samples unfinished episodes).
 fn default_learning_starts(a: &Algorithm, env: &Env) -> u64 {
-    if a.n_envs > 0 && a.train_freq / a.n_envs >= env.episode_steps { 0 } else { a.n_envs * env.episode_steps }
+    let episode_end = a.n_envs.saturating_mul(env.episode_steps);
+    if a.n_envs > 0 && a.train_freq / a.n_envs >= env.episode_steps {
+        0
+    } else {
+        episode_end.div_ceil(a.train_freq.max(1)).saturating_sub(1).saturating_mul(a.train_freq)
+    }
 }
 
 fn check_job(job: &Job) -> Result<(), String> {
@@ -354,6 +406,29 @@ fn check_job(job: &Job) -> Result<(), String> {
     if !(job.env.max_angle > 0.0 && job.env.max_angle <= PI) {
         return Err(format!("env.max_angle = {} must be in (0, π]", job.env.max_angle));
     }
+    // Ranges of the real-valued settings (NaN fails every comparison, so it is refused here too).
+    let ranges: [(&str, f64, bool); 7] = [
+        ("env.success_threshold", job.env.success_threshold, job.env.success_threshold > 0.0 && job.env.success_threshold <= PI),
+        ("env.tangent_scale", job.env.tangent_scale, job.env.tangent_scale > 0.0 && job.env.tangent_scale.is_finite()),
+        ("algorithm.learning_rate", a.learning_rate, a.learning_rate > 0.0 && a.learning_rate.is_finite()),
+        ("algorithm.tau", a.tau, a.tau > 0.0 && a.tau <= 1.0),
+        ("algorithm.gamma", a.gamma, a.gamma > 0.0 && a.gamma < 1.0),
+        ("algorithm.noise_sigma", a.noise_sigma, a.noise_sigma >= 0.0 && a.noise_sigma.is_finite()),
+        ("algorithm.grad_clip_norm", a.grad_clip_norm, a.grad_clip_norm >= 0.0 && a.grad_clip_norm.is_finite()),
+    ];
+    let allowed = |field: &str| match field {
+        "env.success_threshold" => "(0, π]",
+        "algorithm.tau" => "(0, 1]",
+        "algorithm.gamma" => "(0, 1)",
+        "algorithm.noise_sigma" => "[0, ∞)",
+        "algorithm.grad_clip_norm" => "[0, ∞) (0 disables the clip)",
+        _ => "(0, ∞)",
+    };
+    for (field, value, ok) in ranges {
+        if !ok {
+            return Err(format!("{field} = {value} must be in {}", allowed(field)));
+        }
+    }
     if !["per_train_call", "per_gradient_step"].contains(&a.target_update.as_str()) {
         return Err(format!(
             "algorithm.target_update: unknown value \"{}\" (known: per_train_call, per_gradient_step)",
@@ -361,8 +436,13 @@ fn check_job(job: &Job) -> Result<(), String> {
         ));
     }
     for (field, value, known) in [
-        ("algorithm.actor_head", &a.actor_head, &["manifold", "tanh"]),
+        ("algorithm.actor_head", &a.actor_head, &["manifold", "tanh"][..]),
         ("algorithm.update_precision", &a.update_precision, &["float32", "bfloat16"]),
+        ("algorithm.network_inputs", &a.network_inputs, &["observation_goal", "all_keys"]),
+        ("algorithm.minibatches", &a.minibatches, &["independent", "shared"]),
+        ("algorithm.noise_space", &a.noise_space, &["env", "scaled"]),
+        ("algorithm.warmup_actions", &a.warmup_actions, &["policy", "uniform"]),
+        ("algorithm.her_future_start", &a.her_future_start, &["current", "next"]),
     ] {
         if !known.contains(&value.as_str()) {
             return Err(format!("{field}: unknown value \"{value}\" (known: {})", known.join(", ")));
@@ -426,7 +506,7 @@ impl Grid {
             }
         }
         let mut jobs = Vec::new();
-        let mut seen = BTreeMap::new();
+        let mut seen: BTreeMap<String, (usize, String)> = BTreeMap::new();
         for (i, task) in file.tasks.iter().enumerate() {
             let at = |m: String| invalid(format!("tasks[{i}] ({}): {m}", task.name));
             if !TASKS.contains(&task.name.as_str()) {
@@ -437,8 +517,8 @@ impl Grid {
             algorithm.buffer_size = total_steps;
             apply_algorithm(&mut algorithm, &file.algorithm);
             apply_algorithm(&mut algorithm, &task.algorithm);
-            apply_env(&mut env, &file.env);
-            apply_env(&mut env, &task.env);
+            apply_env(&mut env, &file.env).map_err(at)?;
+            apply_env(&mut env, &task.env).map_err(at)?;
             apply_eval(&mut eval, &file.eval);
             apply_eval(&mut eval, &task.eval);
             if file.algorithm.learning_starts.is_none() && task.algorithm.learning_starts.is_none() {
@@ -478,12 +558,19 @@ impl Grid {
                         continue;
                     }
                     check_job(&job).map_err(at)?;
-                    if let Some(previous) = seen.insert(job.key(), i) {
+                    // The same job from two [[tasks]] entries (e.g. a first block of the diagonal pairs,
+                    // then all pairs) runs once, where it first appears: entries order a sweep.
+                    if let Some(&(previous, ref id)) = seen.get(&job.key()) {
+                        if *id == job.job_id {
+                            continue;
+                        }
                         return Err(at(format!(
-                            "{} appears twice (also in tasks[{previous}]); give the second a different seed list",
+                            "{} appears twice with different settings (also in tasks[{previous}]); give the second a \
+                             different seed list",
                             job.key()
                         )));
                     }
+                    seen.insert(job.key(), (i, job.job_id.clone()));
                     jobs.push(job);
                 }
             }
@@ -521,7 +608,9 @@ mod tests {
         let direct = parse("state_reprs = [\"tangent\"]\naction_reprs = [\"rm\"]\n[[tasks]]\nname = \"direct\"").unwrap();
         assert_eq!(direct.jobs[0].algorithm.learning_starts, 0, "1,600 / 32 = 50 steps per env = one episode");
         let arm = parse("state_reprs = [\"tangent\"]\naction_reprs = [\"rm\"]\n[[tasks]]\nname = \"arm\"").unwrap();
-        assert_eq!(arm.jobs[0].algorithm.learning_starts, 3200, "32 envs × 100 steps");
+        // 32 envs × 100 steps: SB3 trains once num_timesteps > learning_starts, so 1,600 puts the
+        // first training call at 3,200, the first one after every env has finished an episode.
+        assert_eq!(arm.jobs[0].algorithm.learning_starts, 1600);
         let err = parse("state_reprs = [\"tangent\"]\naction_reprs = [\"rm\"]\n[algorithm]\nlearning_starts = 0\n[[tasks]]\nname = \"arm\"")
             .unwrap_err()
             .to_string();
@@ -625,13 +714,92 @@ mod tests {
         assert!(err.to_string().contains("task direct has no scripted expert"), "{err}");
     }
 
-    /// The committed reproduction (experiments/results/) keeps its job ids: settings added since
-    /// count in an id only where they differ from what those runs did.
+    /// The committed reduced reproduction (experiments/results/quick_direct) ran under job schema 1:
+    /// the same grid today gives schema-2 jobs with other ids, so its results never count as these.
     #[test]
-    fn the_committed_reproduction_keeps_its_job_ids() {
-        let grid = Grid::load(&Path::new(env!("CARGO_MANIFEST_DIR")).join("experiments/quick_direct.toml")).unwrap();
+    fn schema_1_results_never_match_todays_jobs() {
+        let root = Path::new(env!("CARGO_MANIFEST_DIR"));
+        let grid = Grid::load(&root.join("experiments/quick_direct.toml")).unwrap();
         let first = &grid.jobs[0];
         assert_eq!((first.state_repr.as_str(), first.action_repr.as_str(), first.seed), ("tangent", "tangent", 0));
-        assert_eq!(first.job_id, "fd1822f5720f9a66");
+        let committed: serde_json::Value = serde_json::from_str(
+            &std::fs::read_to_string(root.join("experiments/results/quick_direct/direct/tangent/tangent/seed-0/job.json")).unwrap(),
+        )
+        .unwrap();
+        assert_eq!(committed["job_id"], "fd1822f5720f9a66");
+        assert_eq!(committed["schema_version"], 1);
+        assert_eq!(first.schema_version, 2);
+        assert_ne!(first.job_id, "fd1822f5720f9a66");
+    }
+
+    #[test]
+    fn defaults_follow_the_authors_where_sb3_differs() {
+        let grid = parse("state_reprs = [\"tangent\"]\naction_reprs = [\"rm\"]\n[[tasks]]\nname = \"direct\"").unwrap();
+        let (a, e) = (&grid.jobs[0].algorithm, &grid.jobs[0].eval);
+        assert_eq!(
+            [&a.network_inputs, &a.minibatches, &a.noise_space, &a.warmup_actions, &a.her_future_start],
+            ["observation_goal", "independent", "env", "policy", "current"]
+        );
+        assert!(e.at_start && e.after_training);
+        let sb3 = parse(
+            "state_reprs = [\"tangent\"]\naction_reprs = [\"rm\"]\n[algorithm]\nminibatches = \"shared\"\n\
+             [eval]\nat_start = false\n[[tasks]]\nname = \"direct\"",
+        )
+        .unwrap();
+        assert_eq!(sb3.jobs[0].algorithm.minibatches, "shared");
+        assert!(!sb3.jobs[0].eval.at_start);
+        assert_ne!(sb3.jobs[0].job_id, grid.jobs[0].job_id);
+        let err = parse("state_reprs = [\"tangent\"]\naction_reprs = [\"rm\"]\n[algorithm]\nnoise_space = \"raw\"\n[[tasks]]\nname = \"direct\"")
+            .unwrap_err()
+            .to_string();
+        assert!(err.contains("algorithm.noise_space: unknown value \"raw\" (known: env, scaled)"), "{err}");
+    }
+
+    #[test]
+    fn a_job_listed_twice_runs_once_in_first_listed_order_and_a_clash_is_named() {
+        let grid = parse(
+            "seeds = 1\n[[tasks]]\nname = \"direct\"\nstate_reprs = [\"quat\"]\naction_reprs = [\"quat\"]\n\
+             [[tasks]]\nname = \"direct\"\nstate_reprs = [\"tangent\", \"quat\"]\naction_reprs = [\"quat\"]",
+        )
+        .unwrap();
+        assert_eq!(keys(&grid), ["direct/quat/quat/seed-0", "direct/tangent/quat/seed-0"]);
+        let err = parse(
+            "seeds = 1\n[[tasks]]\nname = \"direct\"\nstate_reprs = [\"quat\"]\naction_reprs = [\"quat\"]\n\
+             [[tasks]]\nname = \"direct\"\ntotal_steps = 6400\nstate_reprs = [\"quat\"]\naction_reprs = [\"quat\"]",
+        )
+        .unwrap_err()
+        .to_string();
+        assert!(err.contains("direct/quat/quat/seed-0 appears twice with different settings (also in tasks[0])"), "{err}");
+    }
+
+    #[test]
+    fn the_tangent_scale_takes_a_number_or_the_authors_names() {
+        let scale = |v: &str| {
+            parse(&format!("state_reprs = [\"tangent\"]\naction_reprs = [\"tangent\"]\n[env]\ntangent_scale = {v}\n[[tasks]]\nname = \"direct\""))
+                .map(|g| g.jobs[0].env.tangent_scale)
+        };
+        assert!((scale("\"rel_scale\"").unwrap() - 0.1 * PI).abs() < 1e-15);
+        assert!((scale("\"rel\"").unwrap() - PI / 3f64.sqrt()).abs() < 1e-15);
+        assert_eq!(scale("0.5").unwrap(), 0.5);
+        let default = parse("state_reprs = [\"tangent\"]\naction_reprs = [\"tangent\"]\n[[tasks]]\nname = \"direct\"").unwrap();
+        assert!((default.jobs[0].env.tangent_scale - PI / 3f64.sqrt()).abs() < 1e-15);
+        let err = scale("\"box\"").unwrap_err().to_string();
+        assert!(err.contains("env.tangent_scale: unknown name \"box\" (a number, or one of: \"rel\", \"rel_scale\")"), "{err}");
+        assert!(scale("-1.0").unwrap_err().to_string().contains("env.tangent_scale = -1 must be in (0, ∞)"));
+    }
+
+    #[test]
+    fn real_valued_settings_are_range_checked() {
+        let err = |table: &str, kv: &str| {
+            parse(&format!("state_reprs = [\"tangent\"]\naction_reprs = [\"tangent\"]\n[{table}]\n{kv}\n[[tasks]]\nname = \"direct\""))
+                .unwrap_err()
+                .to_string()
+        };
+        assert!(err("algorithm", "learning_rate = nan").contains("algorithm.learning_rate = NaN must be in (0, ∞)"));
+        assert!(err("algorithm", "learning_rate = -1.0").contains("algorithm.learning_rate"));
+        assert!(err("algorithm", "tau = -3.0").contains("algorithm.tau = -3 must be in (0, 1]"));
+        assert!(err("algorithm", "gamma = 5.0").contains("algorithm.gamma = 5 must be in (0, 1)"));
+        assert!(err("env", "success_threshold = -1.0").contains("env.success_threshold = -1 must be in (0, π]"));
+        assert!(err("algorithm", "noise_sigma = inf").contains("algorithm.noise_sigma"));
     }
 }

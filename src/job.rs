@@ -1,16 +1,28 @@
 //! A job: one training run (task, state representation, action representation, seed, settings),
 //! its identity and the job file the worker reads.
 //!
-//! The identity is a hash of the settings that change results (everything but the sweep's name), so
-//! a changed budget or learning rate is a different job, while renaming a sweep is not.
+//! The identity is a hash of the settings that change results (everything but the sweep's name and
+//! the checkpoint interval) and of the schema version, so a changed budget or learning rate is a
+//! different job, while renaming a sweep is not.
+//!
+//! Schema 2 is the authors' protocol (SPEC §4–5): it added the settings where SB3 and the authors
+//! differ (`network_inputs`, `minibatches`, `noise_space`, `warmup_actions`, `her_future_start`,
+//! `eval.at_start`, `eval.after_training`). Schema-1 job files stay readable (`JobHeader`, and the
+//! worker runs them as they ran then), but their jobs never match a schema-2 job: results of the two
+//! protocols do not mix.
 
 use std::path::{Path, PathBuf};
 
 use serde::{Deserialize, Serialize};
 use sha2::{Digest, Sha256};
 
-/// Version of the job file's schema; the worker refuses other versions.
-pub const JOB_SCHEMA_VERSION: u64 = 1;
+/// Version of the job file's schema; the worker reads this one and the older ones (docs/protocol.md).
+pub const JOB_SCHEMA_VERSION: u64 = 2;
+
+/// What changed between a schema-1 job and the same settings today: why old results no longer match.
+pub const SCHEMA_1_CHANGES: &str = "schema 1 predates the authors' protocol: networks saw achieved_goal too, actor and \
+critic shared a minibatch, quat_plus's exploration noise was halved on w, tasks B/C began with uniform actions, \
+HER goals started one step later, no evaluation before training, and evaluations ran before that step's training call";
 
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 pub struct Algorithm {
@@ -41,6 +53,19 @@ pub struct Algorithm {
     pub update_precision: String,
     /// Fraction of training episodes acted by the task's scripted expert (task C's guidance; 0 = none).
     pub expert_fraction: f64,
+    /// What actor and critic read: "observation_goal" (observation ‖ desired_goal, the authors') or
+    /// "all_keys" (SB3's CombinedExtractor, which adds achieved_goal).
+    pub network_inputs: String,
+    /// "independent" (actor and critic each draw a minibatch per gradient step, the authors') or "shared".
+    pub minibatches: String,
+    /// Where exploration noise is added and clipped: "env" (the env's action units, the authors') or
+    /// "scaled" (SB3's rescaled [-1, 1] space, which halves σ on quat_plus's w).
+    pub noise_space: String,
+    /// Actions before `learning_starts`: "policy" (policy + exploration, the authors') or "uniform" (SB3).
+    pub warmup_actions: String,
+    /// HER's "future" goals for step t: achieved goals of steps t … T−1 before their action ("current",
+    /// the authors') or after it ("next", SB3's: t+1 … T).
+    pub her_future_start: String,
     pub device: String,
 }
 
@@ -56,6 +81,11 @@ pub struct Env {
 pub struct Eval {
     pub every: u64,
     pub episodes: u64,
+    /// Evaluate the untrained policy at env step 0 (the authors').
+    pub at_start: bool,
+    /// The evaluation at env step k is of the policy after every training call due at or before k
+    /// (the authors'); false: inside the rollout, before the training call at k (schema 1).
+    pub after_training: bool,
 }
 
 /// How often the worker checkpoints (env steps; 0 = never). Not part of the job's identity: it
@@ -106,20 +136,14 @@ impl Job {
         job
     }
 
-    /// Hex digest of the result-relevant settings (all but `sweep` and `checkpoint`), as canonical JSON (keys sorted by serde_json's map).
+    /// Hex digest of the result-relevant settings (all but `sweep` and `checkpoint`, with the schema
+    /// version), as canonical JSON (keys sorted by serde_json's map).
     pub fn identity(&self) -> String {
         let mut value = serde_json::to_value(self).expect("a job serialises");
         let map = value.as_object_mut().expect("a job is an object");
         map.remove("job_id");
         map.remove("sweep");
         map.remove("checkpoint");
-        // Settings added after the first results were made count only where they change something,
-        // so that results made before they existed keep their ids.
-        if let Some(algorithm) = map.get_mut("algorithm").and_then(|a| a.as_object_mut()) {
-            if algorithm.get("expert_fraction").and_then(|v| v.as_f64()) == Some(0.0) {
-                algorithm.remove("expert_fraction");
-            }
-        }
         let canonical = serde_json::to_string(&value).expect("a value serialises");
         let digest = Sha256::digest(canonical.as_bytes());
         digest.iter().take(8).map(|b| format!("{b:02x}")).collect()
@@ -137,5 +161,22 @@ impl Job {
     /// A short human label: "direct tangent→quat s0".
     pub fn label(&self) -> String {
         format!("{} {}→{} s{}", self.task, self.state_repr, self.action_repr, self.seed)
+    }
+}
+
+/// The part of a job file every schema has: enough to place and name a job of any version.
+#[derive(Debug, Clone, Deserialize)]
+pub struct JobHeader {
+    pub schema_version: u64,
+    pub job_id: String,
+    pub task: String,
+    pub state_repr: String,
+    pub action_repr: String,
+    pub seed: u64,
+}
+
+impl JobHeader {
+    pub fn key(&self) -> String {
+        format!("{}/{}/{}/seed-{}", self.task, self.state_repr, self.action_repr, self.seed)
     }
 }

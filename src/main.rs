@@ -321,6 +321,9 @@ async fn run(args: RunArgs) -> Result<ExitCode, BadInput> {
         grid.name, grid.jobs.len(), grid.results.display()
     );
     let provenance = store::Provenance::here();
+    if let Some(problem) = &provenance.code_mismatch {
+        eprintln!("lierl: warning: {problem} (recorded in each job's provenance.json)");
+    }
     store::write_sweep(&grid, &provenance).map_err(|e| BadInput(e.into()))?;
     let command = match &grid.worker.command {
         Some(c) if !c.is_empty() => c.clone(),

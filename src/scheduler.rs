@@ -129,6 +129,7 @@ async fn run_once(
         .env("OPENBLAS_NUM_THREADS", &threads)
         .env("PYTHONUNBUFFERED", "1")
         .env("LIERL_CORES", cores.iter().map(|c| c.to_string()).collect::<Vec<_>>().join(","))
+        .envs(store::build_env())
         .stdin(Stdio::null())
         .stdout(Stdio::piped())
         .stderr(Stdio::piped())

@@ -102,6 +102,7 @@ dir=$(dirname "$job_file")
 threads=${{SLURM_CPUS_PER_TASK:-1}}
 export OMP_NUM_THREADS=$threads MKL_NUM_THREADS=$threads OPENBLAS_NUM_THREADS=$threads PYTHONUNBUFFERED=1
 export LIERL_SLURM_TASK="${{SLURM_ARRAY_JOB_ID}}_${{SLURM_ARRAY_TASK_ID}}"
+{build_env}
 requeue=0
 trap 'requeue=1; kill -TERM "$worker" 2>/dev/null' USR1
 trap 'kill -TERM "$worker" 2>/dev/null' TERM
@@ -121,6 +122,7 @@ fi
 exit "$status"
 "#,
         list = shell_quote(&list.to_string_lossy()),
+        build_env = store::build_env().iter().map(|(k, v)| format!("export {k}={}", shell_quote(v))).collect::<Vec<_>>().join("\n"),
     )
 }
 

@@ -29,11 +29,11 @@ pub enum StoreError {
     #[error("{path}: {source}")]
     Io { path: PathBuf, source: io::Error },
     #[error(
-        "{dir} holds a job with other settings (id {found}, the grid now gives {expected}); nothing was \
+        "{dir} holds a job with other settings (id {found}, the grid now gives {expected}){why}; nothing was \
          changed. Keep those results by giving this sweep another name or --results DIR, or delete that \
          directory to run the new settings there"
     )]
-    Conflict { dir: PathBuf, found: String, expected: String },
+    Conflict { dir: PathBuf, found: String, expected: String, why: String },
     #[error("{path} is not a valid job file: {message}")]
     Corrupt { path: PathBuf, message: String },
 }
@@ -78,7 +78,15 @@ pub fn state_of(job: &Job, results: &Path) -> Result<JobState, StoreError> {
         .map_err(|e| StoreError::Corrupt { path: job_file.clone(), message: e.to_string() })?;
     let found = on_disk.get("job_id").and_then(|v| v.as_str()).unwrap_or("").to_string();
     if found != job.job_id {
-        return Err(StoreError::Conflict { dir, found, expected: job.job_id.clone() });
+        let why = match on_disk.get("schema_version").and_then(|v| v.as_u64()) {
+            Some(v) if v < job.schema_version => format!(
+                ": it was made under job schema {v}, this lierl writes schema {} ({})",
+                job.schema_version,
+                if v == 1 { crate::job::SCHEMA_1_CHANGES } else { "see docs/protocol.md" }
+            ),
+            _ => String::new(),
+        };
+        return Err(StoreError::Conflict { dir, found, expected: job.job_id.clone(), why });
     }
     match fs::read_to_string(dir.join(DONE_FILE)) {
         Ok(done) if done.trim() == job.job_id => match incomplete_results(&dir) {
@@ -152,13 +160,76 @@ pub struct SweepRecord {
     pub provenance: Option<Provenance>,
 }
 
-/// What produced a result: the code (git commit and whether the tree had changes), lierl's
-/// version, the machine, and when.
+/// The commit this lierl binary was built from, whether its sources (src, build.rs, Cargo.*)
+/// differed from it, and the git tree hash of `src` at that commit (build.rs embeds them).
+pub const BUILD_COMMIT: &str = env!("LIERL_BUILD_COMMIT");
+pub const BUILD_DIRTY: bool = const_str_eq(env!("LIERL_BUILD_DIRTY"), "true");
+pub const BUILD_SOURCE_TREE: &str = env!("LIERL_BUILD_SOURCE_TREE");
+
+const fn const_str_eq(a: &str, b: &str) -> bool {
+    let (a, b) = (a.as_bytes(), b.as_bytes());
+    if a.len() != b.len() {
+        return false;
+    }
+    let mut i = 0;
+    while i < a.len() {
+        if a[i] != b[i] {
+            return false;
+        }
+        i += 1;
+    }
+    true
+}
+
+/// The environment a worker gets so that it can record (and check) the lierl build that launched it.
+pub fn build_env() -> [(&'static str, String); 3] {
+    [
+        ("LIERL_BUILD_COMMIT", BUILD_COMMIT.to_string()),
+        ("LIERL_BUILD_DIRTY", BUILD_DIRTY.to_string()),
+        ("LIERL_BUILD_SOURCE_TREE", BUILD_SOURCE_TREE.to_string()),
+    ]
+}
+
+/// Where this binary's build and its checkout disagree: None when they agree or cannot be compared
+/// (no git, or the binary runs away from its source checkout).
+pub fn build_mismatch() -> Option<String> {
+    if BUILD_DIRTY {
+        return Some(format!("lierl was built from uncommitted changes to its sources (at commit {BUILD_COMMIT})"));
+    }
+    let source = Path::new(env!("CARGO_MANIFEST_DIR"));
+    let git = |args: &[&str]| {
+        std::process::Command::new("git")
+            .arg("-C")
+            .arg(source)
+            .args(args)
+            .stderr(std::process::Stdio::null())
+            .output()
+            .ok()
+            .filter(|o| o.status.success())
+            .map(|o| String::from_utf8_lossy(&o.stdout).trim().to_string())
+    };
+    let tree = git(&["rev-parse", "HEAD:src"])?;
+    if BUILD_SOURCE_TREE != "unknown" && tree != BUILD_SOURCE_TREE {
+        let head = git(&["rev-parse", "HEAD"]).unwrap_or_default();
+        return Some(format!(
+            "lierl was built at commit {BUILD_COMMIT}, but its checkout {} is at {head} with other sources: \
+             rebuild it (make setup) so that results name the code that ran",
+            source.display()
+        ));
+    }
+    None
+}
+
+/// What produced a result: the code (the commit lierl was built from and whether its sources had
+/// changes then; `code_mismatch` where the checkout has moved on since), lierl's version, the
+/// machine, and when.
 #[derive(Debug, Clone, Default, Serialize, Deserialize)]
 pub struct Provenance {
     pub lierl_version: String,
     pub git_commit: Option<String>,
     pub git_dirty: Option<bool>,
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub code_mismatch: Option<String>,
     pub host: String,
     pub cpu_model: String,
     /// When that `lierl run` started (`started` in records of older versions, where a job's
@@ -168,19 +239,11 @@ pub struct Provenance {
 }
 
 impl Provenance {
-    /// Read off the current directory's git checkout and this machine.
+    /// This binary's build and this machine.
     pub fn here() -> Provenance {
-        let git = |args: &[&str]| {
-            std::process::Command::new("git")
-                .args(args)
-                .stderr(std::process::Stdio::null())
-                .output()
-                .ok()
-                .filter(|o| o.status.success())
-                .map(|o| String::from_utf8_lossy(&o.stdout).trim().to_string())
-        };
-        let git_commit = git(&["rev-parse", "HEAD"]);
-        let git_dirty = git_commit.as_ref().and_then(|_| git(&["status", "--porcelain", "--untracked-files=no"])).map(|s| !s.is_empty());
+        let known = BUILD_COMMIT != "unknown";
+        let git_commit = known.then(|| BUILD_COMMIT.to_string());
+        let git_dirty = known.then_some(BUILD_DIRTY);
         let cpu_model = fs::read_to_string("/proc/cpuinfo")
             .ok()
             .and_then(|t| t.lines().find(|l| l.starts_with("model name")).and_then(|l| l.split(':').nth(1)).map(|m| m.trim().to_string()))
@@ -189,6 +252,7 @@ impl Provenance {
             lierl_version: env!("CARGO_PKG_VERSION").into(),
             git_commit,
             git_dirty,
+            code_mismatch: build_mismatch(),
             host: hostname(),
             cpu_model,
             started: now(),

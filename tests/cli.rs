@@ -37,7 +37,7 @@ fn unknown_key_in_grid_is_an_error() {
     let err = stderr(&out);
     // The file, the line and column, the unknown key and the keys that are allowed there.
     assert!(err.contains("typo.toml") && err.contains("line 8, column 1"), "{err}");
-    assert!(err.contains("every_steps") && err.contains("expected `every` or `episodes`"), "{err}");
+    assert!(err.contains("every_steps") && err.contains("expected one of `every`, `episodes`"), "{err}");
 }
 
 #[test]
@@ -291,7 +291,10 @@ fn plan_and_status_speak_json_and_runs_record_provenance() {
         &std::fs::read_to_string(dir.path().join("results/direct/tangent/rm/seed-0/provenance.json")).unwrap(),
     )
     .unwrap();
+    // The commit lierl was built from (build.rs), not whatever the checkout's HEAD says at run time.
+    assert_eq!(provenance["git_commit"], env!("LIERL_BUILD_COMMIT"), "{provenance}");
     assert!(provenance["git_commit"].as_str().is_some_and(|c| c.len() == 40), "{provenance}");
+    assert_eq!(provenance["git_dirty"], env!("LIERL_BUILD_DIRTY") == "true", "{provenance}");
     assert!(provenance["started"].as_str().unwrap().ends_with('Z'));
     assert!(provenance["finished"].as_str().unwrap().ends_with('Z'));
     assert!(provenance["run_started"].as_str().unwrap().ends_with('Z'), "the run's start, its own key: {provenance}");
@@ -300,4 +303,30 @@ fn plan_and_status_speak_json_and_runs_record_provenance() {
     assert_eq!(text.matches("\"started\"").count(), 1, "one \"started\" key: {text}");
     let completions = lierl().args(["completions", "bash"]).output().unwrap();
     assert!(String::from_utf8_lossy(&completions.stdout).contains("complete -F"));
+}
+
+/// A results directory holding jobs of job schema 1 (the committed reduced reproduction) is never
+/// taken for today's jobs: `plan` and `run` say which schema made them and what changed, and touch nothing.
+#[test]
+fn schema_1_results_are_named_and_never_mixed_with_todays() {
+    let dir = tempfile::tempdir().unwrap();
+    let results = dir.path().join("results");
+    let job = "direct/tangent/tangent/seed-0";
+    let from = repo().join("experiments/results/quick_direct").join(job);
+    let to = results.join(job);
+    std::fs::create_dir_all(&to).unwrap();
+    for entry in std::fs::read_dir(&from).unwrap() {
+        let entry = entry.unwrap();
+        std::fs::copy(entry.path(), to.join(entry.file_name())).unwrap();
+    }
+    let before = std::fs::read_to_string(to.join("job.json")).unwrap();
+    for command in ["plan", "run"] {
+        let out = lierl().arg(command).arg("experiments/quick_direct.toml").arg("--results").arg(&results).output().unwrap();
+        let text = format!("{}{}", String::from_utf8_lossy(&out.stdout), stderr(&out));
+        assert!(text.contains("id fd1822f5720f9a66"), "{command}: {text}");
+        assert!(text.contains("made under job schema 1, this lierl writes schema 2"), "{command}: {text}");
+        assert!(text.contains("networks saw achieved_goal too"), "{command}: {text}");
+    }
+    assert_eq!(std::fs::read_to_string(to.join("job.json")).unwrap(), before, "nothing was changed");
+    assert!(to.join("DONE").exists());
 }

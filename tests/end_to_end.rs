@@ -43,8 +43,21 @@ fn smoke_sweep_runs_resumes_and_reports() {
     assert_eq!(done.len(), 4, "2 states × 2 actions × 1 seed:\n{}", stderr(&first));
     for job in &done {
         let evals = std::fs::read_to_string(job.join("eval.csv")).unwrap();
-        // smoke.toml: 3200 steps, an evaluation every 1600 → 2 rows and a header.
-        assert_eq!(evals.lines().count(), 3, "{}: {evals}", job.display());
+        // smoke.toml: 3200 steps, an evaluation before training and every 1600 after that step's
+        // training call (40 gradient updates each): 3 rows and a header.
+        assert_eq!(evals.lines().count(), 4, "{}: {evals}", job.display());
+        let header: Vec<&str> = evals.lines().next().unwrap().split(',').collect();
+        let column = |name: &str| header.iter().position(|h| *h == name).unwrap();
+        let rows: Vec<(String, String)> = evals
+            .lines()
+            .skip(1)
+            .map(|l| {
+                let f: Vec<&str> = l.split(',').collect();
+                (f[column("env_steps")].to_string(), f[column("updates")].to_string())
+            })
+            .collect();
+        let expected: Vec<(String, String)> = [("0", "0"), ("1600", "40"), ("3200", "80")].iter().map(|(a, b)| (a.to_string(), b.to_string())).collect();
+        assert_eq!(rows, expected, "{}: {evals}", job.display());
         let result: serde_json::Value = serde_json::from_str(&std::fs::read_to_string(job.join("result.json")).unwrap()).unwrap();
         assert_eq!(result["total_steps"], 3200);
         assert!(result["train_seconds"].as_f64().unwrap() > 0.0);

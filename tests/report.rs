@@ -247,7 +247,8 @@ fn curves_option_picks_combinations_and_rejects_unknown_names() {
 
 /// A job id of only digits, or a metric that happens to be integral, must not change a column's type
 /// between files (per-file inference would read "0000000000000001" as an integer and fail the concat);
-/// a file without a final newline must not run into the next one (the files are read as one CSV).
+/// a file without a final newline must not run into the next one (the files are read as one CSV);
+/// files of two metrics schemas (eval.csv gained `updates` in schema 2) read as one table.
 #[test]
 fn column_types_do_not_depend_on_the_values_of_one_file() {
     let dir = tempfile::tempdir().unwrap();
@@ -260,12 +261,14 @@ checkpoint_seconds,wall_seconds,torch_threads";
     for (id, action, value) in [("0000000000000001", "tangent", "1"), ("abcdef0123456789", "quat", "0.5")] {
         let d = results.join(format!("direct/tangent/{action}/seed-0"));
         std::fs::create_dir_all(&d).unwrap();
-        std::fs::write(
-            d.join("eval.csv"),
+        let eval = if action == "tangent" {
             format!("job_id,task,state_repr,action_repr,seed,env_steps,success_rate,mean_reward,mean_final_angle,wall_seconds\n\
-                     {id},direct,tangent,{action},0,64,{value},0,1,2{}", if action == "tangent" { "" } else { "\n" }),
-        )
-        .unwrap();
+                     {id},direct,tangent,{action},0,64,{value},0,1,2")
+        } else {
+            format!("job_id,task,state_repr,action_repr,seed,env_steps,updates,success_rate,mean_reward,mean_final_angle,wall_seconds\n\
+                     {id},direct,tangent,{action},0,0,0,0,0,1,2\n{id},direct,tangent,{action},0,64,40,1,0,1,2\n")
+        };
+        std::fs::write(d.join("eval.csv"), eval).unwrap();
         std::fs::write(
             d.join("summary.csv"),
             format!("{summary_cols}\n1,{id},types,direct,tangent,{action},0,64,1,{value},0,1,2,1,0,0,3,2\n"),
@@ -282,7 +285,7 @@ checkpoint_seconds,wall_seconds,torch_threads";
     assert_eq!(jobs.len(), 2);
     let one = find(&jobs, &[("job_id", "0000000000000001")]);
     assert_eq!((num(one, "avg_success_rate"), num(one, "final_success_rate")), (1.0, 1.0));
-    assert_eq!(num(find(&jobs, &[("job_id", "abcdef0123456789")]), "avg_success_rate"), 0.5);
+    assert_eq!(num(find(&jobs, &[("job_id", "abcdef0123456789")]), "avg_success_rate"), 0.5, "mean of the rows 0 and 1");
 }
 
 #[test]

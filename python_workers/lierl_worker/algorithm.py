@@ -1,7 +1,17 @@
 """The paper's DDPG+HER (and TD3) as small subclasses of SB3's, with the knobs SB3 lacks.
 
 - Exploration (SPEC §4): per sample, with probability 1 − p add N(0, σ), with probability p replace
-  the action by a uniform one, then clip (`_sample_action`).
+  the action by a uniform one, then clip (`_sample_action`), in the env's action units
+  (``noise_space = "env"``, the authors': quat_plus's w in [0, 1] gets the same σ as the other
+  numbers) or in SB3's rescaled [-1, 1] space (``"scaled"``, where w's σ is halved). The policy acts
+  from the first step (``warmup_actions = "policy"``, the authors'); ``learning_starts`` then only
+  delays the first training call (HER samples finished episodes only), or, with ``"uniform"``,
+  SB3's uniform actions fill the buffer until then.
+- Minibatches (``minibatches``): the critic and the actor each draw their own per gradient step
+  (``"independent"``, the authors'), or share one (``"shared"``, SB3's).
+- HER (`PaperHerReplayBuffer`): the "future" goal of the transition at step t of an episode is the
+  achieved goal of a uniformly drawn step t' ∈ [t, T−1] before its action (``her_future_start =
+  "current"``, the authors'), or after it (``"next"``, SB3's: the achieved goals of steps t+1 … T).
 - The update (`train`): TD targets clamped to [−1/(1−γ), 0] (the range of the sparse return),
   gradient-norm clipping of actor and critic, and the target networks soft-updated once per training
   call (the authors') or after every gradient step (SB3's), by `target_update`. The actor's loss runs
@@ -23,9 +33,38 @@ import time
 
 import numpy as np
 import torch as th
-from stable_baselines3 import DDPG, TD3
+from stable_baselines3 import DDPG, TD3, HerReplayBuffer
+from stable_baselines3.her.goal_selection_strategy import GoalSelectionStrategy
 from stable_baselines3.common.utils import polyak_update
 from torch.nn import functional as F
+
+HER_FUTURE_STARTS = ("current", "next")
+
+
+class PaperHerReplayBuffer(HerReplayBuffer):
+    """SB3's HER buffer with the authors' "future" window as an option (``future_start``).
+
+    SB3 relabels the transition at step t with the achieved goal after a uniformly drawn step
+    t' ∈ [t, T−1] (``next_observations``: the states s_{t+1} … s_T); the authors with the achieved
+    goal before it (``observations``: s_t … s_{T−1}), so a goal can be the state the step started
+    from. Both draw one integer per relabelled transition from numpy's global generator.
+    """
+
+    def __init__(self, *args, future_start: str = "current", **kwargs):
+        if future_start not in HER_FUTURE_STARTS:
+            raise ValueError(f"unknown her_future_start {future_start!r} (known: {', '.join(HER_FUTURE_STARTS)})")
+        self.future_start = future_start
+        super().__init__(*args, **kwargs)
+
+    def _sample_goals(self, batch_indices: np.ndarray, env_indices: np.ndarray) -> np.ndarray:
+        if self.future_start == "next" or self.goal_selection_strategy != GoalSelectionStrategy.FUTURE:
+            return super()._sample_goals(batch_indices, env_indices)
+        batch_ep_start = self.ep_start[batch_indices, env_indices]
+        batch_ep_length = self.ep_length[batch_indices, env_indices]
+        current = (batch_indices - batch_ep_start) % self.buffer_size
+        chosen = np.random.randint(current, batch_ep_length)
+        transition_indices = (chosen + batch_ep_start) % self.buffer_size
+        return self.observations["achieved_goal"][transition_indices, env_indices]
 
 
 class PaperUpdates:
@@ -37,6 +76,9 @@ class PaperUpdates:
     grad_clip_norm: float = 5.0
     target_update: str = "per_train_call"
     update_precision: str = "float32"
+    minibatches: str = "independent"
+    noise_space: str = "env"
+    warmup_actions: str = "policy"
     expert = None  # a policy object with act() -> env-space actions for every env
     expert_fraction: float = 0.0
     expert_envs: np.ndarray | None = None  # which envs the expert acts in this episode
@@ -46,6 +88,7 @@ class PaperUpdates:
     def configure_paper(
         self, *, sigma: float, uniform_prob: float, seed: int, td_target_clamp: bool,
         grad_clip_norm: float, target_update: str, update_precision: str = "float32",
+        minibatches: str = "independent", noise_space: str = "env", warmup_actions: str = "policy",
     ) -> None:
         self.noise_sigma = sigma
         self.noise_uniform_prob = uniform_prob
@@ -54,6 +97,9 @@ class PaperUpdates:
         self.grad_clip_norm = grad_clip_norm
         self.target_update = target_update
         self.update_precision = update_precision
+        self.minibatches = minibatches
+        self.noise_space = noise_space
+        self.warmup_actions = warmup_actions
         self.train_seconds = 0.0
         self.collect_seconds = 0.0
 
@@ -75,15 +121,21 @@ class PaperUpdates:
     def _sample_action(self, learning_starts, action_noise=None, n_envs=1):
         rng = self.exploration_rng
         shape = (n_envs, *self.action_space.shape)
-        uniform = rng.uniform(-1.0, 1.0, shape).astype(np.float32)
-        if self.num_timesteps < learning_starts:
+        uniform = rng.uniform(-1.0, 1.0, shape).astype(np.float32)  # scaled: uniform on the box once unscaled
+        if self.warmup_actions == "uniform" and self.num_timesteps < learning_starts:
             scaled = uniform
         else:
             policy_action, _ = self.predict(self._last_obs, deterministic=True)
-            greedy = self.policy.scale_action(policy_action)
-            noisy = greedy + rng.normal(0.0, self.noise_sigma, shape).astype(np.float32)
+            noise = rng.normal(0.0, self.noise_sigma, shape).astype(np.float32)
             replace = rng.random((n_envs, 1)) < self.noise_uniform_prob
-            scaled = np.clip(np.where(replace, uniform, noisy), -1.0, 1.0)
+            if self.noise_space == "env":
+                low, high = self.action_space.low, self.action_space.high
+                noisy = np.asarray(policy_action, dtype=np.float32) + noise
+                action = np.clip(np.where(replace, self.policy.unscale_action(uniform), noisy), low, high)
+                scaled = np.clip(self.policy.scale_action(action), -1.0, 1.0)
+            else:
+                greedy = self.policy.scale_action(policy_action)
+                scaled = np.clip(np.where(replace, uniform, greedy + noise), -1.0, 1.0)
         scaled = self._expert_mix(scaled)
         # Scaled actions live in [-1, 1]; unscaling maps quat_plus's w onto [0, 1].
         return self.policy.unscale_action(scaled), scaled
@@ -133,6 +185,8 @@ class PaperUpdates:
             self.critic.optimizer.step()
 
             if self._n_updates % self.policy_delay == 0:
+                if self.minibatches == "independent":  # the authors': the actor draws its own
+                    data = self.replay_buffer.sample(batch_size, env=self._vec_normalize_env)
                 # The critic is frozen for the actor's loss: its backward then computes only the
                 # gradients that flow into the actor, not the critic's weight gradients, which SB3
                 # computes and the next critic step zeroes unused (~9 % of an update's FLOPs).

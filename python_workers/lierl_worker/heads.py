@@ -12,6 +12,11 @@ valid actions:
 
 ``actor_head = "tanh"`` keeps SB3's plain tanh for every representation (the env still projects).
 
+What the networks see (``network_inputs``): the authors' actor reads observation ‖ desired_goal and
+their critic observation ‖ desired_goal ‖ action (`ObservationGoalExtractor`, ``"observation_goal"``);
+SB3's default ``CombinedExtractor`` (``"all_keys"``) adds achieved_goal, which on task A repeats the
+state (a tangent state then enters the actor as 9 numbers instead of 6).
+
 The heads work in SB3's scaled action space [-1, 1]^d. For quat_plus, whose w lives in [0, 1], SB3
 maps scaled w' to w = (w' + 1)/2, so the tanh output's w' gives the sigmoid w = σ(2z); the head
 normalises (x, y, z, w) and returns w scaled back, 2w − 1. The same layouts and the same degenerate
@@ -21,12 +26,39 @@ column 2]; a zero quaternion is the identity), which the tests check against it.
 
 from __future__ import annotations
 
+import numpy as np
 import lierl_orientation as lo
 import torch as th
+from gymnasium import spaces
+from stable_baselines3.common.torch_layers import BaseFeaturesExtractor, CombinedExtractor
 from stable_baselines3.td3.policies import Actor, MultiInputPolicy
 
 ACTOR_HEADS = ("manifold", "tanh")
+NETWORK_INPUTS = ("observation_goal", "all_keys")
 _EPS = 1e-12
+
+
+class ObservationGoalExtractor(BaseFeaturesExtractor):
+    """The authors' network input: ``observation`` ‖ ``desired_goal``, flattened (achieved_goal, which
+    the observation already holds, is left out)."""
+
+    KEYS = ("observation", "desired_goal")
+
+    def __init__(self, observation_space: spaces.Dict):
+        missing = [k for k in self.KEYS if k not in observation_space.spaces]
+        if missing:
+            raise ValueError(f"the observation has no {missing[0]!r} key (keys: {', '.join(observation_space.spaces)})")
+        size = sum(int(np.prod(observation_space[k].shape)) for k in self.KEYS)
+        super().__init__(observation_space, features_dim=size)
+
+    def forward(self, observations: dict[str, th.Tensor]) -> th.Tensor:
+        return th.cat([th.flatten(observations[k], start_dim=1) for k in self.KEYS], dim=1)
+
+
+def features_extractor(network_inputs: str) -> type[BaseFeaturesExtractor]:
+    if network_inputs not in NETWORK_INPUTS:
+        raise ValueError(f"unknown network_inputs {network_inputs!r} (known: {', '.join(NETWORK_INPUTS)})")
+    return ObservationGoalExtractor if network_inputs == "observation_goal" else CombinedExtractor
 
 
 def _normalise(x: th.Tensor) -> th.Tensor:
@@ -102,9 +134,14 @@ class HeadActor(Actor):
 class HeadPolicy(MultiInputPolicy):
     """SB3's MultiInputPolicy (dict observations) whose actors carry the representation's head."""
 
-    def __init__(self, *args, action_repr: str, actor_head: str = "manifold", rotation_offset: int = 0, **kwargs):
+    def __init__(
+        self, *args, action_repr: str, actor_head: str = "manifold", rotation_offset: int = 0,
+        network_inputs: str = "observation_goal", **kwargs,
+    ):
         self.head_fn = head(action_repr, actor_head, rotation_offset)
+        kwargs.setdefault("features_extractor_class", features_extractor(network_inputs))
         super().__init__(*args, **kwargs)
+        self.network_inputs = network_inputs
         # In-place ReLUs: the same values and gradients (a Linear does not keep its output for its
         # backward), one 4 MB allocation and write fewer per layer and batch of 4,096.
         for module in self.modules():
@@ -117,7 +154,7 @@ class HeadPolicy(MultiInputPolicy):
 
     def _get_constructor_parameters(self) -> dict:
         return {**super()._get_constructor_parameters(), "action_repr": self.action_repr, "actor_head": self.actor_head,
-                "rotation_offset": self.rotation_offset}
+                "rotation_offset": self.rotation_offset, "network_inputs": self.network_inputs}
 
     def make_actor(self, features_extractor=None) -> HeadActor:
         kwargs = self._update_features_extractor(self.actor_kwargs, features_extractor)

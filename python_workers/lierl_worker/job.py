@@ -4,6 +4,12 @@ This module owns the job schema and its validation. Every field is required (the
 resolves all defaults, so the file alone says exactly what produced a result); a missing field,
 an unknown field, a wrong type or an unknown representation fails here, naming the field, before
 any training starts.
+
+Schema 2 (the authors' protocol, SPEC §4–5) added the fields that say how the run follows the
+authors where SB3 differs: ``algorithm.network_inputs``, ``minibatches``, ``noise_space``,
+``warmup_actions``, ``her_future_start`` and ``eval.at_start``, ``eval.after_training``. A job file of
+schema 1 (written before them) is read with `SCHEMA_1_DEFAULTS`: exactly what the worker did then,
+so an old job re-runs to its old numbers. A newer schema is refused with the way to upgrade.
 """
 
 from __future__ import annotations
@@ -16,12 +22,31 @@ from typing import Any
 
 import lierl_orientation as lo
 
-SCHEMA_VERSION = 1
+SCHEMA_VERSION = 2
 TASKS = ("direct", "arm", "pickplace")
 ALGORITHMS = ("ddpg", "td3")
 TARGET_UPDATES = ("per_train_call", "per_gradient_step")
 ACTOR_HEADS = ("manifold", "tanh")
 UPDATE_PRECISIONS = ("float32", "bfloat16")
+# The choices where SB3 and the authors differ; the first of each is the authors' (the default).
+NETWORK_INPUTS = ("observation_goal", "all_keys")
+MINIBATCHES = ("independent", "shared")
+NOISE_SPACES = ("env", "scaled")
+WARMUP_ACTIONS = ("policy", "uniform")
+HER_FUTURE_STARTS = ("current", "next")
+
+# What a schema-1 job file leaves out, read as what the worker of that schema did (docs/protocol.md):
+# SB3's CombinedExtractor over all three dict keys, one minibatch per gradient step for both networks,
+# exploration noise in SB3's rescaled action space, uniform actions before learning_starts, HER goals
+# from the next step on, no evaluation before training, evaluations inside the rollout (before that
+# step's training call); and no expert (the field came later in schema 1, always 0 before).
+SCHEMA_1_DEFAULTS = {
+    "algorithm": {
+        "expert_fraction": 0.0, "network_inputs": "all_keys", "minibatches": "shared", "noise_space": "scaled",
+        "warmup_actions": "uniform", "her_future_start": "next",
+    },
+    "eval": {"at_start": False, "after_training": False},
+}
 
 
 class JobError(ValueError):
@@ -50,6 +75,11 @@ class Algorithm:
     actor_head: str  # "manifold" (the paper's per-representation heads, SPEC §2) or "tanh"
     update_precision: str  # "float32", or "bfloat16" autocast of the gradient updates (opt-in)
     expert_fraction: float  # fraction of training episodes acted by the task's scripted expert (task C)
+    network_inputs: str  # "observation_goal": observation ‖ desired_goal (authors); "all_keys": SB3's, + achieved_goal
+    minibatches: str  # "independent": actor and critic each draw one per gradient step (authors); "shared"
+    noise_space: str  # "env": σ and clipping in the env's action units (authors); "scaled": SB3's [-1, 1] space
+    warmup_actions: str  # before learning_starts: "policy" + exploration (authors) or "uniform" (SB3)
+    her_future_start: str  # HER goals from the achieved goals of step t on ("current", authors) or t+1 ("next", SB3)
     device: str
 
 
@@ -65,6 +95,10 @@ class Env:
 class Eval:
     every: int
     episodes: int
+    at_start: bool  # evaluate the untrained policy at env step 0 (authors)
+    # The evaluation at env step k is of the policy after every training call due at or before k
+    # (authors); false: inside the rollout, before the training call at k (schema 1).
+    after_training: bool
 
 
 @dataclass(frozen=True)
@@ -134,14 +168,35 @@ def _positive(where: str, value: float) -> None:
         raise JobError(f"{where}: must be positive, got {value!r}")
 
 
+def upgrade(raw: dict) -> dict:
+    """A decoded job file of an older schema with the fields it lacks filled in as that schema's
+    worker ran (`SCHEMA_1_DEFAULTS`); files of this schema are returned as they are."""
+    version = raw.get("schema_version")
+    if version == SCHEMA_VERSION:
+        return raw
+    if version == 1:
+        upgraded = dict(raw)
+        for table, defaults in SCHEMA_1_DEFAULTS.items():
+            if isinstance(raw.get(table), dict):
+                given = raw[table]
+                clash = sorted(set(defaults) & set(given) - {"expert_fraction"})
+                if clash:
+                    raise JobError(f"{table}.{clash[0]}: not a field of schema_version 1 (it is one of schema 2)")
+                upgraded[table] = {**defaults, **given}
+        return upgraded
+    if isinstance(version, int) and not isinstance(version, bool) and version > SCHEMA_VERSION:
+        raise JobError(
+            f"schema_version: {version} was written by a newer lierl; this worker reads versions 1 to "
+            f"{SCHEMA_VERSION}: update the checkout and run `make setup` to install the matching worker"
+        )
+    raise JobError(f"schema_version: this worker reads versions 1 to {SCHEMA_VERSION}, got {version!r}")
+
+
 def parse(raw: dict, path: Path) -> Job:
     """Validate a decoded job file; raise JobError naming the first bad field."""
     if not isinstance(raw, dict):
         raise JobError("job file: expected a JSON object")
-    version = raw.get("schema_version")
-    if version != SCHEMA_VERSION:
-        raise JobError(f"schema_version: this worker reads version {SCHEMA_VERSION}, got {version!r}")
-    job = _build(Job, "", raw, extra={"path": path})
+    job = _build(Job, "", upgrade(raw), extra={"path": path})
     if job.task not in TASKS:
         raise JobError(f"task: unknown task {job.task!r} (known: {', '.join(TASKS)})")
     if job.state_repr not in lo.REPRESENTATIONS:
@@ -168,10 +223,26 @@ def parse(raw: dict, path: Path) -> Job:
         ("eval.episodes", job.eval.episodes),
     ]:
         _positive(where, value)
+    for where, value, low, high, closed in [
+        ("env.max_angle", job.env.max_angle, 0.0, math.pi, "(0, π]"),
+        ("env.success_threshold", job.env.success_threshold, 0.0, math.pi, "(0, π]"),
+        ("algorithm.gamma", job.algorithm.gamma, 0.0, 1.0, "(0, 1)"),
+        ("algorithm.tau", job.algorithm.tau, 0.0, 1.0, "(0, 1]"),
+        ("algorithm.learning_rate", job.algorithm.learning_rate, 0.0, math.inf, "(0, ∞)"),
+    ]:
+        upper_ok = value < high if closed.endswith(")") else value <= high
+        if not (value > low and upper_ok):
+            raise JobError(f"{where}: {value!r} must be in {closed}")
+    if not 0.0 <= job.algorithm.noise_uniform_prob <= 1.0:
+        raise JobError(f"algorithm.noise_uniform_prob: {job.algorithm.noise_uniform_prob!r} must be in [0, 1]")
+    if job.algorithm.noise_sigma < 0:
+        raise JobError(f"algorithm.noise_sigma: {job.algorithm.noise_sigma!r} must be at least 0")
     if job.checkpoint.every < 0:
         raise JobError(f"checkpoint.every: must be 0 (off) or positive, got {job.checkpoint.every!r}")
     for field, known in (
         ("target_update", TARGET_UPDATES), ("actor_head", ACTOR_HEADS), ("update_precision", UPDATE_PRECISIONS),
+        ("network_inputs", NETWORK_INPUTS), ("minibatches", MINIBATCHES), ("noise_space", NOISE_SPACES),
+        ("warmup_actions", WARMUP_ACTIONS), ("her_future_start", HER_FUTURE_STARTS),
     ):
         value = getattr(job.algorithm, field)
         if value not in known:

@@ -26,19 +26,20 @@ import json
 import os
 import platform
 import signal
+import sys
 import time
 from pathlib import Path
 
 import numpy as np
 
-from lierl_worker import checkpoint, protocol
+from lierl_worker import checkpoint, protocol, provenance
 from lierl_worker.job import Job, JobError
 
-METRICS_SCHEMA_VERSION = 1
+METRICS_SCHEMA_VERSION = 2  # 2: eval.csv's `updates` column (gradient updates done before the evaluation)
 EXIT_INTERRUPTED = 75  # stopped on request after a checkpoint (EX_TEMPFAIL): run the job again to continue
 EVAL_COLUMNS = [
     "job_id", "task", "state_repr", "action_repr", "seed",
-    "env_steps", "success_rate", "mean_reward", "mean_final_angle", "wall_seconds",
+    "env_steps", "updates", "success_rate", "mean_reward", "mean_final_angle", "wall_seconds",
 ]
 SUMMARY_COLUMNS = [
     "schema_version", "job_id", "sweep", "task", "state_repr", "action_repr", "seed", "total_steps",
@@ -163,10 +164,9 @@ def make_vec_env_factory(job: Job):
 def build_model(job: Job, env):
     """The job's DDPG/TD3 + HER model on `env`, configured as the job says (exploration, update knobs,
     task C's expert); untrained. `run` trains it; the worker benchmark times its updates."""
-    from stable_baselines3 import HerReplayBuffer
     from stable_baselines3.common.logger import Logger
 
-    from lierl_worker.algorithm import ALGORITHM_CLASSES
+    from lierl_worker.algorithm import ALGORITHM_CLASSES, PaperHerReplayBuffer
     from lierl_worker.heads import HeadPolicy
 
     alg = job.algorithm
@@ -181,10 +181,14 @@ def build_model(job: Job, env):
         gamma=alg.gamma,
         train_freq=(alg.train_freq // alg.n_envs, "step"),
         gradient_steps=alg.gradient_steps,
-        replay_buffer_class=HerReplayBuffer,
-        replay_buffer_kwargs={"n_sampled_goal": alg.her_n_sampled_goal, "goal_selection_strategy": "future"},
+        replay_buffer_class=PaperHerReplayBuffer,
+        replay_buffer_kwargs={
+            "n_sampled_goal": alg.her_n_sampled_goal, "goal_selection_strategy": "future",
+            "future_start": alg.her_future_start,
+        },
         policy_kwargs={
             "net_arch": list(alg.net_arch), "action_repr": job.action_repr, "actor_head": alg.actor_head,
+            "network_inputs": alg.network_inputs,
             # Task C's action is translation (3) ‖ rotation ‖ gripper (1): the head acts on the rotation.
             "rotation_offset": 3 if job.task == "pickplace" else 0,
         },
@@ -197,6 +201,7 @@ def build_model(job: Job, env):
         sigma=alg.noise_sigma, uniform_prob=alg.noise_uniform_prob, seed=job.seed,
         td_target_clamp=alg.td_target_clamp, grad_clip_norm=alg.grad_clip_norm,
         target_update=alg.target_update, update_precision=alg.update_precision,
+        minibatches=alg.minibatches, noise_space=alg.noise_space, warmup_actions=alg.warmup_actions,
     )
     if alg.expert_fraction > 0:
         from lierl_worker.envs.pickplace import PickPlaceExpert
@@ -217,6 +222,9 @@ def run(job: Job) -> dict:
             f"total_steps: {job.total_steps} is not a multiple of algorithm.n_envs = {job.algorithm.n_envs}"
         )
     make_env = make_vec_env_factory(job)
+    code = provenance.code()
+    for problem in code["mismatch"]:
+        print(f"lierl-worker: provenance: {problem}", file=sys.stderr, flush=True)
     threads = _pin_threads()
     keep_freed_memory()
     torch.manual_seed(job.seed)
@@ -235,13 +243,17 @@ def run(job: Job) -> dict:
 
     # What this run carries over from a checkpoint: its evaluation rows and seconds, and its resumes.
     rows: list[dict] = []
-    seconds = {"eval": 0.0, "checkpoint": 0.0, "wall": 0.0}
+    # eval_in_rollout: the part of eval spent inside collect_rollouts (schema-1 timing), not rollout time.
+    seconds = {"eval": 0.0, "eval_in_rollout": 0.0, "checkpoint": 0.0, "wall": 0.0}
     resumed_from: list[int] = []
     eval_path = job.dir / "eval.csv"
     if saved:
         restore_start = time.perf_counter()
         progress = checkpoint.restore(saved, model, env)
         rows, seconds = progress["rows"], progress["seconds"]
+        seconds.setdefault("eval_in_rollout", seconds["eval"])  # older checkpoints: every evaluation was in a rollout
+        for row in rows:
+            row.setdefault("updates", "")  # rows of a checkpoint from before the column: unknown
         resumed_from = [*progress["resumed_from"], saved["env_steps"]]
         # Rows past the checkpoint (and a line torn by the kill) go; they are evaluated again.
         _write_atomic(eval_path, _eval_csv(rows))
@@ -256,16 +268,20 @@ def run(job: Job) -> dict:
     def wall_seconds() -> float:
         return carried_wall + time.perf_counter() - process_start
 
-    def run_evaluation(env_steps: int) -> None:
+    def run_evaluation(env_steps: int, in_rollout: bool) -> None:
         start = time.perf_counter()
         result = evaluate(
             model, make_env, job.eval.episodes, job.env.episode_steps,
             seed=(job.seed * 1_000_003 + env_steps) % 2**32, n_envs=alg.n_envs,
         )
-        seconds["eval"] += time.perf_counter() - start
+        spent = time.perf_counter() - start
+        seconds["eval"] += spent
+        if in_rollout:
+            seconds["eval_in_rollout"] += spent
         row = {
             "job_id": job.job_id, "task": job.task, "state_repr": job.state_repr,
             "action_repr": job.action_repr, "seed": job.seed, "env_steps": env_steps,
+            "updates": model._n_updates,
             "success_rate": result.success_rate, "mean_reward": result.mean_reward,
             "mean_final_angle": result.mean_final_angle,
             "wall_seconds": round(wall_seconds(), 3),
@@ -274,17 +290,24 @@ def run(job: Job) -> dict:
         writer.writerow([row[c] for c in EVAL_COLUMNS])
         eval_file.flush()
         protocol.emit(
-            "eval", job.job_id, env_steps=env_steps, success_rate=result.success_rate,
+            "eval", job.job_id, env_steps=env_steps, updates=model._n_updates, success_rate=result.success_rate,
             mean_reward=result.mean_reward, mean_final_angle=result.mean_final_angle,
         )
+
+    # When the policy is evaluated (SPEC §5): with eval.after_training (the authors'), the evaluation
+    # at env step k is of the policy after every training call due at or before k: one at the end of a
+    # training interval runs after that interval's training call (in `after_interval`), one inside an
+    # interval during its rollout. Schema 1 evaluated inside the rollout, before the training call.
+    def due_after_training(steps: int) -> bool:
+        return job.eval.after_training and steps % alg.train_freq == 0
 
     class Schedule(BaseCallback):
         def _on_step(self) -> bool:
             steps = self.model.num_timesteps
             if steps % alg.train_freq == 0:
                 protocol.emit("progress", job.job_id, env_steps=steps, total_steps=job.total_steps)
-            if steps % job.eval.every == 0:
-                run_evaluation(steps)
+            if steps % job.eval.every == 0 and not due_after_training(steps):
+                run_evaluation(steps, in_rollout=True)
             return True
 
     every = job.checkpoint.every
@@ -293,6 +316,8 @@ def run(job: Job) -> dict:
 
     def after_interval() -> None:
         steps = model.num_timesteps
+        if steps % job.eval.every == 0 and due_after_training(steps):
+            run_evaluation(steps, in_rollout=False)
         if stop.signal is not None and steps < job.total_steps:
             if every:
                 save_checkpoint(steps)
@@ -314,6 +339,8 @@ def run(job: Job) -> dict:
         next_checkpoint = (steps // every + 1) * every
         protocol.emit("checkpoint", job.job_id, env_steps=steps, seconds=round(spent, 4))
 
+    if job.eval.at_start and not saved:
+        run_evaluation(0, in_rollout=False)  # the untrained policy, before any env step
     stop.install()
     try:
         model.learn_in_intervals(job.total_steps, Schedule(), after_interval, resumed=saved is not None)
@@ -323,9 +350,9 @@ def run(job: Job) -> dict:
     finally:
         stop.uninstall()
     # Rollout = env interaction, action selection and HER storage: collect_rollouts minus the evaluations in it.
-    rollout_seconds = model.collect_seconds - seconds["eval"]
+    rollout_seconds = model.collect_seconds - seconds["eval_in_rollout"]
     if not rows or rows[-1]["env_steps"] != model.num_timesteps:
-        run_evaluation(model.num_timesteps)  # the final policy's evaluation
+        run_evaluation(model.num_timesteps, in_rollout=False)  # the final policy, after the last training call
     eval_file.close()
 
     final = rows[-1]
@@ -355,6 +382,7 @@ def run(job: Job) -> dict:
             "torch": torch.__version__, "numpy": np.__version__,
         },
         "packages": _package_versions(),
+        "code": code,
     }
     _write_atomic(job.dir / "result.json", json.dumps(result, indent=2) + "\n")
     _write_atomic(job.dir / "DONE", job.job_id + "\n")  # the completion marker, always last

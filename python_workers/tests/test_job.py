@@ -10,7 +10,7 @@ import pytest
 from lierl_worker.job import JobError, parse
 
 VALID = {
-    "schema_version": 1, "job_id": "0123456789abcdef", "sweep": "t", "task": "direct",
+    "schema_version": 2, "job_id": "0123456789abcdef", "sweep": "t", "task": "direct",
     "state_repr": "tangent", "action_repr": "rm", "seed": 0, "total_steps": 3200,
     "algorithm": {
         "name": "ddpg", "n_envs": 32, "train_freq": 1600, "gradient_steps": 40, "learning_starts": 0,
@@ -18,12 +18,21 @@ VALID = {
         "buffer_size": 3200, "her_n_sampled_goal": 4, "noise_sigma": 0.2, "noise_uniform_prob": 0.3,
         "td_target_clamp": True, "grad_clip_norm": 5.0, "target_update": "per_train_call",
         "actor_head": "manifold", "update_precision": "float32", "expert_fraction": 0.0,
-        "device": "cpu",
+        "network_inputs": "observation_goal", "minibatches": "independent", "noise_space": "env",
+        "warmup_actions": "policy", "her_future_start": "current", "device": "cpu",
     },
     "env": {"max_angle": 0.314, "success_threshold": 0.1, "episode_steps": 50, "tangent_scale": 1.81},
-    "eval": {"every": 1600, "episodes": 32},
+    "eval": {"every": 1600, "episodes": 32, "at_start": True, "after_training": True},
     "checkpoint": {"every": 1600},
 }
+
+# The same job as a schema-1 file (before the authors' protocol fields, and before expert_fraction).
+VALID_V1 = copy.deepcopy(VALID)
+VALID_V1["schema_version"] = 1
+for _field in ("expert_fraction", "network_inputs", "minibatches", "noise_space", "warmup_actions", "her_future_start"):
+    del VALID_V1["algorithm"][_field]
+for _field in ("at_start", "after_training"):
+    del VALID_V1["eval"][_field]
 
 
 def with_change(path, value):
@@ -63,7 +72,23 @@ def test_a_valid_job_parses(tmp_path):
         ("algorithm.expert_fraction", 0.5, "algorithm.expert_fraction: 0.5: task 'direct' has no scripted expert"),
         ("env.episode_steps", 100, "algorithm.learning_starts: 0: the first training call .after 1600 env steps. comes "
                                    "before the parallel envs have finished an episode .32 × 100 = 3200"),
-        ("schema_version", 7, "schema_version: this worker reads version 1"),
+        ("schema_version", 7, "schema_version: 7 was written by a newer lierl; this worker reads versions 1 to 2: "
+                              "update the checkout and run `make setup`"),
+        ("schema_version", "2", "schema_version: this worker reads versions 1 to 2, got '2'"),
+        ("algorithm.network_inputs", "everything", "algorithm.network_inputs: unknown value 'everything' "
+                                                   ".known: observation_goal, all_keys."),
+        ("algorithm.minibatches", "one", "algorithm.minibatches: unknown value 'one'"),
+        ("algorithm.noise_space", "raw", "algorithm.noise_space: unknown value 'raw'"),
+        ("algorithm.warmup_actions", "random", "algorithm.warmup_actions: unknown value 'random'"),
+        ("algorithm.her_future_start", "final", "algorithm.her_future_start: unknown value 'final'"),
+        ("eval.at_start", "yes", "eval.at_start: expected true or false"),
+        ("eval.after_training", KeyError, "eval.after_training: missing field"),
+        ("env.max_angle", 4.0, "env.max_angle: 4.0 must be in .0, π]"),
+        ("algorithm.gamma", 1.0, "algorithm.gamma: 1.0 must be in .0, 1."),
+        ("algorithm.tau", -3.0, "algorithm.tau: -3.0 must be in .0, 1]"),
+        ("algorithm.learning_rate", -1.0, "algorithm.learning_rate: -1.0 must be in .0, ∞."),
+        ("algorithm.noise_uniform_prob", 1.5, "algorithm.noise_uniform_prob: 1.5 must be in .0, 1]"),
+        ("env.success_threshold", -1.0, "env.success_threshold: -1.0 must be in .0, π]"),
     ],
 )
 def test_bad_fields_are_named(tmp_path, path, value, message):
@@ -78,3 +103,30 @@ def test_the_command_line_rejects_a_bad_job_with_exit_2_before_training(tmp_path
     assert done.returncode == 2
     assert "state_repr: unknown representation 'quaternion'" in done.stderr
     assert not (tmp_path / "eval.csv").exists()
+
+
+def test_a_schema_1_job_file_is_read_as_that_schema_ran(tmp_path):
+    job = parse(copy.deepcopy(VALID_V1), tmp_path / "job.json")
+    assert job.schema_version == 1
+    a = job.algorithm
+    assert (a.expert_fraction, a.network_inputs, a.minibatches, a.noise_space, a.warmup_actions, a.her_future_start) == (
+        0.0, "all_keys", "shared", "scaled", "uniform", "next")
+    assert (job.eval.at_start, job.eval.after_training) == (False, False)
+    # A schema-2 field in a schema-1 file is a mistake, not a setting.
+    raw = copy.deepcopy(VALID_V1)
+    raw["algorithm"]["minibatches"] = "independent"
+    with pytest.raises(JobError, match="algorithm.minibatches: not a field of schema_version 1"):
+        parse(raw, tmp_path / "job.json")
+
+
+def test_every_committed_job_file_is_still_readable():
+    from pathlib import Path
+
+    from lierl_worker.job import load
+
+    root = Path(__file__).resolve().parents[2] / "experiments" / "results"
+    files = sorted(root.glob("*/*/*/*/seed-*/job.json"))
+    assert len(files) >= 90, f"the committed results are missing under {root}"
+    for path in files:
+        job = load(path)
+        assert job.job_id == json.loads(path.read_text())["job_id"]

@@ -35,7 +35,9 @@ def test_a_short_run_learns_and_writes_its_metrics(tmp_path):
     )
     with open(tmp_path / "eval.csv") as f:
         rows = list(csv.DictReader(f))
-    assert [int(r["env_steps"]) for r in rows] == list(range(3200, 25601, 3200))
+    # The untrained policy at step 0, then every 3,200 steps after that step's training call.
+    assert [int(r["env_steps"]) for r in rows] == list(range(0, 25601, 3200))
+    assert [int(r["updates"]) for r in rows] == [k // 1600 * 80 for k in range(0, 25601, 3200)]
     first, last = float(rows[0]["mean_final_angle"]), float(rows[-1]["mean_final_angle"])
     # Untrained, the final angle to a uniform goal averages π/2 + 2/π ≈ 2.2 rad; learning pulls it down.
     assert first > 1.8, rows[0]
@@ -43,11 +45,11 @@ def test_a_short_run_learns_and_writes_its_metrics(tmp_path):
     assert float(rows[-1]["mean_reward"]) >= float(rows[0]["mean_reward"])
     assert (tmp_path / "DONE").read_text().strip() == job["job_id"]
     result = json.loads((tmp_path / "result.json").read_text())
-    assert result["evaluations"] == 8 and result["total_steps"] == 25600
+    assert result["evaluations"] == 9 and result["total_steps"] == 25600
     assert result["train_seconds"] > result["rollout_seconds"] > 0
     assert result["packages"]["stable-baselines3"] == "2.9.2" and "lierl-orientation" in result["packages"]
     events = [json.loads(line)["event"] for line in done.stdout.splitlines()]
-    assert events[0] == "start" and events[-1] == "done" and events.count("eval") == 8
+    assert events[0] == "start" and events[-1] == "done" and events.count("eval") == 9
 
 
 PAGE_FAULTS = r"""

@@ -53,7 +53,7 @@ pub fn find_sweeps(input: &Path) -> Result<Vec<(String, PathBuf)>> {
 
 /// Columns whose type must not be left to per-file inference: a hex job id of only digits would read
 /// as an integer, a metric that happens to be integral ("1") as Int64, and files would not concatenate.
-const INT_COLUMNS: [&str; 6] = ["schema_version", "seed", "env_steps", "total_steps", "evaluations", "torch_threads"];
+const INT_COLUMNS: [&str; 7] = ["schema_version", "seed", "env_steps", "updates", "total_steps", "evaluations", "torch_threads"];
 const FLOAT_COLUMNS: [&str; 11] = [
     "success_rate", "mean_reward", "mean_final_angle", "wall_seconds", "final_success_rate", "final_mean_reward",
     "final_mean_final_angle", "train_seconds", "rollout_seconds", "eval_seconds", "checkpoint_seconds",
@@ -73,17 +73,18 @@ fn read_csv_parts(path: &Path) -> Result<(String, Vec<u8>)> {
 
 /// The types of the columns a CSV header names: given, not inferred (inference costs a pass over
 /// each file, and per file it could disagree). Columns the worker does not write read as strings.
+fn column_type(name: &str) -> DataType {
+    if FLOAT_COLUMNS.contains(&name) {
+        DataType::Float64
+    } else if INT_COLUMNS.contains(&name) {
+        DataType::Int64
+    } else {
+        DataType::String // job_id, sweep, task, state_repr, action_repr, and columns this version does not know
+    }
+}
+
 fn header_schema(header: &str) -> SchemaRef {
-    let fields = header.split(',').map(|name| {
-        let dtype = if FLOAT_COLUMNS.contains(&name) {
-            DataType::Float64
-        } else if INT_COLUMNS.contains(&name) {
-            DataType::Int64
-        } else {
-            DataType::String // job_id, sweep, task, state_repr, action_repr, and columns this version does not know
-        };
-        Field::new(name.into(), dtype)
-    });
+    let fields = header.split(',').map(|name| Field::new(name.into(), column_type(name)));
     std::sync::Arc::new(Schema::from_iter(fields))
 }
 
@@ -103,14 +104,34 @@ fn scan_csvs(paths: &[PathBuf]) -> Result<LazyFrame> {
         };
         groups[group].1.extend_from_slice(&body);
     }
+    // Headers of different metrics schemas (a column added in a later version) concatenate on the
+    // union of their columns, in first-seen order; a file without a column has nulls there.
+    let mut union: Vec<String> = Vec::new();
+    for (header, _) in &groups {
+        for name in header.split(',') {
+            if !union.iter().any(|u| u == name) {
+                union.push(name.to_string());
+            }
+        }
+    }
     let frames = groups
         .into_iter()
         .map(|(header, text)| {
-            LazyCsvReader::new_with_sources(ScanSources::Buffers(std::sync::Arc::from([text.into()])))
+            let frame = LazyCsvReader::new_with_sources(ScanSources::Buffers(std::sync::Arc::from([text.into()])))
                 .with_has_header(true)
                 .with_schema(Some(header_schema(&header)))
                 .finish()
-                .map_err(|e| anyhow::anyhow!("scanning the CSV files with header {header:?}: {e}"))
+                .map_err(|e| anyhow::anyhow!("scanning the CSV files with header {header:?}: {e}"))?;
+            let present: Vec<&str> = header.split(',').collect();
+            Ok(frame.select(
+                union
+                    .iter()
+                    .map(|name| match present.contains(&name.as_str()) {
+                        true => col(name.as_str()),
+                        false => lit(NULL).cast(column_type(name)).alias(name.as_str()),
+                    })
+                    .collect::<Vec<_>>(),
+            ))
         })
         .collect::<Result<Vec<_>>>()?;
     Ok(concat(frames, UnionArgs::default())?)

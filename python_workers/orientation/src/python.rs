@@ -787,6 +787,13 @@ fn core_module(m: &Bound<'_, PyModule>) -> PyResult<()> {
         PyTuple::new(py, ACTION_REPRESENTATION_NAMES)?,
     )?;
     m.add("DEFAULT_TANGENT_SCALE", crate::DEFAULT_TANGENT_SCALE)?;
+    // What the wheel was built from (build.rs): git commit, whether python_workers/orientation
+    // differed from it, and that directory's git tree hash (equal trees, equal code).
+    let build = pyo3::types::PyDict::new(py);
+    build.set_item("git_commit", env!("LIERL_ORIENTATION_COMMIT"))?;
+    build.set_item("git_dirty", env!("LIERL_ORIENTATION_DIRTY") == "true")?;
+    build.set_item("source_tree", env!("LIERL_ORIENTATION_TREE"))?;
+    m.add("BUILD", build)?;
     m.add_function(wrap_pyfunction!(size, m)?)?;
     m.add_function(wrap_pyfunction!(action_size, m)?)?;
     m.add_function(wrap_pyfunction!(to_quat, m)?)?;

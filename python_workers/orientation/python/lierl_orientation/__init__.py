@@ -50,6 +50,7 @@ Task A (direct orientation control) for n environments, stepped in one call (see
 # errors itself, so a Python wrapper would only add per-call overhead.
 from ._core import (
     ACTION_REPRESENTATIONS,
+    BUILD,
     DEFAULT_TANGENT_SCALE,
     REPRESENTATIONS,
     DirectOrientationBatch,
@@ -73,6 +74,7 @@ from ._core import (
 
 __all__ = [
     "ACTION_REPRESENTATIONS",
+    "BUILD",
     "DEFAULT_TANGENT_SCALE",
     "REPRESENTATIONS",
     "DirectOrientationBatch",

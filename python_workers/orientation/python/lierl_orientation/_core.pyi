@@ -16,6 +16,7 @@ __version__: str
 REPRESENTATIONS: tuple[str, ...]
 ACTION_REPRESENTATIONS: tuple[str, ...]
 DEFAULT_TANGENT_SCALE: float  # pi / sqrt(3), the authors' "rel" tangent action scale
+BUILD: dict  # what the wheel was built from: git_commit, git_dirty, source_tree (git tree of python_workers/orientation)
 
 def size(repr: str) -> int:
     """Values of one state/observation item: tangent 3, matrix 9, r6 6, quat 4, quat_plus 4, euler 3."""

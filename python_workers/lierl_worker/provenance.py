@@ -1,0 +1,74 @@
+"""What code produced a result: the worker's own sources, the orientation wheel's build and the
+`lierl` binary that launched the worker, each with its git commit and whether its sources differed
+from it, and where they disagree.
+
+The worker is installed in editable mode, so the code that runs is the checkout's: its commit and
+dirty state are read at run time. The wheel and lierl are compiled: their build scripts embed the
+commit and the git tree hash of their sources (`lierl_orientation.BUILD`; lierl passes its own in
+``LIERL_BUILD_COMMIT``, ``LIERL_BUILD_DIRTY``, ``LIERL_BUILD_SOURCE_TREE``). A compiled part whose
+source tree differs from the checkout's (a wheel or binary not rebuilt after a change) is named in
+``mismatch``: the result may not come from the code the checkout shows.
+"""
+
+from __future__ import annotations
+
+import os
+import subprocess
+from pathlib import Path
+
+WORKER_DIR = Path(__file__).resolve().parent
+
+
+def _git(root: Path, *args: str) -> str | None:
+    try:
+        out = subprocess.run(["git", "-C", str(root), *args], capture_output=True, text=True, timeout=10)
+    except (OSError, subprocess.SubprocessError):
+        return None
+    return out.stdout.strip() if out.returncode == 0 else None
+
+
+def _checkout() -> tuple[Path, str] | None:
+    root = _git(WORKER_DIR, "rev-parse", "--show-toplevel")
+    commit = root and _git(Path(root), "rev-parse", "HEAD")
+    return (Path(root), commit) if root and commit else None
+
+
+def _dirty(root: Path, path: str) -> bool | None:
+    status = _git(root, "status", "--porcelain", "--untracked-files=no", "--", path)
+    return None if status is None else bool(status)
+
+
+def code() -> dict:
+    """The provenance record of the code running this worker (for result.json's ``code``)."""
+    import lierl_orientation as lo
+
+    checkout = _checkout()
+    record: dict = {"worker": {"git_commit": None, "git_dirty": None}, "wheel": dict(lo.BUILD), "lierl": None}
+    mismatch: list[str] = []
+    env = os.environ
+    if env.get("LIERL_BUILD_COMMIT"):
+        record["lierl"] = {
+            "git_commit": env["LIERL_BUILD_COMMIT"], "git_dirty": env.get("LIERL_BUILD_DIRTY") == "true",
+            "source_tree": env.get("LIERL_BUILD_SOURCE_TREE", "unknown"),
+        }
+    if checkout is None:
+        return {**record, "mismatch": mismatch}
+    root, commit = checkout
+    worker_path = os.path.relpath(WORKER_DIR, root)
+    record["worker"] = {"git_commit": commit, "git_dirty": _dirty(root, worker_path)}
+    compiled = [("wheel", "lierl_orientation", "python_workers/orientation", record["wheel"])]
+    if record["lierl"]:
+        compiled.append(("lierl", "lierl", "src", record["lierl"]))
+    for _, name, path, built in compiled:
+        if built.get("git_dirty"):
+            mismatch.append(f"{name} was built from uncommitted changes to {path} (at {built.get('git_commit')})")
+            continue
+        tree = _git(root, "rev-parse", f"HEAD:{path}")
+        if tree and built.get("source_tree") not in (None, "unknown") and built["source_tree"] != tree:
+            mismatch.append(
+                f"{name} was built from {path} at commit {built.get('git_commit')}, which differs from the "
+                f"checkout's (at {commit}): rebuild it (make setup)"
+            )
+        elif _dirty(root, path):
+            mismatch.append(f"{path} has uncommitted changes that {name} may not have been built with")
+    return {**record, "mismatch": mismatch}
