@@ -18,7 +18,7 @@ SLURM_DIR ?= $(HOME)/.cache/lierl/slurm
 
 ORIENTATION_SRC := $(shell find python_workers/orientation -type f \( -name '*.rs' -o -name '*.toml' -o -name '*.py' -o -name '*.pyi' \) 2>/dev/null)
 
-.PHONY: help setup build run test test-rust test-slurm test-python bench clean
+.PHONY: help setup build run test test-rust test-slurm test-python bench clean FORCE
 
 help:
 	@echo "make run    - set up, run the quick default sweep ($(GRID)) and write its report to figures/"
@@ -36,7 +36,17 @@ $(VENV)/.deps: python_workers/requirements.lock
 	$(PY) -m pip install --quiet -r python_workers/requirements.lock
 	touch $@
 
-$(VENV)/.orientation: $(VENV)/.deps $(ORIENTATION_SRC) Cargo.toml
+# The wheel records the git tree of its sources and whether they had uncommitted changes
+# (lierl_orientation.BUILD, for each job's provenance): rebuild it when either changes, e.g. when
+# changes it was built with are committed, not only when a source file's mtime moves.
+$(VENV)/.orientation-source: FORCE
+	@mkdir -p $(VENV); \
+	state="$$(git rev-parse HEAD:python_workers/orientation 2>/dev/null) $$(git status --porcelain --untracked-files=no -- python_workers/orientation 2>/dev/null | cksum)"; \
+	if [ "$$(cat $@ 2>/dev/null)" != "$$state" ]; then echo "$$state" > $@; fi
+
+FORCE:
+
+$(VENV)/.orientation: $(VENV)/.deps $(ORIENTATION_SRC) Cargo.toml $(VENV)/.orientation-source
 	rm -rf $(TARGET_DIR)/wheels
 	cd python_workers/orientation && $(CURDIR)/$(VENV)/bin/maturin build --release --quiet \
 		--interpreter $(CURDIR)/$(PY) --out $(TARGET_DIR)/wheels

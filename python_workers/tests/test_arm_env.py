@@ -160,5 +160,5 @@ def test_a_tiny_training_run_works_end_to_end(tmp_path):
     assert events[0] == "start" and events[-1] == "done" and "checkpoint" in events
     with open(tmp_path / "eval.csv", newline="") as f:
         rows = list(csv.DictReader(f))
-    assert [int(r["env_steps"]) for r in rows] == [800, 1600] and {r["task"] for r in rows} == {"arm"}
+    assert [int(r["env_steps"]) for r in rows] == [0, 800, 1600] and {r["task"] for r in rows} == {"arm"}
     assert (tmp_path / "DONE").exists()

@@ -25,7 +25,7 @@ SMALL = {
     "eval": {"every": 800, "episodes": 16},
     "checkpoint": {"every": 2500},
 }
-EVALS = list(range(800, 4801, 800))
+EVALS = [0, *range(800, 4801, 800)]  # the untrained policy first
 CHECKPOINT_AT = 2560
 
 
@@ -93,7 +93,7 @@ def test_a_killed_run_resumes_from_its_checkpoint_and_ends_as_an_uninterrupted_r
     assert worker.returncode == -signal.SIGKILL
     assert [e["env_steps"] for e in events if e["event"] == "checkpoint"] == [CHECKPOINT_AT]
     assert not (killed / "DONE").exists()
-    assert [int(r["env_steps"]) for r in eval_rows(killed)] == [800, 1600, 2400, 3200]
+    assert [int(r["env_steps"]) for r in eval_rows(killed)] == [0, 800, 1600, 2400, 3200]
     assert [p.name for p in (killed / "checkpoint").iterdir()] == [f"step-{CHECKPOINT_AT}"]
 
     events = run_to_end(killed)

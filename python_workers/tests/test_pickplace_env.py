@@ -175,4 +175,4 @@ def test_a_tiny_training_run_works_end_to_end(tmp_path):
                           capture_output=True, text=True, timeout=300)
     assert done.returncode == 0, done.stderr
     result = json.loads((tmp_path / "result.json").read_text())
-    assert result["total_steps"] == 1600 and result["evaluations"] == 2
+    assert result["total_steps"] == 1600 and result["evaluations"] == 3  # steps 0, 800, 1600
