@@ -351,7 +351,8 @@ def test_project_lands_on_manifold_and_is_idempotent(name, dtype):
         np.testing.assert_allclose(p64[-2], [1, 0, 0, 0, 1, 0], atol=0)
     elif name in ("quat", "quat_plus"):
         np.testing.assert_allclose(np.linalg.norm(p64, axis=1), 1.0, atol=TOL[dtype])
-        np.testing.assert_allclose(p64[-2:], [[0, 0, 0, 1]] * 2, atol=0)
+        np.testing.assert_allclose(p64[-2], [0, 0, 0, 1], atol=0)  # only the exact zero is the identity
+        np.testing.assert_allclose(p64[-1], [0.5] * 4, atol=TOL[dtype])  # 1e-13 in every component: normalised
         if name == "quat_plus":
             assert np.all(p64[:, 3] >= 0)
         else:

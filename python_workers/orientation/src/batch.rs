@@ -98,7 +98,7 @@ pub fn convert(
     Ok(())
 }
 
-/// Exp of rotation vectors (n·3) → quaternions (n·4), w ≥ 0.
+/// Exp of rotation vectors (n·3) → quaternions (n·4), w ≥ 0 for ‖τ‖ ≤ π (w = cos(‖τ‖/2) beyond).
 pub fn exp(tau: &[f64], out: &mut [f64]) -> Result<(), Error> {
     check_io("tangent input", tau, 3, out, 4)?;
     for (t, o) in tau.chunks_exact(3).zip(out.chunks_exact_mut(4)) {

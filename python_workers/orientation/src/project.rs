@@ -201,22 +201,25 @@ fn dot3(a: &[f64; 3], b: &[f64; 3]) -> f64 {
 /// Gram–Schmidt of the r6 layout [a1 (3), a2 (3)] (two columns) → row-major rotation matrix with
 /// columns b1 = a1/‖a1‖, b2 = normalise(a2 − (a2·b1)·b1), b3 = b1 × b2.
 ///
-/// Degenerate input: ‖a1‖ < 1e-12 gives b1 = e_x; a2 with a component orthogonal to b1 shorter
-/// than 1e-12 (zero or parallel to a1) gives b2 = the unit part of e_y orthogonal to b1 (or of e_z
-/// when b1 is within 45° of ±e_y). So all-zero input gives the identity.
+/// Lengths follow the crate's rule (quat.rs): any non-zero column has a direction, whatever its
+/// length. Degenerate input: a1 = 0 gives b1 = e_x; a2 with a component orthogonal to b1 shorter
+/// than 1e-12 × ‖a2‖ (zero, or parallel to a1 to rounding) gives b2 = the unit part of e_y
+/// orthogonal to b1 (or of e_z when b1 is within 45° of ±e_y). So all-zero input gives the identity.
 pub fn gram_schmidt(x: &[f64]) -> Mat3 {
     let a1 = [x[0], x[1], x[2]];
-    let a2 = [x[3], x[4], x[5]];
     let n1 = so3::norm3(&a1);
-    let b1 = if n1 < ZERO_NORM {
+    let b1 = if n1 == 0.0 {
         [1.0, 0.0, 0.0]
     } else {
         [a1[0] / n1, a1[1] / n1, a1[2] / n1]
     };
+    // a2 scaled to its largest component first: the projection below cannot overflow.
+    let s2 = x[3].abs().max(x[4].abs()).max(x[5].abs());
+    let a2 = if s2 > 0.0 && !(1e-100..=1e100).contains(&s2) { [x[3] / s2, x[4] / s2, x[5] / s2] } else { [x[3], x[4], x[5]] };
     let d = dot3(&a2, &b1);
     let mut u = [a2[0] - d * b1[0], a2[1] - d * b1[1], a2[2] - d * b1[2]];
     let mut n2 = so3::norm3(&u);
-    if n2 < ZERO_NORM {
+    if n2 == 0.0 || n2 < ZERO_NORM * so3::norm3(&a2) {
         let e = if b1[1] * b1[1] > 0.5 {
             [0.0, 0.0, 1.0]
         } else {

@@ -55,16 +55,18 @@ impl Input<'_> {
         matches!(self.data, Data::F32(_))
     }
 
-    /// The values in C order as f64: borrowed when the array is contiguous float64.
+    /// The values in C order (the array's logical order, last axis fastest) as f64: borrowed when
+    /// the array is C-contiguous float64, else copied in logical order. (numpy's `as_slice` also
+    /// answers for Fortran-ordered arrays, in memory order: never used without the C check.)
     fn values(&self) -> Cow<'_, [f64]> {
         match &self.data {
-            Data::F64(a) => match a.as_slice() {
-                Ok(s) => Cow::Borrowed(s),
-                Err(_) => Cow::Owned(a.as_array().iter().copied().collect()),
+            Data::F64(a) => match c_slice(a) {
+                Some(s) => Cow::Borrowed(s),
+                None => Cow::Owned(a.as_array().iter().copied().collect()),
             },
-            Data::F32(a) => match a.as_slice() {
-                Ok(s) => Cow::Owned(s.iter().map(|&v| v as f64).collect()),
-                Err(_) => Cow::Owned(a.as_array().iter().map(|&v| v as f64).collect()),
+            Data::F32(a) => match c_slice(a) {
+                Some(s) => Cow::Owned(s.iter().map(|&v| v as f64).collect()),
+                None => Cow::Owned(a.as_array().iter().map(|&v| v as f64).collect()),
             },
         }
     }
@@ -82,6 +84,12 @@ impl Input<'_> {
             ))),
         }
     }
+}
+
+/// The array's data as a slice in C order, or None where its memory is not in C order (Fortran
+/// order, strides, negative strides).
+fn c_slice<'a, T: numpy::Element>(a: &'a PyReadonlyArrayDyn<'_, T>) -> Option<&'a [T]> {
+    if a.is_c_contiguous() { a.as_slice().ok() } else { None }
 }
 
 fn shape_str(shape: &[usize]) -> String {
@@ -226,7 +234,8 @@ fn action_size(repr: &str) -> PyResult<usize> {
 ///
 /// `observation=True` reads the authors' observation encoding (tangent * sqrt(3)/pi, euler /
 /// (pi, pi/2, pi)). `matrix` must be a rotation matrix (use `project` for raw ones); `r6` is
-/// Gram-Schmidt-orthonormalised; `quat` keeps its sign; `quat_plus` and `tangent` give w >= 0.
+/// Gram-Schmidt-orthonormalised; `quat` keeps its sign; `quat_plus` gives w >= 0, `tangent` gives
+/// w >= 0 for rotation vectors of norm <= pi (beyond, Exp's sign: w = cos(norm / 2) < 0).
 #[pyfunction]
 #[pyo3(signature = (x, repr, observation=false))]
 fn to_quat<'py>(
@@ -685,10 +694,10 @@ impl PyDirectBatch {
         let inner = &mut self.inner;
         let detach = n >= DETACH_ITEMS;
         let result = match &a.data {
-            Data::F32(x) => match x.as_slice() {
-                Ok(v) if detach => py.detach(|| inner.step(v, autoreset, out)),
-                Ok(v) => inner.step(v, autoreset, out),
-                Err(_) => inner.step(
+            Data::F32(x) => match c_slice(x) {
+                Some(v) if detach => py.detach(|| inner.step(v, autoreset, out)),
+                Some(v) => inner.step(v, autoreset, out),
+                None => inner.step(
                     &x.as_array().iter().copied().collect::<Vec<f32>>(),
                     autoreset,
                     out,

@@ -3,7 +3,9 @@
 //!
 //! Order is (x, y, z, w): the vector part first, the scalar last (the authors' and scipy's order).
 //! A quaternion q rotates a vector v as q·(v, 0)·q*, i.e. the active rotation whose matrix is
-//! [`to_matrix`]. Functions here never fail: a zero-length quaternion normalises to the identity.
+//! [`to_matrix`]. Functions here never fail. The one rule for lengths, everywhere in the crate: a
+//! quaternion is normalised before it is used, whatever its length (1e-300 and 1e300 alike, without
+//! overflow or underflow); only the exact zero, which has no direction, is the identity.
 
 /// A quaternion (x, y, z, w).
 pub type Quat = [f64; 4];
@@ -13,8 +15,13 @@ pub type Mat3 = [f64; 9];
 /// The identity rotation.
 pub const IDENTITY: Quat = [0.0, 0.0, 0.0, 1.0];
 
-/// Vectors shorter than this count as zero when normalising (raw network outputs are O(1)).
+/// Relative degeneracy threshold: a part shorter than this times its input's length (a Gram–Schmidt
+/// residual of parallel columns, a gimbal-lock radius) is rounding noise and has no direction.
 pub const ZERO_NORM: f64 = 1e-12;
+
+/// Squared lengths in this range multiply and add without overflow or underflow, so quaternions of
+/// such length are used as they are; outside it they are scaled to unit length first.
+const SAFE_SQUARED: std::ops::RangeInclusive<f64> = 1e-100..=1e100;
 
 #[inline]
 pub fn dot(a: &Quat, b: &Quat) -> f64 {
@@ -55,26 +62,30 @@ pub fn conj(q: &Quat) -> Quat {
     [-q[0], -q[1], -q[2], q[3]]
 }
 
-/// q / ‖q‖; the identity when ‖q‖ < [`ZERO_NORM`].
+/// q / ‖q‖ for any finite q (the exact zero: the identity).
 #[inline]
 pub fn normalize(q: &Quat) -> Quat {
     let n = norm(q);
-    if n < ZERO_NORM {
+    if n == 0.0 {
         return IDENTITY;
     }
-    let r = 1.0 / n;
-    [q[0] * r, q[1] * r, q[2] * r, q[3] * r]
+    if (ZERO_NORM..=1e150).contains(&n) {
+        let r = 1.0 / n; // the common case (a reciprocal and four products)
+        return [q[0] * r, q[1] * r, q[2] * r, q[3] * r];
+    }
+    // Tiny or huge: divide (1/n would overflow, or lose bits as a subnormal).
+    [q[0] / n, q[1] / n, q[2] / n, q[3] / n]
 }
 
-/// q itself, or the identity when ‖q‖ < [`ZERO_NORM`]: for the scale-invariant operations (Log,
-/// angles, products that are normalised afterwards), which then need no normalisation.
+/// q itself when its length is safe for products and sums (the common case: the scale-invariant
+/// operations, Log, angles and products normalised afterwards, need no normalisation), else q
+/// normalised (the exact zero: the identity).
 #[inline]
 pub fn nonzero(q: &Quat) -> Quat {
-    let s = dot(q, q);
-    if s < ZERO_NORM * ZERO_NORM && norm(q) < ZERO_NORM {
-        return IDENTITY;
+    if SAFE_SQUARED.contains(&dot(q, q)) {
+        return *q;
     }
-    *q
+    normalize(q)
 }
 
 /// True when q is the representative of its rotation in S³⁺: w > 0, or on a tie at w = 0 the
@@ -188,7 +199,8 @@ mod tests {
     #[test]
     fn zero_normalises_to_identity() {
         assert_eq!(normalize(&[0.0; 4]), IDENTITY);
-        assert_eq!(normalize(&[1e-13, 0.0, 0.0, 0.0]), IDENTITY);
+        assert_eq!(normalize(&[1e-13, 0.0, 0.0, 0.0]), [1.0, 0.0, 0.0, 0.0]); // only the exact zero has no direction
+        assert_eq!(normalize(&[0.0, 0.0, -1e-310, 0.0]), [0.0, 0.0, -1.0, 0.0]);
         let big = normalize(&[1e300, 1e300, 0.0, 0.0]);
         assert!((big[0] - std::f64::consts::FRAC_1_SQRT_2).abs() < 1e-15);
     }

@@ -204,7 +204,8 @@ fn wrap_pi(a: f64) -> f64 {
 }
 
 /// One item of `repr` (`x.len() == repr.size()`) → unit quaternion. Sign: `quat` keeps the input's
-/// sign (normalised), `quat_plus`/`tangent` give w ≥ 0, others whatever the method gives.
+/// sign (normalised), `quat_plus` gives w ≥ 0, `tangent` w ≥ 0 for ‖x‖ ≤ π (Exp's sign beyond), others
+/// whatever the method gives.
 ///
 /// `matrix` assumes a rotation matrix (Shepperd's method; use `project` first for raw matrices);
 /// `r6` is Gram–Schmidt-orthonormalised first, which is the identity on valid input.

@@ -2,7 +2,8 @@
 //! vectors) and the group, compose, inverse, ⊕/⊖, the geodesic distance, and the max-angle
 //! (geodesic) truncation used by every action map.
 //!
-//! Conventions: Exp(τ) is the rotation by ‖τ‖ radians about τ/‖τ‖, returned with w ≥ 0.
+//! Conventions: Exp(τ) is the rotation by ‖τ‖ radians about τ/‖τ‖, returned with w = cos(‖τ‖/2),
+//! so w ≥ 0 for ‖τ‖ ≤ π.
 //! Log always takes the short way: it returns τ with ‖τ‖ ∈ [0, π], the double cover handled by
 //! first taking the S³⁺ representative (`quat::canonical`, so at exactly π the tie rule picks the
 //! sign). Inputs are normalised first (zero → identity); nothing here fails on finite input.
