@@ -6,6 +6,15 @@
 //! lines, and keeps its stdout and stderr beside the job. A job that fails is retried up to
 //! `retries` times (not when the worker rejected the job file), then recorded as failed with the tail
 //! of its stderr; other jobs go on unless `fail_fast`.
+//!
+//! A stop request (Ctrl-C, SIGTERM: `Children::terminate`) stops: no job starts after it, no
+//! worker that lierl signalled is retried or recorded as failed (its checkpoint stays; the next
+//! `lierl run` continues it), and lierl exits as soon as the workers have.
+//!
+//! Worker output is read as bytes: every byte goes to the job's log as it comes (output that is
+//! not UTF-8 too), lines are decoded lossily for the progress protocol and the stderr tail, and
+//! what is kept of a line is capped (`MAX_LINE_BYTES`), so no output stops the reading or grows
+//! lierl's memory.
 
 use std::collections::VecDeque;
 use std::path::{Path, PathBuf};
@@ -14,16 +23,21 @@ use std::sync::atomic::{AtomicBool, Ordering};
 use std::sync::{Arc, Mutex};
 use std::time::{Duration, Instant};
 
-use tokio::io::{AsyncBufReadExt, AsyncWriteExt, BufReader};
+use tokio::io::{AsyncBufReadExt, AsyncRead, AsyncWriteExt, BufReader};
 use tokio::process::Command;
 
 use crate::job::Job;
 use crate::progress::{Progress, WorkerEvent};
 use crate::store::{self, Failure};
 
+/// What a job stopped by a stop request ends as (never recorded: it is continued, not failed).
+const STOPPED: &str = "stopped on request";
+
 /// Exit status with which the worker rejects a job file; retrying cannot help.
 pub const WORKER_BAD_JOB: i32 = 2;
 const STDERR_TAIL_LINES: usize = 30;
+/// What is kept of one line of worker output for parsing and the stderr tail (the log keeps all).
+pub const MAX_LINE_BYTES: usize = 64 * 1024;
 
 #[derive(Debug, Clone)]
 pub struct Launch {
@@ -37,23 +51,83 @@ pub struct Launch {
     pub provenance: store::Provenance,
 }
 
-/// The process ids of the running workers, so an interrupted sweep can stop them cleanly.
+/// The process ids of the running workers and whether a stop was requested, so an interrupted
+/// sweep stops them cleanly and starts nothing more.
 #[derive(Debug, Clone, Default)]
-pub struct Children(Arc<Mutex<std::collections::BTreeSet<u32>>>);
+pub struct Children {
+    pids: Arc<Mutex<std::collections::BTreeSet<u32>>>,
+    stopping: Arc<AtomicBool>,
+}
+
+fn sigterm(pid: u32) {
+    // SAFETY: kill(2) with a pid we started; at worst the process has already exited.
+    unsafe { libc::kill(pid as libc::pid_t, libc::SIGTERM) };
+}
 
 impl Children {
-    /// SIGTERM every running worker, then wait up to `grace` for them to exit (the caller's
-    /// runtime drop SIGKILLs whatever is left). Their last checkpoints stay on disk.
+    /// Whether a stop was requested: nothing starts or is retried after it.
+    pub fn stopping(&self) -> bool {
+        self.stopping.load(Ordering::SeqCst)
+    }
+
+    /// A worker that has just started; one that started as a stop was requested is stopped too
+    /// (under the same lock as `terminate`, so no worker slips between the two).
+    fn register(&self, pid: u32) {
+        let mut pids = self.pids.lock().unwrap();
+        pids.insert(pid);
+        if self.stopping() {
+            sigterm(pid);
+        }
+    }
+
+    fn unregister(&self, pid: u32) {
+        self.pids.lock().unwrap().remove(&pid);
+    }
+
+    /// Stop: no new job or retry from now on; SIGTERM every running worker (it checkpoints at the
+    /// end of its training interval and exits), then wait until they have all exited, at most
+    /// `grace` (the caller's runtime drop SIGKILLs whatever is left). Checkpoints stay on disk.
     pub async fn terminate(&self, grace: Duration) {
-        let pids: Vec<u32> = self.0.lock().unwrap().iter().copied().collect();
-        for &pid in &pids {
-            // SAFETY: kill(2) with a pid we started; at worst the process has already exited.
-            unsafe { libc::kill(pid as libc::pid_t, libc::SIGTERM) };
-        }
+        let pids: Vec<u32> = {
+            let pids = self.pids.lock().unwrap();
+            self.stopping.store(true, Ordering::SeqCst);
+            pids.iter().copied().collect()
+        };
+        pids.into_iter().for_each(sigterm);
         let deadline = Instant::now() + grace;
-        while Instant::now() < deadline && !self.0.lock().unwrap().is_empty() {
-            tokio::time::sleep(Duration::from_millis(50)).await;
+        while Instant::now() < deadline && !self.pids.lock().unwrap().is_empty() {
+            tokio::time::sleep(Duration::from_millis(20)).await;
         }
+    }
+}
+
+/// Read `reader` to its end: every byte into the file `log` as it comes, and each line (decoded
+/// lossily, cut at `MAX_LINE_BYTES`) to `on_line`; a last line without a newline counts.
+async fn pump<R: AsyncRead + Unpin>(reader: R, log: &Path, mut on_line: impl FnMut(String)) {
+    let mut log = tokio::fs::OpenOptions::new().create(true).append(true).open(log).await.ok();
+    let mut reader = BufReader::new(reader);
+    let mut line: Vec<u8> = Vec::new();
+    loop {
+        let chunk = match reader.fill_buf().await {
+            Ok(chunk) if !chunk.is_empty() => chunk,
+            _ => break,
+        };
+        let n = chunk.len();
+        if let Some(file) = log.as_mut() {
+            let _ = file.write_all(chunk).await;
+        }
+        for &b in chunk {
+            if b == b'\n' {
+                on_line(String::from_utf8_lossy(&line).into_owned());
+                line.clear();
+            } else if line.len() < MAX_LINE_BYTES {
+                line.push(b);
+            }
+        }
+        reader.consume(n);
+    }
+    if !line.is_empty() {
+        on_line(String::from_utf8_lossy(&line).into_owned());
     }
 }
 
@@ -139,7 +213,7 @@ async fn run_once(
         .spawn()
         .map_err(|e| failure(format!("could not start {:?}: {e}", launch.command[0]), String::new()))?;
     let pid = child.id().unwrap_or(0);
-    children.0.lock().unwrap().insert(pid);
+    children.register(pid);
     let _ = store::write_running(job, &dir, pid, cores);
 
     let stdout = child.stdout.take().expect("piped");
@@ -149,30 +223,22 @@ async fn run_once(
     let progress_out = progress.clone();
     let job_id = job.job_id.clone();
     let read_stdout = async move {
-        let mut log = tokio::fs::OpenOptions::new().create(true).append(true).open(&out_log).await.ok();
-        let mut lines = BufReader::new(stdout).lines();
-        while let Ok(Some(line)) = lines.next_line().await {
-            if let Some(log) = log.as_mut() {
-                let _ = log.write_all(format!("{line}\n").as_bytes()).await;
-            }
+        pump(stdout, &out_log, |line| {
             if let Some(event) = WorkerEvent::parse(&line, &job_id) {
                 progress_out.worker_event(slot, event);
             }
-        }
+        })
+        .await
     };
     let read_stderr = async move {
-        let mut log = tokio::fs::OpenOptions::new().create(true).append(true).open(&err_log).await.ok();
         let mut tail: VecDeque<String> = VecDeque::new();
-        let mut lines = BufReader::new(stderr).lines();
-        while let Ok(Some(line)) = lines.next_line().await {
-            if let Some(log) = log.as_mut() {
-                let _ = log.write_all(format!("{line}\n").as_bytes()).await;
-            }
+        pump(stderr, &err_log, |line| {
             if tail.len() == STDERR_TAIL_LINES {
                 tail.pop_front();
             }
             tail.push_back(line);
-        }
+        })
+        .await;
         tail.into_iter().collect::<Vec<_>>().join("\n")
     };
     let wait = async {
@@ -183,7 +249,7 @@ async fn run_once(
         Some(limit) => match tokio::time::timeout(limit, wait).await {
             Ok(done) => done,
             Err(_) => {
-                children.0.lock().unwrap().remove(&pid);
+                children.unregister(pid);
                 let _ = std::fs::remove_file(dir.join(store::RUNNING_FILE));
                 let tail = std::fs::read_to_string(dir.join("stderr.log")).unwrap_or_default();
                 let tail = tail.lines().rev().take(STDERR_TAIL_LINES).collect::<Vec<_>>().into_iter().rev().collect::<Vec<_>>().join("\n");
@@ -192,7 +258,7 @@ async fn run_once(
         },
         None => wait.await,
     };
-    children.0.lock().unwrap().remove(&pid);
+    children.unregister(pid);
     let _ = std::fs::remove_file(dir.join(store::RUNNING_FILE));
     let status = status.map_err(|e| failure(format!("could not wait for the worker: {e}"), tail.clone()))?;
     if !status.success() {
@@ -223,7 +289,7 @@ pub async fn run(
         let (results, launch, progress, children) = (results.clone(), launch.clone(), progress.clone(), children.clone());
         handles.push(tokio::spawn(async move {
             loop {
-                if stop.load(Ordering::SeqCst) {
+                if stop.load(Ordering::SeqCst) || children.stopping() {
                     break;
                 }
                 let Some(job) = queue.lock().unwrap().pop_front() else { break };
@@ -242,6 +308,13 @@ pub async fn run(
                     };
                     match result {
                         Ok(()) => break None,
+                        // Stopped on request (lierl signalled it): neither retried nor a failure.
+                        Err(_) if children.stopping() => break Some(Failure {
+                            job_id: job.job_id.clone(),
+                            attempts,
+                            exit: STOPPED.into(),
+                            stderr_tail: String::new(),
+                        }),
                         Err(mut f) => {
                             f.attempts = attempts;
                             let bad_job = f.exit == format!("exit code {WORKER_BAD_JOB}");
@@ -253,6 +326,9 @@ pub async fn run(
                         }
                     }
                 };
+                if failure.as_ref().is_some_and(|f| f.exit == STOPPED) {
+                    break; // interrupted: the next `lierl run` continues it from its checkpoint
+                }
                 let record = store::JobProvenance {
                     job_id: job.job_id.clone(),
                     sweep: launch.provenance.clone(),

@@ -330,3 +330,62 @@ fn schema_1_results_are_named_and_never_mixed_with_todays() {
     assert_eq!(std::fs::read_to_string(to.join("job.json")).unwrap(), before, "nothing was changed");
     assert!(to.join("DONE").exists());
 }
+
+/// A stop request stops: the worker lierl signalled is not retried nor recorded as failed, no other
+/// job starts, and lierl exits once the worker has (well before the 5 s grace).
+#[test]
+fn sigterm_stops_without_retrying_or_starting_another_job() {
+    let dir = tempfile::tempdir().unwrap();
+    let grid = fake_grid(dir.path(), "sigterm", TWO_BY_TWO);
+    let results = dir.path().join("results");
+    let mut run = start_run(&grid, "sleep");
+    let worker = running_worker(&results);
+    let once = grid.with_extension("once"); // written by the fake worker as it falls asleep
+    assert!((0..200).any(|_| { std::thread::sleep(std::time::Duration::from_millis(50)); once.exists() }));
+    let start = std::time::Instant::now();
+    unsafe { libc::kill(run.id() as i32, libc::SIGTERM) };
+    let status = run.wait().unwrap();
+    let took = start.elapsed();
+    let mut err = String::new();
+    std::io::Read::read_to_string(run.stderr.as_mut().unwrap(), &mut err).unwrap();
+    assert_eq!(status.code(), Some(130), "{err}");
+    assert!(!err.contains("retry"), "a stopped worker is not retried:\n{err}");
+    assert!(wait_gone(worker));
+    assert!(took < std::time::Duration::from_millis(4500), "waited {took:?}: the worker was gone at once");
+    let started: Vec<_> = ["tangent/tangent", "tangent/rm", "quat/tangent", "quat/rm"]
+        .iter()
+        .map(|pair| results.join(format!("direct/{pair}/seed-0")))
+        .filter(|d| d.join("fake_attempts").exists())
+        .collect();
+    assert_eq!(started.len(), 1, "no job started after the stop request: {started:?} {err}");
+    assert_eq!(std::fs::read_to_string(started[0].join("fake_attempts")).unwrap(), "1");
+    assert!(!started[0].join("FAILED.json").exists(), "interrupted, not failed");
+    let status = lierl().arg("status").arg(&results).output().unwrap();
+    assert!(String::from_utf8_lossy(&status.stdout).contains("1 interrupted"), "{}", String::from_utf8_lossy(&status.stdout));
+}
+
+/// Output that is not UTF-8, and a 3 MB line, neither stop lierl reading the worker: the job
+/// finishes, the log keeps every byte, and a crash's stderr tail is kept, decoded lossily and capped.
+#[test]
+fn worker_output_that_is_not_utf8_is_kept_and_read_on() {
+    let dir = tempfile::tempdir().unwrap();
+    let grid = fake_grid(dir.path(), "bytes", TWO_BY_TWO);
+    let results = dir.path().join("results");
+    let out = lierl().arg("run").arg(&grid).env("FAKE_WORKER_MODE", "binary").output().unwrap();
+    assert!(out.status.success(), "{}", stderr(&out));
+    assert_eq!(done_dirs(&results).len(), 4);
+    let log = std::fs::read(results.join("direct/tangent/rm/seed-0/stderr.log")).unwrap();
+    assert!(log.windows(5).any(|w| w == b"caf\xe9 "), "the log keeps the raw bytes");
+    assert!(log.len() > 3_000_000);
+
+    let dir = tempfile::tempdir().unwrap();
+    let grid = fake_grid(dir.path(), "bytes_crash", TWO_BY_TWO);
+    let results = dir.path().join("results");
+    let out = lierl().arg("run").arg(&grid).args(["--retries", "0"]).env("FAKE_WORKER_MODE", "binary_crash").output().unwrap();
+    assert_eq!(out.status.code(), Some(1), "{}", stderr(&out));
+    let failure: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(results.join("direct/tangent/rm/seed-0/FAILED.json")).unwrap()).unwrap();
+    let tail = failure["stderr_tail"].as_str().unwrap();
+    assert!(tail.contains("fatal: \u{fffd} boom") && tail.contains("caf\u{fffd}"), "{}", &tail[tail.len().saturating_sub(300)..]);
+    assert!(tail.len() <= 30 * (lierl::scheduler::MAX_LINE_BYTES + 1), "the tail is capped: {} bytes", tail.len());
+}

@@ -2,6 +2,7 @@
 
 Speaks the worker's contract: reads --job, writes eval.csv, summary.csv, DONE (last) and protocol
 lines. FAKE_WORKER_MODE picks a behaviour: ok (default), crash (always), crash_once (first attempt),
+binary (prints bytes that are not UTF-8 and a 3 MB line first), binary_crash (the same, then crashes),
 bad_job (exit 2, like the real worker rejecting a job file), sleep (hang for 60 s), sleep_once
 (hang on the first attempt only; of the whole sweep if FAKE_WORKER_ONCE_FILE names a shared file).
 FAKE_WORKER_METRICS=by_repr makes the numbers depend on the representations (the action's far more
@@ -29,6 +30,16 @@ def emit(event, **fields):
 
 
 emit("start", total_steps=job["total_steps"], torch_threads=len(os.sched_getaffinity(0)))
+if mode in ("binary", "binary_crash"):  # output that is not UTF-8, and a line far longer than any protocol line
+    for stream in (sys.stdout, sys.stderr):
+        stream.flush()
+        stream.buffer.write(b"latin-1 warning: caf\xe9 \xff\xfe\n")
+        stream.buffer.flush()
+    sys.stderr.buffer.write(b"x" * 3_000_000 + b"\n")
+    sys.stderr.buffer.flush()
+    if mode == "binary_crash":
+        sys.stderr.buffer.write(b"fatal: \xff boom\n")
+        sys.exit(3)
 if mode == "crash" or (mode == "crash_once" and attempt == 1):
     print("fake worker: boom in", job["state_repr"], job["action_repr"], file=sys.stderr)
     sys.exit(3)
