@@ -341,13 +341,57 @@ fn expand_names(field: &str, names: &Names, known: &[&str]) -> Result<Vec<String
     Ok(list.clone())
 }
 
+/// Seeds are numpy's (SB3 seeds numpy with them): below 2³².
+pub const MAX_SEED: u64 = u32::MAX as u64;
+/// At most this many seeds per task entry, and jobs per grid: a sweep beyond that is a typo.
+pub const MAX_SEEDS: u64 = 100_000;
+pub const MAX_JOBS: usize = 1_000_000;
+
 fn expand_seeds(seeds: &Seeds) -> Result<Vec<u64>, String> {
     match seeds {
         Seeds::Count(0) => Err("seeds: the count must be at least 1".into()),
+        Seeds::Count(n) if *n > MAX_SEEDS => Err(format!("seeds = {n}: at most {MAX_SEEDS} seeds per task")),
         Seeds::Count(n) => Ok((0..*n).collect()),
         Seeds::List(list) if list.is_empty() => Err("seeds: the list is empty".into()),
-        Seeds::List(list) => Ok(list.clone()),
+        Seeds::List(list) if list.len() as u64 > MAX_SEEDS => Err(format!("seeds: {} seeds, at most {MAX_SEEDS} per task", list.len())),
+        Seeds::List(list) => match list.iter().find(|&&s| s > MAX_SEED) {
+            Some(s) => Err(format!("seeds: seed {s} is out of range (0 to {MAX_SEED}: numpy's seeds)")),
+            None => Ok(list.clone()),
+        },
     }
+}
+
+/// The ranges of the integer settings: beyond them a value is a typo (or would overflow the
+/// arithmetic here and in the worker), so it is refused by name.
+fn check_integer_ranges(job: &Job) -> Result<(), String> {
+    let a = &job.algorithm;
+    const T: u64 = 1_000_000_000_000; // 10¹² env steps: 100,000 × the paper's task-C budget
+    let ranges: [(&str, u64, u64, u64); 14] = [
+        ("total_steps", job.total_steps, 1, T),
+        ("algorithm.n_envs", a.n_envs, 1, 65_536),
+        ("algorithm.train_freq", a.train_freq, 1, T),
+        ("algorithm.gradient_steps", a.gradient_steps, 0, 1_000_000),
+        ("algorithm.batch_size", a.batch_size, 1, 1 << 24),
+        ("algorithm.buffer_size", a.buffer_size, 1, 10_000_000_000),
+        ("algorithm.her_n_sampled_goal", a.her_n_sampled_goal, 0, 1_000),
+        ("env.episode_steps", job.env.episode_steps, 1, 100_000_000),
+        ("eval.every", job.eval.every, 1, T),
+        ("eval.episodes", job.eval.episodes, 1, 100_000_000),
+        ("checkpoint.every", job.checkpoint.every, 0, T),
+        ("algorithm.net_arch (layers)", a.net_arch.len() as u64, 0, 64),
+        ("seed", job.seed, 0, MAX_SEED),
+        // Last: its default derives from n_envs and episode_steps, which are named first.
+        ("algorithm.learning_starts", a.learning_starts, 0, T),
+    ];
+    for (field, value, low, high) in ranges {
+        if !(low..=high).contains(&value) {
+            return Err(format!("{field} = {value} is out of range ({low} to {high})"));
+        }
+    }
+    if let Some(w) = a.net_arch.iter().find(|&&w| !(1..=1_048_576).contains(&w)) {
+        return Err(format!("algorithm.net_arch: a layer of {w} units is out of range (1 to 1048576)"));
+    }
+    Ok(())
 }
 
 /// SB3's HER samples goals from finished episodes only, so the first training call must come after
@@ -365,6 +409,7 @@ fn default_learning_starts(a: &Algorithm, env: &Env) -> u64 {
 }
 
 fn check_job(job: &Job) -> Result<(), String> {
+    check_integer_ranges(job)?;
     let a = &job.algorithm;
     if !["ddpg", "td3"].contains(&a.name.as_str()) {
         return Err(format!("algorithm.name: unknown algorithm \"{}\" (known: ddpg, td3)", a.name));
@@ -393,8 +438,8 @@ fn check_job(job: &Job) -> Result<(), String> {
         }
     }
     // SB3 trains once num_timesteps > learning_starts, at the end of a train_freq interval.
-    let first_training = (a.learning_starts / a.train_freq + 1) * a.train_freq;
-    let episode_end = a.n_envs * job.env.episode_steps;
+    let first_training = (a.learning_starts / a.train_freq + 1).saturating_mul(a.train_freq);
+    let episode_end = a.n_envs.saturating_mul(job.env.episode_steps);
     if first_training < episode_end {
         return Err(format!(
             "algorithm.learning_starts = {}: the first training call (after {first_training} env steps) comes before the \
@@ -474,9 +519,7 @@ impl Grid {
         let file: GridFile = toml::from_str(&source)
             .map_err(|e| GridError::Parse { path: path.to_owned(), message: e.to_string() })?;
         let invalid = |message: String| GridError::Invalid { path: path.to_owned(), message };
-        if file.name.is_empty() || file.name.contains(['/', '\\']) {
-            return Err(invalid(format!("name: \"{}\" must be a non-empty name without slashes", file.name)));
-        }
+        crate::store::check_sweep_name(&file.name).map_err(invalid)?;
         if file.tasks.is_empty() {
             return Err(invalid("no [[tasks]]: add at least one, e.g. [[tasks]] name = \"direct\"".into()));
         }
@@ -548,6 +591,13 @@ impl Grid {
                     combos.push(combo);
                 }
             }
+            if combos.len().saturating_mul(seeds.len()).saturating_add(jobs.len()) > MAX_JOBS {
+                return Err(at(format!(
+                    "{} combinations × {} seeds would make more than {MAX_JOBS} jobs in one grid; split the sweep",
+                    combos.len(),
+                    seeds.len()
+                )));
+            }
             for (state, action) in &combos {
                 for &seed in &seeds {
                     let job = Job::new(
@@ -583,6 +633,30 @@ impl Grid {
             if !BACKENDS.contains(&name.as_str()) {
                 return Err(invalid(format!("backend.name: unknown backend \"{name}\" (known: {})", BACKENDS.join(", "))));
             }
+        }
+        // Every option goes into a batch script (a comment line shows the sbatch command): a
+        // control character (a newline) would end that line and run the rest as shell code.
+        let b = &file.backend;
+        let texts = [("backend.partition", &b.partition), ("backend.account", &b.account), ("backend.time_limit", &b.time_limit), ("backend.memory", &b.memory)];
+        let options = b.sbatch_options.iter().flatten().map(|o| ("backend.sbatch_options", o));
+        let worker = file.worker.command.iter().flatten().map(|o| ("worker.command", o));
+        let results_text = results.to_string_lossy().into_owned();
+        for (field, value) in texts
+            .iter()
+            .filter_map(|(f, v)| v.as_ref().map(|v| (*f, v)))
+            .chain(options)
+            .chain(worker)
+            .chain(std::iter::once(("results", &results_text)))
+        {
+            if let Some(c) = value.chars().find(|c| c.is_control()) {
+                return Err(invalid(format!("{field}: {value:?} holds the control character {c:?}; remove it")));
+            }
+        }
+        if file.worker.command.as_ref().is_some_and(|c| c.is_empty()) {
+            return Err(invalid("worker.command: an empty list; leave it out for the default worker (PYTHON -m lierl_worker run)".into()));
+        }
+        if file.results.as_ref().is_some_and(|r| r.as_os_str().is_empty()) {
+            return Err(invalid("results: an empty path; leave it out for results/<name>, or give a directory".into()));
         }
         if file.backend.cpus_per_task == Some(0) {
             return Err(invalid("backend.cpus_per_task: must be at least 1".into()));
@@ -786,6 +860,41 @@ mod tests {
         let err = scale("\"box\"").unwrap_err().to_string();
         assert!(err.contains("env.tangent_scale: unknown name \"box\" (a number, or one of: \"rel\", \"rel_scale\")"), "{err}");
         assert!(scale("-1.0").unwrap_err().to_string().contains("env.tangent_scale = -1 must be in (0, ∞)"));
+    }
+
+    #[test]
+    fn names_are_one_safe_path_component_and_script_options_hold_no_control_characters() {
+        let base = "state_reprs = [\"tangent\"]\naction_reprs = [\"rm\"]\n[[tasks]]\nname = \"direct\"\n";
+        let named = |name: &str| Grid::parse(Path::new("g.toml"), format!("name = {name:?}\n{base}")).map(|_| ()).unwrap_err().to_string();
+        for bad in ["..", ".", "", "a/b", "../x", ".hidden", "sp ace", "tab\tname"] {
+            assert!(named(bad).contains("is not a sweep name"), "{bad:?}: {}", named(bad));
+        }
+        assert!(Grid::parse(Path::new("g.toml"), format!("name = \"paper_direct-2.v1\"\n{base}")).is_ok());
+        let err = |t: &str| parse(&format!("{base}{t}")).unwrap_err().to_string();
+        assert!(err("[backend]\nsbatch_options = [\"--qos=x\\nrm -rf ~\"]").contains("backend.sbatch_options: \"--qos=x\\nrm -rf ~\" holds the control character '\\n'"));
+        assert!(err("[backend]\npartition = \"cpu\\r\"").contains("backend.partition"));
+        assert!(err("[worker]\ncommand = []").contains("worker.command: an empty list"));
+        let empty = parse("results = \"\"\nstate_reprs = [\"tangent\"]\naction_reprs = [\"rm\"]\n[[tasks]]\nname = \"direct\"").unwrap_err().to_string();
+        assert!(empty.contains("results: an empty path"), "{empty}");
+    }
+
+    #[test]
+    fn integer_settings_are_range_checked_without_overflow() {
+        let err = |table: &str, kv: &str| {
+            let t = if table.is_empty() { String::new() } else { format!("[{table}]\n") };
+            parse(&format!("state_reprs = [\"tangent\"]\naction_reprs = [\"tangent\"]\n{t}{kv}\n[[tasks]]\nname = \"direct\""))
+                .unwrap_err()
+                .to_string()
+        };
+        assert!(err("env", "episode_steps = 1000000000000000000").contains("env.episode_steps = 1000000000000000000 is out of range (1 to 100000000)"));
+        assert!(err("algorithm", "n_envs = 1048576").contains("algorithm.n_envs = 1048576 is out of range"));
+        assert!(err("algorithm", "batch_size = 18446744073709551615").contains("algorithm.batch_size"));
+        assert!(err("algorithm", "learning_starts = 10000000000000").contains("algorithm.learning_starts = 10000000000000 is out of range (0 to 1000000000000)"));
+        assert!(err("", "seeds = 9223372036854775807").contains("at most 100000 seeds per task"));
+        assert!(err("", "seeds = [4294967296]").contains("seed 4294967296 is out of range (0 to 4294967295"));
+        assert!(err("algorithm", "net_arch = [0]").contains("a layer of 0 units"));
+        let many = parse("state_reprs = \"all\"\naction_reprs = \"all\"\nseeds = 100000\n[[tasks]]\nname = \"direct\"").unwrap_err().to_string();
+        assert!(many.contains("would make more than 1000000 jobs"), "{many}");
     }
 
     #[test]

@@ -60,10 +60,33 @@ pub enum JobState {
     Done,
 }
 
+/// Write `contents` to `path` through a temporary file beside it, renamed over `path` (atomic: a
+/// crash leaves the old file or the new one). The temporary has a fresh name and is created
+/// exclusively (O_EXCL: an existing file or symlink of that name is never followed or written), and
+/// it is removed again if writing fails (a full disk leaves nothing behind).
 pub fn write_atomic(path: &Path, contents: &[u8]) -> Result<(), StoreError> {
-    let tmp = path.with_extension("tmp");
-    fs::write(&tmp, contents).map_err(io_err(&tmp))?;
-    fs::rename(&tmp, path).map_err(io_err(path))
+    use std::io::Write;
+    use std::sync::atomic::{AtomicU64, Ordering};
+    static COUNTER: AtomicU64 = AtomicU64::new(0);
+    let name = path.file_name().map(|n| n.to_string_lossy().into_owned()).unwrap_or_default();
+    let nanos = std::time::SystemTime::now().duration_since(std::time::UNIX_EPOCH).map(|d| d.subsec_nanos()).unwrap_or(0);
+    for attempt in 0..16 {
+        let unique = format!(".{name}.{}.{}.{nanos}.{attempt}.tmp", std::process::id(), COUNTER.fetch_add(1, Ordering::Relaxed));
+        let tmp = path.with_file_name(unique);
+        let mut file = match fs::OpenOptions::new().write(true).create_new(true).open(&tmp) {
+            Ok(file) => file,
+            Err(e) if e.kind() == io::ErrorKind::AlreadyExists => continue,
+            Err(e) => return Err(StoreError::Io { path: tmp, source: e }),
+        };
+        let written = file.write_all(contents).and_then(|_| file.sync_data());
+        drop(file);
+        if let Err(e) = written.and_then(|_| fs::rename(&tmp, path)) {
+            let _ = fs::remove_file(&tmp);
+            return Err(StoreError::Io { path: path.to_owned(), source: e });
+        }
+        return Ok(());
+    }
+    Err(StoreError::Io { path: path.to_owned(), source: io::Error::new(io::ErrorKind::AlreadyExists, "no free temporary name") })
 }
 
 pub fn state_of(job: &Job, results: &Path) -> Result<JobState, StoreError> {
@@ -315,9 +338,29 @@ pub fn read_sweep(dir: &Path) -> Option<SweepRecord> {
 pub fn load_sweep(dir: &Path) -> Result<Option<SweepRecord>, String> {
     let path = dir.join(SWEEP_FILE);
     let Ok(text) = fs::read_to_string(&path) else { return Ok(None) };
-    serde_json::from_str(&text).map(Some).map_err(|e| {
+    let record: SweepRecord = serde_json::from_str(&text).map_err(|e| {
         format!("{} is not a lierl sweep record ({e}); `lierl run` on the sweep's grid rewrites it", path.display())
-    })
+    })?;
+    // The name becomes a folder of the report's output: checked where it is read, too.
+    check_sweep_name(&record.name).map_err(|e| format!("{}: {e}", path.display()))?;
+    Ok(Some(record))
+}
+
+/// A sweep's name is one path component of a safe character set: letters, digits, `.`, `_` and
+/// `-`, starting with a letter or digit, at most 128 characters (so never `..`, never a path).
+pub fn check_sweep_name(name: &str) -> Result<(), String> {
+    let ok = !name.is_empty()
+        && name.len() <= 128
+        && name.chars().next().is_some_and(|c| c.is_ascii_alphanumeric())
+        && name.chars().all(|c| c.is_ascii_alphanumeric() || matches!(c, '.' | '_' | '-'));
+    if ok {
+        Ok(())
+    } else {
+        Err(format!(
+            "name: {name:?} is not a sweep name: use letters, digits, '.', '_' and '-', starting with a letter or \
+             digit (at most 128 characters; it names a folder)"
+        ))
+    }
 }
 
 /// Folders under a results directory that never hold jobs of the sweep: jobs whose settings changed
@@ -456,4 +499,38 @@ pub fn is_locked(results: &Path) -> Option<LockHolder> {
         return None;
     }
     serde_json::from_str(&fs::read_to_string(&path).ok()?).ok()
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn atomic_writes_never_follow_a_planted_symlink_and_leave_no_temporary() {
+        let dir = tempfile::tempdir().unwrap();
+        let victim = dir.path().join("victim");
+        fs::write(&victim, "keep").unwrap();
+        // The fixed temporary names of before, planted as symlinks to another file.
+        for planted in ["job.tmp", "job.json.tmp", "FAILED.tmp", "sweep.tmp"] {
+            std::os::unix::fs::symlink(&victim, dir.path().join(planted)).unwrap();
+        }
+        for target in ["job.json", "FAILED.json", "sweep.json"] {
+            write_atomic(&dir.path().join(target), b"new").unwrap();
+            assert_eq!(fs::read_to_string(dir.path().join(target)).unwrap(), "new");
+        }
+        assert_eq!(fs::read_to_string(&victim).unwrap(), "keep");
+        let left: Vec<_> = fs::read_dir(dir.path())
+            .unwrap()
+            .map(|e| e.unwrap().file_name().to_string_lossy().into_owned())
+            .filter(|n| n.starts_with('.') && n.ends_with(".tmp"))
+            .collect();
+        assert!(left.is_empty(), "temporaries left: {left:?}");
+        // A write that cannot complete (the target is a directory) removes its temporary.
+        fs::create_dir(dir.path().join("adir")).unwrap();
+        assert!(write_atomic(&dir.path().join("adir"), b"x").is_err());
+        assert!(fs::read_dir(dir.path()).unwrap().all(|e| {
+            let name = e.unwrap().file_name().to_string_lossy().into_owned();
+            !(name.starts_with(".adir.") && name.ends_with(".tmp"))
+        }));
+    }
 }

@@ -313,3 +313,26 @@ fn a_damaged_sweep_record_is_named_not_taken_for_no_sweep() {
     let err = stderr(&out);
     assert!(err.contains("broken/sweep.json is not a lierl sweep record") && err.contains("lierl run"), "{err}");
 }
+
+/// A sweep record's name becomes a folder of the report: one naming a path outside `--out` is
+/// refused where it is read, and two sweeps of one name, which would overwrite each other, too.
+#[test]
+fn sweep_names_that_escape_or_collide_are_refused() {
+    let dir = tempfile::tempdir().unwrap();
+    let results = dir.path().join("results");
+    let sweep = results.join("evil");
+    std::fs::create_dir_all(&sweep).unwrap();
+    std::fs::write(sweep.join("sweep.json"), r#"{"name": "../../victim/x", "grid": "x", "lierl_version": "t"}"#).unwrap();
+    let out = report(&results, &dir.path().join("figures"), &[]);
+    assert_eq!(out.status.code(), Some(2), "{}", stderr(&out));
+    assert!(stderr(&out).contains("evil/sweep.json: name: \"../../victim/x\" is not a sweep name"), "{}", stderr(&out));
+    assert!(!dir.path().join("victim").exists());
+
+    std::fs::write(sweep.join("sweep.json"), r#"{"name": "twin", "grid": "x", "lierl_version": "t"}"#).unwrap();
+    let other = results.join("other");
+    std::fs::create_dir_all(&other).unwrap();
+    std::fs::write(other.join("sweep.json"), r#"{"name": "twin", "grid": "y", "lierl_version": "t"}"#).unwrap();
+    let out = report(&results, &dir.path().join("figures"), &[]);
+    assert_eq!(out.status.code(), Some(2), "{}", stderr(&out));
+    assert!(stderr(&out).contains("are both sweep \"twin\""), "{}", stderr(&out));
+}

@@ -45,6 +45,16 @@ pub fn find_sweeps(input: &Path) -> Result<Vec<(String, PathBuf)>> {
         }
     }
     sweeps.sort();
+    // Each sweep's report goes to OUT/<name>: two sweeps of one name would overwrite each other.
+    if let Some(pair) = sweeps.windows(2).find(|w| w[0].0 == w[1].0) {
+        bail!(
+            "{} and {} are both sweep {:?}: their reports would overwrite each other; report them one at a time \
+             (`lierl report DIR --out OUT`) or rename one sweep (its grid's `name`, then `lierl run`)",
+            pair[0].1.display(),
+            pair[1].1.display(),
+            pair[0].0
+        );
+    }
     if sweeps.is_empty() {
         bail!("no sweep under {} (a sweep's results directory holds {})", input.display(), store::SWEEP_FILE);
     }
