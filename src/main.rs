@@ -523,7 +523,7 @@ async fn follow_slurm(grid: &Grid, watched: Vec<Job>) -> Result<ExitCode, BadInp
                     }
                 }
             }
-            let done = std::fs::read_to_string(dir.join(store::DONE_FILE)).is_ok_and(|d| d.trim() == job.job_id);
+            let done = store::finished(&dir) == store::Finished::Done(job.job_id.clone());
             let gone = !queue.contains_key(&job.job_id);
             if done || gone {
                 let seconds = started.get(&job.job_id).map_or(0.0, |t| t.elapsed().as_secs_f64());

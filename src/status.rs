@@ -83,7 +83,7 @@ pub fn sweep_status(name: &str, results: &Path) -> std::io::Result<SweepStatus> 
     for dir in job_dirs(results)? {
         let Ok(text) = std::fs::read_to_string(dir.join(store::JOB_FILE)) else { continue };
         let Ok(job) = serde_json::from_str::<crate::job::JobHeader>(&text) else { continue };
-        let done = std::fs::read_to_string(dir.join(store::DONE_FILE)).is_ok_and(|d| d.trim() == job.job_id);
+        let done = store::finished(&dir) == store::Finished::Done(job.job_id.clone());
         let running = store::read_running(&dir);
         let failure: Option<Failure> =
             std::fs::read_to_string(dir.join(store::FAILED_FILE)).ok().and_then(|t| serde_json::from_str(&t).ok());

@@ -111,41 +111,102 @@ pub fn state_of(job: &Job, results: &Path) -> Result<JobState, StoreError> {
         };
         return Err(StoreError::Conflict { dir, found, expected: job.job_id.clone(), why });
     }
-    match fs::read_to_string(dir.join(DONE_FILE)) {
-        Ok(done) if done.trim() == job.job_id => match incomplete_results(&dir) {
-            None => return Ok(JobState::Done),
-            Some(problem) => {
-                // A DONE without its metrics is not a result: forget the marker and run it again.
-                let _ = fs::remove_file(dir.join(DONE_FILE));
-                let failure = Failure {
-                    job_id: job.job_id.clone(),
-                    attempts: 0,
-                    exit: format!("corrupt result ({problem}); it runs again"),
-                    stderr_tail: String::new(),
-                };
-                return Ok(JobState::Partial { failure: Some(failure) });
-            }
-        },
+    match finished(&dir) {
+        Finished::Done(id) if id == job.job_id => return Ok(JobState::Done),
+        Finished::Damaged(problem) => {
+            // A DONE without sound metrics is not a result: it runs again (`prepare` clears the
+            // marker when it starts; reading the state changes nothing).
+            let failure = Failure {
+                job_id: job.job_id.clone(),
+                attempts: 0,
+                exit: format!("corrupt result ({problem}); it runs again"),
+                stderr_tail: String::new(),
+            };
+            return Ok(JobState::Partial { failure: Some(failure) });
+        }
         _ => {}
     }
     let failure = fs::read_to_string(dir.join(FAILED_FILE)).ok().and_then(|t| serde_json::from_str(&t).ok());
     Ok(JobState::Partial { failure })
 }
 
-/// What is wrong with a finished job's metrics, if anything: a missing or empty file, or a
-/// result.json that does not parse.
-fn incomplete_results(dir: &Path) -> Option<String> {
+/// Whether a job directory holds a finished result: the one rule that `run`, `plan`, `status` and
+/// `report` all apply.
+#[derive(Debug, Clone, PartialEq)]
+pub enum Finished {
+    /// No `DONE` (or one of another job than `job.json` names: a stale marker): not finished.
+    No,
+    /// `DONE` holds this job id, and the metrics are sound.
+    Done(String),
+    /// `DONE` is there but the metrics are not: what is wrong, naming the file.
+    Damaged(String),
+}
+
+/// The columns of the metrics files that must read as numbers (the report types them so).
+const NUMERIC: [&str; 8] = ["env_steps", "success_rate", "mean_reward", "mean_final_angle", "final_success_rate", "final_mean_reward", "train_seconds", "total_steps"];
+
+/// Apply the finished rule to `dir`: `DONE` holding the id of `job.json` (where there is one), and
+/// every metrics file present, readable and of this job: result.json valid JSON of this job id;
+/// eval.csv and summary.csv with a job_id column, at least one data row, every row of this job id,
+/// as many fields as the header and numbers where numbers belong.
+pub fn finished(dir: &Path) -> Finished {
+    let Ok(done) = fs::read_to_string(dir.join(DONE_FILE)) else { return Finished::No };
+    let id = done.trim().to_string();
+    if let Ok(text) = fs::read_to_string(dir.join(JOB_FILE)) {
+        let named = serde_json::from_str::<serde_json::Value>(&text).ok().and_then(|v| v.get("job_id")?.as_str().map(str::to_string));
+        if named.as_deref() != Some(id.as_str()) {
+            return Finished::No; // a marker left by other settings: this job has not run
+        }
+    }
+    match metrics_problem(dir, &id) {
+        None => Finished::Done(id),
+        Some(problem) => Finished::Damaged(problem),
+    }
+}
+
+fn metrics_problem(dir: &Path, id: &str) -> Option<String> {
     for name in RESULT_FILES {
-        match fs::read(dir.join(name)) {
-            Err(_) => return Some(format!("{name} is missing")),
-            Ok(bytes) if bytes.is_empty() => return Some(format!("{name} is empty")),
-            Ok(bytes) if name.ends_with(".csv") && bytes.iter().filter(|&&b| b == b'\n').count() < 2 => {
-                return Some(format!("{name} has no data rows"))
+        let bytes = match fs::read(dir.join(name)) {
+            Err(e) if e.kind() == io::ErrorKind::NotFound => return Some(format!("{name} is missing")),
+            Err(e) => return Some(format!("{name} cannot be read: {e}")),
+            Ok(bytes) => bytes,
+        };
+        if bytes.is_empty() {
+            return Some(format!("{name} is empty"));
+        }
+        if name.ends_with(".json") {
+            match serde_json::from_slice::<serde_json::Value>(&bytes) {
+                Err(_) => return Some(format!("{name} is not valid JSON")),
+                Ok(v) => match v.get("job_id").and_then(|j| j.as_str()) {
+                    Some(other) if other != id => return Some(format!("{name} is of job {other}, not {id}")),
+                    _ => {}
+                },
             }
-            Ok(bytes) if name.ends_with(".json") && serde_json::from_slice::<serde_json::Value>(&bytes).is_err() => {
-                return Some(format!("{name} is not valid JSON"))
+            continue;
+        }
+        let Ok(text) = std::str::from_utf8(&bytes) else { return Some(format!("{name} is not UTF-8 text")) };
+        let mut lines = text.lines();
+        let header: Vec<&str> = lines.next().unwrap_or_default().split(',').collect();
+        let Some(id_column) = header.iter().position(|h| *h == "job_id") else {
+            return Some(format!("{name} has no job_id column"));
+        };
+        let numeric: Vec<usize> = header.iter().enumerate().filter(|(_, h)| NUMERIC.contains(h)).map(|(i, _)| i).collect();
+        let mut rows = 0;
+        for (k, line) in lines.enumerate() {
+            let fields: Vec<&str> = line.split(',').collect();
+            if fields.len() != header.len() {
+                return Some(format!("{name} line {}: {} fields, the header has {}", k + 2, fields.len(), header.len()));
             }
-            Ok(_) => {}
+            if fields[id_column] != id {
+                return Some(format!("{name} line {}: a row of job {}, not {id}", k + 2, fields[id_column]));
+            }
+            if let Some(&i) = numeric.iter().find(|&&i| fields[i].parse::<f64>().is_err()) {
+                return Some(format!("{name} line {}: {} = {:?} is not a number", k + 2, header[i], fields[i]));
+            }
+            rows += 1;
+        }
+        if rows == 0 {
+            return Some(format!("{name} has no data rows"));
         }
     }
     None
@@ -155,6 +216,10 @@ fn incomplete_results(dir: &Path) -> Option<String> {
 pub fn prepare(job: &Job, results: &Path) -> Result<PathBuf, StoreError> {
     let dir = job.dir(results);
     fs::create_dir_all(&dir).map_err(io_err(&dir))?;
+    // The job is about to (re)run: a marker of a damaged result goes now, not when it is read.
+    if matches!(finished(&dir), Finished::Damaged(_)) {
+        let _ = fs::remove_file(dir.join(DONE_FILE));
+    }
     let path = dir.join(JOB_FILE);
     if !path.exists() {
         let text = serde_json::to_string_pretty(job).expect("a job serialises") + "\n";
@@ -369,6 +434,8 @@ pub const NOT_JOBS: [&str; 3] = ["replaced", "checkpoint", "slurm"];
 
 /// Every job directory (one holding a job file or a DONE marker) under `root`, at any depth, sorted.
 pub fn job_dirs(root: &Path) -> Result<Vec<PathBuf>, StoreError> {
+    let mut seen = std::collections::HashSet::new();
+    seen.insert(fs::canonicalize(root).unwrap_or_else(|_| root.to_owned()));
     let mut found = Vec::new();
     let mut stack = vec![root.to_owned()];
     while let Some(dir) = stack.pop() {
@@ -377,8 +444,15 @@ pub fn job_dirs(root: &Path) -> Result<Vec<PathBuf>, StoreError> {
         for entry in entries {
             let entry = entry.map_err(io_err(&dir))?;
             let path = entry.path();
-            if entry.file_type().map_err(io_err(&path))?.is_dir() {
-                if !entry.file_name().to_str().is_some_and(|n| NOT_JOBS.contains(&n)) {
+            // Symlinked directories are followed (as `run` and `plan` do, reaching a job by its
+            // path), once each: a link back up the tree is not walked twice.
+            let is_dir = match entry.file_type().map_err(io_err(&path))? {
+                t if t.is_symlink() => fs::metadata(&path).is_ok_and(|m| m.is_dir()),
+                t => t.is_dir(),
+            };
+            if is_dir {
+                let canonical = fs::canonicalize(&path).unwrap_or_else(|_| path.clone());
+                if !entry.file_name().to_str().is_some_and(|n| NOT_JOBS.contains(&n)) && seen.insert(canonical) {
                     stack.push(path);
                 }
             } else if entry.file_name() == JOB_FILE || entry.file_name() == DONE_FILE {
@@ -393,9 +467,9 @@ pub fn job_dirs(root: &Path) -> Result<Vec<PathBuf>, StoreError> {
     Ok(found)
 }
 
-/// Every job directory under `root` with a DONE marker, sorted.
+/// Every finished job directory under `root` (the `finished` rule), sorted.
 pub fn finished_job_dirs(root: &Path) -> Result<Vec<PathBuf>, StoreError> {
-    Ok(job_dirs(root)?.into_iter().filter(|d| d.join(DONE_FILE).is_file()).collect())
+    Ok(job_dirs(root)?.into_iter().filter(|d| matches!(finished(d), Finished::Done(_))).collect())
 }
 
 /// Seconds since the Unix epoch as an RFC 3339 UTC timestamp ("2026-12-12T19:03:46Z").

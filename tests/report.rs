@@ -295,11 +295,27 @@ fn a_damaged_metrics_file_is_named() {
     let text = std::fs::read_to_string(&bad).unwrap();
     let header = text.lines().next().unwrap();
     assert!(header.starts_with("job_id,task,state_repr,action_repr,seed,env_steps,success_rate,"), "{header}");
-    std::fs::write(&bad, format!("{header}\n0123456789abcdef,direct,tangent,quat,1,64,oops,0,1,2\n")).unwrap();
-    let out = report(&results, &dir.path().join("figures"), &[]);
-    assert!(!out.status.success(), "a damaged file must fail the report");
-    let err = stderr(&out);
-    assert!(err.contains("direct/tangent/quat/seed-1/eval.csv") && err.contains("delete its job directory"), "{err}");
+    let id = std::fs::read_to_string(bad.with_file_name("DONE")).unwrap().trim().to_string();
+    // Garbage where a number belongs, then rows of another job, then no rows: each time the job is
+    // skipped and named, and the rest of the sweep is reported.
+    for (body, why) in [
+        (format!("{header}\n{id},direct,tangent,quat,1,64,oops,0,1,2\n"), "is not a number"),
+        (format!("{header}\n0123456789abcdef,direct,tangent,quat,1,64,0.5,0,1,2\n"), "a row of job 0123456789abcdef"),
+        (format!("{header}\n"), "eval.csv has no data rows"),
+    ] {
+        std::fs::write(&bad, body).unwrap();
+        let figures = dir.path().join("figures");
+        let out = report(&results, &figures, &[]);
+        assert!(out.status.success(), "{}", stderr(&out));
+        let err = stderr(&out);
+        assert!(err.contains("1 damaged") && err.contains("direct/tangent/quat/seed-1: ") && err.contains(why), "{err}");
+        let jobs = read_csv(&figures.join("damaged/jobs.csv"));
+        assert!(!jobs.iter().any(|r| r["job_id"] == id), "the damaged job is not reported");
+        // `plan` reads it as a corrupt result to run again, and changes nothing.
+        let plan = lierl().arg("plan").arg(results.join("grid.toml")).arg("--results").arg(&results).output().unwrap();
+        assert!(String::from_utf8_lossy(&plan.stdout).contains("corrupt result"), "{}", String::from_utf8_lossy(&plan.stdout));
+        assert!(bad.with_file_name("DONE").exists(), "plan is read-only");
+    }
 }
 
 #[test]

@@ -176,26 +176,31 @@ pub struct JobScan {
     pub unfinished: usize,
     /// Not finished, with a `FAILED.json` beside them.
     pub failed: usize,
+    /// A `DONE` beside metrics that are not sound (the directory and what is wrong): skipped.
+    pub damaged: Vec<String>,
 }
 
 impl JobScan {
     pub fn skipped(&self) -> usize {
-        self.unfinished + self.failed
+        self.unfinished + self.failed + self.damaged.len()
     }
 
     /// "read 10 finished job(s), skipped 2 (1 running or interrupted, 1 failed)".
     pub fn describe(&self) -> String {
         let mut text = format!("read {} finished job(s), skipped {}", self.finished.len(), self.skipped());
         if self.skipped() > 0 {
-            text.push_str(&format!(" ({} running or interrupted, {} failed)", self.unfinished, self.failed));
+            text.push_str(&format!(" ({} running or interrupted, {} failed", self.unfinished, self.failed));
+            if !self.damaged.is_empty() {
+                text.push_str(&format!(
+                    ", {} damaged: {}; `lierl run` the grid to redo them",
+                    self.damaged.len(),
+                    self.damaged.join("; ")
+                ));
+            }
+            text.push(')');
         }
         text
     }
-}
-
-fn job_id_in(path: &Path) -> Option<String> {
-    let value: serde_json::Value = serde_json::from_str(&fs::read_to_string(path).ok()?).ok()?;
-    value.get("job_id")?.as_str().map(str::to_string)
 }
 
 /// Walk a sweep's results directory for job directories (those with a job file or a `DONE`).
@@ -204,15 +209,12 @@ pub fn scan_jobs(sweep_dir: &Path) -> Result<JobScan> {
     for dir in store::job_dirs(sweep_dir)? {
         // As `store::state_of`: only a DONE holding the job's id counts (a stale DONE from other
         // settings does not); the worker writes it after its metrics, so those are complete.
-        let done = fs::read_to_string(dir.join(store::DONE_FILE)).ok().map(|t| t.trim().to_string());
-        let finished = match (done, job_id_in(&dir.join(store::JOB_FILE))) {
-            (Some(done), Some(id)) => done == id,
-            (Some(_), None) => true, // a results directory without job files: trust the marker
-            (None, _) => false,
-        } && dir.join("summary.csv").is_file()
-            && dir.join("eval.csv").is_file();
-        if finished {
+        // The store's one rule (`store::finished`): DONE of this job, metrics sound and of this job.
+        let state = store::finished(&dir);
+        if let store::Finished::Done(_) = state {
             scan.finished.push(dir);
+        } else if let store::Finished::Damaged(problem) = state {
+            scan.damaged.push(format!("{}: {problem}", dir.display()));
         } else if dir.join(store::FAILED_FILE).is_file() {
             scan.failed += 1;
         } else {
