@@ -7,6 +7,7 @@ use std::process::ExitCode;
 use std::time::Duration;
 
 use anyhow::{Context, Result};
+use clap::builder::TypedValueParser as _;
 use clap::{Args, Parser, Subcommand};
 
 use lierl::grid::Grid;
@@ -58,10 +59,10 @@ struct RunArgs {
     #[arg(long)]
     results: Option<PathBuf>,
     /// Number of parallel workers (default: ⌊cores / cores-per-worker⌋, at least 1).
-    #[arg(long)]
+    #[arg(long, value_parser = clap::value_parser!(u32).range(1..=4096).map(|v| v as usize))]
     workers: Option<usize>,
     /// Cores pinned to each worker.
-    #[arg(long, default_value_t = 2)]
+    #[arg(long, default_value_t = 2, value_parser = clap::value_parser!(u32).range(1..=4096).map(|v| v as usize))]
     cores_per_worker: usize,
     /// How often a crashed job is started again before it counts as failed.
     #[arg(long, default_value_t = 1)]
@@ -73,7 +74,7 @@ struct RunArgs {
     #[arg(long)]
     keep_going: bool,
     /// Per-job wall-clock limit in seconds.
-    #[arg(long)]
+    #[arg(long, value_parser = clap::value_parser!(u64).range(1..))]
     timeout: Option<u64>,
     /// Move job directories whose settings changed under RESULTS/replaced/ and run the new settings.
     #[arg(long)]
@@ -93,7 +94,10 @@ struct RunArgs {
 #[derive(Args)]
 struct CancelArgs {
     /// The grid file, or the sweep's results directory.
-    input: PathBuf,
+    input: Option<PathBuf>,
+    /// The sweep's results directory (as for `run`, `plan`, `status` and `report`).
+    #[arg(long)]
+    results: Option<PathBuf>,
 }
 
 #[derive(Args)]
@@ -102,10 +106,10 @@ struct PlanArgs {
     #[arg(long)]
     results: Option<PathBuf>,
     /// Workers to assume for the estimate (default: as `lierl run` would start).
-    #[arg(long)]
+    #[arg(long, value_parser = clap::value_parser!(u32).range(1..=4096).map(|v| v as usize))]
     workers: Option<usize>,
     /// Cores per worker to assume for the estimate.
-    #[arg(long, default_value_t = 2)]
+    #[arg(long, default_value_t = 2, value_parser = clap::value_parser!(u32).range(1..=4096).map(|v| v as usize))]
     cores_per_worker: usize,
     /// Print the job table as JSON (for scripts).
     #[arg(long)]
@@ -117,6 +121,9 @@ struct StatusArgs {
     /// A sweep's results directory, a directory of sweeps, or a grid file (default: results).
     #[arg(default_value = "results")]
     input: PathBuf,
+    /// The results directory (as for `run` and `plan`; overrides INPUT).
+    #[arg(long)]
+    results: Option<PathBuf>,
     /// Print as JSON (for scripts).
     #[arg(long)]
     json: bool,
@@ -127,6 +134,9 @@ struct ReportArgs {
     /// A sweep's results directory, a directory of sweeps, or a grid file (default: results).
     #[arg(default_value = "results")]
     input: PathBuf,
+    /// The results directory (as for `run` and `plan`; overrides INPUT).
+    #[arg(long)]
+    results: Option<PathBuf>,
     /// Where the figures and tables go (one folder per sweep).
     #[arg(long, default_value = "figures")]
     out: PathBuf,
@@ -254,7 +264,9 @@ fn plan(args: PlanArgs) -> Result<ExitCode, BadInput> {
 }
 
 fn status(args: StatusArgs) -> Result<ExitCode, BadInput> {
-    let input = if args.input.extension().is_some_and(|e| e == "toml") {
+    let input = if let Some(results) = args.results {
+        results
+    } else if args.input.extension().is_some_and(|e| e == "toml") {
         load_grid(&args.input, None)?.results
     } else {
         args.input
@@ -311,6 +323,11 @@ fn status(args: StatusArgs) -> Result<ExitCode, BadInput> {
 
 async fn run(args: RunArgs) -> Result<ExitCode, BadInput> {
     let grid = load_grid(&args.grid, args.results)?;
+    let backend = args.backend.clone().or_else(|| grid.backend.name.clone()).unwrap_or_else(|| "local".into());
+    if args.wait && backend != "slurm" {
+        // Refused before anything is written (no results directory, no lock file).
+        return Err(BadInput(anyhow::anyhow!("--wait is for --backend slurm (the local backend always waits)")));
+    }
     // Held until this function returns; a second `lierl run` on the same results is refused.
     let _lock = store::lock(&grid.results).map_err(|e| BadInput(anyhow::anyhow!(e)))?;
     let states = classify_or_set_aside(&grid, args.set_aside_changed)?;
@@ -329,12 +346,8 @@ async fn run(args: RunArgs) -> Result<ExitCode, BadInput> {
         Some(c) if !c.is_empty() => c.clone(),
         _ => vec![python(args.python.clone()).to_string_lossy().into_owned(), "-m".into(), "lierl_worker".into(), "run".into()],
     };
-    let backend = args.backend.clone().or_else(|| grid.backend.name.clone()).unwrap_or_else(|| "local".into());
     if backend == "slurm" {
         return run_slurm(&grid, todo, &command, args.wait, &provenance).await;
-    }
-    if args.wait {
-        return Err(BadInput(anyhow::anyhow!("--wait is for --backend slurm (the local backend always waits)")));
     }
     if todo.is_empty() {
         eprintln!("nothing to run");
@@ -400,7 +413,9 @@ async fn run(args: RunArgs) -> Result<ExitCode, BadInput> {
 }
 
 fn report(args: ReportArgs) -> Result<ExitCode, BadInput> {
-    let input = if args.input.extension().is_some_and(|e| e == "toml") {
+    let input = if let Some(results) = args.results {
+        results
+    } else if args.input.extension().is_some_and(|e| e == "toml") {
         load_grid(&args.input, None)?.results
     } else {
         args.input
@@ -583,7 +598,12 @@ async fn follow_slurm(grid: &Grid, watched: Vec<Job>) -> Result<ExitCode, BadInp
 }
 
 fn cancel(args: CancelArgs) -> Result<ExitCode, BadInput> {
-    let results = if args.input.extension().is_some_and(|e| e == "toml") { load_grid(&args.input, None)?.results } else { args.input };
+    let results = match (args.results, args.input) {
+        (Some(results), _) => results,
+        (None, Some(input)) if input.extension().is_some_and(|e| e == "toml") => load_grid(&input, None)?.results,
+        (None, Some(input)) => input,
+        (None, None) => return Err(BadInput(anyhow::anyhow!("give the grid file or the sweep's results directory (or --results DIR)"))),
+    };
     if lierl::slurm::submissions(&results).map_err(BadInput)?.is_empty() {
         return Err(BadInput(anyhow::anyhow!(
             "{} has no Slurm submissions (only sweeps run with --backend slurm can be cancelled; stop a local `lierl run` with Ctrl-C)",

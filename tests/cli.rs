@@ -389,3 +389,31 @@ fn worker_output_that_is_not_utf8_is_kept_and_read_on() {
     assert!(tail.contains("fatal: \u{fffd} boom") && tail.contains("caf\u{fffd}"), "{}", &tail[tail.len().saturating_sub(300)..]);
     assert!(tail.len() <= 30 * (lierl::scheduler::MAX_LINE_BYTES + 1), "the tail is capped: {} bytes", tail.len());
 }
+
+/// Every subcommand names the results the same way (`--results DIR`), and nonsense flags are
+/// refused before anything is written.
+#[test]
+fn results_flag_everywhere_and_flag_ranges() {
+    let dir = tempfile::tempdir().unwrap();
+    let grid = fake_grid(dir.path(), "flags", TWO_BY_TWO);
+    let results = dir.path().join("elsewhere");
+    assert!(lierl().arg("run").arg(&grid).arg("--results").arg(&results).output().unwrap().status.success());
+    let status = lierl().arg("status").arg("--results").arg(&results).output().unwrap();
+    assert!(status.status.success(), "{}", stderr(&status));
+    assert!(String::from_utf8_lossy(&status.stdout).contains("4 done"), "{}", String::from_utf8_lossy(&status.stdout));
+    let figures = dir.path().join("figures");
+    let report = lierl().arg("report").arg("--results").arg(&results).arg("--out").arg(&figures).output().unwrap();
+    assert!(report.status.success(), "{}", stderr(&report));
+    assert!(figures.join("flags/cells.csv").exists());
+    let plan = lierl().arg("plan").arg(&grid).arg("--results").arg(&results).output().unwrap();
+    assert!(stderr(&plan).contains("4 done") || String::from_utf8_lossy(&plan.stdout).contains("4 done"));
+    let cancel = lierl().arg("cancel").arg("--results").arg(&results).output().unwrap();
+    assert!(!stderr(&cancel).contains("unexpected argument"), "{}", stderr(&cancel));
+
+    let fresh = dir.path().join("never");
+    for flags in [&["--cores-per-worker", "0"][..], &["--timeout", "0"], &["--workers", "0"], &["--wait"]] {
+        let out = lierl().arg("run").arg(&grid).arg("--results").arg(&fresh).args(flags).output().unwrap();
+        assert_eq!(out.status.code(), Some(2), "{flags:?}: {}", stderr(&out));
+        assert!(!fresh.exists(), "{flags:?} wrote {}", fresh.display());
+    }
+}
