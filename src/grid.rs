@@ -299,6 +299,93 @@ pub fn task_defaults(task: &str) -> (u64, Algorithm, Env, Eval) {
     (total_steps, algorithm, env, Eval { every: 6400, episodes: 160, at_start: true, after_training: true })
 }
 
+/// The byte span of the value at `path` (keys; a number indexes an array of tables) in the grid's
+/// source, if it is written there.
+fn span_of(source: &str, path: &[&str]) -> Option<std::ops::Range<usize>> {
+    let doc = toml::de::DeTable::parse(source).ok()?;
+    let mut table = doc.get_ref();
+    let mut value: Option<&toml::Spanned<toml::de::DeValue>> = None;
+    for (n, segment) in path.iter().enumerate() {
+        if let Some(v) = value {
+            match v.get_ref() {
+                toml::de::DeValue::Table(t) => table = t,
+                toml::de::DeValue::Array(items) => {
+                    let item = items.get(segment.parse::<usize>().ok()?)?;
+                    match item.get_ref() {
+                        toml::de::DeValue::Table(t) => {
+                            table = t;
+                            value = None;
+                            if n + 1 == path.len() {
+                                return Some(item.span());
+                            }
+                            continue;
+                        }
+                        _ => return Some(item.span()),
+                    }
+                }
+                _ => return None,
+            }
+        }
+        value = Some(table.iter().find(|(k, _)| k.get_ref().as_ref() == *segment).map(|(_, v)| v)?);
+    }
+    value.map(|v| v.span())
+}
+
+/// "line L, column C" of a byte offset (both from 1; columns in characters).
+fn line_column(source: &str, offset: usize) -> String {
+    let before = &source[..offset.min(source.len())];
+    let line = before.matches('\n').count() + 1;
+    let column = before.rsplit('\n').next().map_or(0, |l| l.chars().count()) + 1;
+    format!("line {line}, column {column}")
+}
+
+/// The field a check's message is about: its leading `a.b.c` (before " =", ":" or " ").
+fn field_of(message: &str) -> &str {
+    let end = message.find([' ', ':', '=']).unwrap_or(message.len());
+    &message[..end]
+}
+
+/// A semantic error of `[[tasks]]` entry `i`, located at the value it is about: in the entry itself
+/// when it sets that field, else in the grid's top level (or its `[algorithm]`, `[env]`, ...
+/// table); a value that is a default or derived is named without a line.
+fn locate_task_error(source: &str, i: usize, task: &str, message: String) -> String {
+    let field = field_of(&message);
+    let keys: Vec<&str> = field.split('.').filter(|k| !k.is_empty()).collect();
+    let index = i.to_string();
+    let in_task: Vec<&str> = ["tasks", index.as_str()].into_iter().chain(keys.iter().copied()).collect();
+    let table = |keys: &[&str]| match keys {
+        [table, _, ..] => format!("[{table}]"),
+        _ => "the top level".to_string(),
+    };
+    if let Some(span) = (!keys.is_empty()).then(|| span_of(source, &in_task)).flatten() {
+        let where_ = match keys.len() {
+            1 => String::new(),
+            _ => format!(", [tasks.{}]", keys[0]),
+        };
+        return format!("{} (in [[tasks]] entry {} \"{task}\"{where_}): {message}", line_column(source, span.start), i + 1);
+    }
+    if let Some(span) = (!keys.is_empty()).then(|| span_of(source, &keys)).flatten() {
+        return format!(
+            "{} (in {}, for [[tasks]] entry {} \"{task}\"): {message}",
+            line_column(source, span.start),
+            table(&keys),
+            i + 1
+        );
+    }
+    format!("[[tasks]] entry {} \"{task}\" (tasks[{i}]): {message}", i + 1)
+}
+
+/// A semantic error of the `k`-th `[[include]]` or `[[exclude]]` rule, located at its value.
+fn locate_in_array(source: &str, array: &str, k: usize, message: String) -> String {
+    let field = field_of(&message).to_string();
+    let index = k.to_string();
+    let span = span_of(source, &[array, index.as_str(), field.as_str()]).or_else(|| span_of(source, &[array, index.as_str()]));
+    match span {
+        Some(span) => format!("{} (in [[{array}]] rule {}): {message}", line_column(source, span.start), k + 1),
+        None => format!("{array}[{k}]: {message}"),
+    }
+}
+
 macro_rules! apply {
     ($target:expr, $over:expr, [$($field:ident),*]) => {
         $( if let Some(v) = &$over.$field { $target.$field = v.clone(); } )*
@@ -524,7 +611,7 @@ impl Grid {
             return Err(invalid("no [[tasks]]: add at least one, e.g. [[tasks]] name = \"direct\"".into()));
         }
         for (k, rule) in file.include.iter().enumerate() {
-            let at = |m: String| invalid(format!("include[{k}]: {m}"));
+            let at = |m: String| invalid(locate_in_array(&source, "include", k, m));
             if !file.tasks.iter().any(|t| t.name == rule.task) {
                 return Err(at(format!("task \"{}\" has no [[tasks]] entry", rule.task)));
             }
@@ -532,7 +619,7 @@ impl Grid {
             expand_names("action_repr", &Names::List(vec![rule.action_repr.clone()]), &ACTION_REPRS).map_err(at)?;
         }
         for (k, rule) in file.exclude.iter().enumerate() {
-            let at = |m: String| invalid(format!("exclude[{k}]: {m}"));
+            let at = |m: String| invalid(locate_in_array(&source, "exclude", k, m));
             if rule.task.is_none() && rule.state_repr.is_none() && rule.action_repr.is_none() && rule.seed.is_none() {
                 return Err(at("an empty rule would exclude every job; give task, state_repr, action_repr or seed".into()));
             }
@@ -551,7 +638,7 @@ impl Grid {
         let mut jobs = Vec::new();
         let mut seen: BTreeMap<String, (usize, String)> = BTreeMap::new();
         for (i, task) in file.tasks.iter().enumerate() {
-            let at = |m: String| invalid(format!("tasks[{i}] ({}): {m}", task.name));
+            let at = |m: String| invalid(locate_task_error(&source, i, &task.name, m));
             if !TASKS.contains(&task.name.as_str()) {
                 return Err(at(format!("unknown task (known: {})", TASKS.join(", "))));
             }
@@ -876,6 +963,19 @@ mod tests {
         assert!(err("[worker]\ncommand = []").contains("worker.command: an empty list"));
         let empty = parse("results = \"\"\nstate_reprs = [\"tangent\"]\naction_reprs = [\"rm\"]\n[[tasks]]\nname = \"direct\"").unwrap_err().to_string();
         assert!(empty.contains("results: an empty path"), "{empty}");
+    }
+
+    #[test]
+    fn semantic_errors_name_the_line_column_and_table_of_the_value() {
+        let err = |text: &str| Grid::parse(Path::new("g.toml"), text.into()).unwrap_err().to_string();
+        let top = err("name = \"loc\"\nstate_reprs = [\"tangent\", \"tangnet\"]\naction_reprs = [\"tangent\"]\n[[tasks]]\nname = \"direct\"\n");
+        assert!(top.contains("g.toml: line 2, column 15 (in the top level, for [[tasks]] entry 1 \"direct\"): state_reprs: unknown representation \"tangnet\""), "{top}");
+        let table = err("name = \"loc\"\nstate_reprs = [\"tangent\"]\naction_reprs = [\"tangent\"]\n[[tasks]]\nname = \"direct\"\n[[tasks]]\nname = \"arm\"\n[tasks.algorithm]\ngamma = 1.5\n");
+        assert!(table.contains("line 9, column 9 (in [[tasks]] entry 2 \"arm\", [tasks.algorithm]): algorithm.gamma = 1.5 must be in (0, 1)"), "{table}");
+        let shared = err("name = \"loc\"\nstate_reprs = [\"tangent\"]\naction_reprs = [\"tangent\"]\n[algorithm]\ntau = 7.0\n[[tasks]]\nname = \"direct\"\n");
+        assert!(shared.contains("line 5, column 7 (in [algorithm], for [[tasks]] entry 1 \"direct\"): algorithm.tau = 7"), "{shared}");
+        let rule = err("name = \"loc\"\nstate_reprs = [\"tangent\"]\naction_reprs = [\"tangent\"]\n[[exclude]]\nstate_repr = \"rot6\"\n[[tasks]]\nname = \"direct\"\n");
+        assert!(rule.contains("line 5, column 14 (in [[exclude]] rule 1): state_repr: unknown representation \"rot6\""), "{rule}");
     }
 
     #[test]
