@@ -154,3 +154,14 @@ def test_tangent_to_quat_gives_w_nonnegative_up_to_pi_and_exps_sign_beyond():
     beyond = lo.to_quat(axis * 4.0, "tangent")
     np.testing.assert_allclose(beyond[3], np.cos(2.0))  # < 0, as documented
     assert lo.distance(beyond, Rotation.from_rotvec(axis * 4.0).as_quat()) < 1e-12
+
+
+def test_angles_beyond_any_precision_are_a_clear_error_not_a_nan():
+    with pytest.raises(ValueError, match=r"holds the angle 7.9\d*e\+307 rad at flat index 2: beyond ±1e12 rad"):
+        lo.to_quat(np.array([1.0, 0.5, -7.9e307]), "euler", observation=True)
+    with pytest.raises(ValueError, match="tangent input holds the angle"):
+        lo.exp(np.array([[0.0, 1e13, 0.0]]))
+    with pytest.raises(ValueError, match="action input holds the angle"):
+        lo.apply_action(quats(1), np.array([[1e300, 0.0, 0.0]]), "rm", max_angle=0.3)
+    # Large but meaningful angles are read (reduced by the trigonometric functions).
+    np.testing.assert_allclose(lo.distance(lo.exp(np.array([[2 * np.pi * 1000, 0, 0]])), np.array([[0, 0, 0, 1.0]])), 0, atol=1e-9)

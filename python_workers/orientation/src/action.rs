@@ -44,6 +44,12 @@ pub const EULER_ACTION_SCALE: [f64; 3] = repr::EULER_OBS_SCALE;
 pub const DEFAULT_TANGENT_SCALE: f64 = std::f64::consts::PI / 1.732_050_807_568_877_2;
 
 impl ActionRepresentation {
+    /// Whether the action's numbers are angles (tangent, euler, rm): read only up to
+    /// `error::MAX_ANGLE_VALUE`.
+    pub fn is_angles(self) -> bool {
+        matches!(self, ActionRepresentation::Tangent | ActionRepresentation::Euler | ActionRepresentation::Rm)
+    }
+
     pub const ALL: [ActionRepresentation; 7] = [
         ActionRepresentation::Tangent,
         ActionRepresentation::Matrix,

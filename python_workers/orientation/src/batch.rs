@@ -3,7 +3,7 @@
 //! of n items of size d has length n·d and the caller provides an output buffer of the right size.
 
 use crate::action::{self, ActionRepresentation};
-use crate::error::{check_finite, Error};
+use crate::error::{check_angles, check_finite, Error};
 use crate::project;
 use crate::quat::Quat;
 use crate::repr::{self, Encoding, Representation};
@@ -61,6 +61,9 @@ pub fn to_quat(
 ) -> Result<(), Error> {
     let d = repr.size();
     check_io("input", x, d, out, 4)?;
+    if repr.is_angles() {
+        check_angles("input", x)?;
+    }
     for (xi, oi) in x.chunks_exact(d).zip(out.chunks_exact_mut(4)) {
         oi.copy_from_slice(&repr::to_quat(repr, enc, xi));
     }
@@ -92,6 +95,9 @@ pub fn convert(
 ) -> Result<(), Error> {
     let (ds, dd) = (src.size(), dst.size());
     check_io("input", x, ds, out, dd)?;
+    if src.is_angles() {
+        check_angles("input", x)?;
+    }
     for (xi, oi) in x.chunks_exact(ds).zip(out.chunks_exact_mut(dd)) {
         repr::from_quat(dst, enc, &repr::to_quat(src, enc, xi), oi);
     }
@@ -101,6 +107,7 @@ pub fn convert(
 /// Exp of rotation vectors (n·3) → quaternions (n·4), w ≥ 0 for ‖τ‖ ≤ π (w = cos(‖τ‖/2) beyond).
 pub fn exp(tau: &[f64], out: &mut [f64]) -> Result<(), Error> {
     check_io("tangent input", tau, 3, out, 4)?;
+    check_angles("tangent input", tau)?;
     for (t, o) in tau.chunks_exact(3).zip(out.chunks_exact_mut(4)) {
         o.copy_from_slice(&so3::exp(&[t[0], t[1], t[2]]));
     }
@@ -145,6 +152,7 @@ pub fn oplus(q: &[f64], tau: &[f64], out: &mut [f64]) -> Result<(), Error> {
     let n = check_io("quaternion input", q, 4, out, 4)?;
     check_same(n, items("tangent input", tau.len(), 3)?)?;
     check_finite("tangent input", tau)?;
+    check_angles("tangent input", tau)?;
     for ((qi, ti), o) in q
         .chunks_exact(4)
         .zip(tau.chunks_exact(3))
@@ -189,6 +197,9 @@ pub fn distance(q1: &[f64], q2: &[f64], out: &mut [f64]) -> Result<(), Error> {
 pub fn project(repr: Representation, raw: &[f64], out: &mut [f64]) -> Result<(), Error> {
     let d = repr.size();
     check_io("raw input", raw, d, out, d)?;
+    if repr.is_angles() {
+        check_angles("raw input", raw)?;
+    }
     for (xi, oi) in raw.chunks_exact(d).zip(out.chunks_exact_mut(d)) {
         project::project(repr, xi, oi);
     }
@@ -209,6 +220,9 @@ pub fn apply_action(
     let n = check_io("state quaternion input", q, 4, out, 4)?;
     check_same(n, items("action input", a.len(), d)?)?;
     check_finite("action input", a)?;
+    if repr.is_angles() {
+        check_angles("action input", a)?;
+    }
     for ((qi, ai), o) in q
         .chunks_exact(4)
         .zip(a.chunks_exact(d))

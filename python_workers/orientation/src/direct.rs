@@ -293,6 +293,11 @@ impl DirectBatch {
                 index,
             });
         }
+        if self.params.action_repr.is_angles() {
+            if let Some(index) = actions.iter().position(|a| (*a).into().abs() > crate::error::MAX_ANGLE_VALUE) {
+                return Err(Error::AngleTooLarge { what: "action input", index, value: actions[index].into() });
+            }
+        }
         out.observations.check(n, d, "observation buffer")?;
         out.terminal.check(n, d, "terminal observation buffer")?;
         check_len("reward buffer", out.reward.len(), n, 1)?;

@@ -21,6 +21,8 @@ pub enum Error {
     BatchMismatch { first: usize, second: usize },
     /// An input value that is NaN or infinite; `index` is the position in the flat buffer.
     NonFinite { what: &'static str, index: usize },
+    /// An angle (radians) so large that its float has no precision left (|x| > `MAX_ANGLE_VALUE`).
+    AngleTooLarge { what: &'static str, index: usize, value: f64 },
     /// A scalar parameter outside its domain.
     BadParameter {
         name: &'static str,
@@ -53,6 +55,11 @@ impl fmt::Display for Error {
             Error::NonFinite { what, index } => {
                 write!(f, "{what} contains a non-finite value (NaN or infinity) at flat index {index}")
             }
+            Error::AngleTooLarge { what, index, value } => write!(
+                f,
+                "{what} holds the angle {value:e} rad at flat index {index}: beyond ±{MAX_ANGLE_VALUE:e} rad a float \
+                 cannot tell one turn from the next (reduce it modulo 2π first)"
+            ),
             Error::BadParameter { name, value, requirement } => {
                 write!(f, "{name} = {value} is invalid: it must be {requirement}")
             }
@@ -70,4 +77,16 @@ pub(crate) fn check_finite(what: &'static str, values: &[f64]) -> Result<(), Err
     }
     let index = values.iter().position(|v| !v.is_finite()).unwrap_or(0);
     Err(Error::NonFinite { what, index })
+}
+
+/// The largest angle value (radians) the crate reads: beyond it the spacing of f64 exceeds a turn's
+/// thousandth, so the angle means nothing.
+pub const MAX_ANGLE_VALUE: f64 = 1e12;
+
+/// Fails with `Error::AngleTooLarge` at the first value of `values` beyond ±`MAX_ANGLE_VALUE`.
+pub(crate) fn check_angles(what: &'static str, values: &[f64]) -> Result<(), Error> {
+    match values.iter().position(|v| v.abs() > MAX_ANGLE_VALUE) {
+        None => Ok(()),
+        Some(index) => Err(Error::AngleTooLarge { what, index, value: values[index] }),
+    }
 }

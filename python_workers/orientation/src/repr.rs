@@ -40,6 +40,12 @@ pub const REPRESENTATION_NAMES: &[&str] =
     &["tangent", "matrix", "r6", "quat", "quat_plus", "euler"];
 
 impl Representation {
+    /// Whether the representation's numbers are angles in radians (tangent, euler): unbounded
+    /// values, read only up to `error::MAX_ANGLE_VALUE`.
+    pub fn is_angles(self) -> bool {
+        matches!(self, Representation::Tangent | Representation::Euler)
+    }
+
     pub const ALL: [Representation; 6] = [
         Representation::Tangent,
         Representation::Matrix,

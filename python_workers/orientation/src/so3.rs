@@ -53,8 +53,9 @@ pub fn exp(tau: &Vec3) -> Quat {
 /// Log: unit quaternion → rotation vector with ‖τ‖ ∈ [0, π] (the short way).
 pub fn log(q: &Quat) -> Vec3 {
     // Log is invariant to the scale of q (both branches below depend on v/w or atan2(n, w)·v/n
-    // only), so only the sign needs fixing.
-    let q = quat::canonical(q);
+    // only), so only the sign needs fixing; a length far from 1 (subnormal, 1e300) is normalised
+    // first, as θ/n would overflow.
+    let q = quat::canonical(&quat::nonzero(q));
     let v = [q[0], q[1], q[2]];
     let w = q[3]; // ≥ 0
     let n = norm3(&v);
