@@ -157,7 +157,7 @@ def test_tangent_to_quat_gives_w_nonnegative_up_to_pi_and_exps_sign_beyond():
 
 
 def test_angles_beyond_any_precision_are_a_clear_error_not_a_nan():
-    with pytest.raises(ValueError, match=r"holds the angle 7.9\d*e\+307 rad at flat index 2: beyond ±1e12 rad"):
+    with pytest.raises(ValueError, match=r"input holds the angle -7.9e307 rad at flat index 2: beyond ±1e12 rad"):
         lo.to_quat(np.array([1.0, 0.5, -7.9e307]), "euler", observation=True)
     with pytest.raises(ValueError, match="tangent input holds the angle"):
         lo.exp(np.array([[0.0, 1e13, 0.0]]))
