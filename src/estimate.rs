@@ -1,6 +1,8 @@
 //! Cost estimates for `lierl plan`: the measured wall seconds per env step of finished jobs (per
 //! task; a job's cost is close to linear in its env steps at fixed settings) applied to the jobs
-//! that are left.
+//! that are left; and, before a sweep has finished any job, a prior estimate from the finished jobs
+//! of other sweeps on this machine (`Prior`): their seconds per unit of gradient-update work and
+//! per env step outside the updates, scaled to the new settings.
 
 use std::collections::BTreeMap;
 use std::path::Path;
@@ -71,6 +73,204 @@ pub fn describe(todo: &[&Job], rates: &BTreeMap<String, (f64, usize)>, workers: 
             human(total / workers.max(1) as f64),
             if unknown { " for the tasks with a measured rate" } else { "" }
         ));
+    }
+    lines
+}
+
+/// What a prior estimate is made from: finished jobs of other sweeps (their job.json and
+/// result.json), reduced to two rates per torch thread count.
+#[derive(Debug, Clone, Default)]
+pub struct Prior {
+    /// (torch threads, batch size, train seconds per unit of update work) of each reference job.
+    train: Vec<(u64, u64, f64)>,
+    /// (task, seconds per env step outside the gradient updates) of each reference job.
+    other: Vec<(String, f64)>,
+    /// How many reference jobs, and from how many results directories.
+    pub jobs: usize,
+    pub sources: Vec<String>,
+}
+
+/// The settings a job's cost depends on, read from a job file of any schema.
+#[derive(Debug, Clone, serde::Deserialize)]
+pub struct CostShape {
+    pub task: String,
+    pub state_repr: String,
+    pub action_repr: String,
+    pub total_steps: u64,
+    pub algorithm: CostAlgorithm,
+}
+
+#[derive(Debug, Clone, serde::Deserialize)]
+pub struct CostAlgorithm {
+    pub name: String,
+    pub train_freq: u64,
+    pub gradient_steps: u64,
+    pub learning_starts: u64,
+    pub batch_size: u64,
+    pub net_arch: Vec<u64>,
+}
+
+impl From<&Job> for CostShape {
+    fn from(job: &Job) -> CostShape {
+        let a = &job.algorithm;
+        CostShape {
+            task: job.task.clone(),
+            state_repr: job.state_repr.clone(),
+            action_repr: job.action_repr.clone(),
+            total_steps: job.total_steps,
+            algorithm: CostAlgorithm {
+                name: a.name.clone(),
+                train_freq: a.train_freq,
+                gradient_steps: a.gradient_steps,
+                learning_starts: a.learning_starts,
+                batch_size: a.batch_size,
+                net_arch: a.net_arch.clone(),
+            },
+        }
+    }
+}
+
+/// Multiply-adds per sample of one forward pass of the actor and the critic(s): the unit in which
+/// update work is counted (backward passes scale with it).
+pub fn update_work_per_sample(job: &CostShape) -> f64 {
+    let state = match job.state_repr.as_str() {
+        "matrix" => 9.0,
+        "r6" => 6.0,
+        "quat" | "quat_plus" => 4.0,
+        _ => 3.0,
+    };
+    let action = match job.action_repr.as_str() {
+        "matrix" => 9.0,
+        "r6" => 6.0,
+        "quat" | "quat_plus" => 4.0,
+        _ => 3.0,
+    } + if job.task == "pickplace" { 4.0 } else { 0.0 };
+    // Observation ‖ desired goal; tasks B and C observe more than the orientation (~10 more numbers).
+    let input = 2.0 * state + if job.task == "direct" { 0.0 } else { 10.0 };
+    let mlp = |inputs: f64, outputs: f64| {
+        let mut sizes = vec![inputs];
+        sizes.extend(job.algorithm.net_arch.iter().map(|&w| w as f64));
+        sizes.push(outputs);
+        sizes.windows(2).map(|w| w[0] * w[1]).sum::<f64>()
+    };
+    let critics = if job.algorithm.name == "td3" { 2.0 } else { 1.0 };
+    mlp(input, action) + critics * mlp(input + action, 1.0)
+}
+
+fn updates(job: &CostShape) -> f64 {
+    let a = &job.algorithm;
+    let calls = (job.total_steps.saturating_sub(a.learning_starts) / a.train_freq.max(1)) as f64;
+    calls * a.gradient_steps as f64
+}
+
+impl Prior {
+    /// Read the finished jobs under the first of `roots` that has any (skipping `exclude`, the
+    /// sweep being planned): the nearest sweeps first (those beside it), then the committed ones.
+    pub fn from_dirs(roots: &[std::path::PathBuf], exclude: &Path) -> Prior {
+        let mut prior = Prior::default();
+        let exclude = std::fs::canonicalize(exclude).ok();
+        for root in roots {
+            let Ok(dirs) = crate::store::finished_job_dirs(root) else { continue };
+            let mut used = 0;
+            for dir in dirs {
+                if exclude.as_ref().is_some_and(|e| std::fs::canonicalize(&dir).is_ok_and(|d| d.starts_with(e))) {
+                    continue;
+                }
+                let job: Option<CostShape> = std::fs::read_to_string(dir.join(crate::store::JOB_FILE)).ok().and_then(|t| serde_json::from_str(&t).ok());
+                let result: Option<serde_json::Value> = std::fs::read_to_string(dir.join("result.json")).ok().and_then(|t| serde_json::from_str(&t).ok());
+                let (Some(job), Some(result)) = (job, result) else { continue };
+                let num = |k: &str| result[k].as_f64();
+                let (Some(train), Some(wall), Some(steps)) = (num("train_seconds"), num("wall_seconds"), num("total_steps")) else { continue };
+                let threads = result["torch_threads"].as_u64().unwrap_or(1);
+                let work = updates(&job) * job.algorithm.batch_size as f64 * update_work_per_sample(&job);
+                if work > 0.0 && train > 0.0 {
+                    prior.train.push((threads, job.algorithm.batch_size, train / work));
+                }
+                if steps > 0.0 {
+                    prior.other.push((job.task.clone(), (wall - train).max(0.0) / steps));
+                }
+                used += 1;
+            }
+            if used > 0 {
+                prior.jobs += used;
+                prior.sources.push(format!("{} ({used})", root.display()));
+                break;
+            }
+        }
+        prior
+    }
+
+    fn median(mut values: Vec<f64>) -> Option<f64> {
+        values.sort_by(|a, b| a.total_cmp(b));
+        values.get(values.len() / 2).copied()
+    }
+
+    /// Predicted wall seconds of `job` on `threads` torch threads, and whether the update rate
+    /// had to come from another thread count.
+    pub fn seconds(&self, job: &Job, threads: u64) -> Option<(f64, bool)> {
+        let job = &CostShape::from(job);
+        // The closest references: same threads and batch (a larger batch uses the cores better per
+        // sample), else same threads, else any.
+        let pick = |keep: &dyn Fn(&(u64, u64, f64)) -> bool| Self::median(self.train.iter().filter(|r| keep(r)).map(|r| r.2).collect());
+        let batch = job.algorithm.batch_size;
+        let (train_rate, other_threads) = match pick(&|r| r.0 == threads && r.1 == batch).or_else(|| pick(&|r| r.0 == threads)) {
+            Some(r) => (r, false),
+            None => (pick(&|r| r.1 == batch).or_else(|| pick(&|_| true))?, true),
+        };
+        let other = Self::median(self.other.iter().filter(|(t, _)| *t == job.task).map(|(_, r)| *r).collect())?;
+        let work = updates(job) * job.algorithm.batch_size as f64 * update_work_per_sample(job);
+        Some((work * train_rate + other * job.total_steps as f64, other_threads))
+    }
+}
+
+/// The prior's total for `todo` (None where a task has no reference).
+pub fn prior_total(todo: &[&Job], prior: &Prior, threads: u64) -> Option<f64> {
+    todo.iter().map(|job| prior.seconds(job, threads).map(|(s, _)| s)).sum()
+}
+
+/// The measured-rate total for `todo` (None where a task has no finished job yet).
+pub fn measured_total(todo: &[&Job], rates: &BTreeMap<String, (f64, usize)>) -> Option<f64> {
+    todo.iter().map(|job| rates.get(&job.task).map(|(rate, _)| rate * job.total_steps as f64)).sum()
+}
+
+/// Lines of a prior estimate of `todo` (no finished job of the sweep to measure from), on `workers`
+/// workers of `threads` torch threads each.
+pub fn describe_prior(todo: &[&Job], prior: &Prior, workers: usize, threads: u64) -> Vec<String> {
+    if prior.jobs == 0 {
+        return vec!["  prior estimate: none (no finished job of any sweep under the results' parent, experiments/results \
+                     or results/ to scale from; `lierl plan` measures the rate once the first job has finished)"
+            .into()];
+    }
+    let mut total = 0.0;
+    let mut missing: Vec<&str> = Vec::new();
+    let mut other_threads = false;
+    for job in todo {
+        match prior.seconds(job, threads) {
+            Some((s, o)) => {
+                total += s;
+                other_threads |= o;
+            }
+            None => {
+                if !missing.contains(&job.task.as_str()) {
+                    missing.push(job.task.as_str());
+                }
+            }
+        }
+    }
+    let mut lines = vec![format!(
+        "  prior estimate: {} of worker time, {} on {workers} worker(s) — scaled from {} finished job(s) of other sweeps \
+         ({}): their seconds per unit of gradient-update work (batch × network size) and per env step outside the \
+         updates, applied to these settings (expect it within a factor of 2: README, \"Cost estimates\")",
+        human(total),
+        human(total / workers.max(1) as f64),
+        prior.jobs,
+        prior.sources.join(", ")
+    )];
+    if other_threads {
+        lines.push(format!("  (no reference job ran with {threads} torch thread(s): the update rate is from other thread counts)"));
+    }
+    if !missing.is_empty() {
+        lines.push(format!("  (no reference job of task {}: those jobs are not in the estimate)", missing.join(", ")));
     }
     lines
 }

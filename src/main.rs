@@ -259,6 +259,30 @@ fn plan(args: PlanArgs) -> Result<ExitCode, BadInput> {
         for line in lierl::estimate::describe(&todo, &rates, workers.min(todo.len())) {
             println!("{line}");
         }
+        // Before a task has a measured rate (and beside it, to compare): the prior from other sweeps.
+        if todo.iter().any(|j| !rates.contains_key(&j.task)) || rates.values().all(|(_, n)| *n < 3) {
+            let mut roots: Vec<PathBuf> = Vec::new();
+            for root in [grid.results.parent().map(Path::to_path_buf), Some(PathBuf::from("experiments/results")), Some(PathBuf::from("results"))]
+                .into_iter()
+                .flatten()
+            {
+                let canonical = std::fs::canonicalize(&root).unwrap_or(root.clone());
+                if root.is_dir() && !roots.iter().any(|r| std::fs::canonicalize(r).unwrap_or(r.clone()) == canonical) {
+                    roots.push(root);
+                }
+            }
+            let prior = lierl::estimate::Prior::from_dirs(&roots, &grid.results);
+            let threads = args.cores_per_worker as u64;
+            for line in lierl::estimate::describe_prior(&todo, &prior, workers.min(todo.len()), threads) {
+                println!("{line}");
+            }
+            let totals = (lierl::estimate::prior_total(&todo, &prior, threads), lierl::estimate::measured_total(&todo, &rates));
+            if let (Some(p), Some(m)) = totals {
+                if m > 0.0 {
+                    println!("  the prior estimate is {:.2}× the one from this sweep's own finished jobs", p / m);
+                }
+            }
+        }
     }
     Ok(ExitCode::SUCCESS)
 }

@@ -417,3 +417,28 @@ fn results_flag_everywhere_and_flag_ranges() {
         assert!(!fresh.exists(), "{flags:?} wrote {}", fresh.display());
     }
 }
+
+/// Before a sweep has finished a job, `plan` scales the finished jobs of other sweeps beside it to
+/// the new settings (a prior estimate), and compares the two once the sweep's own jobs finish.
+#[test]
+fn plan_estimates_a_new_sweep_from_other_sweeps_before_its_first_job() {
+    let dir = tempfile::tempdir().unwrap();
+    // Settings under which the jobs train (train_freq ≤ total_steps, one-env-step episodes done by then).
+    let trained = TWO_BY_TWO.replace("[eval]", "[algorithm]\ntrain_freq = 64\n[env]\nepisode_steps = 2\n[eval]");
+    let first = fake_grid(dir.path(), "first", &trained);
+    // The fake worker's jobs: 2 s of wall time, 1 s of it in updates, per job.
+    std::fs::write(&first, std::fs::read_to_string(&first).unwrap().replace("results\"", "results/first\"")).unwrap();
+    assert!(lierl().arg("run").arg(&first).output().unwrap().status.success());
+    let second = fake_grid(dir.path(), "second", &trained.replace("seeds = 1", "seeds = 2"));
+    std::fs::write(&second, std::fs::read_to_string(&second).unwrap().replace("results\"", "results/second\"")).unwrap();
+    let plan = lierl().arg("plan").arg(&second).output().unwrap();
+    let text = String::from_utf8_lossy(&plan.stdout).into_owned();
+    assert!(text.contains("no finished job to measure a rate from yet"), "{text}");
+    // 8 jobs of the same settings: 8 × 2 s, from the 4 jobs of sweep "first".
+    assert!(text.contains("prior estimate: 16 s of worker time") && text.contains("from 4 finished job(s) of other sweeps"), "{text}");
+    // Double the batch: the update work doubles, the rest does not (8 × (2 × 1 + 1) s).
+    let bigger = fake_grid(dir.path(), "bigger", &trained.replace("seeds = 1", "seeds = 2").replace("train_freq = 64", "train_freq = 64\nbatch_size = 8192"));
+    std::fs::write(&bigger, std::fs::read_to_string(&bigger).unwrap().replace("results\"", "results/bigger\"")).unwrap();
+    let text = String::from_utf8_lossy(&lierl().arg("plan").arg(&bigger).output().unwrap().stdout).into_owned();
+    assert!(text.contains("prior estimate: 24 s of worker time"), "{text}");
+}
