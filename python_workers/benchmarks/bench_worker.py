@@ -28,7 +28,7 @@ GRADIENT_STEPS_PER_1600 = 40
 
 def paper_job(steps: int) -> dict:
     return {
-        "schema_version": 1, "job_id": "bench000000000000", "sweep": "bench", "task": "direct",
+        "schema_version": 2, "job_id": "bench000000000000", "sweep": "bench", "task": "direct",
         "state_repr": "tangent", "action_repr": "tangent", "seed": 0, "total_steps": steps,
         "algorithm": {
             "name": "ddpg", "n_envs": 32, "train_freq": 1600, "gradient_steps": GRADIENT_STEPS_PER_1600,
@@ -36,11 +36,12 @@ def paper_job(steps: int) -> dict:
             "net_arch": HIDDEN, "buffer_size": steps, "her_n_sampled_goal": 4, "noise_sigma": 0.2,
             "noise_uniform_prob": 0.3, "td_target_clamp": True, "grad_clip_norm": 5.0,
             "target_update": "per_train_call", "actor_head": "manifold", "update_precision": "float32",
-            "expert_fraction": 0.0, "device": "cpu",
+            "expert_fraction": 0.0, "network_inputs": "observation_goal", "minibatches": "independent",
+            "noise_space": "env", "warmup_actions": "policy", "her_future_start": "current", "device": "cpu",
         },
         "env": {"max_angle": 0.1 * math.pi, "success_threshold": 0.1, "episode_steps": 50,
                 "tangent_scale": math.pi / math.sqrt(3)},
-        "eval": {"every": 6400, "episodes": 160},
+        "eval": {"every": 6400, "episodes": 160, "at_start": True, "after_training": True},
         "checkpoint": {"every": 32000},
     }
 

@@ -1,0 +1,92 @@
+"""Benchmark: where a gradient update's time goes (issue "paper-scale runs at this CPU's bfloat16
+limit"): the worker's update at the authors' sizes (batch 4,096, 3×256 ReLU, task A tangent/tangent)
+per torch operator, in float32 and in bfloat16, on 1 and on 2 threads, beside the same run's matmul
+rates (4096×256 · 256×256, in both precisions). Each configuration in a fresh process pinned to its
+cores; 30 updates timed after 5 warm-up ones, 10 profiled. Writes results/profile.md.
+About 3 minutes on 2 idle cores.
+"""
+
+from __future__ import annotations
+
+import json
+import os
+import subprocess
+import sys
+from pathlib import Path
+
+OUT = Path(__file__).parent / "results" / "profile.md"
+
+CHILD = r'''
+import copy, json, sys, time
+from pathlib import Path
+import torch
+threads, precision = int(sys.argv[1]), sys.argv[2]
+torch.set_num_threads(threads)
+sys.path.insert(0, sys.argv[3])
+from bench_worker import paper_job
+from lierl_worker.job import parse
+from lierl_worker.train import build_model, make_vec_env_factory
+raw = paper_job(200_000)
+raw["algorithm"]["update_precision"] = precision
+job = parse(raw, Path("/tmp/profile-job.json"))
+env = make_vec_env_factory(job)(32)
+env.seed(0)
+model = build_model(job, env)
+model.learn(6400)  # a buffer to sample from (and four training calls)
+model.train(gradient_steps=5, batch_size=4096)
+start = time.perf_counter()
+model.train(gradient_steps=30, batch_size=4096)
+per_update = (time.perf_counter() - start) / 30
+start = time.perf_counter()
+for _ in range(30):
+    model.replay_buffer.sample(4096, env=None)
+her = (time.perf_counter() - start) / 30
+dtype = torch.bfloat16 if precision == "bfloat16" else torch.float32
+a, b = torch.randn(4096, 256, dtype=dtype), torch.randn(256, 256, dtype=dtype)
+for _ in range(5):
+    a @ b
+start = time.perf_counter()
+for _ in range(50):
+    a @ b
+matmul = 2 * 4096 * 256 * 256 * 50 / (time.perf_counter() - start) / 1e9
+from torch.profiler import ProfilerActivity, profile
+with profile(activities=[ProfilerActivity.CPU]) as prof:
+    model.train(gradient_steps=10, batch_size=4096)
+rows = sorted(prof.key_averages(), key=lambda e: -e.self_cpu_time_total)[:12]
+print(json.dumps({"per_update_ms": per_update * 1e3, "her_ms": her * 1e3, "matmul_gflops": matmul,
+                  "ops": [(e.key, e.self_cpu_time_total / 1e3 / 10, e.count // 10) for e in rows]}))
+'''
+
+
+def main() -> None:
+    here = Path(__file__).parent
+    cores = sorted(os.sched_getaffinity(0))
+    results = {}
+    for threads in (1, 2):
+        if threads > len(cores):
+            continue
+        for precision in ("float32", "bfloat16"):
+            env = {**os.environ, "OMP_NUM_THREADS": str(threads)}
+            out = subprocess.run(
+                [sys.executable, "-c", CHILD, str(threads), precision, str(here)], capture_output=True, text=True,
+                env=env, check=True, preexec_fn=lambda t=threads: os.sched_setaffinity(0, cores[:t]),
+            )
+            results[(threads, precision)] = json.loads(out.stdout.strip().splitlines()[-1])
+    lines = ["# Where a gradient update's time goes", "",
+             "The worker's update at the authors' sizes (batch 4,096, 3×256 ReLU networks, DDPG, task A tangent/tangent, "
+             "independent actor and critic minibatches), per torch operator (self CPU time per update, 10 profiled "
+             "updates), beside the same process's matmul rate for a 4096×256·256×256 product. "
+             "`python_workers/benchmarks/bench_profile.py`; each configuration in its own pinned process.", "",
+             "| threads | precision | ms per update | HER sample (ms) | matmul GFLOP/s |", "|---:|---|---:|---:|---:|"]
+    for (threads, precision), r in results.items():
+        lines.append(f"| {threads} | {precision} | {r['per_update_ms']:.1f} | {r['her_ms']:.2f} | {r['matmul_gflops']:.0f} |")
+    for (threads, precision), r in results.items():
+        lines += ["", f"## {precision}, {threads} thread(s): the 12 costliest operators", "",
+                  "| operator | ms per update | calls per update |", "|---|---:|---:|"]
+        lines += [f"| `{name}` | {ms:.2f} | {calls} |" for name, ms, calls in r["ops"]]
+    OUT.write_text("\n".join(lines) + "\n")
+    print(OUT.read_text())
+
+
+if __name__ == "__main__":
+    main()
