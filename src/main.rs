@@ -127,6 +127,11 @@ struct StatusArgs {
     /// Print as JSON (for scripts).
     #[arg(long)]
     json: bool,
+    /// Only list what a finished result consists of: each sweep's record and its finished job
+    /// directories, one path a line (`git add $(lierl status RESULTS --finished)` keeps a sweep's
+    /// results without its checkpoints or unfinished jobs).
+    #[arg(long, conflicts_with = "json")]
+    finished: bool,
 }
 
 #[derive(Args)]
@@ -295,6 +300,21 @@ fn status(args: StatusArgs) -> Result<ExitCode, BadInput> {
     } else {
         args.input
     };
+    if args.finished {
+        // What to keep of a sweep (e.g. to commit it): the sweep record and the finished job
+        // directories, one path a line (checkpoints and other transient files are not listed).
+        for (_, dir) in lierl::report::find_sweeps(&input).map_err(BadInput)? {
+            for file in [store::SWEEP_FILE, "grid.toml"] {
+                if dir.join(file).is_file() {
+                    println!("{}", dir.join(file).display());
+                }
+            }
+            for job in store::finished_job_dirs(&dir).map_err(|e| BadInput(e.into()))? {
+                println!("{}", job.display());
+            }
+        }
+        return Ok(ExitCode::SUCCESS);
+    }
     let mut sweeps = Vec::new();
     for (name, dir) in lierl::report::find_sweeps(&input).map_err(BadInput)? {
         sweeps.push(lierl::status::sweep_status(&name, &dir).map_err(|e| BadInput(e.into()))?);

@@ -407,6 +407,13 @@ fn results_flag_everywhere_and_flag_ranges() {
     assert!(figures.join("flags/cells.csv").exists());
     let plan = lierl().arg("plan").arg(&grid).arg("--results").arg(&results).output().unwrap();
     assert!(stderr(&plan).contains("4 done") || String::from_utf8_lossy(&plan.stdout).contains("4 done"));
+    let finished = lierl().arg("status").arg("--results").arg(&results).arg("--finished").output().unwrap();
+    let listed: Vec<String> = String::from_utf8_lossy(&finished.stdout).lines().map(str::to_string).collect();
+    assert_eq!(listed.len(), 6, "sweep.json, grid.toml and the 4 finished jobs: {listed:?}");
+    assert!(listed[0].ends_with("sweep.json") && listed.iter().any(|l| l.ends_with("direct/quat/rm/seed-0")));
+    std::fs::remove_file(results.join("direct/quat/rm/seed-0/DONE")).unwrap();
+    let finished = lierl().arg("status").arg("--results").arg(&results).arg("--finished").output().unwrap();
+    assert_eq!(String::from_utf8_lossy(&finished.stdout).lines().count(), 5, "an unfinished job is not listed");
     let cancel = lierl().arg("cancel").arg("--results").arg(&results).output().unwrap();
     assert!(!stderr(&cancel).contains("unexpected argument"), "{}", stderr(&cancel));
 
