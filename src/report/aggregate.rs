@@ -11,7 +11,7 @@ use std::collections::BTreeMap;
 use polars::prelude::*;
 
 use super::heatmap::{Metric, ACTION_ORDER, METRICS, STATE_ORDER};
-use super::stats::{probability_of_improvement, Bootstrap, Statistic};
+use super::stats::{holm, probability_of_improvement, Bootstrap, Improvement, Statistic};
 use super::JobRow;
 
 /// One aggregate of a metric over seeds (a cell) or over cells (a marginal).
@@ -132,6 +132,45 @@ impl Cells {
     }
 }
 
+/// The probability of improvement of every ordered pair of action representations on one metric,
+/// with its stratified-bootstrap interval and its p-value for "no difference" adjusted by Holm over
+/// the family of the task's unordered pairs (what a table reading "A beats B" must control).
+pub fn improvements(cells: &Cells, task: &str, metric: usize, bootstrap: &Bootstrap) -> BTreeMap<(usize, usize), (Improvement, f64)> {
+    let actions = cells.present(task, Axis::Action);
+    let table: BTreeMap<(usize, usize), &[f64]> = cells.of_task(task).map(|(s, a, v)| ((s, a), v[metric].as_slice())).collect();
+    let states = cells.present(task, Axis::State);
+    let mut found: Vec<((usize, usize), Improvement)> = Vec::new();
+    for (i, &x) in actions.iter().enumerate() {
+        for &y in &actions[i + 1..] {
+            let pairs: Vec<(&[f64], &[f64])> =
+                states.iter().filter_map(|&s| Some((*table.get(&(s, x))?, *table.get(&(s, y))?))).collect();
+            let label = format!("improvement/{task}/{metric}/{}/{}", action_name(x), action_name(y));
+            if let Some(imp) = bootstrap.improvement(&pairs, &label) {
+                found.push(((x, y), imp));
+            }
+        }
+    }
+    let adjusted = holm(&found.iter().map(|(_, imp)| imp.p_value).collect::<Vec<_>>());
+    let mut out = BTreeMap::new();
+    for (((x, y), imp), p_holm) in found.into_iter().zip(adjusted) {
+        let reverse = Improvement { probability: 1.0 - imp.probability, ci: (1.0 - imp.ci.1, 1.0 - imp.ci.0), ..imp };
+        out.insert((x, y), (imp, p_holm));
+        out.insert((y, x), (reverse, p_holm));
+    }
+    out
+}
+
+/// The verdict a corrected comparison supports (family-wise error 5 %).
+pub fn verdict(x: &str, y: &str, imp: &Improvement, p_holm: f64) -> String {
+    if p_holm >= 0.05 {
+        "no detectable difference".into()
+    } else if imp.probability > 0.5 {
+        format!("{x} beats {y}")
+    } else {
+        format!("{y} beats {x}")
+    }
+}
+
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
 pub enum Axis {
     Action,
@@ -231,21 +270,30 @@ pub fn marginals_table(cells: &Cells, bootstrap: &Bootstrap) -> PolarsResult<Dat
     ])
 }
 
-/// One row per (task, metric, action x, action y ≠ x): P(x beats y) and the states it averages.
-pub fn improvement_table(cells: &Cells) -> PolarsResult<DataFrame> {
+/// One row per (task, metric, action x, action y ≠ x): P(x beats y), its 95 % stratified-bootstrap
+/// interval, the states it averages, the bootstrap p-value for "no difference", Holm-adjusted over
+/// the task's pairs, and the verdict that follows from the adjusted value.
+pub fn improvement_table(cells: &Cells, bootstrap: &Bootstrap) -> PolarsResult<DataFrame> {
     let (mut task, mut metric, mut xs, mut ys, mut p, mut states) = (Vec::new(), Vec::new(), Vec::new(), Vec::new(), Vec::new(), Vec::new());
+    let (mut lo, mut hi, mut pv, mut ph, mut verdicts) = (Vec::new(), Vec::new(), Vec::new(), Vec::new(), Vec::new());
     for t in cells.tasks() {
         let actions = cells.present(&t, Axis::Action);
         for (m, met) in METRICS.iter().enumerate() {
+            let found = improvements(cells, &t, m, bootstrap);
             for &x in &actions {
                 for &y in actions.iter().filter(|&&y| y != x) {
-                    let Some((prob, n)) = cells.probability_of_improvement(&t, m, x, y) else { continue };
+                    let Some((imp, p_holm)) = found.get(&(x, y)) else { continue };
                     task.push(t.clone());
                     metric.push(met.column);
                     xs.push(action_name(x));
                     ys.push(action_name(y));
-                    p.push(prob);
-                    states.push(n as u32);
+                    p.push(imp.probability);
+                    states.push(imp.strata as u32);
+                    lo.push(imp.ci.0);
+                    hi.push(imp.ci.1);
+                    pv.push(imp.p_value);
+                    ph.push(*p_holm);
+                    verdicts.push(verdict(action_name(x), action_name(y), imp, *p_holm));
                 }
             }
         }
@@ -256,7 +304,12 @@ pub fn improvement_table(cells: &Cells) -> PolarsResult<DataFrame> {
         Column::new("action_repr".into(), xs),
         Column::new("over_action_repr".into(), ys),
         Column::new("probability".into(), p),
+        Column::new("ci_low".into(), lo),
+        Column::new("ci_high".into(), hi),
         Column::new("states".into(), states),
+        Column::new("p_value".into(), pv),
+        Column::new("p_holm".into(), ph),
+        Column::new("verdict".into(), verdicts),
     ])
 }
 
@@ -292,6 +345,7 @@ pub fn summary_markdown(sweep: &str, cells: &Cells, bootstrap: &Bootstrap, count
         bootstrap.seed
     );
     let fmt = |s: Option<Summary>| match s {
+        Some(s) if s.seeds == 1 => format!("{:.3} (1 seed: no interval)", s.mean),
         Some(s) => format!("{:.3} [{:.3}, {:.3}] (IQM {:.3}, {} cells, {} seeds)", s.mean, s.ci.0, s.ci.1, s.iqm, s.cells, s.seeds),
         None => "–".into(),
     };
@@ -330,8 +384,11 @@ pub fn summary_markdown(sweep: &str, cells: &Cells, bootstrap: &Bootstrap, count
                 }
             }
             let actions = cells.present(&task, Axis::Action);
+            let found = improvements(cells, &task, m, bootstrap);
             if actions.len() > 1 {
-                let _ = writeln!(md, "\nProbability of improvement, P(row action beats column action), averaged over the states both ran with:\n");
+                let _ = writeln!(md, "\nProbability of improvement, P(row action beats column action), averaged over the states both ran with \
+                                       (* where the difference holds after Holm's correction over the {} pairs, family-wise 5 %):\n",
+                                 found.len() / 2);
                 let header: Vec<&str> = actions.iter().map(|&a| action_name(a)).collect();
                 let _ = writeln!(md, "| action | {} | vs all others |", header.join(" | "));
                 let _ = writeln!(md, "|---|{}---|", "---|".repeat(actions.len()));
@@ -341,9 +398,10 @@ pub fn summary_markdown(sweep: &str, cells: &Cells, bootstrap: &Bootstrap, count
                     for &y in &actions {
                         if x == y {
                             row.push("–".to_string());
-                        } else if let Some((p, _)) = cells.probability_of_improvement(&task, m, x, y) {
-                            others.push(p);
-                            row.push(format!("{p:.2}"));
+                        } else if let Some((imp, p_holm)) = found.get(&(x, y)) {
+                            others.push(imp.probability);
+                            let mark = if *p_holm < 0.05 { "*" } else { "" };
+                            row.push(format!("{:.2}{mark}", imp.probability));
                         } else {
                             row.push("n/a".to_string());
                         }
@@ -351,6 +409,25 @@ pub fn summary_markdown(sweep: &str, cells: &Cells, bootstrap: &Bootstrap, count
                     let all = super::stats::mean(&others).map_or("n/a".to_string(), |p| format!("{p:.2}"));
                     let _ = writeln!(md, "| {} | {} | {all} |", action_name(x), row.join(" | "));
                 }
+                let mut held: Vec<String> = Vec::new();
+                let mut open = 0;
+                for (&(x, y), (imp, p_holm)) in &found {
+                    if x > y {
+                        continue; // each unordered pair once
+                    }
+                    let v = verdict(action_name(x), action_name(y), imp, *p_holm);
+                    if v == "no detectable difference" {
+                        open += 1;
+                    } else {
+                        let (lo, hi) = imp.ci;
+                        held.push(format!("{v} (P({} > {}) = {:.2} [{lo:.2}, {hi:.2}], Holm p = {:.3})", action_name(x), action_name(y), imp.probability, *p_holm));
+                    }
+                }
+                let _ = writeln!(
+                    md,
+                    "\nAfter Holm's correction: {}; {open} pair(s) with no detectable difference.",
+                    if held.is_empty() { "no pair differs detectably".to_string() } else { held.join("; ") }
+                );
             }
             md.push('\n');
         }

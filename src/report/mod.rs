@@ -409,7 +409,7 @@ fn report_sweep(name: &str, dir: &Path, out: &Path, options: &ReportOptions) -> 
     let cells = Cells::new(&rows);
     files.extend(write_tables(&mut aggregate::cells_table(&cells, boot)?, &target, "cells")?);
     files.extend(write_tables(&mut aggregate::marginals_table(&cells, boot)?, &target, "marginals")?);
-    files.extend(write_tables(&mut aggregate::improvement_table(&cells)?, &target, "probability_of_improvement")?);
+    files.extend(write_tables(&mut aggregate::improvement_table(&cells, boot)?, &target, "probability_of_improvement")?);
     let summary = target.join("summary.md");
     fs::write(&summary, aggregate::summary_markdown(name, &cells, boot, &format!("{name}: {}.", report.scan.describe())))
         .with_context(|| format!("writing {}", summary.display()))?;

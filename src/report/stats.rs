@@ -150,18 +150,76 @@ impl Bootstrap {
 }
 
 /// P(X > Y) for one value drawn from each set, ties counting half (the Mann–Whitney U statistic
-/// over |x|·|y|).
+/// over |x|·|y|). Rank-based: O((|x| + |y|) log |y|), so it scales to 100 seeds per cell and to
+/// thousands of bootstrap resamples.
 pub fn prob_greater(x: &[f64], y: &[f64]) -> Option<f64> {
     if x.is_empty() || y.is_empty() {
         return None;
     }
+    let y = sorted(y);
     let mut wins = 0.0;
     for a in x {
-        for b in y {
-            wins += if a > b { 1.0 } else if a == b { 0.5 } else { 0.0 };
-        }
+        let below = y.partition_point(|b| b < a);
+        let not_above = y.partition_point(|b| b <= a);
+        wins += below as f64 + 0.5 * (not_above - below) as f64;
     }
     Some(wins / (x.len() * y.len()) as f64)
+}
+
+/// The probability of improvement with its stratified-bootstrap interval and a bootstrap p-value
+/// for "no difference" (P = ½): each resample draws, within every stratum, the X runs and the Y runs
+/// independently with replacement, and averages the strata's P(X > Y) (rliable's formulation).
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Improvement {
+    pub probability: f64,
+    pub strata: usize,
+    pub ci: (f64, f64),
+    /// Two-sided: twice the smaller share of resamples at or beyond ½ on either side (at least 1/resamples).
+    pub p_value: f64,
+}
+
+impl Bootstrap {
+    pub fn improvement(&self, pairs: &[(&[f64], &[f64])], label: &str) -> Option<Improvement> {
+        let pairs: Vec<(&[f64], &[f64])> = pairs.iter().copied().filter(|(x, y)| !x.is_empty() && !y.is_empty()).collect();
+        let (probability, strata) = probability_of_improvement(&pairs)?;
+        let mut rng = SplitMix64::new(stream_seed(self.seed, label));
+        let resamples = self.resamples.max(1);
+        let mut draws = Vec::with_capacity(resamples);
+        let (mut xb, mut yb) = (Vec::new(), Vec::new());
+        for _ in 0..resamples {
+            let mut total = 0.0;
+            for (x, y) in &pairs {
+                xb.clear();
+                yb.clear();
+                xb.extend((0..x.len()).map(|_| x[rng.below(x.len())]));
+                yb.extend((0..y.len()).map(|_| y[rng.below(y.len())]));
+                total += prob_greater(&xb, &yb).expect("non-empty");
+            }
+            draws.push(total / pairs.len() as f64);
+        }
+        draws.sort_by(f64::total_cmp);
+        let tail = (1.0 - self.confidence) / 2.0;
+        let ci = (quantile_sorted(&draws, tail)?, quantile_sorted(&draws, 1.0 - tail)?);
+        let at_or_below = draws.iter().filter(|&&d| d <= 0.5).count() as f64 / resamples as f64;
+        let at_or_above = draws.iter().filter(|&&d| d >= 0.5).count() as f64 / resamples as f64;
+        let p_value = (2.0 * at_or_below.min(at_or_above)).clamp(1.0 / resamples as f64, 1.0);
+        Some(Improvement { probability, strata, ci, p_value })
+    }
+}
+
+/// Holm's step-down adjustment of a family of p-values (controls the family-wise error rate):
+/// the k-th smallest times (m − k + 1), made monotone, capped at 1; returned in the input order.
+pub fn holm(p: &[f64]) -> Vec<f64> {
+    let m = p.len();
+    let mut order: Vec<usize> = (0..m).collect();
+    order.sort_by(|&a, &b| p[a].total_cmp(&p[b]));
+    let mut adjusted = vec![0.0; m];
+    let mut running: f64 = 0.0;
+    for (k, &i) in order.iter().enumerate() {
+        running = running.max(((m - k) as f64 * p[i]).min(1.0));
+        adjusted[i] = running;
+    }
+    adjusted
 }
 
 /// The probability of improvement of X over Y, averaged over the strata where both have values
@@ -242,6 +300,48 @@ mod tests {
         // Constant data: a zero-width interval at the value.
         assert_eq!(Bootstrap::default().interval(&[&[0.3, 0.3]], Statistic::PooledIqm, "c"), Some((0.3, 0.3)));
         assert_eq!(Bootstrap::default().interval(&[&[]], Statistic::MeanOfMeans, "e"), None);
+    }
+
+    #[test]
+    fn rank_based_probability_equals_the_pairwise_count_with_ties() {
+        let mut rng = SplitMix64::new(3);
+        for _ in 0..200 {
+            let x: Vec<f64> = (0..1 + rng.below(30)).map(|_| rng.below(6) as f64 / 5.0).collect();
+            let y: Vec<f64> = (0..1 + rng.below(30)).map(|_| rng.below(6) as f64 / 5.0).collect();
+            let mut wins = 0.0;
+            for a in &x {
+                for b in &y {
+                    wins += if a > b { 1.0 } else if a == b { 0.5 } else { 0.0 };
+                }
+            }
+            let pairwise = wins / (x.len() * y.len()) as f64;
+            assert!((prob_greater(&x, &y).unwrap() - pairwise).abs() < 1e-12);
+        }
+    }
+
+    #[test]
+    fn improvement_intervals_hold_the_estimate_and_separate_only_real_differences() {
+        let b = Bootstrap { resamples: 4000, confidence: 0.95, seed: 1 };
+        let better: Vec<f64> = (0..10).map(|i| 0.8 + 0.01 * i as f64).collect();
+        let worse: Vec<f64> = (0..10).map(|i| 0.3 + 0.01 * i as f64).collect();
+        let mixed: Vec<f64> = (0..10).map(|i| 0.805 + 0.01 * i as f64).collect(); // interleaved with `better`
+        let clear = b.improvement(&[(&better, &worse), (&better, &worse)], "t").unwrap();
+        assert_eq!((clear.probability, clear.strata), (1.0, 2));
+        assert_eq!(clear.ci, (1.0, 1.0));
+        assert!(clear.p_value <= 1.0 / 4000.0 + 1e-12);
+        let same = b.improvement(&[(&better, &mixed)], "t").unwrap();
+        assert!(same.ci.0 <= same.probability && same.probability <= same.ci.1);
+        assert!(same.ci.0 < 0.5 && same.ci.1 > 0.5 && same.p_value > 0.05, "{same:?}");
+        let again = b.improvement(&[(&better, &mixed)], "t").unwrap();
+        assert_eq!(same, again, "seeded");
+    }
+
+    #[test]
+    fn holm_matches_the_textbook_example() {
+        // p = 0.01, 0.04, 0.03, 0.005 (m = 4): sorted 0.005·4, 0.01·3, 0.03·2, 0.04·1 → 0.02, 0.03, 0.06, 0.06.
+        assert_eq!(holm(&[0.01, 0.04, 0.03, 0.005]), vec![0.03, 0.06, 0.06, 0.02]);
+        assert_eq!(holm(&[0.5, 0.9]), vec![1.0, 1.0]);
+        assert!(holm(&[]).is_empty());
     }
 
     #[test]
