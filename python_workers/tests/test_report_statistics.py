@@ -147,3 +147,37 @@ def test_probability_of_improvement_is_the_mann_whitney_fraction(report):
         per_state.append(((x[:, None] > y[None, :]) + 0.5 * (x[:, None] == y[None, :])).mean())
     assert float(row["probability"]) == pytest.approx(np.mean(per_state), abs=1e-12)
     assert int(row["states"]) == 2
+
+
+def test_probability_of_improvement_interval_is_the_stratified_bootstrap_and_holm_follows(report):
+    """The interval: per state, the X runs and the Y runs resampled independently, the strata's
+    P(X > Y) averaged (rliable's stratified bootstrap); checked against numpy's to 5 % of its width
+    (Monte-Carlo error ~1 %). The Holm-adjusted p-values: statsmodels' formula by hand."""
+    values, out = report
+    rows = [r for r in read_rows(out / "probability_of_improvement.csv") if r["metric"] == "final_success_rate"]
+    row = next(r for r in rows if r["action_repr"] == "tangent" and r["over_action_repr"] == "quat")
+    rng = np.random.default_rng(0)
+    draws = []
+    for _ in range(20_000):
+        per_state = []
+        for state in ("tangent", "matrix"):
+            x, y = values[(state, "tangent")], values[(state, "quat")]
+            xb, yb = rng.choice(x, len(x)), rng.choice(y, len(y))
+            per_state.append(((xb[:, None] > yb[None, :]) + 0.5 * (xb[:, None] == yb[None, :])).mean())
+        draws.append(np.mean(per_state))
+    lo, hi = np.percentile(draws, [2.5, 97.5])
+    width = max(hi - lo, 1e-9)
+    assert float(row["ci_low"]) == pytest.approx(lo, abs=0.05 * width + 1e-9)
+    assert float(row["ci_high"]) == pytest.approx(hi, abs=0.05 * width + 1e-9)
+    # Holm over the unordered pairs of this metric: sorted p·(m − k), running maximum, capped at 1.
+    pairs = {}
+    for r in rows:
+        pairs[tuple(sorted((r["action_repr"], r["over_action_repr"])))] = (float(r["p_value"]), float(r["p_holm"]))
+    p = np.array([v[0] for v in pairs.values()])
+    order = np.argsort(p, kind="stable")
+    expected = np.maximum.accumulate(np.minimum(1, (len(p) - np.arange(len(p))) * p[order]))
+    got = np.array([v[1] for v in pairs.values()])[order]
+    np.testing.assert_allclose(got, expected, atol=1e-12)
+    for r in rows:
+        supported = float(r["p_holm"]) < 0.05
+        assert (r["verdict"] != "no detectable difference") == supported, r
