@@ -21,7 +21,7 @@ ORIENTATION_SRC := $(shell find python_workers/orientation -type f \( -name '*.r
 .PHONY: help setup build run test test-rust test-slurm test-python bench clean FORCE
 
 help:
-	@echo "make run    - set up, run the quick default sweep ($(GRID)) and write its report to figures/"
+	@echo "make run    - set up, run the quick default sweep ($(GRID)) and write its report to results/figures/"
 	@echo "make test   - set up and run every test suite (cargo test incl. a real single-node Slurm, pytest)"
 	@echo "make setup  - build lierl, create $(VENV), build and install the orientation wheel"
 	@echo "make bench  - run the benchmarks and write their tables under benchmarks/"
@@ -59,7 +59,7 @@ $(VENV)/.lierl-worker: $(VENV)/.orientation python_workers/pyproject.toml
 
 run: setup
 	$(LIERL) run $(GRID)
-	$(LIERL) report $(GRID) --out figures
+	$(LIERL) report $(GRID) --out results/figures
 
 # Brings up the test Slurm (installing it with apt where it is missing and the machine allows it),
 # runs every suite against it, and stops the daemons it started, pass or fail.
@@ -87,4 +87,4 @@ bench: setup
 	env -u OPENBLAS_CORETYPE -u OPENBLAS_L2_SIZE $(PY) python_workers/benchmarks/run_all.py
 
 clean:
-	rm -rf $(VENV) results figures/*/
+	rm -rf $(VENV) results
