@@ -232,9 +232,30 @@ pub fn jobs_table(dirs: &[PathBuf]) -> Result<Option<DataFrame>> {
     }
     let summary_paths: Vec<PathBuf> = dirs.iter().map(|d| d.join("summary.csv")).collect();
     let summaries = scan_csvs(&summary_paths)?;
-    let average = eval_scan(dirs)?
-        .group_by([col("job_id")])
-        .agg([col("success_rate").mean().alias("avg_success_rate")]);
+    // The average success over a job's evaluations, summed in the order of its eval.csv: a parallel
+    // group-by would sum in an order that depends on the thread split and differ in the last digit
+    // from one run to the next (the committed figures must regenerate byte for byte).
+    let evals = eval_scan(dirs)?
+        .select([col("job_id"), col("success_rate")])
+        .collect()
+        .map_err(|e| name_bad_file(e, &eval_paths(dirs)))?;
+    let (ids, rates) = (column_strings(&evals, "job_id")?, column_f64(&evals, "success_rate")?);
+    let mut sums: Vec<(String, f64, usize)> = Vec::new();
+    let mut index: HashMap<String, usize> = HashMap::new();
+    for (id, rate) in ids.into_iter().zip(rates) {
+        let Some(rate) = rate else { continue };
+        let k = *index.entry(id.clone()).or_insert_with(|| {
+            sums.push((id, 0.0, 0));
+            sums.len() - 1
+        });
+        sums[k].1 += rate;
+        sums[k].2 += 1;
+    }
+    let average = DataFrame::new_infer_height(vec![
+        Column::new("job_id".into(), sums.iter().map(|s| s.0.clone()).collect::<Vec<_>>()),
+        Column::new("avg_success_rate".into(), sums.iter().map(|s| s.1 / s.2 as f64).collect::<Vec<_>>()),
+    ])?
+    .lazy();
     let jobs = summaries
         .join(average, [col("job_id")], [col("job_id")], JoinArgs::new(JoinType::Left))
         .sort(["task", "state_repr", "action_repr", "seed"], SortMultipleOptions::default())
