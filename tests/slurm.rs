@@ -155,7 +155,7 @@ fn a_grid_runs_through_slurm_on_pinned_cores_and_reports() {
         // Slurm's task/affinity pinned the array task to its 2 cores; the worker used as many threads.
         assert_eq!(result["machine"]["cpu_affinity"].as_array().unwrap().len(), 2, "{result}");
         assert_eq!(result["torch_threads"], 2);
-        assert_eq!(eval_steps(job), vec![1600, 3200]);
+        assert_eq!(eval_steps(job), vec![0, 1600, 3200], "the untrained policy, then after each training call");
     }
     // The batch script is there to read, with the sbatch command that submitted it.
     let sub = &submissions(&results)[0];
@@ -214,7 +214,7 @@ fn a_killed_array_task_resumes_from_its_checkpoint() {
     let resumed = result["resumed_from"].as_array().unwrap();
     assert_eq!(resumed.len(), 1, "continued from its checkpoint: {result}");
     assert!(resumed[0].as_u64().unwrap() >= 1600);
-    assert_eq!(eval_steps(&job), (1..=6).map(|k| 1600 * k).collect::<Vec<u64>>(), "no row lost or duplicated");
+    assert_eq!(eval_steps(&job), (0..=6).map(|k| 1600 * k).collect::<Vec<u64>>(), "no row lost or duplicated");
     assert_eq!(result["total_steps"], 9600);
 }
 
@@ -241,7 +241,7 @@ fn the_time_limit_signal_checkpoints_and_requeues_the_task() {
     assert!(logs.contains("worker exited with 75") && logs.contains("requeueing"), "{logs}");
     let result = json(&job.join("result.json"));
     assert_eq!(result["resumed_from"].as_array().unwrap().len(), 1, "{result}");
-    assert_eq!(eval_steps(&job), (1..=6).map(|k| 1600 * k).collect::<Vec<u64>>());
+    assert_eq!(eval_steps(&job), (0..=6).map(|k| 1600 * k).collect::<Vec<u64>>());
     assert!(std::fs::read_to_string(job.join("stdout.log")).unwrap().contains("\"event\":\"interrupted\""));
 }
 
