@@ -3,7 +3,11 @@
 Conventions
 -----------
 - Quaternions are unit quaternions in **(x, y, z, w)** order (scalar last; scipy's order), acting
-  as the active rotation v -> q v q*. Inputs are normalised (a zero quaternion is the identity).
+  as the active rotation v -> q v q*. One rule for lengths, in every function: a quaternion (and a
+  raw matrix or r6 column) is normalised before use, whatever its length (1e-300 and 1e300 alike,
+  without overflow); only the exact zero, which has no direction, is the identity.
+- Angles (tangent and euler values, tangent/euler/rm actions) are read up to 1e12 rad; beyond, where
+  a float cannot tell one turn from the next, they are a ValueError naming the value.
 - ``tangent`` (3): rotation vector (axis * angle); Log returns the short way, norm in [0, pi].
 - ``matrix`` (9): rotation matrix, **row-major**.
 - ``r6`` (6): the **first two columns** of the matrix, column 0 then column 1:
@@ -19,7 +23,8 @@ Conventions
   geodesic towards s * dR by at most ``max_angle`` radians.
 
 Every array function takes float32 or float64 arrays of shape (..., d) (any leading batch shape,
-including none) and returns a new array of the same leading shape and dtype (float32 only when
+including none, and any memory layout: C or Fortran order, strided or negative-stride views are
+read in their logical order) and returns a new array of the same leading shape and dtype (float32 only when
 every array input is float32; the math runs in float64). Python sequences are converted to
 float64. Bad input raises ValueError (wrong last dimension, unknown representation, NaN/inf
 values, mismatched batch shapes, bad max_angle) or TypeError (a dtype other than float32/float64).
