@@ -407,8 +407,6 @@ async fn run(args: RunArgs) -> Result<ExitCode, BadInput> {
     );
     let launch = Launch {
         command,
-        workers: slots.len(),
-        cores_per_worker: args.cores_per_worker,
         retries: args.retries,
         fail_fast: args.fail_fast,
         timeout: args.timeout.map(Duration::from_secs),

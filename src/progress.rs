@@ -120,14 +120,13 @@ impl Progress {
         inner.redraw_slot(slot);
     }
 
-    pub fn job_retrying(&self, slot: usize, job: &Job, failure: &Failure) {
+    pub fn job_retrying(&self, job: &Job, failure: &Failure) {
         let inner = self.0.lock().unwrap();
         let line = format!("retry  {} [{}] after {} (attempt {})", job.label(), job.job_id, failure.exit, failure.attempts);
         match &inner.bars {
             Some((multi, ..)) => { let _ = multi.println(line); }
             None => eprintln!("{line}"),
         }
-        let _ = slot;
     }
 
     pub fn job_finished(&self, slot: usize, outcome: &Outcome) {

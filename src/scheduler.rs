@@ -43,8 +43,6 @@ pub const MAX_LINE_BYTES: usize = 64 * 1024;
 pub struct Launch {
     /// The worker's argv prefix; `--job PATH` is appended.
     pub command: Vec<String>,
-    pub workers: usize,
-    pub cores_per_worker: usize,
     pub retries: u32,
     pub fail_fast: bool,
     pub timeout: Option<Duration>,
@@ -322,7 +320,7 @@ pub async fn run(
                                 let _ = store::record_failure(&job, &results, &f);
                                 break Some(f);
                             }
-                            progress.job_retrying(slot, &job, &f);
+                            progress.job_retrying(&job, &f);
                         }
                     }
                 };

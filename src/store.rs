@@ -394,10 +394,6 @@ pub fn write_sweep(grid: &Grid, provenance: &Provenance) -> Result<(), StoreErro
     write_atomic(&grid.results.join("grid.toml"), grid.source.as_bytes())
 }
 
-pub fn read_sweep(dir: &Path) -> Option<SweepRecord> {
-    load_sweep(dir).ok().flatten()
-}
-
 /// The sweep record of `dir`: None where there is none, an error naming the file where one is
 /// there but is not a sweep record (so a damaged file is not mistaken for "no sweep here").
 pub fn load_sweep(dir: &Path) -> Result<Option<SweepRecord>, String> {
