@@ -20,8 +20,28 @@ fn files(dir: &Path) -> BTreeSet<String> {
 
 #[test]
 fn the_committed_figures_regenerate_from_the_committed_metrics() {
-    let results = repo().join("experiments/results");
-    assert!(results.is_dir(), "{} is missing: the reproduction's metrics are committed there", results.display());
+    let committed = repo().join("experiments/results");
+    assert!(committed.is_dir(), "{} is missing: the reproduction's metrics are committed there", committed.display());
+    // What is committed of a sweep is its record and its finished jobs (a study still running in
+    // this checkout has more, which git ignores): report from exactly that.
+    let copy = tempfile::tempdir().unwrap();
+    let results = copy.path().join("results");
+    for sweep in files_or_dirs(&committed) {
+        let from = committed.join(&sweep);
+        for file in ["sweep.json", "grid.toml"] {
+            if from.join(file).is_file() {
+                std::fs::create_dir_all(results.join(&sweep)).unwrap();
+                std::fs::copy(from.join(file), results.join(&sweep).join(file)).unwrap();
+            }
+        }
+        for job in lierl::store::finished_job_dirs(&from).unwrap() {
+            let to = results.join(&sweep).join(job.strip_prefix(&from).unwrap());
+            std::fs::create_dir_all(&to).unwrap();
+            for entry in std::fs::read_dir(&job).unwrap().flatten().filter(|e| e.path().is_file()) {
+                std::fs::copy(entry.path(), to.join(entry.file_name())).unwrap();
+            }
+        }
+    }
     let out = tempfile::tempdir().unwrap();
     let report = lierl().arg("report").arg(&results).arg("--out").arg(out.path()).output().unwrap();
     assert!(report.status.success(), "{}", stderr(&report));

@@ -346,6 +346,8 @@ pub fn summary_markdown(sweep: &str, cells: &Cells, bootstrap: &Bootstrap, count
     );
     let fmt = |s: Option<Summary>| match s {
         Some(s) if s.seeds == 1 => format!("{:.3} (1 seed: no interval)", s.mean),
+        // One seed in every cell: the stratified bootstrap has nothing to resample.
+        Some(s) if s.seeds == s.cells => format!("{:.3} (IQM {:.3}, {} cells of 1 seed: no interval)", s.mean, s.iqm, s.cells),
         Some(s) => format!("{:.3} [{:.3}, {:.3}] (IQM {:.3}, {} cells, {} seeds)", s.mean, s.ci.0, s.ci.1, s.iqm, s.cells, s.seeds),
         None => "–".into(),
     };

@@ -139,6 +139,7 @@ impl Heatmap {
         let (fill, value, interval) = match summary {
             // One seed has no interval to show (a bootstrap of one value is [x, x]): say so.
             Some(s) if s.seeds == 1 => (self.colour(s.mean), format!("{:.2}", s.mean), "1 seed".to_string()),
+            Some(s) if s.seeds == s.cells => (self.colour(s.mean), format!("{:.2}", s.mean), "1 seed per cell".to_string()),
             Some(s) => (self.colour(s.mean), format!("{:.2}", s.mean), format!("[{:.2}, {:.2}]", s.ci.0, s.ci.1)),
             None => (RGBColor(220, 220, 220), "–".to_string(), "missing".to_string()),
         };
