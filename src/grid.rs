@@ -16,8 +16,9 @@ use crate::repr::{ACTION_REPRS, STATE_REPRS, TASKS};
 
 #[derive(Debug, thiserror::Error)]
 pub enum GridError {
-    #[error("cannot read grid file {path}: {source}")]
-    Read { path: PathBuf, source: std::io::Error },
+    // `error`, not `source`: the message holds it already (a chained source would print it twice).
+    #[error("cannot read grid file {path}: {error}")]
+    Read { path: PathBuf, error: std::io::Error },
     #[error("grid file {path} is not valid: {message}")]
     Parse { path: PathBuf, message: String },
     #[error("grid file {path}: {message}")]
@@ -26,7 +27,7 @@ pub enum GridError {
 
 /// A list of names, or the string "all".
 #[derive(Debug, Clone, Deserialize, Serialize)]
-#[serde(untagged)]
+#[serde(untagged, expecting = "a list of representation names (e.g. [\"tangent\", \"quat\"]) or \"all\"")]
 pub enum Names {
     All(String),
     List(Vec<String>),
@@ -34,7 +35,7 @@ pub enum Names {
 
 /// A seed count (seeds 0..n) or an explicit list.
 #[derive(Debug, Clone, Deserialize, Serialize)]
-#[serde(untagged)]
+#[serde(untagged, expecting = "a seed count (e.g. 5, for seeds 0 to 4) or a list of seeds (e.g. [0, 3, 7]), whole numbers from 0")]
 pub enum Seeds {
     Count(u64),
     List(Vec<u64>),
@@ -110,7 +111,7 @@ pub struct AlgorithmOverrides {
 
 /// The tangent action's scale: a number, or one of the authors' names for their two variants.
 #[derive(Debug, Clone, Deserialize, Serialize)]
-#[serde(untagged)]
+#[serde(untagged, expecting = "a number, or \"rel\" (π/√3) or \"rel_scale\" (0.1π)")]
 pub enum TangentScale {
     Value(f64),
     Named(String),
@@ -597,8 +598,18 @@ fn check_job(job: &Job) -> Result<(), String> {
 
 impl Grid {
     pub fn load(path: &Path) -> Result<Grid, GridError> {
-        let source = std::fs::read_to_string(path)
-            .map_err(|source| GridError::Read { path: path.to_owned(), source })?;
+        // A grid is a small text file: a device (/dev/zero), a directory or a huge file is refused
+        // before reading, not read forever.
+        const MAX_BYTES: u64 = 10 << 20;
+        let read_err = |error| GridError::Read { path: path.to_owned(), error };
+        let meta = std::fs::metadata(path).map_err(read_err)?;
+        if !meta.is_file() || meta.len() > MAX_BYTES {
+            return Err(GridError::Invalid {
+                path: path.to_owned(),
+                message: format!("not a grid file: {}", if meta.is_file() { "larger than 10 MiB" } else { "not a regular file" }),
+            });
+        }
+        let source = std::fs::read_to_string(path).map_err(read_err)?;
         Self::parse(path, source)
     }
 
@@ -976,6 +987,16 @@ mod tests {
         assert!(shared.contains("line 5, column 7 (in [algorithm], for [[tasks]] entry 1 \"direct\"): algorithm.tau = 7"), "{shared}");
         let rule = err("name = \"loc\"\nstate_reprs = [\"tangent\"]\naction_reprs = [\"tangent\"]\n[[exclude]]\nstate_repr = \"rot6\"\n[[tasks]]\nname = \"direct\"\n");
         assert!(rule.contains("line 5, column 14 (in [[exclude]] rule 1): state_repr: unknown representation \"rot6\""), "{rule}");
+    }
+
+    #[test]
+    fn type_errors_say_what_is_expected_and_devices_are_not_read() {
+        let seeds = parse("state_reprs = [\"tangent\"]\naction_reprs = [\"rm\"]\nseeds = \"many\"\n[[tasks]]\nname = \"direct\"").unwrap_err().to_string();
+        assert!(seeds.contains("a seed count (e.g. 5, for seeds 0 to 4) or a list of seeds") && !seeds.contains("untagged"), "{seeds}");
+        let names = parse("state_reprs = 3\naction_reprs = [\"rm\"]\n[[tasks]]\nname = \"direct\"").unwrap_err().to_string();
+        assert!(names.contains("a list of representation names") && !names.contains("untagged"), "{names}");
+        let err = Grid::load(Path::new("/dev/zero")).unwrap_err().to_string();
+        assert!(err.contains("/dev/zero: not a grid file: not a regular file"), "{err}");
     }
 
     #[test]

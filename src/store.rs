@@ -26,8 +26,9 @@ pub const RESULT_FILES: [&str; 3] = ["eval.csv", "summary.csv", "result.json"];
 
 #[derive(Debug, thiserror::Error)]
 pub enum StoreError {
-    #[error("{path}: {source}")]
-    Io { path: PathBuf, source: io::Error },
+    // `error`, not `source`: the message holds it already (a chained source would print it twice).
+    #[error("{path}: {error}")]
+    Io { path: PathBuf, error: io::Error },
     #[error(
         "{dir} holds a job with other settings (id {found}, the grid now gives {expected}){why}; nothing was \
          changed. Keep those results by giving this sweep another name or --results DIR, or delete that \
@@ -39,7 +40,7 @@ pub enum StoreError {
 }
 
 fn io_err(path: &Path) -> impl FnOnce(io::Error) -> StoreError + '_ {
-    move |source| StoreError::Io { path: path.to_owned(), source }
+    move |error| StoreError::Io { path: path.to_owned(), error }
 }
 
 /// Why an earlier attempt failed, kept beside the job.
@@ -76,17 +77,17 @@ pub fn write_atomic(path: &Path, contents: &[u8]) -> Result<(), StoreError> {
         let mut file = match fs::OpenOptions::new().write(true).create_new(true).open(&tmp) {
             Ok(file) => file,
             Err(e) if e.kind() == io::ErrorKind::AlreadyExists => continue,
-            Err(e) => return Err(StoreError::Io { path: tmp, source: e }),
+            Err(e) => return Err(StoreError::Io { path: tmp, error: e }),
         };
         let written = file.write_all(contents).and_then(|_| file.sync_data());
         drop(file);
         if let Err(e) = written.and_then(|_| fs::rename(&tmp, path)) {
             let _ = fs::remove_file(&tmp);
-            return Err(StoreError::Io { path: path.to_owned(), source: e });
+            return Err(StoreError::Io { path: path.to_owned(), error: e });
         }
         return Ok(());
     }
-    Err(StoreError::Io { path: path.to_owned(), source: io::Error::new(io::ErrorKind::AlreadyExists, "no free temporary name") })
+    Err(StoreError::Io { path: path.to_owned(), error: io::Error::new(io::ErrorKind::AlreadyExists, "no free temporary name") })
 }
 
 pub fn state_of(job: &Job, results: &Path) -> Result<JobState, StoreError> {
@@ -95,7 +96,7 @@ pub fn state_of(job: &Job, results: &Path) -> Result<JobState, StoreError> {
     let text = match fs::read_to_string(&job_file) {
         Ok(text) => text,
         Err(e) if e.kind() == io::ErrorKind::NotFound => return Ok(JobState::New),
-        Err(e) => return Err(StoreError::Io { path: job_file, source: e }),
+        Err(e) => return Err(StoreError::Io { path: job_file, error: e }),
     };
     let on_disk: serde_json::Value = serde_json::from_str(&text)
         .map_err(|e| StoreError::Corrupt { path: job_file.clone(), message: e.to_string() })?;

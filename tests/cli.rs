@@ -449,3 +449,16 @@ fn plan_estimates_a_new_sweep_from_other_sweeps_before_its_first_job() {
     let text = String::from_utf8_lossy(&lierl().arg("plan").arg(&bigger).output().unwrap().stdout).into_owned();
     assert!(text.contains("prior estimate: 24 s of worker time"), "{text}");
 }
+
+/// An OS error is said once, with the path it is about; a device is not read as a grid.
+#[test]
+fn os_errors_are_printed_once_and_devices_are_refused() {
+    let out = lierl().args(["run", "no/such/grid.toml"]).output().unwrap();
+    assert_eq!(out.status.code(), Some(2));
+    let err = stderr(&out);
+    assert_eq!(err.matches("os error 2").count(), 1, "{err}");
+    assert!(err.contains("cannot read grid file no/such/grid.toml"), "{err}");
+    let out = lierl().args(["plan", "/dev/zero"]).timeout(std::time::Duration::from_secs(20)).output().unwrap();
+    assert_eq!(out.status.code(), Some(2), "{}", stderr(&out));
+    assert!(stderr(&out).contains("not a regular file"), "{}", stderr(&out));
+}
