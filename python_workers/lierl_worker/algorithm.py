@@ -38,6 +38,8 @@ from stable_baselines3.her.goal_selection_strategy import GoalSelectionStrategy
 from stable_baselines3.common.utils import polyak_update
 from torch.nn import functional as F
 
+from lierl_worker import fused
+
 HER_FUTURE_STARTS = ("current", "next")
 
 
@@ -76,6 +78,7 @@ class PaperUpdates:
     grad_clip_norm: float = 5.0
     target_update: str = "per_train_call"
     update_precision: str = "float32"
+    _fused_trunks: list = []
     minibatches: str = "independent"
     noise_space: str = "env"
     warmup_actions: str = "policy"
@@ -97,6 +100,9 @@ class PaperUpdates:
         self.grad_clip_norm = grad_clip_norm
         self.target_update = target_update
         self.update_precision = update_precision
+        self._fused_trunks = []
+        if update_precision == "bfloat16" and fused.available(self.device):
+            self._fused_trunks = fused.fuse([self.actor, self.actor_target, self.critic, self.critic_target])
         self.minibatches = minibatches
         self.noise_space = noise_space
         self.warmup_actions = warmup_actions
@@ -157,6 +163,8 @@ class PaperUpdates:
         return targets
 
     def _autocast(self):
+        if self._fused_trunks:
+            return fused.fused_updates(self._fused_trunks)
         enabled = self.update_precision == "bfloat16"
         return th.autocast(device_type=self.device.type, dtype=th.bfloat16, enabled=enabled)
 

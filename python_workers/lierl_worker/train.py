@@ -175,6 +175,12 @@ def make_vec_env_factory(job: Job):
     return make
 
 
+def _fused_adam(alg) -> bool:
+    from lierl_worker import fused
+
+    return alg.update_precision == "bfloat16" and fused.available(__import__("torch").device(alg.device))
+
+
 def build_model(job: Job, env):
     """The job's DDPG/TD3 + HER model on `env`, configured as the job says (exploration, update knobs,
     task C's expert); untrained. `run` trains it; the worker benchmark times its updates."""
@@ -205,6 +211,9 @@ def build_model(job: Job, env):
             "network_inputs": alg.network_inputs,
             # Task C's action is translation (3) ‖ rotation ‖ gripper (1): the head acts on the rotation.
             "rotation_offset": 3 if job.task == "pickplace" else 0,
+            # bfloat16 updates on CPU: torch's fused Adam (one kernel per parameter set); float32 keeps
+            # SB3's default Adam, whose numbers the committed float32 jobs hold.
+            **({"optimizer_kwargs": {"fused": True}} if _fused_adam(alg) else {}),
         },
         seed=job.seed,
         device=alg.device,

@@ -1,4 +1,4 @@
-"""The knobs the paper's update adds to SB3 (lierl_worker.algorithm): TD clamp, grad clip, bf16."""
+"""The knobs the paper's update adds to SB3 (lierl_worker.algorithm): TD clamp, grad clip, precision."""
 
 import numpy as np
 import pytest
@@ -62,18 +62,48 @@ def test_gradient_norms_are_clipped_when_configured():
         assert min(free[name]) > 1e-3, (name, free[name])  # the same updates unclipped are larger
 
 
-@pytest.mark.parametrize("precision, dtype", [("float32", th.float32), ("bfloat16", th.bfloat16)])
-def test_update_precision_sets_the_dtype_of_the_updates_forward_passes(precision, dtype):
-    model = small_model(update_precision=precision)
+def test_float32_updates_run_every_linear_in_float32():
+    model = small_model(update_precision="float32")
     seen = []
-    first_linear = next(m for m in model.critic.modules() if isinstance(m, th.nn.Linear))
-    handle = first_linear.register_forward_hook(lambda module, args, out: seen.append(out.dtype))
-    before = [p.detach().clone() for p in model.actor.parameters()]
+    hooks = [m.register_forward_hook(lambda module, args, out: seen.append(out.dtype))
+             for m in model.critic.modules() if isinstance(m, th.nn.Linear)]
     model.train(gradient_steps=2, batch_size=64)
-    handle.remove()
-    assert seen and set(seen) == {dtype}
+    for h in hooks:
+        h.remove()
+    assert seen and set(seen) == {th.float32}
+    assert model._fused_trunks == []
+
+
+def test_bfloat16_updates_take_the_fused_path_for_every_trunk_and_keep_float32_weights():
+    from lierl_worker import fused
+
+    model = small_model(update_precision="bfloat16")
+    networks = (model.actor, model.actor_target, model.critic, model.critic_target)
+    trunks = [m for n in networks for m in n.modules() if isinstance(m, fused.FusedSequential)]
+    assert len(trunks) == 4 and {id(t) for t in trunks} == {id(t) for t in model._fused_trunks}
+    linear_calls = []  # a fused trunk never calls its Linear modules in an update
+    hooks = [m.register_forward_hook(lambda *a: linear_calls.append(1))
+             for n in networks for m in n.modules() if isinstance(m, th.nn.Linear)]
+    products = []
+    original = fused._Trunk.forward
+
+    def spy(ctx, x, weights, biases, *params):
+        products.append({w.dtype for w in weights})
+        return original(ctx, x, weights, biases, *params)
+
+    fused._Trunk.forward = staticmethod(spy)
+    try:
+        before = [p.detach().clone() for p in model.actor.parameters()]
+        model.train(gradient_steps=2, batch_size=64)
+    finally:
+        fused._Trunk.forward = staticmethod(original)
+        for h in hooks:
+            h.remove()
+    assert not linear_calls and products and all(d == {th.bfloat16} for d in products)
     assert all(p.dtype == th.float32 for p in model.actor.parameters())  # the weights stay float32
     assert any(not th.equal(a, b) for a, b in zip(before, model.actor.parameters()))  # and were updated
+    assert not any(t.fused for t in trunks)  # rollouts after the update: the plain float32 forward
+    assert model.actor.optimizer.defaults.get("fused") is not True  # small_model builds its own optimizers
 
 
 @pytest.mark.parametrize("fraction", [0.0, 1.0])
