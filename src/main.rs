@@ -155,6 +155,11 @@ struct ReportArgs {
     /// Seed of the bootstrap (the same seed gives the same intervals).
     #[arg(long, default_value_t = 0)]
     bootstrap_seed: u64,
+    /// Compare two sweeps cell by cell instead (sweep names under INPUT, or sweep results
+    /// directories): B − A per cell and pooled, with intervals, corrected p-values and a verdict;
+    /// writes OUT/compare_A_vs_B/.
+    #[arg(long, num_args = 2, value_names = ["A", "B"])]
+    compare: Option<Vec<String>>,
 }
 
 fn parse_combination(s: &str) -> Result<lierl::report::Combination, String> {
@@ -468,6 +473,21 @@ fn report(args: ReportArgs) -> Result<ExitCode, BadInput> {
     }
     options.bootstrap.resamples = args.resamples as usize;
     options.bootstrap.seed = args.bootstrap_seed;
+    if let Some(names) = args.compare {
+        let (a, b) = (
+            lierl::report::compare::locate(&input, &names[0]).map_err(BadInput)?,
+            lierl::report::compare::locate(&input, &names[1]).map_err(BadInput)?,
+        );
+        let comparison = lierl::report::compare::compare((&a.0, &a.1), (&b.0, &b.1), &options.bootstrap).map_err(BadInput)?;
+        let files = comparison.write(&args.out.join(comparison.stem())).map_err(BadInput)?;
+        for path in &files {
+            println!("{}", path.display());
+        }
+        for (task, row) in &comparison.pooled {
+            eprintln!("task {task}, {} against {}: {}", comparison.b, comparison.a, lierl::report::compare::verdict(row, &comparison.b));
+        }
+        return Ok(ExitCode::SUCCESS);
+    }
     let sweeps = lierl::report::report(&input, &args.out, &options).map_err(BadInput)?;
     let mut files = 0;
     for sweep in &sweeps {

@@ -8,6 +8,7 @@ bad_job (exit 2, like the real worker rejecting a job file), sleep (hang for 60 
 FAKE_WORKER_METRICS=by_repr makes the numbers depend on the representations (the action's far more
 than the state's, in the paper's order) and a little on the seed, and the times on the
 representation, for the report's tests; without it every job records the same numbers.
+FAKE_WORKER_SHIFT adds a number to every by_repr success rate (two sweeps that differ, for --compare).
 """
 
 import json
@@ -58,6 +59,7 @@ STATE_SKILL = {"tangent": 0.02, "matrix": 0.02, "r6": 0.01, "quat_plus": 0.0, "q
 TIMES = {"tangent": (1.88, 1.95), "matrix": (2.90, 3.86), "r6": (2.05, 2.48), "quat_plus": (2.70, 2.13),
          "quat": (2.59, 1.99), "euler": (4.51, 2.00), "rm": (2.89, 3.27)}
 final_rate = ACTION_SKILL[job["action_repr"]] + STATE_SKILL[job["state_repr"]] + 0.01 * (job["seed"] % 3 - 1)
+final_rate += float(os.environ.get("FAKE_WORKER_SHIFT", "0"))  # a sweep that learns better (the --compare tests)
 evals = list(range(job["eval"]["every"], job["total_steps"] + 1, job["eval"]["every"]))
 cols = ["job_id", "task", "state_repr", "action_repr", "seed"]
 rows = []

@@ -352,3 +352,53 @@ fn sweep_names_that_escape_or_collide_are_refused() {
     assert_eq!(out.status.code(), Some(2), "{}", stderr(&out));
     assert!(stderr(&out).contains("are both sweep \"twin\""), "{}", stderr(&out));
 }
+
+/// Two sweeps of the same cells, B with another learning rate; `FAKE_WORKER_SHIFT` makes B learn better.
+fn compare_pair(shift: &str) -> (tempfile::TempDir, tempfile::TempDir, PathBuf, PathBuf) {
+    let body = SMALL.replace("seeds = 2", "seeds = 3");
+    let (a_dir, a) = sweep("before", &body);
+    let b_tmp = tempfile::tempdir().unwrap();
+    let grid = fake_grid(b_tmp.path(), "after", &format!("{body}\n[algorithm]\nlearning_rate = 0.002\n"));
+    let out = lierl().arg("run").arg(&grid).env("FAKE_WORKER_METRICS", "by_repr").env("FAKE_WORKER_SHIFT", shift).output().unwrap();
+    assert!(out.status.success(), "{}", stderr(&out));
+    let b = b_tmp.path().join("results");
+    (a_dir, b_tmp, a, b)
+}
+
+#[test]
+fn compare_names_what_differs_and_finds_only_real_differences() {
+    for (shift, pooled) in [("0.2", "after higher on final success rate"), ("0", "no difference detected")] {
+        let (_a, _b, a, b) = compare_pair(shift);
+        let figures = tempfile::tempdir().unwrap();
+        let out = lierl()
+            .args(["report", "--out"]).arg(figures.path()).arg("--compare").arg(&a).arg(&b)
+            .output().unwrap();
+        assert!(out.status.success(), "{}", stderr(&out));
+        let dir = figures.path().join("compare_before_vs_after");
+        let md = std::fs::read_to_string(dir.join("compare_before_vs_after.md")).unwrap();
+        assert!(md.contains("`algorithm.learning_rate: 0.001 → 0.002`"), "{md}");
+        assert!(stderr(&out).contains(pooled), "shift {shift}: {}", stderr(&out));
+        let rows = read_csv(&dir.join("compare_before_vs_after.csv"));
+        assert_eq!(rows.len(), 4 * 3 + 3, "4 cells and the pooled row, 3 metrics each");
+        let cell = find(&rows, &[("state_repr", "tangent"), ("action_repr", "quat"), ("metric", "final_success_rate")]);
+        assert!((num(cell, "difference") - shift.parse::<f64>().unwrap()).abs() < 1e-6);
+        // 3 seeds against 3: no single cell can show a difference (smallest exact p 0.1, before Holm)
+        assert!(num(cell, "p_value_holm") >= 0.1, "{cell:?}");
+        assert!(rows.iter().filter(|r| r["state_repr"] != "all").all(|r| r["verdict"].contains("no difference detected")));
+        assert!(is_png(&dir.join("compare_before_vs_after_curves.png")));
+    }
+}
+
+#[test]
+fn compare_refuses_unknown_sweeps_and_sweeps_without_common_cells() {
+    let (_tmp, results) = sweep("only", SMALL);
+    let figures = tempfile::tempdir().unwrap();
+    let out = report(&results, figures.path(), &["--compare", "only", "missing"]);
+    assert_eq!(out.status.code(), Some(2), "{}", stderr(&out));
+    assert!(stderr(&out).contains("no sweep \"missing\"") && stderr(&out).contains("only"), "{}", stderr(&out));
+    let other = SMALL.replace("action_reprs = [\"tangent\", \"quat\"]", "action_reprs = [\"matrix\"]");
+    let (_tmp2, results2) = sweep("disjoint", &other);
+    let out = lierl().args(["report", "--out"]).arg(figures.path()).arg("--compare").arg(&results).arg(&results2).output().unwrap();
+    assert_eq!(out.status.code(), Some(2), "{}", stderr(&out));
+    assert!(stderr(&out).contains("no cell"), "{}", stderr(&out));
+}

@@ -5,9 +5,11 @@
 //! layout) and writes, per sweep: the tidy per-job table; the per-cell aggregates over seeds, the
 //! marginals and the probability of improvement (`aggregate`, on `stats`); the heatmaps
 //! (`heatmap`); the time table (`timetable`); the learning curves (`curves`); and a Markdown
-//! summary. The paper's published numbers (`reference`) are drawn or tabulated beside ours.
+//! summary. The paper's published numbers (`reference`) are drawn or tabulated beside ours. Two
+//! sweeps of the same cells with a setting changed are compared by `compare` (`--compare A B`).
 
 mod aggregate;
+pub mod compare;
 mod curves;
 mod heatmap;
 pub mod reference;

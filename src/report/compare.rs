@@ -1,0 +1,592 @@
+//! `lierl report --compare A B`: two sweeps that ran the same cells (task, state, action, seeds) with
+//! some settings changed — the update precision, the algorithm, a protocol option — compared cell by
+//! cell and pooled over the cells, for each of the heatmaps' metrics.
+//!
+//! Per cell and metric: both means over seeds, the difference B − A with its 95 % bootstrap interval
+//! (each sweep's seeds resampled on their own), a two-sided permutation p-value for "no difference"
+//! (exact where small: it does not flatter a handful of seeds as a bootstrap p-value does),
+//! Holm-corrected over every cell × metric, and the probability that a run of B beats a run of A.
+//! Pooled: the mean over cells of the per-cell differences (bootstrap stratified by cell) and the
+//! probability of improvement averaged over the cells. A verdict says "differs" only where a corrected
+//! p-value is below 0.05; otherwise "no difference detected", with the interval that bounds how large
+//! a difference the seeds could have missed. The settings that differ are read from the matched jobs'
+//! job files, so the report says what was compared. Also drawn: every seed's learning curve, A beside
+//! B, one panel per cell.
+
+use std::collections::BTreeMap;
+use std::fmt::Write;
+use std::fs;
+use std::path::{Path, PathBuf};
+
+use anyhow::{anyhow, bail, Context, Result};
+use plotters::prelude::*;
+
+use super::heatmap::{font_ready, METRICS};
+use super::stats::{holm, mean, quantile_sorted, stream_seed, Bootstrap, Improvement, SplitMix64};
+use super::{column_f64, column_strings, eval_scan, find_sweeps, jobs_table, scan_jobs};
+use crate::repr::symbol;
+use crate::store;
+
+/// One finished run of a sweep, as the comparison needs it.
+#[derive(Debug, Clone)]
+struct Run {
+    seed: i64,
+    metrics: [Option<f64>; 3],
+    dir: PathBuf,
+    curve: Vec<(f64, f64)>,
+}
+
+type Cell = (String, String, String); // task, state, action
+
+/// One sweep's finished runs by cell, then seed.
+struct Side {
+    name: String,
+    cells: BTreeMap<Cell, BTreeMap<i64, Run>>,
+}
+
+fn load_side(name: &str, dir: &Path) -> Result<Side> {
+    let scan = scan_jobs(dir)?;
+    let mut cells: BTreeMap<Cell, BTreeMap<i64, Run>> = BTreeMap::new();
+    let Some(jobs) = jobs_table(&scan.finished)? else {
+        return Ok(Side { name: name.into(), cells });
+    };
+    let ids = column_strings(&jobs, "job_id")?;
+    let (task, state, action) = (column_strings(&jobs, "task")?, column_strings(&jobs, "state_repr")?, column_strings(&jobs, "action_repr")?);
+    let seeds = column_f64(&jobs, "seed")?;
+    let metrics = METRICS.iter().map(|m| column_f64(&jobs, m.column)).collect::<Result<Vec<_>>>()?;
+    let by_id: BTreeMap<String, PathBuf> = scan
+        .finished
+        .iter()
+        .filter_map(|d| Some((fs::read_to_string(d.join(store::DONE_FILE)).ok()?.trim().to_string(), d.clone())))
+        .collect();
+    let evals = eval_scan(&scan.finished)?
+        .select([polars::prelude::col("job_id"), polars::prelude::col("env_steps"), polars::prelude::col("success_rate")])
+        .collect()?;
+    let mut curves: BTreeMap<String, Vec<(f64, f64)>> = BTreeMap::new();
+    let (eval_ids, steps, rates) = (column_strings(&evals, "job_id")?, column_f64(&evals, "env_steps")?, column_f64(&evals, "success_rate")?);
+    for i in 0..evals.height() {
+        if let (Some(s), Some(r)) = (steps[i], rates[i]) {
+            curves.entry(eval_ids[i].clone()).or_default().push((s, r));
+        }
+    }
+    for i in 0..jobs.height() {
+        let (Some(seed), Some(dir)) = (seeds[i], by_id.get(&ids[i])) else { continue };
+        let run = Run {
+            seed: seed as i64,
+            metrics: [metrics[0][i], metrics[1][i], metrics[2][i]],
+            dir: dir.clone(),
+            curve: curves.remove(&ids[i]).unwrap_or_default(),
+        };
+        cells.entry((task[i].clone(), state[i].clone(), action[i].clone())).or_default().insert(run.seed, run);
+    }
+    Ok(Side { name: name.into(), cells })
+}
+
+/// The sweep directory a `--compare` argument names: a sweep's results directory, or the name of a
+/// sweep under `input`.
+pub fn locate(input: &Path, which: &str) -> Result<(String, PathBuf)> {
+    let path = Path::new(which);
+    if path.is_dir() {
+        if let Some(record) = store::load_sweep(path).map_err(anyhow::Error::msg)? {
+            return Ok((record.name, path.to_owned()));
+        }
+    }
+    let sweeps = find_sweeps(input)?;
+    sweeps.iter().find(|(name, _)| name == which).cloned().ok_or_else(|| {
+        anyhow!(
+            "--compare: no sweep {which:?} under {} (sweeps there: {}); give a sweep name or a sweep's results directory",
+            input.display(),
+            sweeps.iter().map(|(n, _)| n.as_str()).collect::<Vec<_>>().join(", ")
+        )
+    })
+}
+
+/// The difference of means B − A of one cell or pooled over cells, with its interval and p-value.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Difference {
+    pub a: f64,
+    pub b: f64,
+    pub difference: f64,
+    pub ci: (f64, f64),
+    pub p_value: f64,
+}
+
+/// The mean over strata of mean(B) − mean(A), resampling each side of each stratum on its own.
+pub fn difference(strata: &[(&[f64], &[f64])], bootstrap: &Bootstrap, label: &str) -> Option<Difference> {
+    let strata: Vec<(&[f64], &[f64])> = strata.iter().copied().filter(|(a, b)| !a.is_empty() && !b.is_empty()).collect();
+    if strata.is_empty() {
+        return None;
+    }
+    let of = |pairs: &mut dyn Iterator<Item = (f64, f64)>| -> (f64, f64) {
+        let (mut sa, mut sb, mut n) = (0.0, 0.0, 0.0);
+        for (a, b) in pairs {
+            sa += a;
+            sb += b;
+            n += 1.0;
+        }
+        (sa / n, sb / n)
+    };
+    let (a, b) = of(&mut strata.iter().map(|(a, b)| (mean(a).unwrap(), mean(b).unwrap())));
+    let mut rng = SplitMix64::new(stream_seed(bootstrap.seed, label));
+    let resamples = bootstrap.resamples.max(1);
+    let mut draws = Vec::with_capacity(resamples);
+    for _ in 0..resamples {
+        let mut total = 0.0;
+        for (xa, xb) in &strata {
+            let ma = (0..xa.len()).map(|_| xa[rng.below(xa.len())]).sum::<f64>() / xa.len() as f64;
+            let mb = (0..xb.len()).map(|_| xb[rng.below(xb.len())]).sum::<f64>() / xb.len() as f64;
+            total += mb - ma;
+        }
+        draws.push(total / strata.len() as f64);
+    }
+    draws.sort_by(f64::total_cmp);
+    let tail = (1.0 - bootstrap.confidence) / 2.0;
+    let ci = (quantile_sorted(&draws, tail)?, quantile_sorted(&draws, 1.0 - tail)?);
+    let p_value = permutation_p(&strata, bootstrap, label);
+    Some(Difference { a, b, difference: b - a, ci, p_value })
+}
+
+/// The two-sided permutation p-value of "the labels A and B do not matter" for the statistic
+/// |mean over strata of (mean B − mean A)|: the labels are permuted within each stratum. A single
+/// stratum of up to 100,000 splits is enumerated exactly (3 seeds against 3: 20 splits, so no p below
+/// 0.1 — three seeds cannot show a difference in one cell, and the report says so); otherwise
+/// `bootstrap.resamples` random permutations, p = (1 + at least as extreme) / (1 + permutations).
+/// Unlike a bootstrap p-value it does not shrink the spread of a handful of seeds.
+pub fn permutation_p(strata: &[(&[f64], &[f64])], bootstrap: &Bootstrap, label: &str) -> f64 {
+    let statistic = |split: &[(Vec<f64>, Vec<f64>)]| -> f64 {
+        let total: f64 = split.iter().map(|(a, b)| b.iter().sum::<f64>() / b.len() as f64 - a.iter().sum::<f64>() / a.len() as f64).sum();
+        (total / split.len() as f64).abs()
+    };
+    let observed: Vec<(Vec<f64>, Vec<f64>)> = strata.iter().map(|(a, b)| (a.to_vec(), b.to_vec())).collect();
+    let threshold = statistic(&observed) * (1.0 - 1e-12) - 1e-15; // ties count as extreme
+    if let [(a, b)] = strata {
+        let pooled: Vec<f64> = a.iter().chain(b.iter()).copied().collect();
+        if let Some(splits) = combinations(pooled.len(), a.len()).filter(|&c| c <= 100_000) {
+            let mut extreme = 0usize;
+            let mut chosen: Vec<usize> = (0..a.len()).collect();
+            loop {
+                let in_a: Vec<bool> = (0..pooled.len()).map(|i| chosen.contains(&i)).collect();
+                let side_a: Vec<f64> = (0..pooled.len()).filter(|&i| in_a[i]).map(|i| pooled[i]).collect();
+                let side_b: Vec<f64> = (0..pooled.len()).filter(|&i| !in_a[i]).map(|i| pooled[i]).collect();
+                if statistic(&[(side_a, side_b)]) >= threshold {
+                    extreme += 1;
+                }
+                if !next_combination(&mut chosen, pooled.len()) {
+                    break;
+                }
+            }
+            return extreme as f64 / splits as f64;
+        }
+    }
+    let mut rng = SplitMix64::new(stream_seed(bootstrap.seed, &format!("{label}/permutation")));
+    let permutations = bootstrap.resamples.max(1);
+    let mut extreme = 0usize;
+    let mut split: Vec<(Vec<f64>, Vec<f64>)> = observed.clone();
+    for _ in 0..permutations {
+        for ((a, b), (sa, sb)) in strata.iter().zip(split.iter_mut()) {
+            let mut pooled: Vec<f64> = a.iter().chain(b.iter()).copied().collect();
+            for i in (1..pooled.len()).rev() {
+                pooled.swap(i, rng.below(i + 1));
+            }
+            sa.copy_from_slice(&pooled[..a.len()]);
+            sb.copy_from_slice(&pooled[a.len()..]);
+        }
+        if statistic(&split) >= threshold {
+            extreme += 1;
+        }
+    }
+    (1 + extreme) as f64 / (1 + permutations) as f64
+}
+
+/// n choose k, or None past u64.
+fn combinations(n: usize, k: usize) -> Option<u64> {
+    let k = k.min(n - k);
+    let mut c: u64 = 1;
+    for i in 0..k {
+        c = c.checked_mul((n - i) as u64)? / (i as u64 + 1);
+    }
+    Some(c)
+}
+
+/// The next k-subset of 0..n in lexicographic order; false after the last.
+fn next_combination(chosen: &mut [usize], n: usize) -> bool {
+    let k = chosen.len();
+    for i in (0..k).rev() {
+        if chosen[i] < n - k + i {
+            chosen[i] += 1;
+            for j in i + 1..k {
+                chosen[j] = chosen[j - 1] + 1;
+            }
+            return true;
+        }
+    }
+    false
+}
+
+/// One cell's comparison: per metric the difference, its Holm-corrected p-value and P(B > A).
+#[derive(Debug, Clone)]
+pub struct CellComparison {
+    pub cell: (String, String, String),
+    pub seeds_a: usize,
+    pub seeds_b: usize,
+    pub metrics: [Option<(Difference, f64, Improvement)>; 3],
+}
+
+/// The whole comparison: what differs between the sweeps, the cells, the pooled rows.
+pub struct Comparison {
+    pub a: String,
+    pub b: String,
+    pub settings: Vec<String>,
+    pub cells: Vec<CellComparison>,
+    /// Per task and metric, pooled over that task's cells: (difference, Holm p over the metrics, P(B > A)).
+    pub pooled: Vec<(String, [Option<(Difference, f64, Improvement)>; 3])>,
+    /// Cells only one sweep has finished runs of.
+    pub unmatched: Vec<String>,
+    curves: Vec<(Cell, Vec<Vec<(f64, f64)>>, Vec<Vec<(f64, f64)>>)>,
+}
+
+fn values(runs: &BTreeMap<i64, Run>, metric: usize) -> Vec<f64> {
+    runs.values().filter_map(|r| r.metrics[metric]).filter(|v| v.is_finite()).collect()
+}
+
+/// Flattened `key = value` lines of a job file, without what names the job rather than what it ran.
+fn settings(dir: &Path) -> BTreeMap<String, String> {
+    fn walk(prefix: &str, value: &serde_json::Value, out: &mut BTreeMap<String, String>) {
+        match value {
+            serde_json::Value::Object(map) => {
+                for (k, v) in map {
+                    let key = if prefix.is_empty() { k.clone() } else { format!("{prefix}.{k}") };
+                    walk(&key, v, out);
+                }
+            }
+            other => {
+                out.insert(prefix.to_string(), other.to_string());
+            }
+        }
+    }
+    let mut out = BTreeMap::new();
+    if let Some(value) = fs::read_to_string(dir.join("job.json")).ok().and_then(|t| serde_json::from_str(&t).ok()) {
+        walk("", &value, &mut out);
+    }
+    for key in ["job_id", "sweep", "seed"] {
+        out.remove(key);
+    }
+    out
+}
+
+pub fn compare(a_dir: (&str, &Path), b_dir: (&str, &Path), bootstrap: &Bootstrap) -> Result<Comparison> {
+    let (a, b) = (load_side(a_dir.0, a_dir.1)?, load_side(b_dir.0, b_dir.1)?);
+    let mut differing: BTreeMap<String, std::collections::BTreeSet<String>> = BTreeMap::new();
+    let mut cells = Vec::new();
+    let mut curves = Vec::new();
+    let mut unmatched = Vec::new();
+    for (cell, runs_a) in &a.cells {
+        let Some(runs_b) = b.cells.get(cell) else {
+            unmatched.push(format!("{} {}→{} (only in {})", cell.0, cell.1, cell.2, a.name));
+            continue;
+        };
+        for (seed, run) in runs_a {
+            if let Some(other) = runs_b.get(seed) {
+                let (sa, sb) = (settings(&run.dir), settings(&other.dir));
+                for key in sa.keys().chain(sb.keys()) {
+                    let (va, vb) = (sa.get(key).map_or("(none)", |v| v), sb.get(key).map_or("(none)", |v| v));
+                    if va != vb {
+                        differing.entry(key.clone()).or_default().insert(format!("{va} → {vb}"));
+                    }
+                }
+            }
+        }
+        let mut metrics: [Option<(Difference, f64, Improvement)>; 3] = [None, None, None];
+        for (m, metric) in METRICS.iter().enumerate() {
+            let (va, vb) = (values(runs_a, m), values(runs_b, m));
+            let label = format!("compare/{}/{}/{}/{}", cell.0, cell.1, cell.2, metric.column);
+            if let (Some(d), Some(imp)) = (difference(&[(&va, &vb)], bootstrap, &label), bootstrap.improvement(&[(&vb, &va)], &label)) {
+                metrics[m] = Some((d, d.p_value, imp));
+            }
+        }
+        curves.push((
+            cell.clone(),
+            runs_a.values().map(|r| r.curve.clone()).collect(),
+            runs_b.values().map(|r| r.curve.clone()).collect(),
+        ));
+        cells.push(CellComparison { cell: cell.clone(), seeds_a: runs_a.len(), seeds_b: runs_b.len(), metrics });
+    }
+    for cell in b.cells.keys().filter(|c| !a.cells.contains_key(*c)) {
+        unmatched.push(format!("{} {}→{} (only in {})", cell.0, cell.1, cell.2, b.name));
+    }
+    if cells.is_empty() {
+        bail!(
+            "--compare: sweeps {} and {} have no cell (task, state, action) with finished runs in both; nothing to compare",
+            a.name,
+            b.name
+        );
+    }
+    // Holm over every cell × metric test.
+    let family: Vec<f64> = cells.iter().flat_map(|c| c.metrics.iter().flatten().map(|m| m.1)).collect();
+    let mut adjusted = holm(&family).into_iter();
+    for c in &mut cells {
+        for m in c.metrics.iter_mut().flatten() {
+            m.1 = adjusted.next().expect("one adjusted p per test");
+        }
+    }
+    let mut pooled = Vec::new();
+    let tasks: std::collections::BTreeSet<String> = cells.iter().map(|c| c.cell.0.clone()).collect();
+    for task in tasks {
+        let in_task: Vec<&Cell> = cells.iter().filter(|c| c.cell.0 == task).map(|c| &c.cell).collect();
+        let mut row: [Option<(Difference, f64, Improvement)>; 3] = [None, None, None];
+        for (m, metric) in METRICS.iter().enumerate() {
+            let data: Vec<(Vec<f64>, Vec<f64>)> = in_task.iter().map(|c| (values(&a.cells[*c], m), values(&b.cells[*c], m))).collect();
+            let strata: Vec<(&[f64], &[f64])> = data.iter().map(|(x, y)| (x.as_slice(), y.as_slice())).collect();
+            let flipped: Vec<(&[f64], &[f64])> = data.iter().map(|(x, y)| (y.as_slice(), x.as_slice())).collect();
+            let label = format!("compare/{task}/pooled/{}", metric.column);
+            if let (Some(d), Some(imp)) = (difference(&strata, bootstrap, &label), bootstrap.improvement(&flipped, &label)) {
+                row[m] = Some((d, d.p_value, imp));
+            }
+        }
+        let p: Vec<f64> = row.iter().flatten().map(|r| r.1).collect();
+        let mut adjusted = holm(&p).into_iter();
+        for r in row.iter_mut().flatten() {
+            r.1 = adjusted.next().expect("one adjusted p per test");
+        }
+        pooled.push((task, row));
+    }
+    let settings = differing.into_iter().map(|(k, v)| format!("{k}: {}", v.into_iter().collect::<Vec<_>>().join(", "))).collect();
+    Ok(Comparison { a: a.name, b: b.name, settings, cells, pooled, unmatched, curves })
+}
+
+/// "no difference detected" or "differs: B higher on final success rate, …" at a family-wise 5 %.
+pub fn verdict(metrics: &[Option<(Difference, f64, Improvement)>; 3], b: &str) -> String {
+    let differing: Vec<String> = METRICS
+        .iter()
+        .zip(metrics)
+        .filter_map(|(metric, m)| {
+            let (d, p, _) = m.as_ref()?;
+            (*p < 0.05).then(|| format!("{b} {} on {}", if d.difference > 0.0 { "higher" } else { "lower" }, metric.title))
+        })
+        .collect();
+    if differing.is_empty() {
+        "no difference detected".into()
+    } else {
+        format!("differs: {}", differing.join("; "))
+    }
+}
+
+impl Comparison {
+    pub fn stem(&self) -> String {
+        format!("compare_{}_vs_{}", self.a, self.b)
+    }
+
+    pub fn csv(&self) -> String {
+        let mut out = String::from(
+            "task,state_repr,action_repr,metric,seeds_a,seeds_b,mean_a,mean_b,difference,difference_ci_low,difference_ci_high,p_value_holm,prob_b_beats_a,prob_ci_low,prob_ci_high,verdict\n",
+        );
+        let mut line = |task: &str, state: &str, action: &str, sa: usize, sb: usize, ms: &[Option<(Difference, f64, Improvement)>; 3]| {
+            let verdict = verdict(ms, &self.b);
+            for (metric, m) in METRICS.iter().zip(ms) {
+                if let Some((d, p, imp)) = m {
+                    let _ = writeln!(
+                        out,
+                        "{task},{state},{action},{},{sa},{sb},{},{},{},{},{},{},{},{},{},\"{verdict}\"",
+                        metric.column, d.a, d.b, d.difference, d.ci.0, d.ci.1, p, imp.probability, imp.ci.0, imp.ci.1
+                    );
+                }
+            }
+        };
+        for c in &self.cells {
+            line(&c.cell.0, &c.cell.1, &c.cell.2, c.seeds_a, c.seeds_b, &c.metrics);
+        }
+        for (task, row) in &self.pooled {
+            let (sa, sb) = self.cells.iter().filter(|c| &c.cell.0 == task).fold((0, 0), |(x, y), c| (x + c.seeds_a, y + c.seeds_b));
+            line(task, "all", "all", sa, sb, row);
+        }
+        out
+    }
+
+    pub fn markdown(&self) -> String {
+        let mut md = format!("# {} against {}\n\n", self.b, self.a);
+        let _ = writeln!(
+            md,
+            "Written by `lierl report --compare {} {}`. Matched by task, state and action representation and seed; \
+             every value is B − A with B = {} and A = {}.\n",
+            self.a, self.b, self.b, self.a
+        );
+        if self.settings.is_empty() {
+            md.push_str("The matched jobs' settings are the same (only the job ids differ).\n\n");
+        } else {
+            md.push_str("What the matched jobs' settings differ in (from their job files):\n\n");
+            for s in &self.settings {
+                let _ = writeln!(md, "- `{s}`");
+            }
+            md.push('\n');
+        }
+        md.push_str(
+            "Per cell and metric: the means over seeds, the difference with its 95 % bootstrap interval (each sweep's \
+             seeds resampled on their own), the permutation p-value for \"no difference\" after Holm's correction over \
+             every cell × metric (with 3 seeds against 3 the smallest p one cell can reach is 0.1, so only the pooled \
+             row can show a difference), and P(B beats A): the chance that a run of B scores higher than a run of A (ties \
+             half). \"No difference detected\" is not \"equal\": the interval bounds the difference the seeds could \
+             have missed.\n\n",
+        );
+        for (task, row) in &self.pooled {
+            let cells = self.cells.iter().filter(|c| &c.cell.0 == task).count();
+            let _ = writeln!(md, "## Task {task}, pooled over its {cells} cell(s): {}\n", verdict(row, &self.b));
+            md.push_str("| metric | A | B | B − A [95 % CI] | p (Holm, 3 metrics) | P(B beats A) [95 % CI] |\n|---|---:|---:|---:|---:|---:|\n");
+            for (metric, m) in METRICS.iter().zip(row) {
+                if let Some((d, p, imp)) = m {
+                    let _ = writeln!(
+                        md,
+                        "| {} | {:.3} | {:.3} | {:+.3} [{:+.3}, {:+.3}] | {:.3} | {:.2} [{:.2}, {:.2}] |",
+                        metric.title, d.a, d.b, d.difference, d.ci.0, d.ci.1, p, imp.probability, imp.ci.0, imp.ci.1
+                    );
+                }
+            }
+            md.push('\n');
+        }
+        md.push_str("## Per cell\n\n| task | state | action | seeds A/B | metric | A | B | B − A [95 % CI] | p (Holm) | P(B beats A) | verdict |\n|---|---|---|---:|---|---:|---:|---:|---:|---:|---|\n");
+        for c in &self.cells {
+            let verdict = verdict(&c.metrics, &self.b);
+            for (metric, m) in METRICS.iter().zip(&c.metrics) {
+                if let Some((d, p, imp)) = m {
+                    let _ = writeln!(
+                        md,
+                        "| {} | {} | {} | {}/{} | {} | {:.3} | {:.3} | {:+.3} [{:+.3}, {:+.3}] | {:.3} | {:.2} | {verdict} |",
+                        c.cell.0, c.cell.1, c.cell.2, c.seeds_a, c.seeds_b, metric.column, d.a, d.b, d.difference, d.ci.0, d.ci.1, p, imp.probability
+                    );
+                }
+            }
+        }
+        if !self.unmatched.is_empty() {
+            let _ = writeln!(md, "\nNot compared (finished runs in one sweep only): {}.", self.unmatched.join("; "));
+        }
+        md
+    }
+
+    /// Writes `<stem>.md`, `<stem>.csv` and the per-seed curves (`<stem>_curves.png/.svg`) into `dir`.
+    pub fn write(&self, dir: &Path) -> Result<Vec<PathBuf>> {
+        fs::create_dir_all(dir).with_context(|| format!("creating {}", dir.display()))?;
+        let stem = self.stem();
+        let (md, csv) = (dir.join(format!("{stem}.md")), dir.join(format!("{stem}.csv")));
+        fs::write(&md, self.markdown()).with_context(|| format!("writing {}", md.display()))?;
+        fs::write(&csv, self.csv()).with_context(|| format!("writing {}", csv.display()))?;
+        let mut written = vec![md, csv];
+        let columns = self.curves.len().min(4).max(1);
+        let rows = self.curves.len().div_ceil(columns);
+        let size = (320 * columns as u32, 260 * rows as u32 + 40);
+        for ext in ["png", "svg"] {
+            let path = dir.join(format!("{stem}_curves.{ext}"));
+            font_ready();
+            match ext {
+                "svg" => self.render(SVGBackend::new(&path, size).into_drawing_area(), rows, columns),
+                _ => self.render(BitMapBackend::new(&path, size).into_drawing_area(), rows, columns),
+            }
+            .map_err(|e| anyhow!("drawing {}: {e}", path.display()))?;
+            written.push(path);
+        }
+        Ok(written)
+    }
+
+    fn render<DB: DrawingBackend>(&self, root: DrawingArea<DB, plotters::coord::Shift>, rows: usize, columns: usize) -> Result<(), Box<dyn std::error::Error + '_>>
+    where
+        DB::ErrorType: 'static,
+    {
+        root.fill(&WHITE)?;
+        let (title, body) = root.split_vertically(40);
+        title.titled(
+            &format!("success rate per seed: {} (blue) against {} (red)", self.a, self.b),
+            ("sans-serif", 18),
+        )?;
+        let x_max = self.curves.iter().flat_map(|(_, a, b)| a.iter().chain(b).flatten().map(|p| p.0)).fold(1.0, f64::max);
+        for ((cell, runs_a, runs_b), panel) in self.curves.iter().zip(body.split_evenly((rows, columns))) {
+            let mut chart = ChartBuilder::on(&panel)
+                .caption(format!("{} {} → {}", cell.0, symbol(&cell.1), symbol(&cell.2)), ("sans-serif", 14))
+                .margin(6)
+                .x_label_area_size(24)
+                .y_label_area_size(32)
+                .build_cartesian_2d(0.0..x_max, 0.0..1.0)?;
+            chart
+                .configure_mesh()
+                .x_labels(3)
+                .y_labels(3)
+                .x_label_formatter(&|x| format!("{:.0}k", x / 1e3))
+                .label_style(("sans-serif", 11))
+                .draw()?;
+            for (runs, colour) in [(runs_a, BLUE), (runs_b, RED)] {
+                for run in runs {
+                    chart.draw_series(LineSeries::new(run.iter().copied(), colour.mix(0.7).stroke_width(1)))?;
+                }
+            }
+        }
+        root.present()?;
+        Ok(())
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn difference_of_identical_sides_is_zero_with_p_one() {
+        let x = [0.2, 0.4, 0.6];
+        let d = difference(&[(&x, &x)], &Bootstrap::default(), "t").unwrap();
+        assert_eq!(d.difference, 0.0);
+        assert!(d.ci.0 <= 0.0 && d.ci.1 >= 0.0);
+        assert!(d.p_value > 0.5);
+    }
+
+    #[test]
+    fn a_clear_shift_is_detected_and_its_interval_holds_it() {
+        let a = [0.10, 0.12, 0.11, 0.13, 0.09];
+        let b = [0.60, 0.62, 0.61, 0.63, 0.59];
+        let d = difference(&[(&a, &b)], &Bootstrap::default(), "t").unwrap();
+        assert!((d.difference - 0.5).abs() < 1e-12);
+        assert!(d.ci.0 > 0.45 && d.ci.1 < 0.55, "{:?}", d.ci);
+        // 5 against 5, fully separated: 2 of the 252 splits are as extreme (exact enumeration)
+        assert!((d.p_value - 2.0 / 252.0).abs() < 1e-12, "{}", d.p_value);
+    }
+
+    #[test]
+    fn three_seeds_against_three_cannot_reach_below_a_tenth() {
+        let d = difference(&[(&[0.0, 0.01, 0.02], &[0.9, 0.95, 1.0])], &Bootstrap::default(), "t").unwrap();
+        assert!((d.p_value - 0.1).abs() < 1e-12, "{}", d.p_value);
+    }
+
+    #[test]
+    fn pooled_permutations_find_a_shift_shared_by_many_small_cells() {
+        let cells: Vec<([f64; 3], [f64; 3])> = (0..7).map(|i| {
+            let base = i as f64 * 0.1;
+            ([base, base + 0.01, base + 0.02], [base + 0.2, base + 0.21, base + 0.22])
+        }).collect();
+        let strata: Vec<(&[f64], &[f64])> = cells.iter().map(|(a, b)| (a.as_slice(), b.as_slice())).collect();
+        let p = permutation_p(&strata, &Bootstrap::default(), "t");
+        assert!(p < 0.01, "{p}");
+        let same: Vec<(&[f64], &[f64])> = cells.iter().map(|(a, _)| (a.as_slice(), a.as_slice())).collect();
+        assert!(permutation_p(&same, &Bootstrap::default(), "t") > 0.5);
+    }
+
+    #[test]
+    fn combinations_enumerate_every_split_once() {
+        assert_eq!(combinations(6, 3), Some(20));
+        let mut chosen = vec![0, 1, 2];
+        let mut seen = 1;
+        while next_combination(&mut chosen, 6) {
+            seen += 1;
+        }
+        assert_eq!(seen, 20);
+    }
+
+    #[test]
+    fn pooling_averages_the_per_cell_differences() {
+        let (a1, b1) = ([0.0, 0.0], [1.0, 1.0]);
+        let (a2, b2) = ([0.5, 0.5], [0.5, 0.5]);
+        let d = difference(&[(&a1, &b1), (&a2, &b2)], &Bootstrap::default(), "t").unwrap();
+        assert!((d.difference - 0.5).abs() < 1e-12 && d.ci == (0.5, 0.5));
+    }
+
+    #[test]
+    fn the_verdict_names_only_corrected_differences() {
+        let d = |diff: f64, p: f64| Some((Difference { a: 0.0, b: diff, difference: diff, ci: (diff, diff), p_value: p }, p, Improvement { probability: 1.0, strata: 1, ci: (1.0, 1.0), p_value: p }));
+        assert_eq!(verdict(&[d(0.1, 0.2), d(-0.3, 0.06), None], "B"), "no difference detected");
+        assert_eq!(verdict(&[d(0.1, 0.01), d(-0.3, 0.06), d(-0.2, 0.001)], "B"), format!("differs: B higher on {}; B lower on {}", METRICS[0].title, METRICS[2].title));
+    }
+}
