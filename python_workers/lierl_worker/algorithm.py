@@ -17,8 +17,9 @@
   call (the authors') or after every gradient step (SB3's), by `target_update`. The actor's loss runs
   through a frozen critic (the same numbers as SB3's, without the critic weight gradients it
   discards). It also measures the wall seconds spent in gradient updates (SPEC §5 "train time"). With ``update_precision =
-  "bfloat16"`` the forward passes of the updates run under CPU/CUDA autocast (an opt-in; float32 is
-  the default and what the paper used).
+  "bfloat16"`` (an opt-in; float32 is the default and what the paper used) the networks' trunks run
+  their forward and backward as fused bfloat16 products on CPU (`fused`: float32 master weights,
+  optimizer, losses and heads), or under autocast on CUDA.
 - Expert guidance (task C, SPEC §3 C; `configure_expert`): at the start of each training episode an
   env is handed, with probability ``expert_fraction``, to the task's scripted expert for that whole
   episode; its actions go into the replay buffer like the agent's (whole expert episodes, so HER
