@@ -81,8 +81,9 @@ pub fn describe(todo: &[&Job], rates: &BTreeMap<String, (f64, usize)>, workers: 
 /// result.json), reduced to two rates per torch thread count.
 #[derive(Debug, Clone, Default)]
 pub struct Prior {
-    /// (torch threads, batch size, train seconds per unit of update work) of each reference job.
-    train: Vec<(u64, u64, f64)>,
+    /// (torch threads, batch size, update precision, train seconds per unit of update work) of each
+    /// reference job.
+    train: Vec<(u64, u64, String, f64)>,
     /// (task, seconds per env step outside the gradient updates) of each reference job.
     other: Vec<(String, f64)>,
     /// How many reference jobs, and from how many results directories.
@@ -108,6 +109,14 @@ pub struct CostAlgorithm {
     pub learning_starts: u64,
     pub batch_size: u64,
     pub net_arch: Vec<u64>,
+    /// float32 or bfloat16: bfloat16 updates run ~3× faster on an AMX CPU, so they are their own
+    /// reference class (absent in old job files: float32).
+    #[serde(default = "float32")]
+    pub update_precision: String,
+}
+
+fn float32() -> String {
+    "float32".into()
 }
 
 impl From<&Job> for CostShape {
@@ -125,6 +134,7 @@ impl From<&Job> for CostShape {
                 learning_starts: a.learning_starts,
                 batch_size: a.batch_size,
                 net_arch: a.net_arch.clone(),
+                update_precision: a.update_precision.clone(),
             },
         }
     }
@@ -184,7 +194,7 @@ impl Prior {
                 let threads = result["torch_threads"].as_u64().unwrap_or(1);
                 let work = updates(&job) * job.algorithm.batch_size as f64 * update_work_per_sample(&job);
                 if work > 0.0 && train > 0.0 {
-                    prior.train.push((threads, job.algorithm.batch_size, train / work));
+                    prior.train.push((threads, job.algorithm.batch_size, job.algorithm.update_precision.clone(), train / work));
                 }
                 if steps > 0.0 {
                     prior.other.push((job.task.clone(), (wall - train).max(0.0) / steps));
@@ -205,27 +215,30 @@ impl Prior {
         values.get(values.len() / 2).copied()
     }
 
-    /// Predicted wall seconds of `job` on `threads` torch threads, and whether the update rate
-    /// had to come from another thread count.
-    pub fn seconds(&self, job: &Job, threads: u64) -> Option<(f64, bool)> {
+    /// Predicted wall seconds of `job` on `threads` torch threads, whether the update rate had to
+    /// come from another thread count, and whether from another update precision.
+    pub fn seconds(&self, job: &Job, threads: u64) -> Option<(f64, bool, bool)> {
         let job = &CostShape::from(job);
-        // The closest references: same threads and batch (a larger batch uses the cores better per
-        // sample), else same threads, else any.
-        let pick = |keep: &dyn Fn(&(u64, u64, f64)) -> bool| Self::median(self.train.iter().filter(|r| keep(r)).map(|r| r.2).collect());
-        let batch = job.algorithm.batch_size;
-        let (train_rate, other_threads) = match pick(&|r| r.0 == threads && r.1 == batch).or_else(|| pick(&|r| r.0 == threads)) {
+        // The closest references: the same precision, threads and batch (a larger batch uses the
+        // cores better per sample), else the same precision and threads, else the same precision,
+        // else any (a bfloat16 sweep with only float32 references is then estimated as float32).
+        let pick = |keep: &dyn Fn(&(u64, u64, String, f64)) -> bool| Self::median(self.train.iter().filter(|r| keep(r)).map(|r| r.3).collect());
+        let (batch, precision) = (job.algorithm.batch_size, &job.algorithm.update_precision);
+        let same = |r: &(u64, u64, String, f64)| &r.2 == precision;
+        let other_precision = !self.train.iter().any(same);
+        let (train_rate, other_threads) = match pick(&|r| same(r) && r.0 == threads && r.1 == batch).or_else(|| pick(&|r| same(r) && r.0 == threads)) {
             Some(r) => (r, false),
-            None => (pick(&|r| r.1 == batch).or_else(|| pick(&|_| true))?, true),
+            None => (pick(&|r| same(r) && r.1 == batch).or_else(|| pick(&same)).or_else(|| pick(&|_| true))?, !other_precision),
         };
         let other = Self::median(self.other.iter().filter(|(t, _)| *t == job.task).map(|(_, r)| *r).collect())?;
         let work = updates(job) * job.algorithm.batch_size as f64 * update_work_per_sample(job);
-        Some((work * train_rate + other * job.total_steps as f64, other_threads))
+        Some((work * train_rate + other * job.total_steps as f64, other_threads, other_precision))
     }
 }
 
 /// The prior's total for `todo` (None where a task has no reference).
 pub fn prior_total(todo: &[&Job], prior: &Prior, threads: u64) -> Option<f64> {
-    todo.iter().map(|job| prior.seconds(job, threads).map(|(s, _)| s)).sum()
+    todo.iter().map(|job| prior.seconds(job, threads).map(|(s, _, _)| s)).sum()
 }
 
 /// The measured-rate total for `todo` (None where a task has no finished job yet).
@@ -244,11 +257,15 @@ pub fn describe_prior(todo: &[&Job], prior: &Prior, workers: usize, threads: u64
     let mut total = 0.0;
     let mut missing: Vec<&str> = Vec::new();
     let mut other_threads = false;
+    let mut other_precision: Vec<&str> = Vec::new();
     for job in todo {
         match prior.seconds(job, threads) {
-            Some((s, o)) => {
+            Some((s, o, p)) => {
                 total += s;
                 other_threads |= o;
+                if p && !other_precision.contains(&job.algorithm.update_precision.as_str()) {
+                    other_precision.push(job.algorithm.update_precision.as_str());
+                }
             }
             None => {
                 if !missing.contains(&job.task.as_str()) {
@@ -268,6 +285,13 @@ pub fn describe_prior(todo: &[&Job], prior: &Prior, workers: usize, threads: u64
     )];
     if other_threads {
         lines.push(format!("  (no reference job ran with {threads} torch thread(s): the update rate is from other thread counts)"));
+    }
+    if !other_precision.is_empty() {
+        lines.push(format!(
+            "  (no reference job ran with {} updates: their rate is another precision's, and bfloat16 runs ~3× faster than \
+             float32 on an AMX CPU)",
+            other_precision.join(", ")
+        ));
     }
     if !missing.is_empty() {
         lines.push(format!("  (no reference job of task {}: those jobs are not in the estimate)", missing.join(", ")));

@@ -1,4 +1,5 @@
-"""Benchmark: a task-A run (tangent/tangent) through the lierl worker against a plain SB3 baseline
+"""Benchmark: a task-A run (tangent/tangent) through the lierl worker, in float32 and in bfloat16,
+against a plain SB3 baseline
 with the same hyperparameters (SB3 DDPG + HerReplayBuffer + a numpy/scipy gymnasium env in a
 DummyVecEnv, no wheel), side by side in one run, each as its own process pinned like lierl pins a
 worker. Also: how much of the worker's run is outside the gradient updates, and the GFLOP/s of the
@@ -149,11 +150,12 @@ def pinned(cmd: list[str]) -> subprocess.CompletedProcess:
     return subprocess.run(["taskset", "-c", ",".join(map(str, cores)), *cmd], capture_output=True, text=True, env=env)
 
 
-def matmul_gflops() -> float:
+def matmul_gflops(dtype: str = "float32") -> float:
     import torch
 
     torch.set_num_threads(len(sorted(os.sched_getaffinity(0))[:2]))
-    a, b = torch.randn(BATCH, 256), torch.randn(256, 256)
+    kind = getattr(torch, dtype)
+    a, b = torch.randn(BATCH, 256, dtype=kind), torch.randn(256, 256, dtype=kind)
     for _ in range(10):
         a @ b
     n, start = 200, time.perf_counter()
@@ -173,16 +175,21 @@ def update_flops() -> float:
     return BATCH * (4 * actor + 6 * critic)
 
 
+def run_worker(tmp: Path, precision: str) -> dict:
+    job = paper_job(STEPS)
+    job["algorithm"]["update_precision"] = precision
+    directory = tmp / precision
+    directory.mkdir()
+    (directory / "job.json").write_text(json.dumps(job))
+    done = pinned([sys.executable, "-m", "lierl_worker", "run", "--job", str(directory / "job.json")])
+    if done.returncode != 0:
+        raise SystemExit(f"the {precision} worker run failed:\n{done.stderr[-3000:]}")
+    return json.loads((directory / "result.json").read_text())
+
+
 def main() -> int:
     tmp = Path(tempfile.mkdtemp(prefix="lierl-bench-worker-"))
-    job_path = tmp / "job.json"
-    job_path.write_text(json.dumps(paper_job(STEPS)))
-    start = time.perf_counter()
-    worker = pinned([sys.executable, "-m", "lierl_worker", "run", "--job", str(job_path)])
-    worker_wall = time.perf_counter() - start
-    if worker.returncode != 0:
-        raise SystemExit(f"worker failed:\n{worker.stderr[-3000:]}")
-    result = json.loads((tmp / "result.json").read_text())
+    results = {precision: run_worker(tmp, precision) for precision in ("float32", "bfloat16")}
     baseline_proc = pinned([sys.executable, "-c", BASELINE, str(STEPS)])
     if baseline_proc.returncode != 0:
         raise SystemExit(f"baseline failed:\n{baseline_proc.stderr[-3000:]}")
@@ -191,41 +198,51 @@ def main() -> int:
     if ab_proc.returncode != 0:
         raise SystemExit(f"the interleaved update comparison failed:\n{ab_proc.stderr[-3000:]}")
     ab = json.loads(ab_proc.stdout.strip().splitlines()[-1])
-    gflops_peak = matmul_gflops()
+    peak = {dtype: matmul_gflops(dtype) for dtype in ("float32", "bfloat16")}
     updates = STEPS // 1600 * GRADIENT_STEPS_PER_1600
-    achieved = update_flops() * updates / result["train_seconds"] / 1e9
-    outside = 1 - result["train_seconds"] / result["wall_seconds"]
-    ratio = result["wall_seconds"] / baseline["wall_seconds"]
     lines = [
         "# Worker vs plain SB3",
         "",
         "Written by `python_workers/benchmarks/bench_worker.py` (`make bench`): task A, tangent state and action,",
         f"{STEPS:,} env steps (paper: 200,000), the authors' settings (32 envs, 40 gradient steps per 1,600 env steps,",
-        "batch 4,096, 3×256 networks), both runs pinned to the same 2 cores, one after the other in one run.",
-        "The baseline is SB3 DDPG + HerReplayBuffer + a numpy/scipy env in a DummyVecEnv (Gaussian noise, SB3's",
-        "per-step target update), so the worker does the same number of gradient updates.",
+        "batch 4,096, 3×256 networks), every run pinned to the same 2 cores, one after the other in one run:",
+        "the worker with float32 updates, the worker with bfloat16 updates (fused oneDNN trunks, `fused.py`), and",
+        "the baseline, SB3 DDPG + HerReplayBuffer + a numpy/scipy env in a DummyVecEnv (Gaussian noise, SB3's",
+        "per-step target update), which does the same number of gradient updates.",
         "",
-        "| | wall s | train s | outside updates |",
-        "|---|---|---|---|",
-        f"| lierl worker | {result['wall_seconds']:.1f} | {result['train_seconds']:.1f} | {outside:.1%} "
-        f"(rollout {result['rollout_seconds']:.1f} s, eval {result['eval_seconds']:.1f} s, checkpoint "
-        f"{result.get('checkpoint_seconds', 0):.1f} s) |",
-        f"| plain SB3 baseline | {baseline['wall_seconds']:.1f} | {baseline['train_seconds']:.1f} | "
-        f"{1 - baseline['train_seconds'] / baseline['wall_seconds']:.1%} (no evaluations) |",
-        "",
-        f"- Wall-time ratio worker / baseline: **{ratio:.2f}×** (target ≤ 0.8×: {'met' if ratio <= 0.8 else 'missed'}).",
-        f"- Outside the gradient updates: **{outside:.1%}** of the worker's run (target < 10 %: "
-        f"{'met' if outside < 0.10 else 'missed'}).",
-        f"- Gradient updates: {achieved:.1f} GFLOP/s achieved ({updates:,} updates × {update_flops() / 1e9:.2f} GFLOP) "
-        f"against {gflops_peak:.1f} GFLOP/s measured for a float32 4096×256 · 256×256 matmul on the same cores "
-        f"({achieved / gflops_peak:.0%}).",
-        f"- The updates alone, interleaved in one process (the worker's model and replay buffer after 32,000 env "
-        f"steps; {UPDATE_ROUNDS} rounds of {GRADIENT_STEPS_PER_1600} updates each way, medians; so machine drift between "
-        f"the two runs above does not enter): SB3's own update {ab['sb3']:.1f} ms, the worker's {ab['worker']:.1f} ms "
-        f"per update (**{ab['worker'] / ab['sb3']:.2f}×**; frozen critic in the actor step, in-place ReLUs, one target "
-        "update per training call, plus the TD clamp and grad clip SB3 lacks).",
-        f"- Final success rate of the worker's run: {result['final_success_rate']:.3f}.",
+        "| | wall s | train s | outside updates | × baseline wall | target | final success |",
+        "|---|---:|---:|---|---:|---|---:|",
     ]
+    targets = {"float32": 0.7, "bfloat16": 0.25}
+    for precision, result in results.items():
+        outside = 1 - result["train_seconds"] / result["wall_seconds"]
+        ratio = result["wall_seconds"] / baseline["wall_seconds"]
+        lines.append(
+            f"| lierl worker, {precision} | {result['wall_seconds']:.1f} | {result['train_seconds']:.1f} | {outside:.1%} "
+            f"(rollout {result['rollout_seconds']:.1f} s, eval {result['eval_seconds']:.1f} s, checkpoint "
+            f"{result.get('checkpoint_seconds', 0):.1f} s) | **{ratio:.2f}×** | ≤ {targets[precision]}×: "
+            f"{'met' if ratio <= targets[precision] else 'missed'} | {result['final_success_rate']:.3f} |"
+        )
+    lines.append(
+        f"| plain SB3 baseline, float32 | {baseline['wall_seconds']:.1f} | {baseline['train_seconds']:.1f} | "
+        f"{1 - baseline['train_seconds'] / baseline['wall_seconds']:.1%} (no evaluations) | 1.00× | | |"
+    )
+    lines.append("")
+    for precision, result in results.items():
+        achieved = update_flops() * updates / result["train_seconds"] / 1e9
+        goal = " (target ≥ 35 %)" if precision == "bfloat16" else ""
+        lines.append(
+            f"- {precision} updates: {achieved:.0f} GFLOP/s achieved ({updates:,} updates × {update_flops() / 1e9:.2f} GFLOP) "
+            f"against {peak[precision]:.0f} GFLOP/s measured for a {precision} 4096×256 · 256×256 matmul on the same cores "
+            f"(**{achieved / peak[precision]:.0%}**{goal}); where the rest goes: `profile.md`."
+        )
+    lines.append(
+        f"- The float32 updates alone, interleaved in one process (the worker's model and replay buffer after 32,000 env "
+        f"steps; {UPDATE_ROUNDS} rounds of {GRADIENT_STEPS_PER_1600} updates each way, medians; so machine drift between "
+        f"the runs above does not enter): SB3's own update {ab['sb3']:.1f} ms, the worker's {ab['worker']:.1f} ms "
+        f"per update (**{ab['worker'] / ab['sb3']:.2f}×**; frozen critic in the actor step, in-place ReLUs, one target "
+        "update per training call, plus the TD clamp and grad clip SB3 lacks)."
+    )
     text = "\n".join(lines) + "\n"
     OUT.parent.mkdir(parents=True, exist_ok=True)
     OUT.write_text(text)

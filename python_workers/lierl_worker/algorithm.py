@@ -57,7 +57,64 @@ class PaperHerReplayBuffer(HerReplayBuffer):
         if future_start not in HER_FUTURE_STARTS:
             raise ValueError(f"unknown her_future_start {future_start!r} (known: {', '.join(HER_FUTURE_STARTS)})")
         self.future_start = future_start
+        self._valid = None
         super().__init__(*args, **kwargs)
+
+    def add(self, *args, **kwargs) -> None:
+        self._valid = None
+        super().add(*args, **kwargs)
+
+    def __setstate__(self, state) -> None:  # a loaded buffer: recompute what may be sampled
+        super().__setstate__(state)
+        self._valid = None
+
+    def truncate_last_trajectory(self) -> None:
+        self._valid = None
+        super().truncate_last_trajectory()
+
+    def sample(self, batch_size: int, env=None):
+        """SB3's `HerReplayBuffer.sample`, the same draws and the same tensors bit for bit, in about
+        half the time: every key is gathered once for the whole minibatch (real rows first, then the
+        relabelled ones, SB3's order) from the flattened (step × env) buffer instead of twice and
+        concatenated, no per-transition info dicts are built (the envs' rewards ignore them), and the
+        fresh arrays become tensors without another copy. VecNormalize and info copies take SB3's path."""
+        if env is not None or self.copy_info_dict or self.device.type != "cpu":
+            return super().sample(batch_size, env)
+        if self._valid is None:  # the transitions of finished episodes: the same until the next add
+            self._valid = np.flatnonzero(self.ep_length > 0)
+        if not len(self._valid):
+            return super().sample(batch_size, env)  # SB3's error
+        sampled = np.random.choice(self._valid, size=batch_size, replace=True)
+        batch_indices, env_indices = np.unravel_index(sampled, self.ep_length.shape)
+        nb_virtual = int(self.her_ratio * batch_size)
+        flat = np.concatenate([sampled[nb_virtual:], sampled[:nb_virtual]])  # real, then virtual
+        rows = len(flat) - nb_virtual
+
+        def gather(buffer: np.ndarray) -> np.ndarray:
+            if buffer.ndim == 2:
+                return buffer.reshape(-1)[flat]
+            return np.take(buffer.reshape(-1, *buffer.shape[2:]), flat, axis=0)  # 4× a fancy index for rows
+
+        obs = {key: gather(v) for key, v in self.observations.items()}
+        next_obs = {key: gather(v) for key, v in self.next_observations.items()}
+        new_goals = self._sample_goals(batch_indices[:nb_virtual], env_indices[:nb_virtual])
+        obs["desired_goal"][rows:] = new_goals
+        next_obs["desired_goal"][rows:] = new_goals
+        relabelled = self.env.env_method(
+            "compute_reward", next_obs["achieved_goal"][rows:], new_goals, [{}] * nb_virtual, indices=[0]
+        )[0].astype(np.float32)
+        rewards = gather(self.rewards)
+        rewards[rows:] = relabelled
+        dones = gather(self.dones) * (1 - gather(self.timeouts))
+        from stable_baselines3.common.type_aliases import DictReplayBufferSamples
+
+        return DictReplayBufferSamples(
+            observations={key: th.from_numpy(v) for key, v in obs.items()},
+            actions=th.from_numpy(gather(self.actions)),
+            next_observations={key: th.from_numpy(v) for key, v in next_obs.items()},
+            dones=th.from_numpy(dones).reshape(-1, 1),
+            rewards=th.from_numpy(rewards.reshape(-1, 1)),
+        )
 
     def _sample_goals(self, batch_indices: np.ndarray, env_indices: np.ndarray) -> np.ndarray:
         if self.future_start == "next" or self.goal_selection_strategy != GoalSelectionStrategy.FUTURE:
@@ -67,7 +124,9 @@ class PaperHerReplayBuffer(HerReplayBuffer):
         current = (batch_indices - batch_ep_start) % self.buffer_size
         chosen = np.random.randint(current, batch_ep_length)
         transition_indices = (chosen + batch_ep_start) % self.buffer_size
-        return self.observations["achieved_goal"][transition_indices, env_indices]
+        goals = self.observations["achieved_goal"]
+        flat = transition_indices * goals.shape[1] + env_indices
+        return np.take(goals.reshape(-1, *goals.shape[2:]), flat, axis=0)  # = goals[transition_indices, env_indices]
 
 
 class PaperUpdates:

@@ -165,3 +165,68 @@ def test_the_update_matches_sb3s_without_frozen_critic_and_in_place_relus():
     for a, b in zip(fast.policy.state_dict().values(), reference.policy.state_dict().values()):
         assert th.equal(a, b)
     assert any(p.grad is not None and p.grad.abs().sum() > 0 for p in reference.critic.parameters())
+
+
+@pytest.mark.parametrize("future_start", ["current", "next"])
+def test_the_fast_her_sample_is_sb3s_bit_for_bit(future_start):
+    """`PaperHerReplayBuffer.sample` against SB3's `HerReplayBuffer.sample` from the same generator state:
+    the same tensors (values, dtypes, shapes, key order) and the same draws consumed."""
+    from lierl_worker.algorithm import PaperHerReplayBuffer
+
+    env = DirectOrientationVecEnv(8, state_repr="tangent", action_repr="quat")
+    env.seed(0)
+    model = PaperDDPG(
+        HeadPolicy, env, batch_size=64, buffer_size=600, learning_starts=0, train_freq=(50, "step"),
+        gradient_steps=0, gamma=0.98, replay_buffer_class=PaperHerReplayBuffer, seed=0,
+        replay_buffer_kwargs={"future_start": future_start},
+        policy_kwargs={"net_arch": [32, 32], "action_repr": "quat", "actor_head": "manifold"},
+    )
+    model.configure_paper(sigma=0.2, uniform_prob=0.3, seed=0, td_target_clamp=True, grad_clip_norm=5.0,
+                          target_update="per_train_call")
+    model.learn(1000)  # the buffer wrapped around (600 / 8 = 75 steps per env): unfinished episodes too
+    buffer = model.replay_buffer
+    for batch in (1, 5, 257):
+        np.random.seed(batch)
+        fast = buffer.sample(batch)
+        after_fast = np.random.get_state()[1].copy()
+        np.random.seed(batch)
+        slow = HerReplayBuffer.sample(buffer, batch)
+        assert np.array_equal(np.random.get_state()[1], after_fast)
+        for name in ("actions", "dones", "rewards"):
+            a, b = getattr(fast, name), getattr(slow, name)
+            assert a.dtype == b.dtype and a.shape == b.shape and th.equal(a, b), name
+        for name in ("observations", "next_observations"):
+            a, b = getattr(fast, name), getattr(slow, name)
+            assert list(a) == list(b)
+            for key in a:
+                assert a[key].dtype == b[key].dtype and th.equal(a[key], b[key]), (name, key)
+        assert (slow.rewards == 0).any() or batch < 64  # relabelled successes occur
+
+
+def test_the_current_future_window_draws_the_achieved_goals_before_steps_t_to_the_end():
+    """`_sample_goals` ("current"): one randint per transition in [t, T−1], the achieved goal of that
+    step's observation, gathered from the flattened buffer as the 2-D index would."""
+    from lierl_worker.algorithm import PaperHerReplayBuffer
+
+    env = DirectOrientationVecEnv(4, state_repr="tangent", action_repr="quat")
+    env.seed(1)
+    model = PaperDDPG(
+        HeadPolicy, env, batch_size=64, buffer_size=400, learning_starts=0, train_freq=(50, "step"),
+        gradient_steps=0, gamma=0.98, replay_buffer_class=PaperHerReplayBuffer, seed=0,
+        policy_kwargs={"net_arch": [16], "action_repr": "quat", "actor_head": "manifold"},
+    )
+    model.configure_paper(sigma=0.2, uniform_prob=0.3, seed=0, td_target_clamp=True, grad_clip_norm=5.0,
+                          target_update="per_train_call")
+    model.learn(600)
+    buffer = model.replay_buffer
+    valid = np.flatnonzero(buffer.ep_length > 0)
+    batch, envs = np.unravel_index(np.random.default_rng(0).choice(valid, 500), buffer.ep_length.shape)
+    np.random.seed(3)
+    got = buffer._sample_goals(batch, envs)
+    np.random.seed(3)
+    start, length = buffer.ep_start[batch, envs], buffer.ep_length[batch, envs]
+    current = (batch - start) % buffer.buffer_size
+    chosen = np.random.randint(current, length)
+    assert (chosen >= current).all() and (chosen <= length - 1).all()
+    expected = buffer.observations["achieved_goal"][(chosen + start) % buffer.buffer_size, envs]
+    assert got.dtype == expected.dtype and np.array_equal(got, expected)
