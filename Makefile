@@ -13,6 +13,8 @@ PY := $(VENV)/bin/python
 TARGET_DIR := $(or $(CARGO_TARGET_DIR),$(CURDIR)/target)
 LIERL := $(TARGET_DIR)/debug/lierl
 GRID ?= experiments/quick.toml
+# The demo's learning curves: its four representations (another GRID: CURVES= for the report's default).
+CURVES ?= --curves tangent,matrix,quat,euler
 # The single-node Slurm that the Slurm backend's tests run against (tests/slurm/up.sh).
 SLURM_DIR ?= $(HOME)/.cache/lierl/slurm
 
@@ -58,8 +60,8 @@ $(VENV)/.lierl-worker: $(VENV)/.orientation python_workers/pyproject.toml
 	touch $@
 
 run: setup
-	$(LIERL) run $(GRID)
-	$(LIERL) report $(GRID) --out results/figures
+	$(LIERL) run $(GRID) --cores-per-worker 1
+	$(LIERL) report $(GRID) --out results/figures $(CURVES)
 
 # Brings up the test Slurm (installing it with apt where it is missing and the machine allows it),
 # runs every suite against it, and stops the daemons it started, pass or fail.
