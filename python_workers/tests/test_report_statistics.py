@@ -181,3 +181,56 @@ def test_probability_of_improvement_interval_is_the_stratified_bootstrap_and_hol
     for r in rows:
         supported = float(r["p_holm"]) < 0.05
         assert (r["verdict"] != "no detectable difference") == supported, r
+
+
+def test_performance_profiles_and_optimality_gaps_match_numpy(report):
+    """rliable's score distribution per action (each state's cell weighs the same): the fraction of runs
+    above τ, and the optimality gap mean(max(0, 1 − x)); values exact, bands the stratified bootstrap."""
+    values, out = report
+    rows = read_rows(out / "profiles_direct_final_success_rate.csv")
+    rng = np.random.default_rng(5)
+    for action in ("tangent", "quat"):
+        strata = [v for (state, a), v in values.items() if a == action]
+        mine = [r for r in rows if r["action_repr"] == action]
+        assert len(mine) == 41 and int(mine[0]["cells"]) == len(strata) and int(mine[0]["runs"]) == sum(map(len, strata))
+        for r in mine:
+            tau = float(r["threshold"])
+            indicators = [(s > tau).astype(float) for s in strata]
+            assert float(r["fraction_above"]) == pytest.approx(np.mean([i.mean() for i in indicators]), abs=1e-12)
+        for r in (mine[10], mine[20], mine[30]):  # τ = 0.25, 0.5, 0.75
+            tau = float(r["threshold"])
+            low, high = percentile_interval([(s > tau).astype(float) for s in strata], rng)
+            tol = tolerance(low, high)
+            assert float(r["ci_low"]) == pytest.approx(low, abs=tol) and float(r["ci_high"]) == pytest.approx(high, abs=tol)
+    assert [float(r["threshold"]) for r in rows[:41]] == pytest.approx(np.linspace(0, 1, 41))
+    summary = (out / "summary.md").read_text()
+    for action in ("tangent", "quat"):
+        strata = [v for (state, a), v in values.items() if a == action]
+        gap = np.mean([np.maximum(0.0, 1.0 - s).mean() for s in strata])
+        assert f"| {action} | {len(strata)} | {sum(map(len, strata))} | {gap:.3f} [" in summary
+
+
+def test_the_seed_count_note_is_the_normal_approximation_on_the_pooled_spread(report):
+    from scipy.stats import norm
+
+    values, out = report
+    ss = sum(((v - v.mean()) ** 2).sum() for v in values.values())
+    df = sum(len(v) - 1 for v in values.values())
+    sd = np.sqrt(ss / df)
+    need = [int(np.ceil(max(2.0, 2 * (norm.ppf(0.975) + norm.ppf(0.8)) ** 2 * sd**2 / d**2))) for d in (0.05, 0.1, 0.2)]
+    summary = (out / "summary.md").read_text()
+    section = summary[summary.index("### final success rate"):]
+    assert f"σ = {sd:.3f} (pooled over {len(values)} cells" in section
+    assert f"needs about {need[0]} / {need[1]} / {need[2]} seeds" in section
+
+
+def test_iqm_learning_curves_are_trimmed_means_over_seeds(report):
+    values, out = report
+    rows = [r for r in read_rows(out / "curves_direct.csv") if r["source"] == "sweep" and r["state_repr"] == "tangent"
+            and r["action_repr"] == "tangent"]
+    finals = values[("tangent", "tangent")]
+    assert [float(r["env_steps"]) for r in rows] == [6400.0, 12800.0]
+    for r, rates in zip(rows, (finals / 2, finals)):
+        assert float(r["iqm"]) == pytest.approx(trim_mean(rates, 0.25), abs=1e-12)
+        assert float(r["iqm_ci_low"]) <= float(r["iqm"]) <= float(r["iqm_ci_high"])
+    assert (out / "curves_iqm_direct.png").stat().st_size > 5000

@@ -432,6 +432,7 @@ pub fn summary_markdown(sweep: &str, cells: &Cells, bootstrap: &Bootstrap, count
                 );
             }
             md.push('\n');
+            md.push_str(&super::profiles::markdown(cells, &task, m, bootstrap));
         }
     }
     md

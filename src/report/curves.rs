@@ -82,6 +82,9 @@ pub struct CurvePoint {
     pub seeds: usize,
     pub mean: f64,
     pub ci: (f64, f64),
+    /// The interquartile mean over seeds (rliable's aggregate) and its bootstrap interval.
+    pub iqm: f64,
+    pub iqm_ci: (f64, f64),
 }
 
 pub struct Curves {
@@ -93,7 +96,7 @@ pub struct Curves {
 }
 
 /// Okabe–Ito, colour-blind safe; the first three are the paper's blue, red and green.
-const PALETTE: [RGBColor; 7] = [
+pub(crate) const PALETTE: [RGBColor; 7] = [
     RGBColor(0, 114, 178),
     RGBColor(213, 94, 0),
     RGBColor(0, 158, 115),
@@ -127,6 +130,8 @@ impl Curves {
                         seeds: values.len(),
                         mean: mean(&values)?,
                         ci: bootstrap.interval(&[&values], Statistic::MeanOfMeans, &label)?,
+                        iqm: Statistic::PooledIqm.of(&[&values])?,
+                        iqm_ci: bootstrap.interval(&[&values], Statistic::PooledIqm, &format!("{label}/iqm"))?,
                     })
                 })
                 .collect();
@@ -141,19 +146,19 @@ impl Curves {
     }
 
     pub fn csv(&self) -> String {
-        let mut csv = String::from("source,task,state_repr,action_repr,env_steps,seeds,mean,ci_low,ci_high\n");
+        let mut csv = String::from("source,task,state_repr,action_repr,env_steps,seeds,mean,ci_low,ci_high,iqm,iqm_ci_low,iqm_ci_high\n");
         for (combo, points) in &self.curves {
             for p in points {
                 let _ = writeln!(
                     csv,
-                    "sweep,{},{},{},{},{},{},{},{}",
-                    self.task, combo.state, combo.action, p.env_steps, p.seeds, p.mean, p.ci.0, p.ci.1
+                    "sweep,{},{},{},{},{},{},{},{},{},{},{}",
+                    self.task, combo.state, combo.action, p.env_steps, p.seeds, p.mean, p.ci.0, p.ci.1, p.iqm, p.iqm_ci.0, p.iqm_ci.1
                 );
             }
         }
         for (combo, points) in &self.paper {
             for (steps, rate) in points {
-                let _ = writeln!(csv, "paper,{},{},{},{steps},{CURVES_RUNS},{rate},,", self.task, combo.state, combo.action);
+                let _ = writeln!(csv, "paper,{},{},{},{steps},{CURVES_RUNS},{rate},,,,,", self.task, combo.state, combo.action);
             }
         }
         csv
@@ -164,21 +169,24 @@ impl Curves {
         let csv = dir.join(format!("{stem}.csv"));
         fs::write(&csv, self.csv()).with_context(|| format!("writing {}", csv.display()))?;
         let mut written = vec![csv];
-        for ext in ["png", "svg"] {
-            let path = dir.join(format!("{stem}.{ext}"));
-            font_ready();
-            let size = (900, 600);
-            match ext {
-                "svg" => self.render(SVGBackend::new(&path, size).into_drawing_area()),
-                _ => self.render(BitMapBackend::new(&path, size).into_drawing_area()),
+        for (iqm, stem) in [(false, stem.clone()), (true, format!("curves_iqm_{}", self.task))] {
+            for ext in ["png", "svg"] {
+                let path = dir.join(format!("{stem}.{ext}"));
+                font_ready();
+                let size = (900, 600);
+                match ext {
+                    "svg" => self.render(SVGBackend::new(&path, size).into_drawing_area(), iqm),
+                    _ => self.render(BitMapBackend::new(&path, size).into_drawing_area(), iqm),
+                }
+                .map_err(|e| anyhow!("drawing {}: {e}", path.display()))?;
+                written.push(path);
             }
-            .map_err(|e| anyhow!("drawing {}: {e}", path.display()))?;
-            written.push(path);
         }
         Ok(written)
     }
 
-    fn render<DB: DrawingBackend>(&self, root: DrawingArea<DB, plotters::coord::Shift>) -> Result<(), Box<dyn std::error::Error + '_>>
+    /// The mean curves with their bands, or (`iqm`) the interquartile-mean curves with theirs.
+    fn render<DB: DrawingBackend>(&self, root: DrawingArea<DB, plotters::coord::Shift>, iqm: bool) -> Result<(), Box<dyn std::error::Error + '_>>
     where
         DB::ErrorType: 'static,
     {
@@ -195,7 +203,12 @@ impl Curves {
         let max_seeds = self.curves.iter().flat_map(|(_, p)| p.iter().map(|p| p.seeds)).max().unwrap_or(0);
         let mut chart = ChartBuilder::on(&root)
             .caption(
-                format!("{} — task {}: success rate during training (mean over ≤{max_seeds} seeds, 95 % CI band)", self.sweep, self.task),
+                format!(
+                    "{} — task {}: success rate during training ({} over ≤{max_seeds} seeds, 95 % CI band)",
+                    self.sweep,
+                    self.task,
+                    if iqm { "IQM" } else { "mean" }
+                ),
                 ("sans-serif", 18),
             )
             .margin(16)
@@ -215,11 +228,13 @@ impl Curves {
             .draw()?;
         for (i, (combo, points)) in self.curves.iter().enumerate() {
             let colour = PALETTE[i % PALETTE.len()];
-            let mut band: Vec<(f64, f64)> = points.iter().map(|p| (p.env_steps, p.ci.1)).collect();
-            band.extend(points.iter().rev().map(|p| (p.env_steps, p.ci.0)));
+            let ci = |p: &CurvePoint| if iqm { p.iqm_ci } else { p.ci };
+            let value = |p: &CurvePoint| if iqm { p.iqm } else { p.mean };
+            let mut band: Vec<(f64, f64)> = points.iter().map(|p| (p.env_steps, ci(p).1)).collect();
+            band.extend(points.iter().rev().map(|p| (p.env_steps, ci(p).0)));
             chart.draw_series(std::iter::once(Polygon::new(band, colour.mix(0.2).filled())))?;
             chart
-                .draw_series(LineSeries::new(points.iter().map(|p| (p.env_steps, p.mean)), colour.stroke_width(2)))?
+                .draw_series(LineSeries::new(points.iter().map(|p| (p.env_steps, value(p))), colour.stroke_width(2)))?
                 .label(format!("{} (this sweep)", combo.label()))
                 .legend(move |(x, y)| PathElement::new(vec![(x, y), (x + 20, y)], colour.stroke_width(2)));
         }

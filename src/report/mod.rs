@@ -4,14 +4,15 @@
 //! Reads every finished job's `summary.csv` and `eval.csv` with polars (lazy scans over the results
 //! layout) and writes, per sweep: the tidy per-job table; the per-cell aggregates over seeds, the
 //! marginals and the probability of improvement (`aggregate`, on `stats`); the heatmaps
-//! (`heatmap`); the time table (`timetable`); the learning curves (`curves`); and a Markdown
-//! summary. The paper's published numbers (`reference`) are drawn or tabulated beside ours. Two
+//! (`heatmap`); the time table (`timetable`); the learning curves (`curves`); the performance
+//! profiles, optimality gaps and seed-count notes (`profiles`); and a Markdown summary. The paper's published numbers (`reference`) are drawn or tabulated beside ours. Two
 //! sweeps of the same cells with a setting changed are compared by `compare` (`--compare A B`).
 
 mod aggregate;
 pub mod compare;
 mod curves;
 mod heatmap;
+pub mod profiles;
 pub mod reference;
 pub mod stats;
 mod timetable;
@@ -464,6 +465,7 @@ fn report_sweep(name: &str, dir: &Path, out: &Path, options: &ReportOptions) -> 
             Some(table) => files.extend(table.write(&target)?),
             None => report.notes.push(format!("task {task}: no run with the same state and action representation (or RM); no time table")),
         }
+        files.extend(profiles::write(&cells, &task, name, boot, &target)?);
     }
 
     let evals = eval_points(dirs)?;
