@@ -236,6 +236,39 @@ impl Prior {
     }
 }
 
+/// "prior check: … the prior estimate said X, they took Y (×r)": the prior against the finished jobs'
+/// own wall seconds, each at the thread count it ran with. None without references or results.
+pub fn check_prior(finished: &[&Job], prior: &Prior, results: &Path) -> Option<String> {
+    if prior.jobs == 0 {
+        return None;
+    }
+    let (mut predicted, mut actual, mut n) = (0.0, 0.0, 0usize);
+    let mut ratios = Vec::new();
+    for job in finished {
+        let Ok(text) = std::fs::read_to_string(job.dir(results).join("result.json")) else { continue };
+        let Ok(value) = serde_json::from_str::<serde_json::Value>(&text) else { continue };
+        let (Some(wall), Some(threads)) = (value["wall_seconds"].as_f64(), value["torch_threads"].as_u64()) else { continue };
+        let Some((seconds, _, _)) = prior.seconds(job, threads) else { continue };
+        predicted += seconds;
+        actual += wall;
+        ratios.push(seconds / wall);
+        n += 1;
+    }
+    if n == 0 || actual <= 0.0 {
+        return None;
+    }
+    ratios.sort_by(f64::total_cmp);
+    Some(format!(
+        "  prior check: for the {n} finished job(s) the prior estimate (from other sweeps) said {}, they took {} \
+         ({:.2}×; per job {:.2}× to {:.2}×)",
+        human(predicted),
+        human(actual),
+        predicted / actual,
+        ratios[0],
+        ratios[ratios.len() - 1]
+    ))
+}
+
 /// The prior's total for `todo` (None where a task has no reference).
 pub fn prior_total(todo: &[&Job], prior: &Prior, threads: u64) -> Option<f64> {
     todo.iter().map(|job| prior.seconds(job, threads).map(|(s, _, _)| s)).sum()

@@ -264,6 +264,19 @@ fn plan(args: PlanArgs) -> Result<ExitCode, BadInput> {
     let finished = states.iter().filter(|(_, s)| matches!(s, JobState::Done)).map(|(j, _)| j);
     let rates = lierl::estimate::measured_rates(finished, &grid.results);
     let todo: Vec<&Job> = states.iter().filter(|(_, s)| !matches!(s, JobState::Done)).map(|(j, _)| j).collect();
+    let prior = || {
+        let mut roots: Vec<PathBuf> = Vec::new();
+        for root in [grid.results.parent().map(Path::to_path_buf), Some(PathBuf::from("experiments/results")), Some(PathBuf::from("results"))]
+            .into_iter()
+            .flatten()
+        {
+            let canonical = std::fs::canonicalize(&root).unwrap_or(root.clone());
+            if root.is_dir() && !roots.iter().any(|r| std::fs::canonicalize(r).unwrap_or(r.clone()) == canonical) {
+                roots.push(root);
+            }
+        }
+        lierl::estimate::Prior::from_dirs(&roots, &grid.results)
+    };
     if !todo.is_empty() {
         let workers = scheduler::core_slots(&scheduler::available_cores(), args.cores_per_worker, args.workers).len();
         for line in lierl::estimate::describe(&todo, &rates, workers.min(todo.len())) {
@@ -271,17 +284,7 @@ fn plan(args: PlanArgs) -> Result<ExitCode, BadInput> {
         }
         // Before a task has a measured rate (and beside it, to compare): the prior from other sweeps.
         if todo.iter().any(|j| !rates.contains_key(&j.task)) || rates.values().all(|(_, n)| *n < 3) {
-            let mut roots: Vec<PathBuf> = Vec::new();
-            for root in [grid.results.parent().map(Path::to_path_buf), Some(PathBuf::from("experiments/results")), Some(PathBuf::from("results"))]
-                .into_iter()
-                .flatten()
-            {
-                let canonical = std::fs::canonicalize(&root).unwrap_or(root.clone());
-                if root.is_dir() && !roots.iter().any(|r| std::fs::canonicalize(r).unwrap_or(r.clone()) == canonical) {
-                    roots.push(root);
-                }
-            }
-            let prior = lierl::estimate::Prior::from_dirs(&roots, &grid.results);
+            let prior = prior();
             let threads = args.cores_per_worker as u64;
             for line in lierl::estimate::describe_prior(&todo, &prior, workers.min(todo.len()), threads) {
                 println!("{line}");
@@ -292,6 +295,14 @@ fn plan(args: PlanArgs) -> Result<ExitCode, BadInput> {
                     println!("  the prior estimate is {:.2}× the one from this sweep's own finished jobs", p / m);
                 }
             }
+        }
+    }
+    // The prior (made without this sweep's jobs) against what this sweep's finished jobs took: how far
+    // to trust it on the next grid.
+    let finished: Vec<&Job> = states.iter().filter(|(_, s)| matches!(s, JobState::Done)).map(|(j, _)| j).collect();
+    if !finished.is_empty() {
+        if let Some(line) = lierl::estimate::check_prior(&finished, &prior(), &grid.results) {
+            println!("{line}");
         }
     }
     Ok(ExitCode::SUCCESS)

@@ -448,6 +448,15 @@ fn plan_estimates_a_new_sweep_from_other_sweeps_before_its_first_job() {
     std::fs::write(&bigger, std::fs::read_to_string(&bigger).unwrap().replace("results\"", "results/bigger\"")).unwrap();
     let text = String::from_utf8_lossy(&lierl().arg("plan").arg(&bigger).output().unwrap().stdout).into_owned();
     assert!(text.contains("prior estimate: 24 s of worker time"), "{text}");
+    // A precision no reference ran with: said, since bfloat16 runs ~3× faster than float32.
+    let bf16 = fake_grid(dir.path(), "bf16", &trained.replace("train_freq = 64", "train_freq = 64\nupdate_precision = \"bfloat16\""));
+    std::fs::write(&bf16, std::fs::read_to_string(&bf16).unwrap().replace("results\"", "results/bf16\"")).unwrap();
+    let text = String::from_utf8_lossy(&lierl().arg("plan").arg(&bf16).output().unwrap().stdout).into_owned();
+    assert!(text.contains("(no reference job ran with bfloat16 updates"), "{text}");
+    // Once the sweep's jobs finish, plan checks the prior against what they took (the fake's 2 s each).
+    assert!(lierl().arg("run").arg(&second).output().unwrap().status.success());
+    let text = String::from_utf8_lossy(&lierl().arg("plan").arg(&second).output().unwrap().stdout).into_owned();
+    assert!(text.contains("prior check: for the 8 finished job(s) the prior estimate (from other sweeps) said 16 s, they took 16 s (1.00×"), "{text}");
 }
 
 /// An OS error is said once, with the path it is about; a device is not read as a grid.
