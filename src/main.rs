@@ -114,6 +114,11 @@ struct PlanArgs {
     /// Print the job table as JSON (for scripts).
     #[arg(long)]
     json: bool,
+    /// Measure before estimating: one short run (three training calls) of each kind of job left
+    /// (task, action, algorithm, precision, batch) with the real worker on this machine, in a
+    /// temporary directory; the sweep's results are not touched.
+    #[arg(long, conflicts_with = "json")]
+    calibrate: bool,
 }
 
 #[derive(Args)]
@@ -239,6 +244,60 @@ fn state_name(state: &JobState) -> String {
     }
 }
 
+/// `plan --calibrate`: the short runs of `estimate::calibrate` on one worker of `cores` cores, in a
+/// temporary results directory, and the estimate they give.
+fn calibrate(grid: &Grid, todo: &[&Job], cores: usize, workers: usize) -> Result<(), BadInput> {
+    use lierl::estimate::{calibrate as cal, human};
+    let jobs = cal::jobs(todo);
+    let dir = std::env::temp_dir().join(format!("lierl-calibrate-{}", std::process::id()));
+    let _ = std::fs::remove_dir_all(&dir);
+    std::fs::create_dir_all(&dir).map_err(|e| BadInput(anyhow::anyhow!("creating {}: {e}", dir.display())))?;
+    let command = match &grid.worker.command {
+        Some(c) if !c.is_empty() => c.clone(),
+        _ => vec![python(None).to_string_lossy().into_owned(), "-m".into(), "lierl_worker".into(), "run".into()],
+    };
+    let slots: Vec<_> = scheduler::core_slots(&scheduler::available_cores(), cores, Some(1));
+    eprintln!(
+        "calibrating: {} short run(s) ({} kind(s) of job: task, action, algorithm, precision, batch) on cores {:?}…",
+        jobs.len(),
+        jobs.len(),
+        slots[0]
+    );
+    let launch = Launch { command, retries: 0, fail_fast: false, timeout: None, provenance: store::Provenance::here() };
+    let progress = Progress::new(jobs.len() as u64, 1);
+    let children = scheduler::Children::default();
+    let start = std::time::Instant::now();
+    let outcomes = tokio::runtime::Builder::new_current_thread()
+        .enable_all()
+        .build()
+        .context("starting the async runtime")
+        .map_err(BadInput)?
+        .block_on(scheduler::run(jobs.clone(), dir.clone(), launch, slots, progress.clone(), children));
+    progress.finish();
+    let seconds = start.elapsed().as_secs_f64();
+    for outcome in outcomes.iter().filter(|o| o.failure.is_some()) {
+        let f = outcome.failure.as_ref().expect("failed");
+        eprintln!("calibration run {} failed: {}\n{}", outcome.job.key(), f.exit, f.stderr_tail);
+    }
+    let rates = cal::rates(&jobs, &dir);
+    let _ = std::fs::remove_dir_all(&dir);
+    let predicted: Vec<Option<f64>> = todo.iter().map(|j| cal::seconds(j, &rates)).collect();
+    let total: f64 = predicted.iter().flatten().sum();
+    let missing = predicted.iter().filter(|p| p.is_none()).count();
+    println!(
+        "  calibrated estimate: {} of worker time, {} on {workers} worker(s) of {cores} core(s) — from {} short run(s) \
+         on this machine ({:.0} s in all); worker start-up (a few seconds per job) not included",
+        human(total),
+        human(total / workers.max(1) as f64),
+        rates.len(),
+        seconds
+    );
+    if missing > 0 {
+        println!("  ({missing} job(s) of a kind whose calibration run failed are not in it)");
+    }
+    Ok(())
+}
+
 fn plan(args: PlanArgs) -> Result<ExitCode, BadInput> {
     let grid = load_grid(&args.grid, args.results)?;
     let states = classify(&grid)?;
@@ -296,6 +355,10 @@ fn plan(args: PlanArgs) -> Result<ExitCode, BadInput> {
                 }
             }
         }
+    }
+    if args.calibrate && !todo.is_empty() {
+        let workers = scheduler::core_slots(&scheduler::available_cores(), args.cores_per_worker, args.workers).len();
+        calibrate(&grid, &todo, args.cores_per_worker, workers.min(todo.len()))?;
     }
     // The prior (made without this sweep's jobs) against what this sweep's finished jobs took: how far
     // to trust it on the next grid.

@@ -471,3 +471,28 @@ fn os_errors_are_printed_once_and_devices_are_refused() {
     assert_eq!(out.status.code(), Some(2), "{}", stderr(&out));
     assert!(stderr(&out).contains("not a regular file"), "{}", stderr(&out));
 }
+
+/// `plan --calibrate` runs one short job per kind (task, action, algorithm, precision, batch) with the
+/// worker, scales its measured rates to the jobs left, and writes nothing into the sweep's results.
+#[test]
+fn plan_calibrate_measures_each_kind_of_job_and_leaves_the_results_alone() {
+    let dir = tempfile::tempdir().unwrap();
+    let body = TWO_BY_TWO
+        .replace("every = 64", "every = 640")
+        .replace("total_steps = 128", "total_steps = 6400")
+        .replace("[eval]", "[algorithm]\ntrain_freq = 64\n[eval]");
+    let grid = fake_grid(dir.path(), "calib", &body);
+    let out = lierl().args(["plan", "--calibrate", "--cores-per-worker", "1", "--workers", "2"]).arg(&grid).output().unwrap();
+    assert!(out.status.success(), "{}", stderr(&out));
+    let text = String::from_utf8_lossy(&out.stdout).into_owned();
+    // The fake worker: 1 s of updates, 0.5 s of rollout, 0.1 s per evaluation, whatever the length.
+    // learning_starts is 1,536 here (the first call after every env's first episode). Calibration
+    // runs: 1,536 + 3 · 64 = 1,728 steps, 120 updates; a real job: (6,400 − 1,536)/64 · 40 = 3,040
+    // updates, 6,400 steps, 11 evaluations: 3040/120 · 1 + 6400/1728 · 0.5 + 11 · 0.1 = 28.3 s; 4 jobs 113 s.
+    assert!(
+        text.contains("calibrated estimate: 113 s of worker time, 57 s on 2 worker(s) of 1 core(s) — from 2 short run(s)"),
+        "{text}\n{}",
+        stderr(&out)
+    );
+    assert!(!dir.path().join("results").exists(), "plan --calibrate wrote into the sweep's results");
+}
