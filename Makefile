@@ -20,13 +20,14 @@ SLURM_DIR ?= $(HOME)/.cache/lierl/slurm
 
 ORIENTATION_SRC := $(shell find python_workers/orientation -type f \( -name '*.rs' -o -name '*.toml' -o -name '*.py' -o -name '*.pyi' \) 2>/dev/null)
 
-.PHONY: help setup build run test test-rust test-slurm test-python bench clean FORCE
+.PHONY: help setup build run test test-rust test-slurm test-python bench figures clean FORCE
 
 help:
 	@echo "make run    - set up, run the quick default sweep ($(GRID)) and write its report to results/figures/"
 	@echo "make test   - set up and run every test suite (cargo test incl. a real single-node Slurm, pytest)"
 	@echo "make setup  - build lierl, create $(VENV), build and install the orientation wheel"
 	@echo "make bench  - run the benchmarks and write their tables under benchmarks/"
+	@echo "make figures - regenerate figures/ from the committed results (what tests/reproduction.rs checks)"
 
 setup: build $(VENV)/.lierl-worker
 
@@ -87,6 +88,17 @@ test-python:
 bench: setup
 	# An OPENBLAS_CORETYPE set for old OpenBLAS builds slows the numpy baselines: unset for the bench only.
 	env -u OPENBLAS_CORETYPE -u OPENBLAS_L2_SIZE $(PY) python_workers/benchmarks/run_all.py
+
+# The committed figures, from exactly what is committed of experiments/results (a running study's
+# unfinished jobs are not): every sweep's report, and the precision comparison.
+COMPARISONS := study_direct:precision_direct
+figures: build
+	rm -rf $(TARGET_DIR)/committed && mkdir -p $(TARGET_DIR)/committed
+	git archive HEAD experiments/results | tar -x -C $(TARGET_DIR)/committed
+	$(LIERL) report $(TARGET_DIR)/committed/experiments/results --out figures
+	for pair in $(COMPARISONS); do \
+		$(LIERL) report $(TARGET_DIR)/committed/experiments/results --out figures --compare $${pair%%:*} $${pair##*:} || exit 1; \
+	done
 
 clean:
 	rm -rf $(VENV) results

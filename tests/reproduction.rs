@@ -62,6 +62,50 @@ fn the_committed_figures_regenerate_from_the_committed_metrics() {
     }
 }
 
+/// The precision comparison committed under figures/ (`make figures`) is what `--compare` writes from
+/// the committed metrics of both sweeps.
+#[test]
+fn the_committed_comparison_regenerates_from_the_committed_metrics() {
+    let committed = repo().join("figures/compare_study_direct_vs_precision_direct");
+    if !committed.is_dir() {
+        panic!("{} is missing: `make figures` writes it", committed.display());
+    }
+    let copy = tempfile::tempdir().unwrap();
+    let results = copy.path().join("results");
+    for sweep in ["study_direct", "precision_direct"] {
+        let from = repo().join("experiments/results").join(sweep);
+        for file in ["sweep.json", "grid.toml"] {
+            std::fs::create_dir_all(results.join(sweep)).unwrap();
+            std::fs::copy(from.join(file), results.join(sweep).join(file)).unwrap();
+        }
+        for job in lierl::store::finished_job_dirs(&from).unwrap() {
+            // Only what git holds: a running study has finished jobs not yet committed.
+            let rel = job.strip_prefix(repo()).unwrap().join("DONE");
+            let tracked = std::process::Command::new("git").args(["ls-files", "--error-unmatch"]).arg(&rel).current_dir(repo()).output().unwrap();
+            if !tracked.status.success() {
+                continue;
+            }
+            let to = results.join(sweep).join(job.strip_prefix(&from).unwrap());
+            std::fs::create_dir_all(&to).unwrap();
+            for entry in std::fs::read_dir(&job).unwrap().flatten().filter(|e| e.path().is_file()) {
+                std::fs::copy(entry.path(), to.join(entry.file_name())).unwrap();
+            }
+        }
+    }
+    let out = tempfile::tempdir().unwrap();
+    let done = lierl().arg("report").arg(&results).arg("--out").arg(out.path())
+        .args(["--compare", "study_direct", "precision_direct"]).output().unwrap();
+    assert!(done.status.success(), "{}", stderr(&done));
+    let made = out.path().join("compare_study_direct_vs_precision_direct");
+    assert_eq!(files(&made), files(&committed));
+    for name in files(&made) {
+        assert!(
+            std::fs::read(made.join(&name)).unwrap() == std::fs::read(committed.join(&name)).unwrap(),
+            "figures/compare_study_direct_vs_precision_direct/{name} is not what the committed metrics give: `make figures`"
+        );
+    }
+}
+
 fn files_or_dirs(dir: &Path) -> Vec<String> {
     let mut names: Vec<String> = std::fs::read_dir(dir).unwrap().flatten().map(|e| e.file_name().to_string_lossy().into_owned()).collect();
     names.sort();
