@@ -30,8 +30,26 @@ use crate::store;
 /// The folder under a sweep's results that holds the backend's files.
 pub const DIR: &str = "slurm";
 const SUBMISSIONS: &str = "submissions.json";
-/// Slurm's default MaxArraySize is 1001 (indices 0..=1000): larger sweeps get several arrays.
+/// Tasks per array where the cluster does not say (Slurm's default MaxArraySize is 1001: indices
+/// 0..=1000); larger sweeps get several arrays.
 pub const MAX_ARRAY: usize = 1000;
+
+/// The tasks one array may hold on this cluster: its MaxArraySize from `scontrol show config`
+/// (indices 0 … MaxArraySize − 1, so as many tasks); `MAX_ARRAY` where scontrol does not answer.
+/// `LIERL_SLURM_ARRAY_LIMIT` lowers it further (smaller arrays, e.g. for a site's fair-share rules).
+pub fn array_limit() -> usize {
+    let cluster = run_tool("scontrol", &["show".into(), "config".into()]).ok().and_then(|text| parse_max_array_size(&text)).unwrap_or(MAX_ARRAY);
+    let asked = std::env::var("LIERL_SLURM_ARRAY_LIMIT").ok().and_then(|v| v.trim().parse::<usize>().ok()).filter(|&n| n >= 1);
+    asked.map_or(cluster, |n| n.min(cluster))
+}
+
+/// MaxArraySize from `scontrol show config`'s "MaxArraySize            = 1001" line (≥ 1).
+pub fn parse_max_array_size(config: &str) -> Option<usize> {
+    config.lines().find_map(|line| {
+        let (key, value) = line.split_once('=')?;
+        (key.trim() == "MaxArraySize").then(|| value.trim().parse::<usize>().ok()).flatten().filter(|&n| n >= 1)
+    })
+}
 pub const DEFAULT_CPUS_PER_TASK: u32 = 2;
 pub const DEFAULT_SIGNAL_SECONDS: u32 = 300;
 
@@ -187,8 +205,14 @@ fn run_tool(program: &str, args: &[String]) -> Result<String> {
     Ok(String::from_utf8_lossy(&out.stdout).into_owned())
 }
 
-/// Submit `jobs` (their job files already written) as arrays of at most `MAX_ARRAY` tasks.
+/// Submit `jobs` (their job files already written) as arrays of at most the cluster's MaxArraySize
+/// tasks (`array_limit`).
 pub fn submit(grid: &Grid, jobs: &[Job], worker: &[String]) -> Result<Vec<Submission>> {
+    submit_in_arrays(grid, jobs, worker, array_limit())
+}
+
+/// `submit` with arrays of at most `limit` tasks.
+pub fn submit_in_arrays(grid: &Grid, jobs: &[Job], worker: &[String], limit: usize) -> Result<Vec<Submission>> {
     let results = absolute(&grid.results)?;
     let dir = slurm_dir(&results);
     let logs = dir.join("logs");
@@ -197,7 +221,7 @@ pub fn submit(grid: &Grid, jobs: &[Job], worker: &[String]) -> Result<Vec<Submis
     let workdir = std::env::current_dir()?;
     let mut all = submissions(&results)?;
     let mut made = Vec::new();
-    for chunk in jobs.chunks(MAX_ARRAY) {
+    for chunk in jobs.chunks(limit.max(1)) {
         let n = all.len();
         let list = dir.join(format!("array-{n}.jobs"));
         let mut text = String::new();
@@ -359,6 +383,15 @@ pub fn cancel(results: &Path) -> Result<Vec<String>> {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn max_array_size_is_read_from_scontrols_config() {
+        let config = "Configuration data as of 2026-12-15T12:00:00\nMaxArraySize            = 40\nMaxJobCount             = 10000\n";
+        assert_eq!(parse_max_array_size(config), Some(40));
+        assert_eq!(parse_max_array_size("MaxArraySizeX = 3\nMaxJobCount = 5\n"), None);
+        assert_eq!(parse_max_array_size("MaxArraySize = 0\n"), None);
+        assert_eq!(parse_max_array_size("MaxArraySize = lots\n"), None);
+    }
 
     #[test]
     fn quoting_survives_spaces_quotes_and_dollars() {

@@ -274,3 +274,43 @@ fn a_cancelled_sweep_completes_when_run_again() {
     let nothing = lierl().arg("cancel").arg(&grid).output().unwrap();
     assert!(stderr(&nothing).contains("nothing to cancel"), "{}", stderr(&nothing));
 }
+
+/// A sweep larger than one array: split into arrays of at most the cluster's MaxArraySize (here lowered
+/// with LIERL_SLURM_ARRAY_LIMIT), every job run exactly once, `--wait` following all arrays, and status
+/// and report right. The fake worker keeps it fast.
+#[test]
+#[ignore = "needs the test Slurm: `make test` brings it up (tests/slurm/up.sh) and runs these"]
+fn a_sweep_larger_than_an_array_is_split_and_every_job_runs_once() {
+    let _slurm = slurm();
+    let dir = tempfile::tempdir().unwrap();
+    let results = dir.path().join("results");
+    let grid = dir.path().join("split.toml");
+    std::fs::write(
+        &grid,
+        format!(
+            "name = \"split\"\nresults = \"{}\"\nstate_reprs = \"all\"\naction_reprs = [\"tangent\", \"quat\"]\nseeds = 2\n\
+             [eval]\nevery = 64\nepisodes = 8\n[[tasks]]\nname = \"direct\"\ntotal_steps = 128\n\
+             [backend]\nname = \"slurm\"\ncpus_per_task = 1\n[worker]\ncommand = [\"python3\", \"{}\"]\n",
+            results.display(),
+            repo().join("tests/fake_worker.py").display()
+        ),
+    )
+    .unwrap();
+    let out = lierl().arg("run").arg(&grid).arg("--wait").env("LIERL_SLURM_ARRAY_LIMIT", "10").output().unwrap();
+    assert!(out.status.success(), "{}", stderr(&out));
+    let subs = submissions(&results);
+    assert_eq!(subs.iter().map(|s| s.job_ids.len()).collect::<Vec<_>>(), vec![10, 10, 4], "24 jobs in arrays of ≤ 10");
+    let done = done_dirs(&results);
+    assert_eq!(done.len(), 24);
+    for d in &done {
+        assert_eq!(std::fs::read_to_string(d.join("fake_attempts")).unwrap().trim(), "1", "{} ran more than once", d.display());
+    }
+    let status = lierl().arg("status").arg(&results).output().unwrap();
+    assert!(String::from_utf8_lossy(&status.stdout).contains("24 done"), "{}", String::from_utf8_lossy(&status.stdout));
+    let figures = dir.path().join("figures");
+    let report = lierl().arg("report").arg(&results).arg("--out").arg(&figures).output().unwrap();
+    assert!(report.status.success() && stderr(&report).contains("read 24 finished job(s), skipped 0"), "{}", stderr(&report));
+    for sub in &subs {
+        wait_until_gone(&sub.array_id, Duration::from_secs(60));
+    }
+}
