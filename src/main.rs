@@ -674,7 +674,10 @@ async fn follow_slurm(grid: &Grid, watched: Vec<Job>) -> Result<ExitCode, BadInp
                     }
                 }
             }
-            let done = store::finished(&dir) == store::Finished::Done(job.job_id.clone());
+            // A task still pending in Slurm's queue has not run: no need to read its files (with
+            // thousands of jobs queued that would be thousands of reads per poll).
+            let pending = queue.get(&job.job_id).is_some_and(|t| t.state == "PENDING");
+            let done = !pending && store::finished(&dir) == store::Finished::Done(job.job_id.clone());
             let gone = !queue.contains_key(&job.job_id);
             if done || gone {
                 let seconds = started.get(&job.job_id).map_or(0.0, |t| t.elapsed().as_secs_f64());
@@ -707,8 +710,11 @@ async fn follow_slurm(grid: &Grid, watched: Vec<Job>) -> Result<ExitCode, BadInp
         if remaining.is_empty() {
             break;
         }
+        // One squeue per poll whatever the sweep's size; every 2 s for a small sweep, every 10 s for
+        // one of over 100 jobs left (a big sweep's jobs take minutes, and squeue loads the controller).
+        let every = if remaining.len() > 100 { 10 } else { 2 };
         tokio::select! {
-            _ = tokio::time::sleep(Duration::from_secs(2)) => {}
+            _ = tokio::time::sleep(Duration::from_secs(every)) => {}
             _ = tokio::signal::ctrl_c() => {
                 progress.finish();
                 eprintln!("stopped following; the jobs go on in Slurm (`lierl status {0}`, `lierl cancel {0}`)", grid.results.display());
