@@ -26,6 +26,24 @@ def small_model(**paper):
     return model
 
 
+def paper_her_model(n_envs: int, buffer_size: int, steps: int, seed: int = 0, **buffer_kwargs):
+    """A small DDPG with `PaperHerReplayBuffer`, `steps` env steps into it and no gradient step."""
+    from lierl_worker.algorithm import PaperHerReplayBuffer
+
+    env = DirectOrientationVecEnv(n_envs, state_repr="tangent", action_repr="quat")
+    env.seed(seed)
+    model = PaperDDPG(
+        HeadPolicy, env, batch_size=64, buffer_size=buffer_size, learning_starts=0, train_freq=(50, "step"),
+        gradient_steps=0, gamma=0.98, replay_buffer_class=PaperHerReplayBuffer, seed=0,
+        replay_buffer_kwargs=buffer_kwargs,
+        policy_kwargs={"net_arch": [16], "action_repr": "quat", "actor_head": "manifold"},
+    )
+    model.configure_paper(sigma=0.2, uniform_prob=0.3, seed=0, td_target_clamp=True, grad_clip_norm=5.0,
+                          target_update="per_train_call")
+    model.learn(steps)
+    return model
+
+
 @pytest.mark.parametrize("clamp", [True, False])
 def test_td_targets_are_clamped_to_the_sparse_return_range_when_configured(clamp):
     model = small_model(td_target_clamp=clamp)
@@ -171,19 +189,8 @@ def test_the_update_matches_sb3s_without_frozen_critic_and_in_place_relus():
 def test_the_fast_her_sample_is_sb3s_bit_for_bit(future_start):
     """`PaperHerReplayBuffer.sample` against SB3's `HerReplayBuffer.sample` from the same generator state:
     the same tensors (values, dtypes, shapes, key order) and the same draws consumed."""
-    from lierl_worker.algorithm import PaperHerReplayBuffer
-
-    env = DirectOrientationVecEnv(8, state_repr="tangent", action_repr="quat")
-    env.seed(0)
-    model = PaperDDPG(
-        HeadPolicy, env, batch_size=64, buffer_size=600, learning_starts=0, train_freq=(50, "step"),
-        gradient_steps=0, gamma=0.98, replay_buffer_class=PaperHerReplayBuffer, seed=0,
-        replay_buffer_kwargs={"future_start": future_start},
-        policy_kwargs={"net_arch": [32, 32], "action_repr": "quat", "actor_head": "manifold"},
-    )
-    model.configure_paper(sigma=0.2, uniform_prob=0.3, seed=0, td_target_clamp=True, grad_clip_norm=5.0,
-                          target_update="per_train_call")
-    model.learn(1000)  # the buffer wrapped around (600 / 8 = 75 steps per env): unfinished episodes too
+    # 1,000 steps into a buffer of 600 / 8 = 75 steps per env: it wrapped around, unfinished episodes too
+    model = paper_her_model(8, 600, 1000, future_start=future_start)
     buffer = model.replay_buffer
     for batch in (1, 5, 257):
         np.random.seed(batch)
@@ -206,18 +213,7 @@ def test_the_fast_her_sample_is_sb3s_bit_for_bit(future_start):
 def test_the_current_future_window_draws_the_achieved_goals_before_steps_t_to_the_end():
     """`_sample_goals` ("current"): one randint per transition in [t, T−1], the achieved goal of that
     step's observation, gathered from the flattened buffer as the 2-D index would."""
-    from lierl_worker.algorithm import PaperHerReplayBuffer
-
-    env = DirectOrientationVecEnv(4, state_repr="tangent", action_repr="quat")
-    env.seed(1)
-    model = PaperDDPG(
-        HeadPolicy, env, batch_size=64, buffer_size=400, learning_starts=0, train_freq=(50, "step"),
-        gradient_steps=0, gamma=0.98, replay_buffer_class=PaperHerReplayBuffer, seed=0,
-        policy_kwargs={"net_arch": [16], "action_repr": "quat", "actor_head": "manifold"},
-    )
-    model.configure_paper(sigma=0.2, uniform_prob=0.3, seed=0, td_target_clamp=True, grad_clip_norm=5.0,
-                          target_update="per_train_call")
-    model.learn(600)
+    model = paper_her_model(4, 400, 600, seed=1)
     buffer = model.replay_buffer
     valid = np.flatnonzero(buffer.ep_length > 0)
     batch, envs = np.unravel_index(np.random.default_rng(0).choice(valid, 500), buffer.ep_length.shape)
