@@ -1,6 +1,6 @@
 """Benchmark: where a gradient update's time goes (issue "paper-scale runs at this CPU's bfloat16
 limit"): the worker's update at the authors' sizes (batch 4,096, 3×256 ReLU, task A tangent/tangent)
-per torch operator, in float32 and in bfloat16, on 1 and on 2 threads, beside the same run's matmul
+per torch operator, in float32, in bfloat16 through autocast (the baseline) and through the fused trunks, on 1 and on 2 threads, beside the same run's matmul
 rates (4096×256 · 256×256, in both precisions). Each configuration in a fresh process pinned to its
 cores; 30 updates timed after 5 warm-up ones, 10 profiled. Writes results/profile.md.
 About 3 minutes on 2 idle cores.
@@ -27,11 +27,13 @@ from bench_worker import paper_job
 from lierl_worker.job import parse
 from lierl_worker.train import build_model, make_vec_env_factory
 raw = paper_job(200_000)
-raw["algorithm"]["update_precision"] = precision
+raw["algorithm"]["update_precision"] = "float32" if precision == "float32" else "bfloat16"
 job = parse(raw, Path("/tmp/profile-job.json"))
 env = make_vec_env_factory(job)(32)
 env.seed(0)
 model = build_model(job, env)
+if precision == "autocast":  # the bfloat16 path before the fused trunks: autocast around SB3's modules
+    model._fused_trunks = []
 model.learn(6400)  # a buffer to sample from (and four training calls)
 model.train(gradient_steps=5, batch_size=4096)
 start = time.perf_counter()
@@ -41,7 +43,12 @@ start = time.perf_counter()
 for _ in range(30):
     model.replay_buffer.sample(4096, env=None)
 her = (time.perf_counter() - start) / 30
-dtype = torch.bfloat16 if precision == "bfloat16" else torch.float32
+from stable_baselines3 import HerReplayBuffer
+start = time.perf_counter()
+for _ in range(30):
+    HerReplayBuffer.sample(model.replay_buffer, 4096)
+her_sb3 = (time.perf_counter() - start) / 30
+dtype = torch.float32 if precision == "float32" else torch.bfloat16
 a, b = torch.randn(4096, 256, dtype=dtype), torch.randn(256, 256, dtype=dtype)
 for _ in range(5):
     a @ b
@@ -53,7 +60,7 @@ from torch.profiler import ProfilerActivity, profile
 with profile(activities=[ProfilerActivity.CPU]) as prof:
     model.train(gradient_steps=10, batch_size=4096)
 rows = sorted(prof.key_averages(), key=lambda e: -e.self_cpu_time_total)[:12]
-print(json.dumps({"per_update_ms": per_update * 1e3, "her_ms": her * 1e3, "matmul_gflops": matmul,
+print(json.dumps({"per_update_ms": per_update * 1e3, "her_ms": her * 1e3, "her_sb3_ms": her_sb3 * 1e3, "matmul_gflops": matmul,
                   "ops": [(e.key, e.self_cpu_time_total / 1e3 / 10, e.count // 10) for e in rows]}))
 '''
 
@@ -61,11 +68,12 @@ print(json.dumps({"per_update_ms": per_update * 1e3, "her_ms": her * 1e3, "matmu
 def main() -> None:
     here = Path(__file__).parent
     cores = sorted(os.sched_getaffinity(0))
+    load = os.getloadavg()[0]
     results = {}
     for threads in (1, 2):
         if threads > len(cores):
             continue
-        for precision in ("float32", "bfloat16"):
+        for precision in ("float32", "autocast", "bfloat16"):
             env = {**os.environ, "OMP_NUM_THREADS": str(threads)}
             out = subprocess.run(
                 [sys.executable, "-c", CHILD, str(threads), precision, str(here)], capture_output=True, text=True,
@@ -77,9 +85,16 @@ def main() -> None:
              "independent actor and critic minibatches), per torch operator (self CPU time per update, 10 profiled "
              "updates), beside the same process's matmul rate for a 4096×256·256×256 product. "
              "`python_workers/benchmarks/bench_profile.py`; each configuration in its own pinned process.", "",
-             "| threads | precision | ms per update | HER sample (ms) | matmul GFLOP/s |", "|---:|---|---:|---:|---:|"]
+             f"Load average when it started: {load:.1f} on {len(cores)} cores (other work on the cores makes every "
+             "row slower; compare within one run).", "",
+             "`autocast` is the bfloat16 path before the fused trunks (autocast around SB3's modules), `bfloat16` the fused "
+             "one (`lierl_worker/fused.py`); the HER sample is the worker's (`PaperHerReplayBuffer.sample`) beside SB3's "
+             "`HerReplayBuffer.sample` on the same buffer (the same draws and tensors, bit for bit).", "",
+             "| threads | precision | ms per update | HER sample (ms) | SB3's HER sample (ms) | matmul GFLOP/s |",
+             "|---:|---|---:|---:|---:|---:|"]
     for (threads, precision), r in results.items():
-        lines.append(f"| {threads} | {precision} | {r['per_update_ms']:.1f} | {r['her_ms']:.2f} | {r['matmul_gflops']:.0f} |")
+        lines.append(f"| {threads} | {precision} | {r['per_update_ms']:.1f} | {r['her_ms']:.2f} | {r['her_sb3_ms']:.2f} | "
+                     f"{r['matmul_gflops']:.0f} |")
     for (threads, precision), r in results.items():
         lines += ["", f"## {precision}, {threads} thread(s): the 12 costliest operators", "",
                   "| operator | ms per update | calls per update |", "|---|---:|---:|"]
