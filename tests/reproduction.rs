@@ -22,26 +22,8 @@ fn files(dir: &Path) -> BTreeSet<String> {
 fn the_committed_figures_regenerate_from_the_committed_metrics() {
     let committed = repo().join("experiments/results");
     assert!(committed.is_dir(), "{} is missing: the reproduction's metrics are committed there", committed.display());
-    // What is committed of a sweep is its record and its finished jobs (a study still running in
-    // this checkout has more, which git ignores): report from exactly that.
     let copy = tempfile::tempdir().unwrap();
-    let results = copy.path().join("results");
-    for sweep in files_or_dirs(&committed) {
-        let from = committed.join(&sweep);
-        for file in ["sweep.json", "grid.toml"] {
-            if from.join(file).is_file() {
-                std::fs::create_dir_all(results.join(&sweep)).unwrap();
-                std::fs::copy(from.join(file), results.join(&sweep).join(file)).unwrap();
-            }
-        }
-        for job in lierl::store::finished_job_dirs(&from).unwrap() {
-            let to = results.join(&sweep).join(job.strip_prefix(&from).unwrap());
-            std::fs::create_dir_all(&to).unwrap();
-            for entry in std::fs::read_dir(&job).unwrap().flatten().filter(|e| e.path().is_file()) {
-                std::fs::copy(entry.path(), to.join(entry.file_name())).unwrap();
-            }
-        }
-    }
+    let results = committed_copy(copy.path(), &files_or_dirs(&committed));
     let out = tempfile::tempdir().unwrap();
     let report = lierl().arg("report").arg(&results).arg("--out").arg(out.path()).output().unwrap();
     assert!(report.status.success(), "{}", stderr(&report));
@@ -71,27 +53,7 @@ fn the_committed_comparison_regenerates_from_the_committed_metrics() {
         panic!("{} is missing: `make figures` writes it", committed.display());
     }
     let copy = tempfile::tempdir().unwrap();
-    let results = copy.path().join("results");
-    for sweep in ["study_direct", "precision_direct"] {
-        let from = repo().join("experiments/results").join(sweep);
-        for file in ["sweep.json", "grid.toml"] {
-            std::fs::create_dir_all(results.join(sweep)).unwrap();
-            std::fs::copy(from.join(file), results.join(sweep).join(file)).unwrap();
-        }
-        for job in lierl::store::finished_job_dirs(&from).unwrap() {
-            // Only what git holds: a running study has finished jobs not yet committed.
-            let rel = job.strip_prefix(repo()).unwrap().join("DONE");
-            let tracked = std::process::Command::new("git").args(["ls-files", "--error-unmatch"]).arg(&rel).current_dir(repo()).output().unwrap();
-            if !tracked.status.success() {
-                continue;
-            }
-            let to = results.join(sweep).join(job.strip_prefix(&from).unwrap());
-            std::fs::create_dir_all(&to).unwrap();
-            for entry in std::fs::read_dir(&job).unwrap().flatten().filter(|e| e.path().is_file()) {
-                std::fs::copy(entry.path(), to.join(entry.file_name())).unwrap();
-            }
-        }
-    }
+    let results = committed_copy(copy.path(), &["study_direct".to_string(), "precision_direct".to_string()]);
     let out = tempfile::tempdir().unwrap();
     let done = lierl().arg("report").arg(&results).arg("--out").arg(out.path())
         .args(["--compare", "study_direct", "precision_direct"]).output().unwrap();
@@ -104,6 +66,36 @@ fn the_committed_comparison_regenerates_from_the_committed_metrics() {
             "figures/compare_study_direct_vs_precision_direct/{name} is not what the committed metrics give: `make figures`"
         );
     }
+}
+
+/// The committed part of `sweeps` under experiments/results, copied into `dir/results`: each sweep's
+/// record and the finished jobs git holds (a study still running in this checkout has more, which git
+/// ignores). Returns the copy's results directory.
+fn committed_copy(dir: &Path, sweeps: &[String]) -> std::path::PathBuf {
+    let committed = repo().join("experiments/results");
+    let results = dir.join("results");
+    for sweep in sweeps {
+        let from = committed.join(sweep);
+        for file in ["sweep.json", "grid.toml"] {
+            if from.join(file).is_file() {
+                std::fs::create_dir_all(results.join(sweep)).unwrap();
+                std::fs::copy(from.join(file), results.join(sweep).join(file)).unwrap();
+            }
+        }
+        for job in lierl::store::finished_job_dirs(&from).unwrap() {
+            let rel = job.strip_prefix(repo()).unwrap().join("DONE");
+            let tracked = std::process::Command::new("git").args(["ls-files", "--error-unmatch"]).arg(&rel).current_dir(repo()).output().unwrap();
+            if !tracked.status.success() {
+                continue;
+            }
+            let to = results.join(sweep).join(job.strip_prefix(&from).unwrap());
+            std::fs::create_dir_all(&to).unwrap();
+            for entry in std::fs::read_dir(&job).unwrap().flatten().filter(|e| e.path().is_file()) {
+                std::fs::copy(entry.path(), to.join(entry.file_name())).unwrap();
+            }
+        }
+    }
+    results
 }
 
 fn files_or_dirs(dir: &Path) -> Vec<String> {
