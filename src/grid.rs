@@ -215,8 +215,6 @@ pub struct BackendSpec {
     pub sbatch_options: Option<Vec<String>>,
 }
 
-pub const BACKENDS: [&str; 2] = ["local", "slurm"];
-
 #[derive(Debug, Clone, Deserialize, Serialize)]
 #[serde(deny_unknown_fields)]
 pub struct GridFile {
@@ -728,8 +726,8 @@ impl Grid {
         }
         let results = file.results.clone().unwrap_or_else(|| PathBuf::from("results").join(&file.name));
         if let Some(name) = &file.backend.name {
-            if !BACKENDS.contains(&name.as_str()) {
-                return Err(invalid(format!("backend.name: unknown backend \"{name}\" (known: {})", BACKENDS.join(", "))));
+            if !crate::backend::NAMES.contains(&name.as_str()) {
+                return Err(invalid(format!("backend.name: unknown backend \"{name}\" (known: {})", crate::backend::NAMES.join(", "))));
             }
         }
         // Every option goes into a batch script (a comment line shows the sbatch command): a

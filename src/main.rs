@@ -10,10 +10,9 @@ use anyhow::{Context, Result};
 use clap::builder::TypedValueParser as _;
 use clap::{Args, Parser, Subcommand};
 
+use lierl::backend::{self, local, Ended, Launch};
 use lierl::grid::Grid;
 use lierl::job::Job;
-use lierl::progress::Progress;
-use lierl::scheduler::{self, Launch};
 use lierl::store::{self, JobState};
 
 #[derive(Parser)]
@@ -83,10 +82,10 @@ struct RunArgs {
     #[arg(long)]
     python: Option<PathBuf>,
     /// Where the jobs run: this machine, or Slurm job arrays (default: the grid's [backend] name, else local).
-    #[arg(long, value_parser = ["local", "slurm"])]
+    #[arg(long, value_parser = clap::builder::PossibleValuesParser::new(backend::NAMES))]
     backend: Option<String>,
-    /// With --backend slurm: follow the sweep until its jobs have left Slurm's queue, with the same
-    /// progress display as the local backend (without it, lierl returns once the arrays are submitted).
+    /// Follow the sweep until its jobs have ended, with the same progress display on every backend
+    /// (the local backend always does; without it Slurm's returns once the arrays are submitted).
     #[arg(long)]
     wait: bool,
 }
@@ -244,37 +243,35 @@ fn state_name(state: &JobState) -> String {
     }
 }
 
-/// `plan --calibrate`: the short runs of `estimate::calibrate` on one worker of `cores` cores, in a
-/// temporary results directory, and the estimate they give.
+/// `plan --calibrate`: the short runs of `estimate::calibrate` on one local worker of `cores`
+/// cores, in a temporary results directory, and the estimate they give.
 fn calibrate(grid: &Grid, todo: &[&Job], cores: usize, workers: usize) -> Result<(), BadInput> {
     use lierl::estimate::{calibrate as cal, human};
     let jobs = cal::jobs(todo);
     let dir = std::env::temp_dir().join(format!("lierl-calibrate-{}", std::process::id()));
     let _ = std::fs::remove_dir_all(&dir);
     std::fs::create_dir_all(&dir).map_err(|e| BadInput(anyhow::anyhow!("creating {}: {e}", dir.display())))?;
-    let command = match &grid.worker.command {
-        Some(c) if !c.is_empty() => c.clone(),
-        _ => vec![python(None).to_string_lossy().into_owned(), "-m".into(), "lierl_worker".into(), "run".into()],
-    };
-    let slots: Vec<_> = scheduler::core_slots(&scheduler::available_cores(), cores, Some(1));
+    let mut short = grid.clone();
+    short.results = dir.clone();
+    let options = backend::Options { cores_per_worker: cores, workers: Some(1), ..Default::default() };
     eprintln!(
-        "calibrating: {} short run(s) ({} kind(s) of job: task, action, algorithm, precision, batch) on cores {:?}…",
+        "calibrating: {} short run(s) ({} kind(s) of job: task, action, algorithm, precision, batch)…",
         jobs.len(),
-        jobs.len(),
-        slots[0]
+        jobs.len()
     );
-    let launch = Launch { command, retries: 0, fail_fast: false, timeout: None, provenance: store::Provenance::here() };
-    let progress = Progress::new(jobs.len() as u64, 1);
-    let children = scheduler::Children::default();
+    let launch = Launch { command: worker_command(grid, None), provenance: store::Provenance::here() };
     let start = std::time::Instant::now();
-    let outcomes = tokio::runtime::Builder::new_current_thread()
-        .enable_all()
-        .build()
-        .context("starting the async runtime")
-        .map_err(BadInput)?
-        .block_on(scheduler::run(jobs.clone(), dir.clone(), launch, slots, progress.clone(), children));
-    progress.finish();
+    let outcomes = runtime()?
+        .block_on(backend::follow_to_end(&mut local::Local::new(&options), &short, Vec::new(), jobs.clone(), &launch))
+        .map_err(BadInput)?;
     let seconds = start.elapsed().as_secs_f64();
+    let outcomes = match outcomes {
+        Ok(outcomes) => outcomes,
+        Err(stopped) => {
+            let _ = std::fs::remove_dir_all(&dir);
+            return Err(BadInput(anyhow::anyhow!("calibration stopped: {}", stopped.message)));
+        }
+    };
     for outcome in outcomes.iter().filter(|o| o.failure.is_some()) {
         let f = outcome.failure.as_ref().expect("failed");
         eprintln!("calibration run {} failed: {}\n{}", outcome.job.key(), f.exit, f.stderr_tail);
@@ -296,6 +293,20 @@ fn calibrate(grid: &Grid, todo: &[&Job], cores: usize, workers: usize) -> Result
         println!("  ({missing} job(s) of a kind whose calibration run failed are not in it)");
     }
     Ok(())
+}
+
+/// The worker's argv prefix: the grid's `[worker] command`, else this checkout's worker module.
+fn worker_command(grid: &Grid, explicit_python: Option<PathBuf>) -> Vec<String> {
+    match &grid.worker.command {
+        Some(c) if !c.is_empty() => c.clone(),
+        _ => vec![python(explicit_python).to_string_lossy().into_owned(), "-m".into(), "lierl_worker".into(), "run".into()],
+    }
+}
+
+/// The async runtime, on this thread only: the workers' parent-death signal is tied to the thread
+/// that spawned them.
+fn runtime() -> Result<tokio::runtime::Runtime, BadInput> {
+    tokio::runtime::Builder::new_current_thread().enable_all().build().context("starting the async runtime").map_err(BadInput)
 }
 
 fn plan(args: PlanArgs) -> Result<ExitCode, BadInput> {
@@ -337,7 +348,7 @@ fn plan(args: PlanArgs) -> Result<ExitCode, BadInput> {
         lierl::estimate::Prior::from_dirs(&roots, &grid.results)
     };
     if !todo.is_empty() {
-        let workers = scheduler::core_slots(&scheduler::available_cores(), args.cores_per_worker, args.workers).len();
+        let workers = local::core_slots(&local::available_cores(), args.cores_per_worker, args.workers).len();
         for line in lierl::estimate::describe(&todo, &rates, workers.min(todo.len())) {
             println!("{line}");
         }
@@ -357,7 +368,7 @@ fn plan(args: PlanArgs) -> Result<ExitCode, BadInput> {
         }
     }
     if args.calibrate && !todo.is_empty() {
-        let workers = scheduler::core_slots(&scheduler::available_cores(), args.cores_per_worker, args.workers).len();
+        let workers = local::core_slots(&local::available_cores(), args.cores_per_worker, args.workers).len();
         calibrate(&grid, &todo, args.cores_per_worker, workers.min(todo.len()))?;
     }
     // The prior (made without this sweep's jobs) against what this sweep's finished jobs took: how far
@@ -446,10 +457,18 @@ fn status(args: StatusArgs) -> Result<ExitCode, BadInput> {
 
 async fn run(args: RunArgs) -> Result<ExitCode, BadInput> {
     let grid = load_grid(&args.grid, args.results)?;
-    let backend = args.backend.clone().or_else(|| grid.backend.name.clone()).unwrap_or_else(|| "local".into());
-    if args.wait && backend != "slurm" {
+    let name = args.backend.clone().or_else(|| grid.backend.name.clone()).unwrap_or_else(|| "local".into());
+    let options = backend::Options {
+        cores_per_worker: args.cores_per_worker,
+        workers: args.workers,
+        retries: args.retries,
+        fail_fast: args.fail_fast,
+        timeout: args.timeout.map(Duration::from_secs),
+    };
+    let mut backend = backend::create(&name, &options).map_err(BadInput)?;
+    if args.wait && backend.follows_by_default() {
         // Refused before anything is written (no results directory, no lock file).
-        return Err(BadInput(anyhow::anyhow!("--wait is for --backend slurm (the local backend always waits)")));
+        return Err(BadInput(anyhow::anyhow!("--wait is for --backend slurm (the {name} backend always waits)")));
     }
     // Held until this function returns; a second `lierl run` on the same results is refused.
     let _lock = store::lock(&grid.results).map_err(|e| BadInput(anyhow::anyhow!(e)))?;
@@ -465,71 +484,11 @@ async fn run(args: RunArgs) -> Result<ExitCode, BadInput> {
         eprintln!("lierl: warning: {problem} (recorded in each job's provenance.json)");
     }
     store::write_sweep(&grid, &provenance).map_err(|e| BadInput(e.into()))?;
-    let command = match &grid.worker.command {
-        Some(c) if !c.is_empty() => c.clone(),
-        _ => vec![python(args.python.clone()).to_string_lossy().into_owned(), "-m".into(), "lierl_worker".into(), "run".into()],
-    };
-    if backend == "slurm" {
-        return run_slurm(&grid, todo, &command, args.wait, &provenance).await;
-    }
-    if todo.is_empty() {
-        eprintln!("nothing to run");
-        return Ok(ExitCode::SUCCESS);
-    }
-    let slots = scheduler::core_slots(&scheduler::available_cores(), args.cores_per_worker, args.workers);
-    let slots: Vec<_> = slots.into_iter().take(todo.len()).collect();
-    eprintln!(
-        "running {} job(s) on {} worker(s), cores {}",
-        todo.len(),
-        slots.len(),
-        slots.iter().map(|s| format!("{s:?}")).collect::<Vec<_>>().join(" ")
-    );
-    let launch = Launch {
-        command,
-        retries: args.retries,
-        fail_fast: args.fail_fast,
-        timeout: args.timeout.map(Duration::from_secs),
-        provenance,
-    };
-    let progress = Progress::new(todo.len() as u64, slots.len());
-    let total = todo.len();
-    let children = scheduler::Children::default();
-    let work = scheduler::run(todo, grid.results.clone(), launch, slots, progress.clone(), children.clone());
-    let mut terminate = tokio::signal::unix::signal(tokio::signal::unix::SignalKind::terminate())
-        .map_err(|e| BadInput(e.into()))?;
-    let outcomes = tokio::select! {
-        outcomes = work => outcomes,
-        _ = tokio::signal::ctrl_c() => return Ok(interrupted(&children, &progress).await),
-        _ = terminate.recv() => return Ok(interrupted(&children, &progress).await),
-    };
-    progress.finish();
-    let failed: Vec<_> = outcomes.iter().filter(|o| o.failure.is_some()).collect();
-    let skipped = total - outcomes.len();
-    eprintln!(
-        "sweep {}: {} finished, {} failed{}",
-        grid.name,
-        outcomes.len() - failed.len(),
-        failed.len(),
-        if skipped > 0 { format!(", {skipped} not started (--fail-fast)") } else { String::new() }
-    );
-    for outcome in &failed {
-        let f = outcome.failure.as_ref().expect("failed");
-        eprintln!(
-            "\njob {} ({}) failed: {} after {} attempt(s); logs in {}\n--- stderr tail ---\n{}\n-------------------",
-            outcome.job.job_id,
-            outcome.job.key(),
-            f.exit,
-            f.attempts,
-            outcome.job.dir(&grid.results).display(),
-            f.stderr_tail
-        );
-    }
-    if failed.is_empty() && skipped == 0 {
-        eprintln!("report: lierl report {}", grid.results.display());
-        Ok(ExitCode::SUCCESS)
-    } else {
-        eprintln!("\nrun the same command again to retry what failed; finished jobs are kept");
-        Ok(ExitCode::from(1))
+    let launch = Launch { command: worker_command(&grid, args.python.clone()), provenance };
+    match backend::run(backend.as_mut(), &grid, todo, &launch, args.wait).await.map_err(BadInput)? {
+        Ended::AllFinished | Ended::HandedOver => Ok(ExitCode::SUCCESS),
+        Ended::SomeFailed => Ok(ExitCode::from(1)),
+        Ended::Stopped(code) => Ok(ExitCode::from(code)),
     }
 }
 
@@ -578,167 +537,6 @@ fn report(args: ReportArgs) -> Result<ExitCode, BadInput> {
     Ok(ExitCode::SUCCESS)
 }
 
-/// `lierl run --backend slurm`: submit the unfinished jobs that Slurm does not already hold, then
-/// (with --wait) follow them.
-async fn run_slurm(
-    grid: &Grid,
-    todo: Vec<Job>,
-    command: &[String],
-    wait: bool,
-    provenance: &store::Provenance,
-) -> Result<ExitCode, BadInput> {
-    let queued = lierl::slurm::active(&grid.results).map_err(BadInput)?;
-    let (held, submit): (Vec<Job>, Vec<Job>) = todo.into_iter().partition(|j| queued.contains_key(&j.job_id));
-    if !held.is_empty() {
-        eprintln!("{} job(s) are already queued or running in Slurm; not submitted again", held.len());
-    }
-    for job in &submit {
-        store::prepare(job, &grid.results).map_err(|e| BadInput(e.into()))?;
-        store::clear_failure(job, &grid.results);
-    }
-    if submit.is_empty() && held.is_empty() {
-        eprintln!("nothing to run");
-        return Ok(ExitCode::SUCCESS);
-    }
-    if !submit.is_empty() {
-        let made = lierl::slurm::submit(grid, &submit, command).map_err(BadInput)?;
-        for s in &made {
-            eprintln!("submitted Slurm array {} ({} task(s)); script {}", s.array_id, s.job_ids.len(), s.script.display());
-        }
-        lierl::slurm::record_provenance(grid, &submit, provenance).map_err(BadInput)?;
-    }
-    let watched: Vec<Job> = held.into_iter().chain(submit).collect();
-    if !wait {
-        eprintln!(
-            "follow it with `lierl status {0}` (or `lierl run ... --backend slurm --wait`); stop it with `lierl cancel {0}`",
-            grid.results.display()
-        );
-        return Ok(ExitCode::SUCCESS);
-    }
-    follow_slurm(grid, watched).await
-}
-
-/// Follow Slurm array tasks until every watched job is done or has left the queue unfinished,
-/// feeding the workers' progress lines (read from their stdout.log) to the same display as the
-/// local backend.
-async fn follow_slurm(grid: &Grid, watched: Vec<Job>) -> Result<ExitCode, BadInput> {
-    use std::collections::HashMap;
-    use std::io::{Read, Seek, SeekFrom};
-    let slots = watched.len().clamp(1, grid.backend.max_running.map_or(8, |n| n as usize).min(16));
-    let progress = Progress::new(watched.len() as u64, slots);
-    let mut free: Vec<usize> = (0..slots).rev().collect();
-    let mut slot_of: HashMap<String, usize> = HashMap::new();
-    let mut offsets: HashMap<String, u64> = HashMap::new();
-    let mut started: HashMap<String, std::time::Instant> = HashMap::new();
-    let mut remaining = watched;
-    let mut failures = Vec::new();
-    let mut squeue_errors = 0;
-    while !remaining.is_empty() {
-        let queue = match lierl::slurm::active(&grid.results) {
-            Ok(q) => {
-                squeue_errors = 0;
-                q
-            }
-            Err(e) if squeue_errors < 5 => {
-                squeue_errors += 1;
-                eprintln!("warning: {e} (trying again)");
-                tokio::time::sleep(Duration::from_secs(2)).await;
-                continue;
-            }
-            Err(e) => return Err(BadInput(e)),
-        };
-        let mut still = Vec::new();
-        for job in remaining {
-            let dir = job.dir(&grid.results);
-            let running = queue.get(&job.job_id).is_some_and(|t| t.state == "RUNNING" || t.state == "COMPLETING");
-            if running && !slot_of.contains_key(&job.job_id) {
-                if let Some(slot) = free.pop() {
-                    slot_of.insert(job.job_id.clone(), slot);
-                    progress.job_started(slot, &job);
-                }
-                started.entry(job.job_id.clone()).or_insert_with(std::time::Instant::now);
-            }
-            if let Some(&slot) = slot_of.get(&job.job_id) {
-                // New whole lines of the worker's stdout since the last look.
-                let offset = offsets.entry(job.job_id.clone()).or_insert(0);
-                if let Ok(mut f) = std::fs::File::open(dir.join("stdout.log")) {
-                    let mut text = String::new();
-                    if f.seek(SeekFrom::Start(*offset)).is_ok() && f.read_to_string(&mut text).is_ok() {
-                        let complete = text.rfind('\n').map_or(0, |i| i + 1);
-                        for line in text[..complete].lines() {
-                            if let Some(event) = lierl::progress::WorkerEvent::parse(line, &job.job_id) {
-                                progress.worker_event(slot, event);
-                            }
-                        }
-                        *offset += complete as u64;
-                    }
-                }
-            }
-            // A task still pending in Slurm's queue has not run: no need to read its files (with
-            // thousands of jobs queued that would be thousands of reads per poll).
-            let pending = queue.get(&job.job_id).is_some_and(|t| t.state == "PENDING");
-            let done = !pending && store::finished(&dir) == store::Finished::Done(job.job_id.clone());
-            let gone = !queue.contains_key(&job.job_id);
-            if done || gone {
-                let seconds = started.get(&job.job_id).map_or(0.0, |t| t.elapsed().as_secs_f64());
-                let failure = (!done).then(|| {
-                    let tail = std::fs::read_to_string(dir.join("stderr.log")).unwrap_or_default();
-                    let tail: Vec<&str> = tail.lines().rev().take(20).collect();
-                    store::Failure {
-                        job_id: job.job_id.clone(),
-                        attempts: 1,
-                        exit: "left Slurm's queue without finishing (cancelled, failed or timed out)".into(),
-                        stderr_tail: tail.into_iter().rev().collect::<Vec<_>>().join("\n"),
-                    }
-                });
-                let outcome = scheduler::Outcome { job, failure, seconds };
-                match slot_of.remove(&outcome.job.job_id) {
-                    Some(slot) => {
-                        progress.job_finished(slot, &outcome);
-                        free.push(slot);
-                    }
-                    None => progress.job_finished_elsewhere(&outcome),
-                }
-                if outcome.failure.is_some() {
-                    failures.push(outcome);
-                }
-            } else {
-                still.push(job);
-            }
-        }
-        remaining = still;
-        if remaining.is_empty() {
-            break;
-        }
-        // One squeue per poll whatever the sweep's size; every 2 s for a small sweep, every 10 s for
-        // one of over 100 jobs left (a big sweep's jobs take minutes, and squeue loads the controller).
-        let every = if remaining.len() > 100 { 10 } else { 2 };
-        tokio::select! {
-            _ = tokio::time::sleep(Duration::from_secs(every)) => {}
-            _ = tokio::signal::ctrl_c() => {
-                progress.finish();
-                eprintln!("stopped following; the jobs go on in Slurm (`lierl status {0}`, `lierl cancel {0}`)", grid.results.display());
-                return Ok(ExitCode::from(130));
-            }
-        }
-    }
-    progress.finish();
-    for outcome in &failures {
-        let f = outcome.failure.as_ref().expect("failed");
-        eprintln!(
-            "\njob {} ({}) {}; logs in {}\n--- stderr tail ---\n{}\n-------------------",
-            outcome.job.job_id, outcome.job.key(), f.exit, outcome.job.dir(&grid.results).display(), f.stderr_tail
-        );
-    }
-    if failures.is_empty() {
-        eprintln!("report: lierl report {}", grid.results.display());
-        Ok(ExitCode::SUCCESS)
-    } else {
-        eprintln!("\nrun the same command again to resubmit what did not finish; finished jobs and checkpoints are kept");
-        Ok(ExitCode::from(1))
-    }
-}
-
 fn cancel(args: CancelArgs) -> Result<ExitCode, BadInput> {
     let results = match (args.results, args.input) {
         (Some(results), _) => results,
@@ -746,27 +544,13 @@ fn cancel(args: CancelArgs) -> Result<ExitCode, BadInput> {
         (None, Some(input)) => input,
         (None, None) => return Err(BadInput(anyhow::anyhow!("give the grid file or the sweep's results directory (or --results DIR)"))),
     };
-    if lierl::slurm::submissions(&results).map_err(BadInput)?.is_empty() {
-        return Err(BadInput(anyhow::anyhow!(
-            "{} has no Slurm submissions (only sweeps run with --backend slurm can be cancelled; stop a local `lierl run` with Ctrl-C)",
-            results.display()
-        )));
-    }
-    let cancelled = lierl::slurm::cancel(&results).map_err(BadInput)?;
-    if cancelled.is_empty() {
-        eprintln!("nothing to cancel: none of the sweep's Slurm tasks is queued or running");
-    } else {
-        eprintln!("cancelled Slurm array(s) {}; `lierl run --backend slurm` submits the unfinished jobs again", cancelled.join(", "));
+    let name = backend::of_results(&results);
+    let cancelled = backend::create(name, &Default::default()).map_err(BadInput)?.cancel(&results).map_err(BadInput)?;
+    match cancelled {
+        None => eprintln!("nothing to cancel: none of the sweep's {name} jobs is queued or running"),
+        Some(what) => eprintln!("cancelled {what}; `lierl run` hands the unfinished jobs over again (checkpoints are kept)"),
     }
     Ok(ExitCode::SUCCESS)
-}
-
-/// Ctrl-C or SIGTERM: stop the workers (their checkpoints stay), say how to resume.
-async fn interrupted(children: &scheduler::Children, progress: &Progress) -> ExitCode {
-    children.terminate(Duration::from_secs(5)).await;
-    progress.finish();
-    eprintln!("interrupted: the running workers were stopped; run the same command again to resume");
-    ExitCode::from(130)
 }
 
 fn main() -> ExitCode {
@@ -781,13 +565,7 @@ fn main() -> ExitCode {
             clap_complete::generate(shell, &mut <Cli as clap::CommandFactory>::command(), "lierl", &mut std::io::stdout());
             Ok(ExitCode::SUCCESS)
         }
-        // One thread: the workers' parent-death signal is tied to the thread that spawned them.
-        Command::Run(args) => tokio::runtime::Builder::new_current_thread()
-            .enable_all()
-            .build()
-            .context("starting the async runtime")
-            .map_err(BadInput)
-            .and_then(|rt| rt.block_on(run(args))),
+        Command::Run(args) => runtime().and_then(|rt| rt.block_on(run(args))),
         Command::Plan(args) => plan(args),
         Command::Report(args) => report(args),
         Command::Cancel(args) => cancel(args),

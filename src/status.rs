@@ -34,7 +34,7 @@ pub struct JobStatus {
     pub running: Option<store::Running>,
     /// The Slurm array task running or holding this job, while it is in Slurm's queue.
     #[serde(skip_serializing_if = "Option::is_none")]
-    pub slurm: Option<crate::slurm::TaskState>,
+    pub slurm: Option<crate::backend::slurm::TaskState>,
     /// How its last Slurm task ended (sacct), for a job that left the queue unfinished.
     #[serde(skip_serializing_if = "Option::is_none")]
     pub slurm_end: Option<String>,
@@ -63,11 +63,11 @@ pub fn job_dirs(root: &Path) -> std::io::Result<Vec<PathBuf>> {
 
 pub fn sweep_status(name: &str, results: &Path) -> std::io::Result<SweepStatus> {
     let locked_by = store::is_locked(results);
-    let submitted = crate::slurm::submissions(results).map(|s| !s.is_empty()).unwrap_or(false);
+    let submitted = crate::backend::slurm::submissions(results).map(|s| !s.is_empty()).unwrap_or(false);
     let (queue, ended, slurm_note) = if submitted {
-        match crate::slurm::active(results) {
+        match crate::backend::slurm::active(results) {
             Ok(queue) => {
-                let ended = crate::slurm::ended(results);
+                let ended = crate::backend::slurm::ended(results);
                 let note = match &ended {
                     Some(_) => "Slurm: squeue and sacct".to_string(),
                     None => "Slurm: squeue (sacct has no accounting here; ended tasks are read from the results directory)".to_string(),

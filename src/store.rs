@@ -43,6 +43,31 @@ fn io_err(path: &Path) -> impl FnOnce(io::Error) -> StoreError + '_ {
     move |error| StoreError::Io { path: path.to_owned(), error }
 }
 
+/// Lines of a worker's stderr kept in a failure record and shown with it.
+pub const STDERR_TAIL_LINES: usize = 30;
+/// What is kept of one line of worker output for parsing and the stderr tail (the log keeps all).
+pub const MAX_LINE_BYTES: usize = 64 * 1024;
+
+/// The last `STDERR_TAIL_LINES` lines of a job's `stderr.log`, each cut at `MAX_LINE_BYTES`,
+/// decoded lossily; only the file's end is read, so a huge log costs no memory.
+pub fn stderr_tail(dir: &Path) -> String {
+    use std::io::{Read, Seek, SeekFrom};
+    let Ok(mut file) = fs::File::open(dir.join("stderr.log")) else { return String::new() };
+    let keep = (STDERR_TAIL_LINES * (MAX_LINE_BYTES + 1)) as u64;
+    let len = file.metadata().map(|m| m.len()).unwrap_or(0);
+    let mut bytes = Vec::new();
+    if file.seek(SeekFrom::Start(len.saturating_sub(keep))).is_err() || file.read_to_end(&mut bytes).is_err() {
+        return String::new();
+    }
+    let text = String::from_utf8_lossy(&bytes);
+    let lines: Vec<&str> = text.lines().collect();
+    let tail = &lines[lines.len().saturating_sub(STDERR_TAIL_LINES)..];
+    tail.iter()
+        .map(|l| if l.len() > MAX_LINE_BYTES { &l[..l.floor_char_boundary(MAX_LINE_BYTES)] } else { l })
+        .collect::<Vec<_>>()
+        .join("\n")
+}
+
 /// Why an earlier attempt failed, kept beside the job.
 #[derive(Debug, Clone, Serialize, Deserialize)]
 pub struct Failure {
@@ -375,6 +400,23 @@ pub struct JobProvenance {
 
 fn local_backend() -> String {
     "local".into()
+}
+
+impl JobProvenance {
+    /// The record of `job`, run by `sweep`'s lierl on `backend`, in its `attempts`-th attempt since
+    /// `started`; cores, end and Slurm task are filled in by the backend that knows them.
+    pub fn new(job: &Job, sweep: &Provenance, backend: &str, attempts: u32, started: String) -> JobProvenance {
+        JobProvenance {
+            job_id: job.job_id.clone(),
+            sweep: sweep.clone(),
+            backend: backend.into(),
+            cores: Vec::new(),
+            attempts,
+            started,
+            finished: None,
+            slurm_task: None,
+        }
+    }
 }
 
 pub fn write_job_provenance(job: &Job, results: &Path, record: &JobProvenance) -> Result<(), StoreError> {

@@ -117,7 +117,7 @@ fn workers_are_pinned_to_their_own_cores_with_thread_variables() {
     let grid = fake_grid(dir.path(), "pin", TWO_BY_TWO);
     let out = lierl().arg("run").arg(&grid).args(["--cores-per-worker", "1", "--workers", "1"]).output().unwrap();
     assert!(out.status.success(), "{}", stderr(&out));
-    let cores = lierl::scheduler::available_cores();
+    let cores = lierl::backend::local::available_cores();
     let seen = std::fs::read_to_string(dir.path().join("results/direct/tangent/tangent/seed-0/affinity")).unwrap();
     assert_eq!(seen.trim(), format!("{} 1", cores[0]));
 }
@@ -387,7 +387,7 @@ fn worker_output_that_is_not_utf8_is_kept_and_read_on() {
         serde_json::from_str(&std::fs::read_to_string(results.join("direct/tangent/rm/seed-0/FAILED.json")).unwrap()).unwrap();
     let tail = failure["stderr_tail"].as_str().unwrap();
     assert!(tail.contains("fatal: \u{fffd} boom") && tail.contains("caf\u{fffd}"), "{}", &tail[tail.len().saturating_sub(300)..]);
-    assert!(tail.len() <= 30 * (lierl::scheduler::MAX_LINE_BYTES + 1), "the tail is capped: {} bytes", tail.len());
+    assert!(tail.len() <= 30 * (lierl::store::MAX_LINE_BYTES + 1), "the tail is capped: {} bytes", tail.len());
 }
 
 /// Every subcommand names the results the same way (`--results DIR`), and nonsense flags are

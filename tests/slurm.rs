@@ -127,8 +127,8 @@ fn wait_until_gone(array: &str, limit: Duration) {
     panic!("array {array} still queued after {limit:?}: {:?}", squeue_ids(array));
 }
 
-fn submissions(results: &Path) -> Vec<lierl::slurm::Submission> {
-    lierl::slurm::submissions(results).unwrap()
+fn submissions(results: &Path) -> Vec<lierl::backend::slurm::Submission> {
+    lierl::backend::slurm::submissions(results).unwrap()
 }
 
 fn eval_steps(dir: &Path) -> Vec<u64> {

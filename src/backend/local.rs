@@ -1,4 +1,5 @@
-//! The local scheduler: runs jobs as worker processes, each pinned to its own set of cores.
+//! The local backend: runs jobs on this machine as worker processes, each pinned to its own set of
+//! cores, and reports them as they go.
 //!
 //! ⌊cores / cores_per_worker⌋ slots (at least one) each own a disjoint core set; a slot takes the next
 //! job, starts the worker with its CPU affinity set before the worker's Python starts (so torch sizes
@@ -26,8 +27,10 @@ use std::time::{Duration, Instant};
 use tokio::io::{AsyncBufReadExt, AsyncRead, AsyncWriteExt, BufReader};
 use tokio::process::Command;
 
+use super::progress::WorkerEvent;
+use super::{Backend, BoxFuture, Event, Events, Launch, Options, Outcome, Stopped, TaskState};
+use crate::grid::Grid;
 use crate::job::Job;
-use crate::progress::{Progress, WorkerEvent};
 use crate::store::{self, Failure};
 
 /// What a job stopped by a stop request ends as (never recorded: it is continued, not failed).
@@ -35,18 +38,87 @@ const STOPPED: &str = "stopped on request";
 
 /// Exit status with which the worker rejects a job file; retrying cannot help.
 pub const WORKER_BAD_JOB: i32 = 2;
-const STDERR_TAIL_LINES: usize = 30;
 /// What is kept of one line of worker output for parsing and the stderr tail (the log keeps all).
-pub const MAX_LINE_BYTES: usize = 64 * 1024;
+pub use store::MAX_LINE_BYTES;
 
+/// How the local backend runs jobs: on which cores, how often a failed job is tried again, whether
+/// the first failure stops the sweep, and each job's time limit.
 #[derive(Debug, Clone)]
-pub struct Launch {
-    /// The worker's argv prefix; `--job PATH` is appended.
-    pub command: Vec<String>,
+pub struct Rules {
+    pub slots: Vec<Vec<usize>>,
     pub retries: u32,
     pub fail_fast: bool,
     pub timeout: Option<Duration>,
-    pub provenance: store::Provenance,
+}
+
+/// The local backend (see the module's header).
+pub struct Local {
+    options: Options,
+    children: Children,
+}
+
+impl Local {
+    pub fn new(options: &Options) -> Local {
+        Local { options: options.clone(), children: Children::default() }
+    }
+
+    fn slots(&self, jobs: usize) -> Vec<Vec<usize>> {
+        let slots = core_slots(&available_cores(), self.options.cores_per_worker, self.options.workers);
+        slots.into_iter().take(jobs.max(1)).collect()
+    }
+}
+
+impl Backend for Local {
+    fn name(&self) -> &'static str {
+        "local"
+    }
+
+    /// A second `lierl run` on the same results is refused by the sweep's lock, so nothing is held.
+    fn held(&self, _results: &Path) -> anyhow::Result<std::collections::BTreeMap<String, TaskState>> {
+        Ok(Default::default())
+    }
+
+    fn submit(&mut self, grid: &Grid, jobs: Vec<Job>, launch: &Launch, events: &Events) -> anyhow::Result<Vec<String>> {
+        let slots = self.slots(jobs.len());
+        let line = format!(
+            "running {} job(s) on {} worker(s), cores {}",
+            jobs.len(),
+            slots.len(),
+            slots.iter().map(|s| format!("{s:?}")).collect::<Vec<_>>().join(" ")
+        );
+        let rules = Rules { slots, retries: self.options.retries, fail_fast: self.options.fail_fast, timeout: self.options.timeout };
+        tokio::spawn(run(jobs, grid.results.clone(), launch.clone(), rules, events.clone(), self.children.clone()));
+        Ok(vec![line])
+    }
+
+    fn follows_by_default(&self) -> bool {
+        true
+    }
+
+    /// The jobs report themselves as they run (`submit`); there is nothing else to follow.
+    fn follow(&mut self, _grid: &Grid, _jobs: Vec<Job>, _events: Events) {}
+
+    fn stop(&mut self) -> BoxFuture<'_, Stopped> {
+        Box::pin(async move {
+            self.children.terminate(Duration::from_secs(5)).await;
+            Stopped { code: 130, message: "interrupted: the running workers were stopped; run the same command again to resume".into() }
+        })
+    }
+
+    fn cancel(&self, results: &Path) -> anyhow::Result<Option<String>> {
+        anyhow::bail!(
+            "{} has no Slurm submissions (only sweeps run with --backend slurm can be cancelled; stop a local `lierl run` with Ctrl-C)",
+            results.display()
+        )
+    }
+
+    fn again(&self) -> &'static str {
+        "run the same command again to retry what failed; finished jobs are kept"
+    }
+
+    fn display_lines(&self, _grid: &Grid, jobs: usize) -> usize {
+        self.slots(jobs).len()
+    }
 }
 
 /// The process ids of the running workers and whether a stop was requested, so an interrupted
@@ -129,13 +201,6 @@ async fn pump<R: AsyncRead + Unpin>(reader: R, log: &Path, mut on_line: impl FnM
     }
 }
 
-#[derive(Debug, Clone)]
-pub struct Outcome {
-    pub job: Job,
-    pub failure: Option<Failure>,
-    pub seconds: f64,
-}
-
 /// The CPUs this process may run on.
 pub fn available_cores() -> Vec<usize> {
     // SAFETY: cpu_set_t is plain data; sched_getaffinity fills it for the calling thread.
@@ -185,9 +250,7 @@ fn pin(command: &mut Command, cores: &[usize]) {
     }
 }
 
-async fn run_once(
-    job: &Job, job_file: &Path, cores: &[usize], launch: &Launch, progress: &Progress, slot: usize, children: &Children,
-) -> Result<(), Failure> {
+async fn run_once(job: &Job, job_file: &Path, cores: &[usize], launch: &Launch, timeout: Option<Duration>, events: &Events, children: &Children) -> Result<(), Failure> {
     let dir = job_file.parent().expect("a job file has a directory").to_owned();
     let failure = |exit: String, tail: String| Failure { job_id: job.job_id.clone(), attempts: 0, exit, stderr_tail: tail };
     let threads = cores.len().to_string();
@@ -218,12 +281,12 @@ async fn run_once(
     let stderr = child.stderr.take().expect("piped");
     let out_log = dir.join("stdout.log");
     let err_log = dir.join("stderr.log");
-    let progress_out = progress.clone();
+    let events_out = events.clone();
     let job_id = job.job_id.clone();
     let read_stdout = async move {
         pump(stdout, &out_log, |line| {
             if let Some(event) = WorkerEvent::parse(&line, &job_id) {
-                progress_out.worker_event(slot, event);
+                let _ = events_out.send(Event::Worker { job_id: job_id.clone(), event });
             }
         })
         .await
@@ -231,7 +294,7 @@ async fn run_once(
     let read_stderr = async move {
         let mut tail: VecDeque<String> = VecDeque::new();
         pump(stderr, &err_log, |line| {
-            if tail.len() == STDERR_TAIL_LINES {
+            if tail.len() == store::STDERR_TAIL_LINES {
                 tail.pop_front();
             }
             tail.push_back(line);
@@ -243,14 +306,13 @@ async fn run_once(
         let (_, tail, status) = tokio::join!(read_stdout, read_stderr, child.wait());
         (tail, status)
     };
-    let (tail, status) = match launch.timeout {
+    let (tail, status) = match timeout {
         Some(limit) => match tokio::time::timeout(limit, wait).await {
             Ok(done) => done,
             Err(_) => {
                 children.unregister(pid);
                 let _ = std::fs::remove_file(dir.join(store::RUNNING_FILE));
-                let tail = std::fs::read_to_string(dir.join("stderr.log")).unwrap_or_default();
-                let tail = tail.lines().rev().take(STDERR_TAIL_LINES).collect::<Vec<_>>().into_iter().rev().collect::<Vec<_>>().join("\n");
+                let tail = store::stderr_tail(&dir);
                 return Err(failure(format!("timed out after {} s", limit.as_secs()), tail));
             }
         },
@@ -274,17 +336,15 @@ async fn run_once(
     }
 }
 
-/// Run `jobs` on the local machine; returns one outcome per job that was started.
-pub async fn run(
-    jobs: Vec<Job>, results: PathBuf, launch: Launch, slots: Vec<Vec<usize>>, progress: Progress, children: Children,
-) -> Vec<Outcome> {
+/// Run `jobs` on this machine by `rules`; reports every start, progress line, retry and outcome to
+/// `events` (an outcome for each job that was started) and returns when they have all ended.
+pub async fn run(jobs: Vec<Job>, results: PathBuf, launch: Launch, rules: Rules, events: Events, children: Children) {
     let queue = Arc::new(Mutex::new(VecDeque::from(jobs)));
-    let outcomes = Arc::new(Mutex::new(Vec::new()));
     let stop = Arc::new(AtomicBool::new(false));
     let mut handles = Vec::new();
-    for (slot, cores) in slots.into_iter().enumerate() {
-        let (queue, outcomes, stop) = (queue.clone(), outcomes.clone(), stop.clone());
-        let (results, launch, progress, children) = (results.clone(), launch.clone(), progress.clone(), children.clone());
+    for cores in rules.slots.iter().cloned() {
+        let (queue, stop, rules) = (queue.clone(), stop.clone(), rules.clone());
+        let (results, launch, events, children) = (results.clone(), launch.clone(), events.clone(), children.clone());
         handles.push(tokio::spawn(async move {
             loop {
                 if stop.load(Ordering::SeqCst) || children.stopping() {
@@ -293,14 +353,14 @@ pub async fn run(
                 let Some(job) = queue.lock().unwrap().pop_front() else { break };
                 let start = Instant::now();
                 let started = store::now();
-                progress.job_started(slot, &job);
+                let _ = events.send(Event::Started(job.clone()));
                 let mut attempts = 0;
                 let failure = loop {
                     attempts += 1;
                     let result = match store::prepare(&job, &results) {
                         Ok(path) => {
                             store::clear_failure(&job, &results);
-                            run_once(&job, &path, &cores, &launch, &progress, slot, &children).await
+                            run_once(&job, &path, &cores, &launch, rules.timeout, &events, &children).await
                         }
                         Err(e) => Err(Failure { job_id: job.job_id.clone(), attempts, exit: e.to_string(), stderr_tail: String::new() }),
                     };
@@ -316,11 +376,11 @@ pub async fn run(
                         Err(mut f) => {
                             f.attempts = attempts;
                             let bad_job = f.exit == format!("exit code {WORKER_BAD_JOB}");
-                            if bad_job || attempts > launch.retries {
+                            if bad_job || attempts > rules.retries {
                                 let _ = store::record_failure(&job, &results, &f);
                                 break Some(f);
                             }
-                            progress.job_retrying(&job, &f);
+                            let _ = events.send(Event::Retrying { job: job.clone(), failure: f });
                         }
                     }
                 };
@@ -328,28 +388,19 @@ pub async fn run(
                     break; // interrupted: the next `lierl run` continues it from its checkpoint
                 }
                 let record = store::JobProvenance {
-                    job_id: job.job_id.clone(),
-                    sweep: launch.provenance.clone(),
-                    backend: "local".into(),
                     cores: cores.clone(),
-                    attempts,
-                    started,
                     finished: Some(store::now()),
-                    slurm_task: None,
+                    ..store::JobProvenance::new(&job, &launch.provenance, "local", attempts, started)
                 };
                 let _ = store::write_job_provenance(&job, &results, &record);
-                if failure.is_some() && launch.fail_fast {
+                if failure.is_some() && rules.fail_fast {
                     stop.store(true, Ordering::SeqCst);
                 }
-                let outcome = Outcome { job, failure, seconds: start.elapsed().as_secs_f64() };
-                progress.job_finished(slot, &outcome);
-                outcomes.lock().unwrap().push(outcome);
+                let _ = events.send(Event::Finished(Outcome { job, failure, seconds: start.elapsed().as_secs_f64() }));
             }
         }));
     }
     for handle in handles {
         let _ = handle.await;
     }
-    let outcomes = std::mem::take(&mut *outcomes.lock().unwrap());
-    outcomes
 }

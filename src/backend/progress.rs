@@ -1,4 +1,4 @@
-//! What `lierl run` shows while a sweep runs: an overall bar (done, running, failed, ETA) and one
+//! What `lierl run` shows while a sweep runs, on every backend: an overall bar (done, running, failed, ETA) and one
 //! line per running worker (its job, env step, latest success rate) on a terminal; plain log lines
 //! otherwise. Worker progress comes from the worker's JSON line protocol (docs/protocol.md).
 
@@ -9,7 +9,7 @@ use std::time::Duration;
 use indicatif::{MultiProgress, ProgressBar, ProgressDrawTarget, ProgressStyle};
 
 use crate::job::Job;
-use crate::scheduler::Outcome;
+use super::Outcome;
 use crate::store::Failure;
 
 /// One parsed progress line of the worker protocol.
@@ -88,6 +88,11 @@ impl Progress {
         progress
     }
 
+    /// How many worker lines it shows.
+    pub fn lines(&self) -> usize {
+        self.0.lock().unwrap().slots.len()
+    }
+
     pub fn job_started(&self, slot: usize, job: &Job) {
         let mut inner = self.0.lock().unwrap();
         inner.running += 1;
@@ -118,6 +123,17 @@ impl Progress {
             WorkerEvent::Done => {}
         }
         inner.redraw_slot(slot);
+    }
+
+    /// A line of its own above the bars (or a plain line).
+    pub fn println(&self, line: &str) {
+        let inner = self.0.lock().unwrap();
+        match &inner.bars {
+            Some((multi, ..)) => {
+                let _ = multi.println(line);
+            }
+            None => eprintln!("{line}"),
+        }
     }
 
     pub fn job_retrying(&self, job: &Job, failure: &Failure) {

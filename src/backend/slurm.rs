@@ -23,6 +23,8 @@ use std::process::Command;
 use anyhow::{bail, Context, Result};
 use serde::{Deserialize, Serialize};
 
+use super::progress::WorkerEvent;
+use super::{Backend, BoxFuture, Event, Events, Launch, Outcome, Stopped};
 use crate::grid::{BackendSpec, Grid};
 use crate::job::Job;
 use crate::store;
@@ -280,14 +282,8 @@ pub fn record_provenance(grid: &Grid, jobs: &[Job], provenance: &store::Provenan
     for job in jobs {
         let Some(&(attempts, submission, index)) = seen.get(job.job_id.as_str()) else { continue };
         let record = store::JobProvenance {
-            job_id: job.job_id.clone(),
-            sweep: provenance.clone(),
-            backend: "slurm".into(),
-            cores: Vec::new(),
-            attempts,
-            started: submission.submitted.clone(),
-            finished: None,
             slurm_task: Some(format!("{}_{index}", submission.array_id)),
+            ..store::JobProvenance::new(job, provenance, "slurm", attempts, submission.submitted.clone())
         };
         store::write_job_provenance(job, &results, &record).map_err(|e| anyhow::anyhow!("{e}"))?;
     }
@@ -378,6 +374,163 @@ pub fn cancel(results: &Path) -> Result<Vec<String>> {
     let ids: Vec<String> = live.into_iter().collect();
     run_tool("scancel", &ids)?;
     Ok(ids)
+}
+
+/// The Slurm backend (see the module's header).
+#[derive(Default)]
+pub struct Slurm {
+    poller: Option<tokio::task::JoinHandle<()>>,
+    results: PathBuf,
+}
+
+impl Backend for Slurm {
+    fn name(&self) -> &'static str {
+        "slurm"
+    }
+
+    fn held(&self, results: &Path) -> Result<BTreeMap<String, TaskState>> {
+        active(results)
+    }
+
+    fn submit(&mut self, grid: &Grid, jobs: Vec<Job>, launch: &Launch, _events: &Events) -> Result<Vec<String>> {
+        for job in &jobs {
+            store::prepare(job, &grid.results)?;
+            store::clear_failure(job, &grid.results);
+        }
+        let made = submit(grid, &jobs, &launch.command)?;
+        record_provenance(grid, &jobs, &launch.provenance)?;
+        Ok(made
+            .iter()
+            .map(|s| format!("submitted Slurm array {} ({} task(s)); script {}", s.array_id, s.job_ids.len(), s.script.display()))
+            .collect())
+    }
+
+    fn follows_by_default(&self) -> bool {
+        false
+    }
+
+    fn follow(&mut self, grid: &Grid, jobs: Vec<Job>, events: Events) {
+        self.results = grid.results.clone();
+        self.poller = Some(tokio::spawn(follow(grid.results.clone(), jobs, events)));
+    }
+
+    fn stop(&mut self) -> BoxFuture<'_, Stopped> {
+        Box::pin(async move {
+            if let Some(poller) = self.poller.take() {
+                poller.abort();
+            }
+            Stopped {
+                code: 130,
+                message: format!(
+                    "stopped following; the jobs go on in Slurm (`lierl status {0}`, `lierl cancel {0}`)",
+                    self.results.display()
+                ),
+            }
+        })
+    }
+
+    fn cancel(&self, results: &Path) -> Result<Option<String>> {
+        let arrays = cancel(results)?;
+        Ok((!arrays.is_empty()).then(|| format!("Slurm array(s) {}", arrays.join(", "))))
+    }
+
+    fn again(&self) -> &'static str {
+        "run the same command again to resubmit what did not finish; finished jobs and checkpoints are kept"
+    }
+
+    /// A line for each task running at once, at most 16 (8 where the array is not throttled).
+    fn display_lines(&self, grid: &Grid, jobs: usize) -> usize {
+        jobs.clamp(1, grid.backend.max_running.map_or(8, |n| n as usize).clamp(1, 16))
+    }
+}
+
+/// Follow array tasks until every one of `jobs` is done or has left Slurm's queue unfinished:
+/// one `squeue` per poll whatever the sweep's size, every 2 s (every 10 s while over 100 jobs are
+/// left: a big sweep's jobs take minutes, and squeue loads the controller); the workers' progress
+/// lines are read from their stdout.log, and only for tasks that are running.
+async fn follow(results: PathBuf, jobs: Vec<Job>, events: Events) {
+    use std::collections::{HashMap, HashSet};
+    use std::io::{Read, Seek, SeekFrom};
+    use std::time::{Duration, Instant};
+    let mut offsets: HashMap<String, u64> = HashMap::new();
+    let mut started: HashMap<String, Instant> = HashMap::new();
+    let mut shown: HashSet<String> = HashSet::new();
+    let mut remaining = jobs;
+    let mut squeue_errors = 0;
+    while !remaining.is_empty() {
+        let queue = match active(&results) {
+            Ok(q) => {
+                squeue_errors = 0;
+                q
+            }
+            Err(e) if squeue_errors < 5 => {
+                squeue_errors += 1;
+                eprintln!("warning: {e} (trying again)");
+                tokio::time::sleep(Duration::from_secs(2)).await;
+                continue;
+            }
+            Err(e) => {
+                // Slurm does not answer: every job left ends as not finished, with why.
+                for job in remaining {
+                    let failure = store::Failure {
+                        job_id: job.job_id.clone(),
+                        attempts: 1,
+                        exit: format!("no longer followed: {e}"),
+                        stderr_tail: String::new(),
+                    };
+                    let _ = events.send(Event::Finished(Outcome { job, failure: Some(failure), seconds: 0.0 }));
+                }
+                return;
+            }
+        };
+        let mut still = Vec::new();
+        for job in remaining {
+            let dir = job.dir(&results);
+            let task = queue.get(&job.job_id);
+            let running = task.is_some_and(|t| t.state == "RUNNING" || t.state == "COMPLETING");
+            if running && shown.insert(job.job_id.clone()) {
+                started.entry(job.job_id.clone()).or_insert_with(Instant::now);
+                let _ = events.send(Event::Started(job.clone()));
+            }
+            if shown.contains(&job.job_id) {
+                // New whole lines of the worker's stdout since the last look.
+                let offset = offsets.entry(job.job_id.clone()).or_insert(0);
+                if let Ok(mut f) = std::fs::File::open(dir.join("stdout.log")) {
+                    let mut bytes = Vec::new();
+                    if f.seek(SeekFrom::Start(*offset)).is_ok() && f.read_to_end(&mut bytes).is_ok() {
+                        let complete = bytes.iter().rposition(|&b| b == b'\n').map_or(0, |i| i + 1);
+                        for line in String::from_utf8_lossy(&bytes[..complete]).lines() {
+                            if let Some(event) = WorkerEvent::parse(line, &job.job_id) {
+                                let _ = events.send(Event::Worker { job_id: job.job_id.clone(), event });
+                            }
+                        }
+                        *offset += complete as u64;
+                    }
+                }
+            }
+            // A task still pending has not run: its files are not read (thousands of queued jobs
+            // would be thousands of reads per poll).
+            let pending = task.is_some_and(|t| t.state == "PENDING");
+            let done = !pending && store::finished(&dir) == store::Finished::Done(job.job_id.clone());
+            if done || task.is_none() {
+                let seconds = started.get(&job.job_id).map_or(0.0, |t| t.elapsed().as_secs_f64());
+                let failure = (!done).then(|| store::Failure {
+                    job_id: job.job_id.clone(),
+                    attempts: 1,
+                    exit: "left Slurm's queue without finishing (cancelled, failed or timed out)".into(),
+                    stderr_tail: store::stderr_tail(&dir),
+                });
+                let _ = events.send(Event::Finished(Outcome { job, failure, seconds }));
+            } else {
+                still.push(job);
+            }
+        }
+        remaining = still;
+        if !remaining.is_empty() {
+            let every = if remaining.len() > 100 { 10 } else { 2 };
+            tokio::time::sleep(Duration::from_secs(every)).await;
+        }
+    }
 }
 
 #[cfg(test)]

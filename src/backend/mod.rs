@@ -1,0 +1,296 @@
+//! Where jobs run. A [`Backend`] takes a sweep's unfinished jobs and reports what happens to them as
+//! [`Event`]s; this module owns what every backend shares: the run of a sweep from the jobs to the
+//! exit code ([`run`]: what is already held is not handed over again, one follow loop feeding one
+//! progress display, one stop path, one failure printout), the [`Outcome`] of a job, and the names
+//! the grid's `[backend] name` and `--backend` accept ([`NAMES`]).
+//!
+//! - [`local`]: this machine, each worker pinned to its own cores; it runs the jobs and reports
+//!   them as they go.
+//! - [`slurm`]: job arrays on a Slurm cluster; it submits and, when followed, polls `squeue` and the
+//!   workers' log files.
+//!
+//! A new backend (Ray, Kubernetes, another cluster manager) is a module implementing [`Backend`]
+//! and a line in [`create`]; `main.rs` knows no backend by name.
+
+pub mod local;
+pub mod progress;
+pub mod slurm;
+
+use std::collections::{BTreeMap, HashMap};
+use std::future::Future;
+use std::path::Path;
+use std::pin::Pin;
+
+use anyhow::Result;
+use tokio::sync::mpsc;
+
+use crate::grid::Grid;
+use crate::job::Job;
+use crate::store::{self, Failure};
+use progress::{Progress, WorkerEvent};
+
+/// The backends a grid's `[backend] name` and `lierl run --backend` accept.
+pub const NAMES: [&str; 2] = ["local", "slurm"];
+
+/// How a job that was handed over ended: finished (`failure` is None) or not.
+#[derive(Debug, Clone)]
+pub struct Outcome {
+    pub job: Job,
+    pub failure: Option<Failure>,
+    pub seconds: f64,
+}
+
+/// What a backend reports about the jobs it was given.
+#[derive(Debug)]
+pub enum Event {
+    /// The job's worker started.
+    Started(Job),
+    /// A progress line of the job's worker (docs/protocol.md).
+    Worker { job_id: String, event: WorkerEvent },
+    /// The job's worker failed and is started again.
+    Retrying { job: Job, failure: Failure },
+    /// The job finished, failed for good, or left the backend unfinished.
+    Finished(Outcome),
+}
+
+pub type Events = mpsc::UnboundedSender<Event>;
+
+/// How the worker is started and what is recorded about the code that runs it.
+#[derive(Debug, Clone)]
+pub struct Launch {
+    /// The worker's argv prefix; `--job PATH` is appended.
+    pub command: Vec<String>,
+    pub provenance: store::Provenance,
+}
+
+/// What a stop request (Ctrl-C, SIGTERM) did: the exit code and what to tell the user.
+pub struct Stopped {
+    pub code: u8,
+    pub message: String,
+}
+
+pub type BoxFuture<'a, T> = Pin<Box<dyn Future<Output = T> + 'a>>;
+
+/// Where a sweep's jobs run.
+pub trait Backend {
+    /// Its name, as in [`NAMES`].
+    fn name(&self) -> &'static str;
+    /// The jobs of `results` this backend holds now, queued or running: they are followed, not
+    /// handed over again. By job id.
+    fn held(&self, results: &Path) -> Result<BTreeMap<String, TaskState>>;
+    /// Hand `jobs` over (their directories are prepared). Events about them go to `events` as they
+    /// happen; returns lines saying what was done (e.g. the arrays submitted).
+    fn submit(&mut self, grid: &Grid, jobs: Vec<Job>, launch: &Launch, events: &Events) -> Result<Vec<String>>;
+    /// Whether `lierl run` follows the jobs to their end without being asked (`--wait`).
+    fn follows_by_default(&self) -> bool;
+    /// Report on `jobs`, handed over now or earlier, until each has ended (a backend that reports
+    /// as it runs, like the local one, has nothing to add). Closing `events` ends the following.
+    fn follow(&mut self, grid: &Grid, jobs: Vec<Job>, events: Events);
+    /// A stop request while following.
+    fn stop(&mut self) -> BoxFuture<'_, Stopped>;
+    /// Stop `results`' jobs that this backend holds, queued or running (finished ones stay);
+    /// returns what it cancelled, in words (None: nothing was left to cancel).
+    fn cancel(&self, results: &Path) -> Result<Option<String>>;
+    /// The line after a run in which some jobs did not finish.
+    fn again(&self) -> &'static str;
+    /// How many progress lines to show for `jobs` of `grid`'s jobs.
+    fn display_lines(&self, grid: &Grid, jobs: usize) -> usize;
+}
+
+/// A job held by a backend: its task there, its state and why it waits.
+pub use slurm::TaskState;
+
+/// Options of `lierl run` that are about the backend.
+#[derive(Debug, Clone, Default)]
+pub struct Options {
+    pub cores_per_worker: usize,
+    pub workers: Option<usize>,
+    pub retries: u32,
+    pub fail_fast: bool,
+    pub timeout: Option<std::time::Duration>,
+}
+
+/// The backend called `name` (one of [`NAMES`]).
+pub fn create(name: &str, options: &Options) -> Result<Box<dyn Backend>> {
+    match name {
+        "local" => Ok(Box::new(local::Local::new(options))),
+        "slurm" => Ok(Box::new(slurm::Slurm::default())),
+        other => anyhow::bail!("unknown backend \"{other}\" (known: {})", NAMES.join(", ")),
+    }
+}
+
+/// The backend a results directory was run on: Slurm where it holds Slurm submissions, else local.
+pub fn of_results(results: &Path) -> &'static str {
+    if slurm::submissions(results).map(|s| !s.is_empty()).unwrap_or(false) {
+        "slurm"
+    } else {
+        "local"
+    }
+}
+
+/// How `run` ended.
+#[derive(Debug, PartialEq)]
+pub enum Ended {
+    /// Every job handed over finished (or there was nothing to do).
+    AllFinished,
+    /// Handed over and not followed (`--wait` not given).
+    HandedOver,
+    /// Some jobs failed or did not start.
+    SomeFailed,
+    /// Stopped on request; the exit code to return.
+    Stopped(u8),
+}
+
+/// Run a sweep's unfinished `todo` jobs on `backend`: what it holds already is followed, the rest
+/// handed over (directories prepared, old failure records cleared); with `follow` (or a backend
+/// that always follows) the jobs are followed to their end with one progress display, a stop
+/// request stops, and failures are printed with their stderr tails.
+pub async fn run(backend: &mut dyn Backend, grid: &Grid, todo: Vec<Job>, launch: &Launch, follow: bool) -> Result<Ended> {
+    let held = backend.held(&grid.results)?;
+    let (held, submit): (Vec<Job>, Vec<Job>) = todo.into_iter().partition(|j| held.contains_key(&j.job_id));
+    if !held.is_empty() {
+        eprintln!("{} job(s) are already queued or running in {}; not handed over again", held.len(), backend.name());
+    }
+    if submit.is_empty() && held.is_empty() {
+        eprintln!("nothing to run");
+        return Ok(Ended::AllFinished);
+    }
+    let total = held.len() + submit.len();
+    if !(follow || backend.follows_by_default()) {
+        let (events, _) = mpsc::unbounded_channel();
+        for line in backend.submit(grid, submit, launch, &events)? {
+            eprintln!("{line}");
+        }
+        eprintln!(
+            "follow it with `lierl status {0}` (or `lierl run ... --wait`); stop it with `lierl cancel {0}`",
+            grid.results.display()
+        );
+        return Ok(Ended::HandedOver);
+    }
+    let outcomes = match follow_to_end(backend, grid, held, submit, launch).await? {
+        Ok(outcomes) => outcomes,
+        Err(stopped) => {
+            eprintln!("{}", stopped.message);
+            return Ok(Ended::Stopped(stopped.code));
+        }
+    };
+    let finished = outcomes.len();
+    let failed: Vec<&Outcome> = outcomes.iter().filter(|o| o.failure.is_some()).collect();
+    let not_started = total - finished;
+    eprintln!(
+        "sweep {}: {} finished, {} failed{}",
+        grid.name,
+        finished - failed.len(),
+        failed.len(),
+        if not_started > 0 { format!(", {not_started} not started (--fail-fast)") } else { String::new() }
+    );
+    for outcome in &failed {
+        print_failure(outcome, &grid.results);
+    }
+    if failed.is_empty() && not_started == 0 {
+        eprintln!("report: lierl report {}", grid.results.display());
+        Ok(Ended::AllFinished)
+    } else {
+        eprintln!("\n{}", backend.again());
+        Ok(Ended::SomeFailed)
+    }
+}
+
+/// Hand `submit` over and follow it and `held` to their end with the progress display: the
+/// outcome of every job that ended, or what a stop request did.
+pub async fn follow_to_end(
+    backend: &mut dyn Backend, grid: &Grid, held: Vec<Job>, submit: Vec<Job>, launch: &Launch,
+) -> Result<std::result::Result<Vec<Outcome>, Stopped>> {
+    let total = held.len() + submit.len();
+    let progress = Progress::new(total as u64, backend.display_lines(grid, total));
+    let (events, mut received) = mpsc::unbounded_channel();
+    if !submit.is_empty() {
+        match backend.submit(grid, submit.clone(), launch, &events) {
+            Ok(lines) => lines.iter().for_each(|line| progress.println(line)),
+            Err(e) => {
+                progress.finish();
+                return Err(e);
+            }
+        }
+    }
+    backend.follow(grid, held.into_iter().chain(submit).collect(), events);
+    let mut display = Display::new(progress.clone());
+    let mut terminate = tokio::signal::unix::signal(tokio::signal::unix::SignalKind::terminate())?;
+    let stop_requested = loop {
+        tokio::select! {
+            event = received.recv() => match event {
+                Some(event) => display.show(event),
+                None => break false,
+            },
+            _ = tokio::signal::ctrl_c() => break true,
+            _ = terminate.recv() => break true,
+        }
+    };
+    if stop_requested {
+        let stopped = backend.stop().await;
+        progress.finish();
+        return Ok(Err(stopped));
+    }
+    progress.finish();
+    Ok(Ok(display.outcomes))
+}
+
+/// A failed job, its logs and the tail of its stderr.
+pub fn print_failure(outcome: &Outcome, results: &Path) {
+    let f = outcome.failure.as_ref().expect("a failed outcome");
+    let attempts = if f.attempts > 1 { format!(" after {} attempts", f.attempts) } else { String::new() };
+    eprintln!(
+        "\njob {} ({}) failed: {}{attempts}; logs in {}\n--- stderr tail ---\n{}\n-------------------",
+        outcome.job.job_id,
+        outcome.job.key(),
+        f.exit,
+        outcome.job.dir(results).display(),
+        f.stderr_tail
+    );
+}
+
+/// The follow loop's side of the progress display: a line for each running job while there are
+/// free lines (a Slurm sweep runs more jobs at once than it shows), the outcomes collected.
+struct Display {
+    progress: Progress,
+    free: Vec<usize>,
+    line_of: HashMap<String, usize>,
+    outcomes: Vec<Outcome>,
+}
+
+impl Display {
+    fn new(progress: Progress) -> Display {
+        let free = (0..progress.lines()).rev().collect();
+        Display { progress, free, line_of: HashMap::new(), outcomes: Vec::new() }
+    }
+
+    fn show(&mut self, event: Event) {
+        match event {
+            Event::Started(job) => {
+                if !self.line_of.contains_key(&job.job_id) {
+                    if let Some(line) = self.free.pop() {
+                        self.line_of.insert(job.job_id.clone(), line);
+                        self.progress.job_started(line, &job);
+                    }
+                }
+            }
+            Event::Worker { job_id, event } => {
+                if let Some(&line) = self.line_of.get(&job_id) {
+                    self.progress.worker_event(line, event);
+                }
+            }
+            Event::Retrying { job, failure } => self.progress.job_retrying(&job, &failure),
+            Event::Finished(outcome) => {
+                match self.line_of.remove(&outcome.job.job_id) {
+                    Some(line) => {
+                        self.progress.job_finished(line, &outcome);
+                        self.free.push(line);
+                    }
+                    None => self.progress.job_finished_elsewhere(&outcome),
+                }
+                self.outcomes.push(outcome);
+            }
+        }
+    }
+}
+
