@@ -12,7 +12,11 @@ use std::path::{Path, PathBuf};
 use serde::{Deserialize, Serialize};
 
 use crate::job::{Algorithm, Checkpoint, Env, Eval, Job};
-use crate::repr::{ACTION_REPRS, STATE_REPRS, TASKS};
+use lierl_orientation::{ACTION_REPRESENTATION_NAMES as ACTION_REPRS, REPRESENTATION_NAMES as STATE_REPRS};
+
+/// The tasks (SPEC §3): A, direct orientation control; B, end-effector orientation control of a
+/// robot arm; C, pick-and-place with a goal orientation. Their paper settings: `task_defaults`.
+pub const TASKS: [&str; 3] = ["direct", "arm", "pickplace"];
 
 #[derive(Debug, thiserror::Error)]
 pub enum GridError {

@@ -10,6 +10,5 @@ pub mod estimate;
 pub mod grid;
 pub mod job;
 pub mod report;
-pub mod repr;
 pub mod status;
 pub mod store;

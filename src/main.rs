@@ -185,33 +185,49 @@ fn classify(grid: &Grid) -> Result<Vec<(Job, JobState)>, BadInput> {
     classify_or_set_aside(grid, false)
 }
 
-/// The state of every job; a job directory holding other settings is an error, or with
-/// `set_aside` is moved under the results' `replaced/` folder (nothing is deleted) and run anew.
+/// The state of every job; a job directory holding other settings (or a damaged job file) is an
+/// error, or with `set_aside` is moved under the results' `replaced/` folder (nothing is deleted)
+/// and run anew. An error `set_aside` cannot help with (an unreadable file) says what would.
 fn classify_or_set_aside(grid: &Grid, set_aside: bool) -> Result<Vec<(Job, JobState)>, BadInput> {
     let mut states = Vec::new();
-    let mut conflicts = Vec::new();
+    let mut movable = Vec::new();
+    let mut stuck = Vec::new();
     for job in &grid.jobs {
         match store::state_of(job, &grid.results) {
             Ok(state) => states.push((job.clone(), state)),
-            Err(store::StoreError::Conflict { dir, found, .. }) if set_aside => {
-                let target = grid.results.join("replaced").join(&found);
+            Err(e @ (store::StoreError::Conflict { .. } | store::StoreError::Corrupt { .. })) if set_aside => {
+                let dir = job.dir(&grid.results);
+                let name = match &e {
+                    store::StoreError::Conflict { found, .. } => found.clone(),
+                    _ => format!("damaged-{}-{}", job.job_id, store::now().replace(':', "")),
+                };
+                let target = grid.results.join("replaced").join(&name);
                 std::fs::create_dir_all(target.parent().expect("has a parent")).map_err(|e| BadInput(e.into()))?;
                 std::fs::rename(&dir, &target).map_err(|e| BadInput(anyhow::anyhow!("moving {} aside: {e}", dir.display())))?;
-                eprintln!("set aside {} (other settings, id {found}) as {}", dir.display(), target.display());
+                eprintln!("set aside {} ({e}) as {}", dir.display(), target.display());
                 states.push((job.clone(), JobState::New));
             }
-            Err(e) => conflicts.push(e.to_string()),
+            Err(e @ (store::StoreError::Conflict { .. } | store::StoreError::Corrupt { .. })) => movable.push(e.to_string()),
+            Err(e) => stuck.push(e.to_string()),
         }
     }
-    if !conflicts.is_empty() {
-        let n = conflicts.len();
-        let shown: Vec<_> = conflicts.into_iter().take(5).collect();
-        return Err(BadInput(anyhow::anyhow!(
-            "{n} job(s) cannot be run:\n  {}\n(`lierl run --set-aside-changed` moves such directories under replaced/ and runs the new settings)",
-            shown.join("\n  ")
-        )));
+    if movable.is_empty() && stuck.is_empty() {
+        return Ok(states);
     }
-    Ok(states)
+    let n = movable.len() + stuck.len();
+    let shown: Vec<_> = stuck.iter().chain(&movable).take(5).cloned().collect();
+    let mut hint = Vec::new();
+    if !movable.is_empty() {
+        hint.push(format!(
+            "`lierl run --set-aside-changed` moves the {} director{} of other settings or with a damaged job file under replaced/ and runs the grid's settings there",
+            movable.len(),
+            if movable.len() == 1 { "y" } else { "ies" }
+        ));
+    }
+    if !stuck.is_empty() {
+        hint.push(format!("{} could not be read: fix its permissions or the filesystem, then run again", stuck.len()));
+    }
+    Err(BadInput(anyhow::anyhow!("{n} job(s) cannot be run:\n  {}\n({})", shown.join("\n  "), hint.join("; "))))
 }
 
 fn python(explicit: Option<PathBuf>) -> PathBuf {

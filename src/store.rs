@@ -619,6 +619,25 @@ mod tests {
     use super::*;
 
     #[test]
+    fn the_stderr_tail_is_the_last_lines_each_capped_read_from_the_end() {
+        let dir = tempfile::tempdir().unwrap();
+        assert_eq!(stderr_tail(dir.path()), "", "no log: no tail");
+        let mut log = Vec::new();
+        for i in 0..100 {
+            log.extend_from_slice(format!("line {i}\n").as_bytes());
+        }
+        log.extend_from_slice(&vec![b'z'; 5 * MAX_LINE_BYTES]);
+        log.extend_from_slice(b"\n\xff last\n");
+        fs::write(dir.path().join("stderr.log"), &log).unwrap();
+        let tail = stderr_tail(dir.path());
+        let lines: Vec<&str> = tail.lines().collect();
+        assert_eq!(lines.len(), STDERR_TAIL_LINES);
+        assert_eq!(lines[0], "line 72");
+        assert_eq!(lines[STDERR_TAIL_LINES - 2].len(), MAX_LINE_BYTES, "a long line is cut");
+        assert_eq!(lines[STDERR_TAIL_LINES - 1], "\u{fffd} last", "decoded lossily");
+    }
+
+    #[test]
     fn atomic_writes_never_follow_a_planted_symlink_and_leave_no_temporary() {
         let dir = tempfile::tempdir().unwrap();
         let victim = dir.path().join("victim");

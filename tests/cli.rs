@@ -2,6 +2,8 @@
 
 mod common;
 
+use std::time::Duration;
+
 use common::*;
 
 const TWO_BY_TWO: &str = r#"
@@ -109,6 +111,37 @@ fn changed_settings_in_the_same_results_dir_are_refused() {
     let replaced = std::fs::read_dir(dir.path().join("results/replaced")).unwrap().count();
     assert_eq!(replaced, 4);
     assert_eq!(done_dirs(&dir.path().join("results/direct")).len(), 4);
+}
+
+/// A damaged job file names its directory and is set aside by --set-aside-changed (the suggestion
+/// made); one that cannot be read at all is named with what would help, and set-aside is not offered.
+#[test]
+fn damaged_job_files_are_set_aside_only_where_that_helps() {
+    let dir = tempfile::tempdir().unwrap();
+    let grid = fake_grid(dir.path(), "damaged", TWO_BY_TWO);
+    assert!(lierl().arg("run").arg(&grid).output().unwrap().status.success());
+    let results = dir.path().join("results");
+    let garbled = results.join("direct/tangent/rm/seed-0/job.json");
+    std::fs::write(&garbled, "{\"job_id\": \"trunc").unwrap();
+    let out = lierl().arg("run").arg(&grid).output().unwrap();
+    assert_eq!(out.status.code(), Some(2), "{}", stderr(&out));
+    assert!(stderr(&out).contains("direct/tangent/rm/seed-0/job.json is not a valid job file"), "{}", stderr(&out));
+    assert!(stderr(&out).contains("--set-aside-changed` moves the 1 directory"), "{}", stderr(&out));
+    let out = lierl().arg("run").arg(&grid).arg("--set-aside-changed").output().unwrap();
+    assert!(out.status.success(), "{}", stderr(&out));
+    let aside: Vec<String> = std::fs::read_dir(results.join("replaced")).unwrap().map(|e| e.unwrap().file_name().to_string_lossy().into_owned()).collect();
+    assert!(aside.len() == 1 && aside[0].starts_with("damaged-"), "{aside:?}");
+    assert_eq!(done_dirs(&results.join("direct")).len(), 4, "the damaged job ran again, the others are kept");
+
+    // A job file that cannot be read (here a directory): set-aside cannot help and is not offered.
+    let unreadable = results.join("direct/quat/rm/seed-0/job.json");
+    std::fs::remove_file(&unreadable).unwrap();
+    std::fs::create_dir(&unreadable).unwrap();
+    let out = lierl().arg("run").arg(&grid).output().unwrap();
+    assert_eq!(out.status.code(), Some(2), "{}", stderr(&out));
+    assert!(stderr(&out).contains("could not be read: fix its permissions") && !stderr(&out).contains("--set-aside-changed"), "{}", stderr(&out));
+    let out = lierl().arg("run").arg(&grid).arg("--set-aside-changed").output().unwrap();
+    assert_eq!(out.status.code(), Some(2), "{}", stderr(&out));
 }
 
 #[test]
@@ -388,6 +421,47 @@ fn worker_output_that_is_not_utf8_is_kept_and_read_on() {
     let tail = failure["stderr_tail"].as_str().unwrap();
     assert!(tail.contains("fatal: \u{fffd} boom") && tail.contains("caf\u{fffd}"), "{}", &tail[tail.len().saturating_sub(300)..]);
     assert!(tail.len() <= 30 * (lierl::store::MAX_LINE_BYTES + 1), "the tail is capped: {} bytes", tail.len());
+}
+
+/// A 400 MB line of worker output costs lierl no more memory than a short one: what is kept of a
+/// line is capped (the log file keeps every byte), and the failure's tail is the capped line.
+#[test]
+fn a_400_mb_output_line_is_logged_without_being_held_in_memory() {
+    let dir = tempfile::tempdir().unwrap();
+    let grid = fake_grid(dir.path(), "huge", &TWO_BY_TWO.replace("action_reprs = [\"tangent\", \"rm\"]", "action_reprs = [\"tangent\"]").replace("state_reprs = [\"tangent\", \"quat\"]", "state_reprs = [\"tangent\"]"));
+    let results = dir.path().join("results");
+    let mut child = std::process::Command::new(env!("CARGO_BIN_EXE_lierl"))
+        .current_dir(repo())
+        .arg("run")
+        .arg(&grid)
+        .args(["--retries", "0"])
+        .env("FAKE_WORKER_MODE", "huge_line")
+        .stdout(std::process::Stdio::null())
+        .stderr(std::process::Stdio::null())
+        .spawn()
+        .unwrap();
+    let status_file = format!("/proc/{}/status", child.id());
+    let mut peak_kib = 0u64;
+    let status = loop {
+        if let Ok(text) = std::fs::read_to_string(&status_file) {
+            if let Some(kib) = text.lines().find_map(|l| l.strip_prefix("VmHWM:")).and_then(|v| v.trim().trim_end_matches(" kB").trim().parse().ok()) {
+                peak_kib = peak_kib.max(kib);
+            }
+        }
+        if let Some(status) = child.try_wait().unwrap() {
+            break status;
+        }
+        std::thread::sleep(Duration::from_millis(20));
+    };
+    assert_eq!(status.code(), Some(1));
+    let log = std::fs::metadata(results.join("direct/tangent/tangent/seed-0/stderr.log")).unwrap().len();
+    assert!(log > 400 << 20, "the log keeps every byte: {log}");
+    eprintln!("lierl peak memory with a 400 MB line: {} MiB", peak_kib / 1024);
+    assert!(peak_kib > 0 && peak_kib < 100 * 1024, "lierl's peak memory was {} MiB with a 400 MB line", peak_kib / 1024);
+    let failure: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(results.join("direct/tangent/tangent/seed-0/FAILED.json")).unwrap()).unwrap();
+    let tail = failure["stderr_tail"].as_str().unwrap();
+    assert!(tail.ends_with("fatal: after the huge line") && tail.len() <= lierl::store::MAX_LINE_BYTES + 100, "{}", tail.len());
 }
 
 /// Every subcommand names the results the same way (`--results DIR`), and nonsense flags are

@@ -3,12 +3,14 @@
 Speaks the worker's contract: reads --job, writes eval.csv, summary.csv, DONE (last) and protocol
 lines. FAKE_WORKER_MODE picks a behaviour: ok (default), crash (always), crash_once (first attempt),
 binary (prints bytes that are not UTF-8 and a 3 MB line first), binary_crash (the same, then crashes),
+huge_line (a 400 MB line on stderr and a 100 MB one on stdout, then crashes),
 bad_job (exit 2, like the real worker rejecting a job file), sleep (hang for 60 s), sleep_once
 (hang on the first attempt only; of the whole sweep if FAKE_WORKER_ONCE_FILE names a shared file).
 FAKE_WORKER_METRICS=by_repr makes the numbers depend on the representations (the action's far more
 than the state's, in the paper's order) and a little on the seed, and the times on the
 representation, for the report's tests; without it every job records the same numbers.
 FAKE_WORKER_SHIFT adds a number to every by_repr success rate (two sweeps that differ, for --compare).
+FAKE_WORKER_SLEEP makes each job take that many seconds more; every job writes when it ran to fake_span.
 """
 
 import json
@@ -17,6 +19,7 @@ import sys
 import time
 from pathlib import Path
 
+T0 = time.time()
 job_path = Path(sys.argv[sys.argv.index("--job") + 1])
 job = json.loads(job_path.read_text())
 out = job_path.parent
@@ -41,6 +44,17 @@ if mode in ("binary", "binary_crash"):  # output that is not UTF-8, and a line f
     if mode == "binary_crash":
         sys.stderr.buffer.write(b"fatal: \xff boom\n")
         sys.exit(3)
+if mode == "huge_line":  # a 400 MB line on stderr and a 100 MB one on stdout, then a crash
+    chunk = b"y" * (1 << 20)
+    for stream, megabytes in ((sys.stderr, 400), (sys.stdout, 100)):
+        stream.flush()
+        for _ in range(megabytes):
+            stream.buffer.write(chunk)
+        stream.buffer.write(b"\n")
+        stream.buffer.flush()
+    print("fatal: after the huge line", file=sys.stderr, flush=True)
+    time.sleep(1)  # lierl's memory is measured while it still runs
+    sys.exit(3)
 if mode == "crash" or (mode == "crash_once" and attempt == 1):
     print("fake worker: boom in", job["state_repr"], job["action_repr"], file=sys.stderr)
     sys.exit(3)
@@ -84,5 +98,7 @@ if by_repr:
 with open(out / "summary.csv", "w") as f:
     f.write(",".join(summary_cols) + "\n" + ",".join(str(summary[c]) for c in summary_cols) + "\n")
 (out / "result.json").write_text(json.dumps({**{c: summary[c] for c in summary_cols}, "machine": {"hostname": "fake-host", "processor": "fake-cpu", "cpu_affinity": sorted(os.sched_getaffinity(0))}}))
+time.sleep(float(os.environ.get("FAKE_WORKER_SLEEP", "0")))  # a job that takes a while (concurrency tests)
+(out / "fake_span").write_text(f"{T0} {time.time()}")  # when it ran, for the concurrency tests
 (out / "DONE").write_text(job["job_id"] + "\n")
 emit("done")

@@ -314,3 +314,190 @@ fn a_sweep_larger_than_an_array_is_split_and_every_job_runs_once() {
         wait_until_gone(&sub.array_id, Duration::from_secs(60));
     }
 }
+
+/// Seconds of CPU (user + system) of a running process and of its waited-for children, from
+/// /proc/PID/stat; None once it has gone.
+fn cpu_seconds(pid: u32) -> Option<(f64, f64)> {
+    let stat = std::fs::read_to_string(format!("/proc/{pid}/stat")).ok()?;
+    let fields: Vec<f64> = stat.rsplit_once(')')?.1.split_whitespace().skip(11).take(4).filter_map(|f| f.parse().ok()).collect();
+    // SAFETY: sysconf has no preconditions.
+    let tick = unsafe { libc::sysconf(libc::_SC_CLK_TCK) } as f64;
+    (fields.len() == 4).then(|| ((fields[0] + fields[1]) / tick, (fields[2] + fields[3]) / tick))
+}
+
+/// How a followed `lierl run --wait` went: its exit, wall time, its CPU and squeue's, squeue calls.
+struct Followed {
+    output: std::process::Output,
+    wall: f64,
+    cpu: f64,
+    children_cpu: f64,
+    squeue_calls: usize,
+}
+
+/// `lierl run GRID --wait` with `squeue` behind a shim that logs each call; `until` is asked every
+/// half second while it runs (true: stop polling it).
+fn follow_counting(grid: &Path, results: &Path, shim: &Path, env: &[(&str, &str)], mut until: impl FnMut() -> bool) -> Followed {
+    let log = shim.join("calls.log");
+    let _ = std::fs::remove_file(&log);
+    let path = format!("{}:{}", shim.display(), std::env::var("PATH").unwrap_or_default());
+    let mut cmd = std::process::Command::new(env!("CARGO_BIN_EXE_lierl"));
+    cmd.current_dir(repo()).arg("run").arg(grid).arg("--results").arg(results).arg("--wait").env("PATH", path).envs(env.iter().copied());
+    let child = cmd.stdout(std::process::Stdio::piped()).stderr(std::process::Stdio::piped()).spawn().unwrap();
+    let pid = child.id();
+    let start = Instant::now();
+    let (mut cpu, mut children_cpu) = (0.0, 0.0);
+    let output = std::thread::scope(|s| {
+        let waiter = s.spawn(move || child.wait_with_output().unwrap());
+        let mut asked = false;
+        while !waiter.is_finished() {
+            if let Some((own, children)) = cpu_seconds(pid) {
+                (cpu, children_cpu) = (own, children);
+            }
+            if !asked && until() {
+                asked = true;
+            }
+            std::thread::sleep(Duration::from_millis(500));
+        }
+        waiter.join().unwrap()
+    });
+    let squeue_calls = std::fs::read_to_string(&log).map(|t| t.lines().count()).unwrap_or(0);
+    Followed { output, wall: start.elapsed().as_secs_f64(), cpu, children_cpu, squeue_calls }
+}
+
+/// The most jobs whose fake_span intervals overlap at one instant.
+fn most_at_once(dirs: &[PathBuf]) -> usize {
+    let mut edges: Vec<(f64, i32)> = Vec::new();
+    for d in dirs {
+        let span = std::fs::read_to_string(d.join("fake_span")).unwrap();
+        let (a, b) = span.split_once(' ').unwrap();
+        edges.push((a.parse().unwrap(), 1));
+        edges.push((b.parse().unwrap(), -1));
+    }
+    edges.sort_by(|x, y| x.partial_cmp(y).unwrap());
+    let (mut now, mut most) = (0, 0);
+    for (_, step) in edges {
+        now += step;
+        most = most.max(now);
+    }
+    most as usize
+}
+
+/// The paper's task-A grid (experiments/paper_direct.toml) through Slurm with a fast fake worker: split
+/// into arrays of at most MaxArraySize (read from scontrol) tasks, `max_running` held for the whole sweep,
+/// `--wait` following every job with one squeue per poll, then cancelled half-way and resumed with the
+/// same command: every job finished exactly once, status and report right. `make test` runs it at 5 seeds
+/// (210 jobs, arrays lowered to 50); LIERL_SLURM_SCALE_SEEDS=100 is the paper's 4,200 jobs (its numbers
+/// are in python_workers/benchmarks/results/slurm_scale.md, written where LIERL_SLURM_SCALE_REPORT names).
+#[test]
+#[ignore = "needs the test Slurm: `make test` brings it up (tests/slurm/up.sh) and runs these"]
+fn the_paper_grid_goes_through_slurm_throttled_and_resumes_after_a_cancel() {
+    let _slurm = slurm();
+    let seeds: usize = std::env::var("LIERL_SLURM_SCALE_SEEDS").ok().and_then(|s| s.parse().ok()).unwrap_or(5);
+    let jobs = 42 * seeds;
+    let max_running = 16;
+    let dir = tempfile::tempdir().unwrap();
+    let results = dir.path().join("results");
+    let paper = std::fs::read_to_string(repo().join("experiments/paper_direct.toml")).unwrap();
+    assert!(paper.contains("seeds = 100\n"), "experiments/paper_direct.toml changed: {paper}");
+    let grid = dir.path().join("paper_direct.toml");
+    std::fs::write(
+        &grid,
+        format!(
+            "{}\n[backend]\nname = \"slurm\"\npartition = \"scale\"\ncpus_per_task = 1\nmax_running = {max_running}\n\
+             [worker]\ncommand = [\"python3\", \"{}\"]\n",
+            paper.replace("seeds = 100\n", &format!("seeds = {seeds}\n")),
+            repo().join("tests/fake_worker.py").display()
+        ),
+    )
+    .unwrap();
+    let shim = dir.path().join("shim");
+    std::fs::create_dir(&shim).unwrap();
+    let real = String::from_utf8(std::process::Command::new("sh").args(["-c", "command -v squeue"]).output().unwrap().stdout).unwrap();
+    std::fs::write(shim.join("squeue"), format!("#!/bin/sh\necho call >> {}\nexec {} \"$@\"\n", shim.join("calls.log").display(), real.trim())).unwrap();
+    use std::os::unix::fs::PermissionsExt;
+    std::fs::set_permissions(shim.join("squeue"), std::fs::Permissions::from_mode(0o755)).unwrap();
+    // The cluster's MaxArraySize (1001 here: indices 0–1000) splits the paper's grid; a smaller run
+    // lowers it to get several arrays all the same.
+    let limit = if jobs > 1000 { None } else { Some("50") };
+    let mut env = vec![("FAKE_WORKER_SLEEP", "0.3")];
+    if let Some(limit) = limit {
+        env.push(("LIERL_SLURM_ARRAY_LIMIT", limit));
+    }
+
+    // First run: cancelled once half of the jobs are done.
+    let mut cancelled_at = None;
+    let first = follow_counting(&grid, &results, &shim, &env, || {
+        if done_dirs(&results).len() * 2 >= jobs {
+            let cancel = lierl().arg("cancel").arg("--results").arg(&results).output().unwrap();
+            assert!(cancel.status.success() && stderr(&cancel).contains("cancelled Slurm array(s)"), "{}", stderr(&cancel));
+            cancelled_at = Some(done_dirs(&results).len());
+            true
+        } else {
+            false
+        }
+    });
+    assert_eq!(first.output.status.code(), Some(1), "the cancelled tasks did not finish: {}", stderr(&first.output));
+    let cancelled_at = cancelled_at.expect("the first run was cancelled half-way");
+    let subs = submissions(&results);
+    let array_limit = limit.map_or_else(lierl::backend::slurm::array_limit, |l| l.parse().unwrap());
+    let expected_arrays = jobs.div_ceil(array_limit);
+    assert_eq!(subs.len(), expected_arrays, "{jobs} jobs in arrays of at most the limit");
+    for s in &subs {
+        wait_until_gone(&s.array_id, Duration::from_secs(120));
+    }
+    let first_done: Vec<PathBuf> = done_dirs(&results);
+    assert!(first_done.len() >= cancelled_at && first_done.len() < jobs, "{} of {jobs} done after the cancel", first_done.len());
+    let status = lierl().arg("status").arg(&results).output().unwrap();
+    assert!(String::from_utf8_lossy(&status.stdout).contains(&format!("{} done", first_done.len())), "{}", String::from_utf8_lossy(&status.stdout));
+
+    // The same command again: only what did not finish is submitted, and it all finishes.
+    let second = follow_counting(&grid, &results, &shim, &env, || false);
+    assert!(second.output.status.success(), "{}", stderr(&second.output));
+    let resubmitted: usize = submissions(&results)[subs.len()..].iter().map(|s| s.job_ids.len()).sum();
+    assert_eq!(resubmitted, jobs - first_done.len(), "only the unfinished jobs are submitted again");
+    let done = done_dirs(&results);
+    assert_eq!(done.len(), jobs);
+    for d in &first_done {
+        assert_eq!(std::fs::read_to_string(d.join("fake_attempts")).unwrap().trim(), "1", "{} finished, then ran again", d.display());
+    }
+    for d in &done {
+        let attempts: u32 = std::fs::read_to_string(d.join("fake_attempts")).unwrap().trim().parse().unwrap();
+        assert!(attempts <= 2, "{} started {attempts} times", d.display());
+    }
+    let most = most_at_once(&done);
+    assert!(most <= max_running, "{most} jobs ran at once, max_running is {max_running}");
+    assert!(most >= 4, "the throttle allows {max_running} at once, only {most} ran together");
+    let status = lierl().arg("status").arg(&results).output().unwrap();
+    assert!(String::from_utf8_lossy(&status.stdout).contains(&format!("{jobs} done, 0 running")), "{}", String::from_utf8_lossy(&status.stdout));
+    let figures = dir.path().join("figures");
+    let report = lierl().arg("report").arg(&results).arg("--out").arg(&figures).output().unwrap();
+    assert!(report.status.success() && stderr(&report).contains(&format!("read {jobs} finished job(s), skipped 0")), "{}", stderr(&report));
+    for sub in submissions(&results) {
+        wait_until_gone(&sub.array_id, Duration::from_secs(120));
+    }
+
+    // squeue: one call per poll (every 2 s; every 10 s while over 100 jobs are left), and two before
+    // the first poll (what the queue holds already; the array to chain the first new one to).
+    let per_minute = |f: &Followed| f.squeue_calls as f64 / (f.wall / 60.0);
+    for (run, f) in [("first", &first), ("second", &second)] {
+        assert!(f.squeue_calls as f64 <= f.wall / 2.0 + 3.0, "{run} run: {} squeue calls in {:.0} s", f.squeue_calls, f.wall);
+    }
+    let lines = [
+        format!("jobs: {jobs} ({seeds} seeds × 42 pairs), arrays: {} of ≤ {} tasks, max_running {max_running} (most at once: {most})", subs.len(), array_limit),
+        format!("first run (cancelled once half were done, {cancelled_at} then): {:.0} s, {} squeue calls ({:.1}/min), lierl CPU {:.2} s, squeue CPU {:.2} s", first.wall, first.squeue_calls, per_minute(&first), first.cpu, first.children_cpu),
+        format!("second run (the same command: {resubmitted} jobs resubmitted): {:.0} s, {} squeue calls ({:.1}/min), lierl CPU {:.2} s, squeue CPU {:.2} s", second.wall, second.squeue_calls, per_minute(&second), second.cpu, second.children_cpu),
+        format!("every job finished once: {} done, {} finished before the cancel and not run again", done.len(), first_done.len()),
+    ];
+    eprintln!("{}", lines.join("\n"));
+    if let Some(path) = std::env::var_os("LIERL_SLURM_SCALE_REPORT") {
+        let text = format!(
+            "# Slurm at the paper's scale\n\nWritten by `tests/slurm.rs` \
+             (the_paper_grid_goes_through_slurm_throttled_and_resumes_after_a_cancel) with \
+             LIERL_SLURM_SCALE_SEEDS={seeds}, against the single-node test Slurm of tests/slurm/up.sh \
+             (partition `scale`: 16 tasks may share each of the 2 cores) and the fake worker (0.3 s a job), on {}.\n\n- {}\n",
+            lierl::store::now(),
+            lines.join("\n- ")
+        );
+        std::fs::write(path, text).unwrap();
+    }
+}

@@ -223,6 +223,13 @@ pub fn submit_in_arrays(grid: &Grid, jobs: &[Job], worker: &[String], limit: usi
     let workdir = std::env::current_dir()?;
     let mut all = submissions(&results)?;
     let mut made = Vec::new();
+    // `max_running` is the sweep's limit, but a `%N` throttle holds within one array: with several
+    // arrays, each starts when the one before has ended (`afterany`), the first after the sweep's
+    // newest array still in the queue. Without a limit the arrays run as the cluster allows.
+    let mut after: Option<String> = match grid.backend.max_running {
+        Some(_) => latest_active_array(&results, &all)?,
+        None => None,
+    };
     for chunk in jobs.chunks(limit.max(1)) {
         let n = all.len();
         let list = dir.join(format!("array-{n}.jobs"));
@@ -238,7 +245,10 @@ pub fn submit_in_arrays(grid: &Grid, jobs: &[Job], worker: &[String], limit: usi
         }
         store::write_atomic(&list, text.as_bytes()).map_err(|e| anyhow::anyhow!("{e}"))?;
         let script = dir.join(format!("array-{n}.sbatch"));
-        let args = sbatch_args(&grid.backend, &grid.name, chunk.len(), &logs, &workdir);
+        let mut args = sbatch_args(&grid.backend, &grid.name, chunk.len(), &logs, &workdir);
+        if let Some(previous) = &after {
+            args.insert(1, format!("--dependency=afterany:{previous}"));
+        }
         let shown = std::iter::once("sbatch".to_string())
             .chain(args.iter().map(|a| shell_quote(a)))
             .chain(std::iter::once(shell_quote(&script.to_string_lossy())))
@@ -259,6 +269,9 @@ pub fn submit_in_arrays(grid: &Grid, jobs: &[Job], worker: &[String], limit: usi
             job_ids: chunk.iter().map(|j| j.job_id.clone()).collect(),
             submitted: store::now(),
         };
+        if grid.backend.max_running.is_some() {
+            after = Some(submission.array_id.clone());
+        }
         all.push(submission.clone());
         save_submissions(&results, &all)?;
         made.push(submission);
@@ -268,6 +281,16 @@ pub fn submit_in_arrays(grid: &Grid, jobs: &[Job], worker: &[String], limit: usi
 
 /// Each of `jobs` (just submitted) gets its provenance.json: the submitting `lierl run`'s code and
 /// machine, its array task, and how many times the sweep has submitted it.
+/// The newest of `all`'s arrays that still has a task in Slurm's queue.
+fn latest_active_array(results: &Path, all: &[Submission]) -> Result<Option<String>> {
+    if all.is_empty() {
+        return Ok(None);
+    }
+    let queued: std::collections::BTreeSet<String> =
+        active(results)?.values().map(|t| t.slurm_id.split('_').next().unwrap_or_default().to_string()).collect();
+    Ok(all.iter().rev().find(|s| queued.contains(&s.array_id)).map(|s| s.array_id.clone()))
+}
+
 pub fn record_provenance(grid: &Grid, jobs: &[Job], provenance: &store::Provenance) -> Result<()> {
     let results = absolute(&grid.results)?;
     let all = submissions(&results)?;

@@ -10,7 +10,7 @@ use std::collections::BTreeMap;
 
 use polars::prelude::*;
 
-use super::heatmap::{Metric, ACTION_ORDER, METRICS, STATE_ORDER};
+use super::vocabulary::{Metric, ACTION_ORDER, METRICS, STATE_ORDER};
 use super::stats::{holm, probability_of_improvement, Bootstrap, Improvement, Statistic};
 use super::JobRow;
 

@@ -21,10 +21,11 @@ use std::path::{Path, PathBuf};
 use anyhow::{anyhow, bail, Context, Result};
 use plotters::prelude::*;
 
-use super::heatmap::{font_ready, METRICS};
+use super::font::font_ready;
+use super::vocabulary::METRICS;
 use super::stats::{holm, mean, quantile_sorted, stream_seed, Bootstrap, Improvement, SplitMix64};
 use super::{column_f64, column_strings, eval_scan, find_sweeps, jobs_table, scan_jobs};
-use crate::repr::symbol;
+use super::vocabulary::symbol;
 use crate::store;
 
 /// One finished run of a sweep, as the comparison needs it.

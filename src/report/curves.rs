@@ -12,10 +12,11 @@ use anyhow::{anyhow, Context, Result};
 use plotters::element::DashedPathElement;
 use plotters::prelude::*;
 
-use super::heatmap::font_ready;
+use super::font::font_ready;
 use super::reference::{paper_curve, CURVES_RUNS, CURVES_TASK};
 use super::stats::{mean, Bootstrap, Statistic};
-use crate::repr::{symbol, ACTION_REPRS, STATE_REPRS};
+use super::vocabulary::symbol;
+use lierl_orientation::{ACTION_REPRESENTATION_NAMES as ACTION_REPRS, REPRESENTATION_NAMES as STATE_REPRS};
 
 /// A state and an action representation, written `state/action` (or one name for both).
 #[derive(Debug, Clone, PartialEq, Eq)]

@@ -6,7 +6,6 @@
 
 use std::collections::BTreeMap;
 use std::path::Path;
-use std::sync::Once;
 
 use anyhow::{anyhow, Result};
 use plotters::prelude::*;
@@ -14,39 +13,8 @@ use plotters::style::text_anchor::{HPos, Pos, VPos};
 use plotters::style::colors::colormaps::ViridisRGB;
 
 use super::aggregate::Summary;
-use crate::repr::symbol;
-
-/// The paper's figure order (states), and its action rows with RM last.
-pub(crate) const STATE_ORDER: [&str; 6] = ["tangent", "matrix", "r6", "quat_plus", "quat", "euler"];
-pub(crate) const ACTION_ORDER: [&str; 7] = ["tangent", "matrix", "r6", "quat_plus", "quat", "euler", "rm"];
-
-#[derive(Debug, Clone, Copy)]
-pub struct Metric {
-    pub column: &'static str,
-    pub title: &'static str,
-    /// The fixed colour scale; the upper end is better.
-    pub range: (f64, f64),
-}
-
-pub const METRICS: [Metric; 3] = [
-    Metric { column: "avg_success_rate", title: "average success rate during training", range: (0.0, 1.0) },
-    Metric { column: "final_success_rate", title: "final success rate", range: (0.0, 1.0) },
-    Metric { column: "final_mean_reward", title: "average reward per step, final policy", range: (-1.0, 0.0) },
-];
-
-pub(crate) fn font_ready() {
-    register_font();
-}
-
-static FONT: Once = Once::new();
-const FONT_BYTES: &[u8] = include_bytes!("fonts/DejaVuSans.ttf");
-
-fn register_font() {
-    FONT.call_once(|| {
-        // The bundled font means no system font packages are needed to render text.
-        let _ = plotters::style::register_font("sans-serif", FontStyle::Normal, FONT_BYTES);
-    });
-}
+use super::font::font_ready;
+use super::vocabulary::{symbol, Better, Metric, ACTION_ORDER, STATE_ORDER};
 
 /// A cell's aggregate (None where every seed's value is missing) and how many jobs it holds.
 type Cell = (Option<Summary>, usize);
@@ -107,7 +75,7 @@ impl Heatmap {
 
     /// Write the figure; the format follows the extension (png or svg).
     pub fn draw(&self, path: &Path) -> Result<()> {
-        register_font();
+        font_ready();
         let (states, actions) = self.axes();
         let width = LEFT + (states.len() as i32 + 1) * CELL_W + GAP + 130;
         let height = TOP + (actions.len() as i32 + 1) * CELL_H + GAP + 110;
@@ -120,9 +88,8 @@ impl Heatmap {
     }
 
     fn colour(&self, v: f64) -> RGBColor {
-        let (lo, hi) = self.metric.range;
-        let t = ((v - lo) / (hi - lo)).clamp(0.0, 1.0);
-        ViridisRGB::get_color_normalized(t as f32, 0.0, 1.0)
+        // The better end of the scale is the bright end of viridis.
+        ViridisRGB::get_color_normalized(self.metric.goodness(v) as f32, 0.0, 1.0)
     }
 
     /// One annotated box: the mean, the interval, and a line under it (seeds, or cells for a marginal).
@@ -224,6 +191,7 @@ impl Heatmap {
         let bar_h = actions.len().max(1) as i32 * CELL_H;
         for i in 0..bar_h {
             let t = 1.0 - i as f32 / bar_h as f32;
+            let t = if self.metric.better == Better::Higher { t } else { 1.0 - t };
             let colour = ViridisRGB::get_color_normalized(t, 0.0, 1.0);
             root.draw(&Rectangle::new([(bar_x, TOP + i), (bar_x + 20, TOP + i + 1)], colour.filled()))?;
         }

@@ -11,10 +11,12 @@
 mod aggregate;
 pub mod compare;
 mod curves;
+mod font;
 mod heatmap;
 pub mod profiles;
 pub mod reference;
 pub mod stats;
+pub mod vocabulary;
 mod timetable;
 
 use std::collections::HashMap;
@@ -28,7 +30,8 @@ use crate::store;
 
 pub use aggregate::{Axis, Cells, Summary};
 pub use curves::{Combination, Curves, EvalPoint};
-pub use heatmap::{Heatmap, Metric, METRICS};
+pub use heatmap::Heatmap;
+pub use vocabulary::{Better, Metric, METRICS};
 pub use stats::Bootstrap;
 pub use timetable::TimeTable;
 

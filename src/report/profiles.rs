@@ -19,9 +19,10 @@ use plotters::prelude::*;
 
 use super::aggregate::{action_name, Axis, Cells};
 use super::curves::PALETTE;
-use super::heatmap::{font_ready, Metric, METRICS};
+use super::font::font_ready;
+use super::vocabulary::{Metric, METRICS};
 use super::stats::{Bootstrap, Statistic};
-use crate::repr::symbol;
+use super::vocabulary::symbol;
 
 /// Thresholds per profile: the metric's range in 40 steps (0.25, 0.5 and 0.75 of it among them).
 pub const THRESHOLDS: usize = 41;
@@ -72,8 +73,8 @@ pub fn profiles(cells: &Cells, task: &str, metric: usize, bootstrap: &Bootstrap)
             let band = bootstrap.interval(&views, Statistic::MeanOfMeans, &label).expect("non-empty strata");
             points.push((tau, value, band));
         }
-        let best = m.range.1;
-        let gaps: Vec<Vec<f64>> = strata.iter().map(|s| s.iter().map(|&x| (best - x).max(0.0)).collect()).collect();
+        let best = m.best();
+        let gaps: Vec<Vec<f64>> = strata.iter().map(|s| s.iter().map(|&x| (m.oriented(best) - m.oriented(x)).max(0.0)).collect()).collect();
         let views: Vec<&[f64]> = gaps.iter().map(|v| v.as_slice()).collect();
         let label = format!("gap/{task}/{}/{}", action_name(action), m.column);
         let gap = (
@@ -113,7 +114,7 @@ pub fn markdown(cells: &Cells, task: &str, metric: usize, bootstrap: &Bootstrap)
     let mut md = String::new();
     let profiles = profiles(cells, task, metric, bootstrap);
     if !profiles.is_empty() {
-        let best = m.range.1;
+        let best = m.best();
         let _ = writeln!(
             md,
             "Optimality gap (mean of max(0, {best} − score), lower is better; each state's cell weighs the same) and the \

@@ -12,11 +12,12 @@ use anyhow::{anyhow, Context, Result};
 use plotters::prelude::*;
 use plotters::style::text_anchor::{HPos, Pos, VPos};
 
-use super::heatmap::{font_ready, ACTION_ORDER};
+use super::font::font_ready;
+use super::vocabulary::{latex, ACTION_ORDER};
 use super::reference::{paper_times, TIME_TABLE_STEPS, TIME_TABLE_TASK};
 use super::stats::{median, quartiles};
 use super::JobRow;
-use crate::repr::symbol;
+use super::vocabulary::symbol;
 
 /// Median and quartiles of one time over runs.
 #[derive(Debug, Clone, Copy)]
@@ -45,20 +46,6 @@ pub struct TimeTable {
     pub rows: Vec<TimeRow>,
     /// What the runs ran on, in words (hardware, threads, budget).
     pub setting: String,
-}
-
-/// The LaTeX symbols of the paper's table header.
-fn latex_symbol(repr: &str) -> &str {
-    match repr {
-        "tangent" => r"$\mathfrak{m}$",
-        "matrix" => r"$SO_3$",
-        "r6" => r"$SO_3^{1:2}$",
-        "quat_plus" => r"$\mathcal{S}^{3+}$",
-        "quat" => r"$\mathcal{S}^{3}$",
-        "euler" => r"$\measuredangle$",
-        "rm" => "RM",
-        other => other,
-    }
 }
 
 /// The paper's symbol with the config name, once.
@@ -154,7 +141,7 @@ impl TimeTable {
         for row in &self.rows {
             let cells = self.cells(row, "--");
             let cells: Vec<String> = cells.into_iter().map(|c| if c == "–" { "--".into() } else { c }).collect();
-            let _ = writeln!(tex, "{} & {} \\\\", latex_symbol(row.repr), cells.join(" & "));
+            let _ = writeln!(tex, "{} & {} \\\\", latex(row.repr), cells.join(" & "));
         }
         tex.push_str("\\bottomrule\n\\end{tabular}\n");
         let setting = self.setting.replace('%', "\\%").replace('_', "\\_").replace('#', "\\#").replace('&', "\\&");

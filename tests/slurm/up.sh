@@ -30,7 +30,7 @@ unavailable() {
 }
 
 export SLURM_CONF="$dir/slurm.conf"
-if [[ -f "$SLURM_CONF" ]] && timeout 10 sinfo --noheader >/dev/null 2>&1; then
+if [[ -f "$SLURM_CONF" ]] && timeout 10 sinfo --noheader >/dev/null 2>&1 && grep -q '^PartitionName=scale' "$SLURM_CONF"; then
     echo ready > "$status"
     echo "slurm: already running ($SLURM_CONF)" >&2
     exit 0
@@ -100,6 +100,9 @@ KillWait=10
 MinJobAge=300
 $node State=UNKNOWN
 PartitionName=debug Nodes=$host Default=YES MaxTime=INFINITE State=UP
+# For the test at the paper's scale: thousands of fake jobs of a fraction of a second, up to 16
+# tasks sharing each core, so that the controller, not the two cores, sets the pace.
+PartitionName=scale Nodes=$host Default=NO MaxTime=INFINITE State=UP OverSubscribe=FORCE:16
 EOF
 # `slurmd -C` prints an UpTime line too; the node line is its first.
 

@@ -73,10 +73,38 @@ impl ActionRepresentation {
         })
     }
 
-    pub fn name(self) -> &'static str {
-        match self.state_representation() {
-            Some(r) => r.name(),
-            None => "rm",
+    /// The order of the paper's figures and time table: the states' [`Representation::PAPER_ORDER`]
+    /// with RM last.
+    pub const PAPER_ORDER: [ActionRepresentation; 7] = [
+        ActionRepresentation::Tangent,
+        ActionRepresentation::Matrix,
+        ActionRepresentation::R6,
+        ActionRepresentation::QuatPlus,
+        ActionRepresentation::Quat,
+        ActionRepresentation::Euler,
+        ActionRepresentation::Rm,
+    ];
+
+    /// The paper's symbol in plain text, for figure labels.
+    pub fn symbol(self) -> &'static str {
+        self.state_representation().map_or("RM", Representation::symbol)
+    }
+
+    /// The paper's symbol in LaTeX (its time table's header).
+    pub fn latex(self) -> &'static str {
+        self.state_representation().map_or("RM", Representation::latex)
+    }
+
+    /// The config name.
+    pub const fn name(self) -> &'static str {
+        match self {
+            ActionRepresentation::Tangent => Representation::Tangent.name(),
+            ActionRepresentation::Matrix => Representation::Matrix.name(),
+            ActionRepresentation::R6 => Representation::R6.name(),
+            ActionRepresentation::Quat => Representation::Quat.name(),
+            ActionRepresentation::QuatPlus => Representation::QuatPlus.name(),
+            ActionRepresentation::Euler => Representation::Euler.name(),
+            ActionRepresentation::Rm => "rm",
         }
     }
 

@@ -55,8 +55,43 @@ impl Representation {
         Representation::Euler,
     ];
 
+    /// The order of the paper's figures and time table (quat_plus before quat); `ALL` is the
+    /// config order, in which a grid's "all" expands.
+    pub const PAPER_ORDER: [Representation; 6] = [
+        Representation::Tangent,
+        Representation::Matrix,
+        Representation::R6,
+        Representation::QuatPlus,
+        Representation::Quat,
+        Representation::Euler,
+    ];
+
+    /// The paper's symbol in plain text, for figure labels.
+    pub fn symbol(self) -> &'static str {
+        match self {
+            Representation::Tangent => "m (tangent)",
+            Representation::Matrix => "SO(3)",
+            Representation::R6 => "SO(3) 1:2",
+            Representation::Quat => "S3",
+            Representation::QuatPlus => "S3+",
+            Representation::Euler => "Euler",
+        }
+    }
+
+    /// The paper's symbol in LaTeX (its time table's header).
+    pub fn latex(self) -> &'static str {
+        match self {
+            Representation::Tangent => r"$\mathfrak{m}$",
+            Representation::Matrix => r"$SO_3$",
+            Representation::R6 => r"$SO_3^{1:2}$",
+            Representation::Quat => r"$\mathcal{S}^{3}$",
+            Representation::QuatPlus => r"$\mathcal{S}^{3+}$",
+            Representation::Euler => r"$\measuredangle$",
+        }
+    }
+
     /// The config name.
-    pub fn name(self) -> &'static str {
+    pub const fn name(self) -> &'static str {
         match self {
             Representation::Tangent => "tangent",
             Representation::Matrix => "matrix",
