@@ -432,7 +432,7 @@ fn expand_names(field: &str, names: &Names, known: &[&str]) -> Result<Vec<String
 }
 
 /// Seeds are numpy's (SB3 seeds numpy with them): below 2³².
-pub const MAX_SEED: u64 = u32::MAX as u64;
+pub use crate::schema::MAX_SEED;
 /// At most this many seeds per task entry, and jobs per grid: a sweep beyond that is a typo.
 pub const MAX_SEEDS: u64 = 100_000;
 pub const MAX_JOBS: usize = 1_000_000;
@@ -451,39 +451,6 @@ fn expand_seeds(seeds: &Seeds) -> Result<Vec<u64>, String> {
     }
 }
 
-/// The ranges of the integer settings: beyond them a value is a typo (or would overflow the
-/// arithmetic here and in the worker), so it is refused by name.
-fn check_integer_ranges(job: &Job) -> Result<(), String> {
-    let a = &job.algorithm;
-    const T: u64 = 1_000_000_000_000; // 10¹² env steps: 100,000 × the paper's task-C budget
-    let ranges: [(&str, u64, u64, u64); 14] = [
-        ("total_steps", job.total_steps, 1, T),
-        ("algorithm.n_envs", a.n_envs, 1, 65_536),
-        ("algorithm.train_freq", a.train_freq, 1, T),
-        ("algorithm.gradient_steps", a.gradient_steps, 0, 1_000_000),
-        ("algorithm.batch_size", a.batch_size, 1, 1 << 24),
-        ("algorithm.buffer_size", a.buffer_size, 1, 10_000_000_000),
-        ("algorithm.her_n_sampled_goal", a.her_n_sampled_goal, 0, 1_000),
-        ("env.episode_steps", job.env.episode_steps, 1, 100_000_000),
-        ("eval.every", job.eval.every, 1, T),
-        ("eval.episodes", job.eval.episodes, 1, 100_000_000),
-        ("checkpoint.every", job.checkpoint.every, 0, T),
-        ("algorithm.net_arch (layers)", a.net_arch.len() as u64, 0, 64),
-        ("seed", job.seed, 0, MAX_SEED),
-        // Last: its default derives from n_envs and episode_steps, which are named first.
-        ("algorithm.learning_starts", a.learning_starts, 0, T),
-    ];
-    for (field, value, low, high) in ranges {
-        if !(low..=high).contains(&value) {
-            return Err(format!("{field} = {value} is out of range ({low} to {high})"));
-        }
-    }
-    if let Some(w) = a.net_arch.iter().find(|&&w| !(1..=1_048_576).contains(&w)) {
-        return Err(format!("algorithm.net_arch: a layer of {w} units is out of range (1 to 1048576)"));
-    }
-    Ok(())
-}
-
 /// SB3's HER samples goals from finished episodes only, so the first training call must come after
 /// every env has ended one: with train_freq / n_envs ≥ episode_steps (task A: 1,600 / 32 = 50) from
 /// the start, else (tasks B and C: 100-step episodes) at the first training call at or after
@@ -498,27 +465,11 @@ fn default_learning_starts(a: &Algorithm, env: &Env) -> u64 {
     }
 }
 
+/// The job's fields against the job schema (`schema`, the one statement of their types and ranges),
+/// then the rules between fields.
 fn check_job(job: &Job) -> Result<(), String> {
-    check_integer_ranges(job)?;
+    crate::schema::check(job)?;
     let a = &job.algorithm;
-    if !["ddpg", "td3"].contains(&a.name.as_str()) {
-        return Err(format!("algorithm.name: unknown algorithm \"{}\" (known: ddpg, td3)", a.name));
-    }
-    let positive = [
-        ("total_steps", job.total_steps),
-        ("algorithm.n_envs", a.n_envs),
-        ("algorithm.train_freq", a.train_freq),
-        ("algorithm.batch_size", a.batch_size),
-        ("algorithm.buffer_size", a.buffer_size),
-        ("env.episode_steps", job.env.episode_steps),
-        ("eval.every", job.eval.every),
-        ("eval.episodes", job.eval.episodes),
-    ];
-    for (field, value) in positive {
-        if value == 0 {
-            return Err(format!("{field}: must be positive"));
-        }
-    }
     for (field, value) in [("total_steps", job.total_steps), ("algorithm.train_freq", a.train_freq), ("eval.every", job.eval.every)] {
         if value % a.n_envs != 0 {
             return Err(format!(
@@ -538,62 +489,11 @@ fn check_job(job: &Job) -> Result<(), String> {
             a.learning_starts, a.n_envs, job.env.episode_steps, episode_end - a.train_freq.min(episode_end)
         ));
     }
-    if !(job.env.max_angle > 0.0 && job.env.max_angle <= PI) {
-        return Err(format!("env.max_angle = {} must be in (0, π]", job.env.max_angle));
-    }
-    // Ranges of the real-valued settings (NaN fails every comparison, so it is refused here too).
-    let ranges: [(&str, f64, bool); 7] = [
-        ("env.success_threshold", job.env.success_threshold, job.env.success_threshold > 0.0 && job.env.success_threshold <= PI),
-        ("env.tangent_scale", job.env.tangent_scale, job.env.tangent_scale > 0.0 && job.env.tangent_scale.is_finite()),
-        ("algorithm.learning_rate", a.learning_rate, a.learning_rate > 0.0 && a.learning_rate.is_finite()),
-        ("algorithm.tau", a.tau, a.tau > 0.0 && a.tau <= 1.0),
-        ("algorithm.gamma", a.gamma, a.gamma > 0.0 && a.gamma < 1.0),
-        ("algorithm.noise_sigma", a.noise_sigma, a.noise_sigma >= 0.0 && a.noise_sigma.is_finite()),
-        ("algorithm.grad_clip_norm", a.grad_clip_norm, a.grad_clip_norm >= 0.0 && a.grad_clip_norm.is_finite()),
-    ];
-    let allowed = |field: &str| match field {
-        "env.success_threshold" => "(0, π]",
-        "algorithm.tau" => "(0, 1]",
-        "algorithm.gamma" => "(0, 1)",
-        "algorithm.noise_sigma" => "[0, ∞)",
-        "algorithm.grad_clip_norm" => "[0, ∞) (0 disables the clip)",
-        _ => "(0, ∞)",
-    };
-    for (field, value, ok) in ranges {
-        if !ok {
-            return Err(format!("{field} = {value} must be in {}", allowed(field)));
-        }
-    }
-    if !["per_train_call", "per_gradient_step"].contains(&a.target_update.as_str()) {
-        return Err(format!(
-            "algorithm.target_update: unknown value \"{}\" (known: per_train_call, per_gradient_step)",
-            a.target_update
-        ));
-    }
-    for (field, value, known) in [
-        ("algorithm.actor_head", &a.actor_head, &["manifold", "tanh"][..]),
-        ("algorithm.update_precision", &a.update_precision, &["float32", "bfloat16"]),
-        ("algorithm.network_inputs", &a.network_inputs, &["observation_goal", "all_keys"]),
-        ("algorithm.minibatches", &a.minibatches, &["independent", "shared"]),
-        ("algorithm.noise_space", &a.noise_space, &["env", "scaled"]),
-        ("algorithm.warmup_actions", &a.warmup_actions, &["policy", "uniform"]),
-        ("algorithm.her_future_start", &a.her_future_start, &["current", "next"]),
-    ] {
-        if !known.contains(&value.as_str()) {
-            return Err(format!("{field}: unknown value \"{value}\" (known: {})", known.join(", ")));
-        }
-    }
-    if !(0.0..=1.0).contains(&a.expert_fraction) {
-        return Err(format!("algorithm.expert_fraction = {} must be in [0, 1]", a.expert_fraction));
-    }
     if a.expert_fraction > 0.0 && job.task != "pickplace" {
         return Err(format!(
             "algorithm.expert_fraction = {}: task {} has no scripted expert (only pickplace has one); set it to 0",
             a.expert_fraction, job.task
         ));
-    }
-    if !(0.0..=1.0).contains(&a.noise_uniform_prob) {
-        return Err(format!("algorithm.noise_uniform_prob = {} must be in [0, 1]", a.noise_uniform_prob));
     }
     Ok(())
 }
@@ -1015,7 +915,7 @@ mod tests {
         assert!(err("algorithm", "learning_starts = 10000000000000").contains("algorithm.learning_starts = 10000000000000 is out of range (0 to 1000000000000)"));
         assert!(err("", "seeds = 9223372036854775807").contains("at most 100000 seeds per task"));
         assert!(err("", "seeds = [4294967296]").contains("seed 4294967296 is out of range (0 to 4294967295"));
-        assert!(err("algorithm", "net_arch = [0]").contains("a layer of 0 units"));
+        assert!(err("algorithm", "net_arch = [0]").contains("algorithm.net_arch: an entry of 0 is out of range (1 to 1048576)"));
         let many = parse("state_reprs = \"all\"\naction_reprs = \"all\"\nseeds = 100000\n[[tasks]]\nname = \"direct\"").unwrap_err().to_string();
         assert!(many.contains("would make more than 1000000 jobs"), "{many}");
     }

@@ -45,6 +45,14 @@ enum Command {
     },
     /// Write tables, heatmaps, the time table and learning curves from a results directory.
     Report(ReportArgs),
+    /// Print the job file's schema: every field with its type and allowed values (JSON, or the
+    /// Markdown table of docs/protocol.md).
+    #[command(after_help = "Example:\n  lierl schema > python_workers/lierl_worker/job_schema.json")]
+    Schema {
+        /// The Markdown table instead of JSON.
+        #[arg(long)]
+        markdown: bool,
+    },
     /// Cancel the sweep's Slurm array tasks that are still queued or running (finished jobs stay).
     #[command(after_help = "Example:\n  lierl cancel experiments/paper_direct.toml\n\n`lierl run --backend slurm` later submits what is not finished; checkpoints are kept.")]
     Cancel(CancelArgs),
@@ -583,6 +591,10 @@ fn main() -> ExitCode {
         }
         Command::Run(args) => runtime().and_then(|rt| rt.block_on(run(args))),
         Command::Plan(args) => plan(args),
+        Command::Schema { markdown } => {
+            print!("{}", if markdown { lierl::schema::markdown() } else { lierl::schema::json() });
+            Ok(ExitCode::SUCCESS)
+        }
         Command::Report(args) => report(args),
         Command::Cancel(args) => cancel(args),
     };

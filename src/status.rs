@@ -34,7 +34,7 @@ pub struct JobStatus {
     pub running: Option<store::Running>,
     /// The Slurm array task running or holding this job, while it is in Slurm's queue.
     #[serde(skip_serializing_if = "Option::is_none")]
-    pub slurm: Option<crate::backend::slurm::TaskState>,
+    pub slurm: Option<crate::backend::TaskState>,
     /// How its last Slurm task ended (sacct), for a job that left the queue unfinished.
     #[serde(skip_serializing_if = "Option::is_none")]
     pub slurm_end: Option<String>,
@@ -63,21 +63,15 @@ pub fn job_dirs(root: &Path) -> std::io::Result<Vec<PathBuf>> {
 
 pub fn sweep_status(name: &str, results: &Path) -> std::io::Result<SweepStatus> {
     let locked_by = store::is_locked(results);
-    let submitted = crate::backend::slurm::submissions(results).map(|s| !s.is_empty()).unwrap_or(false);
-    let (queue, ended, slurm_note) = if submitted {
-        match crate::backend::slurm::active(results) {
-            Ok(queue) => {
-                let ended = crate::backend::slurm::ended(results);
-                let note = match &ended {
-                    Some(_) => "Slurm: squeue and sacct".to_string(),
-                    None => "Slurm: squeue (sacct has no accounting here; ended tasks are read from the results directory)".to_string(),
-                };
-                (queue, ended.unwrap_or_default(), Some(note))
-            }
-            Err(e) => (Default::default(), Default::default(), Some(format!("Slurm state unavailable ({e}); states from the results directory only"))),
+    // What the backend the sweep ran on holds (a local sweep: nothing beyond the files).
+    let backend = crate::backend::create(crate::backend::of_results(results), &Default::default()).map_err(std::io::Error::other)?;
+    let (queue, ended, slurm_note) = match backend.held(results) {
+        Ok(queue) => {
+            let ended = backend.ended(results);
+            let note = backend.status_note(ended.is_some());
+            (queue, ended.unwrap_or_default(), note)
         }
-    } else {
-        (Default::default(), Default::default(), None)
+        Err(e) => (Default::default(), Default::default(), Some(format!("{} state unavailable ({e}); states from the results directory only", backend.name()))),
     };
     let mut jobs = Vec::new();
     for dir in job_dirs(results)? {

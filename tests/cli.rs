@@ -570,3 +570,18 @@ fn plan_calibrate_measures_each_kind_of_job_and_leaves_the_results_alone() {
     );
     assert!(!dir.path().join("results").exists(), "plan --calibrate wrote into the sweep's results");
 }
+
+/// The job schema has one owner (src/schema.rs): the worker's copy and the docs' table are what
+/// `lierl schema` writes now (regenerate them with `lierl schema > python_workers/lierl_worker/job_schema.json`
+/// and `lierl schema --markdown` between docs/protocol.md's markers).
+#[test]
+fn the_worker_and_the_docs_hold_the_schema_lierl_writes() {
+    let json = lierl().arg("schema").output().unwrap();
+    assert!(json.status.success());
+    let committed = std::fs::read_to_string(repo().join("python_workers/lierl_worker/job_schema.json")).unwrap();
+    assert_eq!(String::from_utf8(json.stdout).unwrap(), committed, "run `lierl schema > python_workers/lierl_worker/job_schema.json`");
+    let md = lierl().args(["schema", "--markdown"]).output().unwrap();
+    let docs = std::fs::read_to_string(repo().join("docs/protocol.md")).unwrap();
+    let between = docs.split("<!-- schema:begin -->\n").nth(1).and_then(|rest| rest.split("<!-- schema:end -->").next()).unwrap();
+    assert_eq!(between, String::from_utf8(md.stdout).unwrap(), "docs/protocol.md's Allowed values table is stale");
+}

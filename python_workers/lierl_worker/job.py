@@ -1,9 +1,11 @@
 """The job file: one training run's fully resolved configuration, as `lierl run` writes it.
 
-This module owns the job schema and its validation. Every field is required (the orchestrator
-resolves all defaults, so the file alone says exactly what produced a result); a missing field,
-an unknown field, a wrong type or an unknown representation fails here, naming the field, before
-any training starts.
+This module reads and checks job files. The fields' allowed values are lierl's (src/schema.rs, the
+owner), written as ``job_schema.json`` beside this module by ``lierl schema`` (a test keeps the copy
+current); the structure (the dataclasses below), the older schemas and the rules between fields are
+checked here. Every field is required (the orchestrator resolves all defaults, so the file alone
+says exactly what produced a result); a missing field, an unknown field, a wrong type, a value out
+of range or an unknown representation fails here, naming the field, before any training starts.
 
 Schema 2 (the authors' protocol, SPEC §4–5) added the fields that say how the run follows the
 authors where SB3 differs: ``algorithm.network_inputs``, ``minibatches``, ``noise_space``,
@@ -20,20 +22,11 @@ from dataclasses import dataclass, fields
 from pathlib import Path
 from typing import Any
 
-import lierl_orientation as lo
-
-SCHEMA_VERSION = 2
-TASKS = ("direct", "arm", "pickplace")
-ALGORITHMS = ("ddpg", "td3")
-TARGET_UPDATES = ("per_train_call", "per_gradient_step")
-ACTOR_HEADS = ("manifold", "tanh")
-UPDATE_PRECISIONS = ("float32", "bfloat16")
-# The choices where SB3 and the authors differ; the first of each is the authors' (the default).
-NETWORK_INPUTS = ("observation_goal", "all_keys")
-MINIBATCHES = ("independent", "shared")
-NOISE_SPACES = ("env", "scaled")
-WARMUP_ACTIONS = ("policy", "uniform")
-HER_FUTURE_STARTS = ("current", "next")
+# The fields' allowed values, as lierl writes them (`lierl schema`, from src/schema.rs).
+SCHEMA = json.loads((Path(__file__).with_name("job_schema.json")).read_text())
+SCHEMA_VERSION = SCHEMA["schema_version"]
+RULES = {field["path"]: field for field in SCHEMA["fields"]}
+TASKS = tuple(RULES["task"]["choices"])
 
 # What a schema-1 job file leaves out, read as what the worker of that schema did (docs/protocol.md):
 # SB3's CombinedExtractor over all three dict keys, one minibatch per gradient step for both networks,
@@ -163,9 +156,32 @@ def _build(cls, where: str, raw: Any, extra: dict | None = None):
     return cls(**values)
 
 
-def _positive(where: str, value: float) -> None:
-    if value <= 0:
-        raise JobError(f"{where}: must be positive, got {value!r}")
+def _lookup(job: Job, path: str) -> Any:
+    value: Any = job
+    for part in path.split("."):
+        value = getattr(value, part)
+    return value
+
+
+def _check_rule(path: str, value: Any, rule: dict) -> None:
+    """`value` against its rule of job_schema.json; the message names the field and what is allowed."""
+    kind = rule["type"]
+    if kind == "integer" and not rule["min"] <= value <= rule["max"]:
+        raise JobError(f"{path}: {value!r} is out of range ({rule['min']} to {rule['max']})")
+    if kind == "real":
+        low, high = rule["min"], rule["max"]
+        above = value > low if rule["min_open"] else value >= low
+        below = math.isfinite(value) if high is None else (value < high if rule["max_open"] else value <= high)
+        if not (above and below):
+            raise JobError(f"{path}: {value!r} must be in {rule['interval']}")
+    if kind == "choice" and value not in rule["choices"]:
+        raise JobError(f"{path}: unknown {rule['noun']} {value!r} (known: {', '.join(rule['choices'])})")
+    if kind == "integer_list":
+        if not rule["min_len"] <= len(value) <= rule["max_len"]:
+            raise JobError(f"{path}: {len(value)} entries, out of range ({rule['min_len']} to {rule['max_len']})")
+        for entry in value:
+            if isinstance(entry, bool) or not isinstance(entry, int) or not rule["min"] <= entry <= rule["max"]:
+                raise JobError(f"{path}: an entry of {entry!r} is out of range ({rule['min']} to {rule['max']})")
 
 
 def upgrade(raw: dict) -> dict:
@@ -197,64 +213,18 @@ def parse(raw: dict, path: Path) -> Job:
     if not isinstance(raw, dict):
         raise JobError("job file: expected a JSON object")
     job = _build(Job, "", upgrade(raw), extra={"path": path})
-    if job.task not in TASKS:
-        raise JobError(f"task: unknown task {job.task!r} (known: {', '.join(TASKS)})")
-    if job.state_repr not in lo.REPRESENTATIONS:
+    for path, rule in RULES.items():
+        _check_rule(path, _lookup(job, path), rule)
+    if job.total_steps % job.algorithm.n_envs:
         raise JobError(
-            f"state_repr: unknown representation {job.state_repr!r} "
-            f"(known: {', '.join(lo.REPRESENTATIONS)})"
+            f"total_steps: {job.total_steps} env steps is not a multiple of algorithm.n_envs = {job.algorithm.n_envs}"
         )
-    if job.action_repr not in lo.ACTION_REPRESENTATIONS:
-        raise JobError(
-            f"action_repr: unknown representation {job.action_repr!r} "
-            f"(known: {', '.join(lo.ACTION_REPRESENTATIONS)})"
-        )
-    if job.algorithm.name not in ALGORITHMS:
-        raise JobError(f"algorithm.name: unknown algorithm {job.algorithm.name!r} (known: ddpg, td3)")
-    for where, value in [
-        ("total_steps", job.total_steps),
-        ("algorithm.n_envs", job.algorithm.n_envs),
-        ("algorithm.train_freq", job.algorithm.train_freq),
-        ("algorithm.batch_size", job.algorithm.batch_size),
-        ("algorithm.buffer_size", job.algorithm.buffer_size),
-        ("env.max_angle", job.env.max_angle),
-        ("env.episode_steps", job.env.episode_steps),
-        ("eval.every", job.eval.every),
-        ("eval.episodes", job.eval.episodes),
-    ]:
-        _positive(where, value)
-    for where, value, low, high, closed in [
-        ("env.max_angle", job.env.max_angle, 0.0, math.pi, "(0, π]"),
-        ("env.success_threshold", job.env.success_threshold, 0.0, math.pi, "(0, π]"),
-        ("algorithm.gamma", job.algorithm.gamma, 0.0, 1.0, "(0, 1)"),
-        ("algorithm.tau", job.algorithm.tau, 0.0, 1.0, "(0, 1]"),
-        ("algorithm.learning_rate", job.algorithm.learning_rate, 0.0, math.inf, "(0, ∞)"),
-    ]:
-        upper_ok = value < high if closed.endswith(")") else value <= high
-        if not (value > low and upper_ok):
-            raise JobError(f"{where}: {value!r} must be in {closed}")
-    if not 0.0 <= job.algorithm.noise_uniform_prob <= 1.0:
-        raise JobError(f"algorithm.noise_uniform_prob: {job.algorithm.noise_uniform_prob!r} must be in [0, 1]")
-    if job.algorithm.noise_sigma < 0:
-        raise JobError(f"algorithm.noise_sigma: {job.algorithm.noise_sigma!r} must be at least 0")
-    if job.checkpoint.every < 0:
-        raise JobError(f"checkpoint.every: must be 0 (off) or positive, got {job.checkpoint.every!r}")
-    for field, known in (
-        ("target_update", TARGET_UPDATES), ("actor_head", ACTOR_HEADS), ("update_precision", UPDATE_PRECISIONS),
-        ("network_inputs", NETWORK_INPUTS), ("minibatches", MINIBATCHES), ("noise_space", NOISE_SPACES),
-        ("warmup_actions", WARMUP_ACTIONS), ("her_future_start", HER_FUTURE_STARTS),
-    ):
-        value = getattr(job.algorithm, field)
-        if value not in known:
-            raise JobError(f"algorithm.{field}: unknown value {value!r} (known: {', '.join(known)})")
     if job.algorithm.train_freq % job.algorithm.n_envs:
         raise JobError(
             f"algorithm.train_freq: {job.algorithm.train_freq} env steps is not a multiple of "
             f"algorithm.n_envs = {job.algorithm.n_envs}"
         )
     alg = job.algorithm
-    if not 0.0 <= alg.expert_fraction <= 1.0:
-        raise JobError(f"algorithm.expert_fraction: {alg.expert_fraction} must be in [0, 1]")
     if alg.expert_fraction > 0 and job.task != "pickplace":
         raise JobError(f"algorithm.expert_fraction: {alg.expert_fraction}: task {job.task!r} has no scripted expert "
                        "(only pickplace has one); set it to 0")

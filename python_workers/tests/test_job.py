@@ -89,6 +89,13 @@ def test_a_valid_job_parses(tmp_path):
         ("algorithm.learning_rate", -1.0, "algorithm.learning_rate: -1.0 must be in .0, ∞."),
         ("algorithm.noise_uniform_prob", 1.5, "algorithm.noise_uniform_prob: 1.5 must be in .0, 1]"),
         ("env.success_threshold", -1.0, "env.success_threshold: -1.0 must be in .0, π]"),
+        # Ranges the worker had no copy of before lierl's schema became the one statement of them.
+        ("algorithm.her_n_sampled_goal", 5000, "algorithm.her_n_sampled_goal: 5000 is out of range .0 to 1000."),
+        ("algorithm.net_arch", [256, 0], "algorithm.net_arch: an entry of 0 is out of range .1 to 1048576."),
+        ("env.tangent_scale", -1.0, "env.tangent_scale: -1.0 must be in .0, ∞."),
+        ("algorithm.grad_clip_norm", -0.5, "algorithm.grad_clip_norm: -0.5 must be in .0, ∞. .0 disables the clip."),
+        ("seed", 2**32, "seed: 4294967296 is out of range .0 to 4294967295."),
+        ("total_steps", 200_016, "total_steps: 200016 env steps is not a multiple of algorithm.n_envs = 32"),
     ],
 )
 def test_bad_fields_are_named(tmp_path, path, value, message):

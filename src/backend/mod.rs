@@ -78,6 +78,15 @@ pub trait Backend {
     /// The jobs of `results` this backend holds now, queued or running: they are followed, not
     /// handed over again. By job id.
     fn held(&self, results: &Path) -> Result<BTreeMap<String, TaskState>>;
+    /// How the jobs of `results` that left this backend unfinished ended, by job id, where the
+    /// backend keeps that record (Slurm's accounting); None where it keeps none.
+    fn ended(&self, _results: &Path) -> Option<BTreeMap<String, String>> {
+        None
+    }
+    /// What `lierl status` says its queue information rests on (None: the files alone).
+    fn status_note(&self, _ended_known: bool) -> Option<String> {
+        None
+    }
     /// Hand `jobs` over (their directories are prepared). Events about them go to `events` as they
     /// happen; returns lines saying what was done (e.g. the arrays submitted).
     fn submit(&mut self, grid: &Grid, jobs: Vec<Job>, launch: &Launch, events: &Events) -> Result<Vec<String>>;

@@ -428,6 +428,18 @@ impl Backend for Slurm {
             .collect())
     }
 
+    fn ended(&self, results: &Path) -> Option<BTreeMap<String, String>> {
+        ended(results)
+    }
+
+    fn status_note(&self, ended_known: bool) -> Option<String> {
+        Some(if ended_known {
+            "Slurm: squeue and sacct".to_string()
+        } else {
+            "Slurm: squeue (sacct has no accounting here; ended tasks are read from the results directory)".to_string()
+        })
+    }
+
     fn follows_by_default(&self) -> bool {
         false
     }
