@@ -345,6 +345,58 @@ pub mod calibrate {
     use super::{update_work_per_sample, updates, CostShape};
     use crate::job::Job;
 
+    /// `plan --calibrate`: the short runs of [`jobs`] on one local worker of `cores` cores, in a
+    /// temporary results directory (removed after), and the lines of the estimate they give for
+    /// `todo` on `workers` workers.
+    pub async fn measure(grid: &crate::grid::Grid, todo: &[&Job], cores: usize, workers: usize) -> anyhow::Result<Vec<String>> {
+        use crate::backend::{self, local::Local, Launch};
+        use super::human;
+        let jobs = jobs(todo);
+        let dir = std::env::temp_dir().join(format!("lierl-calibrate-{}", std::process::id()));
+        let _ = std::fs::remove_dir_all(&dir);
+        std::fs::create_dir_all(&dir).map_err(|e| anyhow::anyhow!("creating {}: {e}", dir.display()))?;
+        let mut short = grid.clone();
+        short.results = dir.clone();
+        let options = backend::Options { cores_per_worker: cores, workers: Some(1), ..Default::default() };
+        eprintln!("calibrating: {} short run(s), one per kind of job (task, action, algorithm, precision, batch)…", jobs.len());
+        let launch = Launch { command: backend::worker_command(grid, None), provenance: crate::store::Provenance::here() };
+        let start = std::time::Instant::now();
+        let outcomes = backend::follow_to_end(&mut Local::new(&options), &short, Vec::new(), jobs.clone(), &launch).await;
+        let seconds = start.elapsed().as_secs_f64();
+        let outcomes = match outcomes {
+            Ok(Ok(outcomes)) => outcomes,
+            Ok(Err(stopped)) => {
+                let _ = std::fs::remove_dir_all(&dir);
+                anyhow::bail!("calibration stopped: {}", stopped.message)
+            }
+            Err(e) => {
+                let _ = std::fs::remove_dir_all(&dir);
+                return Err(e);
+            }
+        };
+        for outcome in outcomes.iter().filter(|o| o.failure.is_some()) {
+            let f = outcome.failure.as_ref().expect("failed");
+            eprintln!("calibration run {} failed: {}\n{}", outcome.job.key(), f.exit, f.stderr_tail);
+        }
+        let rates = rates(&jobs, &dir);
+        let _ = std::fs::remove_dir_all(&dir);
+        let predicted: Vec<Option<f64>> = todo.iter().map(|j| self::seconds(j, &rates)).collect();
+        let total: f64 = predicted.iter().flatten().sum();
+        let missing = predicted.iter().filter(|p| p.is_none()).count();
+        let mut lines = vec![format!(
+            "  calibrated estimate: {} of worker time, {} on {workers} worker(s) of {cores} core(s) — from {} short run(s) \
+             on this machine ({:.0} s in all); worker start-up (a few seconds per job) not included",
+            human(total),
+            human(total / workers.max(1) as f64),
+            rates.len(),
+            seconds
+        )];
+        if missing > 0 {
+            lines.push(format!("  ({missing} job(s) of a kind whose calibration run failed are not in it)"));
+        }
+        Ok(lines)
+    }
+
     /// The kind of a job, as far as its cost per unit of work goes.
     pub fn kind(job: &Job) -> (String, String, String, String, u64) {
         let a = &job.algorithm;

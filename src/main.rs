@@ -238,19 +238,6 @@ fn classify_or_set_aside(grid: &Grid, set_aside: bool) -> Result<Vec<(Job, JobSt
     Err(BadInput(anyhow::anyhow!("{n} job(s) cannot be run:\n  {}\n({})", shown.join("\n  "), hint.join("; "))))
 }
 
-fn python(explicit: Option<PathBuf>) -> PathBuf {
-    if let Some(p) = explicit.or_else(|| std::env::var_os("LIERL_PYTHON").map(PathBuf::from)) {
-        return p;
-    }
-    let local = PathBuf::from(".venv/bin/python");
-    if local.exists() {
-        return local;
-    }
-    if let Some(venv) = std::env::var_os("VIRTUAL_ENV") {
-        return PathBuf::from(venv).join("bin/python");
-    }
-    PathBuf::from("python3")
-}
 
 fn counts(states: &[(Job, JobState)]) -> (usize, usize, usize) {
     let done = states.iter().filter(|(_, s)| matches!(s, JobState::Done)).count();
@@ -264,66 +251,6 @@ fn state_name(state: &JobState) -> String {
         JobState::Partial { failure: Some(f) } => format!("failed ({})", f.exit),
         JobState::Partial { failure: None } => "partial".to_string(),
         JobState::New => "new".to_string(),
-    }
-}
-
-/// `plan --calibrate`: the short runs of `estimate::calibrate` on one local worker of `cores`
-/// cores, in a temporary results directory, and the estimate they give.
-fn calibrate(grid: &Grid, todo: &[&Job], cores: usize, workers: usize) -> Result<(), BadInput> {
-    use lierl::estimate::{calibrate as cal, human};
-    let jobs = cal::jobs(todo);
-    let dir = std::env::temp_dir().join(format!("lierl-calibrate-{}", std::process::id()));
-    let _ = std::fs::remove_dir_all(&dir);
-    std::fs::create_dir_all(&dir).map_err(|e| BadInput(anyhow::anyhow!("creating {}: {e}", dir.display())))?;
-    let mut short = grid.clone();
-    short.results = dir.clone();
-    let options = backend::Options { cores_per_worker: cores, workers: Some(1), ..Default::default() };
-    eprintln!(
-        "calibrating: {} short run(s) ({} kind(s) of job: task, action, algorithm, precision, batch)…",
-        jobs.len(),
-        jobs.len()
-    );
-    let launch = Launch { command: worker_command(grid, None), provenance: store::Provenance::here() };
-    let start = std::time::Instant::now();
-    let outcomes = runtime()?
-        .block_on(backend::follow_to_end(&mut local::Local::new(&options), &short, Vec::new(), jobs.clone(), &launch))
-        .map_err(BadInput)?;
-    let seconds = start.elapsed().as_secs_f64();
-    let outcomes = match outcomes {
-        Ok(outcomes) => outcomes,
-        Err(stopped) => {
-            let _ = std::fs::remove_dir_all(&dir);
-            return Err(BadInput(anyhow::anyhow!("calibration stopped: {}", stopped.message)));
-        }
-    };
-    for outcome in outcomes.iter().filter(|o| o.failure.is_some()) {
-        let f = outcome.failure.as_ref().expect("failed");
-        eprintln!("calibration run {} failed: {}\n{}", outcome.job.key(), f.exit, f.stderr_tail);
-    }
-    let rates = cal::rates(&jobs, &dir);
-    let _ = std::fs::remove_dir_all(&dir);
-    let predicted: Vec<Option<f64>> = todo.iter().map(|j| cal::seconds(j, &rates)).collect();
-    let total: f64 = predicted.iter().flatten().sum();
-    let missing = predicted.iter().filter(|p| p.is_none()).count();
-    println!(
-        "  calibrated estimate: {} of worker time, {} on {workers} worker(s) of {cores} core(s) — from {} short run(s) \
-         on this machine ({:.0} s in all); worker start-up (a few seconds per job) not included",
-        human(total),
-        human(total / workers.max(1) as f64),
-        rates.len(),
-        seconds
-    );
-    if missing > 0 {
-        println!("  ({missing} job(s) of a kind whose calibration run failed are not in it)");
-    }
-    Ok(())
-}
-
-/// The worker's argv prefix: the grid's `[worker] command`, else this checkout's worker module.
-fn worker_command(grid: &Grid, explicit_python: Option<PathBuf>) -> Vec<String> {
-    match &grid.worker.command {
-        Some(c) if !c.is_empty() => c.clone(),
-        _ => vec![python(explicit_python).to_string_lossy().into_owned(), "-m".into(), "lierl_worker".into(), "run".into()],
     }
 }
 
@@ -393,7 +320,12 @@ fn plan(args: PlanArgs) -> Result<ExitCode, BadInput> {
     }
     if args.calibrate && !todo.is_empty() {
         let workers = local::core_slots(&local::available_cores(), args.cores_per_worker, args.workers).len();
-        calibrate(&grid, &todo, args.cores_per_worker, workers.min(todo.len()))?;
+        let lines = runtime()?
+            .block_on(lierl::estimate::calibrate::measure(&grid, &todo, args.cores_per_worker, workers.min(todo.len())))
+            .map_err(BadInput)?;
+        for line in lines {
+            println!("{line}");
+        }
     }
     // The prior (made without this sweep's jobs) against what this sweep's finished jobs took: how far
     // to trust it on the next grid.
@@ -437,45 +369,7 @@ fn status(args: StatusArgs) -> Result<ExitCode, BadInput> {
         println!("{}", serde_json::to_string_pretty(&sweeps).expect("serialises"));
         return Ok(ExitCode::SUCCESS);
     }
-    for sweep in &sweeps {
-        let running = match &sweep.locked_by {
-            Some(h) => format!("; `lierl run` is running (pid {} on {}, since {})", h.pid, h.host, h.since),
-            None => String::new(),
-        };
-        let pending = if sweep.pending > 0 { format!(", {} pending", sweep.pending) } else { String::new() };
-        println!(
-            "sweep {} in {}: {} done, {} running{pending}, {} failed, {} interrupted{running}",
-            sweep.name, sweep.results.display(), sweep.done, sweep.running, sweep.failed, sweep.interrupted
-        );
-        if let Some(note) = &sweep.slurm_note {
-            println!("  ({note})");
-        }
-        for job in &sweep.jobs {
-            match job.state {
-                lierl::status::State::Running | lierl::status::State::Pending if job.slurm.is_some() => {
-                    let t = job.slurm.as_ref().expect("slurm");
-                    let why = if t.reason != "None" { format!(" ({})", t.reason) } else { String::new() };
-                    let word = if job.state == lierl::status::State::Running { "running" } else { "pending" };
-                    println!("  {word:<12} {} [{}] Slurm task {} {}{why}", job.key, job.job_id, t.slurm_id, t.state);
-                }
-                lierl::status::State::Pending => println!("  pending      {} [{}]", job.key, job.job_id),
-                lierl::status::State::Running => {
-                    let r = job.running.as_ref().expect("running");
-                    println!("  running      {} [{}] pid {} on cores {:?} since {}", job.key, job.job_id, r.pid, r.cores, r.started);
-                }
-                lierl::status::State::Failed => {
-                    let f = job.failure.as_ref().expect("failed");
-                    let last = f.stderr_tail.lines().last().unwrap_or("");
-                    println!("  failed       {} [{}]: {} after {} attempt(s): {last}", job.key, job.job_id, f.exit, f.attempts);
-                }
-                lierl::status::State::Interrupted => match &job.slurm_end {
-                    Some(end) => println!("  interrupted  {} [{}]: its Slurm task ended {end}; `lierl run` resubmits it", job.key, job.job_id),
-                    None => println!("  interrupted  {} [{}]", job.key, job.job_id),
-                },
-                lierl::status::State::Done => {}
-            }
-        }
-    }
+    print!("{}", lierl::status::describe(&sweeps));
     Ok(ExitCode::SUCCESS)
 }
 
@@ -495,7 +389,7 @@ async fn run(args: RunArgs) -> Result<ExitCode, BadInput> {
         return Err(BadInput(anyhow::anyhow!("--wait is for --backend slurm (the {name} backend always waits)")));
     }
     // Held until this function returns; a second `lierl run` on the same results is refused.
-    let _lock = store::lock(&grid.results).map_err(|e| BadInput(anyhow::anyhow!(e)))?;
+    let _lock = store::lock(&grid.results).map_err(|e| BadInput(e.into()))?;
     let states = classify_or_set_aside(&grid, args.set_aside_changed)?;
     let (done, partial, new) = counts(&states);
     let todo: Vec<Job> = states.into_iter().filter(|(_, s)| !matches!(s, JobState::Done)).map(|(j, _)| j).collect();
@@ -508,7 +402,7 @@ async fn run(args: RunArgs) -> Result<ExitCode, BadInput> {
         eprintln!("lierl: warning: {problem} (recorded in each job's provenance.json)");
     }
     store::write_sweep(&grid, &provenance).map_err(|e| BadInput(e.into()))?;
-    let launch = Launch { command: worker_command(&grid, args.python.clone()), provenance };
+    let launch = Launch { command: backend::worker_command(&grid, args.python.clone()), provenance };
     match backend::run(backend.as_mut(), &grid, todo, &launch, args.wait).await.map_err(BadInput)? {
         Ended::AllFinished | Ended::HandedOver => Ok(ExitCode::SUCCESS),
         Ended::SomeFailed => Ok(ExitCode::from(1)),

@@ -118,3 +118,51 @@ pub fn sweep_status(name: &str, results: &Path) -> std::io::Result<SweepStatus> 
         jobs,
     })
 }
+
+/// What `lierl status` prints for `sweeps`: a line per sweep, then one per job that is not done.
+pub fn describe(sweeps: &[SweepStatus]) -> String {
+    use std::fmt::Write;
+    let mut out = String::new();
+    for sweep in sweeps {
+        let running = match &sweep.locked_by {
+            Some(h) => format!("; `lierl run` is running (pid {} on {}, since {})", h.pid, h.host, h.since),
+            None => String::new(),
+        };
+        let pending = if sweep.pending > 0 { format!(", {} pending", sweep.pending) } else { String::new() };
+        writeln!(out, 
+            "sweep {} in {}: {} done, {} running{pending}, {} failed, {} interrupted{running}",
+            sweep.name, sweep.results.display(), sweep.done, sweep.running, sweep.failed, sweep.interrupted
+        )
+        .unwrap();
+        if let Some(note) = &sweep.slurm_note {
+            writeln!(out, "  ({note})").unwrap();
+        }
+        for job in &sweep.jobs {
+            match job.state {
+                State::Running | State::Pending if job.slurm.is_some() => {
+                    let t = job.slurm.as_ref().expect("slurm");
+                    let why = if t.reason != "None" { format!(" ({})", t.reason) } else { String::new() };
+                    let word = if job.state == State::Running { "running" } else { "pending" };
+                    writeln!(out, "  {word:<12} {} [{}] Slurm task {} {}{why}", job.key, job.job_id, t.slurm_id, t.state).unwrap();
+                }
+                State::Pending => writeln!(out, "  pending      {} [{}]", job.key, job.job_id).unwrap(),
+                State::Running => {
+                    let r = job.running.as_ref().expect("running");
+                    writeln!(out, "  running      {} [{}] pid {} on cores {:?} since {}", job.key, job.job_id, r.pid, r.cores, r.started).unwrap();
+                }
+                State::Failed => {
+                    let f = job.failure.as_ref().expect("failed");
+                    let last = f.stderr_tail.lines().last().unwrap_or("");
+                    writeln!(out, "  failed       {} [{}]: {} after {} attempt(s): {last}", job.key, job.job_id, f.exit, f.attempts).unwrap();
+                }
+                State::Interrupted => match &job.slurm_end {
+                    Some(end) => writeln!(out, "  interrupted  {} [{}]: its Slurm task ended {end}; `lierl run` resubmits it", job.key, job.job_id).unwrap(),
+                    None => writeln!(out, "  interrupted  {} [{}]", job.key, job.job_id).unwrap(),
+                },
+                State::Done => {}
+            }
+        }
+    }
+
+    out
+}

@@ -37,6 +37,8 @@ pub enum StoreError {
     Conflict { dir: PathBuf, found: String, expected: String, why: String },
     #[error("{path} is not a valid job file: {message}")]
     Corrupt { path: PathBuf, message: String },
+    #[error("{0}")]
+    Locked(String),
 }
 
 fn io_err(path: &Path) -> impl FnOnce(io::Error) -> StoreError + '_ {
@@ -570,10 +572,10 @@ pub fn hostname() -> String {
 }
 
 /// Take the results directory's lock, or say who holds it.
-pub fn lock(results: &Path) -> Result<SweepLock, String> {
+pub fn lock(results: &Path) -> Result<SweepLock, StoreError> {
     use std::io::{Seek, Write};
     use std::os::fd::AsRawFd;
-    fs::create_dir_all(results).map_err(|e| format!("{}: {e}", results.display()))?;
+    fs::create_dir_all(results).map_err(io_err(results))?;
     let path = results.join(LOCK_FILE);
     let mut file = fs::OpenOptions::new()
         .read(true)
@@ -581,17 +583,17 @@ pub fn lock(results: &Path) -> Result<SweepLock, String> {
         .create(true)
         .truncate(false)
         .open(&path)
-        .map_err(|e| format!("{}: {e}", path.display()))?;
+        .map_err(io_err(&path))?;
     // SAFETY: flock on a file descriptor we own.
     if unsafe { libc::flock(file.as_raw_fd(), libc::LOCK_EX | libc::LOCK_NB) } != 0 {
         let holder: Option<LockHolder> = fs::read_to_string(&path).ok().and_then(|t| serde_json::from_str(&t).ok());
-        return Err(match holder {
+        return Err(StoreError::Locked(match holder {
             Some(h) => format!(
                 "another `lierl run` (pid {} on {}, since {}) is running this sweep in {}; wait for it, or stop it and run again",
                 h.pid, h.host, h.since, results.display()
             ),
             None => format!("another `lierl run` is running this sweep in {}", results.display()),
-        });
+        }));
     }
     let holder = LockHolder { pid: std::process::id(), host: hostname(), since: now() };
     let _ = file.set_len(0);

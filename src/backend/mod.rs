@@ -18,7 +18,7 @@ pub mod slurm;
 
 use std::collections::{BTreeMap, HashMap};
 use std::future::Future;
-use std::path::Path;
+use std::path::{Path, PathBuf};
 use std::pin::Pin;
 
 use anyhow::Result;
@@ -117,6 +117,30 @@ pub struct Options {
     pub retries: u32,
     pub fail_fast: bool,
     pub timeout: Option<std::time::Duration>,
+}
+
+/// The worker's interpreter: `explicit` (`--python`), else $LIERL_PYTHON, ./.venv/bin/python,
+/// $VIRTUAL_ENV's, python3.
+pub fn python(explicit: Option<PathBuf>) -> PathBuf {
+    if let Some(p) = explicit.or_else(|| std::env::var_os("LIERL_PYTHON").map(PathBuf::from)) {
+        return p;
+    }
+    let local = PathBuf::from(".venv/bin/python");
+    if local.exists() {
+        return local;
+    }
+    if let Some(venv) = std::env::var_os("VIRTUAL_ENV") {
+        return PathBuf::from(venv).join("bin/python");
+    }
+    PathBuf::from("python3")
+}
+
+/// The worker's argv prefix: the grid's `[worker] command`, else this checkout's worker module.
+pub fn worker_command(grid: &Grid, explicit_python: Option<PathBuf>) -> Vec<String> {
+    match &grid.worker.command {
+        Some(c) if !c.is_empty() => c.clone(),
+        _ => vec![python(explicit_python).to_string_lossy().into_owned(), "-m".into(), "lierl_worker".into(), "run".into()],
+    }
 }
 
 /// The backend called `name` (one of [`NAMES`]).
