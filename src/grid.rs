@@ -82,37 +82,11 @@ pub struct Include {
     pub action_repr: String,
 }
 
-#[derive(Debug, Clone, Default, Deserialize, Serialize)]
-#[serde(deny_unknown_fields)]
-pub struct AlgorithmOverrides {
-    pub name: Option<String>,
-    pub n_envs: Option<u64>,
-    pub train_freq: Option<u64>,
-    pub gradient_steps: Option<u64>,
-    pub learning_starts: Option<u64>,
-    pub batch_size: Option<u64>,
-    pub learning_rate: Option<f64>,
-    pub tau: Option<f64>,
-    pub gamma: Option<f64>,
-    pub net_arch: Option<Vec<u64>>,
-    pub buffer_size: Option<u64>,
-    pub her_n_sampled_goal: Option<u64>,
-    pub noise_sigma: Option<f64>,
-    pub noise_uniform_prob: Option<f64>,
-    pub td_target_clamp: Option<bool>,
-    pub grad_clip_norm: Option<f64>,
-    pub target_update: Option<String>,
-    pub actor_head: Option<String>,
-    pub update_precision: Option<String>,
-    pub expert_fraction: Option<f64>,
-    pub network_inputs: Option<String>,
-    pub minibatches: Option<String>,
-    pub noise_space: Option<String>,
-    pub warmup_actions: Option<String>,
-    pub her_future_start: Option<String>,
-    pub device: Option<String>,
-}
-
+/// A table of settings in a grid file (`[algorithm]`, `[env]`, `[eval]`, `[checkpoint]`, at the top
+/// level or in a `[[tasks]]` entry): keys of the job file's table of the same name. A job's table is
+/// the paper's defaults for its task with the grid's top-level table over them, then the task's
+/// (`layered`); the job's own types say what a key may hold, so no field is declared twice.
+pub type Settings = toml::Table;
 /// The tangent action's scale: a number, or one of the authors' names for their two variants.
 #[derive(Debug, Clone, Deserialize, Serialize)]
 #[serde(untagged, expecting = "a number, or \"rel\" (π/√3) or \"rel_scale\" (0.1π)")]
@@ -140,30 +114,6 @@ impl TangentScale {
     }
 }
 
-#[derive(Debug, Clone, Default, Deserialize, Serialize)]
-#[serde(deny_unknown_fields)]
-pub struct EnvOverrides {
-    pub max_angle: Option<f64>,
-    pub success_threshold: Option<f64>,
-    pub episode_steps: Option<u64>,
-    pub tangent_scale: Option<TangentScale>,
-}
-
-#[derive(Debug, Clone, Default, Deserialize, Serialize)]
-#[serde(deny_unknown_fields)]
-pub struct EvalOverrides {
-    pub every: Option<u64>,
-    pub episodes: Option<u64>,
-    pub at_start: Option<bool>,
-    pub after_training: Option<bool>,
-}
-
-#[derive(Debug, Clone, Default, Deserialize, Serialize)]
-#[serde(deny_unknown_fields)]
-pub struct CheckpointOverrides {
-    pub every: Option<u64>,
-}
-
 /// Env steps between checkpoints: at the paper's settings a killed run loses a few minutes.
 pub const DEFAULT_CHECKPOINT_EVERY: u64 = 32_000;
 
@@ -177,13 +127,13 @@ pub struct TaskSpec {
     pub seeds: Option<Seeds>,
     pub pairs: Option<Pairs>,
     #[serde(default)]
-    pub algorithm: AlgorithmOverrides,
+    pub algorithm: Settings,
     #[serde(default)]
-    pub env: EnvOverrides,
+    pub env: Settings,
     #[serde(default)]
-    pub eval: EvalOverrides,
+    pub eval: Settings,
     #[serde(default)]
-    pub checkpoint: CheckpointOverrides,
+    pub checkpoint: Settings,
 }
 
 /// How jobs are launched; not part of any job's identity.
@@ -229,13 +179,13 @@ pub struct GridFile {
     pub seeds: Option<Seeds>,
     pub pairs: Option<Pairs>,
     #[serde(default)]
-    pub algorithm: AlgorithmOverrides,
+    pub algorithm: Settings,
     #[serde(default)]
-    pub env: EnvOverrides,
+    pub env: Settings,
     #[serde(default)]
-    pub eval: EvalOverrides,
+    pub eval: Settings,
     #[serde(default)]
-    pub checkpoint: CheckpointOverrides,
+    pub checkpoint: Settings,
     #[serde(default)]
     pub worker: WorkerSpec,
     #[serde(default)]
@@ -389,29 +339,36 @@ fn locate_in_array(source: &str, array: &str, k: usize, message: String) -> Stri
     }
 }
 
-macro_rules! apply {
-    ($target:expr, $over:expr, [$($field:ident),*]) => {
-        $( if let Some(v) = &$over.$field { $target.$field = v.clone(); } )*
-    };
-}
-
-fn apply_algorithm(a: &mut Algorithm, o: &AlgorithmOverrides) {
-    apply!(a, o, [name, n_envs, train_freq, gradient_steps, learning_starts, batch_size, learning_rate,
-        tau, gamma, net_arch, buffer_size, her_n_sampled_goal, noise_sigma, noise_uniform_prob,
-        td_target_clamp, grad_clip_norm, target_update, actor_head, update_precision, expert_fraction,
-        network_inputs, minibatches, noise_space, warmup_actions, her_future_start, device]);
-}
-
-fn apply_env(e: &mut Env, o: &EnvOverrides) -> Result<(), String> {
-    apply!(e, o, [max_angle, success_threshold, episode_steps]);
-    if let Some(scale) = &o.tangent_scale {
-        e.tangent_scale = scale.value()?;
+/// `defaults` with each layer's keys put over it in turn: the job's table `table` (algorithm, env,
+/// eval, checkpoint). A key the job's table has not, or a value of the wrong type, is named
+/// (`table.key: …`), so that the grid's error can point at it.
+fn layered<T: Serialize + serde::de::DeserializeOwned>(table: &str, defaults: &T, layers: &[&Settings]) -> Result<T, String> {
+    let mut merged = toml::Table::try_from(defaults).map_err(|e| format!("{table}: {e}"))?;
+    for layer in layers {
+        for (key, value) in layer.iter() {
+            if !merged.contains_key(key) {
+                let known: Vec<&str> = merged.keys().map(String::as_str).collect();
+                return Err(format!("{table}.{key}: unknown setting (known: {})", known.join(", ")));
+            }
+            let value = normalise(table, key, value)?;
+            let mut one = merged.clone();
+            one.insert(key.clone(), value.clone());
+            if let Err(e) = toml::Value::Table(one).try_into::<T>() {
+                return Err(format!("{table}.{key}: {}", e.message().trim()));
+            }
+            merged.insert(key.clone(), value);
+        }
     }
-    Ok(())
+    toml::Value::Table(merged).try_into::<T>().map_err(|e| format!("{table}: {}", e.message().trim()))
 }
 
-fn apply_eval(e: &mut Eval, o: &EvalOverrides) {
-    apply!(e, o, [every, episodes, at_start, after_training]);
+/// The grid's spelling of a value as the job file's: the tangent scale's names ("rel", "rel_scale")
+/// as their numbers, and a whole number where a real one is meant.
+fn normalise(table: &str, key: &str, value: &toml::Value) -> Result<toml::Value, String> {
+    Ok(match (table, key, value) {
+        ("env", "tangent_scale", toml::Value::String(name)) => toml::Value::Float(TangentScale::Named(name.clone()).value()?),
+        _ => value.clone(),
+    })
 }
 
 fn expand_names(field: &str, names: &Names, known: &[&str]) -> Result<Vec<String>, String> {
@@ -555,21 +512,19 @@ impl Grid {
             if !TASKS.contains(&task.name.as_str()) {
                 return Err(at(format!("unknown task (known: {})", TASKS.join(", "))));
             }
-            let (default_steps, mut algorithm, mut env, mut eval) = task_defaults(&task.name);
+            let (default_steps, mut algorithm, env, eval) = task_defaults(&task.name);
             let total_steps = task.total_steps.unwrap_or(default_steps);
+            // Checked before it sizes the replay buffer below.
+            crate::schema::check_one("total_steps", &crate::schema::Value::Integer(total_steps)).map_err(at)?;
             algorithm.buffer_size = total_steps;
-            apply_algorithm(&mut algorithm, &file.algorithm);
-            apply_algorithm(&mut algorithm, &task.algorithm);
-            apply_env(&mut env, &file.env).map_err(at)?;
-            apply_env(&mut env, &task.env).map_err(at)?;
-            apply_eval(&mut eval, &file.eval);
-            apply_eval(&mut eval, &task.eval);
-            if file.algorithm.learning_starts.is_none() && task.algorithm.learning_starts.is_none() {
+            let mut algorithm: Algorithm = layered("algorithm", &algorithm, &[&file.algorithm, &task.algorithm]).map_err(at)?;
+            let env: Env = layered("env", &env, &[&file.env, &task.env]).map_err(at)?;
+            let eval: Eval = layered("eval", &eval, &[&file.eval, &task.eval]).map_err(at)?;
+            if !file.algorithm.contains_key("learning_starts") && !task.algorithm.contains_key("learning_starts") {
                 algorithm.learning_starts = default_learning_starts(&algorithm, &env);
             }
-            let checkpoint = Checkpoint {
-                every: task.checkpoint.every.or(file.checkpoint.every).unwrap_or(DEFAULT_CHECKPOINT_EVERY),
-            };
+            let checkpoint: Checkpoint = layered("checkpoint", &Checkpoint { every: DEFAULT_CHECKPOINT_EVERY }, &[&file.checkpoint, &task.checkpoint])
+                .map_err(at)?;
             let states = task.state_reprs.as_ref().or(file.state_reprs.as_ref())
                 .ok_or_else(|| at("state_reprs: missing (a list of names, or \"all\")".into()))?;
             let actions = task.action_reprs.as_ref().or(file.action_reprs.as_ref())
@@ -911,7 +866,8 @@ mod tests {
         };
         assert!(err("env", "episode_steps = 1000000000000000000").contains("env.episode_steps = 1000000000000000000 is out of range (1 to 100000000)"));
         assert!(err("algorithm", "n_envs = 1048576").contains("algorithm.n_envs = 1048576 is out of range"));
-        assert!(err("algorithm", "batch_size = 18446744073709551615").contains("algorithm.batch_size"));
+        let huge = err("algorithm", "batch_size = 18446744073709551615");
+        assert!(huge.contains("line 5, column 14") && huge.contains("batch_size = 18446744073709551615") && huge.contains("too large"), "{huge}");
         assert!(err("algorithm", "learning_starts = 10000000000000").contains("algorithm.learning_starts = 10000000000000 is out of range (0 to 1000000000000)"));
         assert!(err("", "seeds = 9223372036854775807").contains("at most 100000 seeds per task"));
         assert!(err("", "seeds = [4294967296]").contains("seed 4294967296 is out of range (0 to 4294967295"));

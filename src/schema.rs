@@ -229,6 +229,12 @@ impl Rule {
     }
 }
 
+/// Check one value against the rule of the field at `path`.
+pub fn check_one(path: &str, value: &Value) -> Result<(), String> {
+    let field = fields().into_iter().find(|f| f.path == path).unwrap_or_else(|| panic!("no schema field {path}"));
+    field.rule.check(path, value)
+}
+
 /// Check every field of `job` against the schema; the first that fails is named.
 pub fn check(job: &Job) -> Result<(), String> {
     for field in fields() {
