@@ -402,3 +402,29 @@ fn compare_refuses_unknown_sweeps_and_sweeps_without_common_cells() {
     assert_eq!(out.status.code(), Some(2), "{}", stderr(&out));
     assert!(stderr(&out).contains("no cell"), "{}", stderr(&out));
 }
+
+/// The paper's metrics are the report's, from the evaluations: the average success over every row of
+/// eval.csv and the last row's success and reward — not the worker's own copies in summary.csv.
+#[test]
+fn the_papers_metrics_are_computed_from_the_evaluations() {
+    let (dir, results) = sweep("metrics", SMALL);
+    let job = results.join("direct/quat/tangent/seed-0");
+    let evals = read_csv(&job.join("eval.csv"));
+    let summary = job.join("summary.csv");
+    let text = std::fs::read_to_string(&summary).unwrap();
+    let header: Vec<&str> = text.lines().next().unwrap().split(',').collect();
+    let mut row: Vec<String> = text.lines().nth(1).unwrap().split(',').map(str::to_string).collect();
+    for column in ["final_success_rate", "final_mean_reward"] {
+        row[header.iter().position(|h| *h == column).unwrap()] = "0.123".into();
+    }
+    std::fs::write(&summary, format!("{}\n{}\n", header.join(","), row.join(","))).unwrap();
+    let figures = dir.path().join("figures");
+    assert!(report(&results, &figures, &[]).status.success());
+    let jobs = read_csv(&figures.join("metrics/jobs.csv"));
+    let reported = find(&jobs, &[("state_repr", "quat"), ("action_repr", "tangent"), ("seed", "0")]);
+    let last = evals.last().unwrap();
+    assert_eq!(num(reported, "final_success_rate"), num(last, "success_rate"));
+    assert_eq!(num(reported, "final_mean_reward"), num(last, "mean_reward"));
+    let mean = evals.iter().map(|r| num(r, "success_rate")).sum::<f64>() / evals.len() as f64;
+    assert!((num(reported, "avg_success_rate") - mean).abs() < 1e-12);
+}

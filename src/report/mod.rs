@@ -232,38 +232,61 @@ pub fn scan_jobs(sweep_dir: &Path) -> Result<JobScan> {
 }
 
 /// One row per finished job: the grid columns, SPEC §5's metrics and the time split.
+///
+/// The paper's three metrics are defined here, from the job's evaluations (eval.csv, a row per
+/// evaluation in the order they ran): the average success rate over all evaluations, and the
+/// success rate and reward per step of the last one (the final policy). The worker's summary.csv
+/// supplies the rest (the time split, the run's facts); its own `final_*` copies are not read.
 pub fn jobs_table(dirs: &[PathBuf]) -> Result<Option<DataFrame>> {
     if dirs.is_empty() {
         return Ok(None);
     }
     let summary_paths: Vec<PathBuf> = dirs.iter().map(|d| d.join("summary.csv")).collect();
     let summaries = scan_csvs(&summary_paths)?;
-    // The average success over a job's evaluations, summed in the order of its eval.csv: a parallel
-    // group-by would sum in an order that depends on the thread split and differ in the last digit
-    // from one run to the next (the committed figures must regenerate byte for byte).
+    // Summed in the order of each eval.csv: a parallel group-by would sum in an order that depends
+    // on the thread split and differ in the last digit from one run to the next (the committed
+    // figures must regenerate byte for byte).
     let evals = eval_scan(dirs)?
-        .select([col("job_id"), col("success_rate")])
+        .select([col("job_id"), col("success_rate"), col("mean_reward")])
         .collect()
         .map_err(|e| name_bad_file(e, &eval_paths(dirs)))?;
-    let (ids, rates) = (column_strings(&evals, "job_id")?, column_f64(&evals, "success_rate")?);
-    let mut sums: Vec<(String, f64, usize)> = Vec::new();
-    let mut index: HashMap<String, usize> = HashMap::new();
-    for (id, rate) in ids.into_iter().zip(rates) {
-        let Some(rate) = rate else { continue };
-        let k = *index.entry(id.clone()).or_insert_with(|| {
-            sums.push((id, 0.0, 0));
-            sums.len() - 1
-        });
-        sums[k].1 += rate;
-        sums[k].2 += 1;
+    let (ids, rates, rewards) = (column_strings(&evals, "job_id")?, column_f64(&evals, "success_rate")?, column_f64(&evals, "mean_reward")?);
+    struct Metrics {
+        id: String,
+        sum: f64,
+        n: usize,
+        last_rate: Option<f64>,
+        last_reward: Option<f64>,
     }
-    let average = DataFrame::new_infer_height(vec![
-        Column::new("job_id".into(), sums.iter().map(|s| s.0.clone()).collect::<Vec<_>>()),
-        Column::new("avg_success_rate".into(), sums.iter().map(|s| s.1 / s.2 as f64).collect::<Vec<_>>()),
+    let mut per_job: Vec<Metrics> = Vec::new();
+    let mut index: HashMap<String, usize> = HashMap::new();
+    for ((id, rate), reward) in ids.into_iter().zip(rates).zip(rewards) {
+        let k = *index.entry(id.clone()).or_insert_with(|| {
+            per_job.push(Metrics { id, sum: 0.0, n: 0, last_rate: None, last_reward: None });
+            per_job.len() - 1
+        });
+        let m = &mut per_job[k];
+        if let Some(rate) = rate {
+            m.sum += rate;
+            m.n += 1;
+        }
+        (m.last_rate, m.last_reward) = (rate, reward);
+    }
+    let metrics = DataFrame::new_infer_height(vec![
+        Column::new("job_id".into(), per_job.iter().map(|m| m.id.clone()).collect::<Vec<_>>()),
+        Column::new("avg_success_rate".into(), per_job.iter().map(|m| (m.n > 0).then(|| m.sum / m.n as f64)).collect::<Vec<_>>()),
+        Column::new("eval_final_success_rate".into(), per_job.iter().map(|m| m.last_rate).collect::<Vec<_>>()),
+        Column::new("eval_final_mean_reward".into(), per_job.iter().map(|m| m.last_reward).collect::<Vec<_>>()),
     ])?
     .lazy();
     let jobs = summaries
-        .join(average, [col("job_id")], [col("job_id")], JoinArgs::new(JoinType::Left))
+        .join(metrics, [col("job_id")], [col("job_id")], JoinArgs::new(JoinType::Left))
+        // In place of the summary's copies (same position, so the table's columns keep their order).
+        .with_columns([
+            col("eval_final_success_rate").alias("final_success_rate"),
+            col("eval_final_mean_reward").alias("final_mean_reward"),
+        ])
+        .drop(cols(["eval_final_success_rate", "eval_final_mean_reward"]))
         .sort(["task", "state_repr", "action_repr", "seed"], SortMultipleOptions::default())
         .collect()
         .map_err(|e| name_bad_file(e, &[summary_paths, eval_paths(dirs)].concat()))?;
