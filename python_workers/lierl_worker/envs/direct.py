@@ -18,31 +18,12 @@ import lierl_orientation as lo
 import numpy as np
 from gymnasium import spaces
 
-from lierl_worker.envs.goal import BatchedGoalVecEnv, TaskParameters
+from lierl_worker.envs.goal import BatchedGoalVecEnv, TaskParameters, action_space, goal_space, observation_bound
 
 PAPER_MAX_ANGLE = 0.1 * math.pi
 PAPER_SUCCESS_THRESHOLD = 0.1  # rad, geodesic angle to the goal
 PAPER_EPISODE_STEPS = 50
 PAPER_TANGENT_SCALE = math.pi / math.sqrt(3.0)
-
-
-def observation_bound(state_repr: str) -> float:
-    """Per-component bound of the authors' observation encoding (tangent's norm is at most √3)."""
-    return math.sqrt(3.0) if state_repr == "tangent" else 1.0
-
-
-def goal_space(state_repr: str) -> spaces.Box:
-    bound = observation_bound(state_repr)
-    return spaces.Box(-bound, bound, shape=(lo.size(state_repr),), dtype=np.float32)
-
-
-def action_space(action_repr: str) -> spaces.Box:
-    """[-1, 1]^d, except quat_plus's w, which lives in [0, 1] (SPEC §2)."""
-    size = lo.action_size(action_repr)
-    low = -np.ones(size, dtype=np.float32)
-    if action_repr == "quat_plus":
-        low[3] = 0.0
-    return spaces.Box(low, np.ones(size, dtype=np.float32), dtype=np.float32)
 
 
 class DirectOrientationCore(TaskParameters):

@@ -1,5 +1,6 @@
-"""What every task's batched goal environment shares: the task parameters with their checks, and the
-SB3 `VecEnv` plumbing over a batched core (seeding, the per-env methods HER calls, attributes).
+"""What every task's batched goal environment shares: the task parameters with their checks, the
+orientation spaces (the rotation action box, the goal box in the observation encoding), and the SB3
+`VecEnv` plumbing over a batched core (seeding, the per-env methods HER calls, attributes).
 
 A task provides a core (n copies as arrays, with `compute_reward(achieved, desired)`, `seed`, and the
 parameters set by `TaskParameters.init_task`) and a VecEnv subclass of `BatchedGoalVecEnv` that
@@ -10,11 +11,33 @@ from __future__ import annotations
 
 from typing import Any
 
+import math
+
 import gymnasium as gym
 import numpy as np
+from gymnasium import spaces
 
 import lierl_orientation as lo
 from stable_baselines3.common.vec_env.base_vec_env import VecEnv
+
+
+def observation_bound(state_repr: str) -> float:
+    """Per-component bound of the authors' observation encoding (tangent's norm is at most √3)."""
+    return math.sqrt(3.0) if state_repr == "tangent" else 1.0
+
+
+def goal_space(state_repr: str) -> spaces.Box:
+    bound = observation_bound(state_repr)
+    return spaces.Box(-bound, bound, shape=(lo.size(state_repr),), dtype=np.float32)
+
+
+def action_space(action_repr: str) -> spaces.Box:
+    """[-1, 1]^d, except quat_plus's w, which lives in [0, 1] (SPEC §2)."""
+    size = lo.action_size(action_repr)
+    low = -np.ones(size, dtype=np.float32)
+    if action_repr == "quat_plus":
+        low[3] = 0.0
+    return spaces.Box(low, np.ones(size, dtype=np.float32), dtype=np.float32)
 
 
 def check_representations(state_repr: str, action_repr: str) -> None:

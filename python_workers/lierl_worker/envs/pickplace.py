@@ -43,13 +43,12 @@ import mujoco
 import numpy as np
 from gymnasium import spaces
 
-from lierl_worker.envs.arm import (
-    ANGULAR_VELOCITY_CLIP, HOME_QPOS, PAPER_SUCCESS_THRESHOLD, PAPER_TANGENT_SCALE, SUBSTEPS, MujocoCopies,
-    _wxyz_to_xyzw, model_xml,
+from lierl_worker.envs.arm import PAPER_SUCCESS_THRESHOLD, PAPER_TANGENT_SCALE
+from lierl_worker.envs.goal import SingleGoalEnv, TaskParameters, observation_bound
+from lierl_worker.envs.goal import action_space as rotation_space
+from lierl_worker.envs.mujoco_base import (
+    ANGULAR_VELOCITY_CLIP, HOME_QPOS, SUBSTEPS, MujocoCopies, MujocoVecEnv, _wxyz_to_xyzw, model_xml,
 )
-from lierl_worker.envs.direct import action_space as rotation_space
-from lierl_worker.envs.direct import observation_bound
-from lierl_worker.envs.goal import BatchedGoalVecEnv, SingleGoalEnv, TaskParameters
 
 PAPER_MAX_ANGLE = 0.2 * math.pi
 PAPER_EPISODE_STEPS = 100
@@ -117,6 +116,8 @@ def _yaw_quat(yaw: np.ndarray) -> np.ndarray:
 
 class PickPlaceCore(MujocoCopies, TaskParameters):
     """n copies of task C: one `MjData` each, goals as positions (n, 3) and quaternions (n, 4)."""
+
+    INFO_KEYS = ("distance", "angle")  # what `step` returns between the reward and the truncation flags
 
     def __init__(
         self,
@@ -366,32 +367,13 @@ class PickPlaceExpert:
         return np.concatenate([translation, rotation, gripper[:, None]], axis=1).astype(np.float32)
 
 
-class PickPlaceVecEnv(BatchedGoalVecEnv):
+class PickPlaceVecEnv(MujocoVecEnv):
     """n task-C environments stepped in a loop; autoreset keeps the final observation."""
 
-    def __init__(self, n_envs: int, **task: Any):
-        self.core = PickPlaceCore(n_envs, **task)
-        super().__init__(n_envs, observation_space(self.core.state_repr), action_space(self.core.action_repr))
-        self._actions: np.ndarray | None = None
+    core_class = PickPlaceCore
 
-    def _reset_all(self):
-        self.core.reset()
-        return self.core.observation()
-
-    def step_wait(self):
-        reward, distance, angle, truncated = self.core.step(self._actions)
-        obs = self.core.observation()
-        infos: list[dict[str, Any]] = [
-            {"is_success": bool(r == 0.0), "distance": float(p), "angle": float(a)} for r, p, a in zip(reward, distance, angle)
-        ]
-        done = truncated.copy()
-        return self._autoreset(obs, done, infos), reward, done, infos
-
-    def get_state(self) -> dict[str, Any]:
-        return self.core.get_state()
-
-    def set_state(self, saved: dict[str, Any]) -> None:
-        self.core.set_state(saved)
+    def make_spaces(self, state_repr: str, action_repr: str):
+        return observation_space(state_repr), action_space(action_repr)
 
 
 class PickPlaceEnv(SingleGoalEnv):
