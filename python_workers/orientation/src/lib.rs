@@ -5,7 +5,7 @@
 //! stepped in one call (`direct`).
 //!
 //! The core is plain Rust on f64 and flat slices; it knows nothing of Python. The `python` feature
-//! adds the bindings (module `lierl_orientation._core`, see `python.rs`).
+//! adds the bindings (module `lierl_orientation._core`, see `python/`: array checks, functions, task A's batch).
 //!
 //! Conventions used everywhere:
 //! - The group element is a unit quaternion stored (x, y, z, w) — the authors' and scipy's order —
