@@ -17,7 +17,6 @@
 //! (π, π/2, π); the other representations are unchanged.
 
 use crate::error::Error;
-use crate::project;
 use crate::quat::{self, Quat};
 use crate::so3;
 use std::f64::consts::{FRAC_PI_2, PI};
@@ -262,7 +261,7 @@ pub fn to_quat(repr: Representation, enc: Encoding, x: &[f64]) -> Quat {
             let m: &[f64; 9] = x.try_into().expect("length checked");
             quat::from_matrix(m)
         }
-        Representation::R6 => quat::from_matrix(&project::gram_schmidt(x)),
+        Representation::R6 => quat::from_matrix(&so3::gram_schmidt(x)),
         Representation::Quat => quat::normalize(&[x[0], x[1], x[2], x[3]]),
         Representation::QuatPlus => quat::canonical(&quat::normalize(&[x[0], x[1], x[2], x[3]])),
         Representation::Euler => {

@@ -8,7 +8,7 @@
 //! first taking the S³⁺ representative (`quat::canonical`, so at exactly π the tie rule picks the
 //! sign). Inputs are normalised first (zero → identity); nothing here fails on finite input.
 
-use crate::quat::{self, Quat};
+use crate::quat::{self, Mat3, Quat, ZERO_NORM};
 use std::f64::consts::PI;
 
 /// A rotation vector (axis × angle), the tangent space at the identity.
@@ -128,6 +128,59 @@ pub fn truncate_towards(s: &Quat, s_des: &Quat, max_angle: f64) -> Quat {
     }
     quat::normalize(&quat::mul(&s, &exp(&tau)))
 }
+
+#[inline]
+fn cross(a: &[f64; 3], b: &[f64; 3]) -> [f64; 3] {
+    [
+        a[1] * b[2] - a[2] * b[1],
+        a[2] * b[0] - a[0] * b[2],
+        a[0] * b[1] - a[1] * b[0],
+    ]
+}
+
+#[inline]
+fn dot3(a: &[f64; 3], b: &[f64; 3]) -> f64 {
+    a[0] * b[0] + a[1] * b[1] + a[2] * b[2]
+}
+
+/// Gram–Schmidt of the r6 layout [a1 (3), a2 (3)] (two columns) → row-major rotation matrix with
+/// columns b1 = a1/‖a1‖, b2 = normalise(a2 − (a2·b1)·b1), b3 = b1 × b2.
+///
+/// Lengths follow the crate's rule (quat.rs): any non-zero column has a direction, whatever its
+/// length. Degenerate input: a1 = 0 gives b1 = e_x; a2 with a component orthogonal to b1 shorter
+/// than 1e-12 × ‖a2‖ (zero, or parallel to a1 to rounding) gives b2 = the unit part of e_y
+/// orthogonal to b1 (or of e_z when b1 is within 45° of ±e_y). So all-zero input gives the identity.
+pub fn gram_schmidt(x: &[f64]) -> Mat3 {
+    let a1 = [x[0], x[1], x[2]];
+    let n1 = norm3(&a1);
+    let b1 = if n1 == 0.0 {
+        [1.0, 0.0, 0.0]
+    } else {
+        [a1[0] / n1, a1[1] / n1, a1[2] / n1]
+    };
+    // a2 scaled to its largest component first: the projection below cannot overflow.
+    let s2 = x[3].abs().max(x[4].abs()).max(x[5].abs());
+    let a2 = if s2 > 0.0 && !(1e-100..=1e100).contains(&s2) { [x[3] / s2, x[4] / s2, x[5] / s2] } else { [x[3], x[4], x[5]] };
+    let d = dot3(&a2, &b1);
+    let mut u = [a2[0] - d * b1[0], a2[1] - d * b1[1], a2[2] - d * b1[2]];
+    let mut n2 = norm3(&u);
+    if n2 == 0.0 || n2 < ZERO_NORM * norm3(&a2) {
+        let e = if b1[1] * b1[1] > 0.5 {
+            [0.0, 0.0, 1.0]
+        } else {
+            [0.0, 1.0, 0.0]
+        };
+        let d = dot3(&e, &b1);
+        u = [e[0] - d * b1[0], e[1] - d * b1[1], e[2] - d * b1[2]];
+        n2 = norm3(&u); // ≥ √½
+    }
+    let b2 = [u[0] / n2, u[1] / n2, u[2] / n2];
+    let b3 = cross(&b1, &b2);
+    [
+        b1[0], b2[0], b3[0], b1[1], b2[1], b3[1], b1[2], b2[2], b3[2],
+    ]
+}
+
 
 #[cfg(test)]
 mod tests {
