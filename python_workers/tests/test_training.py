@@ -7,6 +7,8 @@ import os
 import subprocess
 import sys
 
+import pytest
+
 from test_job import VALID
 
 
@@ -106,3 +108,37 @@ def test_a_committed_schema_1_job_reruns_to_its_committed_numbers(tmp_path):
             return [{k: r[k] for k in ("env_steps", "success_rate", "mean_reward", "mean_final_angle")} for r in csv.DictReader(f)]
 
     assert metrics(tmp_path / "eval.csv") == metrics(committed / "eval.csv")
+
+
+@pytest.mark.parametrize("job", [
+    "study_direct/direct/tangent/tangent/seed-0",  # the paper-scale study: float32
+    "precision_direct/direct/matrix/matrix/seed-1",  # its bfloat16 comparison: another head and action map
+])
+def test_a_committed_paper_scale_job_reruns_to_its_committed_numbers(tmp_path, job):
+    """A committed job of the paper-scale study, run from its own job file by today's worker on one
+    thread (as it ran), gives the committed evaluations to the last digit — here its first 6,400 env
+    steps (4 training calls, 160 gradient updates of batch 4,096), the job file's total_steps
+    shortened and nothing else changed (the buffer size and every schedule before it are the same)."""
+    from pathlib import Path
+
+    committed = Path(__file__).resolve().parents[2] / "experiments/results" / job
+    assert json.loads((committed / "provenance.json").read_text())["cores"] in ([0], [1])  # one core, one torch thread
+    settings = json.loads((committed / "job.json").read_text())
+    settings["total_steps"] = 6400
+    (tmp_path / "job.json").write_text(json.dumps(settings))
+    core = min(os.sched_getaffinity(0))
+    done = subprocess.run(
+        [sys.executable, "-m", "lierl_worker", "run", "--job", str(tmp_path / "job.json")], capture_output=True,
+        text=True, timeout=900, preexec_fn=lambda: os.sched_setaffinity(0, {core}),
+        env={**os.environ, "OMP_NUM_THREADS": "1"},
+    )
+    assert done.returncode == 0, done.stderr
+
+    def metrics(path):
+        with open(path) as f:
+            keys = ("env_steps", "updates", "success_rate", "mean_reward", "mean_final_angle")
+            return [{k: r[k] for k in keys} for r in csv.DictReader(f) if int(r["env_steps"]) <= 6400]
+
+    rerun, original = metrics(tmp_path / "eval.csv"), metrics(committed / "eval.csv")
+    assert [r["env_steps"] for r in rerun] == ["0", "6400"]
+    assert rerun == original
