@@ -585,3 +585,17 @@ fn the_worker_and_the_docs_hold_the_schema_lierl_writes() {
     let between = docs.split("<!-- schema:begin -->\n").nth(1).and_then(|rest| rest.split("<!-- schema:end -->").next()).unwrap();
     assert_eq!(between, String::from_utf8(md.stdout).unwrap(), "docs/protocol.md's Allowed values table is stale");
 }
+
+/// Many failed jobs (a broken environment): the first ten are printed with their stderr tails, then
+/// a count and where to see them all.
+#[test]
+fn many_failures_are_summarised_after_the_first_ten() {
+    let dir = tempfile::tempdir().unwrap();
+    let grid = fake_grid(dir.path(), "broken", &TWO_BY_TWO.replace("seeds = 1", "seeds = 3"));
+    let out = lierl().arg("run").arg(&grid).args(["--retries", "0"]).env("FAKE_WORKER_MODE", "crash").output().unwrap();
+    assert_eq!(out.status.code(), Some(1));
+    let err = stderr(&out);
+    assert!(err.contains("sweep broken: 0 finished, 12 failed"), "{err}");
+    assert_eq!(err.matches("--- stderr tail ---").count(), 10, "{err}");
+    assert!(err.contains("… and 2 more failed job(s): `lierl status"), "{err}");
+}

@@ -501,3 +501,51 @@ fn the_paper_grid_goes_through_slurm_throttled_and_resumes_after_a_cancel() {
         std::fs::write(path, text).unwrap();
     }
 }
+
+/// Slurm stops answering while `--wait` follows: lierl says so and exits 2 (bad state, not failed
+/// jobs), naming how to follow again, and marks no job failed; the jobs finish in Slurm all the same.
+#[test]
+#[ignore = "needs the test Slurm: `make test` brings it up (tests/slurm/up.sh) and runs these"]
+fn a_queue_that_stops_answering_ends_the_following_not_the_jobs() {
+    let _slurm = slurm();
+    let dir = tempfile::tempdir().unwrap();
+    let results = dir.path().join("results");
+    let grid = dir.path().join("lost.toml");
+    std::fs::write(
+        &grid,
+        format!(
+            "name = \"lost\"\nresults = \"{}\"\nstate_reprs = [\"tangent\"]\naction_reprs = [\"tangent\", \"quat\"]\n\
+             [eval]\nevery = 64\nepisodes = 8\n[[tasks]]\nname = \"direct\"\ntotal_steps = 128\n\
+             [backend]\nname = \"slurm\"\ncpus_per_task = 1\n[worker]\ncommand = [\"python3\", \"{}\"]\n",
+            results.display(),
+            repo().join("tests/fake_worker.py").display()
+        ),
+    )
+    .unwrap();
+    // squeue answers twice (what is held; the first poll), then fails.
+    let shim = dir.path().join("shim");
+    std::fs::create_dir(&shim).unwrap();
+    let real = String::from_utf8(std::process::Command::new("sh").args(["-c", "command -v squeue"]).output().unwrap().stdout).unwrap();
+    let count = shim.join("count");
+    std::fs::write(
+        shim.join("squeue"),
+        format!(
+            "#!/bin/sh\nn=$(cat {0} 2>/dev/null || echo 0); echo $((n + 1)) > {0}\n[ \"$n\" -lt 2 ] || {{ echo 'squeue: error: slurm_load_jobs error: Unable to contact slurm controller' >&2; exit 1; }}\nexec {1} \"$@\"\n",
+            count.display(),
+            real.trim()
+        ),
+    )
+    .unwrap();
+    use std::os::unix::fs::PermissionsExt;
+    std::fs::set_permissions(shim.join("squeue"), std::fs::Permissions::from_mode(0o755)).unwrap();
+    let path = format!("{}:{}", shim.display(), std::env::var("PATH").unwrap_or_default());
+    let out = lierl().arg("run").arg(&grid).arg("--wait").env("PATH", path).env("FAKE_WORKER_SLEEP", "20").output().unwrap();
+    let err = stderr(&out);
+    assert_eq!(out.status.code(), Some(2), "{err}");
+    assert!(err.contains("stopped following: squeue failed 6 times in a row") && err.contains("Unable to contact slurm controller"), "{err}");
+    assert!(err.contains("the jobs go on (`lierl status") && !err.contains("FAILED"), "{err}");
+    for sub in submissions(&results) {
+        wait_until_gone(&sub.array_id, Duration::from_secs(120));
+    }
+    assert_eq!(done_dirs(&results).len(), 2, "the jobs finished in Slurm without lierl following them");
+}

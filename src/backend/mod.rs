@@ -51,6 +51,9 @@ pub enum Event {
     Retrying { job: Job, failure: Failure },
     /// The job finished, failed for good, or left the backend unfinished.
     Finished(Outcome),
+    /// The backend can no longer say what its jobs are doing (its queue does not answer); the jobs
+    /// themselves go on.
+    Lost(String),
 }
 
 pub type Events = mpsc::UnboundedSender<Event>;
@@ -217,8 +220,14 @@ pub async fn run(backend: &mut dyn Backend, grid: &Grid, todo: Vec<Job>, launch:
         failed.len(),
         if not_started > 0 { format!(", {not_started} not started (--fail-fast)") } else { String::new() }
     );
-    for outcome in &failed {
+    // Each failure with its stderr tail; a big sweep's many failures (a broken environment) as
+    // the first few and a count.
+    const SHOWN: usize = 10;
+    for outcome in failed.iter().take(SHOWN) {
         print_failure(outcome, &grid.results);
+    }
+    if failed.len() > SHOWN {
+        eprintln!("\n… and {} more failed job(s): `lierl status {}` lists them all", failed.len() - SHOWN, grid.results.display());
     }
     if failed.is_empty() && not_started == 0 {
         eprintln!("report: lierl report {}", grid.results.display());
@@ -252,6 +261,13 @@ pub async fn follow_to_end(
     let stop_requested = loop {
         tokio::select! {
             event = received.recv() => match event {
+                Some(Event::Lost(why)) => {
+                    progress.finish();
+                    anyhow::bail!(
+                        "stopped following: {why}; the jobs go on (`lierl status {0}`; `lierl run` again to follow them)",
+                        grid.results.display()
+                    );
+                }
                 Some(event) => display.show(event),
                 None => break false,
             },
@@ -313,6 +329,7 @@ impl Display {
                 }
             }
             Event::Retrying { job, failure } => self.progress.job_retrying(&job, &failure),
+            Event::Lost(_) => {}
             Event::Finished(outcome) => {
                 match self.line_of.remove(&outcome.job.job_id) {
                     Some(line) => {

@@ -505,16 +505,7 @@ async fn follow(results: PathBuf, jobs: Vec<Job>, events: Events) {
                 continue;
             }
             Err(e) => {
-                // Slurm does not answer: every job left ends as not finished, with why.
-                for job in remaining {
-                    let failure = store::Failure {
-                        job_id: job.job_id.clone(),
-                        attempts: 1,
-                        exit: format!("no longer followed: {e}"),
-                        stderr_tail: String::new(),
-                    };
-                    let _ = events.send(Event::Finished(Outcome { job, failure: Some(failure), seconds: 0.0 }));
-                }
+                let _ = events.send(Event::Lost(format!("squeue failed {} times in a row: {e}", squeue_errors + 1)));
                 return;
             }
         };
