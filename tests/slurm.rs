@@ -69,6 +69,32 @@ name = "slurm"
     (path, results)
 }
 
+/// A grid of `body` (representations, seeds, tasks) run by the fake worker on the test Slurm, with
+/// `backend` lines added to its [backend] table; its results in DIR/results.
+fn fake_slurm_grid(dir: &Path, name: &str, body: &str, backend: &str) -> (PathBuf, PathBuf) {
+    let results = dir.join("results");
+    let path = dir.join(format!("{name}.toml"));
+    let text = format!(
+        "name = \"{name}\"\nresults = \"{}\"\n{body}\n[backend]\nname = \"slurm\"\n{backend}\n[worker]\ncommand = [\"python3\", \"{}\"]\n",
+        results.display(),
+        repo().join("tests/fake_worker.py").display()
+    );
+    std::fs::write(&path, text).unwrap();
+    (path, results)
+}
+
+/// A directory holding an executable `squeue` that runs `script` (sh) before the real squeue: put it
+/// first on a command's PATH to count or break its calls.
+fn squeue_shim(dir: &Path, script: &str) -> PathBuf {
+    use std::os::unix::fs::PermissionsExt;
+    let shim = dir.join("shim");
+    std::fs::create_dir_all(&shim).unwrap();
+    let real = String::from_utf8(std::process::Command::new("sh").args(["-c", "command -v squeue"]).output().unwrap().stdout).unwrap();
+    std::fs::write(shim.join("squeue"), format!("#!/bin/sh\n{script}\nexec {} \"$@\"\n", real.trim())).unwrap();
+    std::fs::set_permissions(shim.join("squeue"), std::fs::Permissions::from_mode(0o755)).unwrap();
+    shim
+}
+
 fn lierl_run(grid: &Path, extra: &[&str]) -> std::process::Output {
     lierl().arg("run").arg(grid).arg("--python").arg(venv_python()).args(extra).output().unwrap()
 }
@@ -283,19 +309,9 @@ fn a_cancelled_sweep_completes_when_run_again() {
 fn a_sweep_larger_than_an_array_is_split_and_every_job_runs_once() {
     let _slurm = slurm();
     let dir = tempfile::tempdir().unwrap();
-    let results = dir.path().join("results");
-    let grid = dir.path().join("split.toml");
-    std::fs::write(
-        &grid,
-        format!(
-            "name = \"split\"\nresults = \"{}\"\nstate_reprs = \"all\"\naction_reprs = [\"tangent\", \"quat\"]\nseeds = 2\n\
-             [eval]\nevery = 64\nepisodes = 8\n[[tasks]]\nname = \"direct\"\ntotal_steps = 128\n\
-             [backend]\nname = \"slurm\"\ncpus_per_task = 1\n[worker]\ncommand = [\"python3\", \"{}\"]\n",
-            results.display(),
-            repo().join("tests/fake_worker.py").display()
-        ),
-    )
-    .unwrap();
+    let body = "state_reprs = \"all\"\naction_reprs = [\"tangent\", \"quat\"]\nseeds = 2\n[eval]\nevery = 64\nepisodes = 8\n\
+                [[tasks]]\nname = \"direct\"\ntotal_steps = 128";
+    let (grid, results) = fake_slurm_grid(dir.path(), "split", body, "cpus_per_task = 1");
     let out = lierl().arg("run").arg(&grid).arg("--wait").env("LIERL_SLURM_ARRAY_LIMIT", "10").output().unwrap();
     assert!(out.status.success(), "{}", stderr(&out));
     let subs = submissions(&results);
@@ -410,12 +426,7 @@ fn the_paper_grid_goes_through_slurm_throttled_and_resumes_after_a_cancel() {
         ),
     )
     .unwrap();
-    let shim = dir.path().join("shim");
-    std::fs::create_dir(&shim).unwrap();
-    let real = String::from_utf8(std::process::Command::new("sh").args(["-c", "command -v squeue"]).output().unwrap().stdout).unwrap();
-    std::fs::write(shim.join("squeue"), format!("#!/bin/sh\necho call >> {}\nexec {} \"$@\"\n", shim.join("calls.log").display(), real.trim())).unwrap();
-    use std::os::unix::fs::PermissionsExt;
-    std::fs::set_permissions(shim.join("squeue"), std::fs::Permissions::from_mode(0o755)).unwrap();
+    let shim = squeue_shim(dir.path(), &format!("echo call >> {}", dir.path().join("shim/calls.log").display()));
     // The cluster's MaxArraySize (1001 here: indices 0–1000) splits the paper's grid; a smaller run
     // lowers it to get several arrays all the same.
     let limit = if jobs > 1000 { None } else { Some("50") };
@@ -509,35 +520,18 @@ fn the_paper_grid_goes_through_slurm_throttled_and_resumes_after_a_cancel() {
 fn a_queue_that_stops_answering_ends_the_following_not_the_jobs() {
     let _slurm = slurm();
     let dir = tempfile::tempdir().unwrap();
-    let results = dir.path().join("results");
-    let grid = dir.path().join("lost.toml");
-    std::fs::write(
-        &grid,
-        format!(
-            "name = \"lost\"\nresults = \"{}\"\nstate_reprs = [\"tangent\"]\naction_reprs = [\"tangent\", \"quat\"]\n\
-             [eval]\nevery = 64\nepisodes = 8\n[[tasks]]\nname = \"direct\"\ntotal_steps = 128\n\
-             [backend]\nname = \"slurm\"\ncpus_per_task = 1\n[worker]\ncommand = [\"python3\", \"{}\"]\n",
-            results.display(),
-            repo().join("tests/fake_worker.py").display()
-        ),
-    )
-    .unwrap();
+    let body = "state_reprs = [\"tangent\"]\naction_reprs = [\"tangent\", \"quat\"]\n[eval]\nevery = 64\nepisodes = 8\n\
+                [[tasks]]\nname = \"direct\"\ntotal_steps = 128";
+    let (grid, results) = fake_slurm_grid(dir.path(), "lost", body, "cpus_per_task = 1");
     // squeue answers twice (what is held; the first poll), then fails.
-    let shim = dir.path().join("shim");
-    std::fs::create_dir(&shim).unwrap();
-    let real = String::from_utf8(std::process::Command::new("sh").args(["-c", "command -v squeue"]).output().unwrap().stdout).unwrap();
-    let count = shim.join("count");
-    std::fs::write(
-        shim.join("squeue"),
-        format!(
-            "#!/bin/sh\nn=$(cat {0} 2>/dev/null || echo 0); echo $((n + 1)) > {0}\n[ \"$n\" -lt 2 ] || {{ echo 'squeue: error: slurm_load_jobs error: Unable to contact slurm controller' >&2; exit 1; }}\nexec {1} \"$@\"\n",
-            count.display(),
-            real.trim()
+    let count = dir.path().join("count");
+    let shim = squeue_shim(
+        dir.path(),
+        &format!(
+            "n=$(cat {0} 2>/dev/null || echo 0); echo $((n + 1)) > {0}\n[ \"$n\" -lt 2 ] || {{ echo 'squeue: error: slurm_load_jobs error: Unable to contact slurm controller' >&2; exit 1; }}",
+            count.display()
         ),
-    )
-    .unwrap();
-    use std::os::unix::fs::PermissionsExt;
-    std::fs::set_permissions(shim.join("squeue"), std::fs::Permissions::from_mode(0o755)).unwrap();
+    );
     let path = format!("{}:{}", shim.display(), std::env::var("PATH").unwrap_or_default());
     let out = lierl().arg("run").arg(&grid).arg("--wait").env("PATH", path).env("FAKE_WORKER_SLEEP", "20").output().unwrap();
     let err = stderr(&out);

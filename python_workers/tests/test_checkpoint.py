@@ -146,7 +146,7 @@ def test_a_checkpoint_of_another_job_or_format_or_unreadable_is_removed(tmp_path
     [
         ("checkpoint", KeyError, "checkpoint: missing field"),
         ("checkpoint.every", KeyError, "checkpoint.every: missing field"),
-        ("checkpoint.every", -1, "checkpoint.every: must be 0 (off) or positive"),
+        ("checkpoint.every", -1, "checkpoint.every: -1 is out of range (0 to 1000000000000)"),
         ("checkpoint.every", 1.5, "checkpoint.every: expected an integer"),
         ("checkpoint.keep", 2, "checkpoint.keep: unknown field"),
     ],

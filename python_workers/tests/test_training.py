@@ -87,6 +87,17 @@ def test_the_worker_keeps_freed_activation_memory_instead_of_page_faulting_it_ba
     assert faults["kept"] <= 4 * 1024 and 4 * faults["kept"] <= faults["default"], faults
 
 
+def run_on_one_core(job_file):
+    """The worker on `job_file`, pinned to one core with one torch thread (as the committed jobs ran)."""
+    core = min(os.sched_getaffinity(0))
+    done = subprocess.run(
+        [sys.executable, "-m", "lierl_worker", "run", "--job", str(job_file)], capture_output=True,
+        text=True, timeout=900, preexec_fn=lambda: os.sched_setaffinity(0, {core}),
+        env={**os.environ, "OMP_NUM_THREADS": "1"},
+    )
+    assert done.returncode == 0, done.stderr
+
+
 def test_a_committed_schema_1_job_reruns_to_its_committed_numbers(tmp_path):
     """The reproduction's jobs were made under job schema 1; their job files, run by today's worker,
     give the committed evaluations to the last digit (on one thread, as they ran: provenance.json)."""
@@ -95,13 +106,7 @@ def test_a_committed_schema_1_job_reruns_to_its_committed_numbers(tmp_path):
     committed = Path(__file__).resolve().parents[2] / "experiments/results/quick_direct/direct/tangent/tangent/seed-0"
     assert json.loads((committed / "provenance.json").read_text())["cores"] == [1]  # one core, one torch thread
     (tmp_path / "job.json").write_text((committed / "job.json").read_text())
-    core = min(os.sched_getaffinity(0))
-    done = subprocess.run(
-        [sys.executable, "-m", "lierl_worker", "run", "--job", str(tmp_path / "job.json")], capture_output=True,
-        text=True, timeout=900, preexec_fn=lambda: os.sched_setaffinity(0, {core}),
-        env={**os.environ, "OMP_NUM_THREADS": "1"},
-    )
-    assert done.returncode == 0, done.stderr
+    run_on_one_core(tmp_path / "job.json")
 
     def metrics(path):
         with open(path) as f:
@@ -126,13 +131,7 @@ def test_a_committed_paper_scale_job_reruns_to_its_committed_numbers(tmp_path, j
     settings = json.loads((committed / "job.json").read_text())
     settings["total_steps"] = 6400
     (tmp_path / "job.json").write_text(json.dumps(settings))
-    core = min(os.sched_getaffinity(0))
-    done = subprocess.run(
-        [sys.executable, "-m", "lierl_worker", "run", "--job", str(tmp_path / "job.json")], capture_output=True,
-        text=True, timeout=900, preexec_fn=lambda: os.sched_setaffinity(0, {core}),
-        env={**os.environ, "OMP_NUM_THREADS": "1"},
-    )
-    assert done.returncode == 0, done.stderr
+    run_on_one_core(tmp_path / "job.json")
 
     def metrics(path):
         with open(path) as f:
