@@ -161,13 +161,7 @@ impl Progress {
         inner.slots[slot] = SlotState { label: "idle".into(), ..Default::default() };
         inner.redraw_slot(slot);
         inner.redraw_overall();
-        match &inner.bars {
-            Some((multi, overall, _)) => {
-                let _ = multi.println(line);
-                overall.inc(1);
-            }
-            None => eprintln!("[{}/{}] {line}", inner.done + inner.failed, inner.total),
-        }
+        inner.print_finished(&line);
     }
 
     /// A job that finished without ever having a display line (the Slurm backend follows more
@@ -185,13 +179,7 @@ impl Progress {
             }
         };
         inner.redraw_overall();
-        match &inner.bars {
-            Some((multi, overall, _)) => {
-                let _ = multi.println(line);
-                overall.inc(1);
-            }
-            None => eprintln!("[{}/{}] {line}", inner.done + inner.failed, inner.total),
-        }
+        inner.print_finished(&line);
     }
 
     pub fn finish(&self) {
@@ -206,6 +194,17 @@ impl Progress {
 }
 
 impl Inner {
+    /// A finished job's line above the bars (advancing the overall bar), or a plain counted line.
+    fn print_finished(&self, line: &str) {
+        match &self.bars {
+            Some((multi, overall, _)) => {
+                let _ = multi.println(line);
+                overall.inc(1);
+            }
+            None => eprintln!("[{}/{}] {line}", self.done + self.failed, self.total),
+        }
+    }
+
     fn redraw_overall(&self) {
         if let Some((_, overall, _)) = &self.bars {
             overall.set_message(format!("{} done, {} running, {} failed", self.done, self.running, self.failed));
