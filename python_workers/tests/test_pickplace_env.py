@@ -16,7 +16,7 @@ from stable_baselines3.common.env_checker import check_env as sb3_check_env
 
 from lierl_worker.envs.pickplace import (
     CUBE_HALF, POSITION_THRESHOLD, TABLE_TOP, PickPlaceCore, PickPlaceEnv, PickPlaceExpert, PickPlaceVecEnv,
-    rotation_action,
+    observation_space, rotation_action,
 )
 from test_job import VALID
 
@@ -28,6 +28,23 @@ def test_env_checkers_pass(state_repr, action_repr):
     env = gym.make("lierl/PickPlaceOrientation-v0", state_repr=state_repr, action_repr=action_repr)
     gym_check_env(env.unwrapped, skip_render_check=True)
     sb3_check_env(PickPlaceEnv(state_repr=state_repr, action_repr=action_repr), warn=False)
+
+
+def test_random_actions_keep_every_observation_inside_its_declared_space():
+    # The env checkers draw unseeded random actions; this is their rollout, seeded and longer, so a component
+    # that leaves its Box (the fingers overshoot their soft joint limit) fails here every time, not by chance.
+    env = PickPlaceVecEnv(64, state_repr="tangent", action_repr="tangent", episode_steps=50)
+    space = observation_space("tangent")
+    rng = np.random.default_rng(0)
+    env.seed(0)
+    obs, opening = env.reset(), 0.0
+    for _ in range(300):
+        obs, _, _, _ = env.step(rng.uniform(-1, 1, size=(64, env.action_space.shape[0])).astype(np.float32))
+        for key, box in space.items():
+            outside = np.abs(obs[key]) > box.high
+            assert not outside.any(), (key, np.nonzero(outside.any(axis=0))[0], np.abs(obs[key]).max(axis=0))
+        opening = max(opening, float(obs["observation"][:, 6].max()))
+    assert opening > 1.0  # the overshoot this bound is for does happen in this rollout
 
 
 def test_the_start_layout_and_goals():

@@ -60,6 +60,10 @@ CUBE_XY = ((0.40, 0.60), (-0.15, 0.15))  # m, planar range of the cube's start a
 GOAL_HEIGHT = (0.08, 0.20)  # m above the cube's resting height
 FINGER_OPEN = 0.04  # m per finger (the Panda's range)
 POSITION_BOUND = 2.0
+# The finger opening is 1 at the Panda's range, but MuJoCo's joint limits are soft: pushed open against the
+# cube or the table, the fingers overshoot it by a few percent (1.026 seen under random actions), so the
+# declared bound leaves room rather than clip what the physics did.
+FINGER_OPENING_BOUND = 1.5
 
 SCENE = f"""
     <body name="table" pos="0.5 0 {TABLE_TOP / 2}">
@@ -100,7 +104,7 @@ def observation_space(state_repr: str) -> spaces.Dict:
     bound = observation_bound(state_repr)
     k = lo.size(state_repr)
     pos, orient = np.full(3, POSITION_BOUND), np.full(k, bound)
-    high = np.concatenate([pos, orient, [1.0], pos, orient, pos, np.full(3, ANGULAR_VELOCITY_CLIP), np.ones(7)])
+    high = np.concatenate([pos, orient, [FINGER_OPENING_BOUND], pos, orient, pos, np.full(3, ANGULAR_VELOCITY_CLIP), np.ones(7)])
     goal_high = np.concatenate([pos, orient]).astype(np.float32)
     return spaces.Dict({
         "observation": spaces.Box(-high.astype(np.float32), high.astype(np.float32), dtype=np.float32),
