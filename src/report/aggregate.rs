@@ -18,22 +18,26 @@ use super::JobRow;
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct Summary {
     pub mean: f64,
-    pub ci: (f64, f64),
+    /// None where a cell that went in holds one run (see `stats::resamplable`).
+    pub ci: Option<(f64, f64)>,
     pub iqm: f64,
     /// Seeds (runs) that went in.
     pub seeds: usize,
     /// Cells (strata) that went in: 1 for a cell.
     pub cells: usize,
+    /// Of those, the cells of one run.
+    pub single_run_cells: usize,
 }
 
 pub fn summarize(strata: &[&[f64]], bootstrap: &Bootstrap, label: &str) -> Option<Summary> {
     let mean = Statistic::MeanOfMeans.of(strata)?;
     Some(Summary {
         mean,
-        ci: bootstrap.interval(strata, Statistic::MeanOfMeans, label)?,
+        ci: bootstrap.seed_interval(strata, Statistic::MeanOfMeans, label),
         iqm: Statistic::PooledIqm.of(strata)?,
         seeds: strata.iter().map(|s| s.len()).sum(),
         cells: strata.iter().filter(|s| !s.is_empty()).count(),
+        single_run_cells: strata.iter().filter(|s| s.len() == 1).count(),
     })
 }
 
@@ -153,7 +157,7 @@ pub fn improvements(cells: &Cells, task: &str, metric: usize, bootstrap: &Bootst
     let adjusted = holm(&found.iter().map(|(_, imp)| imp.p_value).collect::<Vec<_>>());
     let mut out = BTreeMap::new();
     for (((x, y), imp), p_holm) in found.into_iter().zip(adjusted) {
-        let reverse = Improvement { probability: 1.0 - imp.probability, ci: (1.0 - imp.ci.1, 1.0 - imp.ci.0), ..imp };
+        let reverse = Improvement { probability: 1.0 - imp.probability, ci: imp.ci.map(|(lo, hi)| (1.0 - hi, 1.0 - lo)), ..imp };
         out.insert((x, y), (imp, p_holm));
         out.insert((y, x), (reverse, p_holm));
     }
@@ -214,8 +218,8 @@ pub fn cells_table(cells: &Cells, bootstrap: &Bootstrap) -> PolarsResult<DataFra
         for (m, columns) in stats.iter_mut().enumerate() {
             let summary = cells.cell(t, m, *s, *a, bootstrap);
             columns[0].push(summary.map(|x| x.mean));
-            columns[1].push(summary.map(|x| x.ci.0));
-            columns[2].push(summary.map(|x| x.ci.1));
+            columns[1].push(summary.and_then(|x| x.ci).map(|c| c.0));
+            columns[2].push(summary.and_then(|x| x.ci).map(|c| c.1));
             columns[3].push(summary.map(|x| x.iqm));
         }
     }
@@ -249,8 +253,8 @@ pub fn marginals_table(cells: &Cells, bootstrap: &Bootstrap) -> PolarsResult<Dat
                     n_cells.push(s.cells as u32);
                     seeds.push(s.seeds as u32);
                     mean.push(s.mean);
-                    lo.push(s.ci.0);
-                    hi.push(s.ci.1);
+                    lo.push(s.ci.map(|c| c.0));
+                    hi.push(s.ci.map(|c| c.1));
                     iqm.push(s.iqm);
                 }
             }
@@ -289,8 +293,8 @@ pub fn improvement_table(cells: &Cells, bootstrap: &Bootstrap) -> PolarsResult<D
                     ys.push(action_name(y));
                     p.push(imp.probability);
                     states.push(imp.strata as u32);
-                    lo.push(imp.ci.0);
-                    hi.push(imp.ci.1);
+                    lo.push(imp.ci.map(|c| c.0));
+                    hi.push(imp.ci.map(|c| c.1));
                     pv.push(imp.p_value);
                     ph.push(*p_holm);
                     verdicts.push(verdict(action_name(x), action_name(y), imp, *p_holm));
@@ -339,7 +343,9 @@ pub fn summary_markdown(sweep: &str, cells: &Cells, bootstrap: &Bootstrap, count
         md,
         "Means over seeds with {:.0} % stratified bootstrap intervals ({} resamples, seed {}); IQM = \
          interquartile mean. A marginal averages its cells' means (each cell weighs the same) and \
-         resamples seeds within each cell.\n",
+         resamples seeds within each cell, so it has an interval only where every cell it averages has \
+         two seeds or more (a single run has no spread to resample). \"X beats Y\" is a permutation test \
+         of the runs' labels within each state, valid at any seed count.\n",
         bootstrap.confidence * 100.0,
         bootstrap.resamples,
         bootstrap.seed
@@ -348,7 +354,14 @@ pub fn summary_markdown(sweep: &str, cells: &Cells, bootstrap: &Bootstrap, count
         Some(s) if s.seeds == 1 => format!("{:.3} (1 seed: no interval)", s.mean),
         // One seed in every cell: the stratified bootstrap has nothing to resample.
         Some(s) if s.seeds == s.cells => format!("{:.3} (IQM {:.3}, {} cells of 1 seed: no interval)", s.mean, s.iqm, s.cells),
-        Some(s) => format!("{:.3} [{:.3}, {:.3}] (IQM {:.3}, {} cells, {} seeds)", s.mean, s.ci.0, s.ci.1, s.iqm, s.cells, s.seeds),
+        Some(Summary { ci: Some((lo, hi)), .. }) => {
+            let s = s.expect("matched");
+            format!("{:.3} [{lo:.3}, {hi:.3}] (IQM {:.3}, {} cells, {} seeds)", s.mean, s.iqm, s.cells, s.seeds)
+        }
+        Some(s) => format!(
+            "{:.3} (IQM {:.3}, {} cells, {} seeds; no interval: {} of the cells have 1 seed)",
+            s.mean, s.iqm, s.cells, s.seeds, s.single_run_cells
+        ),
         None => "–".into(),
     };
     for task in cells.tasks() {
@@ -421,8 +434,14 @@ pub fn summary_markdown(sweep: &str, cells: &Cells, bootstrap: &Bootstrap, count
                     if v == "no detectable difference" {
                         open += 1;
                     } else {
-                        let (lo, hi) = imp.ci;
-                        held.push(format!("{v} (P({} > {}) = {:.2} [{lo:.2}, {hi:.2}], Holm p = {:.3})", action_name(x), action_name(y), imp.probability, *p_holm));
+                        held.push(format!(
+                            "{v} (P({} > {}) = {:.2} {}, Holm p = {:.3})",
+                            action_name(x),
+                            action_name(y),
+                            imp.probability,
+                            super::stats::interval_text(imp.ci, 2),
+                            *p_holm
+                        ));
                     }
                 }
                 let _ = writeln!(

@@ -147,81 +147,20 @@ pub fn difference(strata: &[(&[f64], &[f64])], bootstrap: &Bootstrap, label: &st
     Some(Difference { a, b, difference: b - a, ci, p_value })
 }
 
-/// The two-sided permutation p-value of "the labels A and B do not matter" for the statistic
-/// |mean over strata of (mean B − mean A)|: the labels are permuted within each stratum. A single
-/// stratum of up to 100,000 splits is enumerated exactly (3 seeds against 3: 20 splits, so no p below
-/// 0.1 — three seeds cannot show a difference in one cell, and the report says so); otherwise
-/// `bootstrap.resamples` random permutations, p = (1 + at least as extreme) / (1 + permutations).
-/// Unlike a bootstrap p-value it does not shrink the spread of a handful of seeds.
+/// The permutation p-value of "no difference" for |mean over strata of (mean B − mean A)| (see
+/// [`stats::permutation_p`](super::stats::permutation_p)): three seeds against three in one cell
+/// cannot go below 0.1, and the report says so.
 pub fn permutation_p(strata: &[(&[f64], &[f64])], bootstrap: &Bootstrap, label: &str) -> f64 {
     let statistic = |split: &[(Vec<f64>, Vec<f64>)]| -> f64 {
         let total: f64 = split.iter().map(|(a, b)| b.iter().sum::<f64>() / b.len() as f64 - a.iter().sum::<f64>() / a.len() as f64).sum();
         (total / split.len() as f64).abs()
     };
-    let observed: Vec<(Vec<f64>, Vec<f64>)> = strata.iter().map(|(a, b)| (a.to_vec(), b.to_vec())).collect();
-    let threshold = statistic(&observed) * (1.0 - 1e-12) - 1e-15; // ties count as extreme
-    if let [(a, b)] = strata {
-        let pooled: Vec<f64> = a.iter().chain(b.iter()).copied().collect();
-        if let Some(splits) = combinations(pooled.len(), a.len()).filter(|&c| c <= 100_000) {
-            let mut extreme = 0usize;
-            let mut chosen: Vec<usize> = (0..a.len()).collect();
-            loop {
-                let in_a: Vec<bool> = (0..pooled.len()).map(|i| chosen.contains(&i)).collect();
-                let side_a: Vec<f64> = (0..pooled.len()).filter(|&i| in_a[i]).map(|i| pooled[i]).collect();
-                let side_b: Vec<f64> = (0..pooled.len()).filter(|&i| !in_a[i]).map(|i| pooled[i]).collect();
-                if statistic(&[(side_a, side_b)]) >= threshold {
-                    extreme += 1;
-                }
-                if !next_combination(&mut chosen, pooled.len()) {
-                    break;
-                }
-            }
-            return extreme as f64 / splits as f64;
-        }
-    }
-    let mut rng = SplitMix64::new(stream_seed(bootstrap.seed, &format!("{label}/permutation")));
-    let permutations = bootstrap.resamples.max(1);
-    let mut extreme = 0usize;
-    let mut split: Vec<(Vec<f64>, Vec<f64>)> = observed.clone();
-    for _ in 0..permutations {
-        for ((a, b), (sa, sb)) in strata.iter().zip(split.iter_mut()) {
-            let mut pooled: Vec<f64> = a.iter().chain(b.iter()).copied().collect();
-            for i in (1..pooled.len()).rev() {
-                pooled.swap(i, rng.below(i + 1));
-            }
-            sa.copy_from_slice(&pooled[..a.len()]);
-            sb.copy_from_slice(&pooled[a.len()..]);
-        }
-        if statistic(&split) >= threshold {
-            extreme += 1;
-        }
-    }
-    (1 + extreme) as f64 / (1 + permutations) as f64
+    super::stats::permutation_p(strata, &statistic, bootstrap, label)
 }
 
-/// n choose k, or None past u64.
-fn combinations(n: usize, k: usize) -> Option<u64> {
-    let k = k.min(n - k);
-    let mut c: u64 = 1;
-    for i in 0..k {
-        c = c.checked_mul((n - i) as u64)? / (i as u64 + 1);
-    }
-    Some(c)
-}
-
-/// The next k-subset of 0..n in lexicographic order; false after the last.
-fn next_combination(chosen: &mut [usize], n: usize) -> bool {
-    let k = chosen.len();
-    for i in (0..k).rev() {
-        if chosen[i] < n - k + i {
-            chosen[i] += 1;
-            for j in i + 1..k {
-                chosen[j] = chosen[j - 1] + 1;
-            }
-            return true;
-        }
-    }
-    false
+/// An interval as two CSV fields, both empty where there is none.
+fn csv_interval(ci: Option<(f64, f64)>) -> String {
+    ci.map_or(",".to_string(), |(lo, hi)| format!("{lo},{hi}"))
 }
 
 /// One cell's comparison: per metric the difference, its Holm-corrected p-value and P(B > A).
@@ -387,8 +326,8 @@ impl Comparison {
                 if let Some((d, p, imp)) = m {
                     let _ = writeln!(
                         out,
-                        "{task},{state},{action},{},{sa},{sb},{},{},{},{},{},{},{},{},{},\"{verdict}\"",
-                        metric.column, d.a, d.b, d.difference, d.ci.0, d.ci.1, p, imp.probability, imp.ci.0, imp.ci.1
+                        "{task},{state},{action},{},{sa},{sb},{},{},{},{},{},{},{},{},\"{verdict}\"",
+                        metric.column, d.a, d.b, d.difference, d.ci.0, d.ci.1, p, imp.probability, csv_interval(imp.ci)
                     );
                 }
             }
@@ -436,8 +375,8 @@ impl Comparison {
                 if let Some((d, p, imp)) = m {
                     let _ = writeln!(
                         md,
-                        "| {} | {:.3} | {:.3} | {:+.3} [{:+.3}, {:+.3}] | {:.3} | {:.2} [{:.2}, {:.2}] |",
-                        metric.title, d.a, d.b, d.difference, d.ci.0, d.ci.1, p, imp.probability, imp.ci.0, imp.ci.1
+                        "| {} | {:.3} | {:.3} | {:+.3} [{:+.3}, {:+.3}] | {:.3} | {:.2} {} |",
+                        metric.title, d.a, d.b, d.difference, d.ci.0, d.ci.1, p, imp.probability, super::stats::interval_text(imp.ci, 2)
                     );
                 }
             }
@@ -566,17 +505,6 @@ mod tests {
     }
 
     #[test]
-    fn combinations_enumerate_every_split_once() {
-        assert_eq!(combinations(6, 3), Some(20));
-        let mut chosen = vec![0, 1, 2];
-        let mut seen = 1;
-        while next_combination(&mut chosen, 6) {
-            seen += 1;
-        }
-        assert_eq!(seen, 20);
-    }
-
-    #[test]
     fn pooling_averages_the_per_cell_differences() {
         let (a1, b1) = ([0.0, 0.0], [1.0, 1.0]);
         let (a2, b2) = ([0.5, 0.5], [0.5, 0.5]);
@@ -586,7 +514,7 @@ mod tests {
 
     #[test]
     fn the_verdict_names_only_corrected_differences() {
-        let d = |diff: f64, p: f64| Some((Difference { a: 0.0, b: diff, difference: diff, ci: (diff, diff), p_value: p }, p, Improvement { probability: 1.0, strata: 1, ci: (1.0, 1.0), p_value: p }));
+        let d = |diff: f64, p: f64| Some((Difference { a: 0.0, b: diff, difference: diff, ci: (diff, diff), p_value: p }, p, Improvement { probability: 1.0, strata: 1, ci: Some((1.0, 1.0)), p_value: p }));
         assert_eq!(verdict(&[d(0.1, 0.2), d(-0.3, 0.06), None], "B"), "no difference detected");
         assert_eq!(verdict(&[d(0.1, 0.01), d(-0.3, 0.06), d(-0.2, 0.001)], "B"), format!("differs: B higher on {}; B lower on {}", METRICS[0].title, METRICS[2].title));
     }

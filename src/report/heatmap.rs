@@ -107,7 +107,8 @@ impl Heatmap {
             // One seed has no interval to show (a bootstrap of one value is [x, x]): say so.
             Some(s) if s.seeds == 1 => (self.colour(s.mean), format!("{:.2}", s.mean), "1 seed".to_string()),
             Some(s) if s.seeds == s.cells => (self.colour(s.mean), format!("{:.2}", s.mean), "1 seed per cell".to_string()),
-            Some(s) => (self.colour(s.mean), format!("{:.2}", s.mean), format!("[{:.2}, {:.2}]", s.ci.0, s.ci.1)),
+            Some(Summary { mean, ci: Some((lo, hi)), .. }) => (self.colour(*mean), format!("{mean:.2}"), format!("[{lo:.2}, {hi:.2}]")),
+            Some(s) => (self.colour(s.mean), format!("{:.2}", s.mean), format!("{} of {} cells: 1 seed", s.single_run_cells, s.cells)),
             None => (RGBColor(220, 220, 220), "–".to_string(), "missing".to_string()),
         };
         root.draw(&Rectangle::new([(x, y), (x + CELL_W - 2, y + CELL_H - 2)], fill.filled()))?;

@@ -36,14 +36,15 @@ fn thresholds(metric: &Metric) -> Vec<f64> {
     (0..THRESHOLDS).map(|i| lo + (hi - lo) * i as f64 / (THRESHOLDS - 1) as f64).collect()
 }
 
-/// One action representation's profile: (τ, fraction above τ, band).
+/// One action representation's profile: (τ, fraction above τ, band). The bands are None where a cell
+/// holds one run (`stats::resamplable`).
 pub struct Profile {
     pub action: usize,
     pub cells: usize,
     pub runs: usize,
-    pub points: Vec<(f64, f64, (f64, f64))>,
+    pub points: Vec<(f64, f64, Option<(f64, f64)>)>,
     /// The optimality gap and its band.
-    pub gap: (f64, (f64, f64)),
+    pub gap: (f64, Option<(f64, f64)>),
 }
 
 fn strata_of(cells: &Cells, task: &str, metric: usize, action: usize) -> Vec<Vec<f64>> {
@@ -70,7 +71,7 @@ pub fn profiles(cells: &Cells, task: &str, metric: usize, bootstrap: &Bootstrap)
             let views: Vec<&[f64]> = above.iter().map(|v| v.as_slice()).collect();
             let label = format!("profile/{task}/{}/{}/{i}", action_name(action), m.column);
             let value = Statistic::MeanOfMeans.of(&views).expect("non-empty strata");
-            let band = bootstrap.interval(&views, Statistic::MeanOfMeans, &label).expect("non-empty strata");
+            let band = bootstrap.seed_interval(&views, Statistic::MeanOfMeans, &label);
             points.push((tau, value, band));
         }
         let best = m.best();
@@ -79,7 +80,7 @@ pub fn profiles(cells: &Cells, task: &str, metric: usize, bootstrap: &Bootstrap)
         let label = format!("gap/{task}/{}/{}", action_name(action), m.column);
         let gap = (
             Statistic::MeanOfMeans.of(&views).expect("non-empty strata"),
-            bootstrap.interval(&views, Statistic::MeanOfMeans, &label).expect("non-empty strata"),
+            bootstrap.seed_interval(&views, Statistic::MeanOfMeans, &label),
         );
         out.push(Profile { action, cells: strata.len(), runs: strata.iter().map(Vec::len).sum(), points, gap });
     }
@@ -130,13 +131,12 @@ pub fn markdown(cells: &Cells, task: &str, metric: usize, bootstrap: &Bootstrap)
             let at: Vec<String> = picks.iter().map(|&i| format!("{:.2}", p.points[i].1)).collect();
             let _ = writeln!(
                 md,
-                "| {} | {} | {} | {:.3} [{:.3}, {:.3}] | {} |",
+                "| {} | {} | {} | {:.3} {} | {} |",
                 action_name(p.action),
                 p.cells,
                 p.runs,
                 p.gap.0,
-                p.gap.1 .0,
-                p.gap.1 .1,
+                super::stats::interval_text(p.gap.1, 3),
                 at.join(" | ")
             );
         }
@@ -175,7 +175,8 @@ pub fn write(cells: &Cells, task: &str, sweep: &str, bootstrap: &Bootstrap, dir:
         let stem = format!("profiles_{task}_{}", m.column);
         let mut csv = String::from("task,action_repr,metric,threshold,fraction_above,ci_low,ci_high,cells,runs\n");
         for p in &profiles {
-            for (tau, v, (lo, hi)) in &p.points {
+            for (tau, v, band) in &p.points {
+                let (lo, hi) = band.map_or((String::new(), String::new()), |(lo, hi)| (lo.to_string(), hi.to_string()));
                 let _ = writeln!(csv, "{task},{},{},{tau},{v},{lo},{hi},{},{}", action_name(p.action), m.column, p.cells, p.runs);
             }
         }
@@ -222,9 +223,12 @@ where
         .draw()?;
     for (i, p) in profiles.iter().enumerate() {
         let colour = PALETTE[i % PALETTE.len()];
-        let mut band: Vec<(f64, f64)> = p.points.iter().map(|(t, _, (_, hi))| (*t, *hi)).collect();
-        band.extend(p.points.iter().rev().map(|(t, _, (lo, _))| (*t, *lo)));
-        chart.draw_series(std::iter::once(Polygon::new(band, colour.mix(0.15).filled())))?;
+        // A band only where every cell has two runs or more (none is drawn rather than a false one).
+        if p.points.iter().all(|(_, _, b)| b.is_some()) {
+            let mut band: Vec<(f64, f64)> = p.points.iter().map(|(t, _, b)| (*t, b.expect("checked").1)).collect();
+            band.extend(p.points.iter().rev().map(|(t, _, b)| (*t, b.expect("checked").0)));
+            chart.draw_series(std::iter::once(Polygon::new(band, colour.mix(0.15).filled())))?;
+        }
         chart
             .draw_series(LineSeries::new(p.points.iter().map(|(t, v, _)| (*t, *v)), colour.stroke_width(2)))?
             .label(format!("{} ({} runs)", symbol(action_name(p.action)), p.runs))

@@ -5,6 +5,13 @@
 //!
 //! Everything here is deterministic: the bootstrap draws from a SplitMix64 generator seeded by the
 //! caller, so a report run twice on the same results writes the same intervals.
+//!
+//! What the statistics claim from few seeds is kept honest two ways. A stratum (cell) of one run has
+//! no spread to resample, so the bootstrap would take it for certain: intervals are only given where
+//! every stratum holds two runs or more ([`resamplable`]; else None, and the report says why). And
+//! "X beats Y" is tested by permuting the runs' labels within each stratum ([`permutation_p`]), which
+//! is exact under "the label does not matter" at any seed count — with one seed per cell across six
+//! states it cannot go below 1/32, so one seed per cell can never carry a corrected claim.
 
 /// SplitMix64 (Steele, Lea, Flood 2014): tiny, fast, and good enough for resampling indices.
 #[derive(Debug, Clone)]
@@ -124,7 +131,30 @@ impl Default for Bootstrap {
     }
 }
 
+/// "[lo, hi]" with `digits` decimals, or why there is none ("[no interval: a cell of one run]").
+pub fn interval_text(ci: Option<(f64, f64)>, digits: usize) -> String {
+    match ci {
+        Some((lo, hi)) => format!("[{lo:.digits$}, {hi:.digits$}]"),
+        None => "[no interval: a cell of one run]".into(),
+    }
+}
+
+/// Whether the stratified bootstrap can speak for these strata: every non-empty stratum holds at
+/// least two values. With a stratum of one run it would read that run as certain.
+pub fn resamplable(strata: &[&[f64]]) -> bool {
+    strata.iter().any(|s| !s.is_empty()) && strata.iter().all(|s| s.is_empty() || s.len() >= 2)
+}
+
 impl Bootstrap {
+    /// [`Bootstrap::interval`] where the strata allow one ([`resamplable`]), else None: the interval a
+    /// report prints beside a mean over seeds.
+    pub fn seed_interval(&self, strata: &[&[f64]], statistic: Statistic, label: &str) -> Option<(f64, f64)> {
+        if !resamplable(strata) {
+            return None;
+        }
+        self.interval(strata, statistic, label)
+    }
+
     /// The percentile interval of `statistic` under the stratified bootstrap: each resample draws,
     /// within every stratum independently, as many values as it holds, with replacement. A single
     /// stratum is the ordinary bootstrap over seeds. `label` names the stream (see `stream_seed`).
@@ -166,15 +196,18 @@ pub fn prob_greater(x: &[f64], y: &[f64]) -> Option<f64> {
     Some(wins / (x.len() * y.len()) as f64)
 }
 
-/// The probability of improvement with its stratified-bootstrap interval and a bootstrap p-value
-/// for "no difference" (P = ½): each resample draws, within every stratum, the X runs and the Y runs
-/// independently with replacement, and averages the strata's P(X > Y) (rliable's formulation).
+/// The probability of improvement with its stratified-bootstrap interval and its permutation
+/// p-value for "no difference": the interval resamples, within every stratum, the X runs and the Y
+/// runs independently with replacement and averages the strata's P(X > Y) (rliable's formulation);
+/// it is None unless every stratum has two runs a side ([`resamplable`]). The p-value permutes the X
+/// and Y labels within each stratum ([`permutation_p`], statistic |P − ½|), so it is valid at any
+/// seed count and never smaller than the permutations allow.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct Improvement {
     pub probability: f64,
     pub strata: usize,
-    pub ci: (f64, f64),
-    /// Two-sided: twice the smaller share of resamples at or beyond ½ on either side (at least 1/resamples).
+    pub ci: Option<(f64, f64)>,
+    /// Two-sided permutation p-value of P = ½.
     pub p_value: f64,
 }
 
@@ -182,6 +215,13 @@ impl Bootstrap {
     pub fn improvement(&self, pairs: &[(&[f64], &[f64])], label: &str) -> Option<Improvement> {
         let pairs: Vec<(&[f64], &[f64])> = pairs.iter().copied().filter(|(x, y)| !x.is_empty() && !y.is_empty()).collect();
         let (probability, strata) = probability_of_improvement(&pairs)?;
+        let p_value = permutation_p(&pairs, &|split| {
+            let total: f64 = split.iter().map(|(x, y)| prob_greater(x, y).expect("non-empty")).sum();
+            (total / split.len() as f64 - 0.5).abs()
+        }, self, label);
+        if !pairs.iter().all(|(x, y)| x.len() >= 2 && y.len() >= 2) {
+            return Some(Improvement { probability, strata, ci: None, p_value });
+        }
         let mut rng = SplitMix64::new(stream_seed(self.seed, label));
         let resamples = self.resamples.max(1);
         let mut draws = Vec::with_capacity(resamples);
@@ -199,12 +239,84 @@ impl Bootstrap {
         }
         draws.sort_by(f64::total_cmp);
         let tail = (1.0 - self.confidence) / 2.0;
-        let ci = (quantile_sorted(&draws, tail)?, quantile_sorted(&draws, 1.0 - tail)?);
-        let at_or_below = draws.iter().filter(|&&d| d <= 0.5).count() as f64 / resamples as f64;
-        let at_or_above = draws.iter().filter(|&&d| d >= 0.5).count() as f64 / resamples as f64;
-        let p_value = (2.0 * at_or_below.min(at_or_above)).clamp(1.0 / resamples as f64, 1.0);
+        let ci = Some((quantile_sorted(&draws, tail)?, quantile_sorted(&draws, 1.0 - tail)?));
         Some(Improvement { probability, strata, ci, p_value })
     }
+}
+
+/// A statistic of a labelled split: per stratum the runs labelled A and those labelled B.
+pub type SplitStatistic<'a> = &'a dyn Fn(&[(Vec<f64>, Vec<f64>)]) -> f64;
+
+/// The two-sided permutation p-value of "the labels A and B do not matter" for `statistic` (large
+/// = extreme): the labels are permuted within each stratum. A single stratum of up to 100,000 splits
+/// is enumerated exactly (3 seeds against 3: 20 splits, so no p below 0.1); otherwise
+/// `bootstrap.resamples` random permutations, p = (1 + at least as extreme) / (1 + permutations).
+/// Unlike a bootstrap p-value it does not shrink the spread of a handful of seeds.
+pub fn permutation_p(strata: &[(&[f64], &[f64])], statistic: SplitStatistic, bootstrap: &Bootstrap, label: &str) -> f64 {
+    let observed: Vec<(Vec<f64>, Vec<f64>)> = strata.iter().map(|(a, b)| (a.to_vec(), b.to_vec())).collect();
+    let threshold = statistic(&observed) * (1.0 - 1e-12) - 1e-15; // ties count as extreme
+    if let [(a, b)] = strata {
+        let pooled: Vec<f64> = a.iter().chain(b.iter()).copied().collect();
+        if let Some(splits) = combinations(pooled.len(), a.len()).filter(|&c| c <= 100_000) {
+            let mut extreme = 0usize;
+            let mut chosen: Vec<usize> = (0..a.len()).collect();
+            loop {
+                let in_a: Vec<bool> = (0..pooled.len()).map(|i| chosen.contains(&i)).collect();
+                let side_a: Vec<f64> = (0..pooled.len()).filter(|&i| in_a[i]).map(|i| pooled[i]).collect();
+                let side_b: Vec<f64> = (0..pooled.len()).filter(|&i| !in_a[i]).map(|i| pooled[i]).collect();
+                if statistic(&[(side_a, side_b)]) >= threshold {
+                    extreme += 1;
+                }
+                if !next_combination(&mut chosen, pooled.len()) {
+                    break;
+                }
+            }
+            return extreme as f64 / splits as f64;
+        }
+    }
+    let mut rng = SplitMix64::new(stream_seed(bootstrap.seed, &format!("{label}/permutation")));
+    let permutations = bootstrap.resamples.max(1);
+    let mut extreme = 0usize;
+    let mut split: Vec<(Vec<f64>, Vec<f64>)> = observed.clone();
+    for _ in 0..permutations {
+        for ((a, b), (sa, sb)) in strata.iter().zip(split.iter_mut()) {
+            let mut pooled: Vec<f64> = a.iter().chain(b.iter()).copied().collect();
+            for i in (1..pooled.len()).rev() {
+                pooled.swap(i, rng.below(i + 1));
+            }
+            sa.copy_from_slice(&pooled[..a.len()]);
+            sb.copy_from_slice(&pooled[a.len()..]);
+        }
+        if statistic(&split) >= threshold {
+            extreme += 1;
+        }
+    }
+    (1 + extreme) as f64 / (1 + permutations) as f64
+}
+
+/// n choose k, or None past u64.
+fn combinations(n: usize, k: usize) -> Option<u64> {
+    let k = k.min(n - k);
+    let mut c: u64 = 1;
+    for i in 0..k {
+        c = c.checked_mul((n - i) as u64)? / (i as u64 + 1);
+    }
+    Some(c)
+}
+
+/// The next k-subset of 0..n in lexicographic order; false after the last.
+fn next_combination(chosen: &mut [usize], n: usize) -> bool {
+    let k = chosen.len();
+    for i in (0..k).rev() {
+        if chosen[i] < n - k + i {
+            chosen[i] += 1;
+            for j in i + 1..k {
+                chosen[j] = chosen[j - 1] + 1;
+            }
+            return true;
+        }
+    }
+    false
 }
 
 /// Holm's step-down adjustment of a family of p-values (controls the family-wise error rate):
@@ -327,13 +439,50 @@ mod tests {
         let mixed: Vec<f64> = (0..10).map(|i| 0.805 + 0.01 * i as f64).collect(); // interleaved with `better`
         let clear = b.improvement(&[(&better, &worse), (&better, &worse)], "t").unwrap();
         assert_eq!((clear.probability, clear.strata), (1.0, 2));
-        assert_eq!(clear.ci, (1.0, 1.0));
-        assert!(clear.p_value <= 1.0 / 4000.0 + 1e-12);
+        assert_eq!(clear.ci, Some((1.0, 1.0)));
+        assert!(clear.p_value <= 2.0 / 4001.0, "{clear:?}");
         let same = b.improvement(&[(&better, &mixed)], "t").unwrap();
-        assert!(same.ci.0 <= same.probability && same.probability <= same.ci.1);
-        assert!(same.ci.0 < 0.5 && same.ci.1 > 0.5 && same.p_value > 0.05, "{same:?}");
+        let (lo, hi) = same.ci.unwrap();
+        assert!(lo <= same.probability && same.probability <= hi);
+        assert!(lo < 0.5 && hi > 0.5 && same.p_value > 0.05, "{same:?}");
         let again = b.improvement(&[(&better, &mixed)], "t").unwrap();
         assert_eq!(same, again, "seeded");
+    }
+
+    #[test]
+    fn one_seed_per_cell_gives_no_interval_and_never_a_corrected_claim() {
+        // Six states, one run a side in each, X ahead in five: the bootstrap of single runs would
+        // call this certain (an interval [0.83, 0.83], p = 1/resamples). The permutation test
+        // knows six coin flips: P(|P − ½| ≥ 1/3) is 14/64 under "the label does not matter".
+        let b = Bootstrap::default();
+        let x = [[0.9], [0.8], [0.7], [0.6], [0.5], [0.1]];
+        let y = [[0.1], [0.2], [0.3], [0.4], [0.45], [0.2]];
+        let pairs: Vec<(&[f64], &[f64])> = x.iter().zip(&y).map(|(a, c)| (a.as_slice(), c.as_slice())).collect();
+        let imp = b.improvement(&pairs, "one-seed").unwrap();
+        assert!((imp.probability - 5.0 / 6.0).abs() < 1e-12);
+        assert_eq!(imp.ci, None, "no interval from single runs");
+        assert!((imp.p_value - 14.0 / 64.0).abs() < 0.03, "{imp:?}");
+        // Even all six ahead: 2/64 before any correction — never a claim after Holm over 21 pairs.
+        let ahead: Vec<(&[f64], &[f64])> = x.iter().zip(&y).map(|(a, _)| (a.as_slice(), &[0.0][..])).collect();
+        let all = b.improvement(&ahead, "all-ahead").unwrap();
+        assert!(all.p_value > 0.02 && holm(&[all.p_value; 21])[0] >= 0.05, "{all:?}");
+        // Summaries: a cell of one run among cells of three has no interval either.
+        let three = [0.1, 0.5, 0.9];
+        assert!(!resamplable(&[&three, &[0.4]]));
+        assert_eq!(b.seed_interval(&[&three, &[0.4]], Statistic::MeanOfMeans, "m"), None);
+        assert!(b.seed_interval(&[&three, &three], Statistic::MeanOfMeans, "m").is_some());
+        assert!(!resamplable(&[&[]]));
+    }
+
+    #[test]
+    fn combinations_enumerate_every_split_once() {
+        assert_eq!(combinations(6, 3), Some(20));
+        let mut chosen = vec![0, 1, 2];
+        let mut seen = 1;
+        while next_combination(&mut chosen, 6) {
+            seen += 1;
+        }
+        assert_eq!(seen, 20);
     }
 
     #[test]
