@@ -17,7 +17,7 @@ pub fn measured_rates<'a>(done: impl Iterator<Item = &'a Job>, results: &Path) -
         let Ok(value) = serde_json::from_str::<serde_json::Value>(&text) else { continue };
         let (Some(wall), Some(steps)) = (value["wall_seconds"].as_f64(), value["total_steps"].as_f64()) else { continue };
         if steps > 0.0 {
-            samples.entry(job.task.clone()).or_default().push(wall / steps);
+            samples.entry(job.task.to_string()).or_default().push(wall / steps);
         }
     }
     samples
@@ -44,7 +44,7 @@ pub fn human(seconds: f64) -> String {
 pub fn describe(todo: &[&Job], rates: &BTreeMap<String, (f64, usize)>, workers: usize) -> Vec<String> {
     let mut by_task: BTreeMap<&str, (u64, usize)> = BTreeMap::new();
     for job in todo {
-        let entry = by_task.entry(job.task.as_str()).or_default();
+        let entry = by_task.entry(job.task.name()).or_default();
         entry.0 += job.total_steps;
         entry.1 += 1;
     }
@@ -123,18 +123,18 @@ impl From<&Job> for CostShape {
     fn from(job: &Job) -> CostShape {
         let a = &job.algorithm;
         CostShape {
-            task: job.task.clone(),
-            state_repr: job.state_repr.clone(),
-            action_repr: job.action_repr.clone(),
+            task: job.task.to_string(),
+            state_repr: job.state_repr.to_string(),
+            action_repr: job.action_repr.to_string(),
             total_steps: job.total_steps,
             algorithm: CostAlgorithm {
-                name: a.name.clone(),
+                name: a.name.to_string(),
                 train_freq: a.train_freq,
                 gradient_steps: a.gradient_steps,
                 learning_starts: a.learning_starts,
                 batch_size: a.batch_size,
                 net_arch: a.net_arch.clone(),
-                update_precision: a.update_precision.clone(),
+                update_precision: a.update_precision.to_string(),
             },
         }
     }
@@ -276,7 +276,7 @@ pub fn prior_total(todo: &[&Job], prior: &Prior, threads: u64) -> Option<f64> {
 
 /// The measured-rate total for `todo` (None where a task has no finished job yet).
 pub fn measured_total(todo: &[&Job], rates: &BTreeMap<String, (f64, usize)>) -> Option<f64> {
-    todo.iter().map(|job| rates.get(&job.task).map(|(rate, _)| rate * job.total_steps as f64)).sum()
+    todo.iter().map(|job| rates.get(job.task.name()).map(|(rate, _)| rate * job.total_steps as f64)).sum()
 }
 
 /// Lines of a prior estimate of `todo` (no finished job of the sweep to measure from), on `workers`
@@ -296,13 +296,13 @@ pub fn describe_prior(todo: &[&Job], prior: &Prior, workers: usize, threads: u64
             Some((s, o, p)) => {
                 total += s;
                 other_threads |= o;
-                if p && !other_precision.contains(&job.algorithm.update_precision.as_str()) {
-                    other_precision.push(job.algorithm.update_precision.as_str());
+                if p && !other_precision.contains(&job.algorithm.update_precision.name()) {
+                    other_precision.push(job.algorithm.update_precision.name());
                 }
             }
             None => {
-                if !missing.contains(&job.task.as_str()) {
-                    missing.push(job.task.as_str());
+                if !missing.contains(&job.task.name()) {
+                    missing.push(job.task.name());
                 }
             }
         }
@@ -400,7 +400,7 @@ pub mod calibrate {
     /// The kind of a job, as far as its cost per unit of work goes.
     pub fn kind(job: &Job) -> (String, String, String, String, u64) {
         let a = &job.algorithm;
-        (job.task.clone(), job.action_repr.clone(), a.name.clone(), a.update_precision.clone(), a.batch_size)
+        (job.task.to_string(), job.action_repr.to_string(), a.name.to_string(), a.update_precision.to_string(), a.batch_size)
     }
 
     /// Env steps of a calibration run: three training calls after `learning_starts`, in whole steps

@@ -11,12 +11,14 @@ use std::path::{Path, PathBuf};
 
 use serde::{Deserialize, Serialize};
 
-use crate::job::{Algorithm, Checkpoint, Env, Eval, Job};
+use crate::job::{
+    ActorHead, Algorithm, AlgorithmName, Checkpoint, Env, Eval, HerFutureStart, Job, Minibatches, NetworkInputs, NoiseSpace, Precision, Task,
+    TargetUpdate, WarmupActions,
+};
 use lierl_orientation::{ACTION_REPRESENTATION_NAMES as ACTION_REPRS, REPRESENTATION_NAMES as STATE_REPRS};
 
-/// The tasks (SPEC §3): A, direct orientation control; B, end-effector orientation control of a
-/// robot arm; C, pick-and-place with a goal orientation. Their paper settings: `task_defaults`.
-pub const TASKS: [&str; 3] = ["direct", "arm", "pickplace"];
+/// The tasks' names (SPEC §3; the type is `job::Task`).
+pub const TASKS: &[&str] = Task::NAMES;
 
 #[derive(Debug, thiserror::Error)]
 pub enum GridError {
@@ -66,9 +68,9 @@ pub struct Exclude {
 
 impl Exclude {
     fn matches(&self, job: &Job) -> bool {
-        self.task.as_ref().is_none_or(|t| *t == job.task)
-            && self.state_repr.as_ref().is_none_or(|s| *s == job.state_repr)
-            && self.action_repr.as_ref().is_none_or(|a| *a == job.action_repr)
+        self.task.as_ref().is_none_or(|t| t == job.task.name())
+            && self.state_repr.as_ref().is_none_or(|s| s == job.state_repr.name())
+            && self.action_repr.as_ref().is_none_or(|a| a == job.action_repr.name())
             && self.seed.is_none_or(|s| s == job.seed)
     }
 }
@@ -212,14 +214,14 @@ pub struct Grid {
 }
 
 /// The paper's settings for a task (SPEC §3–4).
-pub fn task_defaults(task: &str) -> (u64, Algorithm, Env, Eval) {
+pub fn task_defaults(task: Task) -> (u64, Algorithm, Env, Eval) {
     let (total_steps, gamma, max_angle, episode_steps) = match task {
-        "direct" => (200_000, 0.98, 0.1 * PI, 50),
-        "arm" => (2_000_000, 0.99, 0.1 * PI, 100),
-        _ => (10_000_000, 0.99, 0.2 * PI, 100),
+        Task::Direct => (200_000, 0.98, 0.1 * PI, 50),
+        Task::Arm => (2_000_000, 0.99, 0.1 * PI, 100),
+        Task::Pickplace => (10_000_000, 0.99, 0.2 * PI, 100),
     };
     let algorithm = Algorithm {
-        name: "ddpg".into(),
+        name: AlgorithmName::Ddpg,
         n_envs: 32,
         train_freq: 1600,
         gradient_steps: 40,
@@ -235,17 +237,17 @@ pub fn task_defaults(task: &str) -> (u64, Algorithm, Env, Eval) {
         noise_uniform_prob: 0.3,
         td_target_clamp: true,
         grad_clip_norm: 5.0,
-        target_update: "per_train_call".into(),
-        actor_head: "manifold".into(),
-        update_precision: "float32".into(),
+        target_update: TargetUpdate::PerTrainCall,
+        actor_head: ActorHead::Manifold,
+        update_precision: Precision::Float32,
         // Task C's guidance (SPEC §3 C): a fifth of the training episodes acted by the scripted expert.
-        expert_fraction: if task == "pickplace" { 0.2 } else { 0.0 },
+        expert_fraction: if task == Task::Pickplace { 0.2 } else { 0.0 },
         // Where SB3 and the authors differ, the authors' (SPEC §4–5; docs/protocol.md).
-        network_inputs: "observation_goal".into(),
-        minibatches: "independent".into(),
-        noise_space: "env".into(),
-        warmup_actions: "policy".into(),
-        her_future_start: "current".into(),
+        network_inputs: NetworkInputs::ObservationGoal,
+        minibatches: Minibatches::Independent,
+        noise_space: NoiseSpace::Env,
+        warmup_actions: WarmupActions::Policy,
+        her_future_start: HerFutureStart::Current,
         device: "cpu".into(),
     };
     let env = Env { max_angle, success_threshold: 0.1, episode_steps, tangent_scale: PI / 3f64.sqrt() };
@@ -446,7 +448,7 @@ fn check_job(job: &Job) -> Result<(), String> {
             a.learning_starts, a.n_envs, job.env.episode_steps, episode_end - a.train_freq.min(episode_end)
         ));
     }
-    if a.expert_fraction > 0.0 && job.task != "pickplace" {
+    if a.expert_fraction > 0.0 && job.task != Task::Pickplace {
         return Err(format!(
             "algorithm.expert_fraction = {}: task {} has no scripted expert (only pickplace has one); set it to 0",
             a.expert_fraction, job.task
@@ -509,10 +511,10 @@ impl Grid {
         let mut seen: BTreeMap<String, (usize, String)> = BTreeMap::new();
         for (i, task) in file.tasks.iter().enumerate() {
             let at = |m: String| invalid(locate_task_error(&source, i, &task.name, m));
-            if !TASKS.contains(&task.name.as_str()) {
+            let Ok(task_kind) = task.name.parse::<Task>() else {
                 return Err(at(format!("unknown task (known: {})", TASKS.join(", "))));
-            }
-            let (default_steps, mut algorithm, env, eval) = task_defaults(&task.name);
+            };
+            let (default_steps, mut algorithm, env, eval) = task_defaults(task_kind);
             let total_steps = task.total_steps.unwrap_or(default_steps);
             // Checked before it sizes the replay buffer below.
             crate::schema::check_one("total_steps", &crate::schema::Value::Integer(total_steps)).map_err(at)?;
@@ -556,7 +558,7 @@ impl Grid {
             for (state, action) in &combos {
                 for &seed in &seeds {
                     let job = Job::new(
-                        &file.name, &task.name, state, action, seed, total_steps,
+                        &file.name, task_kind, state.parse().expect("a checked name"), action.parse().expect("a checked name"), seed, total_steps,
                         algorithm.clone(), env.clone(), eval.clone(), checkpoint.clone(),
                     );
                     if file.exclude.iter().any(|rule| rule.matches(&job)) {
@@ -750,7 +752,7 @@ mod tests {
         let root = Path::new(env!("CARGO_MANIFEST_DIR"));
         let grid = Grid::load(&root.join("experiments/quick_direct.toml")).unwrap();
         let first = &grid.jobs[0];
-        assert_eq!((first.state_repr.as_str(), first.action_repr.as_str(), first.seed), ("tangent", "tangent", 0));
+        assert_eq!((first.state_repr.name(), first.action_repr.name(), first.seed), ("tangent", "tangent", 0));
         let committed: serde_json::Value = serde_json::from_str(
             &std::fs::read_to_string(root.join("experiments/results/quick_direct/direct/tangent/tangent/seed-0/job.json")).unwrap(),
         )
@@ -766,7 +768,7 @@ mod tests {
         let grid = parse("state_reprs = [\"tangent\"]\naction_reprs = [\"rm\"]\n[[tasks]]\nname = \"direct\"").unwrap();
         let (a, e) = (&grid.jobs[0].algorithm, &grid.jobs[0].eval);
         assert_eq!(
-            [&a.network_inputs, &a.minibatches, &a.noise_space, &a.warmup_actions, &a.her_future_start],
+            [a.network_inputs.name(), a.minibatches.name(), a.noise_space.name(), a.warmup_actions.name(), a.her_future_start.name()],
             ["observation_goal", "independent", "env", "policy", "current"]
         );
         assert!(e.at_start && e.after_training);
@@ -775,7 +777,7 @@ mod tests {
              [eval]\nat_start = false\n[[tasks]]\nname = \"direct\"",
         )
         .unwrap();
-        assert_eq!(sb3.jobs[0].algorithm.minibatches, "shared");
+        assert_eq!(sb3.jobs[0].algorithm.minibatches, Minibatches::Shared);
         assert!(!sb3.jobs[0].eval.at_start);
         assert_ne!(sb3.jobs[0].job_id, grid.jobs[0].job_id);
         let err = parse("state_reprs = [\"tangent\"]\naction_reprs = [\"rm\"]\n[algorithm]\nnoise_space = \"raw\"\n[[tasks]]\nname = \"direct\"")

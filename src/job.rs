@@ -13,8 +13,127 @@
 
 use std::path::{Path, PathBuf};
 
+pub use lierl_orientation::{ActionRepresentation, Representation};
 use serde::{Deserialize, Serialize};
 use sha2::{Digest, Sha256};
+
+/// A closed set of names a job field takes: the enum, its names in the job file (`NAMES`, in
+/// declaration order), what messages call a value (`NOUN`), `name()`, `Display` and `FromStr`, and
+/// serde as the name — with the same message as the schema's check for a name it does not know.
+macro_rules! choices {
+    ($(#[$meta:meta])* $ty:ident, $noun:literal { $($(#[$vmeta:meta])* $variant:ident = $text:literal),+ $(,)? }) => {
+        $(#[$meta])*
+        #[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, PartialOrd, Ord)]
+        pub enum $ty { $($(#[$vmeta])* $variant),+ }
+
+        impl $ty {
+            pub const ALL: &'static [$ty] = &[$($ty::$variant),+];
+            pub const NAMES: &'static [&'static str] = &[$($text),+];
+            pub const NOUN: &'static str = $noun;
+            pub const fn name(self) -> &'static str {
+                match self { $($ty::$variant => $text),+ }
+            }
+        }
+
+        impl std::fmt::Display for $ty {
+            fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+                f.write_str(self.name())
+            }
+        }
+
+        impl std::str::FromStr for $ty {
+            type Err = String;
+            fn from_str(text: &str) -> Result<$ty, String> {
+                $ty::ALL.iter().copied().find(|v| v.name() == text)
+                    .ok_or_else(|| format!("unknown {} \"{text}\" (known: {})", $noun, $ty::NAMES.join(", ")))
+            }
+        }
+
+        impl Serialize for $ty {
+            fn serialize<S: serde::Serializer>(&self, serializer: S) -> Result<S::Ok, S::Error> {
+                serializer.serialize_str(self.name())
+            }
+        }
+
+        impl<'de> Deserialize<'de> for $ty {
+            fn deserialize<D: serde::Deserializer<'de>>(deserializer: D) -> Result<$ty, D::Error> {
+                String::deserialize(deserializer)?.parse().map_err(serde::de::Error::custom)
+            }
+        }
+    };
+}
+
+choices! {
+    /// The tasks (SPEC §3): A, direct orientation control; B, end-effector orientation control of a
+    /// robot arm; C, pick-and-place with a goal orientation. Their paper settings: `grid::task_defaults`.
+    Task, "task" { Direct = "direct", Arm = "arm", Pickplace = "pickplace" }
+}
+choices! { AlgorithmName, "algorithm" { Ddpg = "ddpg", Td3 = "td3" } }
+choices! {
+    /// When the target networks move: once per training call (the authors') or per gradient step (SB3's).
+    TargetUpdate, "value" { PerTrainCall = "per_train_call", PerGradientStep = "per_gradient_step" }
+}
+choices! {
+    /// The paper's per-representation heads after the tanh (SPEC §2), or the tanh alone.
+    ActorHead, "value" { Manifold = "manifold", Tanh = "tanh" }
+}
+choices! {
+    /// Precision of the gradient updates (bfloat16: fused trunks with float32 master weights, opt-in).
+    Precision, "value" { Float32 = "float32", Bfloat16 = "bfloat16" }
+}
+choices! {
+    /// What actor and critic read: observation ‖ desired_goal (the authors') or every key (SB3's
+    /// CombinedExtractor, which adds achieved_goal).
+    NetworkInputs, "value" { ObservationGoal = "observation_goal", AllKeys = "all_keys" }
+}
+choices! {
+    /// Actor and critic each draw a minibatch per gradient step (the authors') or share one.
+    Minibatches, "value" { Independent = "independent", Shared = "shared" }
+}
+choices! {
+    /// Where exploration noise is added and clipped: the env's action units (the authors') or SB3's
+    /// rescaled [-1, 1] space (which halves σ on quat_plus's w).
+    NoiseSpace, "value" { Env = "env", Scaled = "scaled" }
+}
+choices! {
+    /// Actions before `learning_starts`: policy + exploration (the authors') or uniform (SB3's).
+    WarmupActions, "value" { Policy = "policy", Uniform = "uniform" }
+}
+choices! {
+    /// HER's "future" goals for step t: achieved goals of steps t … T−1 before their action (the
+    /// authors') or after it (SB3's: t+1 … T).
+    HerFutureStart, "value" { Current = "current", Next = "next" }
+}
+
+/// serde for the orientation crate's names (it has no serde): the name, read with its `FromStr`.
+mod by_name {
+    use serde::{Deserialize, Deserializer, Serializer};
+
+    pub trait Named: std::str::FromStr + Copy {
+        fn name_of(self) -> &'static str;
+    }
+    impl Named for super::Representation {
+        fn name_of(self) -> &'static str {
+            self.name()
+        }
+    }
+    impl Named for super::ActionRepresentation {
+        fn name_of(self) -> &'static str {
+            self.name()
+        }
+    }
+
+    pub fn serialize<T: Named, S: Serializer>(value: &T, serializer: S) -> Result<S::Ok, S::Error> {
+        serializer.serialize_str(value.name_of())
+    }
+
+    pub fn deserialize<'de, T: Named, D: Deserializer<'de>>(deserializer: D) -> Result<T, D::Error>
+    where
+        T::Err: std::fmt::Display,
+    {
+        String::deserialize(deserializer)?.parse().map_err(serde::de::Error::custom)
+    }
+}
 
 /// Version of the job file's schema; the worker reads this one and the older ones (docs/protocol.md).
 pub const JOB_SCHEMA_VERSION: u64 = 2;
@@ -26,7 +145,7 @@ HER goals started one step later, no evaluation before training, and evaluations
 
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 pub struct Algorithm {
-    pub name: String,
+    pub name: AlgorithmName,
     pub n_envs: u64,
     /// Env steps (summed over the parallel envs) between training calls.
     pub train_freq: u64,
@@ -45,27 +164,16 @@ pub struct Algorithm {
     pub td_target_clamp: bool,
     /// Gradient-norm clip of actor and critic; 0 disables.
     pub grad_clip_norm: f64,
-    /// "per_train_call" (the authors') or "per_gradient_step" (SB3's).
-    pub target_update: String,
-    /// "manifold" (the paper's per-representation heads after the tanh, SPEC §2) or "tanh".
-    pub actor_head: String,
-    /// Precision of the gradient updates: "float32", or "bfloat16" (autocast, opt-in).
-    pub update_precision: String,
+    pub target_update: TargetUpdate,
+    pub actor_head: ActorHead,
+    pub update_precision: Precision,
     /// Fraction of training episodes acted by the task's scripted expert (task C's guidance; 0 = none).
     pub expert_fraction: f64,
-    /// What actor and critic read: "observation_goal" (observation ‖ desired_goal, the authors') or
-    /// "all_keys" (SB3's CombinedExtractor, which adds achieved_goal).
-    pub network_inputs: String,
-    /// "independent" (actor and critic each draw a minibatch per gradient step, the authors') or "shared".
-    pub minibatches: String,
-    /// Where exploration noise is added and clipped: "env" (the env's action units, the authors') or
-    /// "scaled" (SB3's rescaled [-1, 1] space, which halves σ on quat_plus's w).
-    pub noise_space: String,
-    /// Actions before `learning_starts`: "policy" (policy + exploration, the authors') or "uniform" (SB3).
-    pub warmup_actions: String,
-    /// HER's "future" goals for step t: achieved goals of steps t … T−1 before their action ("current",
-    /// the authors') or after it ("next", SB3's: t+1 … T).
-    pub her_future_start: String,
+    pub network_inputs: NetworkInputs,
+    pub minibatches: Minibatches,
+    pub noise_space: NoiseSpace,
+    pub warmup_actions: WarmupActions,
+    pub her_future_start: HerFutureStart,
     pub device: String,
 }
 
@@ -101,9 +209,11 @@ pub struct Job {
     pub schema_version: u64,
     pub job_id: String,
     pub sweep: String,
-    pub task: String,
-    pub state_repr: String,
-    pub action_repr: String,
+    pub task: Task,
+    #[serde(with = "by_name")]
+    pub state_repr: Representation,
+    #[serde(with = "by_name")]
+    pub action_repr: ActionRepresentation,
     pub seed: u64,
     pub total_steps: u64,
     pub algorithm: Algorithm,
@@ -115,16 +225,16 @@ pub struct Job {
 impl Job {
     #[allow(clippy::too_many_arguments)]
     pub fn new(
-        sweep: &str, task: &str, state_repr: &str, action_repr: &str, seed: u64, total_steps: u64,
+        sweep: &str, task: Task, state_repr: Representation, action_repr: ActionRepresentation, seed: u64, total_steps: u64,
         algorithm: Algorithm, env: Env, eval: Eval, checkpoint: Checkpoint,
     ) -> Job {
         let mut job = Job {
             schema_version: JOB_SCHEMA_VERSION,
             job_id: String::new(),
             sweep: sweep.into(),
-            task: task.into(),
-            state_repr: state_repr.into(),
-            action_repr: action_repr.into(),
+            task,
+            state_repr,
+            action_repr,
             seed,
             total_steps,
             algorithm,
@@ -155,7 +265,7 @@ impl Job {
     }
 
     pub fn dir(&self, results: &Path) -> PathBuf {
-        results.join(&self.task).join(&self.state_repr).join(&self.action_repr).join(format!("seed-{}", self.seed))
+        results.join(self.task.name()).join(self.state_repr.name()).join(self.action_repr.name()).join(format!("seed-{}", self.seed))
     }
 
     /// A short human label: "direct tangent→quat s0".

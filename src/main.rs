@@ -304,7 +304,7 @@ fn plan(args: PlanArgs) -> Result<ExitCode, BadInput> {
             println!("{line}");
         }
         // Before a task has a measured rate (and beside it, to compare): the prior from other sweeps.
-        if todo.iter().any(|j| !rates.contains_key(&j.task)) || rates.values().all(|(_, n)| *n < 3) {
+        if todo.iter().any(|j| !rates.contains_key(j.task.name())) || rates.values().all(|(_, n)| *n < 3) {
             let prior = prior();
             let threads = args.cores_per_worker as u64;
             for line in lierl::estimate::describe_prior(&todo, &prior, workers.min(todo.len()), threads) {
