@@ -37,7 +37,7 @@ macro_rules! choices {
 
         impl std::fmt::Display for $ty {
             fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
-                f.write_str(self.name())
+                f.pad(self.name())
             }
         }
 
@@ -288,5 +288,23 @@ pub struct JobHeader {
 impl JobHeader {
     pub fn key(&self) -> String {
         format!("{}/{}/{}/seed-{}", self.task, self.state_repr, self.action_repr, self.seed)
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn choices_read_and_write_their_names_and_pad_in_tables() {
+        for &name in Task::NAMES {
+            let task: Task = name.parse().unwrap();
+            assert_eq!(serde_json::to_string(&task).unwrap(), format!("\"{name}\""));
+            assert_eq!(serde_json::from_str::<Task>(&format!("\"{name}\"")).unwrap(), task);
+        }
+        let err = serde_json::from_str::<NoiseSpace>("\"raw\"").unwrap_err().to_string();
+        assert!(err.contains("unknown value \"raw\" (known: env, scaled)"), "{err}");
+        // `lierl plan` lines its columns up with width specifiers: Display must honour them.
+        assert_eq!(format!("{:<10}|{:>8}|{:<8}|", Task::Direct, Representation::Quat, ActionRepresentation::Rm), "direct    |    quat|rm      |");
     }
 }

@@ -144,7 +144,7 @@ impl FromStr for ActionRepresentation {
 
 impl fmt::Display for ActionRepresentation {
     fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
-        f.write_str(self.name())
+        f.pad(self.name())
     }
 }
 
