@@ -151,7 +151,7 @@ pub struct WorkerSpec {
 #[derive(Debug, Clone, Default, Deserialize, Serialize)]
 #[serde(deny_unknown_fields)]
 pub struct BackendSpec {
-    pub name: Option<String>,
+    pub name: Option<crate::backend::Kind>,
     /// Slurm partition (`--partition`); default: the cluster's default partition.
     pub partition: Option<String>,
     /// Slurm account (`--account`).
@@ -586,11 +586,6 @@ impl Grid {
             return Err(invalid("the [[exclude]] rules leave no job to run".into()));
         }
         let results = file.results.clone().unwrap_or_else(|| PathBuf::from("results").join(&file.name));
-        if let Some(name) = &file.backend.name {
-            if !crate::backend::NAMES.contains(&name.as_str()) {
-                return Err(invalid(format!("backend.name: unknown backend \"{name}\" (known: {})", crate::backend::NAMES.join(", "))));
-            }
-        }
         // Every option goes into a batch script (a comment line shows the sbatch command): a
         // control character (a newline) would end that line and run the rest as shell code.
         let b = &file.backend;
@@ -652,7 +647,7 @@ mod tests {
     fn backend_table_is_checked() {
         let base = "state_reprs = [\"tangent\"]\naction_reprs = [\"rm\"]\n[[tasks]]\nname = \"direct\"\n";
         let grid = parse(&format!("{base}[backend]\nname = \"slurm\"\npartition = \"cpu\"\ncpus_per_task = 4\nsbatch_options = [\"--qos=long\"]")).unwrap();
-        assert_eq!(grid.backend.name.as_deref(), Some("slurm"));
+        assert_eq!(grid.backend.name, Some(crate::backend::Kind::Slurm));
         assert_eq!(grid.backend.cpus_per_task, Some(4));
         let err = |t: &str| parse(&format!("{base}[backend]\n{t}")).unwrap_err().to_string();
         assert!(err("name = \"pbs\"").contains("unknown backend \"pbs\" (known: local, slurm)"));

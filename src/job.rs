@@ -17,51 +17,7 @@ pub use lierl_orientation::{ActionRepresentation, Representation};
 use serde::{Deserialize, Serialize};
 use sha2::{Digest, Sha256};
 
-/// A closed set of names a job field takes: the enum, its names in the job file (`NAMES`, in
-/// declaration order), what messages call a value (`NOUN`), `name()`, `Display` and `FromStr`, and
-/// serde as the name — with the same message as the schema's check for a name it does not know.
-macro_rules! choices {
-    ($(#[$meta:meta])* $ty:ident, $noun:literal { $($(#[$vmeta:meta])* $variant:ident = $text:literal),+ $(,)? }) => {
-        $(#[$meta])*
-        #[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, PartialOrd, Ord)]
-        pub enum $ty { $($(#[$vmeta])* $variant),+ }
-
-        impl $ty {
-            pub const ALL: &'static [$ty] = &[$($ty::$variant),+];
-            pub const NAMES: &'static [&'static str] = &[$($text),+];
-            pub const NOUN: &'static str = $noun;
-            pub const fn name(self) -> &'static str {
-                match self { $($ty::$variant => $text),+ }
-            }
-        }
-
-        impl std::fmt::Display for $ty {
-            fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
-                f.pad(self.name())
-            }
-        }
-
-        impl std::str::FromStr for $ty {
-            type Err = String;
-            fn from_str(text: &str) -> Result<$ty, String> {
-                $ty::ALL.iter().copied().find(|v| v.name() == text)
-                    .ok_or_else(|| format!("unknown {} \"{text}\" (known: {})", $noun, $ty::NAMES.join(", ")))
-            }
-        }
-
-        impl Serialize for $ty {
-            fn serialize<S: serde::Serializer>(&self, serializer: S) -> Result<S::Ok, S::Error> {
-                serializer.serialize_str(self.name())
-            }
-        }
-
-        impl<'de> Deserialize<'de> for $ty {
-            fn deserialize<D: serde::Deserializer<'de>>(deserializer: D) -> Result<$ty, D::Error> {
-                String::deserialize(deserializer)?.parse().map_err(serde::de::Error::custom)
-            }
-        }
-    };
-}
+use crate::choices::choices;
 
 choices! {
     /// The tasks (SPEC §3): A, direct orientation control; B, end-effector orientation control of a

@@ -90,8 +90,9 @@ struct RunArgs {
     #[arg(long)]
     python: Option<PathBuf>,
     /// Where the jobs run: this machine, or Slurm job arrays (default: the grid's [backend] name, else local).
-    #[arg(long, value_parser = clap::builder::PossibleValuesParser::new(backend::NAMES))]
-    backend: Option<String>,
+    #[arg(long, value_parser = clap::builder::PossibleValuesParser::new(backend::NAMES)
+        .map(|name| name.parse::<backend::Kind>().expect("one of the names")))]
+    backend: Option<backend::Kind>,
     /// Follow the sweep until its jobs have ended, with the same progress display on every backend
     /// (the local backend always does; without it Slurm's returns once the arrays are submitted).
     #[arg(long)]
@@ -375,7 +376,7 @@ fn status(args: StatusArgs) -> Result<ExitCode, BadInput> {
 
 async fn run(args: RunArgs) -> Result<ExitCode, BadInput> {
     let grid = load_grid(&args.grid, args.results)?;
-    let name = args.backend.clone().or_else(|| grid.backend.name.clone()).unwrap_or_else(|| "local".into());
+    let name = args.backend.or(grid.backend.name).unwrap_or(backend::Kind::Local);
     let options = backend::Options {
         cores_per_worker: args.cores_per_worker,
         workers: args.workers,
@@ -383,7 +384,7 @@ async fn run(args: RunArgs) -> Result<ExitCode, BadInput> {
         fail_fast: args.fail_fast,
         timeout: args.timeout.map(Duration::from_secs),
     };
-    let mut backend = backend::create(&name, &options).map_err(BadInput)?;
+    let mut backend = backend::create(name, &options);
     if args.wait && backend.follows_by_default() {
         // Refused before anything is written (no results directory, no lock file).
         return Err(BadInput(anyhow::anyhow!("--wait is for --backend slurm (the {name} backend always waits)")));
@@ -463,7 +464,7 @@ fn cancel(args: CancelArgs) -> Result<ExitCode, BadInput> {
         (None, None) => return Err(BadInput(anyhow::anyhow!("give the grid file or the sweep's results directory (or --results DIR)"))),
     };
     let name = backend::of_results(&results);
-    let cancelled = backend::create(name, &Default::default()).map_err(BadInput)?.cancel(&results).map_err(BadInput)?;
+    let cancelled = backend::create(name, &Default::default()).cancel(&results).map_err(BadInput)?;
     match cancelled {
         None => eprintln!("nothing to cancel: none of the sweep's {name} jobs is queued or running"),
         Some(what) => eprintln!("cancelled {what}; `lierl run` hands the unfinished jobs over again (checkpoints are kept)"),

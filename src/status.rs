@@ -64,7 +64,7 @@ pub fn job_dirs(root: &Path) -> std::io::Result<Vec<PathBuf>> {
 pub fn sweep_status(name: &str, results: &Path) -> std::io::Result<SweepStatus> {
     let locked_by = store::is_locked(results);
     // What the backend the sweep ran on holds (a local sweep: nothing beyond the files).
-    let backend = crate::backend::create(crate::backend::of_results(results), &Default::default()).map_err(std::io::Error::other)?;
+    let backend = crate::backend::create(crate::backend::of_results(results), &Default::default());
     let (queue, ended, slurm_note) = match backend.held(results) {
         Ok(queue) => {
             let ended = backend.ended(results);

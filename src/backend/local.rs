@@ -69,8 +69,8 @@ impl Local {
 }
 
 impl Backend for Local {
-    fn name(&self) -> &'static str {
-        "local"
+    fn kind(&self) -> super::Kind {
+        super::Kind::Local
     }
 
     /// A second `lierl run` on the same results is refused by the sweep's lock, so nothing is held.

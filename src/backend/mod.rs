@@ -29,8 +29,14 @@ use crate::job::Job;
 use crate::store::{self, Failure};
 use progress::{Progress, WorkerEvent};
 
-/// The backends a grid's `[backend] name` and `lierl run --backend` accept.
-pub const NAMES: [&str; 2] = ["local", "slurm"];
+crate::choices::choices! {
+    /// The backends: what a grid's `[backend] name` and `lierl run --backend` accept. A new backend
+    /// is a variant here and its module; [`create`]'s match makes the compiler ask for the rest.
+    Kind, "backend" { Local = "local", Slurm = "slurm" }
+}
+
+/// The backends' names ([`Kind::NAMES`]).
+pub const NAMES: &[&str] = Kind::NAMES;
 
 /// How a job that was handed over ended: finished (`failure` is None) or not.
 #[derive(Debug, Clone)]
@@ -76,8 +82,12 @@ pub type BoxFuture<'a, T> = Pin<Box<dyn Future<Output = T> + 'a>>;
 
 /// Where a sweep's jobs run.
 pub trait Backend {
+    /// Which backend it is.
+    fn kind(&self) -> Kind;
     /// Its name, as in [`NAMES`].
-    fn name(&self) -> &'static str;
+    fn name(&self) -> &'static str {
+        self.kind().name()
+    }
     /// The jobs of `results` this backend holds now, queued or running: they are followed, not
     /// handed over again. By job id.
     fn held(&self, results: &Path) -> Result<BTreeMap<String, TaskState>>;
@@ -146,21 +156,20 @@ pub fn worker_command(grid: &Grid, explicit_python: Option<PathBuf>) -> Vec<Stri
     }
 }
 
-/// The backend called `name` (one of [`NAMES`]).
-pub fn create(name: &str, options: &Options) -> Result<Box<dyn Backend>> {
-    match name {
-        "local" => Ok(Box::new(local::Local::new(options))),
-        "slurm" => Ok(Box::new(slurm::Slurm::default())),
-        other => anyhow::bail!("unknown backend \"{other}\" (known: {})", NAMES.join(", ")),
+/// The backend of this kind.
+pub fn create(kind: Kind, options: &Options) -> Box<dyn Backend> {
+    match kind {
+        Kind::Local => Box::new(local::Local::new(options)),
+        Kind::Slurm => Box::new(slurm::Slurm::default()),
     }
 }
 
 /// The backend a results directory was run on: Slurm where it holds Slurm submissions, else local.
-pub fn of_results(results: &Path) -> &'static str {
+pub fn of_results(results: &Path) -> Kind {
     if slurm::submissions(results).map(|s| !s.is_empty()).unwrap_or(false) {
-        "slurm"
+        Kind::Slurm
     } else {
-        "local"
+        Kind::Local
     }
 }
 

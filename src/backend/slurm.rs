@@ -407,8 +407,8 @@ pub struct Slurm {
 }
 
 impl Backend for Slurm {
-    fn name(&self) -> &'static str {
-        "slurm"
+    fn kind(&self) -> super::Kind {
+        super::Kind::Slurm
     }
 
     fn held(&self, results: &Path) -> Result<BTreeMap<String, TaskState>> {
