@@ -119,23 +119,39 @@ impl TangentScale {
 /// Env steps between checkpoints: at the paper's settings a killed run loses a few minutes.
 pub const DEFAULT_CHECKPOINT_EVERY: u64 = 32_000;
 
-#[derive(Debug, Clone, Deserialize, Serialize)]
-#[serde(deny_unknown_fields)]
-pub struct TaskSpec {
-    pub name: String,
-    pub total_steps: Option<u64>,
-    pub state_reprs: Option<Names>,
-    pub action_reprs: Option<Names>,
-    pub seeds: Option<Seeds>,
-    pub pairs: Option<Pairs>,
-    #[serde(default)]
-    pub algorithm: Settings,
-    #[serde(default)]
-    pub env: Settings,
-    #[serde(default)]
-    pub eval: Settings,
-    #[serde(default)]
-    pub checkpoint: Settings,
+/// The keys a grid's top level and each `[[tasks]]` entry share — a task's value over the top
+/// level's, the top level's over the paper's defaults — declared once, here, and put into both
+/// structs (serde's `flatten` cannot be combined with `deny_unknown_fields`, which names a typo).
+macro_rules! with_layer_keys {
+    ($(#[$meta:meta])* pub struct $name:ident { $($body:tt)* }) => {
+        $(#[$meta])*
+        pub struct $name {
+            $($body)*
+            /// The state representations ("all" or a list).
+            pub state_reprs: Option<Names>,
+            /// The action representations ("all" or a list).
+            pub action_reprs: Option<Names>,
+            pub seeds: Option<Seeds>,
+            pub pairs: Option<Pairs>,
+            #[serde(default)]
+            pub algorithm: Settings,
+            #[serde(default)]
+            pub env: Settings,
+            #[serde(default)]
+            pub eval: Settings,
+            #[serde(default)]
+            pub checkpoint: Settings,
+        }
+    };
+}
+
+with_layer_keys! {
+    #[derive(Debug, Clone, Deserialize, Serialize)]
+    #[serde(deny_unknown_fields)]
+    pub struct TaskSpec {
+        pub name: String,
+        pub total_steps: Option<u64>,
+    }
 }
 
 /// How jobs are launched; not part of any job's identity.
@@ -171,33 +187,23 @@ pub struct BackendSpec {
     pub sbatch_options: Option<Vec<String>>,
 }
 
-#[derive(Debug, Clone, Deserialize, Serialize)]
-#[serde(deny_unknown_fields)]
-pub struct GridFile {
-    pub name: String,
-    pub results: Option<PathBuf>,
-    pub state_reprs: Option<Names>,
-    pub action_reprs: Option<Names>,
-    pub seeds: Option<Seeds>,
-    pub pairs: Option<Pairs>,
-    #[serde(default)]
-    pub algorithm: Settings,
-    #[serde(default)]
-    pub env: Settings,
-    #[serde(default)]
-    pub eval: Settings,
-    #[serde(default)]
-    pub checkpoint: Settings,
-    #[serde(default)]
-    pub worker: WorkerSpec,
-    #[serde(default)]
-    pub backend: BackendSpec,
-    #[serde(default)]
-    pub include: Vec<Include>,
-    #[serde(default)]
-    pub exclude: Vec<Exclude>,
-    #[serde(rename = "tasks")]
-    pub tasks: Vec<TaskSpec>,
+with_layer_keys! {
+    #[derive(Debug, Clone, Deserialize, Serialize)]
+    #[serde(deny_unknown_fields)]
+    pub struct GridFile {
+        pub name: String,
+        pub results: Option<PathBuf>,
+        #[serde(default)]
+        pub worker: WorkerSpec,
+        #[serde(default)]
+        pub backend: BackendSpec,
+        #[serde(default)]
+        pub include: Vec<Include>,
+        #[serde(default)]
+        pub exclude: Vec<Exclude>,
+        #[serde(rename = "tasks")]
+        pub tasks: Vec<TaskSpec>,
+    }
 }
 
 /// A parsed, validated grid with its jobs expanded.
