@@ -100,7 +100,7 @@ pub enum TangentScale {
 /// The authors' two tangent action scales (SPEC §2): "rel" = π/√3, so that a saturated action
 /// (every component ±1) turns by π; "rel_scale" = 0.1π, the box-bound variant (each component at
 /// most the 0.1π step limit), which the paper's discussion of tangent actions' final reward names.
-pub const TANGENT_SCALES: [(&str, f64); 2] = [("rel", PI / 1.732_050_807_568_877_2), ("rel_scale", 0.1 * PI)];
+pub const TANGENT_SCALES: [(&str, f64); 2] = [("rel", lierl_orientation::DEFAULT_TANGENT_SCALE), ("rel_scale", 0.1 * PI)];
 
 impl TangentScale {
     fn value(&self) -> Result<f64, String> {
@@ -222,7 +222,7 @@ pub struct Grid {
 /// The paper's settings for a task (SPEC §3–4).
 pub fn task_defaults(task: Task) -> (u64, Algorithm, Env, Eval) {
     let (total_steps, gamma, max_angle, episode_steps) = match task {
-        Task::Direct => (200_000, 0.98, 0.1 * PI, 50),
+        Task::Direct => (200_000, 0.98, lierl_orientation::direct::PAPER_MAX_ANGLE, lierl_orientation::direct::PAPER_EPISODE_STEPS),
         Task::Arm => (2_000_000, 0.99, 0.1 * PI, 100),
         Task::Pickplace => (10_000_000, 0.99, 0.2 * PI, 100),
     };
@@ -256,7 +256,9 @@ pub fn task_defaults(task: Task) -> (u64, Algorithm, Env, Eval) {
         her_future_start: HerFutureStart::Current,
         device: "cpu".into(),
     };
-    let env = Env { max_angle, success_threshold: 0.1, episode_steps, tangent_scale: PI / 3f64.sqrt() };
+    // The success threshold and the tangent scale are the paper's for every task (SPEC §3).
+    let success_threshold = lierl_orientation::direct::PAPER_SUCCESS_THRESHOLD;
+    let env = Env { max_angle, success_threshold, episode_steps, tangent_scale: lierl_orientation::DEFAULT_TANGENT_SCALE };
     (total_steps, algorithm, env, Eval { every: 6400, episodes: 160, at_start: true, after_training: true })
 }
 

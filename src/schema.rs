@@ -247,6 +247,17 @@ pub fn check(job: &Job) -> Result<(), String> {
     Ok(())
 }
 
+/// The paper's settings per task (`grid::task_defaults`): what a job file holds when a grid sets
+/// nothing, and what the worker's envs take as their defaults when built by hand.
+fn paper_defaults() -> serde_json::Value {
+    let tasks = Task::ALL.iter().map(|&task| {
+        let (total_steps, algorithm, env, eval) = crate::grid::task_defaults(task);
+        let value = serde_json::json!({ "total_steps": total_steps, "algorithm": algorithm, "env": env, "eval": eval });
+        (task.name().to_string(), value)
+    });
+    serde_json::Value::Object(tasks.collect())
+}
+
 /// The schema as the worker reads it (python_workers/lierl_worker/job_schema.json).
 pub fn json() -> String {
     let value = serde_json::json!({
@@ -254,6 +265,7 @@ pub fn json() -> String {
                   (the owner); lierl_worker/job.py checks job files against it. Do not edit: regenerate.",
         "schema_version": crate::job::JOB_SCHEMA_VERSION,
         "fields": fields(),
+        "paper_defaults": paper_defaults(),
     });
     serde_json::to_string_pretty(&value).expect("serialises") + "\n"
 }

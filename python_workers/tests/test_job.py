@@ -137,3 +137,35 @@ def test_every_committed_job_file_is_still_readable():
     for path in files:
         job = load(path)
         assert job.job_id == json.loads(path.read_text())["job_id"]
+
+
+def test_the_envs_take_their_defaults_from_lierls_paper_defaults():
+    # One owner: src/grid.rs `task_defaults` (task A's env settings from the orientation crate), written
+    # into job_schema.json by `lierl schema`. An env built by hand must default to what a job file of
+    # that task holds, and the paper's job parses as it is.
+    import inspect
+
+    from lierl_worker.envs.arm import ArmOrientationCore
+    from lierl_worker.envs.direct import DirectOrientationCore, DirectOrientationVecEnv
+    from lierl_worker.envs.pickplace import PickPlaceCore
+    from lierl_worker.job import PAPER_DEFAULTS, TASKS
+
+    assert sorted(PAPER_DEFAULTS) == sorted(TASKS)
+    for task, env in [("direct", DirectOrientationCore), ("arm", ArmOrientationCore), ("pickplace", PickPlaceCore)]:
+        defaults = {k: p.default for k, p in inspect.signature(env.__init__).parameters.items()}
+        for key, value in PAPER_DEFAULTS[task]["env"].items():
+            assert defaults[key] == value and type(defaults[key]) is type(value), (task, key, defaults[key], value)
+        job = copy.deepcopy(VALID)
+        job.update(task=task, total_steps=PAPER_DEFAULTS[task]["total_steps"])
+        for table in ("algorithm", "env", "eval"):
+            job[table] = {**job[table], **PAPER_DEFAULTS[task][table]}
+        job["algorithm"]["learning_starts"] = 1600  # lierl derives it from the episode length
+        parse(job, None)
+    # The wheel's task A batch has the same defaults in its own signature.
+    import lierl_orientation as lo
+
+    batch = lo.DirectOrientationBatch(2)
+    assert isinstance(DirectOrientationVecEnv(2).core.batch, lo.DirectOrientationBatch)
+    assert (batch.max_angle, batch.success_threshold, batch.episode_steps) == tuple(
+        PAPER_DEFAULTS["direct"]["env"][k] for k in ("max_angle", "success_threshold", "episode_steps")
+    )

@@ -49,7 +49,6 @@ and `ArmOrientationEnv`, the gymnasium env registered as ``lierl/ArmOrientation-
 
 from __future__ import annotations
 
-import math
 from functools import lru_cache
 from typing import Any
 
@@ -58,16 +57,17 @@ import mujoco
 import numpy as np
 from gymnasium import spaces
 
-from lierl_worker.envs.goal import SingleGoalEnv, TaskParameters, action_space, goal_space, observation_bound
+from lierl_worker.envs.goal import SingleGoalEnv, TaskParameters, action_space, goal_space, observation_bound, paper_env
 from lierl_worker.envs.mujoco_base import (  # noqa: F401 (re-exported for the tasks' users)
     ANGULAR_VELOCITY_CLIP, HOME_QPOS, SUBSTEPS, TIMESTEP, MujocoCopies, MujocoVecEnv, _wxyz_to_xyzw, franka_assets,
     model_xml,
 )
 
-PAPER_MAX_ANGLE = 0.1 * math.pi
-PAPER_SUCCESS_THRESHOLD = 0.1  # rad, geodesic angle to the goal
-PAPER_EPISODE_STEPS = 100
-PAPER_TANGENT_SCALE = math.pi / math.sqrt(3.0)
+_PAPER = paper_env("arm")  # the paper's settings (lierl's task_defaults, via job_schema.json)
+PAPER_MAX_ANGLE = _PAPER["max_angle"]
+PAPER_SUCCESS_THRESHOLD = _PAPER["success_threshold"]  # rad, geodesic angle to the goal
+PAPER_EPISODE_STEPS = _PAPER["episode_steps"]
+PAPER_TANGENT_SCALE = _PAPER["tangent_scale"]
 @lru_cache(maxsize=1)
 def load_model() -> mujoco.MjModel:
     """The compiled model, shared by every copy in the process (it is read-only during simulation)."""

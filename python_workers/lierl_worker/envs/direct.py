@@ -10,7 +10,6 @@ orientation math is in the wheel.
 
 from __future__ import annotations
 
-import math
 from typing import Any
 
 import gymnasium as gym
@@ -18,12 +17,15 @@ import lierl_orientation as lo
 import numpy as np
 from gymnasium import spaces
 
-from lierl_worker.envs.goal import BatchedGoalVecEnv, TaskParameters, action_space, goal_space, observation_bound
+from lierl_worker.envs.goal import (
+    BatchedGoalVecEnv, TaskParameters, action_space, goal_space, observation_bound, paper_env,
+)
 
-PAPER_MAX_ANGLE = 0.1 * math.pi
-PAPER_SUCCESS_THRESHOLD = 0.1  # rad, geodesic angle to the goal
-PAPER_EPISODE_STEPS = 50
-PAPER_TANGENT_SCALE = math.pi / math.sqrt(3.0)
+_PAPER = paper_env("direct")  # the paper's settings (lierl's task_defaults, via job_schema.json)
+PAPER_MAX_ANGLE = _PAPER["max_angle"]
+PAPER_SUCCESS_THRESHOLD = _PAPER["success_threshold"]  # rad, geodesic angle to the goal
+PAPER_EPISODE_STEPS = _PAPER["episode_steps"]
+PAPER_TANGENT_SCALE = _PAPER["tangent_scale"]
 
 
 class DirectOrientationCore(TaskParameters):

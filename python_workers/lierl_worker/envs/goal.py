@@ -21,6 +21,14 @@ import lierl_orientation as lo
 from stable_baselines3.common.vec_env.base_vec_env import VecEnv
 
 
+def paper_env(task: str) -> dict[str, Any]:
+    """The paper's env settings of `task` (max_angle, success_threshold, episode_steps, tangent_scale),
+    as lierl writes them into job_schema.json: an env built by hand defaults to what a job file holds."""
+    from lierl_worker.job import PAPER_DEFAULTS
+
+    return dict(PAPER_DEFAULTS[task]["env"])
+
+
 def observation_bound(state_repr: str) -> float:
     """Per-component bound of the authors' observation encoding (tangent's norm is at most √3)."""
     return math.sqrt(3.0) if state_repr == "tangent" else 1.0

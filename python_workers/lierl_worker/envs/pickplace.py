@@ -43,15 +43,17 @@ import mujoco
 import numpy as np
 from gymnasium import spaces
 
-from lierl_worker.envs.arm import PAPER_SUCCESS_THRESHOLD, PAPER_TANGENT_SCALE
-from lierl_worker.envs.goal import SingleGoalEnv, TaskParameters, observation_bound
+from lierl_worker.envs.goal import SingleGoalEnv, TaskParameters, observation_bound, paper_env
 from lierl_worker.envs.goal import action_space as rotation_space
 from lierl_worker.envs.mujoco_base import (
     ANGULAR_VELOCITY_CLIP, HOME_QPOS, SUBSTEPS, MujocoCopies, MujocoVecEnv, _wxyz_to_xyzw, model_xml,
 )
 
-PAPER_MAX_ANGLE = 0.2 * math.pi
-PAPER_EPISODE_STEPS = 100
+_PAPER = paper_env("pickplace")  # the paper's settings (lierl's task_defaults, via job_schema.json)
+PAPER_MAX_ANGLE = _PAPER["max_angle"]
+PAPER_SUCCESS_THRESHOLD = _PAPER["success_threshold"]
+PAPER_EPISODE_STEPS = _PAPER["episode_steps"]
+PAPER_TANGENT_SCALE = _PAPER["tangent_scale"]
 POSITION_THRESHOLD = 0.05  # m
 MAX_TRANSLATION = 0.05  # m per env step for a translation action of 1
 CUBE_HALF = 0.025  # m

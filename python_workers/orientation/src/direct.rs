@@ -18,6 +18,12 @@ use crate::random::Rng;
 use crate::repr::{self, Encoding, Representation};
 use crate::so3;
 
+/// Task A's settings in the paper (SPEC §3 A), owned here: the wheel's defaults, the grid's
+/// (`grid::task_defaults`) and, through the job schema lierl writes, the Python env's.
+pub const PAPER_MAX_ANGLE: f64 = 0.1 * std::f64::consts::PI;
+pub const PAPER_SUCCESS_THRESHOLD: f64 = 0.1;
+pub const PAPER_EPISODE_STEPS: u64 = 50;
+
 /// The task's settings (the paper's: max angle 0.1π, threshold 0.1 rad, 50 steps, scale π/√3).
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct DirectParams {

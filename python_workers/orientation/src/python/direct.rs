@@ -56,8 +56,9 @@ pub(super) struct PyDirectBatch {
 impl PyDirectBatch {
     #[new]
     #[pyo3(signature = (
-        n, state_repr="tangent", action_repr="tangent", max_angle=0.1 * std::f64::consts::PI,
-        success_threshold=0.1, episode_steps=50, tangent_scale=crate::DEFAULT_TANGENT_SCALE, seed=None
+        n, state_repr="tangent", action_repr="tangent", max_angle=crate::direct::PAPER_MAX_ANGLE,
+        success_threshold=crate::direct::PAPER_SUCCESS_THRESHOLD, episode_steps=crate::direct::PAPER_EPISODE_STEPS,
+        tangent_scale=crate::DEFAULT_TANGENT_SCALE, seed=None
     ))]
     #[allow(clippy::too_many_arguments)]
     fn new(
