@@ -174,6 +174,20 @@ fn updates(job: &CostShape) -> f64 {
 }
 
 impl Prior {
+    /// The prior for a sweep in `results`: from the finished jobs of the sweeps beside it, else
+    /// the committed ones (experiments/results), else results/ (see [`Prior::from_dirs`]).
+    pub fn for_results(results: &Path) -> Prior {
+        let mut roots: Vec<std::path::PathBuf> = Vec::new();
+        let candidates = [results.parent().map(Path::to_path_buf), Some("experiments/results".into()), Some("results".into())];
+        for root in candidates.into_iter().flatten() {
+            let canonical = std::fs::canonicalize(&root).unwrap_or(root.clone());
+            if root.is_dir() && !roots.iter().any(|r| std::fs::canonicalize(r).unwrap_or(r.clone()) == canonical) {
+                roots.push(root);
+            }
+        }
+        Prior::from_dirs(&roots, results)
+    }
+
     /// Read the finished jobs under the first of `roots` that has any (skipping `exclude`, the
     /// sweep being planned): the nearest sweeps first (those beside it), then the committed ones.
     pub fn from_dirs(roots: &[std::path::PathBuf], exclude: &Path) -> Prior {

@@ -11,10 +11,8 @@ use std::path::{Path, PathBuf};
 
 use serde::{Deserialize, Serialize};
 
-use crate::job::{
-    ActorHead, Algorithm, AlgorithmName, Checkpoint, Env, Eval, HerFutureStart, Job, Minibatches, NetworkInputs, NoiseSpace, Precision, Task,
-    TargetUpdate, WarmupActions,
-};
+use crate::job::task_defaults;
+use crate::job::{Algorithm, Checkpoint, Env, Eval, Job, Task};
 use lierl_orientation::{ACTION_REPRESENTATION_NAMES as ACTION_REPRS, REPRESENTATION_NAMES as STATE_REPRS};
 
 /// The tasks' names (SPEC §3; the type is `job::Task`).
@@ -167,7 +165,7 @@ pub struct WorkerSpec {
 #[derive(Debug, Clone, Default, Deserialize, Serialize)]
 #[serde(deny_unknown_fields)]
 pub struct BackendSpec {
-    pub name: Option<crate::backend::Kind>,
+    pub name: Option<crate::backend::kind::Kind>,
     /// Slurm partition (`--partition`); default: the cluster's default partition.
     pub partition: Option<String>,
     /// Slurm account (`--account`).
@@ -219,48 +217,6 @@ pub struct Grid {
     pub source: String,
 }
 
-/// The paper's settings for a task (SPEC §3–4).
-pub fn task_defaults(task: Task) -> (u64, Algorithm, Env, Eval) {
-    let (total_steps, gamma, max_angle, episode_steps) = match task {
-        Task::Direct => (200_000, 0.98, lierl_orientation::direct::PAPER_MAX_ANGLE, lierl_orientation::direct::PAPER_EPISODE_STEPS),
-        Task::Arm => (2_000_000, 0.99, 0.1 * PI, 100),
-        Task::Pickplace => (10_000_000, 0.99, 0.2 * PI, 100),
-    };
-    let algorithm = Algorithm {
-        name: AlgorithmName::Ddpg,
-        n_envs: 32,
-        train_freq: 1600,
-        gradient_steps: 40,
-        learning_starts: 0,
-        batch_size: 4096,
-        learning_rate: 1e-3,
-        tau: 0.05,
-        gamma,
-        net_arch: vec![256, 256, 256],
-        buffer_size: total_steps, // the whole run
-        her_n_sampled_goal: 4,
-        noise_sigma: 0.2,
-        noise_uniform_prob: 0.3,
-        td_target_clamp: true,
-        grad_clip_norm: 5.0,
-        target_update: TargetUpdate::PerTrainCall,
-        actor_head: ActorHead::Manifold,
-        update_precision: Precision::Float32,
-        // Task C's guidance (SPEC §3 C): a fifth of the training episodes acted by the scripted expert.
-        expert_fraction: if task == Task::Pickplace { 0.2 } else { 0.0 },
-        // Where SB3 and the authors differ, the authors' (SPEC §4–5; docs/protocol.md).
-        network_inputs: NetworkInputs::ObservationGoal,
-        minibatches: Minibatches::Independent,
-        noise_space: NoiseSpace::Env,
-        warmup_actions: WarmupActions::Policy,
-        her_future_start: HerFutureStart::Current,
-        device: "cpu".into(),
-    };
-    // The success threshold and the tangent scale are the paper's for every task (SPEC §3).
-    let success_threshold = lierl_orientation::direct::PAPER_SUCCESS_THRESHOLD;
-    let env = Env { max_angle, success_threshold, episode_steps, tangent_scale: lierl_orientation::DEFAULT_TANGENT_SCALE };
-    (total_steps, algorithm, env, Eval { every: 6400, episodes: 160, at_start: true, after_training: true })
-}
 
 /// The byte span of the value at `path` (keys; a number indexes an array of tables) in the grid's
 /// source, if it is written there.
@@ -780,7 +736,7 @@ mod tests {
              [eval]\nat_start = false\n[[tasks]]\nname = \"direct\"",
         )
         .unwrap();
-        assert_eq!(sb3.jobs[0].algorithm.minibatches, Minibatches::Shared);
+        assert_eq!(sb3.jobs[0].algorithm.minibatches, crate::job::Minibatches::Shared);
         assert!(!sb3.jobs[0].eval.at_start);
         assert_ne!(sb3.jobs[0].job_id, grid.jobs[0].job_id);
         let err = parse("state_reprs = [\"tangent\"]\naction_reprs = [\"rm\"]\n[algorithm]\nnoise_space = \"raw\"\n[[tasks]]\nname = \"direct\"")

@@ -11,6 +11,7 @@
 //! worker runs them as they ran then), but their jobs never match a schema-2 job: results of the two
 //! protocols do not mix.
 
+use std::f64::consts::PI;
 use std::path::{Path, PathBuf};
 
 pub use lierl_orientation::{ActionRepresentation, Representation};
@@ -21,7 +22,7 @@ use crate::choices::choices;
 
 choices! {
     /// The tasks (SPEC §3): A, direct orientation control; B, end-effector orientation control of a
-    /// robot arm; C, pick-and-place with a goal orientation. Their paper settings: `grid::task_defaults`.
+    /// robot arm; C, pick-and-place with a goal orientation. Their paper settings: `job::task_defaults`.
     Task, "task" { Direct = "direct", Arm = "arm", Pickplace = "pickplace" }
 }
 choices! { AlgorithmName, "algorithm" { Ddpg = "ddpg", Td3 = "td3" } }
@@ -245,6 +246,49 @@ impl JobHeader {
     pub fn key(&self) -> String {
         format!("{}/{}/{}/seed-{}", self.task, self.state_repr, self.action_repr, self.seed)
     }
+}
+
+/// The paper's settings for a task (SPEC §3–4).
+pub fn task_defaults(task: Task) -> (u64, Algorithm, Env, Eval) {
+    let (total_steps, gamma, max_angle, episode_steps) = match task {
+        Task::Direct => (200_000, 0.98, lierl_orientation::direct::PAPER_MAX_ANGLE, lierl_orientation::direct::PAPER_EPISODE_STEPS),
+        Task::Arm => (2_000_000, 0.99, 0.1 * PI, 100),
+        Task::Pickplace => (10_000_000, 0.99, 0.2 * PI, 100),
+    };
+    let algorithm = Algorithm {
+        name: AlgorithmName::Ddpg,
+        n_envs: 32,
+        train_freq: 1600,
+        gradient_steps: 40,
+        learning_starts: 0,
+        batch_size: 4096,
+        learning_rate: 1e-3,
+        tau: 0.05,
+        gamma,
+        net_arch: vec![256, 256, 256],
+        buffer_size: total_steps, // the whole run
+        her_n_sampled_goal: 4,
+        noise_sigma: 0.2,
+        noise_uniform_prob: 0.3,
+        td_target_clamp: true,
+        grad_clip_norm: 5.0,
+        target_update: TargetUpdate::PerTrainCall,
+        actor_head: ActorHead::Manifold,
+        update_precision: Precision::Float32,
+        // Task C's guidance (SPEC §3 C): a fifth of the training episodes acted by the scripted expert.
+        expert_fraction: if task == Task::Pickplace { 0.2 } else { 0.0 },
+        // Where SB3 and the authors differ, the authors' (SPEC §4–5; docs/protocol.md).
+        network_inputs: NetworkInputs::ObservationGoal,
+        minibatches: Minibatches::Independent,
+        noise_space: NoiseSpace::Env,
+        warmup_actions: WarmupActions::Policy,
+        her_future_start: HerFutureStart::Current,
+        device: "cpu".into(),
+    };
+    // The success threshold and the tangent scale are the paper's for every task (SPEC §3).
+    let success_threshold = lierl_orientation::direct::PAPER_SUCCESS_THRESHOLD;
+    let env = Env { max_angle, success_threshold, episode_steps, tangent_scale: lierl_orientation::DEFAULT_TANGENT_SCALE };
+    (total_steps, algorithm, env, Eval { every: 6400, episodes: 160, at_start: true, after_training: true })
 }
 
 #[cfg(test)]

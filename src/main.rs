@@ -194,49 +194,8 @@ fn classify(grid: &Grid) -> Result<Vec<(Job, JobState)>, BadInput> {
     classify_or_set_aside(grid, false)
 }
 
-/// The state of every job; a job directory holding other settings (or a damaged job file) is an
-/// error, or with `set_aside` is moved under the results' `replaced/` folder (nothing is deleted)
-/// and run anew. An error `set_aside` cannot help with (an unreadable file) says what would.
 fn classify_or_set_aside(grid: &Grid, set_aside: bool) -> Result<Vec<(Job, JobState)>, BadInput> {
-    let mut states = Vec::new();
-    let mut movable = Vec::new();
-    let mut stuck = Vec::new();
-    for job in &grid.jobs {
-        match store::state_of(job, &grid.results) {
-            Ok(state) => states.push((job.clone(), state)),
-            Err(e @ (store::StoreError::Conflict { .. } | store::StoreError::Corrupt { .. })) if set_aside => {
-                let dir = job.dir(&grid.results);
-                let name = match &e {
-                    store::StoreError::Conflict { found, .. } => found.clone(),
-                    _ => format!("damaged-{}-{}", job.job_id, store::now().replace(':', "")),
-                };
-                let target = grid.results.join("replaced").join(&name);
-                std::fs::create_dir_all(target.parent().expect("has a parent")).map_err(|e| BadInput(e.into()))?;
-                std::fs::rename(&dir, &target).map_err(|e| BadInput(anyhow::anyhow!("moving {} aside: {e}", dir.display())))?;
-                eprintln!("set aside {} ({e}) as {}", dir.display(), target.display());
-                states.push((job.clone(), JobState::New));
-            }
-            Err(e @ (store::StoreError::Conflict { .. } | store::StoreError::Corrupt { .. })) => movable.push(e.to_string()),
-            Err(e) => stuck.push(e.to_string()),
-        }
-    }
-    if movable.is_empty() && stuck.is_empty() {
-        return Ok(states);
-    }
-    let n = movable.len() + stuck.len();
-    let shown: Vec<_> = stuck.iter().chain(&movable).take(5).cloned().collect();
-    let mut hint = Vec::new();
-    if !movable.is_empty() {
-        hint.push(format!(
-            "`lierl run --set-aside-changed` moves the {} director{} of other settings or with a damaged job file under replaced/ and runs the grid's settings there",
-            movable.len(),
-            if movable.len() == 1 { "y" } else { "ies" }
-        ));
-    }
-    if !stuck.is_empty() {
-        hint.push(format!("{} could not be read: fix its permissions or the filesystem, then run again", stuck.len()));
-    }
-    Err(BadInput(anyhow::anyhow!("{n} job(s) cannot be run:\n  {}\n({})", shown.join("\n  "), hint.join("; "))))
+    store::classify(&grid.jobs, &grid.results, set_aside).map_err(|e| BadInput(e.into()))
 }
 
 
@@ -286,19 +245,7 @@ fn plan(args: PlanArgs) -> Result<ExitCode, BadInput> {
     let finished = states.iter().filter(|(_, s)| matches!(s, JobState::Done)).map(|(j, _)| j);
     let rates = lierl::estimate::measured_rates(finished, &grid.results);
     let todo: Vec<&Job> = states.iter().filter(|(_, s)| !matches!(s, JobState::Done)).map(|(j, _)| j).collect();
-    let prior = || {
-        let mut roots: Vec<PathBuf> = Vec::new();
-        for root in [grid.results.parent().map(Path::to_path_buf), Some(PathBuf::from("experiments/results")), Some(PathBuf::from("results"))]
-            .into_iter()
-            .flatten()
-        {
-            let canonical = std::fs::canonicalize(&root).unwrap_or(root.clone());
-            if root.is_dir() && !roots.iter().any(|r| std::fs::canonicalize(r).unwrap_or(r.clone()) == canonical) {
-                roots.push(root);
-            }
-        }
-        lierl::estimate::Prior::from_dirs(&roots, &grid.results)
-    };
+    let prior = || lierl::estimate::Prior::for_results(&grid.results);
     if !todo.is_empty() {
         let workers = local::core_slots(&local::available_cores(), args.cores_per_worker, args.workers).len();
         for line in lierl::estimate::describe(&todo, &rates, workers.min(todo.len())) {
@@ -402,7 +349,7 @@ async fn run(args: RunArgs) -> Result<ExitCode, BadInput> {
     if let Some(problem) = &provenance.code_mismatch {
         eprintln!("lierl: warning: {problem} (recorded in each job's provenance.json)");
     }
-    store::write_sweep(&grid, &provenance).map_err(|e| BadInput(e.into()))?;
+    store::write_sweep(&grid.results, &grid.name, &grid.path, &grid.source, &provenance).map_err(|e| BadInput(e.into()))?;
     let launch = Launch { command: backend::worker_command(&grid, args.python.clone()), provenance };
     match backend::run(backend.as_mut(), &grid, todo, &launch, args.wait).await.map_err(BadInput)? {
         Ended::AllFinished | Ended::HandedOver => Ok(ExitCode::SUCCESS),

@@ -247,11 +247,11 @@ pub fn check(job: &Job) -> Result<(), String> {
     Ok(())
 }
 
-/// The paper's settings per task (`grid::task_defaults`): what a job file holds when a grid sets
+/// The paper's settings per task (`job::task_defaults`): what a job file holds when a grid sets
 /// nothing, and what the worker's envs take as their defaults when built by hand.
 fn paper_defaults() -> serde_json::Value {
     let tasks = Task::ALL.iter().map(|&task| {
-        let (total_steps, algorithm, env, eval) = crate::grid::task_defaults(task);
+        let (total_steps, algorithm, env, eval) = crate::job::task_defaults(task);
         let value = serde_json::json!({ "total_steps": total_steps, "algorithm": algorithm, "env": env, "eval": eval });
         (task.name().to_string(), value)
     });

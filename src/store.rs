@@ -12,7 +12,6 @@ use std::path::{Path, PathBuf};
 
 use serde::{Deserialize, Serialize};
 
-use crate::grid::Grid;
 use crate::job::Job;
 
 pub const JOB_FILE: &str = "job.json";
@@ -39,6 +38,9 @@ pub enum StoreError {
     Corrupt { path: PathBuf, message: String },
     #[error("{0}")]
     Locked(String),
+    /// Jobs whose directories hold other settings or cannot be read, with what would help.
+    #[error("{0}")]
+    Unrunnable(String),
 }
 
 fn io_err(path: &Path) -> impl FnOnce(io::Error) -> StoreError + '_ {
@@ -116,6 +118,53 @@ pub fn write_atomic(path: &Path, contents: &[u8]) -> Result<(), StoreError> {
     }
     Err(StoreError::Io { path: path.to_owned(), error: io::Error::new(io::ErrorKind::AlreadyExists, "no free temporary name") })
 }
+
+/// The state of every job; a job directory holding other settings (or a damaged job file) is an
+/// error, or with `set_aside` is moved under the results' `replaced/` folder (nothing is deleted)
+/// and run anew. An error `set_aside` cannot help with (an unreadable file) says what would.
+pub fn classify(jobs: &[Job], results: &Path, set_aside: bool) -> Result<Vec<(Job, JobState)>, StoreError> {
+    let mut states = Vec::new();
+    let mut movable = Vec::new();
+    let mut stuck = Vec::new();
+    for job in jobs {
+        match state_of(job, results) {
+            Ok(state) => states.push((job.clone(), state)),
+            Err(e @ (StoreError::Conflict { .. } | StoreError::Corrupt { .. })) if set_aside => {
+                let dir = job.dir(results);
+                let name = match &e {
+                    StoreError::Conflict { found, .. } => found.clone(),
+                    _ => format!("damaged-{}-{}", job.job_id, now().replace(':', "")),
+                };
+                let target = results.join("replaced").join(&name);
+                let parent = target.parent().expect("has a parent");
+                fs::create_dir_all(parent).map_err(io_err(parent))?;
+                fs::rename(&dir, &target).map_err(io_err(&dir))?;
+                eprintln!("set aside {} ({e}) as {}", dir.display(), target.display());
+                states.push((job.clone(), JobState::New));
+            }
+            Err(e @ (StoreError::Conflict { .. } | StoreError::Corrupt { .. })) => movable.push(e.to_string()),
+            Err(e) => stuck.push(e.to_string()),
+        }
+    }
+    if movable.is_empty() && stuck.is_empty() {
+        return Ok(states);
+    }
+    let n = movable.len() + stuck.len();
+    let shown: Vec<_> = stuck.iter().chain(&movable).take(5).cloned().collect();
+    let mut hint = Vec::new();
+    if !movable.is_empty() {
+        hint.push(format!(
+            "`lierl run --set-aside-changed` moves the {} director{} of other settings or with a damaged job file under replaced/ and runs the grid's settings there",
+            movable.len(),
+            if movable.len() == 1 { "y" } else { "ies" }
+        ));
+    }
+    if !stuck.is_empty() {
+        hint.push(format!("{} could not be read: fix its permissions or the filesystem, then run again", stuck.len()));
+    }
+    Err(StoreError::Unrunnable(format!("{n} job(s) cannot be run:\n  {}\n({})", shown.join("\n  "), hint.join("; "))))
+}
+
 
 pub fn state_of(job: &Job, results: &Path) -> Result<JobState, StoreError> {
     let dir = job.dir(results);
@@ -426,17 +475,18 @@ pub fn write_job_provenance(job: &Job, results: &Path, record: &JobProvenance) -
     write_atomic(&job.dir(results).join("provenance.json"), text.as_bytes())
 }
 
-pub fn write_sweep(grid: &Grid, provenance: &Provenance) -> Result<(), StoreError> {
-    fs::create_dir_all(&grid.results).map_err(io_err(&grid.results))?;
+/// The sweep's record in `results` (its name, grid file, provenance) and a copy of the grid's text.
+pub fn write_sweep(results: &Path, name: &str, grid_path: &Path, grid_source: &str, provenance: &Provenance) -> Result<(), StoreError> {
+    fs::create_dir_all(results).map_err(io_err(results))?;
     let record = SweepRecord {
-        name: grid.name.clone(),
-        grid: grid.path.clone(),
+        name: name.to_string(),
+        grid: grid_path.to_path_buf(),
         lierl_version: env!("CARGO_PKG_VERSION").into(),
         provenance: Some(provenance.clone()),
     };
     let text = serde_json::to_string_pretty(&record).expect("a record serialises") + "\n";
-    write_atomic(&grid.results.join(SWEEP_FILE), text.as_bytes())?;
-    write_atomic(&grid.results.join("grid.toml"), grid.source.as_bytes())
+    write_atomic(&results.join(SWEEP_FILE), text.as_bytes())?;
+    write_atomic(&results.join("grid.toml"), grid_source.as_bytes())
 }
 
 /// The sweep record of `dir`: None where there is none, an error naming the file where one is

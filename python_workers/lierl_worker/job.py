@@ -27,7 +27,7 @@ SCHEMA = json.loads((Path(__file__).with_name("job_schema.json")).read_text())
 SCHEMA_VERSION = SCHEMA["schema_version"]
 RULES = {field["path"]: field for field in SCHEMA["fields"]}
 TASKS = tuple(RULES["task"]["choices"])
-# The paper's settings per task (src/grid.rs `task_defaults`, the owner): the envs' defaults.
+# The paper's settings per task (src/job.rs `task_defaults`, the owner): the envs' defaults.
 PAPER_DEFAULTS = SCHEMA["paper_defaults"]
 
 # What a schema-1 job file leaves out, read as what the worker of that schema did (docs/protocol.md):

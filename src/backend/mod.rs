@@ -12,6 +12,7 @@
 //! A new backend (Ray, Kubernetes, another cluster manager) is a module implementing [`Backend`]
 //! and a line in [`create`]; `main.rs` knows no backend by name.
 
+pub mod kind;
 pub mod local;
 pub mod progress;
 pub mod slurm;
@@ -29,11 +30,7 @@ use crate::job::Job;
 use crate::store::{self, Failure};
 use progress::{Progress, WorkerEvent};
 
-crate::choices::choices! {
-    /// The backends: what a grid's `[backend] name` and `lierl run --backend` accept. A new backend
-    /// is a variant here and its module; [`create`]'s match makes the compiler ask for the rest.
-    Kind, "backend" { Local = "local", Slurm = "slurm" }
-}
+pub use kind::Kind;
 
 /// The backends' names ([`Kind::NAMES`]).
 pub const NAMES: &[&str] = Kind::NAMES;

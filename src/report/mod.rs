@@ -17,6 +17,7 @@ pub mod profiles;
 pub mod reference;
 pub mod stats;
 pub mod vocabulary;
+mod summary;
 mod timetable;
 
 use std::collections::HashMap;
@@ -461,7 +462,7 @@ fn report_sweep(name: &str, dir: &Path, out: &Path, options: &ReportOptions) -> 
     files.extend(write_tables(&mut aggregate::marginals_table(&cells, boot)?, &target, "marginals")?);
     files.extend(write_tables(&mut aggregate::improvement_table(&cells, boot)?, &target, "probability_of_improvement")?);
     let summary = target.join("summary.md");
-    fs::write(&summary, aggregate::summary_markdown(name, &cells, boot, &format!("{name}: {}.", report.scan.describe())))
+    fs::write(&summary, summary::summary_markdown(name, &cells, boot, &format!("{name}: {}.", report.scan.describe())))
         .with_context(|| format!("writing {}", summary.display()))?;
     files.push(summary);
 

@@ -1,0 +1,130 @@
+//! `summary.md`: per task and metric the marginals with their intervals, the spread along each
+//! axis ("the action representation matters more"), the probability-of-improvement matrix with its
+//! corrected verdicts, and the profiles' optimality gaps and seed-count note.
+
+use super::aggregate::{action_name, improvements, spread, verdict, Axis, Cells, Summary};
+use super::stats::Bootstrap;
+use super::vocabulary::METRICS;
+
+/// The Markdown summary: the marginals side by side, the spread along each axis, and the
+/// probability-of-improvement matrix of the action representations.
+pub fn summary_markdown(sweep: &str, cells: &Cells, bootstrap: &Bootstrap, counts: &str) -> String {
+    use std::fmt::Write;
+    let mut md = format!("# {sweep}: aggregates over seeds\n\n{counts}\n\n");
+    let _ = writeln!(
+        md,
+        "Means over seeds with {:.0} % stratified bootstrap intervals ({} resamples, seed {}); IQM = \
+         interquartile mean. A marginal averages its cells' means (each cell weighs the same) and \
+         resamples seeds within each cell, so it has an interval only where every cell it averages has \
+         two seeds or more (a single run has no spread to resample). \"X beats Y\" is a permutation test \
+         of the runs' labels within each state, valid at any seed count.\n",
+        bootstrap.confidence * 100.0,
+        bootstrap.resamples,
+        bootstrap.seed
+    );
+    let fmt = |s: Option<Summary>| match s {
+        Some(s) if s.seeds == 1 => format!("{:.3} (1 seed: no interval)", s.mean),
+        // One seed in every cell: the stratified bootstrap has nothing to resample.
+        Some(s) if s.seeds == s.cells => format!("{:.3} (IQM {:.3}, {} cells of 1 seed: no interval)", s.mean, s.iqm, s.cells),
+        Some(Summary { ci: Some((lo, hi)), .. }) => {
+            let s = s.expect("matched");
+            format!("{:.3} [{lo:.3}, {hi:.3}] (IQM {:.3}, {} cells, {} seeds)", s.mean, s.iqm, s.cells, s.seeds)
+        }
+        Some(s) => format!(
+            "{:.3} (IQM {:.3}, {} cells, {} seeds; no interval: {} of the cells have 1 seed)",
+            s.mean, s.iqm, s.cells, s.seeds, s.single_run_cells
+        ),
+        None => "–".into(),
+    };
+    for task in cells.tasks() {
+        let _ = writeln!(md, "## Task {task}\n");
+        for (m, metric) in METRICS.iter().enumerate() {
+            let _ = writeln!(md, "### {} (`{}`)\n", metric.title, metric.column);
+            let action_spread = spread(cells, &task, m, Axis::Action, bootstrap);
+            let state_spread = spread(cells, &task, m, Axis::State, bootstrap);
+            match (action_spread, state_spread) {
+                (Some((a, na)), Some((s, ns))) => {
+                    // Spreads within a few hundredths of each other (on a [0, 1] or [-1, 0] scale) are
+                    // no finding either way; say so instead of naming a winner.
+                    let verdict = if (a - s).abs() < 0.02 {
+                        "no clear difference between the two at this budget"
+                    } else if a > s {
+                        "the action representation matters more"
+                    } else {
+                        "the state representation matters as much or more"
+                    };
+                    let _ = writeln!(
+                        md,
+                        "Spread of the marginal means: {a:.3} over {na} action representations, {s:.3} over {ns} state \
+                         representations (RM left out): {verdict}.\n"
+                    );
+                }
+                _ => {
+                    let _ = writeln!(md, "Too few representations along an axis to compare the spreads.\n");
+                }
+            }
+            let _ = writeln!(md, "| marginal | representation | mean [95 % CI] |\n|---|---|---|");
+            for axis in [Axis::Action, Axis::State] {
+                for i in cells.present(&task, axis) {
+                    let label = if axis == Axis::Action { "action, over states" } else { "state, over actions" };
+                    let _ = writeln!(md, "| {label} | {} | {} |", axis.name(i), fmt(cells.marginal(&task, m, axis, i, bootstrap)));
+                }
+            }
+            let actions = cells.present(&task, Axis::Action);
+            let found = improvements(cells, &task, m, bootstrap);
+            if actions.len() > 1 {
+                let _ = writeln!(md, "\nProbability of improvement, P(row action beats column action), averaged over the states both ran with \
+                                       (* where the difference holds after Holm's correction over the {} pairs, family-wise 5 %):\n",
+                                 found.len() / 2);
+                let header: Vec<&str> = actions.iter().map(|&a| action_name(a)).collect();
+                let _ = writeln!(md, "| action | {} | vs all others |", header.join(" | "));
+                let _ = writeln!(md, "|---|{}---|", "---|".repeat(actions.len()));
+                for &x in &actions {
+                    let mut row = Vec::new();
+                    let mut others = Vec::new();
+                    for &y in &actions {
+                        if x == y {
+                            row.push("–".to_string());
+                        } else if let Some((imp, p_holm)) = found.get(&(x, y)) {
+                            others.push(imp.probability);
+                            let mark = if *p_holm < 0.05 { "*" } else { "" };
+                            row.push(format!("{:.2}{mark}", imp.probability));
+                        } else {
+                            row.push("n/a".to_string());
+                        }
+                    }
+                    let all = super::stats::mean(&others).map_or("n/a".to_string(), |p| format!("{p:.2}"));
+                    let _ = writeln!(md, "| {} | {} | {all} |", action_name(x), row.join(" | "));
+                }
+                let mut held: Vec<String> = Vec::new();
+                let mut open = 0;
+                for (&(x, y), (imp, p_holm)) in &found {
+                    if x > y {
+                        continue; // each unordered pair once
+                    }
+                    let v = verdict(action_name(x), action_name(y), imp, *p_holm);
+                    if v == "no detectable difference" {
+                        open += 1;
+                    } else {
+                        held.push(format!(
+                            "{v} (P({} > {}) = {:.2} {}, Holm p = {:.3})",
+                            action_name(x),
+                            action_name(y),
+                            imp.probability,
+                            super::stats::interval_text(imp.ci, 2),
+                            *p_holm
+                        ));
+                    }
+                }
+                let _ = writeln!(
+                    md,
+                    "\nAfter Holm's correction: {}; {open} pair(s) with no detectable difference.",
+                    if held.is_empty() { "no pair differs detectably".to_string() } else { held.join("; ") }
+                );
+            }
+            md.push('\n');
+            md.push_str(&super::profiles::markdown(cells, &task, m, bootstrap));
+        }
+    }
+    md
+}

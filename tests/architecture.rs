@@ -1,0 +1,106 @@
+//! The structure docs/architecture.md describes, kept: no import cycles between the CLI's modules
+//! (data flows one way: grid → job → backend → store → report), and every module's first lines say
+//! what it owns.
+
+use std::collections::{BTreeMap, BTreeSet};
+use std::path::{Path, PathBuf};
+
+fn sources(dir: &Path, out: &mut Vec<PathBuf>) {
+    for entry in std::fs::read_dir(dir).unwrap() {
+        let path = entry.unwrap().path();
+        if path.is_dir() {
+            sources(&path, out);
+        } else if path.extension().is_some_and(|e| e == "rs") {
+            out.push(path);
+        }
+    }
+}
+
+/// `src/backend/mod.rs` → "backend", `src/report/stats.rs` → "report::stats".
+fn module_name(src: &Path, file: &Path) -> String {
+    let rel = file.strip_prefix(src).unwrap().with_extension("");
+    let parts: Vec<String> = rel.iter().map(|p| p.to_string_lossy().into_owned()).filter(|p| p != "mod").collect();
+    parts.join("::")
+}
+
+/// The modules `text` names through `crate::a::b` or `super::b`, outside its tests.
+fn references(name: &str, text: &str) -> BTreeSet<String> {
+    let code = text.split("#[cfg(test)]").next().unwrap();
+    let parent = name.rsplit_once("::").map(|(p, _)| p.to_string());
+    let mut found = BTreeSet::new();
+    let ident = |s: &str| s.chars().take_while(|c| c.is_ascii_lowercase() || *c == '_' || c.is_ascii_digit()).collect::<String>();
+    for (i, _) in code.match_indices("crate::") {
+        let rest = &code[i + 7..];
+        let first = ident(rest);
+        let second = rest[first.len()..].strip_prefix("::").map(ident).unwrap_or_default();
+        // The longest path it names: `crate::backend::kind::Kind` is a reference to backend::kind.
+        found.insert(if second.is_empty() { first } else { format!("{first}::{second}") });
+    }
+    for (i, _) in code.match_indices("super::") {
+        let m = ident(&code[i + 7..]);
+        found.insert(match &parent {
+            Some(p) => format!("{p}::{m}"),
+            None => m,
+        });
+    }
+    found
+}
+
+#[test]
+fn the_modules_import_each_other_without_cycles() {
+    let src = Path::new(env!("CARGO_MANIFEST_DIR")).join("src");
+    let mut files = Vec::new();
+    sources(&src, &mut files);
+    let modules: BTreeMap<String, String> = files
+        .iter()
+        .filter(|f| !f.ends_with("main.rs") && !f.ends_with("lib.rs"))
+        .map(|f| (module_name(&src, f), std::fs::read_to_string(f).unwrap()))
+        .collect();
+    assert!(modules.len() > 20, "read {} modules from {}", modules.len(), src.display());
+    let mut edges: BTreeMap<&str, BTreeSet<&str>> = BTreeMap::new();
+    for (name, text) in &modules {
+        for target in references(name, text) {
+            // The most specific module the reference names; a module and its own parent or child
+            // are one unit (a parent re-exports its children).
+            let Some(to) = modules.keys().filter(|m| target == **m || target.starts_with(&format!("{m}::"))).max_by_key(|m| m.len()) else { continue };
+            let related = to == name || name.starts_with(&format!("{to}::")) || to.starts_with(&format!("{name}::"));
+            if !related {
+                edges.entry(name.as_str()).or_default().insert(to.as_str());
+            }
+        }
+    }
+    // Depth-first search for a path back to where it started.
+    fn back_to<'a>(start: &'a str, at: &'a str, edges: &BTreeMap<&'a str, BTreeSet<&'a str>>, path: &mut Vec<&'a str>) -> bool {
+        for &next in edges.get(at).into_iter().flatten() {
+            if next == start {
+                path.push(next);
+                return true;
+            }
+            if !path.contains(&next) {
+                path.push(next);
+                if back_to(start, next, edges, path) {
+                    return true;
+                }
+                path.pop();
+            }
+        }
+        false
+    }
+    for &start in edges.keys() {
+        let mut path = vec![start];
+        assert!(!back_to(start, start, &edges, &mut path), "an import cycle: {}", path.join(" → "));
+    }
+    // The flow the architecture page draws.
+    assert!(edges["backend"].contains("grid") && edges["backend"].contains("store"), "{:?}", edges["backend"]);
+}
+
+#[test]
+fn every_module_says_first_what_it_owns() {
+    let src = Path::new(env!("CARGO_MANIFEST_DIR")).join("src");
+    let mut files = Vec::new();
+    sources(&src, &mut files);
+    for file in files {
+        let text = std::fs::read_to_string(&file).unwrap();
+        assert!(text.starts_with("//!"), "{} does not open with a //! line saying what it owns", file.display());
+    }
+}
