@@ -9,6 +9,7 @@
 //! sweeps of the same cells with a setting changed are compared by `compare` (`--compare A B`).
 
 mod aggregate;
+pub mod claims;
 pub mod compare;
 mod curves;
 mod font;
@@ -465,6 +466,14 @@ fn report_sweep(name: &str, dir: &Path, out: &Path, options: &ReportOptions) -> 
     fs::write(&summary, summary::summary_markdown(name, &cells, boot, &format!("{name}: {}.", report.scan.describe())))
         .with_context(|| format!("writing {}", summary.display()))?;
     files.push(summary);
+    // The paper's findings, where the task has a heatmap's worth of cells (several states and actions).
+    for task in cells.tasks() {
+        if cells.present(&task, aggregate::Axis::State).len() > 1 && cells.present(&task, aggregate::Axis::Action).len() > 3 {
+            let path = target.join(format!("claims_{task}.md"));
+            fs::write(&path, claims::markdown(name, &task, &cells, boot)).with_context(|| format!("writing {}", path.display()))?;
+            files.push(path);
+        }
+    }
 
     for task in cells.tasks() {
         for (m, metric) in METRICS.iter().enumerate() {

@@ -1,0 +1,326 @@
+//! The paper's qualitative findings (SPEC §5) tested on a sweep's task-A cells: `claims_<task>.md`.
+//!
+//! Each finding is a set of comparisons that must all hold, read from the corrected pairwise tests
+//! of the summary (`aggregate::improvements`: permutation p-values of the runs' labels within each
+//! state, Holm over the task's 21 action pairs per metric). A finding is **confirmed** when every one
+//! of its comparisons holds (an intersection–union test: no further correction is needed for "all of
+//! them"), **contradicted** when one of them is significantly reversed, and **not shown** otherwise,
+//! with the count that held. "The action representation matters more than the state one" compares
+//! the spreads of the marginal means along the two axes, with a bootstrap interval of their
+//! difference that resamples the seeds within each cell (so it needs two seeds in every cell).
+
+use std::collections::BTreeMap;
+use std::fmt::Write;
+
+use super::aggregate::{action_name, improvements, state_name, Axis, Cells};
+use super::stats::{mean, quantile_sorted, stream_seed, Bootstrap, Improvement, SplitMix64};
+use super::vocabulary::METRICS;
+
+/// What a finding's comparisons support.
+#[derive(Debug, Clone, PartialEq)]
+pub enum Verdict {
+    Confirmed,
+    Contradicted,
+    NotShown,
+    /// Why it cannot be tested on these runs (missing representations, cells of one seed).
+    NotTestable(String),
+}
+
+impl Verdict {
+    pub fn text(&self) -> String {
+        match self {
+            Verdict::Confirmed => "**confirmed**".into(),
+            Verdict::Contradicted => "**contradicted**".into(),
+            Verdict::NotShown => "**not shown**".into(),
+            Verdict::NotTestable(why) => format!("**not testable yet** ({why})"),
+        }
+    }
+}
+
+/// One finding with the evidence for it.
+#[derive(Debug, Clone)]
+pub struct Claim {
+    pub finding: &'static str,
+    /// How it is tested, in words.
+    pub test: String,
+    pub evidence: String,
+    pub verdict: Verdict,
+}
+
+fn index(names: &[&str], name: &str) -> Option<usize> {
+    names.iter().position(|n| *n == name)
+}
+
+/// "x beats y" tests a finding needs, with what the corrected tests say about each.
+struct Comparisons<'a> {
+    found: &'a BTreeMap<(usize, usize), (Improvement, f64)>,
+    held: Vec<String>,
+    open: Vec<String>,
+    reversed: Vec<String>,
+    missing: Vec<String>,
+}
+
+impl<'a> Comparisons<'a> {
+    fn new(found: &'a BTreeMap<(usize, usize), (Improvement, f64)>) -> Self {
+        Comparisons { found, held: Vec::new(), open: Vec::new(), reversed: Vec::new(), missing: Vec::new() }
+    }
+
+    fn require(&mut self, better: &str, worse: &str) {
+        let (Some(x), Some(y)) = (index(&super::vocabulary::ACTION_ORDER, better), index(&super::vocabulary::ACTION_ORDER, worse)) else {
+            return;
+        };
+        let label = format!("{better} > {worse}");
+        match self.found.get(&(x, y)) {
+            None => self.missing.push(label),
+            Some((imp, p)) => {
+                let text = format!("{label}: P = {:.2}, Holm p = {:.3}", imp.probability, p);
+                if *p >= 0.05 {
+                    self.open.push(text);
+                } else if imp.probability > 0.5 {
+                    self.held.push(text);
+                } else {
+                    self.reversed.push(text);
+                }
+            }
+        }
+    }
+
+    fn verdict(&self) -> Verdict {
+        if !self.missing.is_empty() {
+            return Verdict::NotTestable(format!("no run of {}", self.missing.join(", ")));
+        }
+        if !self.reversed.is_empty() {
+            Verdict::Contradicted
+        } else if self.open.is_empty() {
+            Verdict::Confirmed
+        } else {
+            Verdict::NotShown
+        }
+    }
+
+    fn evidence(&self) -> String {
+        let total = self.held.len() + self.open.len() + self.reversed.len();
+        let mut parts = vec![format!("{} of {total} comparisons hold", self.held.len())];
+        if !self.reversed.is_empty() {
+            parts.push(format!("reversed: {}", self.reversed.join("; ")));
+        }
+        if !self.open.is_empty() {
+            parts.push(format!("no detectable difference: {}", self.open.join("; ")));
+        }
+        if !self.held.is_empty() {
+            parts.push(format!("held: {}", self.held.join("; ")));
+        }
+        parts.join(". ")
+    }
+}
+
+/// The spread (largest minus smallest) of the marginal means along `axis` over the six
+/// representations both axes share, from per-cell means.
+fn spread_of(means: &BTreeMap<(usize, usize), f64>, axis: Axis) -> Option<f64> {
+    let mut by: BTreeMap<usize, Vec<f64>> = BTreeMap::new();
+    for (&(s, a), &m) in means {
+        if action_name(a) == "rm" {
+            continue;
+        }
+        by.entry(if axis == Axis::Action { a } else { s }).or_default().push(m);
+    }
+    let marginals: Vec<f64> = by.values().filter_map(|v| mean(v)).collect();
+    if marginals.len() < 2 {
+        return None;
+    }
+    let max = marginals.iter().copied().fold(f64::NEG_INFINITY, f64::max);
+    let min = marginals.iter().copied().fold(f64::INFINITY, f64::min);
+    Some(max - min)
+}
+
+/// Action spread − state spread on one metric, with its bootstrap interval (seeds resampled within
+/// each cell), or why there is none.
+pub fn spread_difference(cells: &Cells, task: &str, metric: usize, bootstrap: &Bootstrap) -> Result<(f64, f64, f64, (f64, f64)), String> {
+    let data: BTreeMap<(usize, usize), &[f64]> = cells
+        .values
+        .iter()
+        .filter(|(k, (v, _))| k.0 == task && !v[metric].is_empty())
+        .map(|(k, (v, _))| ((k.1, k.2), v[metric].as_slice()))
+        .collect();
+    let single = data.values().filter(|v| v.len() < 2).count();
+    let observed: BTreeMap<(usize, usize), f64> = data.iter().map(|(k, v)| (*k, mean(v).expect("non-empty"))).collect();
+    let (Some(a), Some(s)) = (spread_of(&observed, Axis::Action), spread_of(&observed, Axis::State)) else {
+        return Err("fewer than two representations along an axis".into());
+    };
+    if single > 0 {
+        return Err(format!("{single} of {} cells have one seed", data.len()));
+    }
+    let mut rng = SplitMix64::new(stream_seed(bootstrap.seed, &format!("claims/{task}/spread/{}", METRICS[metric].column)));
+    let mut draws = Vec::with_capacity(bootstrap.resamples.max(1));
+    for _ in 0..bootstrap.resamples.max(1) {
+        let resampled: BTreeMap<(usize, usize), f64> = data
+            .iter()
+            .map(|(k, v)| (*k, (0..v.len()).map(|_| v[rng.below(v.len())]).sum::<f64>() / v.len() as f64))
+            .collect();
+        let (ra, rs) = (spread_of(&resampled, Axis::Action).expect("same cells"), spread_of(&resampled, Axis::State).expect("same cells"));
+        draws.push(ra - rs);
+    }
+    draws.sort_by(f64::total_cmp);
+    let tail = (1.0 - bootstrap.confidence) / 2.0;
+    let ci = (quantile_sorted(&draws, tail).expect("draws"), quantile_sorted(&draws, 1.0 - tail).expect("draws"));
+    Ok((a, s, a - s, ci))
+}
+
+/// The findings of SPEC §5 on `task`'s cells.
+pub fn claims(cells: &Cells, task: &str, bootstrap: &Bootstrap) -> Vec<Claim> {
+    let metric = |column: &str| METRICS.iter().position(|m| m.column == column).expect("a metric");
+    let (avg, fin, reward) = (metric("avg_success_rate"), metric("final_success_rate"), metric("final_mean_reward"));
+    let found: Vec<_> = (0..METRICS.len()).map(|m| improvements(cells, task, m, bootstrap)).collect();
+    let mut out = Vec::new();
+
+    // 1. The action representation matters more than the state one.
+    let mut lines = Vec::new();
+    let mut verdicts = Vec::new();
+    for (m, met) in METRICS.iter().enumerate() {
+        match spread_difference(cells, task, m, bootstrap) {
+            Ok((a, s, d, (lo, hi))) => {
+                lines.push(format!("{}: action spread {a:.3} − state spread {s:.3} = {d:+.3} [{lo:+.3}, {hi:+.3}]", met.title));
+                verdicts.push(if lo > 0.0 { Verdict::Confirmed } else if hi < 0.0 { Verdict::Contradicted } else { Verdict::NotShown });
+            }
+            Err(why) => verdicts.push(Verdict::NotTestable(why)),
+        }
+    }
+    let verdict = if let Some(v) = verdicts.iter().find(|v| matches!(v, Verdict::NotTestable(_))) {
+        v.clone()
+    } else if verdicts.contains(&Verdict::Contradicted) {
+        Verdict::Contradicted
+    } else if verdicts.iter().all(|v| *v == Verdict::Confirmed) {
+        Verdict::Confirmed
+    } else {
+        Verdict::NotShown
+    };
+    out.push(Claim {
+        finding: "The action representation matters more than the state representation",
+        test: "on each of the three metrics, the spread of the action marginals (RM left out) exceeds that of the state \
+               marginals: the 95 % interval of the difference lies above 0 (all three must hold)"
+            .into(),
+        evidence: if lines.is_empty() { "–".into() } else { lines.join("; ") },
+        verdict,
+    });
+
+    // 2–6: pairwise findings on the actions.
+    let good = ["tangent", "matrix", "r6", "quat_plus"];
+    let mut finding = |finding: &'static str, m: usize, test: String, pairs: &[(&str, &str)]| {
+        let mut c = Comparisons::new(&found[m]);
+        for (x, y) in pairs {
+            c.require(x, y);
+        }
+        out.push(Claim { finding, test, evidence: c.evidence(), verdict: c.verdict() });
+    };
+    let others: Vec<(&str, &str)> = ["matrix", "r6", "quat_plus", "quat", "euler", "rm"].iter().map(|y| ("tangent", *y)).collect();
+    finding("Tangent actions train fastest", avg, "tangent beats each other action on average success during training".into(), &others);
+    let pairs: Vec<(&str, &str)> = ["matrix", "r6", "quat_plus"].iter().flat_map(|x| ["quat", "euler"].map(move |y| (*x, y))).collect();
+    finding("matrix, r6 and quat_plus are good", fin, "each of matrix, r6, quat_plus beats quat and euler on final success".into(), &pairs);
+    let pairs: Vec<(&str, &str)> = good.iter().flat_map(|x| ["quat", "euler"].map(move |y| (*x, y))).collect();
+    finding("euler and quat are worst", fin, "each of tangent, matrix, r6, quat_plus beats quat and euler on final success".into(), &pairs);
+    let pairs: Vec<(&str, &str)> = good.iter().map(|x| (*x, "rm")).collect();
+    finding("RM actions perform poorly", fin, "each of tangent, matrix, r6, quat_plus beats rm on final success".into(), &pairs);
+
+    // 6. Tangent's final reward is slightly lower: one of the good others beats it on final reward.
+    let mut c = Comparisons::new(&found[reward]);
+    for y in ["matrix", "r6", "quat_plus"] {
+        c.require(y, "tangent");
+    }
+    let verdict = if !c.missing.is_empty() {
+        c.verdict()
+    } else if !c.held.is_empty() {
+        Verdict::Confirmed
+    } else if c.reversed.len() == 3 {
+        Verdict::Contradicted
+    } else {
+        Verdict::NotShown
+    };
+    out.push(Claim {
+        finding: "Tangent actions' final reward is slightly lower (box-bound action scale)",
+        test: "at least one of matrix, r6, quat_plus beats tangent on the final policy's reward per step (contradicted if \
+               tangent beats all three)"
+            .into(),
+        evidence: c.evidence(),
+        verdict,
+    });
+    out
+}
+
+/// `claims_<task>.md`.
+pub fn markdown(sweep: &str, task: &str, cells: &Cells, bootstrap: &Bootstrap) -> String {
+    let states = cells.present(task, Axis::State).len();
+    let seeds: Vec<usize> = cells.values.iter().filter(|(k, _)| k.0 == task).map(|(_, (_, n))| *n).collect();
+    let (lo, hi) = (seeds.iter().min().copied().unwrap_or(0), seeds.iter().max().copied().unwrap_or(0));
+    let mut md = format!("# {sweep}: the paper's findings (SPEC §5), task {task}\n\n");
+    let _ = writeln!(
+        md,
+        "Written by `lierl report` from the finished runs: {} cells over {states} state representation(s), {lo}–{hi} seeds \
+         per cell. Each pairwise comparison is the summary's: P(X beats Y) averaged over the states both ran with, a \
+         permutation test of the runs' labels within each state, Holm-corrected over the 21 action pairs of its metric. \
+         A finding is confirmed when all its comparisons hold, contradicted when one is significantly reversed, not \
+         shown otherwise. States: {}.\n",
+        seeds.len(),
+        cells.present(task, Axis::State).iter().map(|&s| state_name(s)).collect::<Vec<_>>().join(", ")
+    );
+    md.push_str("| finding | test | verdict | evidence |\n|---|---|---|---|\n");
+    for c in claims(cells, task, bootstrap) {
+        let _ = writeln!(md, "| {} | {} | {} | {} |", c.finding, c.test, c.verdict.text(), c.evidence);
+    }
+    md
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::report::JobRow;
+
+    /// A task-A grid where the actions differ (by `spread` × a fixed ladder) and the states barely.
+    fn cells(seeds: usize, spread: f64) -> Cells {
+        let mut jobs = Vec::new();
+        let states = ["tangent", "matrix", "r6", "quat_plus", "quat", "euler"];
+        let actions = ["tangent", "matrix", "r6", "quat_plus", "quat", "euler", "rm"];
+        let level = [0.9, 0.8, 0.75, 0.7, 0.3, 0.2, 0.1];
+        for (si, s) in states.iter().enumerate() {
+            for (ai, a) in actions.iter().enumerate() {
+                for seed in 0..seeds {
+                    let noise = 0.01 * ((seed * 7 + si * 3 + ai) % 5) as f64;
+                    let v = level[ai] * spread + noise;
+                    jobs.push(JobRow {
+                        task: "direct".into(),
+                        state: s.to_string(),
+                        action: a.to_string(),
+                        metrics: [Some(v), Some(v), Some(v - 1.0)],
+                        train_seconds: None,
+                        rollout_seconds: None,
+                        total_steps: None,
+                        torch_threads: None,
+                        machine: None,
+                    });
+                }
+            }
+        }
+        Cells::new(&jobs)
+    }
+
+    #[test]
+    fn clear_action_effects_confirm_the_findings_and_one_seed_tests_nothing() {
+        let b = Bootstrap::default();
+        let clear = claims(&cells(3, 1.0), "direct", &b);
+        assert_eq!(clear.len(), 6);
+        assert_eq!(clear[0].verdict, Verdict::Confirmed, "{:?}", clear[0]);
+        for c in &clear[1..5] {
+            assert_eq!(c.verdict, Verdict::Confirmed, "{c:?}");
+        }
+        // Tangent has the best reward here: the "slightly lower" finding is contradicted.
+        assert_eq!(clear[5].verdict, Verdict::Contradicted, "{:?}", clear[5]);
+        // One seed per cell: the spread has no interval, and no pairwise comparison survives Holm.
+        let one = claims(&cells(1, 1.0), "direct", &b);
+        assert!(matches!(one[0].verdict, Verdict::NotTestable(_)), "{:?}", one[0]);
+        for c in &one[1..5] {
+            assert_eq!(c.verdict, Verdict::NotShown, "{c:?}");
+        }
+        // No effect at all: nothing is confirmed.
+        let flat = claims(&cells(3, 0.0), "direct", &b);
+        assert!(flat.iter().all(|c| c.verdict != Verdict::Confirmed), "{flat:?}");
+    }
+}
