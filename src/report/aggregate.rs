@@ -317,19 +317,32 @@ pub fn improvement_table(cells: &Cells, bootstrap: &Bootstrap) -> PolarsResult<D
     ])
 }
 
-/// The spread (largest minus smallest marginal mean) along an axis, over the six representations
-/// both axes share (the RM action is left out, so both spreads compare like with like).
-pub fn spread(cells: &Cells, task: &str, metric: usize, axis: Axis, bootstrap: &Bootstrap) -> Option<(f64, usize)> {
-    let means: Vec<f64> = cells
-        .present(task, axis)
-        .into_iter()
-        .filter(|&i| axis.name(i) != "rm")
-        .filter_map(|i| Some(cells.marginal(task, metric, axis, i, bootstrap)?.mean))
+/// The spread (largest minus smallest marginal mean) along an axis, over the 6 × 6 square of the
+/// representations both axes share: the RM action's cells are left out of both axes' marginals, so
+/// both spreads compare like with like. Returns the spread and the representations it spans.
+pub fn spread(cells: &Cells, task: &str, metric: usize, axis: Axis) -> Option<(f64, usize)> {
+    let means: BTreeMap<(usize, usize), f64> = cells
+        .of_task(task)
+        .filter_map(|(s, a, v)| Some(((s, a), super::stats::mean(&v[metric])?)))
         .collect();
-    if means.len() < 2 {
+    spread_of_means(&means, axis)
+}
+
+/// [`spread`] from per-cell means keyed by (state, action): the one definition the summary and the
+/// claims' bootstrap both use.
+pub fn spread_of_means(means: &BTreeMap<(usize, usize), f64>, axis: Axis) -> Option<(f64, usize)> {
+    let mut by: BTreeMap<usize, Vec<f64>> = BTreeMap::new();
+    for (&(s, a), &m) in means {
+        if action_name(a) == "rm" {
+            continue;
+        }
+        by.entry(if axis == Axis::Action { a } else { s }).or_default().push(m);
+    }
+    let marginals: Vec<f64> = by.values().filter_map(|v| super::stats::mean(v)).collect();
+    if marginals.len() < 2 {
         return None;
     }
-    let max = means.iter().copied().fold(f64::NEG_INFINITY, f64::max);
-    let min = means.iter().copied().fold(f64::INFINITY, f64::min);
-    Some((max - min, means.len()))
+    let max = marginals.iter().copied().fold(f64::NEG_INFINITY, f64::max);
+    let min = marginals.iter().copied().fold(f64::INFINITY, f64::min);
+    Some((max - min, marginals.len()))
 }

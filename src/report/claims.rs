@@ -12,7 +12,7 @@
 use std::collections::BTreeMap;
 use std::fmt::Write;
 
-use super::aggregate::{action_name, improvements, state_name, Axis, Cells};
+use super::aggregate::{improvements, spread_of_means, state_name, Axis, Cells};
 use super::stats::{mean, quantile_sorted, stream_seed, Bootstrap, Improvement, SplitMix64};
 use super::vocabulary::METRICS;
 
@@ -114,24 +114,6 @@ impl<'a> Comparisons<'a> {
     }
 }
 
-/// The spread (largest minus smallest) of the marginal means along `axis` over the six
-/// representations both axes share, from per-cell means.
-fn spread_of(means: &BTreeMap<(usize, usize), f64>, axis: Axis) -> Option<f64> {
-    let mut by: BTreeMap<usize, Vec<f64>> = BTreeMap::new();
-    for (&(s, a), &m) in means {
-        if action_name(a) == "rm" {
-            continue;
-        }
-        by.entry(if axis == Axis::Action { a } else { s }).or_default().push(m);
-    }
-    let marginals: Vec<f64> = by.values().filter_map(|v| mean(v)).collect();
-    if marginals.len() < 2 {
-        return None;
-    }
-    let max = marginals.iter().copied().fold(f64::NEG_INFINITY, f64::max);
-    let min = marginals.iter().copied().fold(f64::INFINITY, f64::min);
-    Some(max - min)
-}
 
 /// Action spread − state spread on one metric, with its bootstrap interval (seeds resampled within
 /// each cell), or why there is none.
@@ -144,7 +126,7 @@ pub fn spread_difference(cells: &Cells, task: &str, metric: usize, bootstrap: &B
         .collect();
     let single = data.values().filter(|v| v.len() < 2).count();
     let observed: BTreeMap<(usize, usize), f64> = data.iter().map(|(k, v)| (*k, mean(v).expect("non-empty"))).collect();
-    let (Some(a), Some(s)) = (spread_of(&observed, Axis::Action), spread_of(&observed, Axis::State)) else {
+    let (Some((a, _)), Some((s, _))) = (spread_of_means(&observed, Axis::Action), spread_of_means(&observed, Axis::State)) else {
         return Err("fewer than two representations along an axis".into());
     };
     if single > 0 {
@@ -157,7 +139,7 @@ pub fn spread_difference(cells: &Cells, task: &str, metric: usize, bootstrap: &B
             .iter()
             .map(|(k, v)| (*k, (0..v.len()).map(|_| v[rng.below(v.len())]).sum::<f64>() / v.len() as f64))
             .collect();
-        let (ra, rs) = (spread_of(&resampled, Axis::Action).expect("same cells"), spread_of(&resampled, Axis::State).expect("same cells"));
+        let (ra, rs) = (spread_of_means(&resampled, Axis::Action).expect("same cells").0, spread_of_means(&resampled, Axis::State).expect("same cells").0);
         draws.push(ra - rs);
     }
     draws.sort_by(f64::total_cmp);
@@ -196,8 +178,8 @@ pub fn claims(cells: &Cells, task: &str, bootstrap: &Bootstrap) -> Vec<Claim> {
     };
     out.push(Claim {
         finding: "The action representation matters more than the state representation",
-        test: "on each of the three metrics, the spread of the action marginals (RM left out) exceeds that of the state \
-               marginals: the 95 % interval of the difference lies above 0 (all three must hold)"
+        test: "on each of the three metrics, the spread of the action marginals exceeds that of the state marginals (both over the 6 × 6 square, RM left out)\
+               : the 95 % interval of the difference lies above 0 (all three must hold)"
             .into(),
         evidence: if lines.is_empty() { "–".into() } else { lines.join("; ") },
         verdict,

@@ -40,8 +40,8 @@ pub fn summary_markdown(sweep: &str, cells: &Cells, bootstrap: &Bootstrap, count
         let _ = writeln!(md, "## Task {task}\n");
         for (m, metric) in METRICS.iter().enumerate() {
             let _ = writeln!(md, "### {} (`{}`)\n", metric.title, metric.column);
-            let action_spread = spread(cells, &task, m, Axis::Action, bootstrap);
-            let state_spread = spread(cells, &task, m, Axis::State, bootstrap);
+            let action_spread = spread(cells, &task, m, Axis::Action);
+            let state_spread = spread(cells, &task, m, Axis::State);
             match (action_spread, state_spread) {
                 (Some((a, na)), Some((s, ns))) => {
                     // Spreads within a few hundredths of each other (on a [0, 1] or [-1, 0] scale) are
@@ -56,7 +56,7 @@ pub fn summary_markdown(sweep: &str, cells: &Cells, bootstrap: &Bootstrap, count
                     let _ = writeln!(
                         md,
                         "Spread of the marginal means: {a:.3} over {na} action representations, {s:.3} over {ns} state \
-                         representations (RM left out): {verdict}.\n"
+                         representations (over the 6 × 6 square: the RM action's cells left out): {verdict}.\n"
                     );
                 }
                 _ => {
