@@ -108,7 +108,8 @@ pub struct Difference {
     pub a: f64,
     pub b: f64,
     pub difference: f64,
-    pub ci: (f64, f64),
+    /// None where a stratum has one run on a side (see `stats::resamplable`).
+    pub ci: Option<(f64, f64)>,
     pub p_value: f64,
 }
 
@@ -142,7 +143,8 @@ pub fn difference(strata: &[(&[f64], &[f64])], bootstrap: &Bootstrap, label: &st
     }
     draws.sort_by(f64::total_cmp);
     let tail = (1.0 - bootstrap.confidence) / 2.0;
-    let ci = (quantile_sorted(&draws, tail)?, quantile_sorted(&draws, 1.0 - tail)?);
+    let resamplable = strata.iter().all(|(xa, xb)| xa.len() >= 2 && xb.len() >= 2);
+    let ci = resamplable.then(|| (quantile_sorted(&draws, tail).expect("draws"), quantile_sorted(&draws, 1.0 - tail).expect("draws")));
     let p_value = permutation_p(&strata, bootstrap, label);
     Some(Difference { a, b, difference: b - a, ci, p_value })
 }
@@ -156,6 +158,11 @@ pub fn permutation_p(strata: &[(&[f64], &[f64])], bootstrap: &Bootstrap, label: 
         (total / split.len() as f64).abs()
     };
     super::stats::permutation_p(strata, &statistic, bootstrap, label)
+}
+
+/// "[+lo, +hi]" to three decimals, or why there is none.
+fn signed_interval(ci: Option<(f64, f64)>) -> String {
+    ci.map_or("[no interval: a cell of one run]".to_string(), |(lo, hi)| format!("[{lo:+.3}, {hi:+.3}]"))
 }
 
 /// An interval as two CSV fields, both empty where there is none.
@@ -326,8 +333,8 @@ impl Comparison {
                 if let Some((d, p, imp)) = m {
                     let _ = writeln!(
                         out,
-                        "{task},{state},{action},{},{sa},{sb},{},{},{},{},{},{},{},{},\"{verdict}\"",
-                        metric.column, d.a, d.b, d.difference, d.ci.0, d.ci.1, p, imp.probability, csv_interval(imp.ci)
+                        "{task},{state},{action},{},{sa},{sb},{},{},{},{},{},{},{},\"{verdict}\"",
+                        metric.column, d.a, d.b, d.difference, csv_interval(d.ci), p, imp.probability, csv_interval(imp.ci)
                     );
                 }
             }
@@ -375,8 +382,8 @@ impl Comparison {
                 if let Some((d, p, imp)) = m {
                     let _ = writeln!(
                         md,
-                        "| {} | {:.3} | {:.3} | {:+.3} [{:+.3}, {:+.3}] | {:.3} | {:.2} {} |",
-                        metric.title, d.a, d.b, d.difference, d.ci.0, d.ci.1, p, imp.probability, super::stats::interval_text(imp.ci, 2)
+                        "| {} | {:.3} | {:.3} | {:+.3} {} | {:.3} | {:.2} {} |",
+                        metric.title, d.a, d.b, d.difference, signed_interval(d.ci), p, imp.probability, super::stats::interval_text(imp.ci, 2)
                     );
                 }
             }
@@ -389,8 +396,8 @@ impl Comparison {
                 if let Some((d, p, imp)) = m {
                     let _ = writeln!(
                         md,
-                        "| {} | {} | {} | {}/{} | {} | {:.3} | {:.3} | {:+.3} [{:+.3}, {:+.3}] | {:.3} | {:.2} | {verdict} |",
-                        c.cell.0, c.cell.1, c.cell.2, c.seeds_a, c.seeds_b, metric.column, d.a, d.b, d.difference, d.ci.0, d.ci.1, p, imp.probability
+                        "| {} | {} | {} | {}/{} | {} | {:.3} | {:.3} | {:+.3} {} | {:.3} | {:.2} | {verdict} |",
+                        c.cell.0, c.cell.1, c.cell.2, c.seeds_a, c.seeds_b, metric.column, d.a, d.b, d.difference, signed_interval(d.ci), p, imp.probability
                     );
                 }
             }
@@ -470,7 +477,7 @@ mod tests {
         let x = [0.2, 0.4, 0.6];
         let d = difference(&[(&x, &x)], &Bootstrap::default(), "t").unwrap();
         assert_eq!(d.difference, 0.0);
-        assert!(d.ci.0 <= 0.0 && d.ci.1 >= 0.0);
+        assert!(d.ci.unwrap().0 <= 0.0 && d.ci.unwrap().1 >= 0.0);
         assert!(d.p_value > 0.5);
     }
 
@@ -480,7 +487,7 @@ mod tests {
         let b = [0.60, 0.62, 0.61, 0.63, 0.59];
         let d = difference(&[(&a, &b)], &Bootstrap::default(), "t").unwrap();
         assert!((d.difference - 0.5).abs() < 1e-12);
-        assert!(d.ci.0 > 0.45 && d.ci.1 < 0.55, "{:?}", d.ci);
+        assert!(d.ci.unwrap().0 > 0.45 && d.ci.unwrap().1 < 0.55, "{:?}", d.ci);
         // 5 against 5, fully separated: 2 of the 252 splits are as extreme (exact enumeration)
         assert!((d.p_value - 2.0 / 252.0).abs() < 1e-12, "{}", d.p_value);
     }
@@ -505,16 +512,24 @@ mod tests {
     }
 
     #[test]
+    fn one_run_a_side_has_no_interval_but_a_permutation_p() {
+        let d = difference(&[(&[0.1][..], &[0.9][..]), (&[0.2, 0.3][..], &[0.8, 0.7][..])], &Bootstrap::default(), "one").unwrap();
+        assert_eq!(d.ci, None, "a stratum of one run per side has no spread to resample");
+        assert!(d.p_value > 0.05, "two strata cannot show it: {}", d.p_value);
+        assert_eq!(signed_interval(d.ci), "[no interval: a cell of one run]");
+    }
+
+    #[test]
     fn pooling_averages_the_per_cell_differences() {
         let (a1, b1) = ([0.0, 0.0], [1.0, 1.0]);
         let (a2, b2) = ([0.5, 0.5], [0.5, 0.5]);
         let d = difference(&[(&a1, &b1), (&a2, &b2)], &Bootstrap::default(), "t").unwrap();
-        assert!((d.difference - 0.5).abs() < 1e-12 && d.ci == (0.5, 0.5));
+        assert!((d.difference - 0.5).abs() < 1e-12 && d.ci == Some((0.5, 0.5)));
     }
 
     #[test]
     fn the_verdict_names_only_corrected_differences() {
-        let d = |diff: f64, p: f64| Some((Difference { a: 0.0, b: diff, difference: diff, ci: (diff, diff), p_value: p }, p, Improvement { probability: 1.0, strata: 1, ci: Some((1.0, 1.0)), p_value: p }));
+        let d = |diff: f64, p: f64| Some((Difference { a: 0.0, b: diff, difference: diff, ci: Some((diff, diff)), p_value: p }, p, Improvement { probability: 1.0, strata: 1, ci: Some((1.0, 1.0)), p_value: p }));
         assert_eq!(verdict(&[d(0.1, 0.2), d(-0.3, 0.06), None], "B"), "no difference detected");
         assert_eq!(verdict(&[d(0.1, 0.01), d(-0.3, 0.06), d(-0.2, 0.001)], "B"), format!("differs: B higher on {}; B lower on {}", METRICS[0].title, METRICS[2].title));
     }
