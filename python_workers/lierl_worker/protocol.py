@@ -9,8 +9,6 @@ from __future__ import annotations
 import json
 import sys
 
-PROTOCOL_VERSION = 1
-
 
 def emit(event: str, job_id: str, **fields) -> None:
     line = json.dumps({"event": event, "job_id": job_id, **fields}, separators=(",", ":"))
