@@ -398,6 +398,9 @@ fn report(args: ReportArgs) -> Result<ExitCode, BadInput> {
         for note in &sweep.notes {
             eprintln!("{}: {note}", sweep.name);
         }
+        for line in &sweep.headline {
+            eprintln!("{}: {line}", sweep.name);
+        }
     }
     eprintln!("wrote {files} file(s) under {}", args.out.display());
     Ok(ExitCode::SUCCESS)

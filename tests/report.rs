@@ -91,6 +91,16 @@ fn report_writes_aggregates_figures_time_table_and_curves() {
     assert!(out.status.success(), "{}", stderr(&out));
     assert!(stderr(&out).contains("agg: read 32 finished job(s), skipped 0"), "{}", stderr(&out));
     let figs = figures.join("agg");
+    // The terminal's headline: per task the final success by action, best first; the findings' tally
+    // where the task has a heatmap (2 states × 4 actions: claims_direct.md).
+    let err = stderr(&out);
+    let line = err.lines().find(|l| l.starts_with("agg: task direct, final success rate by action")).unwrap_or_else(|| panic!("{err}"));
+    assert!(line.contains("3 seeds per cell"), "{line}");
+    let values: Vec<f64> = line.split(": ").last().unwrap().split(" > ").map(|p| p.rsplit(' ').next().unwrap().parse().unwrap()).collect();
+    assert_eq!(values.len(), 4, "{line}");
+    assert!(values.windows(2).all(|w| w[0] >= w[1]), "best first: {line}");
+    assert!(err.contains("agg: task direct, the paper's 6 findings:") && figs.join("claims_direct.md").is_file(), "{err}");
+    assert!(err.contains("agg: task pickplace, final success rate by action") && !figs.join("claims_pickplace.md").exists(), "{err}");
 
     // Per job: the grid columns and SPEC §5's metrics.
     let jobs = read_csv(&figs.join("jobs.csv"));

@@ -436,6 +436,32 @@ pub struct SweepReport {
     pub files: Vec<PathBuf>,
     /// Things worth telling: figures left out and why.
     pub notes: Vec<String>,
+    /// The results in a few lines for the terminal: per task the final success by action (over the
+    /// states), and the findings' verdicts where claims were written.
+    pub headline: Vec<String>,
+}
+
+/// "task direct, final success rate by action (mean over states and seeds): tangent 0.99 > … (1 seed
+/// per cell)": the line a terminal shows first.
+fn headline(cells: &Cells, task: &str, boot: &stats::Bootstrap) -> String {
+    let m = METRICS.iter().position(|m| m.column == "final_success_rate").expect("a metric");
+    let mut by: Vec<(f64, &str)> = cells
+        .present(task, aggregate::Axis::Action)
+        .into_iter()
+        .filter_map(|a| Some((cells.marginal(task, m, aggregate::Axis::Action, a, boot)?.mean, aggregate::action_name(a))))
+        .collect();
+    by.sort_by(|x, y| y.0.total_cmp(&x.0));
+    let seeds: Vec<usize> = cells.values.iter().filter(|(k, _)| k.0 == task).map(|(_, (_, n))| *n).collect();
+    let (lo, hi) = (seeds.iter().min().copied().unwrap_or(0), seeds.iter().max().copied().unwrap_or(0));
+    let per_cell = match (lo, hi) {
+        (1, 1) => "1 seed per cell".to_string(),
+        (lo, hi) if lo == hi => format!("{lo} seeds per cell"),
+        (lo, hi) => format!("{lo}–{hi} seeds per cell"),
+    };
+    format!(
+        "task {task}, final success rate by action (mean over states and seeds, {per_cell}): {}",
+        by.iter().map(|(v, a)| format!("{a} {v:.2}")).collect::<Vec<_>>().join(" > ")
+    )
 }
 
 /// Write every table and figure for the sweeps under `input` into `out/<sweep>/`.
@@ -445,7 +471,7 @@ pub fn report(input: &Path, out: &Path, options: &ReportOptions) -> Result<Vec<S
 
 fn report_sweep(name: &str, dir: &Path, out: &Path, options: &ReportOptions) -> Result<SweepReport> {
     let scan = scan_jobs(dir)?;
-    let mut report = SweepReport { name: name.into(), files: Vec::new(), notes: Vec::new(), scan };
+    let mut report = SweepReport { name: name.into(), files: Vec::new(), notes: Vec::new(), headline: Vec::new(), scan };
     let dirs = &report.scan.finished;
     let Some(mut jobs) = jobs_table(dirs)? else {
         report.notes.push(format!("no finished jobs in {} yet; nothing to report", dir.display()));
@@ -468,9 +494,21 @@ fn report_sweep(name: &str, dir: &Path, out: &Path, options: &ReportOptions) -> 
     files.push(summary);
     // The paper's findings, where the task has a heatmap's worth of cells (several states and actions).
     for task in cells.tasks() {
+        report.headline.push(headline(&cells, &task, boot));
         if cells.present(&task, aggregate::Axis::State).len() > 1 && cells.present(&task, aggregate::Axis::Action).len() > 3 {
             let path = target.join(format!("claims_{task}.md"));
             fs::write(&path, claims::markdown(name, &task, &cells, boot)).with_context(|| format!("writing {}", path.display()))?;
+            let found = claims::claims(&cells, &task, boot);
+            let count = |f: &dyn Fn(&claims::Verdict) -> bool| found.iter().filter(|c| f(&c.verdict)).count();
+            report.headline.push(format!(
+                "task {task}, the paper's {} findings: {} confirmed, {} contradicted, {} not shown, {} not testable yet ({})",
+                found.len(),
+                count(&|v| *v == claims::Verdict::Confirmed),
+                count(&|v| *v == claims::Verdict::Contradicted),
+                count(&|v| *v == claims::Verdict::NotShown),
+                count(&|v| matches!(v, claims::Verdict::NotTestable(_))),
+                path.display()
+            ));
             files.push(path);
         }
     }
