@@ -99,6 +99,7 @@ figures: build
 	for pair in $(COMPARISONS); do \
 		$(LIERL) report $(TARGET_DIR)/committed/experiments/results --out figures --compare $${pair%%:*} $${pair##*:} || exit 1; \
 	done
+	python3 experiments/study_status.py $(TARGET_DIR)/committed/experiments/results REPRODUCTION.md
 
 clean:
 	rm -rf $(VENV) results

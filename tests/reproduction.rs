@@ -103,3 +103,17 @@ fn files_or_dirs(dir: &Path) -> Vec<String> {
     names.sort();
     names
 }
+
+/// REPRODUCTION.md's study status ("N of 210 jobs done", written by `make figures` through
+/// experiments/study_status.py) says what is committed: the finished jobs of study_direct.
+#[test]
+fn the_study_status_line_counts_the_committed_jobs() {
+    let committed = repo().join("experiments/results");
+    let copy = tempfile::tempdir().unwrap();
+    let results = committed_copy(copy.path(), &files_or_dirs(&committed));
+    let done = lierl::store::finished_job_dirs(&results.join("study_direct")).unwrap().len();
+    assert!(done > 0, "no committed study job under {}", results.display());
+    let text = std::fs::read_to_string(repo().join("REPRODUCTION.md")).unwrap();
+    let line = format!("**Status: {done} of 210 jobs done**");
+    assert!(text.contains(&line), "REPRODUCTION.md should say {line:?}: run `make figures` after committing the study's jobs");
+}
