@@ -68,8 +68,8 @@ struct RunArgs {
     /// Number of parallel workers (default: ⌊cores / cores-per-worker⌋, at least 1).
     #[arg(long, value_parser = clap::value_parser!(u32).range(1..=4096).map(|v| v as usize))]
     workers: Option<usize>,
-    /// Cores pinned to each worker.
-    #[arg(long, default_value_t = 2, value_parser = clap::value_parser!(u32).range(1..=4096).map(|v| v as usize))]
+    /// Cores pinned to each worker (torch threads follow); one uses this kind of machine best.
+    #[arg(long, default_value_t = local::DEFAULT_CORES_PER_WORKER, value_parser = clap::value_parser!(u32).range(1..=4096).map(|v| v as usize))]
     cores_per_worker: usize,
     /// How often a crashed job is started again before it counts as failed.
     #[arg(long, default_value_t = 1)]
@@ -117,7 +117,7 @@ struct PlanArgs {
     #[arg(long, value_parser = clap::value_parser!(u32).range(1..=4096).map(|v| v as usize))]
     workers: Option<usize>,
     /// Cores per worker to assume for the estimate.
-    #[arg(long, default_value_t = 2, value_parser = clap::value_parser!(u32).range(1..=4096).map(|v| v as usize))]
+    #[arg(long, default_value_t = local::DEFAULT_CORES_PER_WORKER, value_parser = clap::value_parser!(u32).range(1..=4096).map(|v| v as usize))]
     cores_per_worker: usize,
     /// Print the job table as JSON (for scripts).
     #[arg(long)]
