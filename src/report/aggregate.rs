@@ -109,6 +109,12 @@ impl Cells {
         summarize(&strata, bootstrap, &format!("marginal/{task}/{}/{name}/{}", axis.column(), METRICS[metric].column))
     }
 
+    /// The fewest and the most seeds (finished jobs) a cell of `task` has.
+    pub fn seed_range(&self, task: &str) -> (usize, usize) {
+        let seeds = self.values.iter().filter(|(k, _)| k.0 == task).map(|(_, (_, n))| *n);
+        seeds.fold(None, |r: Option<(usize, usize)>, n| Some(r.map_or((n, n), |(lo, hi)| (lo.min(n), hi.max(n))))).unwrap_or((0, 0))
+    }
+
     /// The representations present in a task along an axis, in the paper's order.
     pub fn present(&self, task: &str, axis: Axis) -> Vec<usize> {
         let mut seen: Vec<usize> = self

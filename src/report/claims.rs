@@ -229,10 +229,10 @@ pub fn claims(cells: &Cells, task: &str, bootstrap: &Bootstrap) -> Vec<Claim> {
 }
 
 /// `claims_<task>.md`.
-pub fn markdown(sweep: &str, task: &str, cells: &Cells, bootstrap: &Bootstrap) -> String {
+pub fn markdown(sweep: &str, task: &str, cells: &Cells, claims: &[Claim]) -> String {
     let states = cells.present(task, Axis::State).len();
-    let seeds: Vec<usize> = cells.values.iter().filter(|(k, _)| k.0 == task).map(|(_, (_, n))| *n).collect();
-    let (lo, hi) = (seeds.iter().min().copied().unwrap_or(0), seeds.iter().max().copied().unwrap_or(0));
+    let (lo, hi) = cells.seed_range(task);
+    let n_cells = cells.values.keys().filter(|k| k.0 == task).count();
     let mut md = format!("# {sweep}: the paper's findings (SPEC §5), task {task}\n\n");
     let _ = writeln!(
         md,
@@ -241,11 +241,11 @@ pub fn markdown(sweep: &str, task: &str, cells: &Cells, bootstrap: &Bootstrap) -
          permutation test of the runs' labels within each state, Holm-corrected over the 21 action pairs of its metric. \
          A finding is confirmed when all its comparisons hold, contradicted when one is significantly reversed, not \
          shown otherwise. States: {}.\n",
-        seeds.len(),
+        n_cells,
         cells.present(task, Axis::State).iter().map(|&s| state_name(s)).collect::<Vec<_>>().join(", ")
     );
     md.push_str("| finding | test | verdict | evidence |\n|---|---|---|---|\n");
-    for c in claims(cells, task, bootstrap) {
+    for c in claims {
         let _ = writeln!(md, "| {} | {} | {} | {} |", c.finding, c.test, c.verdict.text(), c.evidence);
     }
     md

@@ -451,9 +451,7 @@ fn headline(cells: &Cells, task: &str, boot: &stats::Bootstrap) -> String {
         .filter_map(|a| Some((cells.marginal(task, m, aggregate::Axis::Action, a, boot)?.mean, aggregate::action_name(a))))
         .collect();
     by.sort_by(|x, y| y.0.total_cmp(&x.0));
-    let seeds: Vec<usize> = cells.values.iter().filter(|(k, _)| k.0 == task).map(|(_, (_, n))| *n).collect();
-    let (lo, hi) = (seeds.iter().min().copied().unwrap_or(0), seeds.iter().max().copied().unwrap_or(0));
-    let per_cell = match (lo, hi) {
+    let per_cell = match cells.seed_range(task) {
         (1, 1) => "1 seed per cell".to_string(),
         (lo, hi) if lo == hi => format!("{lo} seeds per cell"),
         (lo, hi) => format!("{lo}–{hi} seeds per cell"),
@@ -497,8 +495,8 @@ fn report_sweep(name: &str, dir: &Path, out: &Path, options: &ReportOptions) -> 
         report.headline.push(headline(&cells, &task, boot));
         if cells.present(&task, aggregate::Axis::State).len() > 1 && cells.present(&task, aggregate::Axis::Action).len() > 3 {
             let path = target.join(format!("claims_{task}.md"));
-            fs::write(&path, claims::markdown(name, &task, &cells, boot)).with_context(|| format!("writing {}", path.display()))?;
             let found = claims::claims(&cells, &task, boot);
+            fs::write(&path, claims::markdown(name, &task, &cells, &found)).with_context(|| format!("writing {}", path.display()))?;
             let count = |f: &dyn Fn(&claims::Verdict) -> bool| found.iter().filter(|c| f(&c.verdict)).count();
             report.headline.push(format!(
                 "task {task}, the paper's {} findings: {} confirmed, {} contradicted, {} not shown, {} not testable yet ({})",
