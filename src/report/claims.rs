@@ -254,6 +254,7 @@ pub fn markdown(sweep: &str, task: &str, cells: &Cells, claims: &[Claim]) -> Str
 #[cfg(test)]
 mod tests {
     use super::*;
+    use crate::report::aggregate::action_name;
     use crate::report::JobRow;
 
     /// A task-A grid where the actions differ (by `spread` × a fixed ladder) and the states barely.
@@ -301,6 +302,12 @@ mod tests {
         for c in &one[1..5] {
             assert_eq!(c.verdict, Verdict::NotShown, "{c:?}");
         }
+        // A grid without r6 actions cannot test the findings that name r6, and says so.
+        let mut partial = cells(3, 1.0);
+        partial.values.retain(|k, _| action_name(k.2) != "r6");
+        let some = claims(&partial, "direct", &b);
+        assert!(matches!(&some[2].verdict, Verdict::NotTestable(why) if why.contains("r6 > quat")), "{:?}", some[2]);
+        assert_eq!(some[4].verdict, Verdict::NotTestable("no run of r6 > rm".into()));
         // No effect at all: nothing is confirmed.
         let flat = claims(&cells(3, 0.0), "direct", &b);
         assert!(flat.iter().all(|c| c.verdict != Verdict::Confirmed), "{flat:?}");
