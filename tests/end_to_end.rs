@@ -90,3 +90,27 @@ fn smoke_sweep_runs_resumes_and_reports() {
     let cells = std::fs::read_to_string(figures.join("smoke/cells.csv")).unwrap();
     assert_eq!(cells.lines().count(), 5, "{cells}");
 }
+
+/// `lierl run` from a directory outside the checkout, with no --python, $LIERL_PYTHON or virtualenv:
+/// the binary finds its checkout's .venv (where `make setup` installed the worker) and the job runs.
+#[test]
+fn a_sweep_runs_from_any_directory_with_the_checkouts_worker() {
+    venv_python();
+    let dir = tempfile::tempdir().unwrap();
+    let grid = dir.path().join("elsewhere.toml");
+    let smoke = std::fs::read_to_string(repo().join("experiments/smoke.toml")).unwrap();
+    let one = smoke
+        .replace("name = \"smoke\"", "name = \"elsewhere\"\nresults = \"res\"")
+        .replace("[\"tangent\", \"quat\"]", "[\"tangent\"]");
+    std::fs::write(&grid, one).unwrap();
+    let out = lierl()
+        .current_dir(dir.path())
+        .arg("run")
+        .arg(&grid)
+        .env_remove("LIERL_PYTHON")
+        .env_remove("VIRTUAL_ENV")
+        .output()
+        .unwrap();
+    assert!(out.status.success(), "{}", stderr(&out));
+    assert_eq!(done_dirs(&dir.path().join("res")).len(), 1, "{}", stderr(&out));
+}

@@ -130,7 +130,8 @@ pub struct Options {
 }
 
 /// The worker's interpreter: `explicit` (`--python`), else $LIERL_PYTHON, ./.venv/bin/python,
-/// $VIRTUAL_ENV's, python3.
+/// $VIRTUAL_ENV's, the .venv of the checkout this binary was built from (so `lierl run` works from
+/// any directory after `make setup`), python3.
 pub fn python(explicit: Option<PathBuf>) -> PathBuf {
     if let Some(p) = explicit.or_else(|| std::env::var_os("LIERL_PYTHON").map(PathBuf::from)) {
         return p;
@@ -141,6 +142,10 @@ pub fn python(explicit: Option<PathBuf>) -> PathBuf {
     }
     if let Some(venv) = std::env::var_os("VIRTUAL_ENV") {
         return PathBuf::from(venv).join("bin/python");
+    }
+    let checkout = Path::new(env!("CARGO_MANIFEST_DIR")).join(".venv/bin/python");
+    if checkout.exists() {
+        return checkout;
     }
     PathBuf::from("python3")
 }
