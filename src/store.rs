@@ -188,6 +188,17 @@ pub fn state_of(job: &Job, results: &Path) -> Result<JobState, StoreError> {
         };
         return Err(StoreError::Conflict { dir, found, expected: job.job_id.clone(), why });
     }
+    // The id matches; the settings must too: a job file edited by hand (its id kept) would run, or
+    // stand as the result of, settings the grid does not give.
+    let edited = |message: String| StoreError::Corrupt { path: job_file.clone(), message };
+    let written: Job = serde_json::from_value(on_disk).map_err(|e| edited(e.to_string()))?;
+    let hashed = written.identity();
+    if hashed != job.job_id {
+        return Err(edited(format!(
+            "its settings were changed after lierl wrote it (they hash to {hashed}, not to its job_id {})",
+            job.job_id
+        )));
+    }
     match finished(&dir) {
         Finished::Done(id) if id == job.job_id => return Ok(JobState::Done),
         Finished::Damaged(problem) => {

@@ -144,6 +144,32 @@ fn damaged_job_files_are_set_aside_only_where_that_helps() {
     assert_eq!(out.status.code(), Some(2), "{}", stderr(&out));
 }
 
+/// A job file edited by hand with its id kept (here a finished job's total_steps) is not taken for
+/// the grid's job, finished or not: its settings no longer hash to its id, and it is named and set
+/// aside like a damaged one. Every committed job file hashes to its id (read back to the bit).
+#[test]
+fn an_edited_job_file_is_caught_by_its_hash() {
+    let dir = tempfile::tempdir().unwrap();
+    let grid = fake_grid(dir.path(), "edited", TWO_BY_TWO);
+    assert!(lierl().arg("run").arg(&grid).output().unwrap().status.success());
+    let results = dir.path().join("results");
+    let file = results.join("direct/tangent/rm/seed-0/job.json");
+    let text = std::fs::read_to_string(&file).unwrap();
+    let mut job: serde_json::Value = serde_json::from_str(&text).unwrap();
+    job["env"]["max_angle"] = serde_json::json!(0.5);
+    std::fs::write(&file, serde_json::to_string_pretty(&job).unwrap()).unwrap();
+    let out = lierl().arg("plan").arg(&grid).output().unwrap();
+    assert_eq!(out.status.code(), Some(2), "{}", stderr(&out));
+    assert!(stderr(&out).contains("direct/tangent/rm/seed-0/job.json is not a valid job file: its settings were changed after lierl wrote it"), "{}", stderr(&out));
+    let out = lierl().arg("run").arg(&grid).arg("--set-aside-changed").output().unwrap();
+    assert!(out.status.success(), "{}", stderr(&out));
+    assert_eq!(done_dirs(&results.join("direct")).len(), 4, "the edited job ran again with the grid's settings");
+    for sweep in ["study_direct", "precision_direct", "quick_direct"] {
+        let out = lierl().args(["plan", &format!("experiments/{sweep}.toml")]).output().unwrap();
+        assert!(out.status.success(), "{sweep}: {}", stderr(&out));
+    }
+}
+
 #[test]
 fn workers_are_pinned_to_their_own_cores_with_thread_variables() {
     let dir = tempfile::tempdir().unwrap();
