@@ -68,24 +68,28 @@ def update():  # what an update's activations do: allocate, use and free 4 MB bu
     del buffers
 update()
 before = resource.getrusage(resource.RUSAGE_SELF).ru_minflt
-for _ in range(20):
-    update()
-print(resource.getrusage(resource.RUSAGE_SELF).ru_minflt - before)
+counts = []
+for rounds in (20, 40):
+    for _ in range(rounds):
+        update()
+    counts.append(resource.getrusage(resource.RUSAGE_SELF).ru_minflt - before)
+print(*counts)
 """
 
 
 def test_the_worker_keeps_freed_activation_memory_instead_of_page_faulting_it_back():
     faults = {
-        mode: int(subprocess.run([sys.executable, "-c", PAGE_FAULTS, mode], capture_output=True, text=True,
-                                 check=True).stdout)
+        mode: [int(n) for n in subprocess.run([sys.executable, "-c", PAGE_FAULTS, mode], capture_output=True, text=True,
+                                              check=True).stdout.split()]
         for mode in ("default", "kept")
     }
-    # 20 rounds of 8 freed 4 MB buffers (1,024 pages each). With glibc's defaults many of them are
-    # faulted back (measured 16,000–162,000 pages, depending on where its dynamic thresholds settle);
-    # kept, at most a buffer's first growths (measured 0–2,048).
-    assert faults["default"] > 8 * 1024, faults
-    assert faults["kept"] <= 4 * 1024 and 4 * faults["kept"] <= faults["default"], faults
-
+    # Rounds of 8 freed 4 MB buffers (1,024 pages each), counted after 20 and after 60 rounds. Kept, the
+    # heap grows once and is reused: less than one round's buffers in all (measured 0–6,144 pages), and
+    # nothing more from round 20 to 60. glibc's defaults fault pages back every round or not, depending on
+    # where its dynamic thresholds settle (measured 16,000–490,000 pages), so only the kept side is asserted.
+    after_20, after_60 = faults["kept"]
+    assert after_60 <= 8 * 1024, faults
+    assert after_60 - after_20 <= 1024, faults
 
 def run_on_one_core(job_file):
     """The worker on `job_file`, pinned to one core with one torch thread (as the committed jobs ran)."""
