@@ -132,6 +132,16 @@ pub struct Algorithm {
     pub warmup_actions: WarmupActions,
     pub her_future_start: HerFutureStart,
     pub device: String,
+    /// Torch's intra-op threads for the run. The numbers are a function of the job file only at a
+    /// fixed thread count (matmul blocking and parallel reductions change the last bits), so the
+    /// count is a setting of the job, not of the machine: a worker pinned to more cores uses this
+    /// many. Job files written before the field ran with one (the default); absent, it reads as 1.
+    #[serde(default = "one_thread")]
+    pub torch_threads: u64,
+}
+
+fn one_thread() -> u64 {
+    1
 }
 
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
@@ -204,13 +214,17 @@ impl Job {
     }
 
     /// Hex digest of the result-relevant settings (all but `sweep` and `checkpoint`, with the schema
-    /// version), as canonical JSON (keys sorted by serde_json's map).
+    /// version), as canonical JSON (keys sorted by serde_json's map). `algorithm.torch_threads` enters
+    /// only when it is not 1, so every job written before the field keeps its id.
     pub fn identity(&self) -> String {
         let mut value = serde_json::to_value(self).expect("a job serialises");
         let map = value.as_object_mut().expect("a job is an object");
         map.remove("job_id");
         map.remove("sweep");
         map.remove("checkpoint");
+        if self.algorithm.torch_threads == 1 {
+            map["algorithm"].as_object_mut().expect("the algorithm is an object").remove("torch_threads");
+        }
         let canonical = serde_json::to_string(&value).expect("a value serialises");
         let digest = Sha256::digest(canonical.as_bytes());
         digest.iter().take(8).map(|b| format!("{b:02x}")).collect()
@@ -284,6 +298,7 @@ pub fn task_defaults(task: Task) -> (u64, Algorithm, Env, Eval) {
         warmup_actions: WarmupActions::Policy,
         her_future_start: HerFutureStart::Current,
         device: "cpu".into(),
+        torch_threads: 1,
     };
     // The success threshold and the tangent scale are the paper's for every task (SPEC §3).
     let success_threshold = lierl_orientation::direct::PAPER_SUCCESS_THRESHOLD;
