@@ -1,6 +1,6 @@
-//! Aggregates over seeds: per cell (task, state, action) the mean with its 95 % bootstrap interval,
+//! Aggregates over seeds: per cell (task, state, action) the mean with its 95 % Student-t interval,
 //! the interquartile mean and the seed count; the marginals per action representation (over the
-//! states) and per state representation (over the actions), with the bootstrap stratified by cell;
+//! states) and per state representation (over the actions), with Welch's interval over the cells;
 //! and the probability of improvement of each action representation over each other one.
 //!
 //! The marginals are how the paper's claim "the action representation matters more than the state
@@ -29,11 +29,13 @@ pub struct Summary {
     pub single_run_cells: usize,
 }
 
-pub fn summarize(strata: &[&[f64]], bootstrap: &Bootstrap, label: &str) -> Option<Summary> {
+/// The summary of `strata`, its interval kept inside `range` (the values' possible range: a success
+/// rate's mean is not above 1, whatever a t interval of three seeds says).
+pub fn summarize(strata: &[&[f64]], range: (f64, f64), bootstrap: &Bootstrap, label: &str) -> Option<Summary> {
     let mean = Statistic::MeanOfMeans.of(strata)?;
     Some(Summary {
         mean,
-        ci: bootstrap.seed_interval(strata, Statistic::MeanOfMeans, label),
+        ci: bootstrap.seed_interval(strata, Statistic::MeanOfMeans, label).map(|(lo, hi)| (lo.max(range.0), hi.min(range.1))),
         iqm: Statistic::PooledIqm.of(strata)?,
         seeds: strata.iter().map(|s| s.len()).sum(),
         cells: strata.iter().filter(|s| !s.is_empty()).count(),
@@ -88,7 +90,7 @@ impl Cells {
     pub fn cell(&self, task: &str, metric: usize, state: usize, action: usize, bootstrap: &Bootstrap) -> Option<Summary> {
         let (values, _) = self.values.get(&(task.to_string(), state, action))?;
         let label = format!("cell/{task}/{}/{}/{}", state_name(state), action_name(action), METRICS[metric].column);
-        summarize(&[&values[metric]], bootstrap, &label)
+        summarize(&[&values[metric]], METRICS[metric].range, bootstrap, &label)
     }
 
     /// The marginal of one action representation over the states (`by_action`), or of one state
@@ -106,7 +108,7 @@ impl Cells {
             Axis::Action => action_name(index),
             Axis::State => state_name(index),
         };
-        summarize(&strata, bootstrap, &format!("marginal/{task}/{}/{name}/{}", axis.column(), METRICS[metric].column))
+        summarize(&strata, METRICS[metric].range, bootstrap, &format!("marginal/{task}/{}/{name}/{}", axis.column(), METRICS[metric].column))
     }
 
     /// The fewest and the most seeds (finished jobs) a cell of `task` has.

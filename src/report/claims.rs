@@ -13,7 +13,7 @@ use std::collections::BTreeMap;
 use std::fmt::Write;
 
 use super::aggregate::{improvements, spread_of_means, state_name, Axis, Cells};
-use super::stats::{mean, quantile_sorted, stream_seed, Bootstrap, Improvement, SplitMix64};
+use super::stats::{mean, quantile_sorted, resampled_mean, stream_seed, Bootstrap, Improvement, SplitMix64};
 use super::vocabulary::METRICS;
 
 /// What a finding's comparisons support.
@@ -115,8 +115,9 @@ impl<'a> Comparisons<'a> {
 }
 
 
-/// Action spread − state spread on one metric, with its bootstrap interval (seeds resampled within
-/// each cell), or why there is none.
+/// Action spread − state spread on one metric, with its bootstrap interval (each cell's mean drawn
+/// from its seeds by `stats::resampled_mean`, which keeps the spread between seeds unbiased), or why
+/// there is none.
 pub fn spread_difference(cells: &Cells, task: &str, metric: usize, bootstrap: &Bootstrap) -> Result<(f64, f64, f64, (f64, f64)), String> {
     let data: BTreeMap<(usize, usize), &[f64]> = cells
         .values
@@ -137,7 +138,7 @@ pub fn spread_difference(cells: &Cells, task: &str, metric: usize, bootstrap: &B
     for _ in 0..bootstrap.resamples.max(1) {
         let resampled: BTreeMap<(usize, usize), f64> = data
             .iter()
-            .map(|(k, v)| (*k, (0..v.len()).map(|_| v[rng.below(v.len())]).sum::<f64>() / v.len() as f64))
+            .map(|(k, v)| (*k, resampled_mean(v, &mut rng)))
             .collect();
         let (ra, rs) = (spread_of_means(&resampled, Axis::Action).expect("same cells").0, spread_of_means(&resampled, Axis::State).expect("same cells").0);
         draws.push(ra - rs);

@@ -1,10 +1,16 @@
 //! The report's statistics, written out so every number can be traced: means, quantiles, the
-//! interquartile mean, a seeded stratified bootstrap for 95 % confidence intervals and the
-//! probability of improvement (as in Agarwal et al., "Deep RL at the edge of the statistical
-//! precipice", and their `rliable` library).
+//! interquartile mean, 95 % intervals and the probability of improvement (as in Agarwal et al.,
+//! "Deep RL at the edge of the statistical precipice", and their `rliable` library).
 //!
-//! Everything here is deterministic: the bootstrap draws from a SplitMix64 generator seeded by the
-//! caller, so a report run twice on the same results writes the same intervals.
+//! Intervals of means (a cell's mean over seeds, a marginal mean of cell means, a difference of
+//! means) are Student-t with Welch–Satterthwaite degrees of freedom ([`welch_interval`]): at the 2–5
+//! seeds a cell has here, a percentile bootstrap spans about the seeds' range and covers far less
+//! than it says (~75 % for one cell of 3 seeds, ~85 % for a marginal over 6 such cells; measured in
+//! the tests), while t is exact under normal seeds. Statistics that are not linear in the cell means
+//! (the IQM, the probability of improvement, the spreads of marginal means) keep a seeded stratified
+//! bootstrap, the spreads with the rescaled draw of [`resampled_mean`]. Everything is deterministic:
+//! the bootstrap draws from a SplitMix64 generator seeded by the caller, so a report run twice on
+//! the same results writes the same intervals.
 //!
 //! What the statistics claim from few seeds is kept honest two ways. A stratum (cell) of one run has
 //! no spread to resample, so the bootstrap would take it for certain: intervals are only given where
@@ -34,6 +40,119 @@ impl SplitMix64 {
     pub fn below(&mut self, n: usize) -> usize {
         ((self.next_u64() >> 32) * n as u64 >> 32) as usize
     }
+}
+
+/// The interval of Σ wᵢ·mean(xᵢ) — a mean of cell means (wᵢ = 1/k), a difference of means (±1/k) —
+/// as Student-t with Welch–Satterthwaite degrees of freedom: V = Σ wᵢ² sᵢ²/nᵢ, ν = V² / Σ (wᵢ² sᵢ²/nᵢ)²/(nᵢ−1),
+/// estimate ± t(ν) √V. Exact under normal seeds at any count (3 seeds in one cell: ±4.30 s/√3), where a
+/// percentile bootstrap of 3 seeds spans about their range and covers ~75 % (measured in the tests).
+/// None where a part has fewer than two values; the estimate itself where every part is constant.
+pub fn welch_interval(estimate: f64, parts: &[(f64, &[f64])], confidence: f64) -> Option<(f64, f64)> {
+    if parts.is_empty() || parts.iter().any(|(_, x)| x.len() < 2) {
+        return None;
+    }
+    let terms: Vec<(f64, f64)> = parts
+        .iter()
+        .map(|(w, x)| {
+            let n = x.len() as f64;
+            let m = x.iter().sum::<f64>() / n;
+            let variance = x.iter().map(|v| (v - m) * (v - m)).sum::<f64>() / (n - 1.0);
+            (w * w * variance / n, n - 1.0)
+        })
+        .collect();
+    let total: f64 = terms.iter().map(|(v, _)| v).sum();
+    if total <= 0.0 {
+        return Some((estimate, estimate));
+    }
+    let df = total * total / terms.iter().map(|(v, dof)| v * v / dof).sum::<f64>();
+    let half = t_quantile(1.0 - (1.0 - confidence) / 2.0, df) * total.sqrt();
+    Some((estimate - half, estimate + half))
+}
+
+/// The p-quantile (p in (½, 1)) of Student's t distribution with `df` > 0 degrees of freedom, by
+/// bisection on its CDF, 1 − ½ I_{ν/(ν+t²)}(ν/2, ½) (regularised incomplete beta).
+pub fn t_quantile(p: f64, df: f64) -> f64 {
+    let upper_tail = |t: f64| 0.5 * incomplete_beta(df / 2.0, 0.5, df / (df + t * t));
+    let (mut lo, mut hi) = (0.0_f64, 1.0_f64);
+    while upper_tail(hi) > 1.0 - p {
+        hi *= 2.0;
+    }
+    for _ in 0..200 {
+        let mid = 0.5 * (lo + hi);
+        if upper_tail(mid) > 1.0 - p {
+            lo = mid;
+        } else {
+            hi = mid;
+        }
+    }
+    0.5 * (lo + hi)
+}
+
+/// ln Γ(x), x > 0 (Lanczos, g = 7, 9 terms: ~15 digits).
+fn ln_gamma(x: f64) -> f64 {
+    const C: [f64; 9] = [
+        0.999_999_999_999_809_9, 676.520_368_121_885_1, -1_259.139_216_722_402_8, 771.323_428_777_653_1,
+        -176.615_029_162_140_6, 12.507_343_278_686_905, -0.138_571_095_265_720_12, 9.984_369_578_019_572e-6,
+        1.505_632_735_149_311_6e-7,
+    ];
+    if x < 0.5 {
+        return (std::f64::consts::PI / (std::f64::consts::PI * x).sin()).ln() - ln_gamma(1.0 - x);
+    }
+    let x = x - 1.0;
+    let t = x + 7.5;
+    let sum = C[1..].iter().enumerate().fold(C[0], |acc, (i, c)| acc + c / (x + i as f64 + 1.0));
+    0.5 * (2.0 * std::f64::consts::PI).ln() + (x + 0.5) * t.ln() - t + sum.ln()
+}
+
+/// The regularised incomplete beta function I_x(a, b) by its continued fraction (modified Lentz).
+fn incomplete_beta(a: f64, b: f64, x: f64) -> f64 {
+    if x <= 0.0 {
+        return 0.0;
+    }
+    if x >= 1.0 {
+        return 1.0;
+    }
+    if x > (a + 1.0) / (a + b + 2.0) {
+        return 1.0 - incomplete_beta(b, a, 1.0 - x);
+    }
+    let front = (ln_gamma(a + b) - ln_gamma(a) - ln_gamma(b) + a * x.ln() + b * (1.0 - x).ln()).exp() / a;
+    let tiny = 1e-300;
+    let (mut c, mut d) = (1.0, 1.0 - (a + b) * x / (a + 1.0));
+    d = if d.abs() < tiny { 1.0 / tiny } else { 1.0 / d };
+    let mut f = d;
+    for m in 1..500 {
+        let m = m as f64;
+        for numerator in [m * (b - m) * x / ((a + 2.0 * m - 1.0) * (a + 2.0 * m)), -(a + m) * (a + b + m) * x / ((a + 2.0 * m) * (a + 2.0 * m + 1.0))] {
+            d = 1.0 + numerator * d;
+            d = if d.abs() < tiny { 1.0 / tiny } else { 1.0 / d };
+            c = 1.0 + numerator / c;
+            if c.abs() < tiny {
+                c = tiny;
+            }
+            f *= c * d;
+        }
+        if (c * d - 1.0).abs() < 1e-15 {
+            break;
+        }
+    }
+    front * f
+}
+
+/// One bootstrap draw of the mean of `values` (n ≥ 2): the mean of n values drawn with replacement,
+/// its deviation from the sample mean scaled by √(n/(n−1)) — resampling the residuals rescaled to the
+/// unbiased variance. The plain draw's variance is (n−1)/n · s²/n, too small by a third at 3 seeds a
+/// cell and by half at 2, so its intervals cover less than they say; the rescaled one's is s²/n, the
+/// textbook standard error of a mean. The bootstrap intervals of statistics of cell means that are
+/// not linear (the spreads of marginal means, `claims`) draw their cell means here; linear ones have
+/// [`welch_interval`]. (A stratum of one run draws its one value: it gets no interval anyway.)
+pub fn resampled_mean(values: &[f64], rng: &mut SplitMix64) -> f64 {
+    let n = values.len();
+    let drawn = (0..n).map(|_| values[rng.below(n)]).sum::<f64>() / n as f64;
+    if n < 2 {
+        return drawn;
+    }
+    let centre = values.iter().sum::<f64>() / n as f64;
+    centre + (drawn - centre) * (n as f64 / (n as f64 - 1.0)).sqrt()
 }
 
 /// A stable 64-bit hash (FNV-1a) of a label, to give every cell its own bootstrap stream: a cell's
@@ -155,12 +274,19 @@ impl Bootstrap {
         self.interval(strata, statistic, label)
     }
 
-    /// The percentile interval of `statistic` under the stratified bootstrap: each resample draws,
-    /// within every stratum independently, as many values as it holds, with replacement. A single
-    /// stratum is the ordinary bootstrap over seeds. `label` names the stream (see `stream_seed`).
+    /// The interval of `statistic` over the strata. For the mean of means, the Student-t interval
+    /// with Welch–Satterthwaite degrees of freedom ([`welch_interval`]; a point where a stratum has
+    /// one value). For the pooled IQM, the percentile interval under the stratified bootstrap: each
+    /// resample draws, within every stratum independently, as many values as it holds, with
+    /// replacement. `label` names the bootstrap's stream (see `stream_seed`).
     pub fn interval(&self, strata: &[&[f64]], statistic: Statistic, label: &str) -> Option<(f64, f64)> {
         let strata: Vec<&[f64]> = strata.iter().copied().filter(|s| !s.is_empty()).collect();
-        statistic.of(&strata)?;
+        let estimate = statistic.of(&strata)?;
+        if statistic == Statistic::MeanOfMeans {
+            let k = strata.len() as f64;
+            let parts: Vec<(f64, &[f64])> = strata.iter().map(|s| (1.0 / k, *s)).collect();
+            return Some(welch_interval(estimate, &parts, self.confidence).unwrap_or((estimate, estimate)));
+        }
         let mut rng = SplitMix64::new(stream_seed(self.seed, label));
         let mut buffers: Vec<Vec<f64>> = strata.iter().map(|s| vec![0.0; s.len()]).collect();
         let mut draws = Vec::with_capacity(self.resamples.max(1));
@@ -385,20 +511,90 @@ mod tests {
     }
 
     #[test]
-    fn bootstrap_interval_is_reproducible_and_holds_the_mean() {
+    fn mean_intervals_are_student_t_and_iqm_intervals_a_seeded_bootstrap() {
         let data: Vec<f64> = (0..40).map(|i| ((i * 37) % 17) as f64 / 17.0).collect();
         let boot = Bootstrap { resamples: 2000, confidence: 0.95, seed: 42 };
         let a = boot.interval(&[&data], Statistic::MeanOfMeans, "cell").unwrap();
-        let b = boot.interval(&[&data], Statistic::MeanOfMeans, "cell").unwrap();
-        assert_eq!(a, b, "same seed and label, same interval");
         let m = mean(&data).unwrap();
-        assert!(a.0 < m && m < a.1, "{a:?} holds {m}");
-        // Roughly ±1.96 standard errors.
         let sd = (data.iter().map(|x| (x - m).powi(2)).sum::<f64>() / (data.len() - 1) as f64).sqrt();
-        let half = 1.96 * sd / (data.len() as f64).sqrt();
-        assert!(((a.1 - a.0) / 2.0 - half).abs() < 0.25 * half, "{a:?} vs ±{half}");
-        let other = Bootstrap { seed: 43, ..boot }.interval(&[&data], Statistic::MeanOfMeans, "cell").unwrap();
-        assert_ne!(a, other, "another seed, another stream");
+        let half = t_quantile(0.975, 39.0) * sd / (data.len() as f64).sqrt();
+        assert!((a.0 - (m - half)).abs() < 1e-12 && (a.1 - (m + half)).abs() < 1e-12, "{a:?} vs {m} ± {half}");
+        // Three seeds in a cell: ± t(2) s/√3 = ± 4.30 s/√3, wider than the seeds' range here.
+        let three = [0.7125, 0.95625, 0.975];
+        let (lo, hi) = boot.interval(&[&three], Statistic::MeanOfMeans, "three").unwrap();
+        assert!(lo < 0.7125 - 0.1 && hi > 1.0, "({lo}, {hi})");
+        // A constant cell has a point interval, a cell of one run a point too (and seed_interval none).
+        assert_eq!(boot.interval(&[&[1.0, 1.0, 1.0]], Statistic::MeanOfMeans, "c"), Some((1.0, 1.0)));
+        assert_eq!(boot.seed_interval(&[&[0.5]], Statistic::MeanOfMeans, "one"), None);
+        let data: Vec<f64> = (0..40).map(|i| (i as f64 * 0.618_034).fract()).collect();
+        let i = boot.interval(&[&data], Statistic::PooledIqm, "cell").unwrap();
+        assert_eq!(i, boot.interval(&[&data], Statistic::PooledIqm, "cell").unwrap(), "same seed and label, same interval");
+        assert!(i.0 < iqm(&data).unwrap() && iqm(&data).unwrap() < i.1, "{i:?}");
+        let other = Bootstrap { seed: 43, ..boot }.interval(&[&data], Statistic::PooledIqm, "cell").unwrap();
+        assert_ne!(i, other, "another seed, another stream");
+    }
+
+    #[test]
+    fn t_quantiles_match_the_tables() {
+        // Student's t, two-sided 95 % (p = 0.975) and 90 % (p = 0.95), from standard tables.
+        for (df, p, t) in [(1.0, 0.975, 12.706_205), (2.0, 0.975, 4.302_653), (5.0, 0.975, 2.570_582), (12.0, 0.975, 2.178_813),
+            (30.0, 0.975, 2.042_272), (3.0, 0.95, 2.353_363), (1e6, 0.975, 1.959_966)] {
+            assert!((t_quantile(p, df) - t).abs() < 2e-5, "t({df}, {p}) = {} not {t}", t_quantile(p, df));
+        }
+    }
+
+    /// Normal noise around known means, many data sets: how often each interval holds the truth.
+    fn coverage(cells: usize, seeds: usize, interval: &dyn Fn(&[&[f64]], &str) -> (f64, f64)) -> f64 {
+        let mut rng = SplitMix64::new(7);
+        let mut normal = || {
+            let (u, v) = (((rng.next_u64() >> 11) as f64 + 0.5) / (1u64 << 53) as f64, (rng.next_u64() >> 11) as f64 / (1u64 << 53) as f64);
+            (-2.0 * u.ln()).sqrt() * (2.0 * std::f64::consts::PI * v).cos()
+        };
+        let trials = 400;
+        let mut held = 0;
+        for trial in 0..trials {
+            let data: Vec<Vec<f64>> = (0..cells).map(|c| (0..seeds).map(|_| c as f64 + normal()).collect()).collect();
+            let views: Vec<&[f64]> = data.iter().map(|d| d.as_slice()).collect();
+            let truth = (0..cells).map(|c| c as f64).sum::<f64>() / cells as f64;
+            let (lo, hi) = interval(&views, &format!("trial {trial}"));
+            held += usize::from(lo <= truth && truth <= hi);
+        }
+        held as f64 / trials as f64
+    }
+
+    #[test]
+    fn mean_intervals_cover_what_they_say_at_three_seeds_a_cell() {
+        let boot = Bootstrap { resamples: 1000, ..Bootstrap::default() };
+        let plain = |views: &[&[f64]], label: &str| {
+            // What the report did before: the percentile bootstrap of the mean of means.
+            let mut rng = SplitMix64::new(stream_seed(0, label));
+            let mut draws: Vec<f64> = (0..1000)
+                .map(|_| views.iter().map(|v| (0..v.len()).map(|_| v[rng.below(v.len())]).sum::<f64>() / v.len() as f64).sum::<f64>() / views.len() as f64)
+                .collect();
+            draws.sort_by(f64::total_cmp);
+            (quantile_sorted(&draws, 0.025).unwrap(), quantile_sorted(&draws, 0.975).unwrap())
+        };
+        let welch = |views: &[&[f64]], label: &str| boot.interval(views, Statistic::MeanOfMeans, label).unwrap();
+        // One cell of three seeds, and a marginal mean over six: the t interval holds ~95 % (measured
+        // 93–97 % here), the plain bootstrap ~75 % and ~85 %.
+        for cells in [1, 6] {
+            let (t, p) = (coverage(cells, 3, &welch), coverage(cells, 3, &plain));
+            assert!(t >= 0.92, "{cells} cell(s): t interval held the truth in {t}");
+            assert!(p < t - 0.05, "{cells} cell(s): the plain bootstrap held it in {p}, the t interval in {t}");
+        }
+    }
+
+    #[test]
+    fn the_rescaled_bootstrap_mean_has_the_unbiased_variance() {
+        // For a draw from the residuals rescaled by √(n/(n−1)), the variance over many draws is s²/n.
+        let values = [0.2, 0.5, 0.9];
+        let (m, s2) = (mean(&values).unwrap(), values.iter().map(|v| (v - 0.5333333333333333_f64).powi(2)).sum::<f64>() / 2.0);
+        let mut rng = SplitMix64::new(3);
+        let draws: Vec<f64> = (0..200_000).map(|_| resampled_mean(&values, &mut rng)).collect();
+        let dm = mean(&draws).unwrap();
+        let var = draws.iter().map(|d| (d - dm).powi(2)).sum::<f64>() / draws.len() as f64;
+        assert!((dm - m).abs() < 2e-3, "{dm} vs {m}");
+        assert!((var / (s2 / 3.0) - 1.0).abs() < 0.02, "variance {var} vs s²/n = {}", s2 / 3.0);
     }
 
     #[test]

@@ -13,18 +13,20 @@ pub fn summary_markdown(sweep: &str, cells: &Cells, bootstrap: &Bootstrap, count
     let mut md = format!("# {sweep}: aggregates over seeds\n\n{counts}\n\n");
     let _ = writeln!(
         md,
-        "Means over seeds with {:.0} % stratified bootstrap intervals ({} resamples, seed {}); IQM = \
-         interquartile mean. A marginal averages its cells' means (each cell weighs the same) and \
-         resamples seeds within each cell, so it has an interval only where every cell it averages has \
-         two seeds or more (a single run has no spread to resample). \"X beats Y\" is a permutation test \
-         of the runs' labels within each state, valid at any seed count.\n",
+        "Means over seeds with {:.0} % Student-t intervals (a marginal: Welch–Satterthwaite over its cells; \
+         exact under normal seeds at any count, where a percentile bootstrap of 3 seeds covers ~75 %), kept \
+         inside the metric's range; IQM = interquartile mean, P(X beats Y) with stratified-bootstrap \
+         intervals ({} resamples, seed {}). A marginal averages its cells' means (each cell weighs the same) \
+         and takes each cell's spread between seeds, so it has an interval only where every cell it averages \
+         has two seeds or more (a single run has no spread). \"X beats Y\" is a permutation test of the runs' \
+         labels within each state, valid at any seed count.\n",
         bootstrap.confidence * 100.0,
         bootstrap.resamples,
         bootstrap.seed
     );
     let fmt = |s: Option<Summary>| match s {
         Some(s) if s.seeds == 1 => format!("{:.3} (1 seed: no interval)", s.mean),
-        // One seed in every cell: the stratified bootstrap has nothing to resample.
+        // One seed in every cell: no spread between seeds to take.
         Some(s) if s.seeds == s.cells => format!("{:.3} (IQM {:.3}, {} cells of 1 seed: no interval)", s.mean, s.iqm, s.cells),
         Some(Summary { ci: Some((lo, hi)), .. }) => {
             let s = s.expect("matched");
