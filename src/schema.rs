@@ -260,6 +260,16 @@ fn paper_defaults() -> serde_json::Value {
     serde_json::Value::Object(tasks.collect())
 }
 
+/// `job::ADDED_LATER` as {table: {field: value}}: what a job file without the field reads as.
+fn added_later() -> serde_json::Value {
+    let mut tables = serde_json::Map::new();
+    for &(table, field, value) in crate::job::ADDED_LATER {
+        let entry = tables.entry(table).or_insert_with(|| serde_json::json!({}));
+        entry.as_object_mut().expect("a table").insert(field.into(), value.into());
+    }
+    serde_json::Value::Object(tables)
+}
+
 /// The schema as the worker reads it (python_workers/lierl_worker/job_schema.json).
 pub fn json() -> String {
     let value = serde_json::json!({
@@ -268,6 +278,7 @@ pub fn json() -> String {
         "schema_version": crate::job::JOB_SCHEMA_VERSION,
         "fields": fields(),
         "paper_defaults": paper_defaults(),
+        "added_later": added_later(),
     });
     serde_json::to_string_pretty(&value).expect("serialises") + "\n"
 }

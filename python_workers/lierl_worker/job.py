@@ -42,10 +42,10 @@ SCHEMA_1_DEFAULTS = {
     },
     "eval": {"at_start": False, "after_training": False},
 }
-# Fields added to schema 2 later, with the value every file written before them ran with (their job
-# ids are unchanged: src/job.rs leaves a field at that value out of the hash): a file without one
+# Fields added to schema 2 later, with the value every file written before them ran with (src/job.rs
+# `ADDED_LATER`, the owner, which leaves a field at that value out of the job id): a file without one
 # reads as that value. The torch thread count came with the finding that it changes the last bits.
-ADDED_LATER = {"algorithm": {"torch_threads": 1}}
+ADDED_LATER = SCHEMA["added_later"]
 
 
 class JobError(ValueError):
