@@ -182,7 +182,7 @@ impl Heatmap {
             TextStyle::from(("sans-serif", 13).into_font()).color(&BLACK),
         ))?;
         root.draw(&Text::new(
-            "last row and column: marginals (mean of the cells' means, CI stratified by cell)".to_string(),
+            "last row and column: marginals (mean of the cells' means, Welch t interval over the cells)".to_string(),
             (20, bottom + 84),
             TextStyle::from(("sans-serif", 13).into_font()).color(&BLACK),
         ))?;
