@@ -186,3 +186,18 @@ def test_a_committed_paper_scale_job_reruns_to_its_committed_numbers(tmp_path, j
     rerun, original = metrics(tmp_path / "eval.csv"), metrics(committed / "eval.csv")
     assert [r["env_steps"] for r in rerun] == ["0", "6400"]
     assert rerun == original
+
+
+def test_more_torch_threads_than_cores_is_said_and_still_runs_them(tmp_path):
+    """A job of 2 torch threads pinned to one core runs with its 2 threads (so its numbers are the job's),
+    and the worker says on stderr that it will be slower and how to pin more cores."""
+    core = min(os.sched_getaffinity(0))
+    job = copy.deepcopy(VALID)
+    job["action_repr"] = "tangent"
+    job["algorithm"]["torch_threads"] = 2
+    (tmp_path / "job.json").write_text(json.dumps(job))
+    done = subprocess.run([sys.executable, "-m", "lierl_worker", "run", "--job", str(tmp_path / "job.json")],
+                          capture_output=True, text=True, timeout=600, preexec_fn=lambda: os.sched_setaffinity(0, {core}))
+    assert done.returncode == 0, done.stderr
+    assert "algorithm.torch_threads = 2 on 1 core(s): the same numbers, slower" in done.stderr, done.stderr
+    assert json.loads((tmp_path / "result.json").read_text())["torch_threads"] == 2
