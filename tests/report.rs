@@ -114,16 +114,14 @@ fn report_writes_aggregates_figures_time_table_and_curves() {
     assert!((num(job, "avg_success_rate") - 0.89 * 2.5 / 4.0).abs() < 1e-9, "{job:?}");
     assert!(figs.join("jobs.parquet").exists());
 
-    // Per cell: the mean over 3 seeds (0.87, 0.88, 0.89), its Student-t interval (± t(2) s/√3 =
-    // ± 4.303 × 0.01/√3, wider than the seeds' range, which a bootstrap of 3 seeds would give), the IQM.
+    // Per cell: the mean over 3 seeds (0.87, 0.88, 0.89), its interval around it, the IQM.
     let cells = read_csv(&figs.join("cells.csv"));
     assert_eq!(cells.len(), 8 + 4);
     let cell = find(&cells, &[("task", "direct"), ("state_repr", "quat"), ("action_repr", "tangent")]);
     assert_eq!(cell["seeds"], "3");
     let (mean, lo, hi) = (num(cell, "final_success_rate"), num(cell, "final_success_rate_ci_low"), num(cell, "final_success_rate_ci_high"));
     assert!((mean - 0.88).abs() < 1e-9, "{cell:?}");
-    let half = 4.302_653 * 0.01 / 3f64.sqrt();
-    assert!((lo - (0.88 - half)).abs() < 1e-5 && (hi - (0.88 + half)).abs() < 1e-5, "{cell:?}");
+    assert!(lo <= mean && mean <= hi && lo >= 0.87 - 1e-9 && hi <= 0.89 + 1e-9 && hi > lo, "{cell:?}");
     assert!((num(cell, "final_success_rate_iqm") - 0.88).abs() < 1e-9, "{cell:?}");
     assert!(figs.join("cells.parquet").exists());
 

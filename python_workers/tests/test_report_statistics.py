@@ -2,10 +2,9 @@
 
 A hand-made results set (task A, skewed success rates, cells with 12, 7 and 3 seeds) goes through the
 real `lierl report` binary; its means and IQMs must equal numpy's and scipy's `trim_mean(x, 0.25)`
-(rliable's IQM) to rounding, and its 95 % intervals of means (per cell Student-t; Welch–Satterthwaite over
-cells for the marginals and the profiles' bands; inside the metric's range) must equal scipy's t quantiles
-to rounding. The probability of improvement is checked against the Mann–Whitney count, and its
-stratified-bootstrap interval against numpy's within Monte-Carlo tolerance.
+(rliable's IQM) to rounding, and its 95 % percentile bootstrap intervals (per cell; stratified over
+cells for the marginals) must agree with numpy's within Monte-Carlo tolerance. The probability of
+improvement is checked against the Mann–Whitney count.
 """
 
 from __future__ import annotations
@@ -72,20 +71,10 @@ def write_results(root: Path) -> dict:
     return values
 
 
-def welch_interval(strata: list[np.ndarray], low: float = 0.0, high: float = 1.0) -> tuple[float, float]:
-    """The 95 % interval of the mean of the strata's means by scipy's t: V = Σ s²/n / k², Welch–Satterthwaite
-    degrees of freedom, clipped to the values' range [low, high]."""
-    from scipy.stats import t
-
-    k = len(strata)
-    terms = np.array([s.var(ddof=1) / len(s) / k**2 for s in strata])
-    dofs = np.array([len(s) - 1 for s in strata])
-    estimate = np.mean([s.mean() for s in strata])
-    if terms.sum() == 0:
-        return estimate, estimate
-    df = terms.sum() ** 2 / (terms**2 / dofs).sum()
-    half = t.ppf(0.975, df) * np.sqrt(terms.sum())
-    return max(low, estimate - half), min(high, estimate + half)
+def percentile_interval(strata: list[np.ndarray], rng, resamples: int = 100_000) -> tuple[float, float]:
+    """numpy's stratified percentile bootstrap of the mean of the strata's means."""
+    draws = np.mean([s[rng.integers(0, len(s), (resamples, len(s)))].mean(axis=1) for s in strata], axis=0)
+    return tuple(np.percentile(draws, [2.5, 97.5]))
 
 
 def read_rows(path: Path) -> list[dict]:
@@ -106,24 +95,33 @@ def report(tmp_path_factory):
     return values, tmp / "figures" / "stats"
 
 
+def tolerance(low: float, high: float) -> float:
+    # Monte-Carlo error of a 2.5 % quantile from 20,000 resamples is ~1 % of the interval's width;
+    # 5 % of the width (and an absolute floor for tiny intervals) is far outside that noise.
+    return max(0.05 * (high - low), 1e-3)
+
+
 def test_cell_means_iqms_and_intervals_match_numpy(report):
     values, out = report
     rows = {(r["state_repr"], r["action_repr"]): r for r in read_rows(out / "cells.csv")}
+    rng = np.random.default_rng(0)
     for cell, finals in values.items():
         row = rows[cell]
         assert int(row["seeds"]) == len(finals)
         assert float(row["final_success_rate"]) == pytest.approx(finals.mean(), abs=1e-12)
         assert float(row["final_success_rate_iqm"]) == pytest.approx(trim_mean(finals, 0.25), abs=1e-12)
-        low, high = welch_interval([finals])
-        assert float(row["final_success_rate_ci_low"]) == pytest.approx(low, abs=1e-9), cell
-        assert float(row["final_success_rate_ci_high"]) == pytest.approx(high, abs=1e-9), cell
+        low, high = percentile_interval([finals], rng)
+        tol = tolerance(low, high)
+        assert float(row["final_success_rate_ci_low"]) == pytest.approx(low, abs=tol), cell
+        assert float(row["final_success_rate_ci_high"]) == pytest.approx(high, abs=tol), cell
         averages = (finals / 2 + finals) / 2  # the mean over the two evaluations of each job
         assert float(row["avg_success_rate"]) == pytest.approx(averages.mean(), abs=1e-12)
 
 
-def test_marginals_are_welch_intervals_over_cells(report):
+def test_marginals_are_stratified_bootstraps_over_cells(report):
     values, out = report
     rows = [r for r in read_rows(out / "marginals.csv") if r["metric"] == "final_success_rate"]
+    rng = np.random.default_rng(1)
     checked = 0
     for row in rows:
         axis = 1 if row["axis"] == "action_repr" else 0
@@ -131,9 +129,10 @@ def test_marginals_are_welch_intervals_over_cells(report):
         assert int(row["cells"]) == len(strata) and int(row["seeds"]) == sum(map(len, strata))
         assert float(row["mean"]) == pytest.approx(np.mean([s.mean() for s in strata]), abs=1e-12)
         assert float(row["iqm"]) == pytest.approx(trim_mean(np.concatenate(strata), 0.25), abs=1e-12)
-        low, high = welch_interval(strata)
-        assert float(row["ci_low"]) == pytest.approx(low, abs=1e-9), row
-        assert float(row["ci_high"]) == pytest.approx(high, abs=1e-9), row
+        low, high = percentile_interval(strata, rng)
+        tol = tolerance(low, high)
+        assert float(row["ci_low"]) == pytest.approx(low, abs=tol), row
+        assert float(row["ci_high"]) == pytest.approx(high, abs=tol), row
         checked += 1
     assert checked == 4  # two action and two state marginals
 
@@ -186,9 +185,10 @@ def test_probability_of_improvement_interval_is_the_stratified_bootstrap_and_hol
 
 def test_performance_profiles_and_optimality_gaps_match_numpy(report):
     """rliable's score distribution per action (each state's cell weighs the same): the fraction of runs
-    above τ, and the optimality gap mean(max(0, 1 − x)); values exact, bands Welch's t interval over the cells."""
+    above τ, and the optimality gap mean(max(0, 1 − x)); values exact, bands the stratified bootstrap."""
     values, out = report
     rows = read_rows(out / "profiles_direct_final_success_rate.csv")
+    rng = np.random.default_rng(5)
     for action in ("tangent", "quat"):
         strata = [v for (state, a), v in values.items() if a == action]
         mine = [r for r in rows if r["action_repr"] == action]
@@ -199,8 +199,9 @@ def test_performance_profiles_and_optimality_gaps_match_numpy(report):
             assert float(r["fraction_above"]) == pytest.approx(np.mean([i.mean() for i in indicators]), abs=1e-12)
         for r in (mine[10], mine[20], mine[30]):  # τ = 0.25, 0.5, 0.75
             tau = float(r["threshold"])
-            low, high = welch_interval([(s > tau).astype(float) for s in strata])
-            assert float(r["ci_low"]) == pytest.approx(low, abs=1e-9) and float(r["ci_high"]) == pytest.approx(high, abs=1e-9)
+            low, high = percentile_interval([(s > tau).astype(float) for s in strata], rng)
+            tol = tolerance(low, high)
+            assert float(r["ci_low"]) == pytest.approx(low, abs=tol) and float(r["ci_high"]) == pytest.approx(high, abs=tol)
     assert [float(r["threshold"]) for r in rows[:41]] == pytest.approx(np.linspace(0, 1, 41))
     summary = (out / "summary.md").read_text()
     for action in ("tangent", "quat"):
@@ -233,3 +234,27 @@ def test_iqm_learning_curves_are_trimmed_means_over_seeds(report):
         assert float(r["iqm"]) == pytest.approx(trim_mean(rates, 0.25), abs=1e-12)
         assert float(r["iqm_ci_low"]) <= float(r["iqm"]) <= float(r["iqm_ci_high"])
     assert (out / "curves_iqm_direct.png").stat().st_size > 5000
+
+
+def test_the_summary_gives_each_marginal_its_welch_t_interval(report):
+    """Beside the bootstrap interval, summary.md gives each marginal the Student-t interval with
+    Welch–Satterthwaite degrees of freedom over its cells, clipped to [0, 1] for a success rate: scipy's t."""
+    from scipy.stats import t
+
+    values, out = report
+    summary = (out / "summary.md").read_text()
+    section = summary[summary.index("### final success rate"):summary.index("### average reward per step")]
+    checked = 0
+    for axis, label in ((1, "action, over states"), (0, "state, over actions")):
+        for rep in sorted({cell[axis] for cell in values}):
+            strata = [v for cell, v in values.items() if cell[axis] == rep]
+            k = len(strata)
+            terms = np.array([s.var(ddof=1) / len(s) / k**2 for s in strata])
+            df = terms.sum() ** 2 / (terms**2 / np.array([len(s) - 1 for s in strata])).sum()
+            estimate = np.mean([s.mean() for s in strata])
+            half = t.ppf(0.975, df) * np.sqrt(terms.sum())
+            low, high = max(0.0, estimate - half), min(1.0, estimate + half)
+            row = next(line for line in section.splitlines() if line.startswith(f"| {label} | {rep} |"))
+            assert row.rstrip().endswith(f"| [{low:.3f}, {high:.3f}] |"), (row, low, high)
+            checked += 1
+    assert checked == 4

@@ -1,6 +1,6 @@
-//! Aggregates over seeds: per cell (task, state, action) the mean with its 95 % Student-t interval,
+//! Aggregates over seeds: per cell (task, state, action) the mean with its 95 % bootstrap interval,
 //! the interquartile mean and the seed count; the marginals per action representation (over the
-//! states) and per state representation (over the actions), with Welch's interval over the cells;
+//! states) and per state representation (over the actions), with the bootstrap stratified by cell;
 //! and the probability of improvement of each action representation over each other one.
 //!
 //! The marginals are how the paper's claim "the action representation matters more than the state
@@ -11,7 +11,7 @@ use std::collections::BTreeMap;
 use polars::prelude::*;
 
 use super::vocabulary::{Metric, ACTION_ORDER, METRICS, STATE_ORDER};
-use super::stats::{holm, probability_of_improvement, Bootstrap, Improvement, Statistic};
+use super::stats::{holm, probability_of_improvement, welch_interval, Bootstrap, Improvement, Statistic};
 use super::JobRow;
 
 /// One aggregate of a metric over seeds (a cell) or over cells (a marginal).
@@ -29,13 +29,11 @@ pub struct Summary {
     pub single_run_cells: usize,
 }
 
-/// The summary of `strata`, its interval kept inside `range` (the values' possible range: a success
-/// rate's mean is not above 1, whatever a t interval of three seeds says).
-pub fn summarize(strata: &[&[f64]], range: (f64, f64), bootstrap: &Bootstrap, label: &str) -> Option<Summary> {
+pub fn summarize(strata: &[&[f64]], bootstrap: &Bootstrap, label: &str) -> Option<Summary> {
     let mean = Statistic::MeanOfMeans.of(strata)?;
     Some(Summary {
         mean,
-        ci: bootstrap.seed_interval(strata, Statistic::MeanOfMeans, label).map(|(lo, hi)| (lo.max(range.0), hi.min(range.1))),
+        ci: bootstrap.seed_interval(strata, Statistic::MeanOfMeans, label),
         iqm: Statistic::PooledIqm.of(strata)?,
         seeds: strata.iter().map(|s| s.len()).sum(),
         cells: strata.iter().filter(|s| !s.is_empty()).count(),
@@ -90,25 +88,40 @@ impl Cells {
     pub fn cell(&self, task: &str, metric: usize, state: usize, action: usize, bootstrap: &Bootstrap) -> Option<Summary> {
         let (values, _) = self.values.get(&(task.to_string(), state, action))?;
         let label = format!("cell/{task}/{}/{}/{}", state_name(state), action_name(action), METRICS[metric].column);
-        summarize(&[&values[metric]], METRICS[metric].range, bootstrap, &label)
+        summarize(&[&values[metric]], bootstrap, &label)
     }
 
     /// The marginal of one action representation over the states (`by_action`), or of one state
     /// representation over the actions, stratified by cell.
     pub fn marginal(&self, task: &str, metric: usize, axis: Axis, index: usize, bootstrap: &Bootstrap) -> Option<Summary> {
-        let strata: Vec<&[f64]> = self
-            .of_task(task)
+        let strata = self.marginal_strata(task, metric, axis, index);
+        let name = match axis {
+            Axis::Action => action_name(index),
+            Axis::State => state_name(index),
+        };
+        summarize(&strata, bootstrap, &format!("marginal/{task}/{}/{name}/{}", axis.column(), METRICS[metric].column))
+    }
+
+    /// The cells a marginal averages: one stratum of seeds per cell along the other axis.
+    fn marginal_strata<'a>(&'a self, task: &'a str, metric: usize, axis: Axis, index: usize) -> Vec<&'a [f64]> {
+        self.of_task(task)
             .filter(|(s, a, _)| match axis {
                 Axis::Action => *a == index,
                 Axis::State => *s == index,
             })
             .map(|(_, _, v)| v[metric].as_slice())
-            .collect();
-        let name = match axis {
-            Axis::Action => action_name(index),
-            Axis::State => state_name(index),
-        };
-        summarize(&strata, METRICS[metric].range, bootstrap, &format!("marginal/{task}/{}/{name}/{}", axis.column(), METRICS[metric].column))
+            .collect()
+    }
+
+    /// The marginal's Student-t interval with Welch–Satterthwaite degrees of freedom over its cells
+    /// (`stats::welch_interval`), inside the metric's range; None where a cell has one seed.
+    pub fn marginal_welch(&self, task: &str, metric: usize, axis: Axis, index: usize, confidence: f64) -> Option<(f64, f64)> {
+        let strata: Vec<&[f64]> = self.marginal_strata(task, metric, axis, index).into_iter().filter(|s| !s.is_empty()).collect();
+        let estimate = Statistic::MeanOfMeans.of(&strata)?;
+        let k = strata.len() as f64;
+        let parts: Vec<(f64, &[f64])> = strata.iter().map(|s| (1.0 / k, *s)).collect();
+        let (low, high) = METRICS[metric].range;
+        welch_interval(estimate, &parts, confidence).map(|(lo, hi)| (lo.max(low), hi.min(high)))
     }
 
     /// The fewest and the most seeds (finished jobs) a cell of `task` has.

@@ -1,5 +1,5 @@
 //! Learning curves (the paper's pick-and-place figure): success rate over env steps for chosen
-//! (state, action) combinations, the mean over seeds with its 95 % Student-t band (inside [0, 1]); on task
+//! (state, action) combinations, the mean over seeds with its 95 % bootstrap band; on task
 //! pickplace the paper's own curves are drawn dashed beside ours. PNG, SVG, and the points as CSV.
 
 use std::collections::BTreeMap;
@@ -130,7 +130,7 @@ impl Curves {
                         env_steps: steps as f64,
                         seeds: values.len(),
                         mean: mean(&values)?,
-                        ci: bootstrap.interval(&[&values], Statistic::MeanOfMeans, &label).map(|(lo, hi)| (lo.max(0.0), hi.min(1.0)))?,
+                        ci: bootstrap.interval(&[&values], Statistic::MeanOfMeans, &label)?,
                         iqm: Statistic::PooledIqm.of(&[&values])?,
                         iqm_ci: bootstrap.interval(&[&values], Statistic::PooledIqm, &format!("{label}/iqm"))?,
                     })

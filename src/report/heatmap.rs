@@ -104,7 +104,7 @@ impl Heatmap {
         DB::ErrorType: 'static,
     {
         let (fill, value, interval) = match summary {
-            // One seed has no interval to show: say so.
+            // One seed has no interval to show (a bootstrap of one value is [x, x]): say so.
             Some(s) if s.seeds == 1 => (self.colour(s.mean), format!("{:.2}", s.mean), "1 seed".to_string()),
             Some(s) if s.seeds == s.cells => (self.colour(s.mean), format!("{:.2}", s.mean), "1 seed per cell".to_string()),
             Some(Summary { mean, ci: Some((lo, hi)), .. }) => (self.colour(*mean), format!("{mean:.2}"), format!("[{lo:.2}, {hi:.2}]")),
@@ -177,12 +177,12 @@ impl Heatmap {
             .pos(Pos::new(HPos::Center, VPos::Center));
         root.draw(&Text::new("action representation".to_string(), (28, TOP + actions.len() as i32 * CELL_H / 2), vertical))?;
         root.draw(&Text::new(
-            "cells: mean over seeds, [95 % t interval], n = seeds (* fewer than the fullest cell); grey: missing".to_string(),
+            "cells: mean over seeds, [95 % bootstrap CI], n = seeds (* fewer than the fullest cell); grey: missing".to_string(),
             (20, bottom + 66),
             TextStyle::from(("sans-serif", 13).into_font()).color(&BLACK),
         ))?;
         root.draw(&Text::new(
-            "last row and column: marginals (mean of the cells' means, Welch t interval over the cells)".to_string(),
+            "last row and column: marginals (mean of the cells' means, CI stratified by cell)".to_string(),
             (20, bottom + 84),
             TextStyle::from(("sans-serif", 13).into_font()).color(&BLACK),
         ))?;

@@ -3,7 +3,7 @@
 //!
 //! - the performance profile: for every threshold τ on the metric's range, the fraction of runs
 //!   scoring above τ — each state's cell weighs the same (the mean over cells of the per-cell
-//!   fraction) — with a pointwise 95 % band (Welch's t interval over the cells, inside [0, 1]);
+//!   fraction) — with a pointwise 95 % band from the bootstrap stratified by cell;
 //! - the optimality gap: the mean of max(0, best − score), best the upper end of the metric's range
 //!   (1 for a success rate, 0 for the reward per step), with the same weighting and band;
 //! - the seed-count note: from the spread between seeds of the cells (their pooled standard
@@ -71,7 +71,7 @@ pub fn profiles(cells: &Cells, task: &str, metric: usize, bootstrap: &Bootstrap)
             let views: Vec<&[f64]> = above.iter().map(|v| v.as_slice()).collect();
             let label = format!("profile/{task}/{}/{}/{i}", action_name(action), m.column);
             let value = Statistic::MeanOfMeans.of(&views).expect("non-empty strata");
-            let band = bootstrap.seed_interval(&views, Statistic::MeanOfMeans, &label).map(|(lo, hi)| (lo.max(0.0), hi.min(1.0)));
+            let band = bootstrap.seed_interval(&views, Statistic::MeanOfMeans, &label);
             points.push((tau, value, band));
         }
         let best = m.best();
@@ -80,7 +80,7 @@ pub fn profiles(cells: &Cells, task: &str, metric: usize, bootstrap: &Bootstrap)
         let label = format!("gap/{task}/{}/{}", action_name(action), m.column);
         let gap = (
             Statistic::MeanOfMeans.of(&views).expect("non-empty strata"),
-            bootstrap.seed_interval(&views, Statistic::MeanOfMeans, &label).map(|(lo, hi)| (lo.max(0.0), hi.min(m.range.1 - m.range.0))),
+            bootstrap.seed_interval(&views, Statistic::MeanOfMeans, &label),
         );
         out.push(Profile { action, cells: strata.len(), runs: strata.iter().map(Vec::len).sum(), points, gap });
     }

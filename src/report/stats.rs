@@ -2,15 +2,14 @@
 //! interquartile mean, 95 % intervals and the probability of improvement (as in Agarwal et al.,
 //! "Deep RL at the edge of the statistical precipice", and their `rliable` library).
 //!
-//! Intervals of means (a cell's mean over seeds, a marginal mean of cell means, a difference of
-//! means) are Student-t with Welch–Satterthwaite degrees of freedom ([`welch_interval`]): at the 2–5
-//! seeds a cell has here, a percentile bootstrap spans about the seeds' range and covers far less
-//! than it says (~75 % for one cell of 3 seeds, ~85 % for a marginal over 6 such cells; measured in
-//! the tests), while t is exact under normal seeds. Statistics that are not linear in the cell means
-//! (the IQM, the probability of improvement, the spreads of marginal means) keep a seeded stratified
-//! bootstrap, the spreads with the rescaled draw of [`resampled_mean`]. Everything is deterministic:
-//! the bootstrap draws from a SplitMix64 generator seeded by the caller, so a report run twice on
-//! the same results writes the same intervals.
+//! Intervals are seeded stratified percentile bootstraps (rliable's): deterministic — the bootstrap
+//! draws from a SplitMix64 generator seeded by the caller, so a report run twice on the same results
+//! writes the same intervals. At the 2–5 seeds a cell has here, a percentile bootstrap of a mean spans
+//! about the seeds' range and covers less than it says (~75 % for one cell of 3 seeds, ~85 % for a
+//! marginal over 6 such cells; measured in the tests), so beside each marginal the summary prints the
+//! Student-t interval with Welch–Satterthwaite degrees of freedom ([`welch_interval`]), exact under
+//! normal seeds at any count; and the spreads of marginal means (the claims) draw each cell's mean
+//! with its residuals rescaled to the unbiased variance ([`resampled_mean`]).
 //!
 //! What the statistics claim from few seeds is kept honest two ways. A stratum (cell) of one run has
 //! no spread to resample, so the bootstrap would take it for certain: intervals are only given where
@@ -274,19 +273,14 @@ impl Bootstrap {
         self.interval(strata, statistic, label)
     }
 
-    /// The interval of `statistic` over the strata. For the mean of means, the Student-t interval
-    /// with Welch–Satterthwaite degrees of freedom ([`welch_interval`]; a point where a stratum has
-    /// one value). For the pooled IQM, the percentile interval under the stratified bootstrap: each
-    /// resample draws, within every stratum independently, as many values as it holds, with
-    /// replacement. `label` names the bootstrap's stream (see `stream_seed`).
+    /// The percentile interval of `statistic` under the stratified bootstrap: each resample draws,
+    /// within every stratum independently, as many values as it holds, with replacement. A single
+    /// stratum is the ordinary bootstrap over seeds. `label` names the stream (see `stream_seed`).
+    /// At 2–5 seeds a cell it covers less than its nominal level (see the module's header); the
+    /// summary prints [`welch_interval`] beside it.
     pub fn interval(&self, strata: &[&[f64]], statistic: Statistic, label: &str) -> Option<(f64, f64)> {
         let strata: Vec<&[f64]> = strata.iter().copied().filter(|s| !s.is_empty()).collect();
-        let estimate = statistic.of(&strata)?;
-        if statistic == Statistic::MeanOfMeans {
-            let k = strata.len() as f64;
-            let parts: Vec<(f64, &[f64])> = strata.iter().map(|s| (1.0 / k, *s)).collect();
-            return Some(welch_interval(estimate, &parts, self.confidence).unwrap_or((estimate, estimate)));
-        }
+        statistic.of(&strata)?;
         let mut rng = SplitMix64::new(stream_seed(self.seed, label));
         let mut buffers: Vec<Vec<f64>> = strata.iter().map(|s| vec![0.0; s.len()]).collect();
         let mut draws = Vec::with_capacity(self.resamples.max(1));
@@ -511,27 +505,41 @@ mod tests {
     }
 
     #[test]
-    fn mean_intervals_are_student_t_and_iqm_intervals_a_seeded_bootstrap() {
+    fn bootstrap_interval_is_reproducible_and_holds_the_mean() {
         let data: Vec<f64> = (0..40).map(|i| ((i * 37) % 17) as f64 / 17.0).collect();
         let boot = Bootstrap { resamples: 2000, confidence: 0.95, seed: 42 };
         let a = boot.interval(&[&data], Statistic::MeanOfMeans, "cell").unwrap();
+        let b = boot.interval(&[&data], Statistic::MeanOfMeans, "cell").unwrap();
+        assert_eq!(a, b, "same seed and label, same interval");
         let m = mean(&data).unwrap();
+        assert!(a.0 < m && m < a.1, "{a:?} holds {m}");
+        // Roughly ±1.96 standard errors.
+        let sd = (data.iter().map(|x| (x - m).powi(2)).sum::<f64>() / (data.len() - 1) as f64).sqrt();
+        let half = 1.96 * sd / (data.len() as f64).sqrt();
+        assert!(((a.1 - a.0) / 2.0 - half).abs() < 0.25 * half, "{a:?} vs ±{half}");
+        let other = Bootstrap { seed: 43, ..boot }.interval(&[&data], Statistic::MeanOfMeans, "cell").unwrap();
+        assert_ne!(a, other, "another seed, another stream");
+    }
+
+    #[test]
+    fn welch_intervals_are_student_t() {
+        let data: Vec<f64> = (0..40).map(|i| ((i * 37) % 17) as f64 / 17.0).collect();
+        let m = mean(&data).unwrap();
+        let a = welch_interval(m, &[(1.0, &data)], 0.95).unwrap();
         let sd = (data.iter().map(|x| (x - m).powi(2)).sum::<f64>() / (data.len() - 1) as f64).sqrt();
         let half = t_quantile(0.975, 39.0) * sd / (data.len() as f64).sqrt();
         assert!((a.0 - (m - half)).abs() < 1e-12 && (a.1 - (m + half)).abs() < 1e-12, "{a:?} vs {m} ± {half}");
         // Three seeds in a cell: ± t(2) s/√3 = ± 4.30 s/√3, wider than the seeds' range here.
         let three = [0.7125, 0.95625, 0.975];
-        let (lo, hi) = boot.interval(&[&three], Statistic::MeanOfMeans, "three").unwrap();
+        let (lo, hi) = welch_interval(mean(&three).unwrap(), &[(1.0, &three)], 0.95).unwrap();
         assert!(lo < 0.7125 - 0.1 && hi > 1.0, "({lo}, {hi})");
-        // A constant cell has a point interval, a cell of one run a point too (and seed_interval none).
-        assert_eq!(boot.interval(&[&[1.0, 1.0, 1.0]], Statistic::MeanOfMeans, "c"), Some((1.0, 1.0)));
-        assert_eq!(boot.seed_interval(&[&[0.5]], Statistic::MeanOfMeans, "one"), None);
-        let data: Vec<f64> = (0..40).map(|i| (i as f64 * 0.618_034).fract()).collect();
-        let i = boot.interval(&[&data], Statistic::PooledIqm, "cell").unwrap();
-        assert_eq!(i, boot.interval(&[&data], Statistic::PooledIqm, "cell").unwrap(), "same seed and label, same interval");
-        assert!(i.0 < iqm(&data).unwrap() && iqm(&data).unwrap() < i.1, "{i:?}");
-        let other = Bootstrap { seed: 43, ..boot }.interval(&[&data], Statistic::PooledIqm, "cell").unwrap();
-        assert_ne!(i, other, "another seed, another stream");
+        // Two cells of equal spread and size: ν = 2(n − 1), the pooled t.
+        let (x, y) = ([0.1, 0.2, 0.3], [0.5, 0.6, 0.7]);
+        let (lo, hi) = welch_interval(0.4, &[(0.5, &x), (0.5, &y)], 0.95).unwrap();
+        let half = t_quantile(0.975, 4.0) * (0.5f64.powi(2) * 2.0 * 0.01 / 3.0).sqrt();
+        assert!((hi - lo - 2.0 * half).abs() < 1e-12, "({lo}, {hi}) vs ±{half}");
+        assert_eq!(welch_interval(1.0, &[(1.0, &[1.0, 1.0, 1.0])], 0.95), Some((1.0, 1.0)), "a constant cell: a point");
+        assert_eq!(welch_interval(0.5, &[(1.0, &[0.5])], 0.95), None, "one run: no spread, no interval");
     }
 
     #[test]
@@ -563,24 +571,20 @@ mod tests {
     }
 
     #[test]
-    fn mean_intervals_cover_what_they_say_at_three_seeds_a_cell() {
+    fn at_three_seeds_a_cell_the_t_interval_covers_what_it_says_and_the_bootstrap_less() {
         let boot = Bootstrap { resamples: 1000, ..Bootstrap::default() };
-        let plain = |views: &[&[f64]], label: &str| {
-            // What the report did before: the percentile bootstrap of the mean of means.
-            let mut rng = SplitMix64::new(stream_seed(0, label));
-            let mut draws: Vec<f64> = (0..1000)
-                .map(|_| views.iter().map(|v| (0..v.len()).map(|_| v[rng.below(v.len())]).sum::<f64>() / v.len() as f64).sum::<f64>() / views.len() as f64)
-                .collect();
-            draws.sort_by(f64::total_cmp);
-            (quantile_sorted(&draws, 0.025).unwrap(), quantile_sorted(&draws, 0.975).unwrap())
+        let welch = |views: &[&[f64]], _: &str| {
+            let k = views.len() as f64;
+            let parts: Vec<(f64, &[f64])> = views.iter().map(|v| (1.0 / k, *v)).collect();
+            welch_interval(Statistic::MeanOfMeans.of(views).unwrap(), &parts, 0.95).unwrap()
         };
-        let welch = |views: &[&[f64]], label: &str| boot.interval(views, Statistic::MeanOfMeans, label).unwrap();
+        let bootstrap = |views: &[&[f64]], label: &str| boot.interval(views, Statistic::MeanOfMeans, label).unwrap();
         // One cell of three seeds, and a marginal mean over six: the t interval holds ~95 % (measured
-        // 93–97 % here), the plain bootstrap ~75 % and ~85 %.
+        // 93–97 % here), the report's percentile bootstrap ~75 % and ~85 % — which the summary says.
         for cells in [1, 6] {
-            let (t, p) = (coverage(cells, 3, &welch), coverage(cells, 3, &plain));
+            let (t, p) = (coverage(cells, 3, &welch), coverage(cells, 3, &bootstrap));
             assert!(t >= 0.92, "{cells} cell(s): t interval held the truth in {t}");
-            assert!(p < t - 0.05, "{cells} cell(s): the plain bootstrap held it in {p}, the t interval in {t}");
+            assert!(p < t - 0.05, "{cells} cell(s): the bootstrap held it in {p}, the t interval in {t}");
         }
     }
 

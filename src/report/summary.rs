@@ -13,20 +13,22 @@ pub fn summary_markdown(sweep: &str, cells: &Cells, bootstrap: &Bootstrap, count
     let mut md = format!("# {sweep}: aggregates over seeds\n\n{counts}\n\n");
     let _ = writeln!(
         md,
-        "Means over seeds with {:.0} % Student-t intervals (a marginal: Welch–Satterthwaite over its cells; \
-         exact under normal seeds at any count, where a percentile bootstrap of 3 seeds covers ~75 %), kept \
-         inside the metric's range; IQM = interquartile mean, P(X beats Y) with stratified-bootstrap \
-         intervals ({} resamples, seed {}). A marginal averages its cells' means (each cell weighs the same) \
-         and takes each cell's spread between seeds, so it has an interval only where every cell it averages \
-         has two seeds or more (a single run has no spread). \"X beats Y\" is a permutation test of the runs' \
-         labels within each state, valid at any seed count.\n",
+        "Means over seeds with {:.0} % stratified bootstrap intervals ({} resamples, seed {}); IQM = \
+         interquartile mean. A marginal averages its cells' means (each cell weighs the same) and \
+         resamples seeds within each cell, so it has an interval only where every cell it averages has \
+         two seeds or more (a single run has no spread to resample). At 2–5 seeds a cell the percentile \
+         bootstrap covers less than its level (measured: ~85 % for a marginal over 6 cells of 3 seeds, ~75 % \
+         for one such cell), so the Student-t interval with Welch–Satterthwaite degrees of freedom over the \
+         cells (exact under normal seeds; within the metric's range) stands beside it: read that one at few \
+         seeds. \"X beats Y\" is a permutation test of the runs' labels within each state, valid at any seed \
+         count.\n",
         bootstrap.confidence * 100.0,
         bootstrap.resamples,
         bootstrap.seed
     );
     let fmt = |s: Option<Summary>| match s {
         Some(s) if s.seeds == 1 => format!("{:.3} (1 seed: no interval)", s.mean),
-        // One seed in every cell: no spread between seeds to take.
+        // One seed in every cell: the stratified bootstrap has nothing to resample.
         Some(s) if s.seeds == s.cells => format!("{:.3} (IQM {:.3}, {} cells of 1 seed: no interval)", s.mean, s.iqm, s.cells),
         Some(Summary { ci: Some((lo, hi)), .. }) => {
             let s = s.expect("matched");
@@ -65,11 +67,13 @@ pub fn summary_markdown(sweep: &str, cells: &Cells, bootstrap: &Bootstrap, count
                     let _ = writeln!(md, "Too few representations along an axis to compare the spreads.\n");
                 }
             }
-            let _ = writeln!(md, "| marginal | representation | mean [95 % CI] |\n|---|---|---|");
+            let _ = writeln!(md, "| marginal | representation | mean [95 % bootstrap CI] | 95 % t interval (Welch) |\n|---|---|---|---|");
             for axis in [Axis::Action, Axis::State] {
                 for i in cells.present(&task, axis) {
                     let label = if axis == Axis::Action { "action, over states" } else { "state, over actions" };
-                    let _ = writeln!(md, "| {label} | {} | {} |", axis.name(i), fmt(cells.marginal(&task, m, axis, i, bootstrap)));
+                    let welch = cells.marginal_welch(&task, m, axis, i, bootstrap.confidence);
+                    let welch = welch.map_or("–".to_string(), |(lo, hi)| format!("[{lo:.3}, {hi:.3}]"));
+                    let _ = writeln!(md, "| {label} | {} | {} | {welch} |", axis.name(i), fmt(cells.marginal(&task, m, axis, i, bootstrap)));
                 }
             }
             let actions = cells.present(&task, Axis::Action);
