@@ -283,9 +283,9 @@ pub fn check_prior(finished: &[&Job], prior: &Prior, results: &Path) -> Option<S
     ))
 }
 
-/// The prior's total for `todo`, each job on its own torch threads (None where a task has no reference).
-pub fn prior_total(todo: &[&Job], prior: &Prior) -> Option<f64> {
-    todo.iter().map(|job| prior.seconds(job, job.algorithm.torch_threads).map(|(s, _, _)| s)).sum()
+/// The prior's total for `todo` (None where a task has no reference).
+pub fn prior_total(todo: &[&Job], prior: &Prior, threads: u64) -> Option<f64> {
+    todo.iter().map(|job| prior.seconds(job, threads).map(|(s, _, _)| s)).sum()
 }
 
 /// The measured-rate total for `todo` (None where a task has no finished job yet).
@@ -294,8 +294,8 @@ pub fn measured_total(todo: &[&Job], rates: &BTreeMap<String, (f64, usize)>) -> 
 }
 
 /// Lines of a prior estimate of `todo` (no finished job of the sweep to measure from), on `workers`
-/// workers, each job on its `algorithm.torch_threads`.
-pub fn describe_prior(todo: &[&Job], prior: &Prior, workers: usize) -> Vec<String> {
+/// workers of `threads` torch threads each.
+pub fn describe_prior(todo: &[&Job], prior: &Prior, workers: usize, threads: u64) -> Vec<String> {
     if prior.jobs == 0 {
         return vec!["  prior estimate: none (no finished job of any sweep under the results' parent, experiments/results \
                      or results/ to scale from; `lierl plan` measures the rate once the first job has finished)"
@@ -303,16 +303,13 @@ pub fn describe_prior(todo: &[&Job], prior: &Prior, workers: usize) -> Vec<Strin
     }
     let mut total = 0.0;
     let mut missing: Vec<&str> = Vec::new();
-    let mut other_threads: Vec<u64> = Vec::new();
+    let mut other_threads = false;
     let mut other_precision: Vec<&str> = Vec::new();
     for job in todo {
-        let threads = job.algorithm.torch_threads;
         match prior.seconds(job, threads) {
             Some((s, o, p)) => {
                 total += s;
-                if o && !other_threads.contains(&threads) {
-                    other_threads.push(threads);
-                }
+                other_threads |= o;
                 if p && !other_precision.contains(&job.algorithm.update_precision.name()) {
                     other_precision.push(job.algorithm.update_precision.name());
                 }
@@ -333,12 +330,8 @@ pub fn describe_prior(todo: &[&Job], prior: &Prior, workers: usize) -> Vec<Strin
         prior.jobs,
         prior.sources.join(", ")
     )];
-    if !other_threads.is_empty() {
-        let threads: Vec<String> = other_threads.iter().map(u64::to_string).collect();
-        lines.push(format!(
-            "  (no reference job ran with {} torch thread(s): the update rate is from other thread counts)",
-            threads.join(" or ")
-        ));
+    if other_threads {
+        lines.push(format!("  (no reference job ran with {threads} torch thread(s): the update rate is from other thread counts)"));
     }
     if !other_precision.is_empty() {
         lines.push(format!(

@@ -704,28 +704,6 @@ mod tests {
         assert!(err.to_string().contains("task direct has no scripted expert"), "{err}");
     }
 
-    /// The torch thread count is a job setting (it changes the numbers' last bits): 1, the default,
-    /// keeps every id made before the field existed (the committed study's), another count is
-    /// another job, and the job file always says it.
-    #[test]
-    fn torch_threads_are_a_job_setting_that_keeps_the_committed_ids() {
-        let root = Path::new(env!("CARGO_MANIFEST_DIR"));
-        let grid = Grid::load(&root.join("experiments/study_direct.toml")).unwrap();
-        let job = grid.jobs.iter().find(|j| j.key() == "direct/tangent/tangent/seed-0").unwrap();
-        let committed = std::fs::read_to_string(root.join("experiments/results/study_direct/direct/tangent/tangent/seed-0/job.json")).unwrap();
-        assert!(!committed.contains("torch_threads"), "written before the field");
-        let read: Job = serde_json::from_str(&committed).unwrap();
-        assert_eq!((read.algorithm.torch_threads, job.algorithm.torch_threads), (1, 1));
-        assert_eq!((read.identity(), job.job_id.clone()), (read.job_id.clone(), read.job_id.clone()));
-        assert!(serde_json::to_string(job).unwrap().contains("\"torch_threads\":1"));
-        let two = parse("state_reprs = [\"tangent\"]\naction_reprs = [\"tangent\"]\n[algorithm]\ntorch_threads = 2\n[[tasks]]\nname = \"direct\"").unwrap();
-        let one = parse("state_reprs = [\"tangent\"]\naction_reprs = [\"tangent\"]\n[[tasks]]\nname = \"direct\"").unwrap();
-        assert_eq!(two.jobs[0].algorithm.torch_threads, 2);
-        assert_ne!(two.jobs[0].job_id, one.jobs[0].job_id);
-        let err = parse("state_reprs = [\"tangent\"]\naction_reprs = [\"tangent\"]\n[algorithm]\ntorch_threads = 0\n[[tasks]]\nname = \"direct\"").unwrap_err();
-        assert!(err.to_string().contains("algorithm.torch_threads = 0 is out of range (1 to 4096)"), "{err}");
-    }
-
     /// The committed reduced reproduction (experiments/results/quick_direct) ran under job schema 1:
     /// the same grid today gives schema-2 jobs with other ids, so its results never count as these.
     #[test]

@@ -132,26 +132,7 @@ pub struct Algorithm {
     pub warmup_actions: WarmupActions,
     pub her_future_start: HerFutureStart,
     pub device: String,
-    /// Torch's intra-op threads for the run. The numbers are a function of the job file only at a
-    /// fixed thread count (matmul blocking and parallel reductions change the last bits), so the
-    /// count is a setting of the job, not of the machine: a worker pinned to more cores uses this
-    /// many. Job files written before the field ran with one (the default); absent, it reads as 1.
-    #[serde(default = "default_torch_threads")]
-    pub torch_threads: u64,
 }
-
-/// Torch threads when a grid sets none: one (what uses this kind of machine best, packing.md).
-pub const DEFAULT_TORCH_THREADS: u64 = 1;
-
-fn default_torch_threads() -> u64 {
-    DEFAULT_TORCH_THREADS
-}
-
-/// Fields added to schema 2 after its first jobs, as (table, field, value): the value every job
-/// file written before the field ran with. A file without the field reads as it, and at it the field
-/// stays out of the job id (`Job::identity`), so those jobs keep their ids. The worker reads this
-/// list from `job_schema.json` (`added_later`).
-pub const ADDED_LATER: &[(&str, &str, u64)] = &[("algorithm", "torch_threads", DEFAULT_TORCH_THREADS)];
 
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 pub struct Env {
@@ -223,20 +204,13 @@ impl Job {
     }
 
     /// Hex digest of the result-relevant settings (all but `sweep` and `checkpoint`, with the schema
-    /// version), as canonical JSON (keys sorted by serde_json's map). A field of [`ADDED_LATER`] enters
-    /// only when it is not at its earlier value, so every job written before the field keeps its id.
+    /// version), as canonical JSON (keys sorted by serde_json's map).
     pub fn identity(&self) -> String {
         let mut value = serde_json::to_value(self).expect("a job serialises");
         let map = value.as_object_mut().expect("a job is an object");
         map.remove("job_id");
         map.remove("sweep");
         map.remove("checkpoint");
-        for &(table, field, before) in ADDED_LATER {
-            let table = map.get_mut(table).and_then(|t| t.as_object_mut()).expect("a job's tables are objects");
-            if table.get(field).and_then(|v| v.as_u64()) == Some(before) {
-                table.remove(field);
-            }
-        }
         let canonical = serde_json::to_string(&value).expect("a value serialises");
         let digest = Sha256::digest(canonical.as_bytes());
         digest.iter().take(8).map(|b| format!("{b:02x}")).collect()
@@ -310,7 +284,6 @@ pub fn task_defaults(task: Task) -> (u64, Algorithm, Env, Eval) {
         warmup_actions: WarmupActions::Policy,
         her_future_start: HerFutureStart::Current,
         device: "cpu".into(),
-        torch_threads: DEFAULT_TORCH_THREADS,
     };
     // The success threshold and the tangent scale are the paper's for every task (SPEC §3).
     let success_threshold = lierl_orientation::direct::PAPER_SUCCESS_THRESHOLD;

@@ -68,10 +68,9 @@ struct RunArgs {
     /// Number of parallel workers (default: ⌊cores / cores-per-worker⌋, at least 1).
     #[arg(long, value_parser = clap::value_parser!(u32).range(1..=4096).map(|v| v as usize))]
     workers: Option<usize>,
-    /// Cores pinned to each worker (default: as many as the jobs use torch threads, `[algorithm]
-    /// torch_threads`, one by default — which uses this kind of machine best).
-    #[arg(long, value_parser = clap::value_parser!(u32).range(1..=4096).map(|v| v as usize))]
-    cores_per_worker: Option<usize>,
+    /// Cores pinned to each worker (torch threads follow); one uses this kind of machine best.
+    #[arg(long, default_value_t = local::DEFAULT_CORES_PER_WORKER, value_parser = clap::value_parser!(u32).range(1..=4096).map(|v| v as usize))]
+    cores_per_worker: usize,
     /// How often a crashed job is started again before it counts as failed.
     #[arg(long, default_value_t = 1)]
     retries: u32,
@@ -117,9 +116,9 @@ struct PlanArgs {
     /// Workers to assume for the estimate (default: as `lierl run` would start).
     #[arg(long, value_parser = clap::value_parser!(u32).range(1..=4096).map(|v| v as usize))]
     workers: Option<usize>,
-    /// Cores per worker to assume for the estimate (default: as `lierl run` would pin).
-    #[arg(long, value_parser = clap::value_parser!(u32).range(1..=4096).map(|v| v as usize))]
-    cores_per_worker: Option<usize>,
+    /// Cores per worker to assume for the estimate.
+    #[arg(long, default_value_t = local::DEFAULT_CORES_PER_WORKER, value_parser = clap::value_parser!(u32).range(1..=4096).map(|v| v as usize))]
+    cores_per_worker: usize,
     /// Print the job table as JSON (for scripts).
     #[arg(long)]
     json: bool,
@@ -223,7 +222,6 @@ fn runtime() -> Result<tokio::runtime::Runtime, BadInput> {
 
 fn plan(args: PlanArgs) -> Result<ExitCode, BadInput> {
     let grid = load_grid(&args.grid, args.results)?;
-    let cores = local::cores_per_worker(args.cores_per_worker, &grid.jobs);
     let states = classify(&grid)?;
     if args.json {
         let jobs: Vec<_> = states
@@ -249,17 +247,18 @@ fn plan(args: PlanArgs) -> Result<ExitCode, BadInput> {
     let todo: Vec<&Job> = states.iter().filter(|(_, s)| !matches!(s, JobState::Done)).map(|(j, _)| j).collect();
     let prior = || lierl::estimate::Prior::for_results(&grid.results);
     if !todo.is_empty() {
-        let workers = local::core_slots(&local::available_cores(), cores, args.workers).len();
+        let workers = local::core_slots(&local::available_cores(), args.cores_per_worker, args.workers).len();
         for line in lierl::estimate::describe(&todo, &rates, workers.min(todo.len())) {
             println!("{line}");
         }
         // Before a task has a measured rate (and beside it, to compare): the prior from other sweeps.
         if todo.iter().any(|j| !rates.contains_key(j.task.name())) || rates.values().all(|(_, n)| *n < 3) {
             let prior = prior();
-            for line in lierl::estimate::describe_prior(&todo, &prior, workers.min(todo.len())) {
+            let threads = args.cores_per_worker as u64;
+            for line in lierl::estimate::describe_prior(&todo, &prior, workers.min(todo.len()), threads) {
                 println!("{line}");
             }
-            let totals = (lierl::estimate::prior_total(&todo, &prior), lierl::estimate::measured_total(&todo, &rates));
+            let totals = (lierl::estimate::prior_total(&todo, &prior, threads), lierl::estimate::measured_total(&todo, &rates));
             if let (Some(p), Some(m)) = totals {
                 if m > 0.0 {
                     println!("  the prior estimate is {:.2}× the one from this sweep's own finished jobs", p / m);
@@ -268,9 +267,9 @@ fn plan(args: PlanArgs) -> Result<ExitCode, BadInput> {
         }
     }
     if args.calibrate && !todo.is_empty() {
-        let workers = local::core_slots(&local::available_cores(), cores, args.workers).len();
+        let workers = local::core_slots(&local::available_cores(), args.cores_per_worker, args.workers).len();
         let lines = runtime()?
-            .block_on(lierl::estimate::calibrate::measure(&grid, &todo, cores, workers.min(todo.len())))
+            .block_on(lierl::estimate::calibrate::measure(&grid, &todo, args.cores_per_worker, workers.min(todo.len())))
             .map_err(BadInput)?;
         for line in lines {
             println!("{line}");
@@ -326,20 +325,12 @@ async fn run(args: RunArgs) -> Result<ExitCode, BadInput> {
     let grid = load_grid(&args.grid, args.results)?;
     let name = args.backend.or(grid.backend.name).unwrap_or(backend::Kind::Local);
     let options = backend::Options {
-        cores_per_worker: local::cores_per_worker(args.cores_per_worker, &grid.jobs),
+        cores_per_worker: args.cores_per_worker,
         workers: args.workers,
         retries: args.retries,
         fail_fast: args.fail_fast,
         timeout: args.timeout.map(Duration::from_secs),
     };
-    let most_threads = grid.jobs.iter().map(|job| job.algorithm.torch_threads).max().unwrap_or(1) as usize;
-    if name == backend::Kind::Local && options.cores_per_worker < most_threads {
-        eprintln!(
-            "note: jobs use {most_threads} torch threads on {} core(s) per worker: their numbers are the same, they run \
-             slower (leave --cores-per-worker out to pin as many cores as threads)",
-            options.cores_per_worker
-        );
-    }
     let mut backend = backend::create(name, &options);
     if args.wait && backend.follows_by_default() {
         // Refused before anything is written (no results directory, no lock file).

@@ -105,7 +105,6 @@ pub fn fields() -> Vec<Field> {
         choice("algorithm.warmup_actions", WarmupActions::NAMES, WarmupActions::NOUN),
         choice("algorithm.her_future_start", HerFutureStart::NAMES, HerFutureStart::NOUN),
         text("algorithm.device"),
-        int("algorithm.torch_threads", 1, 4096),
         real("env.max_angle", 0.0, true, Some(PI), false, "(0, π]"),
         real("env.success_threshold", 0.0, true, Some(PI), false, "(0, π]"),
         int("env.episode_steps", 1, 100_000_000),
@@ -169,7 +168,6 @@ pub fn value<'a>(job: &'a Job, path: &str) -> Option<Value<'a>> {
         "algorithm.warmup_actions" => Text(a.warmup_actions.name()),
         "algorithm.her_future_start" => Text(a.her_future_start.name()),
         "algorithm.device" => Text(&a.device),
-        "algorithm.torch_threads" => Integer(a.torch_threads),
         "env.max_angle" => Real(e.max_angle),
         "env.success_threshold" => Real(e.success_threshold),
         "env.episode_steps" => Integer(e.episode_steps),
@@ -260,16 +258,6 @@ fn paper_defaults() -> serde_json::Value {
     serde_json::Value::Object(tasks.collect())
 }
 
-/// `job::ADDED_LATER` as {table: {field: value}}: what a job file without the field reads as.
-fn added_later() -> serde_json::Value {
-    let mut tables = serde_json::Map::new();
-    for &(table, field, value) in crate::job::ADDED_LATER {
-        let entry = tables.entry(table).or_insert_with(|| serde_json::json!({}));
-        entry.as_object_mut().expect("a table").insert(field.into(), value.into());
-    }
-    serde_json::Value::Object(tables)
-}
-
 /// The schema as the worker reads it (python_workers/lierl_worker/job_schema.json).
 pub fn json() -> String {
     let value = serde_json::json!({
@@ -278,7 +266,6 @@ pub fn json() -> String {
         "schema_version": crate::job::JOB_SCHEMA_VERSION,
         "fields": fields(),
         "paper_defaults": paper_defaults(),
-        "added_later": added_later(),
     });
     serde_json::to_string_pretty(&value).expect("serialises") + "\n"
 }

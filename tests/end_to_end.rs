@@ -64,9 +64,9 @@ fn smoke_sweep_runs_resumes_and_reports() {
         assert!(result["rollout_seconds"].as_f64().unwrap() > 0.0);
         let rate = result["final_success_rate"].as_f64().unwrap();
         assert!((0.0..=1.0).contains(&rate));
-        // Pinned to as many cores as the job has torch threads (1, the default), and torch used them.
+        // Pinned: torch's thread count is the size of the worker's core set.
         let cores = result["machine"]["cpu_affinity"].as_array().unwrap().len() as u64;
-        assert_eq!((result["torch_threads"].as_u64().unwrap(), cores), (1, 1));
+        assert_eq!(result["torch_threads"].as_u64().unwrap(), cores);
     }
     let marker = done[0].join("DONE");
     let before = mtime(&marker);

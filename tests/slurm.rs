@@ -178,10 +178,9 @@ fn a_grid_runs_through_slurm_on_pinned_cores_and_reports() {
     assert_eq!(done.len(), 2, "{err}");
     for job in &done {
         let result = json(&job.join("result.json"));
-        // Slurm's task/affinity pinned the array task to its 2 cores; the worker used the job's torch
-        // threads (1, the default), not the mask's, so the numbers are those of a local run.
+        // Slurm's task/affinity pinned the array task to its 2 cores; the worker used as many threads.
         assert_eq!(result["machine"]["cpu_affinity"].as_array().unwrap().len(), 2, "{result}");
-        assert_eq!(result["torch_threads"], 1);
+        assert_eq!(result["torch_threads"], 2);
         assert_eq!(eval_steps(job), vec![0, 1600, 3200], "the untrained policy, then after each training call");
     }
     // The batch script is there to read, with the sbatch command that submitted it.

@@ -1,7 +1,6 @@
 """Benchmark: sweep throughput on this machine for the two ways to pack paper-scale task-A jobs onto
 its cores — one worker with all cores (``--cores-per-worker 2``) or one worker per core
-(``--cores-per-worker 1``), each with as many torch threads (``[algorithm] torch_threads``) — in float32
-and in bfloat16, side by side in one run. Each configuration
+(``--cores-per-worker 1``) — in float32 and in bfloat16, side by side in one run. Each configuration
 runs the same jobs (tangent/tangent, the authors' settings, seeds 0 and 1) through ``lierl run`` itself,
 so pinning, thread counts and start-up are what a sweep gets; jobs per hour = jobs / wall time of the
 sweep. Writes results/packing.md. At 200,000 env steps (the default) about 50 minutes on 2 idle cores;
@@ -34,7 +33,7 @@ def sweep(tmp: Path, precision: str, cores_per_worker: int) -> dict:
     grid = tmp / f"{name}.toml"
     grid.write_text(
         f'name = "{name}"\nresults = "{tmp / name}"\nstate_reprs = ["tangent"]\naction_reprs = ["tangent"]\n'
-        f'seeds = {SEEDS}\n[algorithm]\nupdate_precision = "{precision}"\ntorch_threads = {cores_per_worker}\n'
+        f'seeds = {SEEDS}\n[algorithm]\nupdate_precision = "{precision}"\n'
         f'[[tasks]]\nname = "direct"\ntotal_steps = {STEPS}\n'
     )
     start = time.perf_counter()

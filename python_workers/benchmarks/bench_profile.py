@@ -27,7 +27,6 @@ from bench_worker import paper_job
 from lierl_worker.job import parse
 from lierl_worker.train import build_model, make_vec_env_factory
 raw = paper_job(200_000)
-raw["algorithm"]["torch_threads"] = threads
 raw["algorithm"]["update_precision"] = "float32" if precision == "float32" else "bfloat16"
 job = parse(raw, Path("/tmp/profile-job.json"))
 env = make_vec_env_factory(job)(32)

@@ -39,7 +39,6 @@ def paper_job(steps: int) -> dict:
             "target_update": "per_train_call", "actor_head": "manifold", "update_precision": "float32",
             "expert_fraction": 0.0, "network_inputs": "observation_goal", "minibatches": "independent",
             "noise_space": "env", "warmup_actions": "policy", "her_future_start": "current", "device": "cpu",
-            "torch_threads": 2,  # the baseline's: torch on both pinned cores
         },
         "env": {"max_angle": 0.1 * math.pi, "success_threshold": 0.1, "episode_steps": 50,
                 "tangent_scale": math.pi / math.sqrt(3)},
@@ -117,7 +116,7 @@ from stable_baselines3 import TD3
 from lierl_worker import job as job_module, train
 job = job_module.parse(json.loads(sys.argv[1]), Path("unused/job.json"))
 rounds, steps, batch = int(sys.argv[2]), job.algorithm.gradient_steps, job.algorithm.batch_size
-train._pin_threads(job.algorithm.torch_threads)
+train._pin_threads()
 train.keep_freed_memory()
 env = train.make_vec_env_factory(job)(job.algorithm.n_envs)
 env.seed(job.seed)

@@ -42,10 +42,6 @@ SCHEMA_1_DEFAULTS = {
     },
     "eval": {"at_start": False, "after_training": False},
 }
-# Fields added to schema 2 later, with the value every file written before them ran with (src/job.rs
-# `ADDED_LATER`, the owner, which leaves a field at that value out of the job id): a file without one
-# reads as that value. The torch thread count came with the finding that it changes the last bits.
-ADDED_LATER = SCHEMA["added_later"]
 
 
 class JobError(ValueError):
@@ -80,9 +76,6 @@ class Algorithm:
     warmup_actions: str  # before learning_starts: "policy" + exploration (authors) or "uniform" (SB3)
     her_future_start: str  # HER goals from the achieved goals of step t on ("current", authors) or t+1 ("next", SB3)
     device: str
-    # Torch's intra-op threads: the numbers are the job file's alone only at a fixed count (matmul
-    # blocking and parallel reductions change the last bits), so the job says it, not the machine.
-    torch_threads: int
 
 
 @dataclass(frozen=True)
@@ -195,13 +188,8 @@ def _check_rule(path: str, value: Any, rule: dict) -> None:
 
 def upgrade(raw: dict) -> dict:
     """A decoded job file of an older schema with the fields it lacks filled in as that schema's
-    worker ran (`SCHEMA_1_DEFAULTS`), and of any schema with the fields added later (`ADDED_LATER`)."""
+    worker ran (`SCHEMA_1_DEFAULTS`); files of this schema are returned as they are."""
     version = raw.get("schema_version")
-    if version in (1, SCHEMA_VERSION):
-        raw = dict(raw)
-        for table, added in ADDED_LATER.items():
-            if isinstance(raw.get(table), dict):
-                raw[table] = {**added, **raw[table]}
     if version == SCHEMA_VERSION:
         return raw
     if version == 1:

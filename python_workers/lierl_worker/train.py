@@ -103,18 +103,13 @@ def _eval_csv(rows: list[dict]) -> str:
     return out.getvalue()
 
 
-def _pin_threads(threads: int) -> int:
-    """Torch's intra-op threads = the job's `algorithm.torch_threads`, whatever the CPU mask: the
-    numbers depend on the count (tested), so a job re-runs to its numbers on any machine. More threads
-    than the mask has cores still give the same numbers, slower: said on stderr."""
+def _pin_threads() -> int:
+    """Torch threads = cores in the CPU mask this process was started with."""
     import torch
 
     cores = len(os.sched_getaffinity(0))
-    if threads > cores:
-        print(f"lierl-worker: algorithm.torch_threads = {threads} on {cores} core(s): the same numbers, slower "
-              f"(pin as many cores as threads: lierl run's --cores-per-worker)", file=sys.stderr, flush=True)
-    torch.set_num_threads(threads)
-    return torch.get_num_threads()
+    torch.set_num_threads(cores)
+    return cores
 
 
 M_TRIM_THRESHOLD, M_MMAP_THRESHOLD = -1, -3  # glibc's mallopt parameters (malloc.h)
@@ -253,7 +248,7 @@ def run(job: Job) -> dict:
     code = provenance.code()
     for problem in code["mismatch"]:
         print(f"lierl-worker: provenance: {problem}", file=sys.stderr, flush=True)
-    threads = _pin_threads(job.algorithm.torch_threads)
+    threads = _pin_threads()
     keep_freed_memory()
     torch.manual_seed(job.seed)
     load_start = time.perf_counter()

@@ -169,18 +169,3 @@ def test_the_envs_take_their_defaults_from_lierls_paper_defaults():
     assert (batch.max_angle, batch.success_threshold, batch.episode_steps) == tuple(
         PAPER_DEFAULTS["direct"]["env"][k] for k in ("max_angle", "success_threshold", "episode_steps")
     )
-
-
-def test_torch_threads_reads_as_one_when_a_file_predates_it_and_is_checked_when_given(tmp_path):
-    """`algorithm.torch_threads` came after the first schema-2 jobs: absent (schema 2 or 1), it reads as
-    the one thread those jobs ran with (job_schema.json's added_later, from src/job.rs); given, it is an
-    integer from 1 to 4096."""
-    for raw in (VALID, VALID_V1):
-        assert "torch_threads" not in raw["algorithm"]
-        assert parse(copy.deepcopy(raw), tmp_path / "job.json").algorithm.torch_threads == 1
-    assert parse(with_change("algorithm.torch_threads", 2), tmp_path / "job.json").algorithm.torch_threads == 2
-    for value, message in ((0, "algorithm.torch_threads: 0 is out of range (1 to 4096)"),
-                           ("2", "algorithm.torch_threads: expected an integer, got str '2'"),
-                           (1.5, "algorithm.torch_threads: expected an integer, got float 1.5")):
-        with pytest.raises(JobError, match=message.replace("(", r"\(").replace(")", r"\)")):
-            parse(with_change("algorithm.torch_threads", value), tmp_path / "job.json")

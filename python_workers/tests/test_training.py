@@ -119,47 +119,6 @@ def test_a_committed_schema_1_job_reruns_to_its_committed_numbers(tmp_path):
     assert metrics(tmp_path / "eval.csv") == metrics(committed / "eval.csv")
 
 
-def test_a_committed_job_reruns_to_its_numbers_on_every_core_of_the_machine(tmp_path):
-    """Re-run as anyone would — the worker on the job file, no pinning, no thread variables — a
-    committed job gives its committed numbers: the torch thread count is the job's
-    (`algorithm.torch_threads`, 1 when the file predates the field), not the machine's. With two
-    threads the same job gives other last digits (measured: mean final angle 2.3338 against 2.2899
-    after 6,400 steps), which this test also checks, so it cannot pass by accident."""
-    from pathlib import Path
-
-    cores = os.sched_getaffinity(0)
-    if len(cores) < 2:
-        pytest.fail("needs a machine with two cores to tell one torch thread from two (this one has 1)")
-    committed = Path(__file__).resolve().parents[2] / "experiments/results/study_direct/direct/tangent/tangent/seed-0"
-    settings = json.loads((committed / "job.json").read_text())
-    assert "torch_threads" not in settings["algorithm"]
-    settings["total_steps"] = 6400
-    env = {k: v for k, v in os.environ.items() if k not in ("OMP_NUM_THREADS", "MKL_NUM_THREADS")}
-
-    def run(directory, settings):
-        directory.mkdir()
-        (directory / "job.json").write_text(json.dumps(settings))
-        done = subprocess.run([sys.executable, "-m", "lierl_worker", "run", "--job", str(directory / "job.json")],
-                              capture_output=True, text=True, timeout=900, env=env,
-                              preexec_fn=lambda: os.sched_setaffinity(0, cores))
-        assert done.returncode == 0, done.stderr
-        with open(directory / "eval.csv") as f:
-            rows = [(r["env_steps"], r["success_rate"], r["mean_reward"], r["mean_final_angle"]) for r in csv.DictReader(f)]
-        return rows, json.loads((directory / "result.json").read_text())["torch_threads"]
-
-    def committed_rows():
-        with open(committed / "eval.csv") as f:
-            return [(r["env_steps"], r["success_rate"], r["mean_reward"], r["mean_final_angle"])
-                    for r in csv.DictReader(f) if int(r["env_steps"]) <= 6400]
-
-    rows, threads = run(tmp_path / "as-committed", settings)
-    assert (rows, threads) == (committed_rows(), 1)
-    two = {**settings, "algorithm": {**settings["algorithm"], "torch_threads": 2}}
-    rows_two, threads_two = run(tmp_path / "two-threads", two)
-    assert threads_two == 2
-    assert rows_two[0] == rows[0] and rows_two[1] != rows[1], "the thread count no longer changes the numbers"
-
-
 @pytest.mark.parametrize("job", [
     "study_direct/direct/tangent/tangent/seed-0",  # the paper-scale study: float32
     "precision_direct/direct/matrix/matrix/seed-1",  # its bfloat16 comparison: another head and action map
@@ -186,18 +145,3 @@ def test_a_committed_paper_scale_job_reruns_to_its_committed_numbers(tmp_path, j
     rerun, original = metrics(tmp_path / "eval.csv"), metrics(committed / "eval.csv")
     assert [r["env_steps"] for r in rerun] == ["0", "6400"]
     assert rerun == original
-
-
-def test_more_torch_threads_than_cores_is_said_and_still_runs_them(tmp_path):
-    """A job of 2 torch threads pinned to one core runs with its 2 threads (so its numbers are the job's),
-    and the worker says on stderr that it will be slower and how to pin more cores."""
-    core = min(os.sched_getaffinity(0))
-    job = copy.deepcopy(VALID)
-    job["action_repr"] = "tangent"
-    job["algorithm"]["torch_threads"] = 2
-    (tmp_path / "job.json").write_text(json.dumps(job))
-    done = subprocess.run([sys.executable, "-m", "lierl_worker", "run", "--job", str(tmp_path / "job.json")],
-                          capture_output=True, text=True, timeout=600, preexec_fn=lambda: os.sched_setaffinity(0, {core}))
-    assert done.returncode == 0, done.stderr
-    assert "algorithm.torch_threads = 2 on 1 core(s): the same numbers, slower" in done.stderr, done.stderr
-    assert json.loads((tmp_path / "result.json").read_text())["torch_threads"] == 2

@@ -2,9 +2,8 @@
 //! cores, and reports them as they go.
 //!
 //! ⌊cores / cores_per_worker⌋ slots (at least one) each own a disjoint core set; a slot takes the next
-//! job, starts the worker with its CPU affinity set before the worker's Python starts and the thread
-//! variables exported to match (torch's own count is the job's `algorithm.torch_threads`, which the
-//! worker sets: a function of the job file, not of the slot), reads the worker's progress
+//! job, starts the worker with its CPU affinity set before the worker's Python starts (so torch sizes
+//! its thread pool from it) and the thread variables exported to match, reads the worker's progress
 //! lines, and keeps its stdout and stderr beside the job. A job that fails is retried up to
 //! `retries` times (not when the worker rejected the job file), then recorded as failed with the tail
 //! of its stderr; other jobs go on unless `fail_fast`.
@@ -34,14 +33,11 @@ use crate::grid::Grid;
 use crate::job::Job;
 use crate::store::{self, Failure};
 
-/// Cores pinned to each worker unless `--cores-per-worker` says otherwise: as many as the jobs use
-/// torch threads (`algorithm.torch_threads`), one by default. Measured on this 2-core machine
-/// (python_workers/benchmarks/results/packing.md, task A at the authors' settings, idle): two
-/// 1-thread workers run 1.21× the jobs per hour of one 2-thread worker in float32 and 1.44× in
+/// Cores pinned to each worker unless `--cores-per-worker` says otherwise: one. Measured on this
+/// 2-core machine (python_workers/benchmarks/results/packing.md, task A at the authors' settings, idle):
+/// two 1-core workers run 1.21× the jobs per hour of one 2-core worker in float32 and 1.44× in
 /// bfloat16 — torch uses one core better than two at these sizes.
-pub fn cores_per_worker(asked: Option<usize>, jobs: &[Job]) -> usize {
-    asked.unwrap_or_else(|| jobs.iter().map(|job| job.algorithm.torch_threads).max().unwrap_or(1) as usize)
-}
+pub const DEFAULT_CORES_PER_WORKER: usize = 1;
 
 /// What a job stopped by a stop request ends as (never recorded: it is continued, not failed).
 const STOPPED: &str = "stopped on request";

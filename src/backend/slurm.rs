@@ -52,11 +52,7 @@ pub fn parse_max_array_size(config: &str) -> Option<usize> {
         (key.trim() == "MaxArraySize").then(|| value.trim().parse::<usize>().ok()).flatten().filter(|&n| n >= 1)
     })
 }
-/// `--cpus-per-task` unless `[backend] cpus_per_task` says otherwise: the most torch threads any job
-/// of the array uses (`algorithm.torch_threads`, 1 by default), so no core is reserved idle.
-pub fn default_cpus_per_task(jobs: &[Job]) -> u64 {
-    jobs.iter().map(|job| job.algorithm.torch_threads).max().unwrap_or(1)
-}
+pub const DEFAULT_CPUS_PER_TASK: u32 = 2;
 pub const DEFAULT_SIGNAL_SECONDS: u32 = 300;
 
 /// One `sbatch` of an array: task i runs `jobs[i]`.
@@ -150,9 +146,8 @@ exit "$status"
     )
 }
 
-/// sbatch's arguments for an array of `jobs` (everything but the script).
-pub fn sbatch_args(spec: &BackendSpec, sweep: &str, jobs: &[Job], logs: &Path, workdir: &Path) -> Vec<String> {
-    let tasks = jobs.len();
+/// sbatch's arguments for an array of `tasks` tasks (everything but the script).
+pub fn sbatch_args(spec: &BackendSpec, sweep: &str, tasks: usize, logs: &Path, workdir: &Path) -> Vec<String> {
     let name: String = sweep.chars().map(|c| if c.is_ascii_alphanumeric() || "-_.".contains(c) { c } else { '_' }).collect();
     let mut array = format!("0-{}", tasks - 1);
     if let Some(n) = spec.max_running {
@@ -162,7 +157,7 @@ pub fn sbatch_args(spec: &BackendSpec, sweep: &str, jobs: &[Job], logs: &Path, w
         "--parsable".to_string(),
         format!("--job-name=lierl-{name}"),
         format!("--array={array}"),
-        format!("--cpus-per-task={}", spec.cpus_per_task.map_or(default_cpus_per_task(jobs), u64::from)),
+        format!("--cpus-per-task={}", spec.cpus_per_task.unwrap_or(DEFAULT_CPUS_PER_TASK)),
         "--ntasks=1".into(),
         "--requeue".into(),
         format!("--signal=B:USR1@{}", spec.checkpoint_signal_seconds.unwrap_or(DEFAULT_SIGNAL_SECONDS)),
@@ -250,7 +245,7 @@ pub fn submit_in_arrays(grid: &Grid, jobs: &[Job], worker: &[String], limit: usi
         }
         store::write_atomic(&list, text.as_bytes()).map_err(|e| anyhow::anyhow!("{e}"))?;
         let script = dir.join(format!("array-{n}.sbatch"));
-        let mut args = sbatch_args(&grid.backend, &grid.name, chunk, &logs, &workdir);
+        let mut args = sbatch_args(&grid.backend, &grid.name, chunk.len(), &logs, &workdir);
         if let Some(previous) = &after {
             args.insert(1, format!("--dependency=afterany:{previous}"));
         }
@@ -603,27 +598,10 @@ mod tests {
             sbatch_options: Some(vec!["--qos=long".into()]),
             ..Default::default()
         };
-        let mut jobs: Vec<Job> = (0..10).map(job_with_threads(1)).collect();
-        let args = sbatch_args(&spec, "my sweep", &jobs, Path::new("/r/slurm/logs"), Path::new("/w"));
+        let args = sbatch_args(&spec, "my sweep", 10, Path::new("/r/slurm/logs"), Path::new("/w"));
         for expected in ["--job-name=lierl-my_sweep", "--array=0-9%8", "--cpus-per-task=4", "--partition=cpu", "--time=4:00:00", "--requeue", "--signal=B:USR1@300", "--qos=long", "--output=/r/slurm/logs/%A_%a.out"] {
             assert!(args.contains(&expected.to_string()), "{expected} in {args:?}");
         }
         assert!(!args.iter().any(|a| a.starts_with("--account")));
-        // Without cpus_per_task: as many cores as the array's jobs use torch threads, no idle one.
-        let unset = BackendSpec { cpus_per_task: None, ..spec };
-        let args = sbatch_args(&unset, "my sweep", &jobs, Path::new("/r/slurm/logs"), Path::new("/w"));
-        assert!(args.contains(&"--cpus-per-task=1".to_string()), "{args:?}");
-        jobs[3] = job_with_threads(2)(3);
-        let args = sbatch_args(&unset, "my sweep", &jobs, Path::new("/r/slurm/logs"), Path::new("/w"));
-        assert!(args.contains(&"--cpus-per-task=2".to_string()), "{args:?}");
-    }
-
-    fn job_with_threads(threads: u64) -> impl Fn(u64) -> Job {
-        move |seed| {
-            let (steps, mut algorithm, env, eval) = crate::job::task_defaults(crate::job::Task::Direct);
-            algorithm.torch_threads = threads;
-            let (state, action) = (crate::job::Representation::Tangent, crate::job::ActionRepresentation::Tangent);
-            Job::new("s", crate::job::Task::Direct, state, action, seed, steps, algorithm, env, eval, crate::job::Checkpoint { every: 0 })
-        }
     }
 }
