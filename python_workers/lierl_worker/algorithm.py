@@ -39,7 +39,7 @@ from stable_baselines3.her.goal_selection_strategy import GoalSelectionStrategy
 from stable_baselines3.common.utils import polyak_update
 from torch.nn import functional as F
 
-from lierl_worker import fused
+from lierl_worker import fused, reproducible
 
 HER_FUTURE_STARTS = ("current", "next")
 
@@ -248,7 +248,8 @@ class PaperUpdates:
                 current = self.critic(data.observations, data.actions)
             critic_loss = sum(F.mse_loss(q.float(), targets) for q in current)
             self.critic.optimizer.zero_grad()
-            critic_loss.backward()
+            with reproducible.batch_sums_on_one_thread():
+                critic_loss.backward()
             self._clip(self.critic.parameters())
             self.critic.optimizer.step()
 
@@ -264,7 +265,8 @@ class PaperUpdates:
                         q = self.critic.q1_forward(data.observations, self.actor(data.observations))
                     actor_loss = -q.float().mean()
                     self.actor.optimizer.zero_grad()
-                    actor_loss.backward()
+                    with reproducible.batch_sums_on_one_thread():
+                        actor_loss.backward()
                 finally:
                     self.critic.requires_grad_(True)
                 self._clip(self.actor.parameters())

@@ -91,15 +91,20 @@ def test_the_worker_keeps_freed_activation_memory_instead_of_page_faulting_it_ba
     assert after_60 <= 8 * 1024, faults
     assert after_60 - after_20 <= 1024, faults
 
-def run_on_one_core(job_file):
-    """The worker on `job_file`, pinned to one core with one torch thread (as the committed jobs ran)."""
-    core = min(os.sched_getaffinity(0))
+def run_on_cores(job_file, cores: int = 1):
+    """The worker on `job_file`, pinned to the first `cores` cores of this process's mask (torch then
+    takes as many threads: the cores in its mask). Every committed job ran on one core."""
+    available = sorted(os.sched_getaffinity(0))
+    if len(available) < cores:
+        pytest.skip(f"needs {cores} cores in the CPU mask, this process has {len(available)}")
+    mask = set(available[:cores])
     done = subprocess.run(
         [sys.executable, "-m", "lierl_worker", "run", "--job", str(job_file)], capture_output=True,
-        text=True, timeout=900, preexec_fn=lambda: os.sched_setaffinity(0, {core}),
-        env={**os.environ, "OMP_NUM_THREADS": "1"},
+        text=True, timeout=900, preexec_fn=lambda: os.sched_setaffinity(0, mask),
+        env={**os.environ, "OMP_NUM_THREADS": str(cores)},
     )
     assert done.returncode == 0, done.stderr
+    assert json.loads((job_file.parent / "result.json").read_text())["torch_threads"] == cores
 
 
 def test_a_committed_schema_1_job_reruns_to_its_committed_numbers(tmp_path):
@@ -110,7 +115,7 @@ def test_a_committed_schema_1_job_reruns_to_its_committed_numbers(tmp_path):
     committed = Path(__file__).resolve().parents[2] / "experiments/results/quick_direct/direct/tangent/tangent/seed-0"
     assert json.loads((committed / "provenance.json").read_text())["cores"] == [1]  # one core, one torch thread
     (tmp_path / "job.json").write_text((committed / "job.json").read_text())
-    run_on_one_core(tmp_path / "job.json")
+    run_on_cores(tmp_path / "job.json")
 
     def metrics(path):
         with open(path) as f:
@@ -119,15 +124,18 @@ def test_a_committed_schema_1_job_reruns_to_its_committed_numbers(tmp_path):
     assert metrics(tmp_path / "eval.csv") == metrics(committed / "eval.csv")
 
 
+@pytest.mark.parametrize("cores", [1, 2])
 @pytest.mark.parametrize("job", [
     "study_direct/direct/tangent/tangent/seed-0",  # the paper-scale study: float32
     "precision_direct/direct/matrix/matrix/seed-1",  # its bfloat16 comparison: another head and action map
 ])
-def test_a_committed_paper_scale_job_reruns_to_its_committed_numbers(tmp_path, job):
-    """A committed job of the paper-scale study, run from its own job file by today's worker on one
-    thread (as it ran), gives the committed evaluations to the last digit — here its first 6,400 env
-    steps (4 training calls, 160 gradient updates of batch 4,096), the job file's total_steps
-    shortened and nothing else changed (the buffer size and every schedule before it are the same)."""
+def test_a_committed_paper_scale_job_reruns_to_its_committed_numbers(tmp_path, job, cores):
+    """A committed job of the paper-scale study, run from its own job file by today's worker, gives the
+    committed evaluations to the last digit — here its first 6,400 env steps (4 training calls, 160
+    gradient updates of batch 4,096), the job file's total_steps shortened and nothing else changed (the
+    buffer size and every schedule before it are the same). It ran on one core (one torch thread); on
+    two cores (two torch threads) the weight gradients still sum on one (`lierl_worker.reproducible`),
+    so the numbers are the same — before that they were not (mean final angle 2.3338 against 2.2899)."""
     from pathlib import Path
 
     committed = Path(__file__).resolve().parents[2] / "experiments/results" / job
@@ -135,7 +143,7 @@ def test_a_committed_paper_scale_job_reruns_to_its_committed_numbers(tmp_path, j
     settings = json.loads((committed / "job.json").read_text())
     settings["total_steps"] = 6400
     (tmp_path / "job.json").write_text(json.dumps(settings))
-    run_on_one_core(tmp_path / "job.json")
+    run_on_cores(tmp_path / "job.json", cores)
 
     def metrics(path):
         with open(path) as f:

@@ -1,0 +1,141 @@
+"""The update's numbers do not depend on the torch thread count (`lierl_worker.reproducible`): on every
+shape the networks use, forward products and input gradients are the same on one thread and on two,
+the weight gradients are too inside the mode, and a whole training run (DDPG and TD3, float32 and
+bfloat16) computes on two threads exactly the parameters it computes on one."""
+
+import hashlib
+import json
+import os
+import subprocess
+import sys
+
+import pytest
+import torch
+from torch import nn
+
+from lierl_worker import reproducible
+
+BATCHES = [1, 2, 32, 160, 256, 1024, 4096]  # a rollout's envs, an evaluation's episodes, the batch sizes
+LAYERS = [(3, 256), (9, 256), (12, 256), (22, 256), (30, 256), (256, 256), (256, 1), (256, 3), (256, 4), (256, 6), (256, 9)]  # (in, out)
+
+
+def on_threads(threads, fn):
+    before = torch.get_num_threads()
+    torch.set_num_threads(threads)
+    try:
+        return fn()
+    finally:
+        torch.set_num_threads(before)
+
+
+def linear_products(batch, width_in, width_out, mode):
+    """Forward, input gradient and parameter gradients of one Linear through autograd."""
+    gen = torch.Generator().manual_seed(batch * 1000 + width_in * 10 + width_out)
+    layer = nn.Linear(width_in, width_out)
+    with torch.no_grad():
+        layer.weight.copy_(torch.randn(width_out, width_in, generator=gen))
+        layer.bias.copy_(torch.randn(width_out, generator=gen))
+    x = torch.randn(batch, width_in, generator=gen, requires_grad=True)
+    grad = torch.randn(batch, width_out, generator=gen)
+    y = layer(x)
+    with mode():
+        y.backward(grad)
+    return y.detach(), x.grad, layer.weight.grad, layer.bias.grad
+
+
+@pytest.mark.parametrize("batch", BATCHES)
+def test_every_product_of_the_networks_is_the_same_on_one_thread_and_on_two(batch):
+    for width_in, width_out in LAYERS:
+        one = on_threads(1, lambda: linear_products(batch, width_in, width_out, reproducible.batch_sums_on_one_thread))
+        two = on_threads(2, lambda: linear_products(batch, width_in, width_out, reproducible.batch_sums_on_one_thread))
+        for name, a, b in zip(("forward", "input gradient", "weight gradient", "bias gradient"), one, two):
+            assert torch.equal(a, b), (name, batch, width_in, width_out)
+
+
+def test_without_the_mode_a_batch_s_weight_gradient_changes_with_the_thread_count():
+    """What the mode is for: MKL splits the 4,096-sample sum of a weight gradient between two threads
+    (if a future MKL stops doing so, this fails, and the mode may no longer be needed)."""
+    one = on_threads(1, lambda: linear_products(4096, 256, 256, reproducible.batch_sums_on_one_thread))
+    two = on_threads(2, lambda: linear_products(4096, 256, 256, __import__("contextlib").nullcontext))
+    assert torch.equal(one[0], two[0]) and torch.equal(one[1], two[1])  # forward, input gradient
+    assert not torch.equal(one[2], two[2])  # the weight gradient
+
+
+@pytest.mark.parametrize("batch", BATCHES)
+def test_bfloat16_products_need_no_mode(batch):
+    """oneDNN's bfloat16 products (the fused trunks) are the same on one thread and two without the mode."""
+    gen = torch.Generator().manual_seed(batch)
+    for width_in, width_out in LAYERS:
+        grad = torch.randn(batch, width_out, generator=gen).bfloat16()
+        x = torch.randn(batch, width_in, generator=gen).bfloat16()
+        w = torch.randn(width_out, width_in, generator=gen).bfloat16()
+        one, two = (on_threads(n, lambda: (grad.t() @ x, grad @ w, x @ w.t())) for n in (1, 2))
+        for name, a, b in zip(("weight gradient", "input gradient", "forward"), one, two):
+            assert torch.equal(a, b), (name, batch, width_in, width_out)
+
+
+def test_which_products_run_on_one_thread():
+    aten = torch.ops.aten
+    grad, x, w = torch.randn(4096, 256), torch.randn(4096, 256), torch.randn(256, 256)
+    assert reproducible.sums_over_a_batch(aten.mm.default, (grad.t(), x))  # a weight gradient
+    assert reproducible.sums_over_a_batch(aten.mm.default, (torch.randn(8, 1024), torch.randn(1024, 8)))  # long
+    assert not reproducible.sums_over_a_batch(aten.mm.default, (grad, w))  # an input gradient
+    assert not reproducible.sums_over_a_batch(aten.addmm.default, (torch.randn(256), x, w.t()))  # forward
+    assert reproducible.sums_over_a_batch(aten.addmm.default, (torch.randn(256), grad.t(), x))
+    assert not reproducible.sums_over_a_batch(aten.add.Tensor, (grad.t(), x))  # not a product
+    assert not reproducible.sums_over_a_batch(aten.mm.default, (grad.t().bfloat16(), x.bfloat16()))  # oneDNN
+    assert reproducible.sums_over_a_batch(aten.mm.default, (torch.randn(256, 1).t(), torch.randn(256, 3)))  # one row
+    assert not reproducible.sums_over_a_batch(aten.mm.default, (torch.randn(4096, 3), torch.randn(3, 3)))
+
+
+def test_on_one_thread_the_mode_is_not_entered():
+    assert on_threads(1, lambda: type(reproducible.batch_sums_on_one_thread())).__name__ == "nullcontext"
+    assert on_threads(2, lambda: type(reproducible.batch_sums_on_one_thread())) is reproducible._OneThreadSums
+
+
+TRAIN = r'''
+import hashlib, json, sys
+from pathlib import Path
+import torch
+from lierl_worker.job import parse
+from lierl_worker.train import build_model, make_vec_env_factory
+raw = json.loads(sys.argv[1])
+job = parse(raw, Path(sys.argv[2]) / "job.json")
+env = make_vec_env_factory(job)(job.algorithm.n_envs)
+env.seed(0)
+model = build_model(job, env)
+model.learn(raw["total_steps"])
+digest = hashlib.sha256()
+for p in model.policy.parameters():
+    digest.update(p.detach().numpy().tobytes())
+print(json.dumps({"threads": torch.get_num_threads(), "params": digest.hexdigest()}))
+'''
+
+
+@pytest.mark.parametrize("name, precision, action", [
+    ("ddpg", "float32", "matrix"), ("td3", "float32", "tangent"), ("td3", "bfloat16", "rm"),
+])
+def test_a_run_on_two_threads_computes_the_parameters_of_one(tmp_path, name, precision, action):
+    """3,200 env steps (two training calls of 40 updates at batch 1,024 and 4,096-sample HER batches
+    once the buffer holds them), from the same seeds, in fresh processes pinned to 1 and to 2 cores."""
+    from test_job import VALID
+
+    cores = sorted(os.sched_getaffinity(0))
+    if len(cores) < 2:
+        pytest.skip(f"needs 2 cores in the CPU mask, this process has {len(cores)}")
+    job = json.loads(json.dumps(VALID))
+    job["action_repr"] = action
+    job["total_steps"] = 3200
+    job["algorithm"].update(name=name, update_precision=precision, batch_size=1024, gradient_steps=40, train_freq=1600,
+                            learning_starts=800, buffer_size=3200, net_arch=[256, 256, 256])
+    digests = []
+    for n in (1, 2):
+        done = subprocess.run(
+            [sys.executable, "-c", TRAIN, json.dumps(job), str(tmp_path)], capture_output=True, text=True, timeout=600,
+            preexec_fn=lambda n=n: os.sched_setaffinity(0, set(cores[:n])), env={**os.environ, "OMP_NUM_THREADS": str(n)},
+        )
+        assert done.returncode == 0, done.stderr
+        result = json.loads(done.stdout.strip().splitlines()[-1])
+        assert result["threads"] == n
+        digests.append(result["params"])
+    assert digests[0] == digests[1]
