@@ -3,6 +3,7 @@
 import copy
 import csv
 import json
+import os
 import signal
 import subprocess
 import sys
@@ -189,3 +190,46 @@ def test_a_signalled_run_checkpoints_exits_75_and_resumes_exactly(tmp_path, sig,
     assert without_wall(eval_rows(stopped)) == without_wall(eval_rows(reference))
     result = json.loads((stopped / "result.json").read_text())
     assert result["resumed_from"] == [stop["env_steps"]] and result["total_steps"] == 4800
+
+
+def test_a_run_killed_on_one_core_and_resumed_on_two_ends_as_the_uninterrupted_one_core_run(tmp_path):
+    """A sweep continued on another machine may give its worker more cores (more torch threads): the
+    resumed run still ends with the uninterrupted run's numbers, to the last digit, because the
+    products that sum over a batch run on one thread (`lierl_worker.reproducible`). Batch 1,024 and
+    256-wide layers, so that MKL would split those sums between two threads."""
+    cores = sorted(os.sched_getaffinity(0))
+    if len(cores) < 2:
+        pytest.skip(f"needs 2 cores in the CPU mask, this process has {len(cores)}")
+
+    def pinned(n):
+        return {"preexec_fn": lambda: os.sched_setaffinity(0, set(cores[:n])), "env": {**os.environ, "OMP_NUM_THREADS": str(n)}}
+
+    def wide(name, **checkpoint_table):
+        directory = small_job(tmp_path, name, **checkpoint_table)
+        job = json.loads((directory / "job.json").read_text())
+        job["algorithm"].update(batch_size=1024, net_arch=[256, 256])
+        (directory / "job.json").write_text(json.dumps(job))
+        return directory
+
+    reference = wide("reference", every=0)
+    done = subprocess.run(command(reference), capture_output=True, text=True, timeout=300, **pinned(1))
+    assert done.returncode == 0, done.stderr
+
+    killed = wide("killed")
+    with open(killed / "stderr.log", "w") as stderr:
+        worker = subprocess.Popen(command(killed), stdout=subprocess.PIPE, stderr=stderr, text=True, **pinned(1))
+        for line in worker.stdout:
+            if json.loads(line)["event"] == "eval" and json.loads(line)["env_steps"] == 3200:
+                worker.send_signal(signal.SIGKILL)
+                break
+        worker.wait(timeout=60)
+        worker.stdout.close()
+    assert (killed / "checkpoint" / f"step-{CHECKPOINT_AT}").exists()
+
+    done = subprocess.run(command(killed), capture_output=True, text=True, timeout=300, **pinned(2))
+    assert done.returncode == 0, done.stderr
+    result, expected = (json.loads((d / "result.json").read_text()) for d in (killed, reference))
+    assert (result["torch_threads"], expected["torch_threads"]) == (2, 1)
+    assert result["resumed_from"] == [CHECKPOINT_AT]
+    assert without_wall(eval_rows(killed)) == without_wall(eval_rows(reference))
+    assert {k: result[k] for k in METRICS} == {k: expected[k] for k in METRICS}
