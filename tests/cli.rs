@@ -625,3 +625,26 @@ fn many_failures_are_summarised_after_the_first_ten() {
     assert_eq!(err.matches("--- stderr tail ---").count(), 10, "{err}");
     assert!(err.contains("… and 2 more failed job(s): `lierl status"), "{err}");
 }
+
+#[test]
+fn the_time_table_grid_re_runs_the_studys_first_jobs_with_their_ids() {
+    // experiments/study_direct_time.toml says its 21 jobs are study_direct's diagonal and quat→rm
+    // seeds 0–2 (same ids, so the same numbers): hold it to that.
+    let plan = |grid: &str| -> serde_json::Value {
+        let out = lierl().args(["plan", grid, "--json"]).output().unwrap();
+        assert!(out.status.success(), "{grid}: {}", stderr(&out));
+        serde_json::from_slice(&out.stdout).unwrap()
+    };
+    let ids = |value: &serde_json::Value| -> Vec<String> {
+        value["jobs"].as_array().unwrap().iter().map(|j| j["job"]["job_id"].as_str().unwrap().to_string()).collect()
+    };
+    let time = plan("experiments/study_direct_time.toml");
+    let study: Vec<String> = ids(&plan("experiments/study_direct.toml"));
+    let time_ids = ids(&time);
+    assert_eq!(time_ids.len(), 21);
+    assert_eq!(time_ids[..], study[..21], "the study's first part, in its order");
+    for job in time["jobs"].as_array().unwrap() {
+        let (s, a) = (job["job"]["state_repr"].as_str().unwrap(), job["job"]["action_repr"].as_str().unwrap());
+        assert!(s == a || (s == "quat" && a == "rm"), "{s}→{a}");
+    }
+}
