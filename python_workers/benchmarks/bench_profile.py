@@ -23,19 +23,9 @@ import torch
 threads, precision = int(sys.argv[1]), sys.argv[2]
 torch.set_num_threads(threads)
 sys.path.insert(0, sys.argv[3])
-from bench_worker import paper_job
-from lierl_worker.job import parse
-from lierl_worker.train import build_model, make_vec_env_factory
-raw = paper_job(200_000)
-raw["algorithm"]["update_precision"] = "float32" if precision == "float32" else "bfloat16"
-job = parse(raw, Path("/tmp/profile-job.json"))
-env = make_vec_env_factory(job)(32)
-env.seed(0)
-model = build_model(job, env)
-if precision == "autocast":  # the bfloat16 path before the fused trunks: autocast around SB3's modules
-    model._fused_trunks = []
-model.learn(6400)  # a buffer to sample from (and four training calls)
-model.train(gradient_steps=5, batch_size=4096)
+from bench_worker import warm_paper_model
+# "autocast": the bfloat16 path before the fused trunks, autocast around SB3's modules
+model = warm_paper_model("float32" if precision == "float32" else "bfloat16", fused=precision != "autocast")
 start = time.perf_counter()
 model.train(gradient_steps=30, batch_size=4096)
 per_update = (time.perf_counter() - start) / 30

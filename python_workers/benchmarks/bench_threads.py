@@ -26,20 +26,11 @@ import torch
 threads, precision, mode = int(sys.argv[1]), sys.argv[2], sys.argv[3]
 torch.set_num_threads(threads)
 sys.path.insert(0, sys.argv[4])
-from bench_worker import paper_job
+from bench_worker import warm_paper_model
 from lierl_worker import reproducible
-from lierl_worker.job import parse
-from lierl_worker.train import build_model, make_vec_env_factory
 if mode == "off":  # torch's own threading for every product: the baseline
     reproducible.batch_sums_on_one_thread = contextlib.nullcontext
-raw = paper_job(200_000)
-raw["algorithm"]["update_precision"] = precision
-job = parse(raw, Path("/tmp/threads-job.json"))
-env = make_vec_env_factory(job)(32)
-env.seed(0)
-model = build_model(job, env)
-model.learn(6400)  # a buffer to sample from (and four training calls)
-model.train(gradient_steps=5, batch_size=4096)
+model = warm_paper_model(precision)
 start = time.perf_counter()
 model.train(gradient_steps=30, batch_size=4096)
 per_update = (time.perf_counter() - start) / 30

@@ -47,6 +47,28 @@ def paper_job(steps: int) -> dict:
     }
 
 
+def warm_paper_model(precision: str, fused: bool = True):
+    """The worker's model for `paper_job` with this update precision, after 6,400 env steps of learning
+    (a buffer to sample from, four training calls) and 5 more updates: ready to time updates on.
+    ``fused=False`` takes bfloat16 through autocast around SB3's modules (before the fused trunks)."""
+    from pathlib import Path
+
+    from lierl_worker.job import parse
+    from lierl_worker.train import build_model, make_vec_env_factory
+
+    raw = paper_job(200_000)
+    raw["algorithm"]["update_precision"] = precision
+    job = parse(raw, Path("/tmp/bench-paper-job.json"))
+    env = make_vec_env_factory(job)(32)
+    env.seed(0)
+    model = build_model(job, env)
+    if not fused:
+        model._fused_trunks = []
+    model.learn(6400)
+    model.train(gradient_steps=5, batch_size=BATCH)
+    return model
+
+
 BASELINE = r'''
 import json, math, sys, time
 import gymnasium as gym
