@@ -40,7 +40,7 @@ def sums_over_a_batch(func, args) -> bool:
     if func not in _PRODUCTS:
         return False
     left = args[1] if func in (_aten.addmm.default, _aten.baddbmm.default) else args[0]
-    if left.dim() < 2 or left.dtype not in _MKL_DTYPES:
+    if left.dim() < 2 or left.dtype not in _MKL_DTYPES or left.device.type != "cpu":  # a GPU's products use no CPU threads
         return False
     transposed = left.size(-1) > 1 and left.stride(-1) != 1
     one_row = left.size(-2) == 1  # a matrix-vector product, which MKL splits along the contraction

@@ -84,6 +84,8 @@ def test_which_products_run_on_one_thread():
     assert reproducible.sums_over_a_batch(aten.addmm.default, (torch.randn(256), grad.t(), x))
     assert not reproducible.sums_over_a_batch(aten.add.Tensor, (grad.t(), x))  # not a product
     assert not reproducible.sums_over_a_batch(aten.mm.default, (grad.t().bfloat16(), x.bfloat16()))  # oneDNN
+    on_meta = torch.empty(4096, 256, device="meta")
+    assert not reproducible.sums_over_a_batch(aten.mm.default, (on_meta.t(), on_meta))  # not the CPU's threads
     assert reproducible.sums_over_a_batch(aten.mm.default, (torch.randn(256, 1).t(), torch.randn(256, 3)))  # one row
     assert not reproducible.sums_over_a_batch(aten.mm.default, (torch.randn(4096, 3), torch.randn(3, 3)))
 
