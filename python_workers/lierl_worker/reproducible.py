@@ -11,9 +11,9 @@ any thread count on this MKL (every shape the networks use, checked in the tests
 reductions (``sum``, ``mean``, the norm of the gradient clip) and oneDNN's bfloat16 products, weight
 gradients included (the fused trunks of ``update_precision = "bfloat16"``).
 
-So inside `batch_sums_on_one_thread` (the worker enters it around each backward pass) a product whose
-contraction is long (≥ 512), whose left factor is a transposed view (how autograd and the bfloat16
-trunk write a weight gradient) or a single row (a weight gradient of a one-output layer, MKL's
+So inside `batch_sums_on_one_thread` (the worker enters it around each backward pass) a float32 CPU product
+whose contraction is long (≥ 512), whose left factor is a transposed view (how autograd writes a
+weight gradient) or a single row (a weight gradient of a one-output layer, MKL's
 matrix-vector path) runs with torch set to one thread, and everything else on all of them.
 A run then gives, on any number of cores, the numbers it gives on one — which is how every committed job
 ran, so each re-runs to its committed numbers however it is pinned. It costs a worker of more than one
