@@ -68,6 +68,7 @@ if mode == "sleep" or (mode == "sleep_once" and not once.exists()):
 (out / "affinity").write_text(",".join(map(str, sorted(os.sched_getaffinity(0)))) + " " + os.environ.get("OMP_NUM_THREADS", ""))
 by_repr = os.environ.get("FAKE_WORKER_METRICS") == "by_repr"
 ACTION_SKILL = {"tangent": 0.9, "matrix": 0.8, "r6": 0.75, "quat_plus": 0.7, "quat": 0.35, "euler": 0.3, "rm": 0.2}
+ACTION_SKILL.update(json.loads(os.environ.get("FAKE_WORKER_ACTION_SKILL", "{}")))  # e.g. a later action that wins
 STATE_SKILL = {"tangent": 0.02, "matrix": 0.02, "r6": 0.01, "quat_plus": 0.0, "quat": -0.02, "euler": -0.03}
 # The paper's time table (train, rollout seconds) divided by 10, keyed by the action representation.
 TIMES = {"tangent": (1.88, 1.95), "matrix": (2.90, 3.86), "r6": (2.05, 2.48), "quat_plus": (2.70, 2.13),

@@ -145,6 +145,20 @@ fn report_writes_aggregates_figures_time_table_and_curves() {
     let summary = std::fs::read_to_string(figs.join("summary.md")).unwrap();
     assert!(summary.contains("the action representation matters more"), "{summary}");
     assert!(summary.contains("read 32 finished job(s)"), "{summary}");
+    // Each corrected finding quotes the winner's probability: "X beats Y (P(X > Y) = p > 0.5 …".
+    let mut findings = 0;
+    for line in summary.lines().filter(|l| l.starts_with("After Holm's correction: ")) {
+        for held in line["After Holm's correction: ".len()..].split("; ").filter(|h| h.contains(" beats ")) {
+            let (who, rest) = held.split_once(" (P(").unwrap_or_else(|| panic!("{held}"));
+            let (x, y) = who.split_once(" beats ").unwrap();
+            let (pair, rest) = rest.split_once(") = ").unwrap();
+            assert_eq!(pair, format!("{x} > {y}"), "{held}");
+            let p: f64 = rest.split(' ').next().unwrap().parse().unwrap();
+            assert!(p > 0.5, "{held}");
+            findings += 1;
+        }
+    }
+    assert!(findings >= 3, "{summary}");
 
     // Heatmaps: every task and metric, PNG and SVG, with both axis labels.
     for task in ["direct", "pickplace"] {
@@ -201,6 +215,29 @@ fn report_writes_aggregates_figures_time_table_and_curves() {
     assert!(is_png(&figs.join("curves_pickplace.png")));
     let svg = std::fs::read_to_string(figs.join("curves_pickplace.svg")).unwrap();
     assert!(svg.contains("paper, mean of 5 runs"), "the paper's curves are in the legend");
+}
+
+/// A corrected finding names its winner and quotes P(winner > loser), also when the winner is the pair's
+/// second action in the representations' order (euler after tangent).
+#[test]
+fn a_finding_quotes_the_winners_probability() {
+    let dir = tempfile::tempdir().unwrap();
+    let body = SMALL.replace(r#"action_reprs = ["tangent", "quat"]"#, r#"action_reprs = ["tangent", "euler"]"#).replace("seeds = 2", "seeds = 3");
+    let grid = fake_grid(dir.path(), "later", &body);
+    let out = lierl()
+        .arg("run")
+        .arg(&grid)
+        .env("FAKE_WORKER_METRICS", "by_repr")
+        .env("FAKE_WORKER_ACTION_SKILL", r#"{"tangent": 0.2, "euler": 0.9}"#)
+        .output()
+        .unwrap();
+    assert!(out.status.success(), "{}", stderr(&out));
+    let figures = dir.path().join("figures");
+    let out = report(&dir.path().join("results"), &figures, &[]);
+    assert!(out.status.success(), "{}", stderr(&out));
+    let summary = std::fs::read_to_string(figures.join("later/summary.md")).unwrap();
+    let line = summary.lines().find(|l| l.starts_with("After Holm's correction: ") && l.contains("beats")).unwrap_or_else(|| panic!("{summary}"));
+    assert!(line.contains("euler beats tangent (P(euler > tangent) = 1.00"), "{line}");
 }
 
 #[test]

@@ -112,10 +112,15 @@ pub fn summary_markdown(sweep: &str, cells: &Cells, bootstrap: &Bootstrap, count
                     if v == "no detectable difference" {
                         open += 1;
                     } else {
+                        // The probability is the winner's: P(winner > loser), as the verdict reads.
+                        let (w, l, imp) = match found.get(&(y, x)) {
+                            Some((reverse, _)) if imp.probability < 0.5 => (y, x, reverse),
+                            _ => (x, y, imp),
+                        };
                         held.push(format!(
                             "{v} (P({} > {}) = {:.2} {}, Holm p = {:.3})",
-                            action_name(x),
-                            action_name(y),
+                            action_name(w),
+                            action_name(l),
                             imp.probability,
                             super::stats::interval_text(imp.ci, 2),
                             *p_holm
