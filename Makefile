@@ -99,7 +99,8 @@ figures: build
 	for pair in $(COMPARISONS); do \
 		$(LIERL) report $(TARGET_DIR)/committed/experiments/results --out figures --compare $${pair%%:*} $${pair##*:} || exit 1; \
 	done
-	python3 experiments/study_status.py $(TARGET_DIR)/committed/experiments/results REPRODUCTION.md
+	$(LIERL) plan experiments/study_direct.toml --results $(TARGET_DIR)/committed/experiments/results/study_direct --json > $(TARGET_DIR)/committed/study_direct_plan.json
+	python3 experiments/study_status.py $(TARGET_DIR)/committed/study_direct_plan.json figures REPRODUCTION.md
 
 clean:
 	rm -rf $(VENV) results

@@ -1,8 +1,14 @@
-"""The status line of REPRODUCTION.md's paper-scale study, from a results directory's finished jobs.
+"""REPRODUCTION.md's generated part for the paper-scale study: its status line and the paper's findings.
 
-`make figures` runs it on the committed results (the same copy the figures come from), so the line
-"**Status: N of 210 jobs done** (…)" always says what is committed; tests/reproduction.rs checks N
-against the committed jobs. Usage: python3 experiments/study_status.py RESULTS_DIR REPRODUCTION.md
+`make figures` runs it after `lierl report` on the committed results (the same copy the figures come
+from), so what REPRODUCTION.md says between the markers always says what is committed:
+- the status line "**Status: N of M jobs done** (…)": M and which jobs are done come from `lierl plan
+  GRID --results COPY --json` (the grid owns the job count, lierl's store what "finished" means);
+- the findings table, copied from `figures/<sweep>/claims_direct.md` (`lierl report` owns every verdict
+  and number in it).
+tests/reproduction.rs checks both against the committed jobs and figures.
+
+Usage: python3 experiments/study_status.py PLAN_JSON FIGURES_DIR REPRODUCTION.md
 """
 
 import csv
@@ -10,43 +16,69 @@ import json
 import sys
 from pathlib import Path
 
-STUDY = "study_direct"
-TOTAL = 210  # 6 states × 7 actions × 5 seeds (experiments/study_direct.toml)
-CELLS = 42
+BEGIN = "<!-- study status: written by `make figures` (experiments/study_status.py); do not edit by hand -->"
+END = "<!-- end of the study status -->"
+SEEDS_FOR_CLAIMS = 3  # issue 19: the claims are answered once every cell has this many seeds
 
 
-def finished(job_dir: Path) -> bool:
-    """The store's rule, as far as a status line needs it: DONE holds the job file's id."""
-    try:
-        job_id = json.loads((job_dir / "job.json").read_text())["job_id"]
-        return (job_dir / "DONE").read_text().strip() == job_id and (job_dir / "summary.csv").is_file()
-    except (OSError, ValueError, KeyError):
-        return False
+def claims_table(claims: Path) -> str:
+    """The findings table of a claims file: its Markdown table lines, unchanged."""
+    lines = [line for line in claims.read_text().splitlines() if line.startswith("|")]
+    if not lines:
+        raise SystemExit(f"{claims} has no findings table: run `lierl report` first")
+    return "\n".join(lines)
 
 
-def main(results: Path, reproduction: Path) -> str:
-    rows = []
-    for job_dir in sorted((results / STUDY).glob("*/*/*/seed-*")):
-        if finished(job_dir):
-            rows.append(next(csv.DictReader((job_dir / "summary.csv").open())))
-    seeds: dict[tuple[str, str], int] = {}
+def status(plan: dict, figures: Path) -> str:
+    sweep = plan["sweep"]
+    jobs = plan["jobs"]
+    done = [j for j in jobs if j["state"] == "done"]
+    rows = [next(csv.DictReader((Path(j["dir"]) / "summary.csv").open())) for j in done]
+    cell_of = lambda job: (job["task"], job["state_repr"], job["action_repr"])  # noqa: E731
+    cells = {cell_of(j["job"]) for j in jobs}
+    seeds = {cell: 0 for cell in cells}
     for r in rows:
-        key = (r["state_repr"], r["action_repr"])
-        seeds[key] = seeds.get(key, 0) + 1
-    by_count = [sum(1 for n in seeds.values() if n == k) for k in range(1, 6)]
+        seeds[cell_of(r)] += 1
+    most = max(sum(1 for j in jobs if cell_of(j["job"]) == c) for c in cells)
+    counts = " / ".join(str(sum(1 for n in seeds.values() if n == k)) for k in range(most, 0, -1))
     walls = [float(r["wall_seconds"]) for r in rows]
     spread = f"; {min(walls):.0f}–{max(walls):.0f} s per job on one thread" if walls else ""
+    fewest = min(seeds.values())
     text = (
-        f"**Status: {len(rows)} of {TOTAL} jobs done** (cells with 5 / 4 / 3 / 2 / 1 seeds: "
-        f"{by_count[4]} / {by_count[3]} / {by_count[2]} / {by_count[1]} / {by_count[0]}, "
-        f"{CELLS - len(seeds)} cells not started; every run's numbers in "
-        f"[`figures/{STUDY}/jobs.csv`](figures/{STUDY}/jobs.csv), per cell in `cells.csv` and the heatmaps{spread}). "
+        f"**Status: {len(done)} of {len(jobs)} jobs done** (cells with {' / '.join(map(str, range(most, 0, -1)))} "
+        f"seeds: {counts}, {sum(1 for n in seeds.values() if n == 0)} cells not started; every run's numbers in "
+        f"[`figures/{sweep}/jobs.csv`](figures/{sweep}/jobs.csv), per cell in `cells.csv` and the heatmaps{spread})."
     )
+    claims = figures / sweep / "claims_direct.md"
+    if not claims.is_file():
+        return text + "\n"
+    if fewest >= SEEDS_FOR_CLAIMS:
+        lead = (
+            f"Every cell has at least {fewest} seeds: the paper's findings, answered from these runs by "
+            f"[`figures/{sweep}/claims_direct.md`](figures/{sweep}/claims_direct.md) (the tests it runs, "
+            "Holm-corrected, are written there):"
+        )
+    else:
+        lead = (
+            f"**Provisional** — the fewest seeds in a cell is {fewest}, and the claims are answered once every "
+            f"cell has {SEEDS_FOR_CLAIMS} ({SEEDS_FOR_CLAIMS * len(cells)} runs); what the committed runs say "
+            f"today, by [`figures/{sweep}/claims_direct.md`](figures/{sweep}/claims_direct.md) (the tests it "
+            "runs, Holm-corrected, are written there):"
+        )
+    return f"{text}\n\n{lead}\n\n{claims_table(claims)}\n"
+
+
+def main(plan_json: Path, figures: Path, reproduction: Path) -> str:
+    text = status(json.loads(plan_json.read_text()), figures)
     s = reproduction.read_text()
-    a, b = s.index("**Status: "), s.index("No claim below rests on it yet")
-    reproduction.write_text(s[:a] + text + s[b:])
+    if BEGIN not in s or END not in s:
+        raise SystemExit(f"{reproduction} lacks the markers {BEGIN!r} … {END!r} that say where the study status goes")
+    a, b = s.index(BEGIN) + len(BEGIN), s.index(END)
+    reproduction.write_text(s[:a] + "\n" + text + s[b:])
     return text
 
 
 if __name__ == "__main__":
-    print(main(Path(sys.argv[1]), Path(sys.argv[2])))
+    if len(sys.argv) != 4:
+        raise SystemExit(__doc__)
+    print(main(Path(sys.argv[1]), Path(sys.argv[2]), Path(sys.argv[3])))

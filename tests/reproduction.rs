@@ -104,16 +104,34 @@ fn files_or_dirs(dir: &Path) -> Vec<String> {
     names
 }
 
-/// REPRODUCTION.md's study status ("N of 210 jobs done", written by `make figures` through
-/// experiments/study_status.py) says what is committed: the finished jobs of study_direct.
+/// REPRODUCTION.md's study status (written by `make figures` through experiments/study_status.py)
+/// says what is committed: "N of M jobs done" with N the committed finished jobs of study_direct and
+/// M its grid's jobs, and the findings table exactly as the committed `claims_direct.md` has it.
 #[test]
-fn the_study_status_line_counts_the_committed_jobs() {
+fn the_study_status_says_what_is_committed() {
     let committed = repo().join("experiments/results");
     let copy = tempfile::tempdir().unwrap();
     let results = committed_copy(copy.path(), &files_or_dirs(&committed));
     let done = lierl::store::finished_job_dirs(&results.join("study_direct")).unwrap().len();
     assert!(done > 0, "no committed study job under {}", results.display());
+    let plan = lierl()
+        .args(["plan", "experiments/study_direct.toml", "--json", "--results"])
+        .arg(results.join("study_direct"))
+        .current_dir(repo())
+        .output()
+        .unwrap();
+    assert!(plan.status.success(), "{}", stderr(&plan));
+    let plan: serde_json::Value = serde_json::from_slice(&plan.stdout).unwrap();
+    assert_eq!(plan["done"].as_u64(), Some(done as u64), "lierl plan and the store agree on what is finished");
+    let total = plan["jobs"].as_array().unwrap().len();
     let text = std::fs::read_to_string(repo().join("REPRODUCTION.md")).unwrap();
-    let line = format!("**Status: {done} of 210 jobs done**");
-    assert!(text.contains(&line), "REPRODUCTION.md should say {line:?}: run `make figures` after committing the study's jobs");
+    let (begin, end) = ("<!-- study status: written by `make figures`", "<!-- end of the study status -->");
+    let block = &text[text.find(begin).expect("REPRODUCTION.md has the study status block")..text.find(end).expect("… and its end")];
+    let line = format!("**Status: {done} of {total} jobs done**");
+    assert!(block.contains(&line), "REPRODUCTION.md should say {line:?}: run `make figures` after committing the study's jobs");
+    let claims = std::fs::read_to_string(repo().join("figures/study_direct/claims_direct.md")).unwrap();
+    let table: Vec<&str> = claims.lines().filter(|l| l.starts_with('|')).collect();
+    assert_eq!(table.len(), 2 + 6, "the findings table: header, rule and the paper's 6 findings");
+    let quoted: Vec<&str> = block.lines().filter(|l| l.starts_with('|')).collect();
+    assert_eq!(quoted, table, "REPRODUCTION.md's findings table is not figures/study_direct/claims_direct.md's: `make figures`");
 }
