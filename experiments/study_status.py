@@ -4,8 +4,10 @@
 from), so what REPRODUCTION.md says between the markers always says what is committed:
 - the status line "**Status: N of M jobs done** (…)": M and which jobs are done come from `lierl plan
   GRID --results COPY --json` (the grid owns the job count, lierl's store what "finished" means);
-- the findings table, copied from `figures/<sweep>/claims_direct.md` (`lierl report` owns every verdict
-  and number in it).
+- the marginal means per action and per state representation with their 95 % t intervals, from
+  `figures/<sweep>/marginals.csv`, the metrics named as `summary.md` titles them;
+- the findings table, copied from `figures/<sweep>/claims_direct.md`.
+`lierl report` owns every number and verdict; this script only places them.
 tests/reproduction.rs checks both against the committed jobs and figures.
 
 Usage: python3 experiments/study_status.py PLAN_JSON FIGURES_DIR REPRODUCTION.md
@@ -13,6 +15,7 @@ Usage: python3 experiments/study_status.py PLAN_JSON FIGURES_DIR REPRODUCTION.md
 
 import csv
 import json
+import re
 import sys
 from pathlib import Path
 
@@ -26,6 +29,34 @@ def claims_table(claims: Path) -> str:
     lines = [line for line in claims.read_text().splitlines() if line.startswith("|")]
     if not lines:
         raise SystemExit(f"{claims} has no findings table: run `lierl report` first")
+    return "\n".join(lines)
+
+
+def marginals_table(figures: Path) -> str:
+    """Task A's marginal means, one row per axis and representation, one column per metric."""
+    titles = dict(
+        (m.group(2), m.group(1))
+        for m in re.finditer(r"^### (.+) \(`(\w+)`\)$", (figures / "summary.md").read_text(), re.MULTILINE)
+    )
+    rows = [r for r in csv.DictReader((figures / "marginals.csv").open()) if r["task"] == "direct"]
+    metrics = list(dict.fromkeys(r["metric"] for r in rows))
+    keys = list(dict.fromkeys((r["axis"], r["repr"]) for r in rows))
+    by = {(r["axis"], r["repr"], r["metric"]): r for r in rows}
+
+    def value(r: dict | None) -> str:
+        if r is None:
+            return "–"
+        t = f" [{float(r['t_low']):.3f}, {float(r['t_high']):.3f}]" if r["t_low"] else ""
+        return f"{float(r['mean']):.3f}{t}"
+
+    axis_word = {"action_repr": "action, over states", "state_repr": "state, over actions"}
+    lines = [
+        "| marginal | representation | " + " | ".join(titles.get(m, m) for m in metrics) + " |",
+        "|---|---|" + "---:|" * len(metrics),
+    ]
+    for axis, repr_ in keys:
+        cells = " | ".join(value(by.get((axis, repr_, m))) for m in metrics)
+        lines.append(f"| {axis_word.get(axis, axis)} | {repr_} | {cells} |")
     return "\n".join(lines)
 
 
@@ -65,7 +96,12 @@ def status(plan: dict, figures: Path) -> str:
             f"today, by [`figures/{sweep}/claims_direct.md`](figures/{sweep}/claims_direct.md) (the tests it "
             "runs, Holm-corrected, are written there):"
         )
-    return f"{text}\n\n{lead}\n\n{claims_table(claims)}\n"
+    means = (
+        "Marginal means (each cell weighs the same; RM's cells in the state marginals too) with their 95 % t "
+        f"intervals (Welch; [`summary.md`](figures/{sweep}/summary.md) has the bootstrap intervals, the "
+        "probabilities of improvement and the optimality gaps):"
+    )
+    return f"{text}\n\n{lead}\n\n{claims_table(claims)}\n\n{means}\n\n{marginals_table(figures / sweep)}\n"
 
 
 def main(plan_json: Path, figures: Path, reproduction: Path) -> str:

@@ -132,6 +132,16 @@ fn the_study_status_says_what_is_committed() {
     let claims = std::fs::read_to_string(repo().join("figures/study_direct/claims_direct.md")).unwrap();
     let table: Vec<&str> = claims.lines().filter(|l| l.starts_with('|')).collect();
     assert_eq!(table.len(), 2 + 6, "the findings table: header, rule and the paper's 6 findings");
-    let quoted: Vec<&str> = block.lines().filter(|l| l.starts_with('|')).collect();
-    assert_eq!(quoted, table, "REPRODUCTION.md's findings table is not figures/study_direct/claims_direct.md's: `make figures`");
+    assert!(block.contains(&table.join("\n")), "REPRODUCTION.md's findings table is not figures/study_direct/claims_direct.md's: `make figures`");
+    // The marginal means: every task-A marginal of marginals.csv, its mean as the row's numbers.
+    let marginals = std::fs::read_to_string(repo().join("figures/study_direct/marginals.csv")).unwrap();
+    let header: Vec<&str> = marginals.lines().next().unwrap().split(',').collect();
+    let col = |name: &str| header.iter().position(|c| *c == name).unwrap();
+    let (axis, repr, metric, mean) = (col("axis"), col("repr"), col("metric"), col("mean"));
+    for fields in marginals.lines().skip(1).map(|l| l.split(',').collect::<Vec<_>>()).filter(|f| f[metric] == "final_success_rate") {
+        let word = if fields[axis] == "action_repr" { "action, over states" } else { "state, over actions" };
+        let row = block.lines().find(|l| l.starts_with(&format!("| {word} | {} |", fields[repr]))).unwrap_or_else(|| panic!("no {word} {} row", fields[repr]));
+        let value: f64 = fields[mean].parse().unwrap();
+        assert!(row.contains(&format!("| {value:.3} [")), "{row} should hold {value:.3}: `make figures`");
+    }
 }

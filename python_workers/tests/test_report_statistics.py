@@ -137,6 +137,28 @@ def test_marginals_are_stratified_bootstraps_over_cells(report):
     assert checked == 4  # two action and two state marginals
 
 
+def test_marginals_t_intervals_are_welch_satterthwaite(report):
+    """marginals.csv's t_low/t_high: the mean of k cell means ± t(ν) · √V, with V = Σ s²ᵢ/(k² nᵢ) and
+    Welch–Satterthwaite ν = V² / Σ (s²ᵢ/(k² nᵢ))²/(nᵢ − 1), clipped to [0, 1] for a success rate."""
+    from scipy.stats import t as student_t
+
+    values, out = report
+    checked = 0
+    for row in (r for r in read_rows(out / "marginals.csv") if r["metric"] == "final_success_rate"):
+        axis = 1 if row["axis"] == "action_repr" else 0
+        strata = [v for cell, v in values.items() if cell[axis] == row["repr"]]
+        k = len(strata)
+        parts = [s.var(ddof=1) / (k * k * len(s)) for s in strata]
+        v = sum(parts)
+        nu = v * v / sum(p * p / (len(s) - 1) for p, s in zip(parts, strata))
+        half = student_t.ppf(0.975, nu) * np.sqrt(v)
+        centre = np.mean([s.mean() for s in strata])
+        assert float(row["t_low"]) == pytest.approx(max(0.0, centre - half), abs=1e-9), row
+        assert float(row["t_high"]) == pytest.approx(min(1.0, centre + half), abs=1e-9), row
+        checked += 1
+    assert checked == 4
+
+
 def test_probability_of_improvement_is_the_mann_whitney_fraction(report):
     values, out = report
     row = next(r for r in read_rows(out / "probability_of_improvement.csv")

@@ -258,10 +258,13 @@ pub fn cells_table(cells: &Cells, bootstrap: &Bootstrap) -> PolarsResult<DataFra
     DataFrame::new_infer_height(columns)
 }
 
-/// One row per (task, metric, axis, representation): the marginal over the other axis.
+/// One row per (task, metric, axis, representation): the marginal over the other axis, with its
+/// bootstrap interval (`ci_low`, `ci_high`) and the Welch t interval the summary prints beside it
+/// (`t_low`, `t_high`; the one to read at few seeds a cell).
 pub fn marginals_table(cells: &Cells, bootstrap: &Bootstrap) -> PolarsResult<DataFrame> {
     let (mut task, mut metric, mut axis, mut repr) = (Vec::new(), Vec::new(), Vec::new(), Vec::new());
     let (mut n_cells, mut seeds, mut mean, mut lo, mut hi, mut iqm) = (Vec::new(), Vec::new(), Vec::new(), Vec::new(), Vec::new(), Vec::new());
+    let (mut t_lo, mut t_hi) = (Vec::new(), Vec::new());
     for t in cells.tasks() {
         for (m, met) in METRICS.iter().enumerate() {
             for ax in [Axis::Action, Axis::State] {
@@ -277,6 +280,9 @@ pub fn marginals_table(cells: &Cells, bootstrap: &Bootstrap) -> PolarsResult<Dat
                     lo.push(s.ci.map(|c| c.0));
                     hi.push(s.ci.map(|c| c.1));
                     iqm.push(s.iqm);
+                    let welch = cells.marginal_welch(&t, m, ax, i, bootstrap.confidence);
+                    t_lo.push(welch.map(|c| c.0));
+                    t_hi.push(welch.map(|c| c.1));
                 }
             }
         }
@@ -292,6 +298,8 @@ pub fn marginals_table(cells: &Cells, bootstrap: &Bootstrap) -> PolarsResult<Dat
         Column::new("ci_low".into(), lo),
         Column::new("ci_high".into(), hi),
         Column::new("iqm".into(), iqm),
+        Column::new("t_low".into(), t_lo),
+        Column::new("t_high".into(), t_hi),
     ])
 }
 
