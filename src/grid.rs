@@ -579,11 +579,89 @@ impl Grid {
         }
         Ok(Grid { path: path.to_owned(), name: file.name, results, worker: file.worker, backend: file.backend, jobs, source })
     }
+
+    /// Keep only the jobs of the selected seeds (`--seeds`); the others stay as they are on disk. An
+    /// error names the grid's seeds when the selection matches none of its jobs. Returns how many jobs
+    /// are kept.
+    pub fn select_seeds(&mut self, seeds: &SeedSelection) -> Result<usize, String> {
+        let had: std::collections::BTreeSet<u64> = self.jobs.iter().map(|j| j.seed).collect();
+        self.jobs.retain(|j| seeds.0.contains(&j.seed));
+        if self.jobs.is_empty() {
+            let list: Vec<String> = had.iter().map(u64::to_string).collect();
+            return Err(format!(
+                "{}: no job has seed {seeds} (its seeds: {}); pick from those, or leave --seeds out for all",
+                self.path.display(),
+                list.join(", ")
+            ));
+        }
+        Ok(self.jobs.len())
+    }
+}
+
+/// The seeds `--seeds` selects: "3", "0-2", "0,2,4" or a mix ("0-2,4").
+#[derive(Debug, Clone, PartialEq, Eq)]
+pub struct SeedSelection(pub std::collections::BTreeSet<u64>);
+
+impl std::str::FromStr for SeedSelection {
+    type Err = String;
+
+    fn from_str(text: &str) -> Result<Self, String> {
+        let hint = "seeds as whole numbers from 0: one (3), a range (0-2) or a list (0,2,4)";
+        let number = |t: &str| t.trim().parse::<u64>().map_err(|_| format!("{t:?} is not a seed: give {hint}"));
+        let mut seeds = std::collections::BTreeSet::new();
+        for part in text.split(',') {
+            match part.split_once('-') {
+                Some((a, b)) => {
+                    let (a, b) = (number(a)?, number(b)?);
+                    if a > b {
+                        return Err(format!("{part:?} runs backwards: write {b}-{a}"));
+                    }
+                    if b - a >= 1_000_000 {
+                        return Err(format!("{part:?} selects more than a million seeds: give {hint}"));
+                    }
+                    seeds.extend(a..=b);
+                }
+                None => {
+                    seeds.insert(number(part)?);
+                }
+            }
+        }
+        Ok(SeedSelection(seeds))
+    }
+}
+
+impl std::fmt::Display for SeedSelection {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        let seeds: Vec<u64> = self.0.iter().copied().collect();
+        let mut parts = Vec::new();
+        let mut k = 0;
+        while k < seeds.len() {
+            let mut end = k;
+            while end + 1 < seeds.len() && seeds[end + 1] == seeds[end] + 1 {
+                end += 1;
+            }
+            parts.push(if end > k { format!("{}-{}", seeds[k], seeds[end]) } else { seeds[k].to_string() });
+            k = end + 1;
+        }
+        write!(f, "{}", parts.join(","))
+    }
 }
 
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn seed_selections_parse_ranges_and_lists_and_refuse_the_rest() {
+        let parse = |t: &str| t.parse::<SeedSelection>();
+        assert_eq!(parse("0-2,4").unwrap().0.into_iter().collect::<Vec<_>>(), vec![0, 1, 2, 4]);
+        assert_eq!(parse(" 3 ").unwrap().0.into_iter().collect::<Vec<_>>(), vec![3]);
+        assert_eq!(parse("4,0-2,1").unwrap().to_string(), "0-2,4");
+        assert!(parse("2-0").unwrap_err().contains("write 0-2"));
+        for bad in ["", "a", "-1", "1,", "0-", "1.5", "0-99999999"] {
+            assert!(parse(bad).is_err(), "{bad:?}");
+        }
+    }
 
     fn parse(text: &str) -> Result<Grid, GridError> {
         Grid::parse(Path::new("test.toml"), format!("name = \"t\"\n{text}"))

@@ -11,7 +11,7 @@ use clap::builder::TypedValueParser as _;
 use clap::{Args, Parser, Subcommand};
 
 use lierl::backend::{self, local, Ended, Launch};
-use lierl::grid::Grid;
+use lierl::grid::{Grid, SeedSelection};
 use lierl::job::Job;
 use lierl::store::{self, JobState};
 
@@ -30,7 +30,7 @@ struct Cli {
 #[derive(Subcommand)]
 enum Command {
     /// Run every job of a grid that is not finished yet (run it again to resume).
-    #[command(after_help = "Example:\n  lierl run experiments/smoke.toml --workers 1\n\nRunning it again skips finished jobs and resumes the rest.")]
+    #[command(after_help = "Examples:\n  lierl run experiments/smoke.toml --workers 1\n  lierl run experiments/study_direct.toml --seeds 0-2          # only seeds 0, 1 and 2\n  lierl run experiments/quick.toml experiments/smoke.toml       # a queue: one grid after the other\n\nRunning it again skips finished jobs and resumes the rest.")]
     Run(RunArgs),
     /// Show the expanded jobs, how many are done, partial or new, and the estimated cost.
     #[command(after_help = "Example:\n  lierl plan experiments/paper_direct.toml --json")]
@@ -60,11 +60,16 @@ enum Command {
 
 #[derive(Args)]
 struct RunArgs {
-    /// The grid file (TOML).
-    grid: PathBuf,
-    /// Results directory (default: the grid's `results`, else results/<name>).
+    /// The grid file (TOML); several run one after another, as one queue (each grid's jobs in its
+    /// order, the next grid when they have ended).
+    #[arg(required = true, num_args = 1..)]
+    grids: Vec<PathBuf>,
+    /// Results directory (default: the grid's `results`, else results/<name>; one grid only).
     #[arg(long)]
     results: Option<PathBuf>,
+    /// Run only the jobs of these seeds: 3, 0-2 or 0,2,4 (the others are left as they are).
+    #[arg(long, value_name = "SEEDS")]
+    seeds: Option<SeedSelection>,
     /// Number of parallel workers (default: ⌊cores / cores-per-worker⌋, at least 1).
     #[arg(long, value_parser = clap::value_parser!(u32).range(1..=4096).map(|v| v as usize))]
     workers: Option<usize>,
@@ -113,6 +118,9 @@ struct PlanArgs {
     grid: PathBuf,
     #[arg(long)]
     results: Option<PathBuf>,
+    /// Only the jobs of these seeds, as `lierl run --seeds` would run them: 3, 0-2 or 0,2,4.
+    #[arg(long, value_name = "SEEDS")]
+    seeds: Option<SeedSelection>,
     /// Workers to assume for the estimate (default: as `lierl run` would start).
     #[arg(long, value_parser = clap::value_parser!(u32).range(1..=4096).map(|v| v as usize))]
     workers: Option<usize>,
@@ -190,6 +198,15 @@ fn load_grid(path: &Path, results: Option<PathBuf>) -> Result<Grid, BadInput> {
     Ok(grid)
 }
 
+/// A grid with `--seeds` applied.
+fn load_selected(path: &Path, results: Option<PathBuf>, seeds: Option<&SeedSelection>) -> Result<Grid, BadInput> {
+    let mut grid = load_grid(path, results)?;
+    if let Some(seeds) = seeds {
+        grid.select_seeds(seeds).map_err(|e| BadInput(anyhow::anyhow!(e)))?;
+    }
+    Ok(grid)
+}
+
 fn classify(grid: &Grid) -> Result<Vec<(Job, JobState)>, BadInput> {
     classify_or_set_aside(grid, false)
 }
@@ -221,7 +238,7 @@ fn runtime() -> Result<tokio::runtime::Runtime, BadInput> {
 }
 
 fn plan(args: PlanArgs) -> Result<ExitCode, BadInput> {
-    let grid = load_grid(&args.grid, args.results)?;
+    let grid = load_selected(&args.grid, args.results, args.seeds.as_ref())?;
     let states = classify(&grid)?;
     if args.json {
         let jobs: Vec<_> = states
@@ -322,8 +339,42 @@ fn status(args: StatusArgs) -> Result<ExitCode, BadInput> {
 }
 
 async fn run(args: RunArgs) -> Result<ExitCode, BadInput> {
-    let grid = load_grid(&args.grid, args.results)?;
-    let name = args.backend.or(grid.backend.name).unwrap_or(backend::Kind::Local);
+    if args.results.is_some() && args.grids.len() > 1 {
+        return Err(BadInput(anyhow::anyhow!(
+            "--results names one sweep's directory, and {} grids were given: leave it out (each grid has its own `results`) or run them one at a time",
+            args.grids.len()
+        )));
+    }
+    // Every grid of the queue is read, checked and locked before any job starts: a mistake in the
+    // last one is found now, not after the first has run for hours.
+    let mut grids = Vec::new();
+    for path in &args.grids {
+        let grid = load_selected(path, args.results.clone(), args.seeds.as_ref())?;
+        if let Some(other) = grids.iter().find(|g: &&Grid| g.results == grid.results) {
+            return Err(BadInput(anyhow::anyhow!(
+                "{} and {} write to the same results directory {}: give each grid its own `results`",
+                other.path.display(),
+                grid.path.display(),
+                grid.results.display()
+            )));
+        }
+        let name = args.backend.or(grid.backend.name).unwrap_or(backend::Kind::Local);
+        if args.wait && backend::create(name, &Default::default()).follows_by_default() {
+            // Refused before anything is written (no results directory, no lock file).
+            return Err(BadInput(anyhow::anyhow!("--wait is for --backend slurm (the {name} backend always waits)")));
+        }
+        grids.push(grid);
+    }
+    // Held until this function returns; a second `lierl run` on the same results is refused.
+    let mut locks = Vec::new();
+    for grid in &grids {
+        locks.push(store::lock(&grid.results).map_err(|e| BadInput(e.into()))?);
+    }
+    let mut queue = Vec::new();
+    for grid in grids {
+        let states = classify_or_set_aside(&grid, args.set_aside_changed)?;
+        queue.push((grid, states));
+    }
     let options = backend::Options {
         cores_per_worker: args.cores_per_worker,
         workers: args.workers,
@@ -331,31 +382,43 @@ async fn run(args: RunArgs) -> Result<ExitCode, BadInput> {
         fail_fast: args.fail_fast,
         timeout: args.timeout.map(Duration::from_secs),
     };
-    let mut backend = backend::create(name, &options);
-    if args.wait && backend.follows_by_default() {
-        // Refused before anything is written (no results directory, no lock file).
-        return Err(BadInput(anyhow::anyhow!("--wait is for --backend slurm (the {name} backend always waits)")));
+    let (count, mut failed) = (queue.len(), false);
+    for (k, (grid, states)) in queue.into_iter().enumerate() {
+        let (done, partial, new) = counts(&states);
+        let todo: Vec<Job> = states.into_iter().filter(|(_, s)| !matches!(s, JobState::Done)).map(|(j, _)| j).collect();
+        let place = if count > 1 { format!(" (grid {} of {count})", k + 1) } else { String::new() };
+        let selected = args.seeds.as_ref().map_or(String::new(), |s| format!(" of seeds {s}"));
+        eprintln!(
+            "sweep {}{place}: {} jobs{selected}, {done} done, {partial} partial, {new} new; results in {}",
+            grid.name,
+            grid.jobs.len(),
+            grid.results.display()
+        );
+        let name = args.backend.or(grid.backend.name).unwrap_or(backend::Kind::Local);
+        let mut backend = backend::create(name, &options);
+        let provenance = store::Provenance::here();
+        if let Some(problem) = &provenance.code_mismatch {
+            eprintln!("lierl: warning: {problem} (recorded in each job's provenance.json)");
+        }
+        store::write_sweep(&grid.results, &grid.name, &grid.path, &grid.source, &provenance).map_err(|e| BadInput(e.into()))?;
+        let launch = Launch { command: backend::worker_command(&grid, args.python.clone()), provenance };
+        match backend::run(backend.as_mut(), &grid, todo, &launch, args.wait).await.map_err(BadInput)? {
+            Ended::AllFinished | Ended::HandedOver => {}
+            Ended::SomeFailed => {
+                failed = true;
+                if args.fail_fast {
+                    if k + 1 < count {
+                        eprintln!("--fail-fast: the queue's {} later grid(s) are not started", count - k - 1);
+                    }
+                    break;
+                }
+            }
+            // Interrupted: the queue stops with it (run the same command again to resume).
+            Ended::Stopped(code) => return Ok(ExitCode::from(code)),
+        }
     }
-    // Held until this function returns; a second `lierl run` on the same results is refused.
-    let _lock = store::lock(&grid.results).map_err(|e| BadInput(e.into()))?;
-    let states = classify_or_set_aside(&grid, args.set_aside_changed)?;
-    let (done, partial, new) = counts(&states);
-    let todo: Vec<Job> = states.into_iter().filter(|(_, s)| !matches!(s, JobState::Done)).map(|(j, _)| j).collect();
-    eprintln!(
-        "sweep {}: {} jobs, {done} done, {partial} partial, {new} new; results in {}",
-        grid.name, grid.jobs.len(), grid.results.display()
-    );
-    let provenance = store::Provenance::here();
-    if let Some(problem) = &provenance.code_mismatch {
-        eprintln!("lierl: warning: {problem} (recorded in each job's provenance.json)");
-    }
-    store::write_sweep(&grid.results, &grid.name, &grid.path, &grid.source, &provenance).map_err(|e| BadInput(e.into()))?;
-    let launch = Launch { command: backend::worker_command(&grid, args.python.clone()), provenance };
-    match backend::run(backend.as_mut(), &grid, todo, &launch, args.wait).await.map_err(BadInput)? {
-        Ended::AllFinished | Ended::HandedOver => Ok(ExitCode::SUCCESS),
-        Ended::SomeFailed => Ok(ExitCode::from(1)),
-        Ended::Stopped(code) => Ok(ExitCode::from(code)),
-    }
+    drop(locks);
+    Ok(if failed { ExitCode::from(1) } else { ExitCode::SUCCESS })
 }
 
 fn report(args: ReportArgs) -> Result<ExitCode, BadInput> {

@@ -648,3 +648,137 @@ fn the_time_table_grid_re_runs_the_studys_first_jobs_with_their_ids() {
         assert!(s == a || (s == "quat" && a == "rm"), "{s}→{a}");
     }
 }
+
+/// Two fake grids with their own results directories: (tempdir, grid paths, results paths).
+fn two_grids() -> (tempfile::TempDir, [std::path::PathBuf; 2], [std::path::PathBuf; 2]) {
+    let dir = tempfile::tempdir().unwrap();
+    let (a, b) = (dir.path().join("a"), dir.path().join("b"));
+    std::fs::create_dir_all(&a).unwrap();
+    std::fs::create_dir_all(&b).unwrap();
+    let grids = [fake_grid(&a, "first", TWO_BY_TWO), fake_grid(&b, "second", TWO_BY_TWO)];
+    (dir, grids, [a.join("results"), b.join("results")])
+}
+
+/// Job directories (finished or not) under a results directory.
+fn job_dirs(results: &std::path::Path) -> usize {
+    walk(results).into_iter().filter(|d| d.file_name().is_some_and(|n| n.to_string_lossy().starts_with("seed-"))).count()
+}
+
+fn walk(dir: &std::path::Path) -> Vec<std::path::PathBuf> {
+    let mut out = Vec::new();
+    for entry in std::fs::read_dir(dir).into_iter().flatten().flatten() {
+        if entry.path().is_dir() {
+            out.push(entry.path());
+            out.extend(walk(&entry.path()));
+        }
+    }
+    out
+}
+
+/// When each finished job of `results` started and ended (the fake worker's `fake_span`).
+fn spans(results: &std::path::Path) -> Vec<(f64, f64)> {
+    done_dirs(results)
+        .iter()
+        .map(|d| {
+            let text = std::fs::read_to_string(d.join("fake_span")).unwrap();
+            let v: Vec<f64> = text.split_whitespace().map(|x| x.parse().unwrap()).collect();
+            (v[0], v[1])
+        })
+        .collect()
+}
+
+#[test]
+fn a_queue_of_grids_runs_them_in_order_and_is_checked_before_it_starts() {
+    let (dir, [a, b], [ra, rb]) = two_grids();
+    let out = lierl().arg("run").arg(&a).arg(&b).output().unwrap();
+    assert!(out.status.success(), "{}", stderr(&out));
+    let err = stderr(&out);
+    assert!(err.contains("sweep first (grid 1 of 2): 4 jobs") && err.contains("sweep second (grid 2 of 2): 4 jobs"), "{err}");
+    assert_eq!((done_dirs(&ra).len(), done_dirs(&rb).len()), (4, 4));
+    let last_of_first = spans(&ra).iter().map(|s| s.1).fold(f64::MIN, f64::max);
+    let first_of_second = spans(&rb).iter().map(|s| s.0).fold(f64::MAX, f64::min);
+    assert!(last_of_first <= first_of_second, "the second grid started before the first had ended");
+    // Again: nothing to do in either.
+    let again = lierl().arg("run").arg(&a).arg(&b).output().unwrap();
+    assert!(again.status.success() && stderr(&again).contains("4 jobs, 4 done, 0 partial, 0 new"), "{}", stderr(&again));
+
+    // A mistake anywhere in the queue is found before anything runs or is written.
+    let fresh = dir.path().join("c");
+    std::fs::create_dir_all(&fresh).unwrap();
+    let c = fake_grid(&fresh, "third", TWO_BY_TWO);
+    let bad = fresh.join("bad.toml");
+    std::fs::write(&bad, "name = \"bad\"\nstate_reprs = [\"quaternion\"]\naction_reprs = [\"tangent\"]\n[[tasks]]\nname = \"direct\"\n").unwrap();
+    let out = lierl().arg("run").arg(&c).arg(&bad).output().unwrap();
+    assert_eq!(out.status.code(), Some(2), "{}", stderr(&out));
+    assert!(stderr(&out).contains("quaternion"), "{}", stderr(&out));
+    assert!(!fresh.join("results").exists(), "the first grid ran although the second is invalid");
+    let twice = lierl().arg("run").arg(&c).arg(&c).output().unwrap();
+    assert_eq!(twice.status.code(), Some(2));
+    assert!(stderr(&twice).contains("the same results directory"), "{}", stderr(&twice));
+    let results = lierl().arg("run").arg(&c).arg(&a).arg("--results").arg(dir.path().join("x")).output().unwrap();
+    assert_eq!(results.status.code(), Some(2));
+    assert!(stderr(&results).contains("--results names one sweep's directory"), "{}", stderr(&results));
+    assert!(!fresh.join("results").exists() && !dir.path().join("x").exists());
+}
+
+#[test]
+fn a_queue_goes_on_after_a_failure_stops_on_fail_fast_and_on_sigint() {
+    let (_dir, [a, b], [ra, rb]) = two_grids();
+    let fail_fast = lierl().arg("run").arg(&a).arg(&b).args(["--fail-fast", "--retries", "0"]).env("FAKE_WORKER_MODE", "crash").output().unwrap();
+    assert_eq!(fail_fast.status.code(), Some(1), "{}", stderr(&fail_fast));
+    assert!(stderr(&fail_fast).contains("later grid(s) are not started"), "{}", stderr(&fail_fast));
+    assert_eq!(job_dirs(&rb), 0, "the second grid was started after --fail-fast stopped the first");
+    let keep_going = lierl().arg("run").arg(&a).arg(&b).args(["--retries", "0"]).env("FAKE_WORKER_MODE", "crash").output().unwrap();
+    assert_eq!(keep_going.status.code(), Some(1), "{}", stderr(&keep_going));
+    assert_eq!(job_dirs(&rb), 4, "the second grid's jobs ran although the first had failures");
+    assert_eq!(done_dirs(&ra).len() + done_dirs(&rb).len(), 0);
+
+    // Interrupted in the first grid: the queue ends there (130), and the same command resumes it.
+    let (_dir, [a, b], [ra, rb]) = two_grids();
+    let mut first = std::process::Command::new(assert_cmd::cargo::cargo_bin("lierl"))
+        .current_dir(repo())
+        .env("FAKE_WORKER_ONCE_FILE", a.with_extension("once"))
+        .env("FAKE_WORKER_MODE", "sleep_once")
+        .arg("run")
+        .arg(&a)
+        .arg(&b)
+        .args(["--workers", "1"])
+        .stdout(std::process::Stdio::null())
+        .stderr(std::process::Stdio::piped())
+        .spawn()
+        .unwrap();
+    let worker = running_worker(&ra);
+    unsafe { libc::kill(first.id() as i32, libc::SIGINT) };
+    assert_eq!(first.wait().unwrap().code(), Some(130));
+    assert!(wait_gone(worker));
+    assert_eq!(job_dirs(&rb), 0, "the queue went on to the second grid after the interrupt");
+    let out = lierl().arg("run").arg(&a).arg(&b).output().unwrap();
+    assert!(out.status.success(), "{}", stderr(&out));
+    assert_eq!((done_dirs(&ra).len(), done_dirs(&rb).len()), (4, 4));
+}
+
+#[test]
+fn seeds_select_the_jobs_run_and_plan_see() {
+    let dir = tempfile::tempdir().unwrap();
+    let grid = fake_grid(dir.path(), "seeds", &TWO_BY_TWO.replace("seeds = 1", "seeds = 3"));
+    let results = dir.path().join("results");
+    let plan = lierl().arg("plan").arg(&grid).args(["--seeds", "0,2", "--json"]).output().unwrap();
+    assert!(plan.status.success(), "{}", stderr(&plan));
+    let value: serde_json::Value = serde_json::from_slice(&plan.stdout).unwrap();
+    let seeds: std::collections::BTreeSet<u64> = value["jobs"].as_array().unwrap().iter().map(|j| j["job"]["seed"].as_u64().unwrap()).collect();
+    assert_eq!((value["jobs"].as_array().unwrap().len(), seeds.into_iter().collect::<Vec<_>>()), (8, vec![0, 2]));
+    let out = lierl().arg("run").arg(&grid).args(["--seeds", "1-2"]).output().unwrap();
+    assert!(out.status.success(), "{}", stderr(&out));
+    assert!(stderr(&out).contains("8 jobs of seeds 1-2, 0 done"), "{}", stderr(&out));
+    let done: Vec<String> = done_dirs(&results).iter().map(|d| d.file_name().unwrap().to_string_lossy().into_owned()).collect();
+    assert_eq!(done.len(), 8);
+    assert!(done.iter().all(|d| d != "seed-0"), "{done:?}");
+    // The rest of the grid is still there to run.
+    let out = lierl().arg("run").arg(&grid).output().unwrap();
+    assert!(out.status.success() && stderr(&out).contains("12 jobs, 8 done, 0 partial, 4 new"), "{}", stderr(&out));
+    for (bad, says) in [("7", "no job has seed 7 (its seeds: 0, 1, 2)"), ("2-0", "write 0-2"), ("x", "\"x\" is not a seed")] {
+        let out = lierl().arg("run").arg(&grid).args(["--seeds", bad]).output().unwrap();
+        assert_eq!(out.status.code(), Some(2), "{bad}");
+        assert!(stderr(&out).contains(says), "{bad}: {}", stderr(&out));
+    }
+}
