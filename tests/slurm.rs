@@ -543,3 +543,37 @@ fn a_queue_that_stops_answering_ends_the_following_not_the_jobs() {
     }
     assert_eq!(done_dirs(&results).len(), 2, "the jobs finished in Slurm without lierl following them");
 }
+
+#[test]
+#[ignore = "needs the test Slurm: `make test` brings it up (tests/slurm/up.sh) and runs these"]
+fn a_queue_of_grids_is_submitted_at_once_or_followed_grid_by_grid() {
+    let _slurm = slurm();
+    let body = "state_reprs = [\"tangent\"]\naction_reprs = [\"tangent\", \"quat\"]\n[eval]\nevery = 64\nepisodes = 8\n\
+                [[tasks]]\nname = \"direct\"\ntotal_steps = 128";
+    let dir = tempfile::tempdir().unwrap();
+    let (a, b) = (dir.path().join("a"), dir.path().join("b"));
+    std::fs::create_dir_all(&a).unwrap();
+    std::fs::create_dir_all(&b).unwrap();
+    let (ga, ra) = fake_slurm_grid(&a, "first", body, "cpus_per_task = 1");
+    let (gb, rb) = fake_slurm_grid(&b, "second", body, "cpus_per_task = 1");
+    // Without --wait: both grids' arrays are handed to Slurm, which schedules them.
+    let out = lierl().arg("run").arg(&ga).arg(&gb).output().unwrap();
+    assert!(out.status.success(), "{}", stderr(&out));
+    let (sa, sb) = (submissions(&ra), submissions(&rb));
+    assert!(!sa.is_empty() && !sb.is_empty(), "{}", stderr(&out));
+    for sub in sa.iter().chain(&sb) {
+        wait_until_gone(&sub.array_id, Duration::from_secs(120));
+    }
+    assert_eq!((done_dirs(&ra).len(), done_dirs(&rb).len()), (2, 2));
+    // With --wait on two fresh grids: followed one after the other, each to its end.
+    let (c, d) = (dir.path().join("c"), dir.path().join("d"));
+    std::fs::create_dir_all(&c).unwrap();
+    std::fs::create_dir_all(&d).unwrap();
+    let (gc, rc) = fake_slurm_grid(&c, "third", body, "cpus_per_task = 1");
+    let (gd, rd) = fake_slurm_grid(&d, "fourth", body, "cpus_per_task = 1");
+    let out = lierl().arg("run").arg(&gc).arg(&gd).arg("--wait").output().unwrap();
+    let err = stderr(&out);
+    assert!(out.status.success(), "{err}");
+    assert!(err.contains("sweep third (grid 1 of 2)") && err.contains("sweep fourth (grid 2 of 2)"), "{err}");
+    assert_eq!((done_dirs(&rc).len(), done_dirs(&rd).len()), (2, 2), "{err}");
+}
