@@ -6,7 +6,9 @@ from), so what REPRODUCTION.md says between the markers always says what is comm
   GRID --results COPY --json` (the grid owns the job count, lierl's store what "finished" means);
 - the marginal means per action and per state representation with their 95 % t intervals, from
   `figures/<sweep>/marginals.csv`, the metrics named as `summary.md` titles them;
-- the findings table, copied from `figures/<sweep>/claims_direct.md`.
+- the findings table, copied from `figures/<sweep>/claims_direct.md`;
+- the time table of `study_direct_time` (the runs made for it on an idle machine), from its
+  `time_table_direct.md`.
 `lierl report` owns every number and verdict; this script only places them.
 tests/reproduction.rs checks both against the committed jobs and figures.
 
@@ -19,8 +21,13 @@ import re
 import sys
 from pathlib import Path
 
-BEGIN = "<!-- study status: written by `make figures` (experiments/study_status.py); do not edit by hand -->"
-END = "<!-- end of the study status -->"
+TIME_SWEEP = "study_direct_time"  # the time table's runs (experiments/study_direct_time.toml)
+
+
+def markers(name: str) -> tuple[str, str]:
+    """Where a generated block of REPRODUCTION.md begins and ends."""
+    return (f"<!-- {name}: written by `make figures` (experiments/study_status.py); do not edit by hand -->",
+            f"<!-- end of the {name} -->")
 SEEDS_FOR_CLAIMS = 3  # issue 19: the claims are answered once every cell has this many seeds
 
 
@@ -104,13 +111,33 @@ def status(plan: dict, figures: Path) -> str:
     return f"{text}\n\n{lead}\n\n{claims_table(claims)}\n\n{means}\n\n{marginals_table(figures / sweep)}\n"
 
 
+def time_table(figures: Path) -> str:
+    """The time table of the runs made for it on an idle machine: its setting line and its table."""
+    md = figures / TIME_SWEEP / "time_table_direct.md"
+    if not md.is_file():
+        return (f"Not run yet: `lierl run experiments/{TIME_SWEEP}.toml --cores-per-worker 1` on an otherwise idle "
+                f"machine, then `make figures`.\n")
+    lines = md.read_text().splitlines()
+    setting = next((line for line in lines if line.startswith("Hardware:")), "")
+    table = "\n".join(line for line in lines if line.startswith("|"))
+    return (f"[`figures/{TIME_SWEEP}/time_table_direct.md`](figures/{TIME_SWEEP}/time_table_direct.md) (also as LaTeX and "
+            f"an image): the study's 6 diagonal pairs and quat→rm × 3 seeds again, run with nothing else on the machine. "
+            f"{setting}\n\n{table}\n")
+
+
+def replace_block(text: str, name: str, content: str, where: Path) -> str:
+    begin, end = markers(name)
+    if begin not in text or end not in text:
+        raise SystemExit(f"{where} lacks the markers {begin!r} … {end!r} that say where the {name} goes")
+    a, b = text.index(begin) + len(begin), text.index(end)
+    return text[:a] + "\n" + content + text[b:]
+
+
 def main(plan_json: Path, figures: Path, reproduction: Path) -> str:
     text = status(json.loads(plan_json.read_text()), figures)
-    s = reproduction.read_text()
-    if BEGIN not in s or END not in s:
-        raise SystemExit(f"{reproduction} lacks the markers {BEGIN!r} … {END!r} that say where the study status goes")
-    a, b = s.index(BEGIN) + len(BEGIN), s.index(END)
-    reproduction.write_text(s[:a] + "\n" + text + s[b:])
+    s = replace_block(reproduction.read_text(), "study status", text, reproduction)
+    s = replace_block(s, "time table", time_table(figures), reproduction)
+    reproduction.write_text(s)
     return text
 
 

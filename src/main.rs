@@ -198,6 +198,24 @@ fn load_grid(path: &Path, results: Option<PathBuf>) -> Result<Grid, BadInput> {
     Ok(grid)
 }
 
+/// Whether two paths name one directory ("r", "./r", "../x/r" from x, a symlink to it), also before
+/// it exists: the deepest existing ancestor is resolved, the rest appended.
+fn same_place(a: &Path, b: &Path) -> bool {
+    fn resolved(path: &Path) -> Option<PathBuf> {
+        let absolute = std::path::absolute(path).ok()?;
+        let mut rest = Vec::new();
+        let mut base = absolute.as_path();
+        loop {
+            if let Ok(real) = base.canonicalize() {
+                return Some(rest.iter().rev().fold(real, |p, c| p.join(c)));
+            }
+            rest.push(base.file_name()?.to_owned());
+            base = base.parent()?;
+        }
+    }
+    a == b || resolved(a).is_some_and(|r| Some(r) == resolved(b))
+}
+
 /// A grid with `--seeds` applied.
 fn load_selected(path: &Path, results: Option<PathBuf>, seeds: Option<&SeedSelection>) -> Result<Grid, BadInput> {
     let mut grid = load_grid(path, results)?;
@@ -350,7 +368,7 @@ async fn run(args: RunArgs) -> Result<ExitCode, BadInput> {
     let mut grids = Vec::new();
     for path in &args.grids {
         let grid = load_selected(path, args.results.clone(), args.seeds.as_ref())?;
-        if let Some(other) = grids.iter().find(|g: &&Grid| g.results == grid.results) {
+        if let Some(other) = grids.iter().find(|g: &&Grid| same_place(&g.results, &grid.results)) {
             return Err(BadInput(anyhow::anyhow!(
                 "{} and {} write to the same results directory {}: give each grid its own `results`",
                 other.path.display(),

@@ -715,6 +715,20 @@ fn a_queue_of_grids_runs_them_in_order_and_is_checked_before_it_starts() {
     let twice = lierl().arg("run").arg(&c).arg(&c).output().unwrap();
     assert_eq!(twice.status.code(), Some(2));
     assert!(stderr(&twice).contains("the same results directory"), "{}", stderr(&twice));
+    // Also where two spellings name one directory: through a symlink, before it exists.
+    std::fs::create_dir_all(dir.path().join("real")).unwrap();
+    std::os::unix::fs::symlink(dir.path().join("real"), dir.path().join("link")).unwrap();
+    let spelled = |name: &str, via: &str| {
+        let text = std::fs::read_to_string(&c).unwrap().replace(&fresh.join("results").display().to_string(), &dir.path().join(via).join("r").display().to_string());
+        let path = dir.path().join(format!("{name}.toml"));
+        std::fs::write(&path, text.replace("name = \"third\"", &format!("name = \"{name}\""))).unwrap();
+        path
+    };
+    let (real, link) = (spelled("viareal", "real"), spelled("vialink", "link"));
+    let aliased = lierl().arg("run").arg(&real).arg(&link).output().unwrap();
+    assert_eq!(aliased.status.code(), Some(2), "{}", stderr(&aliased));
+    assert!(stderr(&aliased).contains("the same results directory"), "{}", stderr(&aliased));
+    assert!(!dir.path().join("real/r").exists());
     let results = lierl().arg("run").arg(&c).arg(&a).arg("--results").arg(dir.path().join("x")).output().unwrap();
     assert_eq!(results.status.code(), Some(2));
     assert!(stderr(&results).contains("--results names one sweep's directory"), "{}", stderr(&results));

@@ -190,6 +190,10 @@ fn report_writes_aggregates_figures_time_table_and_curves() {
     // Tangent's train seconds over seeds: 1.692, 1.88, 2.068 → median 1.88, quartiles 1.786–1.974.
     assert!(md.contains("| m (tangent) | 3 | 1.88 | 1.79–1.97 | 18.8 | 1.95 |"), "{md}");
     assert!(md.contains("| S3 (quat) | 3 | 2.59 |"), "{md}");
+    // Train time over tangent's, ours and the paper's (the fake's times are the paper's ÷ 10: equal).
+    let quat = md.lines().find(|l| l.starts_with("| S3 (quat) |")).unwrap();
+    assert!(quat.ends_with("| 1.38 | 1.38 |"), "{quat}");
+    assert!(md.lines().find(|l| l.starts_with("| m (tangent) |")).unwrap().ends_with("| 1.00 | 1.00 |"), "{md}");
     assert!(md.contains("| RM (rm) | 6 | 2.89 |") && md.contains("| 28.9 |"), "{md}");
     assert!(!md.contains("SO(3) (matrix)"), "matrix ran only as an action with other states: {md}");
     assert!(md.contains("fake-cpu") && md.contains("Torch threads per run: 1"), "{md}");

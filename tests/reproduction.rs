@@ -145,3 +145,39 @@ fn the_study_status_says_what_is_committed() {
         assert!(row.contains(&format!("| {value:.3} [")), "{row} should hold {value:.3}: `make figures`");
     }
 }
+
+/// The time table's runs (`study_direct_time`) are the study's first 21 jobs again, with the same job
+/// ids, run on an otherwise idle machine: each committed one re-ran from its job file to the study's
+/// numbers, every evaluation to the last digit; only the seconds differ.
+#[test]
+fn the_time_tables_runs_re_ran_the_studys_jobs_to_the_same_numbers() {
+    let copy = tempfile::tempdir().unwrap();
+    let results = committed_copy(copy.path(), &["study_direct".to_string(), "study_direct_time".to_string()]);
+    let id = |dir: &Path| -> String {
+        let job: serde_json::Value = serde_json::from_str(&std::fs::read_to_string(dir.join("job.json")).unwrap()).unwrap();
+        job["job_id"].as_str().unwrap().to_string()
+    };
+    let study: std::collections::HashMap<String, std::path::PathBuf> =
+        lierl::store::finished_job_dirs(&results.join("study_direct")).unwrap().into_iter().map(|d| (id(&d), d)).collect();
+    let timed = lierl::store::finished_job_dirs(&results.join("study_direct_time")).unwrap();
+    assert!(!timed.is_empty(), "no committed study_direct_time job: its finished jobs are committed with the study's");
+    // eval.csv without its wall_seconds column (the last): the numbers a re-run must give again.
+    let numbers = |dir: &Path| -> Vec<String> {
+        let text = std::fs::read_to_string(dir.join("eval.csv")).unwrap();
+        let header: Vec<&str> = text.lines().next().unwrap().split(',').collect();
+        assert_eq!(header.last(), Some(&"wall_seconds"), "{}", dir.display());
+        text.lines().map(|l| l.rsplit_once(',').unwrap().0.to_string()).collect()
+    };
+    for dir in &timed {
+        let job = id(dir);
+        let twin = study.get(&job).unwrap_or_else(|| panic!("{}: job {job} is not a finished study_direct job", dir.display()));
+        assert_eq!(numbers(dir), numbers(twin), "{} re-ran job {job} to other numbers than {}", dir.display(), twin.display());
+    }
+    // REPRODUCTION.md's time table is the committed one of these runs.
+    let md = std::fs::read_to_string(repo().join("figures/study_direct_time/time_table_direct.md")).unwrap();
+    let table: Vec<&str> = md.lines().filter(|l| l.starts_with('|')).collect();
+    let text = std::fs::read_to_string(repo().join("REPRODUCTION.md")).unwrap();
+    let (begin, end) = ("<!-- time table: written by `make figures`", "<!-- end of the time table -->");
+    let block = &text[text.find(begin).expect("REPRODUCTION.md has the time table block")..text.find(end).expect("… and its end")];
+    assert!(table.len() > 2 && block.contains(&table.join("\n")), "REPRODUCTION.md's time table is not figures/study_direct_time's: `make figures`");
+}

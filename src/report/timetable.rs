@@ -1,7 +1,9 @@
 //! The time table (the paper's Table "Time spent during training"): train and rollout wall seconds
 //! per run for each representation used for both state and action, plus the RM action, as median
 //! and interquartile range over runs, beside the paper's numbers (task A only), with the hardware
-//! and thread count the runs had. Written as Markdown, LaTeX (booktabs), CSV and an image.
+//! and thread count the runs had, and each row's train time as a multiple of tangent's (ours and the
+//! paper's: seconds on other hardware do not compare, their ratios do). Written as Markdown, LaTeX
+//! (booktabs), CSV and an image.
 
 use std::collections::BTreeSet;
 use std::fmt::Write;
@@ -108,13 +110,31 @@ impl TimeTable {
              RM action with every state representation run.\n\n",
         );
         let _ = writeln!(md, "{}\n", self.setting);
-        md.push_str("| representation | runs | train median (s) | train IQR (s) | train, paper (s) | rollout median (s) | rollout IQR (s) | rollout, paper (s) |\n");
-        md.push_str("|---|---:|---:|---:|---:|---:|---:|---:|\n");
+        // Seconds on other hardware do not compare; each row's train time as a multiple of tangent's does.
+        let tangent = self.rows.iter().find(|r| r.repr == "tangent");
+        md.push_str("| representation | runs | train median (s) | train IQR (s) | train, paper (s) | rollout median (s) | rollout IQR (s) | rollout, paper (s) | train / tangent's | paper: train / tangent's |\n");
+        md.push_str("|---|---:|---:|---:|---:|---:|---:|---:|---:|---:|\n");
         for row in &self.rows {
-            let cells = self.cells(row, "–");
+            let mut cells = self.cells(row, "–");
+            let (ours, paper) = self.train_ratios(row, tangent);
+            cells.push(ours.map_or("–".into(), |r| format!("{r:.2}")));
+            cells.push(paper.map_or("–".into(), |r| format!("{r:.2}")));
             let _ = writeln!(md, "| {} | {} |", label(row.repr), cells.join(" | "));
         }
         md
+    }
+
+    /// A row's median train time over tangent's, and the paper's same ratio (None where either is missing).
+    fn train_ratios(&self, row: &TimeRow, tangent: Option<&TimeRow>) -> (Option<f64>, Option<f64>) {
+        let ours = match (row.train, tangent.and_then(|t| t.train)) {
+            (Some(r), Some(t)) if t.median > 0.0 => Some(r.median / t.median),
+            _ => None,
+        };
+        let paper = match (row.paper, tangent.and_then(|t| t.paper)) {
+            (Some(r), Some(t)) if t.0 > 0.0 => Some(r.0 / t.0),
+            _ => None,
+        };
+        (ours, paper)
     }
 
     /// runs, then median, IQR and paper value for train and for rollout, formatted.
@@ -156,12 +176,16 @@ impl TimeTable {
     }
 
     pub fn csv(&self) -> String {
-        let mut csv = String::from("task,repr,runs,train_median,train_q1,train_q3,train_paper,rollout_median,rollout_q1,rollout_q3,rollout_paper\n");
+        let mut csv = String::from(
+            "task,repr,runs,train_median,train_q1,train_q3,train_paper,rollout_median,rollout_q1,rollout_q3,rollout_paper,train_ratio_to_tangent,train_paper_ratio_to_tangent\n",
+        );
         let opt = |v: Option<f64>| v.map_or(String::new(), |v| v.to_string());
+        let tangent = self.rows.iter().find(|r| r.repr == "tangent");
         for r in &self.rows {
+            let (ours, paper) = self.train_ratios(r, tangent);
             let _ = writeln!(
                 csv,
-                "{},{},{},{},{},{},{},{},{},{},{}",
+                "{},{},{},{},{},{},{},{},{},{},{},{},{}",
                 self.task,
                 r.repr,
                 r.runs,
@@ -173,6 +197,8 @@ impl TimeTable {
                 opt(r.rollout.map(|s| s.q1)),
                 opt(r.rollout.map(|s| s.q3)),
                 opt(r.paper.map(|p| p.1)),
+                opt(ours),
+                opt(paper),
             );
         }
         csv
