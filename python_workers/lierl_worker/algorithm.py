@@ -35,6 +35,7 @@ import time
 import numpy as np
 import torch as th
 from stable_baselines3 import DDPG, TD3, HerReplayBuffer
+from stable_baselines3.common.logger import Logger
 from stable_baselines3.her.goal_selection_strategy import GoalSelectionStrategy
 from stable_baselines3.common.utils import polyak_update
 from torch.nn import functional as F
@@ -168,6 +169,13 @@ class PaperUpdates:
         self.warmup_actions = warmup_actions
         self.train_seconds = 0.0
         self.collect_seconds = 0.0
+
+    def _setup_learn(self, *args, **kwargs):
+        # lierl writes its own metrics; SB3's default logger would leave an empty /tmp/SB3-<date> folder
+        # behind every training run that was not given one.
+        if not self._custom_logger:
+            self.set_logger(Logger(folder=None, output_formats=[]))
+        return super()._setup_learn(*args, **kwargs)
 
     def configure_expert(self, expert, fraction: float) -> None:
         self.expert, self.expert_fraction = expert, fraction

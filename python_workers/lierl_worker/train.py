@@ -184,8 +184,6 @@ def _fused_adam(alg) -> bool:
 def build_model(job: Job, env):
     """The job's DDPG/TD3 + HER model on `env`, configured as the job says (exploration, update knobs,
     task C's expert); untrained. `run` trains it; the worker benchmark times its updates."""
-    from stable_baselines3.common.logger import Logger
-
     from lierl_worker.algorithm import ALGORITHM_CLASSES, PaperHerReplayBuffer
     from lierl_worker.heads import HeadPolicy
 
@@ -219,7 +217,6 @@ def build_model(job: Job, env):
         device=alg.device,
         verbose=0,
     )
-    model.set_logger(Logger(folder=None, output_formats=[]))  # no empty log folders under /tmp
     model.configure_paper(
         sigma=alg.noise_sigma, uniform_prob=alg.noise_uniform_prob, seed=job.seed,
         td_target_clamp=alg.td_target_clamp, grad_clip_norm=alg.grad_clip_norm,

@@ -226,3 +226,12 @@ def test_the_current_future_window_draws_the_achieved_goals_before_steps_t_to_th
     assert (chosen >= current).all() and (chosen <= length - 1).all()
     expected = buffer.observations["achieved_goal"][(chosen + start) % buffer.buffer_size, envs]
     assert got.dtype == expected.dtype and np.array_equal(got, expected)
+
+
+def test_training_leaves_no_sb3_log_folder_in_the_temp_directory(tmp_path, monkeypatch):
+    # SB3's default logger makes an empty /tmp/SB3-<date> folder per run; lierl writes its own metrics.
+    import tempfile
+
+    monkeypatch.setattr(tempfile, "tempdir", str(tmp_path))
+    small_model()
+    assert sorted(p.name for p in tmp_path.iterdir()) == []
