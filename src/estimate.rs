@@ -372,7 +372,7 @@ pub mod calibrate {
         let mut short = grid.clone();
         short.results = dir.clone();
         let options = backend::Options { cores_per_worker: cores, workers: Some(1), ..Default::default() };
-        eprintln!("calibrating: {} short run(s), one per kind of job (task, action, algorithm, precision, batch)…", jobs.len());
+        crate::errln!("calibrating: {} short run(s), one per kind of job (task, action, algorithm, precision, batch)…", jobs.len());
         let launch = Launch { command: backend::worker_command(grid, None), provenance: crate::store::Provenance::here() };
         let start = std::time::Instant::now();
         let outcomes = backend::follow_to_end(&mut Local::new(&options), &short, Vec::new(), jobs.clone(), &launch).await;
@@ -390,7 +390,7 @@ pub mod calibrate {
         };
         for outcome in outcomes.iter().filter(|o| o.failure.is_some()) {
             let f = outcome.failure.as_ref().expect("failed");
-            eprintln!("calibration run {} failed: {}\n{}", outcome.job.key(), f.exit, f.stderr_tail);
+            crate::errln!("calibration run {} failed: {}\n{}", outcome.job.key(), f.exit, f.stderr_tail);
         }
         let rates = rates(&jobs, &dir);
         let _ = std::fs::remove_dir_all(&dir);

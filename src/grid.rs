@@ -486,6 +486,13 @@ impl Grid {
             let mut algorithm: Algorithm = layered("algorithm", &algorithm, &[&file.algorithm, &task.algorithm]).map_err(at)?;
             let env: Env = layered("env", &env, &[&file.env, &task.env]).map_err(at)?;
             let eval: Eval = layered("eval", &eval, &[&file.eval, &task.eval]).map_err(at)?;
+            let buffer_given = file.algorithm.contains_key("buffer_size") || task.algorithm.contains_key("buffer_size");
+            if !buffer_given && crate::schema::check_one("algorithm.buffer_size", &crate::schema::Value::Integer(total_steps)).is_err() {
+                return Err(at(format!(
+                    "total_steps = {total_steps}: the replay buffer holds the whole run unless algorithm.buffer_size is set, \
+                     and that many transitions is above the buffer's limit; lower total_steps or set algorithm.buffer_size"
+                )));
+            }
             if !file.algorithm.contains_key("learning_starts") && !task.algorithm.contains_key("learning_starts") {
                 algorithm.learning_starts = default_learning_starts(&algorithm, &env);
             }
@@ -583,6 +590,29 @@ impl Grid {
     /// Keep only the jobs of the selected seeds (`--seeds`); the others stay as they are on disk. An
     /// error names the grid's seeds when the selection matches none of its jobs. Returns how many jobs
     /// are kept.
+    /// Tasks whose jobs end before their first training call (the agent is never trained: a
+    /// `total_steps` typo, or an evaluation-only run on purpose), one line each, for a warning.
+    pub fn untrained(&self) -> Vec<String> {
+        let mut lines = std::collections::BTreeSet::new();
+        for job in &self.jobs {
+            let a = &job.algorithm;
+            // SB3 trains once num_timesteps > learning_starts, at the end of a train_freq interval.
+            let first_training = (a.learning_starts / a.train_freq.max(1) + 1).saturating_mul(a.train_freq);
+            if job.total_steps < first_training || a.gradient_steps == 0 {
+                lines.insert(if a.gradient_steps == 0 {
+                    format!("task {}: algorithm.gradient_steps = 0, so its agents are never trained", job.task)
+                } else {
+                    format!(
+                        "task {}: total_steps = {} ends before the first training call (after {first_training} env steps: \
+                         algorithm.train_freq = {}, learning_starts = {}), so its agents are never trained",
+                        job.task, job.total_steps, a.train_freq, a.learning_starts
+                    )
+                });
+            }
+        }
+        lines.into_iter().collect()
+    }
+
     pub fn select_seeds(&mut self, seeds: &SeedSelection) -> Result<usize, String> {
         let had: std::collections::BTreeSet<u64> = self.jobs.iter().map(|j| j.seed).collect();
         self.jobs.retain(|j| seeds.0.contains(&j.seed));
@@ -610,6 +640,9 @@ impl std::str::FromStr for SeedSelection {
         let number = |t: &str| t.trim().parse::<u64>().map_err(|_| format!("{t:?} is not a seed: give {hint}"));
         let mut seeds = std::collections::BTreeSet::new();
         for part in text.split(',') {
+            if part.trim_start().starts_with('-') {
+                return Err(format!("{part:?}: seeds are whole numbers from 0 (a range is written 0-2): give {hint}"));
+            }
             match part.split_once('-') {
                 Some((a, b)) => {
                     let (a, b) = (number(a)?, number(b)?);

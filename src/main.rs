@@ -225,12 +225,15 @@ fn load_selected(path: &Path, results: Option<PathBuf>, seeds: Option<&SeedSelec
     Ok(grid)
 }
 
+/// The jobs' states, read only (`plan`).
 fn classify(grid: &Grid) -> Result<Vec<(Job, JobState)>, BadInput> {
-    classify_or_set_aside(grid, false)
+    store::classify(&grid.jobs, &grid.results, false, false).map_err(|e| BadInput(e.into()))
 }
 
-fn classify_or_set_aside(grid: &Grid, set_aside: bool) -> Result<Vec<(Job, JobState)>, BadInput> {
-    store::classify(&grid.jobs, &grid.results, set_aside).map_err(|e| BadInput(e.into()))
+/// The jobs' states as `run` takes them, under its lock (restoring and setting aside, see
+/// `store::classify`).
+fn classify_to_run(grid: &Grid, set_aside: bool) -> Result<Vec<(Job, JobState)>, BadInput> {
+    store::classify(&grid.jobs, &grid.results, set_aside, true).map_err(|e| BadInput(e.into()))
 }
 
 
@@ -267,16 +270,16 @@ fn plan(args: PlanArgs) -> Result<ExitCode, BadInput> {
         let value = serde_json::json!({
             "sweep": grid.name, "results": grid.results, "done": done, "partial": partial, "new": new, "jobs": jobs,
         });
-        println!("{}", serde_json::to_string_pretty(&value).expect("serialises"));
+        lierl::outln!("{}", serde_json::to_string_pretty(&value).expect("serialises"));
         return Ok(ExitCode::SUCCESS);
     }
-    println!("{:<18} {:<10} {:<10} {:<10} {:>5} {:>10}  state", "job", "task", "state", "action", "seed", "steps");
+    lierl::outln!("{:<18} {:<10} {:<10} {:<10} {:>5} {:>10}  state", "job", "task", "state", "action", "seed", "steps");
     for (job, state) in &states {
         let state = state_name(state);
-        println!("{:<18} {:<10} {:<10} {:<10} {:>5} {:>10}  {state}", job.job_id, job.task, job.state_repr, job.action_repr, job.seed, job.total_steps);
+        lierl::outln!("{:<18} {:<10} {:<10} {:<10} {:>5} {:>10}  {state}", job.job_id, job.task, job.state_repr, job.action_repr, job.seed, job.total_steps);
     }
     let (done, partial, new) = counts(&states);
-    println!("sweep {}: {} jobs, {done} done, {partial} partial, {new} new; results in {}", grid.name, states.len(), grid.results.display());
+    lierl::outln!("sweep {}: {} jobs, {done} done, {partial} partial, {new} new; results in {}", grid.name, states.len(), grid.results.display());
     let finished = states.iter().filter(|(_, s)| matches!(s, JobState::Done)).map(|(j, _)| j);
     let rates = lierl::estimate::measured_rates(finished, &grid.results);
     let todo: Vec<&Job> = states.iter().filter(|(_, s)| !matches!(s, JobState::Done)).map(|(j, _)| j).collect();
@@ -284,19 +287,19 @@ fn plan(args: PlanArgs) -> Result<ExitCode, BadInput> {
     if !todo.is_empty() {
         let workers = local::core_slots(&local::available_cores(), args.cores_per_worker, args.workers).len();
         for line in lierl::estimate::describe(&todo, &rates, workers.min(todo.len())) {
-            println!("{line}");
+            lierl::outln!("{line}");
         }
         // Before a task has a measured rate (and beside it, to compare): the prior from other sweeps.
         if todo.iter().any(|j| !rates.contains_key(j.task.name())) || rates.values().all(|(_, n)| *n < 3) {
             let prior = prior();
             let threads = args.cores_per_worker as u64;
             for line in lierl::estimate::describe_prior(&todo, &prior, workers.min(todo.len()), threads) {
-                println!("{line}");
+                lierl::outln!("{line}");
             }
             let totals = (lierl::estimate::prior_total(&todo, &prior, threads), lierl::estimate::measured_total(&todo, &rates));
             if let (Some(p), Some(m)) = totals {
                 if m > 0.0 {
-                    println!("  the prior estimate is {:.2}× the one from this sweep's own finished jobs", p / m);
+                    lierl::outln!("  the prior estimate is {:.2}× the one from this sweep's own finished jobs", p / m);
                 }
             }
         }
@@ -307,7 +310,7 @@ fn plan(args: PlanArgs) -> Result<ExitCode, BadInput> {
             .block_on(lierl::estimate::calibrate::measure(&grid, &todo, args.cores_per_worker, workers.min(todo.len())))
             .map_err(BadInput)?;
         for line in lines {
-            println!("{line}");
+            lierl::outln!("{line}");
         }
     }
     // The prior (made without this sweep's jobs) against what this sweep's finished jobs took: how far
@@ -315,7 +318,7 @@ fn plan(args: PlanArgs) -> Result<ExitCode, BadInput> {
     let finished: Vec<&Job> = states.iter().filter(|(_, s)| matches!(s, JobState::Done)).map(|(j, _)| j).collect();
     if !finished.is_empty() {
         if let Some(line) = lierl::estimate::check_prior(&finished, &prior(), &grid.results) {
-            println!("{line}");
+            lierl::outln!("{line}");
         }
     }
     Ok(ExitCode::SUCCESS)
@@ -324,7 +327,7 @@ fn plan(args: PlanArgs) -> Result<ExitCode, BadInput> {
 fn status(args: StatusArgs) -> Result<ExitCode, BadInput> {
     let input = if let Some(results) = args.results {
         results
-    } else if args.input.extension().is_some_and(|e| e == "toml") {
+    } else if args.input.extension().is_some_and(|e| e.eq_ignore_ascii_case("toml")) {
         load_grid(&args.input, None)?.results
     } else {
         args.input
@@ -335,11 +338,11 @@ fn status(args: StatusArgs) -> Result<ExitCode, BadInput> {
         for (_, dir) in lierl::report::find_sweeps(&input).map_err(BadInput)? {
             for file in [store::SWEEP_FILE, "grid.toml"] {
                 if dir.join(file).is_file() {
-                    println!("{}", dir.join(file).display());
+                    lierl::outln!("{}", dir.join(file).display());
                 }
             }
             for job in store::finished_job_dirs(&dir).map_err(|e| BadInput(e.into()))? {
-                println!("{}", job.display());
+                lierl::outln!("{}", job.display());
             }
         }
         return Ok(ExitCode::SUCCESS);
@@ -349,10 +352,10 @@ fn status(args: StatusArgs) -> Result<ExitCode, BadInput> {
         sweeps.push(lierl::status::sweep_status(&name, &dir).map_err(|e| BadInput(e.into()))?);
     }
     if args.json {
-        println!("{}", serde_json::to_string_pretty(&sweeps).expect("serialises"));
+        lierl::outln!("{}", serde_json::to_string_pretty(&sweeps).expect("serialises"));
         return Ok(ExitCode::SUCCESS);
     }
-    print!("{}", lierl::status::describe(&sweeps));
+    lierl::out!("{}", lierl::status::describe(&sweeps));
     Ok(ExitCode::SUCCESS)
 }
 
@@ -368,6 +371,9 @@ async fn run(args: RunArgs) -> Result<ExitCode, BadInput> {
     let mut grids = Vec::new();
     for path in &args.grids {
         let grid = load_selected(path, args.results.clone(), args.seeds.as_ref())?;
+        if let Some(other) = grids.iter().find(|g: &&Grid| same_place(&g.path, &grid.path)) {
+            return Err(BadInput(anyhow::anyhow!("{} is given twice (as {} too): give each grid once", grid.path.display(), other.path.display())));
+        }
         if let Some(other) = grids.iter().find(|g: &&Grid| same_place(&g.results, &grid.results)) {
             return Err(BadInput(anyhow::anyhow!(
                 "{} and {} write to the same results directory {}: give each grid its own `results`",
@@ -376,12 +382,26 @@ async fn run(args: RunArgs) -> Result<ExitCode, BadInput> {
                 grid.results.display()
             )));
         }
+        store::check_results_dir(&grid.results, &grid.name).map_err(|e| BadInput(anyhow::anyhow!(e)))?;
         let name = args.backend.or(grid.backend.name).unwrap_or(backend::Kind::Local);
         if args.wait && backend::create(name, &Default::default()).follows_by_default() {
             // Refused before anything is written (no results directory, no lock file).
             return Err(BadInput(anyhow::anyhow!("--wait is for --backend slurm (the {name} backend always waits)")));
         }
+        for line in grid.untrained() {
+            lierl::errln!("lierl: warning: {}: {line}", grid.path.display());
+        }
+        if name == backend::Kind::Local {
+            backend::check_program(&backend::worker_command(&grid, args.python.clone())).map_err(|e| BadInput(anyhow::anyhow!(e)))?;
+        }
         grids.push(grid);
+    }
+    let available = local::available_cores().len();
+    if args.cores_per_worker > available {
+        lierl::errln!(
+            "lierl: warning: --cores-per-worker {} is more than the {available} core(s) this process may use; each worker gets all {available}",
+            args.cores_per_worker
+        );
     }
     // Held until this function returns; a second `lierl run` on the same results is refused.
     let mut locks = Vec::new();
@@ -390,7 +410,7 @@ async fn run(args: RunArgs) -> Result<ExitCode, BadInput> {
     }
     let mut queue = Vec::new();
     for grid in grids {
-        let states = classify_or_set_aside(&grid, args.set_aside_changed)?;
+        let states = classify_to_run(&grid, args.set_aside_changed)?;
         queue.push((grid, states));
     }
     let options = backend::Options {
@@ -406,7 +426,7 @@ async fn run(args: RunArgs) -> Result<ExitCode, BadInput> {
         let todo: Vec<Job> = states.into_iter().filter(|(_, s)| !matches!(s, JobState::Done)).map(|(j, _)| j).collect();
         let place = if count > 1 { format!(" (grid {} of {count})", k + 1) } else { String::new() };
         let selected = args.seeds.as_ref().map_or(String::new(), |s| format!(" of seeds {s}"));
-        eprintln!(
+        lierl::errln!(
             "sweep {}{place}: {} jobs{selected}, {done} done, {partial} partial, {new} new; results in {}",
             grid.name,
             grid.jobs.len(),
@@ -416,7 +436,7 @@ async fn run(args: RunArgs) -> Result<ExitCode, BadInput> {
         let mut backend = backend::create(name, &options);
         let provenance = store::Provenance::here();
         if let Some(problem) = &provenance.code_mismatch {
-            eprintln!("lierl: warning: {problem} (recorded in each job's provenance.json)");
+            lierl::errln!("lierl: warning: {problem} (recorded in each job's provenance.json)");
         }
         store::write_sweep(&grid.results, &grid.name, &grid.path, &grid.source, &provenance).map_err(|e| BadInput(e.into()))?;
         let launch = Launch { command: backend::worker_command(&grid, args.python.clone()), provenance };
@@ -426,7 +446,7 @@ async fn run(args: RunArgs) -> Result<ExitCode, BadInput> {
                 failed = true;
                 if args.fail_fast {
                     if k + 1 < count {
-                        eprintln!("--fail-fast: the queue's {} later grid(s) are not started", count - k - 1);
+                        lierl::errln!("--fail-fast: the queue's {} later grid(s) are not started", count - k - 1);
                     }
                     break;
                 }
@@ -442,7 +462,7 @@ async fn run(args: RunArgs) -> Result<ExitCode, BadInput> {
 fn report(args: ReportArgs) -> Result<ExitCode, BadInput> {
     let input = if let Some(results) = args.results {
         results
-    } else if args.input.extension().is_some_and(|e| e == "toml") {
+    } else if args.input.extension().is_some_and(|e| e.eq_ignore_ascii_case("toml")) {
         load_grid(&args.input, None)?.results
     } else {
         args.input
@@ -461,10 +481,10 @@ fn report(args: ReportArgs) -> Result<ExitCode, BadInput> {
         let comparison = lierl::report::compare::compare((&a.0, &a.1), (&b.0, &b.1), &options.bootstrap).map_err(BadInput)?;
         let files = comparison.write(&args.out.join(comparison.stem())).map_err(BadInput)?;
         for path in &files {
-            println!("{}", path.display());
+            lierl::outln!("{}", path.display());
         }
         for (task, row) in &comparison.pooled {
-            eprintln!("task {task}, {} against {}: {}", comparison.b, comparison.a, lierl::report::compare::verdict(row, &comparison.b));
+            lierl::errln!("task {task}, {} against {}: {}", comparison.b, comparison.a, lierl::report::compare::verdict(row, &comparison.b));
         }
         return Ok(ExitCode::SUCCESS);
     }
@@ -472,33 +492,36 @@ fn report(args: ReportArgs) -> Result<ExitCode, BadInput> {
     let mut files = 0;
     for sweep in &sweeps {
         for path in &sweep.files {
-            println!("{}", path.display());
+            lierl::outln!("{}", path.display());
         }
         files += sweep.files.len();
-        eprintln!("{}: {}", sweep.name, sweep.scan.describe());
+        lierl::errln!("{}: {}", sweep.name, sweep.scan.describe());
         for note in &sweep.notes {
-            eprintln!("{}: {note}", sweep.name);
+            lierl::errln!("{}: {note}", sweep.name);
         }
         for line in &sweep.headline {
-            eprintln!("{}: {line}", sweep.name);
+            lierl::errln!("{}: {line}", sweep.name);
         }
     }
-    eprintln!("wrote {files} file(s) under {}", args.out.display());
+    lierl::errln!("wrote {files} file(s) under {}", args.out.display());
     Ok(ExitCode::SUCCESS)
 }
 
 fn cancel(args: CancelArgs) -> Result<ExitCode, BadInput> {
     let results = match (args.results, args.input) {
         (Some(results), _) => results,
-        (None, Some(input)) if input.extension().is_some_and(|e| e == "toml") => load_grid(&input, None)?.results,
+        (None, Some(input)) if input.extension().is_some_and(|e| e.eq_ignore_ascii_case("toml")) => load_grid(&input, None)?.results,
         (None, Some(input)) => input,
         (None, None) => return Err(BadInput(anyhow::anyhow!("give the grid file or the sweep's results directory (or --results DIR)"))),
     };
+    if !results.is_dir() {
+        return Err(BadInput(anyhow::anyhow!("{} is not a results directory: give the grid file or the sweep's results directory", results.display())));
+    }
     let name = backend::of_results(&results);
     let cancelled = backend::create(name, &Default::default()).cancel(&results).map_err(BadInput)?;
     match cancelled {
-        None => eprintln!("nothing to cancel: none of the sweep's {name} jobs is queued or running"),
-        Some(what) => eprintln!("cancelled {what}; `lierl run` hands the unfinished jobs over again (checkpoints are kept)"),
+        None => lierl::errln!("nothing to cancel: none of the sweep's {name} jobs is queued or running"),
+        Some(what) => lierl::errln!("cancelled {what}; `lierl run` hands the unfinished jobs over again (checkpoints are kept)"),
     }
     Ok(ExitCode::SUCCESS)
 }
@@ -518,7 +541,7 @@ fn main() -> ExitCode {
         Command::Run(args) => runtime().and_then(|rt| rt.block_on(run(args))),
         Command::Plan(args) => plan(args),
         Command::Schema { markdown } => {
-            print!("{}", if markdown { lierl::schema::markdown() } else { lierl::schema::json() });
+            lierl::out!("{}", if markdown { lierl::schema::markdown() } else { lierl::schema::json() });
             Ok(ExitCode::SUCCESS)
         }
         Command::Report(args) => report(args),
@@ -527,7 +550,7 @@ fn main() -> ExitCode {
     match result {
         Ok(code) => code,
         Err(BadInput(e)) => {
-            eprintln!("error: {e:#}");
+            lierl::errln!("error: {e:#}");
             ExitCode::from(2)
         }
     }

@@ -20,6 +20,8 @@ pub enum State {
     Failed,
     /// Started and not finished, with no worker running it now: `lierl run` resumes it.
     Interrupted,
+    /// Its files break the finished rule (`store::finished`): `problem` says how.
+    Damaged,
 }
 
 #[derive(Debug, Clone, Serialize)]
@@ -30,6 +32,9 @@ pub struct JobStatus {
     pub state: State,
     #[serde(skip_serializing_if = "Option::is_none")]
     pub failure: Option<Failure>,
+    /// What is wrong with a damaged job's files.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub problem: Option<String>,
     #[serde(skip_serializing_if = "Option::is_none")]
     pub running: Option<store::Running>,
     /// The Slurm array task running or holding this job, while it is in Slurm's queue.
@@ -50,6 +55,7 @@ pub struct SweepStatus {
     pub failed: usize,
     pub interrupted: usize,
     pub pending: usize,
+    pub damaged: usize,
     /// What the Slurm part of the status rests on, or why it is missing.
     #[serde(skip_serializing_if = "Option::is_none")]
     pub slurm_note: Option<String>,
@@ -75,32 +81,51 @@ pub fn sweep_status(name: &str, results: &Path) -> std::io::Result<SweepStatus> 
     };
     let mut jobs = Vec::new();
     for dir in job_dirs(results)? {
-        let Ok(text) = std::fs::read_to_string(dir.join(store::JOB_FILE)) else { continue };
-        let Ok(job) = serde_json::from_str::<crate::job::JobHeader>(&text) else { continue };
-        let done = store::finished(&dir) == store::Finished::Done(job.job_id.clone());
+        // The job file names the job; one that cannot be read leaves the directory's own name and
+        // the finished rule's verdict on it (every job directory is listed: none goes missing).
+        let text = std::fs::read_to_string(dir.join(store::JOB_FILE));
+        let header = text.as_ref().ok().and_then(|t| serde_json::from_str::<crate::job::JobHeader>(t).ok());
+        let verdict = store::finished(&dir);
+        let problem = match (&verdict, &header, &text) {
+            (store::Finished::Damaged(problem), _, _) => Some(problem.clone()),
+            (_, None, Err(e)) => Some(format!("{} cannot be read: {e}", store::JOB_FILE)),
+            (_, None, Ok(_)) => Some(format!("{} is not a valid job file", store::JOB_FILE)),
+            _ => None,
+        };
+        let (job_id, key) = match &header {
+            Some(h) => (h.job_id.clone(), h.key()),
+            None => (
+                std::fs::read_to_string(dir.join(store::DONE_FILE)).map(|t| t.trim().to_string()).unwrap_or_else(|_| "?".into()),
+                dir.strip_prefix(results).unwrap_or(&dir).display().to_string(),
+            ),
+        };
+        let done = problem.is_none() && verdict == store::Finished::Done(job_id.clone());
         let running = store::read_running(&dir);
         let failure: Option<Failure> =
             std::fs::read_to_string(dir.join(store::FAILED_FILE)).ok().and_then(|t| serde_json::from_str(&t).ok());
-        let slurm = queue.get(&job.job_id).filter(|_| !done).cloned();
+        let slurm = queue.get(&job_id).filter(|_| !done).cloned();
         let state = if done {
             State::Done
         } else if let Some(task) = &slurm {
             if task.state == "RUNNING" || task.state == "COMPLETING" { State::Running } else { State::Pending }
         } else if running.is_some() && locked_by.is_some() {
             State::Running
+        } else if problem.is_some() {
+            State::Damaged
         } else if failure.is_some() {
             State::Failed
         } else {
             State::Interrupted
         };
         jobs.push(JobStatus {
-            job_id: job.job_id.clone(),
-            key: job.key(),
+            job_id: job_id.clone(),
+            key,
             dir: dir.clone(),
             state,
             failure: failure.filter(|_| !done),
+            problem: problem.filter(|_| !done),
             running: running.filter(|_| !done && slurm.is_none()),
-            slurm_end: ended.get(&job.job_id).filter(|_| !done && slurm.is_none()).cloned(),
+            slurm_end: ended.get(&job_id).filter(|_| !done && slurm.is_none()).cloned(),
             slurm,
         });
     }
@@ -114,6 +139,7 @@ pub fn sweep_status(name: &str, results: &Path) -> std::io::Result<SweepStatus> 
         failed: count(State::Failed),
         interrupted: count(State::Interrupted),
         pending: count(State::Pending),
+        damaged: count(State::Damaged),
         slurm_note,
         jobs,
     })
@@ -129,8 +155,9 @@ pub fn describe(sweeps: &[SweepStatus]) -> String {
             None => String::new(),
         };
         let pending = if sweep.pending > 0 { format!(", {} pending", sweep.pending) } else { String::new() };
-        writeln!(out, 
-            "sweep {} in {}: {} done, {} running{pending}, {} failed, {} interrupted{running}",
+        let damaged = if sweep.damaged > 0 { format!(", {} damaged", sweep.damaged) } else { String::new() };
+        writeln!(out,
+            "sweep {} in {}: {} done, {} running{pending}, {} failed, {} interrupted{damaged}{running}",
             sweep.name, sweep.results.display(), sweep.done, sweep.running, sweep.failed, sweep.interrupted
         )
         .unwrap();
@@ -159,6 +186,10 @@ pub fn describe(sweeps: &[SweepStatus]) -> String {
                     Some(end) => writeln!(out, "  interrupted  {} [{}]: its Slurm task ended {end}; `lierl run` resubmits it", job.key, job.job_id).unwrap(),
                     None => writeln!(out, "  interrupted  {} [{}]", job.key, job.job_id).unwrap(),
                 },
+                State::Damaged => {
+                    let problem = job.problem.as_deref().unwrap_or("");
+                    writeln!(out, "  damaged      {} [{}]: {problem} (`lierl run` of its grid redoes it, or says why it cannot)", job.key, job.job_id).unwrap();
+                }
                 State::Done => {}
             }
         }

@@ -122,12 +122,18 @@ pub fn write_atomic(path: &Path, contents: &[u8]) -> Result<(), StoreError> {
 /// The state of every job; a job directory holding other settings (or a damaged job file) is an
 /// error, or with `set_aside` is moved under the results' `replaced/` folder (nothing is deleted)
 /// and run anew. An error `set_aside` cannot help with (an unreadable file) says what would.
-pub fn classify(jobs: &[Job], results: &Path, set_aside: bool) -> Result<Vec<(Job, JobState)>, StoreError> {
+///
+/// With `run` (what `lierl run` does, under its lock; `plan` only reads): a finished job whose
+/// `job.json` was deleted gets it back from the grid (its DONE and metrics name the job id, the hash
+/// of the grid's settings), and a job with no directory whose finished result was set aside under
+/// `replaced/` (the grid switched back to settings it ran before) is moved back instead of run again.
+pub fn classify(jobs: &[Job], results: &Path, set_aside: bool, run: bool) -> Result<Vec<(Job, JobState)>, StoreError> {
     let mut states = Vec::new();
     let mut movable = Vec::new();
     let mut stuck = Vec::new();
     for job in jobs {
-        match state_of(job, results) {
+        match state_of(job, results, run) {
+            Ok(JobState::New) if run => states.push((job.clone(), bring_back(job, results)?)),
             Ok(state) => states.push((job.clone(), state)),
             Err(e @ (StoreError::Conflict { .. } | StoreError::Corrupt { .. })) if set_aside => {
                 let dir = job.dir(results);
@@ -135,12 +141,15 @@ pub fn classify(jobs: &[Job], results: &Path, set_aside: bool) -> Result<Vec<(Jo
                     StoreError::Conflict { found, .. } => found.clone(),
                     _ => format!("damaged-{}-{}", job.job_id, now().replace(':', "")),
                 };
-                let target = results.join("replaced").join(&name);
+                let target = free_name(&results.join("replaced").join(&name));
                 let parent = target.parent().expect("has a parent");
                 fs::create_dir_all(parent).map_err(io_err(parent))?;
-                fs::rename(&dir, &target).map_err(io_err(&dir))?;
-                eprintln!("set aside {} ({e}) as {}", dir.display(), target.display());
-                states.push((job.clone(), JobState::New));
+                fs::rename(&dir, &target).map_err(|error| StoreError::Io {
+                    path: dir.clone(),
+                    error: io::Error::new(error.kind(), format!("setting it aside as {}: {error}", target.display())),
+                })?;
+                crate::errln!("set aside {} ({e}) as {}", dir.display(), target.display());
+                states.push((job.clone(), bring_back(job, results)?));
             }
             Err(e @ (StoreError::Conflict { .. } | StoreError::Corrupt { .. })) => movable.push(e.to_string()),
             Err(e) => stuck.push(e.to_string()),
@@ -166,12 +175,39 @@ pub fn classify(jobs: &[Job], results: &Path, set_aside: bool) -> Result<Vec<(Jo
 }
 
 
-pub fn state_of(job: &Job, results: &Path) -> Result<JobState, StoreError> {
+/// `path`, or `path-2`, `path-3`, … where an earlier set-aside copy already took the name.
+fn free_name(path: &Path) -> PathBuf {
+    let mut candidate = path.to_owned();
+    let mut k = 2;
+    while candidate.symlink_metadata().is_ok() {
+        candidate = path.with_file_name(format!("{}-{k}", path.file_name().unwrap_or_default().to_string_lossy()));
+        k += 1;
+    }
+    candidate
+}
+
+/// A new job's state after looking under `replaced/` for its finished result: moved back (Done), or New.
+fn bring_back(job: &Job, results: &Path) -> Result<JobState, StoreError> {
+    let kept = results.join("replaced").join(&job.job_id);
+    let dir = job.dir(results);
+    if dir.symlink_metadata().is_ok() || finished(&kept) != Finished::Done(job.job_id.clone()) {
+        return Ok(JobState::New);
+    }
+    let parent = dir.parent().expect("a job directory has a parent");
+    fs::create_dir_all(parent).map_err(io_err(parent))?;
+    fs::rename(&kept, &dir).map_err(io_err(&kept))?;
+    crate::errln!("moved {} back to {}: the grid's settings are those it finished with", kept.display(), dir.display());
+    Ok(JobState::Done)
+}
+
+/// The state of `job` in `results`; with `restore`, a finished job's deleted `job.json` is written
+/// back from the grid (see [`classify`]).
+pub fn state_of(job: &Job, results: &Path, restore: bool) -> Result<JobState, StoreError> {
     let dir = job.dir(results);
     let job_file = dir.join(JOB_FILE);
     let text = match fs::read_to_string(&job_file) {
         Ok(text) => text,
-        Err(e) if e.kind() == io::ErrorKind::NotFound => return Ok(JobState::New),
+        Err(e) if e.kind() == io::ErrorKind::NotFound => return without_job_file(job, &dir, restore),
         Err(e) => return Err(StoreError::Io { path: job_file, error: e }),
     };
     let on_disk: serde_json::Value = serde_json::from_str(&text)
@@ -218,6 +254,28 @@ pub fn state_of(job: &Job, results: &Path) -> Result<JobState, StoreError> {
     Ok(JobState::Partial { failure })
 }
 
+/// A job directory without its `job.json`: nothing there (New); a finished result of this very job
+/// (DONE and metrics of its id: Done, the job file written back with `restore`); or files lierl
+/// cannot attribute to settings, which are not overwritten (Corrupt: `--set-aside-changed` moves them).
+fn without_job_file(job: &Job, dir: &Path, restore: bool) -> Result<JobState, StoreError> {
+    let held: Vec<&str> = std::iter::once(DONE_FILE).chain(RESULT_FILES).filter(|f| dir.join(f).exists()).collect();
+    if held.is_empty() {
+        return Ok(JobState::New);
+    }
+    let done = fs::read_to_string(dir.join(DONE_FILE)).map(|t| t.trim() == job.job_id).unwrap_or(false);
+    if done && metrics_problem(dir, &job.job_id).is_none() {
+        if restore {
+            write_atomic(&dir.join(JOB_FILE), job_text(job).as_bytes())?;
+            crate::errln!("restored {} of a finished job from the grid (its DONE and metrics are of job {})", dir.join(JOB_FILE).display(), job.job_id);
+        }
+        return Ok(JobState::Done);
+    }
+    Err(StoreError::Corrupt {
+        path: dir.join(JOB_FILE),
+        message: format!("it is missing, and the directory holds {} of no job lierl can name; nothing was overwritten", held.join(", ")),
+    })
+}
+
 /// Whether a job directory holds a finished result: the one rule that `run`, `plan`, `status` and
 /// `report` all apply.
 #[derive(Debug, Clone, PartialEq)]
@@ -230,21 +288,46 @@ pub enum Finished {
     Damaged(String),
 }
 
-/// The columns of the metrics files that must read as numbers (the report types them so).
+/// The columns of the metrics files that must read as finite numbers (the report types them so).
 const NUMERIC: [&str; 8] = ["env_steps", "success_rate", "mean_reward", "mean_final_angle", "final_success_rate", "final_mean_reward", "train_seconds", "total_steps"];
+/// The columns that are fractions of episodes, so in [0, 1].
+const RATES: [&str; 2] = ["success_rate", "final_success_rate"];
 
-/// Apply the finished rule to `dir`: `DONE` holding the id of `job.json` (where there is one), and
-/// every metrics file present, readable and of this job: result.json valid JSON of this job id;
-/// eval.csv and summary.csv with a job_id column, at least one data row, every row of this job id,
-/// as many fields as the header and numbers where numbers belong.
+/// Apply the finished rule to `dir`: `DONE` holding the id of `job.json`, the job file sound (valid
+/// JSON; of this lierl's job schema, its settings hashing to its id: a hand-edited file does not
+/// stand as the result of settings that did not run), and every metrics file present, readable and of this job: result.json valid JSON of
+/// this job id; eval.csv and summary.csv with a job_id column, at least one data row, every row of
+/// this job id, as many fields as the header, finite numbers where numbers belong (success rates in
+/// [0, 1]); and the two agreeing: as many evaluations as summary.csv counts, in increasing env steps,
+/// the last at its total steps and with its final numbers (a truncated eval.csv is not a result).
 pub fn finished(dir: &Path) -> Finished {
     let Ok(done) = fs::read_to_string(dir.join(DONE_FILE)) else { return Finished::No };
     let id = done.trim().to_string();
-    if let Ok(text) = fs::read_to_string(dir.join(JOB_FILE)) {
-        let named = serde_json::from_str::<serde_json::Value>(&text).ok().and_then(|v| v.get("job_id")?.as_str().map(str::to_string));
-        if named.as_deref() != Some(id.as_str()) {
-            return Finished::No; // a marker left by other settings: this job has not run
+    let text = match fs::read_to_string(dir.join(JOB_FILE)) {
+        Ok(text) => text,
+        Err(e) if e.kind() == io::ErrorKind::NotFound => {
+            return Finished::Damaged(format!("{JOB_FILE} is missing (`lierl run` of its grid restores it)"))
         }
+        Err(e) => return Finished::Damaged(format!("{JOB_FILE} cannot be read: {e}")),
+    };
+    let Ok(value) = serde_json::from_str::<serde_json::Value>(&text) else {
+        return Finished::Damaged(format!("{JOB_FILE} is not valid JSON"));
+    };
+    if value.get("job_id").and_then(|v| v.as_str()) != Some(id.as_str()) {
+        return Finished::No; // a marker left by other settings: this job has not run
+    }
+    // A job file of another job schema was hashed by another lierl: taken as written.
+    let schema = value.get("schema_version").and_then(|v| v.as_u64());
+    match serde_json::from_value::<Job>(value).map_err(|e| e.to_string()) {
+        _ if schema != Some(crate::job::JOB_SCHEMA_VERSION) => {}
+        Err(e) => return Finished::Damaged(format!("{JOB_FILE} does not read as a job: {e}")),
+        Ok(job) if job.identity() != id => {
+            return Finished::Damaged(format!(
+                "{JOB_FILE}'s settings were changed after lierl wrote it (they hash to {}, not to its job_id {id})",
+                job.identity()
+            ))
+        }
+        Ok(_) => {}
     }
     match metrics_problem(dir, &id) {
         None => Finished::Done(id),
@@ -252,49 +335,102 @@ pub fn finished(dir: &Path) -> Finished {
     }
 }
 
+/// A metrics CSV file read for the finished rule: its header and rows.
+struct Table {
+    header: Vec<String>,
+    rows: Vec<Vec<String>>,
+}
+
+impl Table {
+    fn column(&self, name: &str) -> Option<usize> {
+        self.header.iter().position(|h| h == name)
+    }
+
+    /// The number in `row`'s column `name` (checked finite by `read_table`).
+    fn number(&self, row: usize, name: &str) -> Option<f64> {
+        self.rows.get(row)?.get(self.column(name)?)?.parse().ok()
+    }
+}
+
+fn read_table(dir: &Path, name: &str, id: &str) -> Result<Table, String> {
+    let text = match fs::read(dir.join(name)) {
+        Err(e) if e.kind() == io::ErrorKind::NotFound => return Err(format!("{name} is missing")),
+        Err(e) => return Err(format!("{name} cannot be read: {e}")),
+        Ok(bytes) if bytes.is_empty() => return Err(format!("{name} is empty")),
+        Ok(bytes) => String::from_utf8(bytes).map_err(|_| format!("{name} is not UTF-8 text"))?,
+    };
+    let mut lines = text.lines();
+    let header: Vec<String> = lines.next().unwrap_or_default().split(',').map(str::to_string).collect();
+    let id_column = header.iter().position(|h| h == "job_id").ok_or_else(|| format!("{name} has no job_id column"))?;
+    let numeric: Vec<usize> = header.iter().enumerate().filter(|(_, h)| NUMERIC.contains(&h.as_str())).map(|(i, _)| i).collect();
+    let mut rows = Vec::new();
+    for (k, line) in lines.enumerate() {
+        let fields: Vec<String> = line.split(',').map(str::to_string).collect();
+        let at = || format!("{name} line {}", k + 2);
+        if fields.len() != header.len() {
+            return Err(format!("{}: {} fields, the header has {}", at(), fields.len(), header.len()));
+        }
+        if fields[id_column] != id {
+            return Err(format!("{}: a row of job {}, not {id}", at(), fields[id_column]));
+        }
+        for &i in &numeric {
+            match fields[i].parse::<f64>() {
+                Ok(x) if x.is_finite() => {
+                    if RATES.contains(&header[i].as_str()) && !(0.0..=1.0).contains(&x) {
+                        return Err(format!("{}: {} = {x} is not a rate in [0, 1]", at(), header[i]));
+                    }
+                }
+                Ok(_) => return Err(format!("{}: {} = {:?} is not a finite number", at(), header[i], fields[i])),
+                Err(_) => return Err(format!("{}: {} = {:?} is not a number", at(), header[i], fields[i])),
+            }
+        }
+        rows.push(fields);
+    }
+    if rows.is_empty() {
+        return Err(format!("{name} has no data rows"));
+    }
+    Ok(Table { header, rows })
+}
+
 fn metrics_problem(dir: &Path, id: &str) -> Option<String> {
-    for name in RESULT_FILES {
-        let bytes = match fs::read(dir.join(name)) {
-            Err(e) if e.kind() == io::ErrorKind::NotFound => return Some(format!("{name} is missing")),
-            Err(e) => return Some(format!("{name} cannot be read: {e}")),
-            Ok(bytes) => bytes,
-        };
-        if bytes.is_empty() {
-            return Some(format!("{name} is empty"));
+    let tables = (read_table(dir, RESULT_FILES[0], id), read_table(dir, RESULT_FILES[1], id));
+    let (eval, summary) = match tables {
+        (Err(problem), _) | (_, Err(problem)) => return Some(problem),
+        (Ok(eval), Ok(summary)) => (eval, summary),
+    };
+    let result = RESULT_FILES[2];
+    match fs::read(dir.join(result)) {
+        Err(e) if e.kind() == io::ErrorKind::NotFound => return Some(format!("{result} is missing")),
+        Err(e) => return Some(format!("{result} cannot be read: {e}")),
+        Ok(bytes) => match serde_json::from_slice::<serde_json::Value>(&bytes) {
+            Err(_) => return Some(format!("{result} is not valid JSON")),
+            Ok(v) => match v.get("job_id").and_then(|j| j.as_str()) {
+                Some(other) if other != id => return Some(format!("{result} is of job {other}, not {id}")),
+                _ => {}
+            },
+        },
+    }
+    // eval.csv against summary.csv: the evaluations summary.csv counts, ending where the run ended.
+    let steps: Vec<f64> = (0..eval.rows.len()).filter_map(|r| eval.number(r, "env_steps")).collect();
+    if let Some(k) = steps.windows(2).position(|w| w[1] <= w[0]) {
+        return Some(format!("eval.csv line {}: env_steps {} does not follow {}", k + 3, steps[k + 1], steps[k]));
+    }
+    let last = eval.rows.len() - 1;
+    if let Some(count) = summary.number(0, "evaluations") {
+        if count != eval.rows.len() as f64 {
+            return Some(format!("eval.csv has {} evaluations, summary.csv counts {count} (a truncated eval.csv?)", eval.rows.len()));
         }
-        if name.ends_with(".json") {
-            match serde_json::from_slice::<serde_json::Value>(&bytes) {
-                Err(_) => return Some(format!("{name} is not valid JSON")),
-                Ok(v) => match v.get("job_id").and_then(|j| j.as_str()) {
-                    Some(other) if other != id => return Some(format!("{name} is of job {other}, not {id}")),
-                    _ => {}
-                },
-            }
-            continue;
+    }
+    if let (Some(total), Some(&end)) = (summary.number(0, "total_steps"), steps.last()) {
+        if end != total {
+            return Some(format!("eval.csv ends at {end} env steps, summary.csv's run at {total} (a truncated eval.csv?)"));
         }
-        let Ok(text) = std::str::from_utf8(&bytes) else { return Some(format!("{name} is not UTF-8 text")) };
-        let mut lines = text.lines();
-        let header: Vec<&str> = lines.next().unwrap_or_default().split(',').collect();
-        let Some(id_column) = header.iter().position(|h| *h == "job_id") else {
-            return Some(format!("{name} has no job_id column"));
-        };
-        let numeric: Vec<usize> = header.iter().enumerate().filter(|(_, h)| NUMERIC.contains(h)).map(|(i, _)| i).collect();
-        let mut rows = 0;
-        for (k, line) in lines.enumerate() {
-            let fields: Vec<&str> = line.split(',').collect();
-            if fields.len() != header.len() {
-                return Some(format!("{name} line {}: {} fields, the header has {}", k + 2, fields.len(), header.len()));
+    }
+    for (column, final_column) in [("success_rate", "final_success_rate"), ("mean_reward", "final_mean_reward")] {
+        if let (Some(x), Some(y)) = (eval.number(last, column), summary.number(0, final_column)) {
+            if x != y {
+                return Some(format!("eval.csv's last {column} is {x}, summary.csv's {final_column} {y}"));
             }
-            if fields[id_column] != id {
-                return Some(format!("{name} line {}: a row of job {}, not {id}", k + 2, fields[id_column]));
-            }
-            if let Some(&i) = numeric.iter().find(|&&i| fields[i].parse::<f64>().is_err()) {
-                return Some(format!("{name} line {}: {} = {:?} is not a number", k + 2, header[i], fields[i]));
-            }
-            rows += 1;
-        }
-        if rows == 0 {
-            return Some(format!("{name} has no data rows"));
         }
     }
     None
@@ -310,10 +446,14 @@ pub fn prepare(job: &Job, results: &Path) -> Result<PathBuf, StoreError> {
     }
     let path = dir.join(JOB_FILE);
     if !path.exists() {
-        let text = serde_json::to_string_pretty(job).expect("a job serialises") + "\n";
-        write_atomic(&path, text.as_bytes())?;
+        write_atomic(&path, job_text(job).as_bytes())?;
     }
     Ok(path)
+}
+
+/// A job file's text, as lierl writes it.
+fn job_text(job: &Job) -> String {
+    serde_json::to_string_pretty(job).expect("a job serialises") + "\n"
 }
 
 pub fn record_failure(job: &Job, results: &Path, failure: &Failure) -> Result<(), StoreError> {
@@ -515,6 +655,35 @@ pub fn load_sweep(dir: &Path) -> Result<Option<SweepRecord>, String> {
 
 /// A sweep's name is one path component of a safe character set: letters, digits, `.`, `_` and
 /// `-`, starting with a letter or digit, at most 128 characters (so never `..`, never a path).
+/// Whether `results` can be the results directory of sweep `name`: a directory or nothing yet (it is
+/// created), and not a folder of other sweeps (`lierl status DIR` would count their jobs in this
+/// sweep). The error names the fix.
+pub fn check_results_dir(results: &Path, name: &str) -> Result<(), String> {
+    if results.exists() && !results.is_dir() {
+        return Err(format!("the results directory {} is a file, not a directory: give the sweep another `results` (or --results DIR)", results.display()));
+    }
+    if results.join(SWEEP_FILE).is_file() {
+        return Ok(()); // the sweep's own directory (its name is checked when the record is written)
+    }
+    let mut others: Vec<String> = fs::read_dir(results)
+        .into_iter()
+        .flatten()
+        .flatten()
+        .filter(|e| e.path().join(SWEEP_FILE).is_file())
+        .map(|e| e.file_name().to_string_lossy().into_owned())
+        .collect();
+    if !others.is_empty() {
+        others.sort();
+        return Err(format!(
+            "{} is a folder of other sweeps' results ({}): a sweep's results directory is its own; use --results {}",
+            results.display(),
+            others.join(", "),
+            results.join(name).display()
+        ));
+    }
+    Ok(())
+}
+
 pub fn check_sweep_name(name: &str) -> Result<(), String> {
     let ok = !name.is_empty()
         && name.len() <= 128
@@ -534,12 +703,15 @@ pub fn check_sweep_name(name: &str) -> Result<(), String> {
 /// (set aside by `lierl run --set-aside-changed`), the workers' checkpoints, the Slurm backend's files.
 pub const NOT_JOBS: [&str; 3] = ["replaced", "checkpoint", "slurm"];
 
-/// Every job directory (one holding a job file or a DONE marker) under `root`, at any depth, sorted.
+/// Every job directory (one holding a job file or a DONE marker) under `root`, at any depth, sorted;
+/// where `root` is a sweep's directory, one inside it holding its own `sweep.json` (another sweep)
+/// is not entered.
 pub fn job_dirs(root: &Path) -> Result<Vec<PathBuf>, StoreError> {
     let mut seen = std::collections::HashSet::new();
     seen.insert(fs::canonicalize(root).unwrap_or_else(|_| root.to_owned()));
     let mut found = Vec::new();
     let mut stack = vec![root.to_owned()];
+    let in_a_sweep = root.join(SWEEP_FILE).is_file();
     while let Some(dir) = stack.pop() {
         let mut is_job = false;
         let entries = fs::read_dir(&dir).map_err(io_err(&dir))?;
@@ -554,7 +726,10 @@ pub fn job_dirs(root: &Path) -> Result<Vec<PathBuf>, StoreError> {
             };
             if is_dir {
                 let canonical = fs::canonicalize(&path).unwrap_or_else(|_| path.clone());
-                if !entry.file_name().to_str().is_some_and(|n| NOT_JOBS.contains(&n)) && seen.insert(canonical) {
+                // Another sweep's results directory inside this sweep's holds its jobs, not this
+                // sweep's (a folder of sweeps is walked into all of them).
+                let other_sweep = in_a_sweep && path.join(SWEEP_FILE).is_file();
+                if !entry.file_name().to_str().is_some_and(|n| NOT_JOBS.contains(&n)) && !other_sweep && seen.insert(canonical) {
                     stack.push(path);
                 }
             } else if entry.file_name() == JOB_FILE || entry.file_name() == DONE_FILE {
@@ -644,7 +819,12 @@ pub fn lock(results: &Path) -> Result<SweepLock, StoreError> {
         .create(true)
         .truncate(false)
         .open(&path)
-        .map_err(io_err(&path))?;
+        .map_err(|e| {
+            StoreError::Unrunnable(format!(
+                "cannot write the lock file {}: {e} (lierl writes every job's files under the results directory: make it writable, or give another --results)",
+                path.display()
+            ))
+        })?;
     // SAFETY: flock on a file descriptor we own.
     if unsafe { libc::flock(file.as_raw_fd(), libc::LOCK_EX | libc::LOCK_NB) } != 0 {
         let holder: Option<LockHolder> = fs::read_to_string(&path).ok().and_then(|t| serde_json::from_str(&t).ok());
@@ -680,6 +860,17 @@ pub fn is_locked(results: &Path) -> Option<LockHolder> {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn a_set_aside_copy_never_takes_the_name_of_an_earlier_one() {
+        let dir = tempfile::tempdir().unwrap();
+        let name = dir.path().join("replaced/abc");
+        assert_eq!(free_name(&name), name);
+        fs::create_dir_all(&name).unwrap();
+        assert_eq!(free_name(&name), dir.path().join("replaced/abc-2"));
+        fs::create_dir_all(dir.path().join("replaced/abc-2")).unwrap();
+        assert_eq!(free_name(&name), dir.path().join("replaced/abc-3"));
+    }
 
     #[test]
     fn the_stderr_tail_is_the_last_lines_each_capped_read_from_the_end() {

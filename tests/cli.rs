@@ -6,17 +6,6 @@ use std::time::Duration;
 
 use common::*;
 
-const TWO_BY_TWO: &str = r#"
-state_reprs = ["tangent", "quat"]
-action_reprs = ["tangent", "rm"]
-seeds = 1
-[eval]
-every = 64
-episodes = 8
-[[tasks]]
-name = "direct"
-total_steps = 128
-"#;
 
 #[test]
 fn unknown_representation_is_named_with_the_valid_ones() {
@@ -714,7 +703,12 @@ fn a_queue_of_grids_runs_them_in_order_and_is_checked_before_it_starts() {
     assert!(!fresh.join("results").exists(), "the first grid ran although the second is invalid");
     let twice = lierl().arg("run").arg(&c).arg(&c).output().unwrap();
     assert_eq!(twice.status.code(), Some(2));
-    assert!(stderr(&twice).contains("the same results directory"), "{}", stderr(&twice));
+    assert!(stderr(&twice).contains("is given twice"), "{}", stderr(&twice));
+    let copy = fresh.join("copy.toml");
+    std::fs::copy(&c, &copy).unwrap();
+    let same = lierl().arg("run").arg(&c).arg(&copy).output().unwrap();
+    assert_eq!(same.status.code(), Some(2));
+    assert!(stderr(&same).contains("the same results directory"), "{}", stderr(&same));
     // Also where two spellings name one directory: through a symlink, before it exists.
     std::fs::create_dir_all(dir.path().join("real")).unwrap();
     std::os::unix::fs::symlink(dir.path().join("real"), dir.path().join("link")).unwrap();

@@ -76,6 +76,8 @@ TIMES = {"tangent": (1.88, 1.95), "matrix": (2.90, 3.86), "r6": (2.05, 2.48), "q
 final_rate = ACTION_SKILL[job["action_repr"]] + STATE_SKILL[job["state_repr"]] + 0.01 * (job["seed"] % 3 - 1)
 final_rate += float(os.environ.get("FAKE_WORKER_SHIFT", "0"))  # a sweep that learns better (the --compare tests)
 evals = list(range(job["eval"]["every"], job["total_steps"] + 1, job["eval"]["every"]))
+if not evals or evals[-1] != job["total_steps"]:
+    evals.append(job["total_steps"])  # the real worker's final evaluation, after the last training call
 cols = ["job_id", "task", "state_repr", "action_repr", "seed"]
 rows = []
 for k, steps in enumerate(evals):

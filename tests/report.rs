@@ -322,7 +322,8 @@ checkpoint_seconds,wall_seconds,torch_threads";
         std::fs::write(d.join("eval.csv"), eval).unwrap();
         std::fs::write(
             d.join("summary.csv"),
-            format!("{summary_cols}\n1,{id},types,direct,tangent,{action},0,64,1,{value},0,1,2,1,0,0,3,2\n"),
+            // As many evaluations as eval.csv holds, the final numbers those of its last row.
+            format!("{summary_cols}\n1,{id},types,direct,tangent,{action},0,64,{},1,0,1,2,1,0,0,3,2\n", if action == "tangent" { 1 } else { 2 }),
         )
         .unwrap();
         std::fs::write(d.join("result.json"), format!(r#"{{"job_id": "{id}", "machine": {{"cpu_affinity": [0, 1]}}}}"#)).unwrap();
@@ -405,12 +406,18 @@ fn sweep_names_that_escape_or_collide_are_refused() {
 }
 
 /// Two sweeps of the same cells, B with another learning rate; `FAKE_WORKER_SHIFT` makes B learn better.
+/// (Tangent's skill is lowered so that B's success rates stay rates: at most 1.)
 fn compare_pair(shift: &str) -> (tempfile::TempDir, tempfile::TempDir, PathBuf, PathBuf) {
+    const SKILL: &str = r#"{"tangent": 0.7}"#;
     let body = SMALL.replace("seeds = 2", "seeds = 3");
-    let (a_dir, a) = sweep("before", &body);
+    let a_dir = tempfile::tempdir().unwrap();
+    let grid = fake_grid(a_dir.path(), "before", &body);
+    let out = lierl().arg("run").arg(&grid).env("FAKE_WORKER_METRICS", "by_repr").env("FAKE_WORKER_ACTION_SKILL", SKILL).output().unwrap();
+    assert!(out.status.success(), "{}", stderr(&out));
+    let a = a_dir.path().join("results");
     let b_tmp = tempfile::tempdir().unwrap();
     let grid = fake_grid(b_tmp.path(), "after", &format!("{body}\n[algorithm]\nlearning_rate = 0.002\n"));
-    let out = lierl().arg("run").arg(&grid).env("FAKE_WORKER_METRICS", "by_repr").env("FAKE_WORKER_SHIFT", shift).output().unwrap();
+    let out = lierl().arg("run").arg(&grid).env("FAKE_WORKER_METRICS", "by_repr").env("FAKE_WORKER_ACTION_SKILL", SKILL).env("FAKE_WORKER_SHIFT", shift).output().unwrap();
     assert!(out.status.success(), "{}", stderr(&out));
     let b = b_tmp.path().join("results");
     (a_dir, b_tmp, a, b)
@@ -461,17 +468,21 @@ fn the_papers_metrics_are_computed_from_the_evaluations() {
     let (dir, results) = sweep("metrics", SMALL);
     let job = results.join("direct/quat/tangent/seed-0");
     let evals = read_csv(&job.join("eval.csv"));
-    let summary = job.join("summary.csv");
-    let text = std::fs::read_to_string(&summary).unwrap();
+    // A summary.csv whose final numbers disagree with eval.csv's last evaluation: not a result.
+    let tampered = results.join("direct/quat/tangent/seed-1/summary.csv");
+    let text = std::fs::read_to_string(&tampered).unwrap();
     let header: Vec<&str> = text.lines().next().unwrap().split(',').collect();
     let mut row: Vec<String> = text.lines().nth(1).unwrap().split(',').map(str::to_string).collect();
     for column in ["final_success_rate", "final_mean_reward"] {
         row[header.iter().position(|h| *h == column).unwrap()] = "0.123".into();
     }
-    std::fs::write(&summary, format!("{}\n{}\n", header.join(","), row.join(","))).unwrap();
+    std::fs::write(&tampered, format!("{}\n{}\n", header.join(","), row.join(","))).unwrap();
     let figures = dir.path().join("figures");
-    assert!(report(&results, &figures, &[]).status.success());
+    let out = report(&results, &figures, &[]);
+    assert!(out.status.success(), "{}", stderr(&out));
+    assert!(stderr(&out).contains("1 damaged") && stderr(&out).contains("summary.csv's final_success_rate 0.123"), "{}", stderr(&out));
     let jobs = read_csv(&figures.join("metrics/jobs.csv"));
+    assert!(jobs.iter().all(|r| !(r["state_repr"] == "quat" && r["action_repr"] == "tangent" && r["seed"] == "1")), "the damaged job is not read");
     let reported = find(&jobs, &[("state_repr", "quat"), ("action_repr", "tangent"), ("seed", "0")]);
     let last = evals.last().unwrap();
     assert_eq!(num(reported, "final_success_rate"), num(last, "success_rate"));

@@ -158,6 +158,31 @@ pub fn worker_command(grid: &Grid, explicit_python: Option<PathBuf>) -> Vec<Stri
     }
 }
 
+/// Whether the worker command's program can be started here: an existing executable file (a path),
+/// or a name found on PATH. Checked before a local sweep starts, so that a missing interpreter is
+/// one clear error, not a failure per job.
+pub fn check_program(command: &[String]) -> Result<(), String> {
+    use std::os::unix::fs::PermissionsExt;
+    let program = command.first().map(String::as_str).unwrap_or("");
+    let fix = "`make setup` creates the checkout's .venv; or give --python PATH, $LIERL_PYTHON, or the grid's [worker] command";
+    if program.trim().is_empty() {
+        return Err(format!("the worker command's program is empty ({fix})"));
+    }
+    let executable = |p: &Path| p.metadata().is_ok_and(|m| m.is_file() && m.permissions().mode() & 0o111 != 0);
+    let path = Path::new(program);
+    if program.contains('/') {
+        if !path.exists() {
+            return Err(format!("the worker's program {program} does not exist ({fix})"));
+        }
+        if !executable(path) {
+            return Err(format!("the worker's program {program} is not an executable file ({fix})"));
+        }
+        return Ok(());
+    }
+    let on_path = std::env::var_os("PATH").is_some_and(|paths| std::env::split_paths(&paths).any(|dir| executable(&dir.join(program))));
+    if on_path { Ok(()) } else { Err(format!("the worker's program {program:?} is not on PATH ({fix})")) }
+}
+
 /// The backend of this kind.
 pub fn create(kind: Kind, options: &Options) -> Box<dyn Backend> {
     match kind {
@@ -196,19 +221,19 @@ pub async fn run(backend: &mut dyn Backend, grid: &Grid, todo: Vec<Job>, launch:
     let held = backend.held(&grid.results)?;
     let (held, submit): (Vec<Job>, Vec<Job>) = todo.into_iter().partition(|j| held.contains_key(&j.job_id));
     if !held.is_empty() {
-        eprintln!("{} job(s) are already queued or running in {}; not handed over again", held.len(), backend.name());
+        crate::errln!("{} job(s) are already queued or running in {}; not handed over again", held.len(), backend.name());
     }
     if submit.is_empty() && held.is_empty() {
-        eprintln!("nothing to run");
+        crate::errln!("nothing to run");
         return Ok(Ended::AllFinished);
     }
     let total = held.len() + submit.len();
     if !(follow || backend.follows_by_default()) {
         let (events, _) = mpsc::unbounded_channel();
         for line in backend.submit(grid, submit, launch, &events)? {
-            eprintln!("{line}");
+            crate::errln!("{line}");
         }
-        eprintln!(
+        crate::errln!(
             "follow it with `lierl status {0}` (or `lierl run ... --wait`); stop it with `lierl cancel {0}`",
             grid.results.display()
         );
@@ -217,14 +242,14 @@ pub async fn run(backend: &mut dyn Backend, grid: &Grid, todo: Vec<Job>, launch:
     let outcomes = match follow_to_end(backend, grid, held, submit, launch).await? {
         Ok(outcomes) => outcomes,
         Err(stopped) => {
-            eprintln!("{}", stopped.message);
+            crate::errln!("{}", stopped.message);
             return Ok(Ended::Stopped(stopped.code));
         }
     };
     let finished = outcomes.len();
     let failed: Vec<&Outcome> = outcomes.iter().filter(|o| o.failure.is_some()).collect();
     let not_started = total - finished;
-    eprintln!(
+    crate::errln!(
         "sweep {}: {} finished, {} failed{}",
         grid.name,
         finished - failed.len(),
@@ -238,13 +263,13 @@ pub async fn run(backend: &mut dyn Backend, grid: &Grid, todo: Vec<Job>, launch:
         print_failure(outcome, &grid.results);
     }
     if failed.len() > SHOWN {
-        eprintln!("\n… and {} more failed job(s): `lierl status {}` lists them all", failed.len() - SHOWN, grid.results.display());
+        crate::errln!("\n… and {} more failed job(s): `lierl status {}` lists them all", failed.len() - SHOWN, grid.results.display());
     }
     if failed.is_empty() && not_started == 0 {
-        eprintln!("report: lierl report {}", grid.results.display());
+        crate::errln!("report: lierl report {}", grid.results.display());
         Ok(Ended::AllFinished)
     } else {
-        eprintln!("\n{}", backend.again());
+        crate::errln!("\n{}", backend.again());
         Ok(Ended::SomeFailed)
     }
 }
@@ -299,7 +324,7 @@ pub async fn follow_to_end(
 pub fn print_failure(outcome: &Outcome, results: &Path) {
     let f = outcome.failure.as_ref().expect("a failed outcome");
     let attempts = if f.attempts > 1 { format!(" after {} attempts", f.attempts) } else { String::new() };
-    eprintln!(
+    crate::errln!(
         "\njob {} ({}) failed: {}{attempts}; logs in {}\n--- stderr tail ---\n{}\n-------------------",
         outcome.job.job_id,
         outcome.job.key(),

@@ -100,7 +100,7 @@ impl Progress {
         inner.redraw_slot(slot);
         inner.redraw_overall();
         if inner.bars.is_none() {
-            eprintln!("start  {} [{}]", job.label(), job.job_id);
+            crate::errln!("start  {} [{}]", job.label(), job.job_id);
         }
     }
 
@@ -117,7 +117,7 @@ impl Progress {
                 state.env_steps = env_steps;
                 state.success_rate = Some(success_rate);
                 if inner.bars.is_none() {
-                    eprintln!("eval   {} at {} steps: success rate {:.3}", inner.slots[slot].label, env_steps, success_rate);
+                    crate::errln!("eval   {} at {} steps: success rate {:.3}", inner.slots[slot].label, env_steps, success_rate);
                 }
             }
             WorkerEvent::Done => {}
@@ -132,7 +132,7 @@ impl Progress {
             Some((multi, ..)) => {
                 let _ = multi.println(line);
             }
-            None => eprintln!("{line}"),
+            None => crate::errln!("{line}"),
         }
     }
 
@@ -141,7 +141,7 @@ impl Progress {
         let line = format!("retry  {} [{}] after {} (attempt {})", job.label(), job.job_id, failure.exit, failure.attempts);
         match &inner.bars {
             Some((multi, ..)) => { let _ = multi.println(line); }
-            None => eprintln!("{line}"),
+            None => crate::errln!("{line}"),
         }
     }
 
@@ -201,7 +201,7 @@ impl Inner {
                 let _ = multi.println(line);
                 overall.inc(1);
             }
-            None => eprintln!("[{}/{}] {line}", self.done + self.failed, self.total),
+            None => crate::errln!("[{}/{}] {line}", self.done + self.failed, self.total),
         }
     }
 

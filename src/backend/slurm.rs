@@ -500,7 +500,7 @@ async fn follow(results: PathBuf, jobs: Vec<Job>, events: Events) {
             }
             Err(e) if squeue_errors < 5 => {
                 squeue_errors += 1;
-                eprintln!("warning: {e} (trying again)");
+                crate::errln!("warning: {e} (trying again)");
                 tokio::time::sleep(Duration::from_secs(2)).await;
                 continue;
             }

@@ -92,6 +92,14 @@ pub fn locate(input: &Path, which: &str) -> Result<(String, PathBuf)> {
             return Ok((record.name, path.to_owned()));
         }
     }
+    // A path (a sweep's name has no `/`): said of that path, not of the folder of sweeps.
+    if which.contains(std::path::MAIN_SEPARATOR) || which.starts_with('.') || path.exists() {
+        bail!(
+            "--compare: {which} is not a sweep's results directory ({}); give a sweep's results directory or a sweep name under {}",
+            if path.is_dir() { format!("it holds no {}", store::SWEEP_FILE) } else if path.exists() { "it is a file".into() } else { "it does not exist".into() },
+            input.display()
+        );
+    }
     let sweeps = find_sweeps(input)?;
     sweeps.iter().find(|(name, _)| name == which).cloned().ok_or_else(|| {
         anyhow!(

@@ -37,15 +37,16 @@ pub use vocabulary::{Better, Metric, METRICS};
 pub use stats::Bootstrap;
 pub use timetable::TimeTable;
 
-/// The sweeps under `input`: the directory itself if it holds a sweep record, else its children that do.
+/// The sweeps under `input`: the directory itself if it holds a sweep record, and its children that do.
 pub fn find_sweeps(input: &Path) -> Result<Vec<(String, PathBuf)>> {
     if !input.is_dir() {
         bail!("{} is not a results directory (run `lierl run GRID.toml` first, or pass the sweep's results directory)", input.display());
     }
-    if let Some(record) = store::load_sweep(input).map_err(anyhow::Error::msg)? {
-        return Ok(vec![(record.name, input.to_owned())]);
-    }
     let mut sweeps = Vec::new();
+    if let Some(record) = store::load_sweep(input).map_err(anyhow::Error::msg)? {
+        sweeps.push((record.name, input.to_owned()));
+    }
+    // The sweeps inside it (a folder of sweeps, or a sweep with another's results in a subfolder).
     for entry in fs::read_dir(input).with_context(|| format!("reading {}", input.display()))? {
         let path = entry?.path();
         if let Some(record) = store::load_sweep(&path).map_err(anyhow::Error::msg)? {
@@ -53,8 +54,19 @@ pub fn find_sweeps(input: &Path) -> Result<Vec<(String, PathBuf)>> {
         }
     }
     sweeps.sort();
-    // Each sweep's report goes to OUT/<name>: two sweeps of one name would overwrite each other.
-    if let Some(pair) = sweeps.windows(2).find(|w| w[0].0 == w[1].0) {
+    if sweeps.is_empty() {
+        bail!("no sweep under {} (a sweep's results directory holds {})", input.display(), store::SWEEP_FILE);
+    }
+    Ok(sweeps)
+}
+
+/// [`find_sweeps`] for a report: each sweep's report goes to OUT/<name>, so two sweeps of one name
+/// (a grid run again into another `--results`) are refused, with the fix.
+pub fn find_sweeps_to_report(input: &Path) -> Result<Vec<(String, PathBuf)>> {
+    let sweeps = find_sweeps(input)?;
+    let mut by_name = sweeps.clone();
+    by_name.sort();
+    if let Some(pair) = by_name.windows(2).find(|w| w[0].0 == w[1].0) {
         bail!(
             "{} and {} are both sweep {:?}: their reports would overwrite each other; report them one at a time \
              (`lierl report DIR --out OUT`) or rename one sweep (its grid's `name`, then `lierl run`)",
@@ -62,9 +74,6 @@ pub fn find_sweeps(input: &Path) -> Result<Vec<(String, PathBuf)>> {
             pair[1].1.display(),
             pair[0].0
         );
-    }
-    if sweeps.is_empty() {
-        bail!("no sweep under {} (a sweep's results directory holds {})", input.display(), store::SWEEP_FILE);
     }
     Ok(sweeps)
 }
@@ -464,7 +473,7 @@ fn headline(cells: &Cells, task: &str, boot: &stats::Bootstrap) -> String {
 
 /// Write every table and figure for the sweeps under `input` into `out/<sweep>/`.
 pub fn report(input: &Path, out: &Path, options: &ReportOptions) -> Result<Vec<SweepReport>> {
-    find_sweeps(input)?.into_iter().map(|(name, dir)| report_sweep(&name, &dir, out, options)).collect()
+    find_sweeps_to_report(input)?.into_iter().map(|(name, dir)| report_sweep(&name, &dir, out, options)).collect()
 }
 
 fn report_sweep(name: &str, dir: &Path, out: &Path, options: &ReportOptions) -> Result<SweepReport> {

@@ -6,6 +6,19 @@ use std::path::{Path, PathBuf};
 
 use assert_cmd::Command;
 
+/// The fake worker's usual small grid: 2 states × 2 actions × 1 seed of task A, two evaluations.
+pub const TWO_BY_TWO: &str = r#"
+state_reprs = ["tangent", "quat"]
+action_reprs = ["tangent", "rm"]
+seeds = 1
+[eval]
+every = 64
+episodes = 8
+[[tasks]]
+name = "direct"
+total_steps = 128
+"#;
+
 pub fn repo() -> PathBuf {
     PathBuf::from(env!("CARGO_MANIFEST_DIR"))
 }

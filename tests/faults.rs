@@ -1,0 +1,260 @@
+//! The faults and mistakes users make, against the real binary and the fake worker: damaged results
+//! (one finished rule for `run`, `plan`, `status` and `report`), a sweep run into a folder of sweeps,
+//! settings switched back and forth, closed output pipes, a missing interpreter, and flags and grid
+//! values that are legal but almost surely not meant.
+
+mod common;
+
+use std::io::Read;
+use std::path::Path;
+use std::process::Stdio;
+
+use common::*;
+
+
+fn stdout(output: &std::process::Output) -> String {
+    String::from_utf8_lossy(&output.stdout).into_owned()
+}
+
+fn status_json(results: &Path) -> serde_json::Value {
+    let out = lierl().arg("status").arg(results).arg("--json").output().unwrap();
+    assert!(out.status.success(), "{}", stderr(&out));
+    serde_json::from_slice(&out.stdout).unwrap()
+}
+
+/// The state `lierl status --json` gives each job, keyed by its directory under the results.
+fn states(results: &Path) -> std::collections::BTreeMap<String, (String, String)> {
+    let value = status_json(results);
+    let mut map = std::collections::BTreeMap::new();
+    for sweep in value.as_array().unwrap() {
+        for job in sweep["jobs"].as_array().unwrap() {
+            let dir = Path::new(job["dir"].as_str().unwrap()).strip_prefix(results).unwrap().display().to_string();
+            let problem = job["problem"].as_str().unwrap_or("").to_string();
+            map.insert(dir, (job["state"].as_str().unwrap().to_string(), problem));
+        }
+    }
+    map
+}
+
+/// The real binary as a std Command (to spawn it with pipes).
+fn spawn_lierl() -> std::process::Command {
+    let mut cmd = std::process::Command::new(assert_cmd::cargo::cargo_bin("lierl"));
+    cmd.current_dir(repo());
+    cmd
+}
+
+fn attempts(dir: &Path) -> String {
+    std::fs::read_to_string(dir.join("fake_attempts")).unwrap()
+}
+
+/// A truncated eval.csv, a NaN in it and a deleted job.json: `status` names each as damaged (none
+/// goes missing), `report` reads none of them, and `run` redoes the first two and restores the third
+/// from the grid without running it again.
+#[test]
+fn damaged_results_are_named_alike_by_every_command_and_nothing_finished_is_lost() {
+    let dir = tempfile::tempdir().unwrap();
+    let grid = fake_grid(dir.path(), "faults", TWO_BY_TWO);
+    let out = lierl().arg("run").arg(&grid).output().unwrap();
+    assert!(out.status.success(), "{}", stderr(&out));
+    let results = dir.path().join("results");
+    let job = |key: &str| results.join("direct").join(key).join("seed-0");
+
+    // 1. eval.csv cut after its first evaluation: DONE and summary.csv still claim the whole run.
+    let eval = std::fs::read_to_string(job("tangent/tangent").join("eval.csv")).unwrap();
+    let lines: Vec<&str> = eval.lines().collect();
+    assert!(lines.len() >= 3, "a header and 2 evaluations: {eval}");
+    std::fs::write(job("tangent/tangent").join("eval.csv"), lines[..2].join("\n") + "\n").unwrap();
+    // 2. A success rate that is not a number.
+    let eval = std::fs::read_to_string(job("quat/tangent").join("eval.csv")).unwrap();
+    let header: Vec<&str> = eval.lines().next().unwrap().split(',').collect();
+    let column = header.iter().position(|h| *h == "success_rate").unwrap();
+    let mut rows: Vec<Vec<String>> = eval.lines().map(|l| l.split(',').map(str::to_string).collect()).collect();
+    rows[1][column] = "nan".into();
+    std::fs::write(job("quat/tangent").join("eval.csv"), rows.iter().map(|r| r.join(",")).collect::<Vec<_>>().join("\n") + "\n").unwrap();
+    // 3. The job file deleted.
+    let job_file = std::fs::read_to_string(job("tangent/rm").join("job.json")).unwrap();
+    std::fs::remove_file(job("tangent/rm").join("job.json")).unwrap();
+
+    let seen = states(&results);
+    assert_eq!(seen.len(), 4, "every job directory is listed: {seen:?}");
+    assert_eq!(seen["direct/quat/rm/seed-0"].0, "done");
+    let damaged = |key: &str, words: &str| {
+        let (state, problem) = &seen[&format!("direct/{key}/seed-0")];
+        assert!(state == "damaged" && problem.contains(words), "{key}: {state} {problem}");
+    };
+    damaged("tangent/tangent", "truncated eval.csv");
+    damaged("quat/tangent", "is not a finite number");
+    damaged("tangent/rm", "job.json is missing");
+    let text = stdout(&lierl().arg("status").arg(&results).output().unwrap());
+    assert!(text.contains("1 done") && text.contains("3 damaged") && text.contains("damaged      direct/tangent/tangent/seed-0"), "{text}");
+    let listed = stdout(&lierl().arg("status").arg(&results).arg("--finished").output().unwrap());
+    assert_eq!(listed.lines().filter(|l| l.contains("seed-")).count(), 1, "{listed}");
+
+    let figures = dir.path().join("figures");
+    let report = lierl().arg("report").arg(&results).arg("--out").arg(&figures).output().unwrap();
+    assert!(report.status.success(), "{}", stderr(&report));
+    assert!(stderr(&report).contains("read 1 finished job(s), skipped 3") && stderr(&report).contains("3 damaged"), "{}", stderr(&report));
+
+    let plan = stdout(&lierl().arg("plan").arg(&grid).output().unwrap());
+    assert!(plan.contains("2 done, 2 partial, 0 new"), "the restorable job counts as done: {plan}");
+
+    let out = lierl().arg("run").arg(&grid).output().unwrap();
+    assert!(out.status.success(), "{}", stderr(&out));
+    assert!(stderr(&out).contains("restored") && stderr(&out).contains("tangent/rm/seed-0/job.json"), "{}", stderr(&out));
+    assert_eq!((attempts(&job("tangent/tangent")), attempts(&job("quat/tangent"))), ("2".into(), "2".into()), "the damaged results ran again");
+    assert_eq!(attempts(&job("tangent/rm")), "1", "the result whose job file was restored did not run again");
+    assert_eq!(std::fs::read_to_string(job("tangent/rm").join("job.json")).unwrap(), job_file, "restored byte for byte");
+    assert!(states(&results).values().all(|(s, _)| s == "done"));
+}
+
+/// A job file edited by hand (its id kept) is not counted as a finished result by `status` or
+/// `report` either (`run` and `plan` refuse it: tests/cli.rs).
+#[test]
+fn an_edited_job_file_is_not_a_result_for_status_or_report() {
+    let dir = tempfile::tempdir().unwrap();
+    let grid = fake_grid(dir.path(), "edited", TWO_BY_TWO);
+    assert!(lierl().arg("run").arg(&grid).output().unwrap().status.success());
+    let results = dir.path().join("results");
+    let file = results.join("direct/quat/rm/seed-0/job.json");
+    let mut job: serde_json::Value = serde_json::from_str(&std::fs::read_to_string(&file).unwrap()).unwrap();
+    job["algorithm"]["batch_size"] = serde_json::json!(512);
+    std::fs::write(&file, serde_json::to_string_pretty(&job).unwrap()).unwrap();
+    let (state, problem) = states(&results)["direct/quat/rm/seed-0"].clone();
+    assert!(state == "damaged" && problem.contains("settings were changed after lierl wrote it"), "{state}: {problem}");
+    let report = lierl().arg("report").arg(&results).arg("--out").arg(dir.path().join("f")).output().unwrap();
+    assert!(stderr(&report).contains("read 3 finished job(s)"), "{}", stderr(&report));
+}
+
+/// `--results` pointing at a folder of sweeps is refused (its jobs would mix with theirs), and a
+/// sweep inside another sweep's directory is kept apart from it by `status`.
+#[test]
+fn a_sweep_is_never_merged_with_the_sweeps_around_it() {
+    let dir = tempfile::tempdir().unwrap();
+    let a = fake_grid(dir.path(), "a", TWO_BY_TWO);
+    let folder = dir.path().join("results");
+    let out = lierl().arg("run").arg(&a).arg("--results").arg(folder.join("a")).output().unwrap();
+    assert!(out.status.success(), "{}", stderr(&out));
+    let b = fake_grid(dir.path(), "b", &TWO_BY_TWO.replace("seeds = 1", "seeds = [7]"));
+    let out = lierl().arg("run").arg(&b).arg("--results").arg(&folder).output().unwrap();
+    assert_eq!(out.status.code(), Some(2), "{}", stderr(&out));
+    assert!(stderr(&out).contains("is a folder of other sweeps' results (a)") && stderr(&out).contains("results/b"), "{}", stderr(&out));
+    assert!(!folder.join("sweep.json").exists(), "nothing written");
+
+    let out = lierl().arg("run").arg(&b).arg("--results").arg(folder.join("a/b")).output().unwrap();
+    assert!(out.status.success(), "{}", stderr(&out));
+    let value = status_json(&folder.join("a"));
+    let counts: Vec<(String, u64)> = value.as_array().unwrap().iter().map(|s| (s["name"].as_str().unwrap().to_string(), s["done"].as_u64().unwrap())).collect();
+    assert_eq!(counts, vec![("a".to_string(), 4), ("b".to_string(), 4)], "each sweep its own jobs");
+    let report = lierl().arg("report").arg(folder.join("a")).arg("--out").arg(dir.path().join("f")).output().unwrap();
+    assert!(report.status.success() && stderr(&report).contains("a: read 4 finished job(s)"), "{}", stderr(&report));
+}
+
+/// Switching a grid's settings back and forth with `--set-aside-changed` keeps every result and
+/// runs each setting once: a finished result set aside earlier is moved back, not run again.
+#[test]
+fn switching_settings_back_and_forth_runs_each_once() {
+    let dir = tempfile::tempdir().unwrap();
+    let a = fake_grid(dir.path(), "switch", TWO_BY_TWO);
+    let b_dir = dir.path().join("b");
+    std::fs::create_dir_all(&b_dir).unwrap();
+    let b = b_dir.join("switch.toml");
+    std::fs::write(&b, std::fs::read_to_string(&a).unwrap().replace("every = 64", "every = 128")).unwrap();
+    let results = dir.path().join("results");
+    let seed = results.join("direct/quat/rm/seed-0");
+    assert!(lierl().arg("run").arg(&a).output().unwrap().status.success());
+    let id_a = std::fs::read_to_string(seed.join("DONE")).unwrap();
+    for (grid, id_expected) in [(&b, None), (&a, Some(&id_a)), (&b, None), (&a, Some(&id_a))] {
+        let out = lierl().arg("run").arg(grid).arg("--set-aside-changed").output().unwrap();
+        assert!(out.status.success(), "{}", stderr(&out));
+        if let Some(id) = id_expected {
+            assert!(stderr(&out).contains("back to"), "{}", stderr(&out));
+            assert_eq!(&std::fs::read_to_string(seed.join("DONE")).unwrap(), id);
+        }
+        assert_eq!(attempts(&seed), "1", "each setting ran once");
+    }
+    assert_eq!(std::fs::read_dir(results.join("replaced")).unwrap().count(), 4, "B's 4 results are kept aside");
+}
+
+/// A closed stdout or stderr (`lierl run … | head`) neither panics lierl nor stops the sweep.
+#[test]
+fn a_closed_pipe_does_not_stop_a_sweep_or_panic() {
+    let dir = tempfile::tempdir().unwrap();
+    let grid = fake_grid(dir.path(), "pipe", &TWO_BY_TWO.replace("seeds = 1", "seeds = 2"));
+    let mut child = spawn_lierl().arg("run").arg(&grid).arg("--workers").arg("1").stdout(Stdio::piped()).stderr(Stdio::piped()).spawn().unwrap();
+    let mut first = [0u8; 8];
+    let _ = child.stderr.as_mut().unwrap().read(&mut first);
+    drop(child.stderr.take());
+    drop(child.stdout.take());
+    let status = child.wait().unwrap();
+    assert!(status.success(), "{status:?}");
+    assert_eq!(done_dirs(&dir.path().join("results")).len(), 8);
+    for args in [&["status", "--finished"][..], &["status"], &["status", "--json"]] {
+        let mut child = spawn_lierl().args(args).arg(dir.path().join("results")).stdout(Stdio::piped()).stderr(Stdio::piped()).spawn().unwrap();
+        drop(child.stdout.take());
+        let out = child.wait_with_output().unwrap();
+        assert!(out.status.success() && !stderr(&out).contains("panicked"), "{args:?}: {}", stderr(&out));
+    }
+}
+
+/// A worker program that is not there is one clear error before anything starts, not a failure per job.
+#[test]
+fn a_missing_worker_program_is_refused_before_the_sweep_starts() {
+    let dir = tempfile::tempdir().unwrap();
+    let grid = dir.path().join("real.toml");
+    std::fs::write(&grid, format!("name = \"real\"\nresults = \"{}\"\n{TWO_BY_TWO}", dir.path().join("results").display())).unwrap();
+    let out = lierl().arg("run").arg(&grid).arg("--python").arg("/nonexistent/python3").output().unwrap();
+    assert_eq!(out.status.code(), Some(2), "{}", stderr(&out));
+    assert!(stderr(&out).contains("/nonexistent/python3 does not exist") && stderr(&out).contains("make setup"), "{}", stderr(&out));
+    assert!(!dir.path().join("results").exists(), "nothing written");
+    let empty = fake_grid(dir.path(), "empty", TWO_BY_TWO);
+    let text = std::fs::read_to_string(&empty).unwrap();
+    std::fs::write(&empty, text.replace("command = [\"python3\"", "command = [\"\"")).unwrap();
+    let out = lierl().arg("run").arg(&empty).output().unwrap();
+    assert_eq!(out.status.code(), Some(2), "{}", stderr(&out));
+    assert!(stderr(&out).contains("program is empty"), "{}", stderr(&out));
+}
+
+/// Mistakes that are legal input: each is named, with the fix.
+#[test]
+fn likely_mistakes_get_a_message_that_names_them() {
+    let dir = tempfile::tempdir().unwrap();
+    let grid = fake_grid(dir.path(), "mistakes", TWO_BY_TWO);
+    let file = dir.path().join("a_file");
+    std::fs::write(&file, "x").unwrap();
+    let out = lierl().arg("run").arg(&grid).arg("--results").arg(&file).output().unwrap();
+    assert_eq!(out.status.code(), Some(2));
+    assert!(stderr(&out).contains("is a file, not a directory"), "{}", stderr(&out));
+
+    let out = lierl().arg("run").arg(&grid).arg(&grid).output().unwrap();
+    assert_eq!(out.status.code(), Some(2));
+    assert!(stderr(&out).contains("is given twice"), "{}", stderr(&out));
+
+    let out = lierl().arg("run").arg(&grid).arg("--seeds=-1").output().unwrap();
+    assert_eq!(out.status.code(), Some(2));
+    assert!(stderr(&out).contains("seeds are whole numbers from 0"), "{}", stderr(&out));
+
+    // total_steps below one training call: a warning (an evaluation-only run may be meant).
+    let out = lierl().arg("run").arg(&grid).arg("--cores-per-worker").arg("4096").output().unwrap();
+    assert!(out.status.success(), "{}", stderr(&out));
+    assert!(stderr(&out).contains("ends before the first training call") && stderr(&out).contains("never trained"), "{}", stderr(&out));
+    assert!(stderr(&out).contains("--cores-per-worker 4096 is more than the"), "{}", stderr(&out));
+
+    let huge = fake_grid(dir.path(), "huge", &TWO_BY_TWO.replace("total_steps = 128", "total_steps = 1000000000000"));
+    let out = lierl().arg("plan").arg(&huge).output().unwrap();
+    assert_eq!(out.status.code(), Some(2));
+    assert!(stderr(&out).contains("lower total_steps or set algorithm.buffer_size"), "{}", stderr(&out));
+
+    let out = lierl().arg("report").arg(dir.path().join("results")).arg("--compare").arg(dir.path().join("results")).arg("/nonexistent/sweep").arg("--out").arg(dir.path().join("f")).output().unwrap();
+    assert_eq!(out.status.code(), Some(2));
+    assert!(stderr(&out).contains("/nonexistent/sweep is not a sweep's results directory (it does not exist)"), "{}", stderr(&out));
+
+    let out = lierl().arg("cancel").arg("/nonexistent/results").output().unwrap();
+    assert_eq!(out.status.code(), Some(2));
+    assert!(stderr(&out).contains("/nonexistent/results is not a results directory"), "{}", stderr(&out));
+
+    // An upper-case extension is still a grid file.
+    let upper = dir.path().join("MISTAKES.TOML");
+    std::fs::copy(&grid, &upper).unwrap();
+    let out = lierl().arg("status").arg(&upper).output().unwrap();
+    assert!(out.status.success() && stdout(&out).contains("sweep mistakes"), "{}", stderr(&out));
+}
