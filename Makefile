@@ -90,13 +90,17 @@ bench: setup
 	env -u OPENBLAS_CORETYPE -u OPENBLAS_L2_SIZE $(PY) python_workers/benchmarks/run_all.py
 
 # The committed figures, from exactly what is committed of experiments/results (a running study's
-# unfinished jobs are not): every sweep's report, and the precision comparison.
-COMPARISONS := study_direct:precision_direct
+# unfinished jobs are not): every sweep's report, and the comparisons (A:B, B's settings against A's
+# in the cells both ran: the precision control, the box-bound tangent scale, TD3) once B has
+# committed jobs.
+COMPARISONS := study_direct:precision_direct study_direct:study_direct_rel_scale study_direct:study_direct_td3
 figures: build
 	rm -rf $(TARGET_DIR)/committed && mkdir -p $(TARGET_DIR)/committed
 	git archive HEAD experiments/results | tar -x -C $(TARGET_DIR)/committed
 	$(LIERL) report $(TARGET_DIR)/committed/experiments/results --out figures
 	for pair in $(COMPARISONS); do \
+		if [ -z "$$(find $(TARGET_DIR)/committed/experiments/results/$${pair##*:} -name DONE -print -quit 2>/dev/null)" ]; then \
+			echo "figures: $${pair##*:} has no committed jobs yet; its comparison waits"; continue; fi; \
 		$(LIERL) report $(TARGET_DIR)/committed/experiments/results --out figures --compare $${pair%%:*} $${pair##*:} || exit 1; \
 	done
 	$(LIERL) plan experiments/study_direct.toml --results $(TARGET_DIR)/committed/experiments/results/study_direct --json > $(TARGET_DIR)/committed/study_direct_plan.json

@@ -412,6 +412,18 @@ fn check_job(job: &Job) -> Result<(), String> {
             a.learning_starts, a.n_envs, job.env.episode_steps, episode_end - a.train_freq.min(episode_end)
         ));
     }
+    // (A job that ends before its first training call never samples: `Grid::untrained` warns of it.)
+    if a.buffer_size < episode_end && first_training <= job.total_steps {
+        return Err(format!(
+            "algorithm.buffer_size = {}: fewer transitions than one episode of every parallel env ({} × {} = {episode_end}), \
+             so HER could never sample; set at least {episode_end} (or leave it out: the buffer then holds the whole run)",
+            a.buffer_size, a.n_envs, job.env.episode_steps
+        ));
+    }
+    let cuda = |d: &str| d == "cuda" || d.strip_prefix("cuda:").is_some_and(|n| !n.is_empty() && n.bytes().all(|b| b.is_ascii_digit()));
+    if !(a.device == "cpu" || a.device == "auto" || cuda(&a.device)) {
+        return Err(format!("algorithm.device = {:?}: not a torch device lierl knows (cpu, cuda, cuda:N, auto)", a.device));
+    }
     if a.expert_fraction > 0.0 && job.task != Task::Pickplace {
         return Err(format!(
             "algorithm.expert_fraction = {}: task {} has no scripted expert (only pickplace has one); set it to 0",
@@ -926,6 +938,22 @@ mod tests {
         assert!(names.contains("a list of representation names") && !names.contains("untagged"), "{names}");
         let err = Grid::load(Path::new("/dev/zero")).unwrap_err().to_string();
         assert!(err.contains("/dev/zero: not a grid file: not a regular file"), "{err}");
+    }
+
+    #[test]
+    fn settings_that_would_crash_the_worker_are_refused_before_a_job_runs() {
+        let err = |kv: &str| {
+            parse(&format!("state_reprs = [\"tangent\"]\naction_reprs = [\"tangent\"]\n[algorithm]\n{kv}\n[[tasks]]\nname = \"direct\""))
+                .map(|_| String::new())
+                .unwrap_or_else(|e| e.to_string())
+        };
+        assert!(err("buffer_size = 1").contains("fewer transitions than one episode of every parallel env (32 × 50 = 1600)"));
+        assert_eq!(err("buffer_size = 1600"), "");
+        assert!(err("device = \"banana\"").contains("algorithm.device = \"banana\": not a torch device"));
+        for ok in ["cpu", "cuda", "cuda:1", "auto"] {
+            assert_eq!(err(&format!("device = \"{ok}\"")), "", "{ok}");
+        }
+        assert!(err("device = \"cuda:\"").contains("not a torch device"));
     }
 
     #[test]

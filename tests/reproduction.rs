@@ -44,27 +44,38 @@ fn the_committed_figures_regenerate_from_the_committed_metrics() {
     }
 }
 
-/// The precision comparison committed under figures/ (`make figures`) is what `--compare` writes from
-/// the committed metrics of both sweeps.
+/// Every comparison committed under figures/ (`make figures`: the Makefile's COMPARISONS whose sweeps
+/// have committed jobs; the precision comparison at least) is what `--compare` writes from the
+/// committed metrics of both sweeps.
 #[test]
-fn the_committed_comparison_regenerates_from_the_committed_metrics() {
-    let committed = repo().join("figures/compare_study_direct_vs_precision_direct");
-    if !committed.is_dir() {
-        panic!("{} is missing: `make figures` writes it", committed.display());
+fn the_committed_comparisons_regenerate_from_the_committed_metrics() {
+    let mut pairs = Vec::new();
+    for entry in std::fs::read_dir(repo().join("figures")).unwrap() {
+        let name = entry.unwrap().file_name().to_string_lossy().into_owned();
+        if let Some((a, b)) = name.strip_prefix("compare_").and_then(|rest| rest.split_once("_vs_")) {
+            pairs.push((name.clone(), a.to_string(), b.to_string()));
+        }
     }
-    let copy = tempfile::tempdir().unwrap();
-    let results = committed_copy(copy.path(), &["study_direct".to_string(), "precision_direct".to_string()]);
-    let out = tempfile::tempdir().unwrap();
-    let done = lierl().arg("report").arg(&results).arg("--out").arg(out.path())
-        .args(["--compare", "study_direct", "precision_direct"]).output().unwrap();
-    assert!(done.status.success(), "{}", stderr(&done));
-    let made = out.path().join("compare_study_direct_vs_precision_direct");
-    assert_eq!(files(&made), files(&committed));
-    for name in files(&made) {
-        assert!(
-            std::fs::read(made.join(&name)).unwrap() == std::fs::read(committed.join(&name)).unwrap(),
-            "figures/compare_study_direct_vs_precision_direct/{name} is not what the committed metrics give: `make figures`"
-        );
+    assert!(
+        pairs.iter().any(|(name, _, _)| name == "compare_study_direct_vs_precision_direct"),
+        "figures/compare_study_direct_vs_precision_direct is missing: `make figures` writes it"
+    );
+    let makefile = std::fs::read_to_string(repo().join("Makefile")).unwrap();
+    for (name, a, b) in pairs {
+        assert!(makefile.contains(&format!("{a}:{b}")), "figures/{name} is not one of the Makefile's COMPARISONS: a stale folder?");
+        let copy = tempfile::tempdir().unwrap();
+        let results = committed_copy(copy.path(), &[a.clone(), b.clone()]);
+        let out = tempfile::tempdir().unwrap();
+        let done = lierl().arg("report").arg(&results).arg("--out").arg(out.path()).args(["--compare", &a, &b]).output().unwrap();
+        assert!(done.status.success(), "{}", stderr(&done));
+        let (made, committed) = (out.path().join(&name), repo().join("figures").join(&name));
+        assert_eq!(files(&made), files(&committed));
+        for file in files(&made) {
+            assert!(
+                std::fs::read(made.join(&file)).unwrap() == std::fs::read(committed.join(&file)).unwrap(),
+                "figures/{name}/{file} is not what the committed metrics give: `make figures`"
+            );
+        }
     }
 }
 

@@ -144,7 +144,7 @@ def _build(cls, where: str, raw: Any, extra: dict | None = None):
     names = {f.name for f in wanted}
     unknown = sorted(set(raw) - names)
     if unknown:
-        raise JobError(f"{where}.{unknown[0]}: unknown field (known: {', '.join(sorted(names))})")
+        raise JobError(f"{f'{where}.' if where else ''}{unknown[0]}: unknown field (known: {', '.join(sorted(names))})")
     values = dict(extra or {})
     for f in wanted:
         key = f"{where}.{f.name}" if where else f.name
@@ -255,4 +255,8 @@ def load(path: str | Path) -> Job:
         raise JobError(f"job file {path} does not exist") from None
     except json.JSONDecodeError as err:
         raise JobError(f"job file {path} is not valid JSON: {err}") from None
+    except UnicodeDecodeError:
+        raise JobError(f"job file {path} is not UTF-8 text") from None
+    except OSError as err:  # a directory, no permission, …
+        raise JobError(f"job file {path} cannot be read: {err.strerror or err}") from None
     return parse(raw, path)

@@ -112,6 +112,24 @@ def test_the_command_line_rejects_a_bad_job_with_exit_2_before_training(tmp_path
     assert not (tmp_path / "eval.csv").exists()
 
 
+@pytest.mark.parametrize("kind", ["directory", "not_utf8", "top_level_field"])
+def test_an_unreadable_job_file_is_rejected_with_exit_2_not_a_crash(tmp_path, kind):
+    # exit 1 would be a crash, which lierl retries; exit 2 is a bad job file, which it does not.
+    path = tmp_path / "job.json"
+    if kind == "directory":
+        path.mkdir()
+        expected = "cannot be read"
+    elif kind == "not_utf8":
+        path.write_bytes(b"\xff\xfe{}")
+        expected = "is not UTF-8 text"
+    else:
+        path.write_text(json.dumps(with_change("comment", "hello")))
+        expected = "job.json: comment: unknown field"
+    done = subprocess.run([sys.executable, "-m", "lierl_worker", "run", "--job", str(path)], capture_output=True, text=True)
+    assert done.returncode == 2, done.stderr
+    assert expected in done.stderr and "Traceback" not in done.stderr, done.stderr
+
+
 def test_a_schema_1_job_file_is_read_as_that_schema_ran(tmp_path):
     job = parse(copy.deepcopy(VALID_V1), tmp_path / "job.json")
     assert job.schema_version == 1

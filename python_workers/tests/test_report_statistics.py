@@ -280,3 +280,51 @@ def test_the_summary_gives_each_marginal_its_welch_t_interval(report):
             assert row.rstrip().endswith(f"| [{low:.3f}, {high:.3f}] |"), (row, low, high)
             checked += 1
     assert checked == 4
+
+
+def test_the_committed_comparisons_difference_intervals_are_welchs_t_intervals():
+    """figures/compare_study_direct_vs_precision_direct: each cell's B − A interval is Welch's two-sample
+    t interval (scipy's t, Welch–Satterthwaite ν) of the seeds both sweeps ran, and the pooled row's
+    that of the mean over cells of the differences."""
+    from scipy.stats import t as student_t
+
+    def jobs(sweep):
+        with open(ROOT / "figures" / sweep / "jobs.csv") as f:
+            return list(csv.DictReader(f))
+
+    a, b = jobs("study_direct"), jobs("precision_direct")
+    with open(ROOT / "figures/compare_study_direct_vs_precision_direct/compare_study_direct_vs_precision_direct.csv") as f:
+        rows = list(csv.DictReader(f))
+    assert rows, "the committed comparison is empty"
+
+    def welch(parts):  # parts: [(weight, values)]
+        v = [w * w * np.var(x, ddof=1) / len(x) for w, x in parts]
+        total = sum(v)
+        df = total ** 2 / sum(vi ** 2 / (len(x) - 1) for vi, (_, x) in zip(v, parts))
+        return student_t.ppf(0.975, df) * np.sqrt(total)
+
+    pooled_parts = {}
+    for row in rows:
+        metric = row["metric"]
+        if row["state_repr"] == "all":
+            continue
+        cell = (row["state_repr"], row["action_repr"])
+        seeds_b = {r["seed"] for r in b if (r["state_repr"], r["action_repr"]) == cell}
+        xa = np.array([float(r[metric]) for r in a if (r["state_repr"], r["action_repr"]) == cell and r["seed"] in seeds_b])
+        xb = np.array([float(r[metric]) for r in b if (r["state_repr"], r["action_repr"]) == cell])
+        assert (len(xa), len(xb)) == (int(row["seeds_a"]), int(row["seeds_b"])), "matched by seed"
+        difference = xb.mean() - xa.mean()
+        half = welch([(-1.0, xa), (1.0, xb)])
+        assert float(row["difference"]) == pytest.approx(difference, abs=1e-12)
+        assert float(row["difference_ci_low"]) == pytest.approx(difference - half, abs=1e-9), (cell, metric)
+        assert float(row["difference_ci_high"]) == pytest.approx(difference + half, abs=1e-9), (cell, metric)
+        pooled_parts.setdefault(metric, []).append((xa, xb))
+    for row in rows:
+        if row["state_repr"] != "all":
+            continue
+        strata = pooled_parts[row["metric"]]
+        k = len(strata)
+        difference = np.mean([xb.mean() - xa.mean() for xa, xb in strata])
+        half = welch([p for xa, xb in strata for p in ((-1.0 / k, xa), (1.0 / k, xb))])
+        assert float(row["difference_ci_low"]) == pytest.approx(difference - half, abs=1e-9), row["metric"]
+        assert float(row["difference_ci_high"]) == pytest.approx(difference + half, abs=1e-9), row["metric"]

@@ -304,7 +304,7 @@ pub fn marginals_table(cells: &Cells, bootstrap: &Bootstrap) -> PolarsResult<Dat
 }
 
 /// One row per (task, metric, action x, action y ≠ x): P(x beats y), its 95 % stratified-bootstrap
-/// interval, the states it averages, the bootstrap p-value for "no difference", Holm-adjusted over
+/// interval, the states it averages, the permutation p-value for "no difference", Holm-adjusted over
 /// the task's pairs, and the verdict that follows from the adjusted value.
 pub fn improvement_table(cells: &Cells, bootstrap: &Bootstrap) -> PolarsResult<DataFrame> {
     let (mut task, mut metric, mut xs, mut ys, mut p, mut states) = (Vec::new(), Vec::new(), Vec::new(), Vec::new(), Vec::new(), Vec::new());

@@ -235,12 +235,17 @@ pub fn markdown(sweep: &str, task: &str, cells: &Cells, claims: &[Claim]) -> Str
     let states = cells.present(task, Axis::State).len();
     let (lo, hi) = cells.seed_range(task);
     let n_cells = cells.values.keys().filter(|k| k.0 == task).count();
+    // The Holm family: the action pairs that share a state (only those are compared).
+    let actions = cells.present(task, Axis::Action);
+    let with = |a: usize| -> std::collections::BTreeSet<usize> { cells.values.keys().filter(|k| k.0 == task && k.2 == a).map(|k| k.1).collect() };
+    let pairs = actions.iter().enumerate().flat_map(|(i, &x)| actions[i + 1..].iter().map(move |&y| (x, y))).filter(|&(x, y)| !with(x).is_disjoint(&with(y))).count();
     let mut md = format!("# {sweep}: the paper's findings (SPEC §5), task {task}\n\n");
     let _ = writeln!(
         md,
         "Written by `lierl report` from the finished runs: {} cells over {states} state representation(s), {lo}–{hi} seeds \
          per cell. Each pairwise comparison is the summary's: P(X beats Y) averaged over the states both ran with, a \
-         permutation test of the runs' labels within each state, Holm-corrected over the 21 action pairs of its metric. \
+         permutation test of the runs' labels within each state, Holm-corrected over the {pairs} action pair(s) of its metric \
+         that share a state. \
          A finding is confirmed when all its comparisons hold, contradicted when one is significantly reversed, not \
          shown otherwise. States: {}.\n",
         n_cells,

@@ -2,11 +2,15 @@
 //! some settings changed — the update precision, the algorithm, a protocol option — compared cell by
 //! cell and pooled over the cells, for each of the heatmaps' metrics.
 //!
-//! Per cell and metric: both means over seeds, the difference B − A with its 95 % bootstrap interval
-//! (each sweep's seeds resampled on their own), a two-sided permutation p-value for "no difference"
+//! Runs are matched by seed: a cell compares the seeds both sweeps finished (a study with seeds 0–4
+//! against a control of seeds 0–2 compares 0–2; the rest are listed as not compared).
+//! Per cell and metric: both means over seeds, the difference B − A with its 95 % Welch t interval
+//! (a difference of means is linear in the seeds: a percentile bootstrap of 3 seeds a side would be too
+//! narrow by (n−1)/n in variance and cover far less than 95 %), a two-sided permutation p-value for "no difference"
 //! (exact where small: it does not flatter a handful of seeds as a bootstrap p-value does),
 //! Holm-corrected over every cell × metric, and the probability that a run of B beats a run of A.
-//! Pooled: the mean over cells of the per-cell differences (bootstrap stratified by cell) and the
+//! Pooled: the mean over cells of the per-cell differences (its Welch t interval over every cell's two
+//! sides, Welch–Satterthwaite degrees of freedom) and the
 //! probability of improvement averaged over the cells. A verdict says "differs" only where a corrected
 //! p-value is below 0.05; otherwise "no difference detected", with the interval that bounds how large
 //! a difference the seeds could have missed. The settings that differ are read from the matched jobs'
@@ -23,7 +27,7 @@ use plotters::prelude::*;
 
 use super::font::font_ready;
 use super::vocabulary::METRICS;
-use super::stats::{holm, mean, quantile_sorted, stream_seed, Bootstrap, Improvement, SplitMix64};
+use super::stats::{holm, mean, welch_interval, Bootstrap, Improvement};
 use super::{column_f64, column_strings, eval_scan, find_sweeps, jobs_table, scan_jobs};
 use super::vocabulary::symbol;
 use crate::store;
@@ -137,22 +141,10 @@ pub fn difference(strata: &[(&[f64], &[f64])], bootstrap: &Bootstrap, label: &st
         (sa / n, sb / n)
     };
     let (a, b) = of(&mut strata.iter().map(|(a, b)| (mean(a).unwrap(), mean(b).unwrap())));
-    let mut rng = SplitMix64::new(stream_seed(bootstrap.seed, label));
-    let resamples = bootstrap.resamples.max(1);
-    let mut draws = Vec::with_capacity(resamples);
-    for _ in 0..resamples {
-        let mut total = 0.0;
-        for (xa, xb) in &strata {
-            let ma = (0..xa.len()).map(|_| xa[rng.below(xa.len())]).sum::<f64>() / xa.len() as f64;
-            let mb = (0..xb.len()).map(|_| xb[rng.below(xb.len())]).sum::<f64>() / xb.len() as f64;
-            total += mb - ma;
-        }
-        draws.push(total / strata.len() as f64);
-    }
-    draws.sort_by(f64::total_cmp);
-    let tail = (1.0 - bootstrap.confidence) / 2.0;
-    let resamplable = strata.iter().all(|(xa, xb)| xa.len() >= 2 && xb.len() >= 2);
-    let ci = resamplable.then(|| (quantile_sorted(&draws, tail).expect("draws"), quantile_sorted(&draws, 1.0 - tail).expect("draws")));
+    // mean over strata of (mean B − mean A) = Σ (+1/k)·mean(Bᵢ) + (−1/k)·mean(Aᵢ): Welch's t interval.
+    let k = strata.len() as f64;
+    let parts: Vec<(f64, &[f64])> = strata.iter().flat_map(|&(xa, xb)| [(-1.0 / k, xa), (1.0 / k, xb)]).collect();
+    let ci = welch_interval(b - a, &parts, bootstrap.confidence);
     let p_value = permutation_p(&strata, bootstrap, label);
     Some(Difference { a, b, difference: b - a, ci, p_value })
 }
@@ -230,11 +222,27 @@ fn settings(dir: &Path) -> BTreeMap<String, String> {
 }
 
 pub fn compare(a_dir: (&str, &Path), b_dir: (&str, &Path), bootstrap: &Bootstrap) -> Result<Comparison> {
-    let (a, b) = (load_side(a_dir.0, a_dir.1)?, load_side(b_dir.0, b_dir.1)?);
+    let (mut a, mut b) = (load_side(a_dir.0, a_dir.1)?, load_side(b_dir.0, b_dir.1)?);
+    let mut unmatched = Vec::new();
+    // Matched by seed: a cell compares the seeds both sides finished.
+    for (cell, runs_a) in a.cells.iter_mut() {
+        let Some(runs_b) = b.cells.get_mut(cell) else { continue };
+        let only = |x: &BTreeMap<i64, Run>, y: &BTreeMap<i64, Run>| x.keys().filter(|s| !y.contains_key(s)).copied().collect::<Vec<i64>>();
+        let (only_a, only_b) = (only(runs_a, runs_b), only(runs_b, runs_a));
+        for (seeds, side) in [(&only_a, &a.name), (&only_b, &b.name)] {
+            if !seeds.is_empty() {
+                let list: Vec<String> = seeds.iter().map(|s| s.to_string()).collect();
+                unmatched.push(format!("{} {}→{} seed(s) {} (only in {side})", cell.0, cell.1, cell.2, list.join(", ")));
+            }
+        }
+        runs_a.retain(|s, _| !only_a.contains(s));
+        runs_b.retain(|s, _| !only_b.contains(s));
+    }
+    a.cells.retain(|_, runs| !runs.is_empty());
+    b.cells.retain(|_, runs| !runs.is_empty());
     let mut differing: BTreeMap<String, std::collections::BTreeSet<String>> = BTreeMap::new();
     let mut cells = Vec::new();
     let mut curves = Vec::new();
-    let mut unmatched = Vec::new();
     for (cell, runs_a) in &a.cells {
         let Some(runs_b) = b.cells.get(cell) else {
             unmatched.push(format!("{} {}→{} (only in {})", cell.0, cell.1, cell.2, a.name));
@@ -375,8 +383,8 @@ impl Comparison {
             md.push('\n');
         }
         md.push_str(
-            "Per cell and metric: the means over seeds, the difference with its 95 % bootstrap interval (each sweep's \
-             seeds resampled on their own), the permutation p-value for \"no difference\" after Holm's correction over \
+            "Per cell and metric: the means over the seeds both sweeps ran, the difference with its 95 % Welch t \
+             interval (pooled: over every cell's two sides, Welch–Satterthwaite degrees of freedom), the permutation p-value for \"no difference\" after Holm's correction over \
              every cell × metric (with 3 seeds against 3 the smallest p one cell can reach is 0.1, so only the pooled \
              row can show a difference), and P(B beats A): the chance that a run of B scores higher than a run of A (ties \
              half). \"No difference detected\" is not \"equal\": the interval bounds the difference the seeds could \

@@ -43,8 +43,11 @@ impl SplitMix64 {
 
 /// The interval of Σ wᵢ·mean(xᵢ) — a mean of cell means (wᵢ = 1/k), a difference of means (±1/k) —
 /// as Student-t with Welch–Satterthwaite degrees of freedom: V = Σ wᵢ² sᵢ²/nᵢ, ν = V² / Σ (wᵢ² sᵢ²/nᵢ)²/(nᵢ−1),
-/// estimate ± t(ν) √V. Exact under normal seeds at any count (3 seeds in one cell: ±4.30 s/√3), where a
-/// percentile bootstrap of 3 seeds spans about their range and covers ~75 % (measured in the tests).
+/// estimate ± t(ν) √V. Exact for one part under normal seeds at any count (3 seeds in one cell:
+/// ±4.30 s/√3), where a percentile bootstrap of 3 seeds spans about their range and covers ~75 %
+/// (measured in the tests); for several parts of unequal variances it is Welch's approximation, which
+/// covers somewhat less than nominal where one small, noisy part dominates V (six normal cells, one
+/// of them a noisy 2-seed cell: ~90 %).
 /// None where a part has fewer than two values; the estimate itself where every part is constant.
 pub fn welch_interval(estimate: f64, parts: &[(f64, &[f64])], confidence: f64) -> Option<(f64, f64)> {
     if parts.is_empty() || parts.iter().any(|(_, x)| x.len() < 2) {

@@ -18,9 +18,11 @@ pub fn summary_markdown(sweep: &str, cells: &Cells, bootstrap: &Bootstrap, count
          resamples seeds within each cell, so it has an interval only where every cell it averages has \
          two seeds or more (a single run has no spread to resample). At 2–5 seeds a cell the percentile \
          bootstrap covers less than its level (measured: ~85 % for a marginal over 6 cells of 3 seeds, ~75 % \
-         for one such cell), so the Student-t interval with Welch–Satterthwaite degrees of freedom over the \
-         cells (exact under normal seeds; within the metric's range) stands beside it: read that one at few \
-         seeds. \"X beats Y\" is a permutation test of the runs' labels within each state, valid at any seed \
+         for one such cell; a cell of 2 seeds gets their range, ~50 %), so the Student-t interval with \
+         Welch–Satterthwaite degrees of freedom over the cells (within the metric's range; exact for normal \
+         seeds of equal spread, a little below its level where one noisy cell of few seeds dominates) stands \
+         beside it: read that one at few seeds, and a cell's interval (cells.csv, the heatmaps) as the \
+         spread of its seeds rather than a 95 % interval. \"X beats Y\" is a permutation test of the runs' labels within each state, valid at any seed \
          count.\n",
         bootstrap.confidence * 100.0,
         bootstrap.resamples,
