@@ -182,7 +182,9 @@ def _check_rule(path: str, value: Any, rule: dict) -> None:
         if not rule["min_len"] <= len(value) <= rule["max_len"]:
             raise JobError(f"{path}: {len(value)} entries, out of range ({rule['min_len']} to {rule['max_len']})")
         for entry in value:
-            if isinstance(entry, bool) or not isinstance(entry, int) or not rule["min"] <= entry <= rule["max"]:
+            if isinstance(entry, bool) or not isinstance(entry, int):
+                raise JobError(f"{path}: an entry of {entry!r} is not an integer (a list of whole numbers)")
+            if not rule["min"] <= entry <= rule["max"]:
                 raise JobError(f"{path}: an entry of {entry!r} is out of range ({rule['min']} to {rule['max']})")
 
 

@@ -92,6 +92,8 @@ def test_a_valid_job_parses(tmp_path):
         # Ranges the worker had no copy of before lierl's schema became the one statement of them.
         ("algorithm.her_n_sampled_goal", 5000, "algorithm.her_n_sampled_goal: 5000 is out of range .0 to 1000."),
         ("algorithm.net_arch", [256, 0], "algorithm.net_arch: an entry of 0 is out of range .1 to 1048576."),
+        ("algorithm.net_arch", [256.0], "algorithm.net_arch: an entry of 256.0 is not an integer"),
+        ("comment", "hi", "^comment: unknown field"),
         ("env.tangent_scale", -1.0, "env.tangent_scale: -1.0 must be in .0, ∞."),
         ("algorithm.grad_clip_norm", -0.5, "algorithm.grad_clip_norm: -0.5 must be in .0, ∞. .0 disables the clip."),
         ("seed", 2**32, "seed: 4294967296 is out of range .0 to 4294967295."),
