@@ -301,7 +301,7 @@ pub fn describe_prior(todo: &[&Job], prior: &Prior, workers: usize, threads: u64
                      or results/ to scale from; `lierl plan` measures the rate once the first job has finished)"
             .into()];
     }
-    let mut total = 0.0;
+    let (mut total, mut covered) = (0.0, 0usize);
     let mut missing: Vec<&str> = Vec::new();
     let mut other_threads = false;
     let mut other_precision: Vec<&str> = Vec::new();
@@ -309,6 +309,7 @@ pub fn describe_prior(todo: &[&Job], prior: &Prior, workers: usize, threads: u64
         match prior.seconds(job, threads) {
             Some((s, o, p)) => {
                 total += s;
+                covered += 1;
                 other_threads |= o;
                 if p && !other_precision.contains(&job.algorithm.update_precision.name()) {
                     other_precision.push(job.algorithm.update_precision.name());
@@ -321,8 +322,19 @@ pub fn describe_prior(todo: &[&Job], prior: &Prior, workers: usize, threads: u64
             }
         }
     }
+    if covered == 0 {
+        return vec![format!(
+            "  prior estimate: none — the {} finished job(s) of other sweeps ({}) are of other tasks than this grid's {}; \
+             `lierl plan --calibrate` measures a short run of each kind of job, and `lierl plan` the rate once the first \
+             job has finished",
+            prior.jobs,
+            prior.sources.join(", "),
+            missing.join(", ")
+        )];
+    }
+    let part = if covered < todo.len() { format!(" for {covered} of the {} jobs left", todo.len()) } else { String::new() };
     let mut lines = vec![format!(
-        "  prior estimate: {} of worker time, {} on {workers} worker(s) — scaled from {} finished job(s) of other sweeps \
+        "  prior estimate{part}: {} of worker time, {} on {workers} worker(s) — scaled from {} finished job(s) of other sweeps \
          ({}): their seconds per unit of gradient-update work (batch × network size) and per env step outside the \
          updates, applied to these settings (expect it within a factor of 2: README, \"Cost estimates\")",
         human(total),
@@ -375,7 +387,8 @@ pub mod calibrate {
         crate::errln!("calibrating: {} short run(s), one per kind of job (task, action, algorithm, precision, batch)…", jobs.len());
         let launch = Launch { command: backend::worker_command(grid, None), provenance: crate::store::Provenance::here() };
         let start = std::time::Instant::now();
-        let outcomes = backend::follow_to_end(&mut Local::new(&options), &short, Vec::new(), jobs.clone(), &launch).await;
+        let stop = backend::StopRequests::listen()?;
+        let outcomes = backend::follow_to_end(&mut Local::new(&options), &short, Vec::new(), jobs.clone(), &launch, &stop).await;
         let seconds = start.elapsed().as_secs_f64();
         let outcomes = match outcomes {
             Ok(Ok(outcomes)) => outcomes,

@@ -305,6 +305,32 @@ fn locate_in_array(source: &str, array: &str, k: usize, message: String) -> Stri
     }
 }
 
+/// serde's words for a count given a negative or fractional number ("invalid value: integer `-3200`,
+/// expected u64") in the grid's words: what the value must be.
+fn plain_numbers(message: &str) -> String {
+    let mut out = message.to_string();
+    for unsigned in ["u64", "u32", "u16", "u8", "usize"] {
+        for (kind, why) in [("integer", "is negative"), ("floating point", "is not a whole number")] {
+            let start = format!("invalid value: {kind} `");
+            let start_type = format!("invalid type: {kind} `");
+            for prefix in [start, start_type] {
+                while let Some(at) = out.find(&prefix) {
+                    let rest = &out[at + prefix.len()..];
+                    let Some(close) = rest.find('`') else { break };
+                    let tail = format!(", expected {unsigned}");
+                    if !rest[close + 1..].starts_with(&tail) {
+                        break;
+                    }
+                    let value = rest[..close].to_string();
+                    let end = at + prefix.len() + close + 1 + tail.len();
+                    out.replace_range(at..end, &format!("{value} {why}: expected a whole number, 0 or more"));
+                }
+            }
+        }
+    }
+    out
+}
+
 /// `defaults` with each layer's keys put over it in turn: the job's table `table` (algorithm, env,
 /// eval, checkpoint). A key the job's table has not, or a value of the wrong type, is named
 /// (`table.key: …`), so that the grid's error can point at it.
@@ -320,12 +346,12 @@ fn layered<T: Serialize + serde::de::DeserializeOwned>(table: &str, defaults: &T
             let mut one = merged.clone();
             one.insert(key.clone(), value.clone());
             if let Err(e) = toml::Value::Table(one).try_into::<T>() {
-                return Err(format!("{table}.{key}: {}", e.message().trim()));
+                return Err(format!("{table}.{key}: {}", plain_numbers(e.message().trim())));
             }
             merged.insert(key.clone(), value);
         }
     }
-    toml::Value::Table(merged).try_into::<T>().map_err(|e| format!("{table}: {}", e.message().trim()))
+    toml::Value::Table(merged).try_into::<T>().map_err(|e| format!("{table}: {}", plain_numbers(e.message().trim())))
 }
 
 /// The grid's spelling of a value as the job file's: the tangent scale's names ("rel", "rel_scale")
@@ -452,7 +478,7 @@ impl Grid {
 
     pub fn parse(path: &Path, source: String) -> Result<Grid, GridError> {
         let file: GridFile = toml::from_str(&source)
-            .map_err(|e| GridError::Parse { path: path.to_owned(), message: e.to_string() })?;
+            .map_err(|e| GridError::Parse { path: path.to_owned(), message: plain_numbers(&e.to_string()) })?;
         let invalid = |message: String| GridError::Invalid { path: path.to_owned(), message };
         crate::store::check_sweep_name(&file.name).map_err(invalid)?;
         if file.tasks.is_empty() {
@@ -972,6 +998,12 @@ mod tests {
         assert!(err("", "seeds = 9223372036854775807").contains("at most 100000 seeds per task"));
         assert!(err("", "seeds = [4294967296]").contains("seed 4294967296 is out of range (0 to 4294967295"));
         assert!(err("algorithm", "net_arch = [0]").contains("algorithm.net_arch: an entry of 0 is out of range (1 to 1048576)"));
+        // A negative or fractional count: said in the grid's words, where it is.
+        let negative = err("algorithm", "learning_starts = -3200");
+        assert!(negative.contains("algorithm.learning_starts: -3200 is negative: expected a whole number, 0 or more"), "{negative}");
+        assert!(!negative.contains("u64"), "{negative}");
+        let fraction = err("env", "episode_steps = 2.5");
+        assert!(fraction.contains("2.5 is not a whole number") && !fraction.contains("u64"), "{fraction}");
         let many = parse("state_reprs = \"all\"\naction_reprs = \"all\"\nseeds = 100000\n[[tasks]]\nname = \"direct\"").unwrap_err().to_string();
         assert!(many.contains("would make more than 1000000 jobs"), "{many}");
     }

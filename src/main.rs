@@ -420,8 +420,13 @@ async fn run(args: RunArgs) -> Result<ExitCode, BadInput> {
         fail_fast: args.fail_fast,
         timeout: args.timeout.map(Duration::from_secs),
     };
+    let stop = backend::StopRequests::listen().map_err(|e| BadInput(anyhow::anyhow!("listening for Ctrl-C: {e}")))?;
     let (count, mut failed) = (queue.len(), false);
     for (k, (grid, states)) in queue.into_iter().enumerate() {
+        if stop.requested() {
+            lierl::errln!("interrupted before grid {} of {count} ({}); run the same command again to resume", k + 1, grid.name);
+            return Ok(ExitCode::from(130));
+        }
         let (done, partial, new) = counts(&states);
         let todo: Vec<Job> = states.into_iter().filter(|(_, s)| !matches!(s, JobState::Done)).map(|(j, _)| j).collect();
         let place = if count > 1 { format!(" (grid {} of {count})", k + 1) } else { String::new() };
@@ -440,7 +445,7 @@ async fn run(args: RunArgs) -> Result<ExitCode, BadInput> {
         }
         store::write_sweep(&grid.results, &grid.name, &grid.path, &grid.source, &provenance).map_err(|e| BadInput(e.into()))?;
         let launch = Launch { command: backend::worker_command(&grid, args.python.clone()), provenance };
-        match backend::run(backend.as_mut(), &grid, todo, &launch, args.wait).await.map_err(BadInput)? {
+        match backend::run(backend.as_mut(), &grid, todo, &launch, args.wait, &stop).await.map_err(BadInput)? {
             Ended::AllFinished | Ended::HandedOver => {}
             Ended::SomeFailed => {
                 failed = true;

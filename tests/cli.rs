@@ -542,6 +542,12 @@ fn plan_estimates_a_new_sweep_from_other_sweeps_before_its_first_job() {
     std::fs::write(&bf16, std::fs::read_to_string(&bf16).unwrap().replace("results\"", "results/bf16\"")).unwrap();
     let text = String::from_utf8_lossy(&lierl().arg("plan").arg(&bf16).output().unwrap().stdout).into_owned();
     assert!(text.contains("(no reference job ran with bfloat16 updates"), "{text}");
+    // Another task than any reference job's: no estimate, said so (not "0 s of worker time").
+    let arm = fake_grid(dir.path(), "arm", &trained.replace("name = \"direct\"", "name = \"arm\""));
+    std::fs::write(&arm, std::fs::read_to_string(&arm).unwrap().replace("results\"", "results/arm\"")).unwrap();
+    let text = String::from_utf8_lossy(&lierl().arg("plan").arg(&arm).output().unwrap().stdout).into_owned();
+    assert!(text.contains("prior estimate: none — the 4 finished job(s) of other sweeps") && text.contains("other tasks than this grid's arm"), "{text}");
+    assert!(!text.contains("0 s of worker time"), "{text}");
     // Once the sweep's jobs finish, plan checks the prior against what they took (the fake's 2 s each).
     assert!(lierl().arg("run").arg(&second).output().unwrap().status.success());
     let text = String::from_utf8_lossy(&lierl().arg("plan").arg(&second).output().unwrap().stdout).into_owned();

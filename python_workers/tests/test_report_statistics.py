@@ -159,6 +159,25 @@ def test_marginals_t_intervals_are_welch_satterthwaite(report):
     assert checked == 4
 
 
+def test_cell_t_intervals_are_students(report):
+    """cells.csv's `<metric>_t_low`/`_t_high`: a cell's mean ± t(n − 1) · s/√n (scipy's
+    `t.interval`), clipped to the metric's range ([0, 1] for a success rate, [-1, 0] for the reward)."""
+    from scipy.stats import t as student_t
+
+    values, out = report
+    rows = {(r["state_repr"], r["action_repr"]): r for r in read_rows(out / "cells.csv")}
+    for cell, finals in values.items():
+        n = len(finals)
+        low, high = student_t.interval(0.95, n - 1, loc=finals.mean(), scale=finals.std(ddof=1) / np.sqrt(n))
+        row = rows[cell]
+        assert float(row["final_success_rate_t_low"]) == pytest.approx(max(0.0, low), abs=1e-9), cell
+        assert float(row["final_success_rate_t_high"]) == pytest.approx(min(1.0, high), abs=1e-9), cell
+        rewards = finals - 1
+        low, high = student_t.interval(0.95, n - 1, loc=rewards.mean(), scale=rewards.std(ddof=1) / np.sqrt(n))
+        assert float(row["final_mean_reward_t_low"]) == pytest.approx(max(-1.0, low), abs=1e-9), cell
+        assert float(row["final_mean_reward_t_high"]) == pytest.approx(min(0.0, high), abs=1e-9), cell
+
+
 def test_probability_of_improvement_is_the_mann_whitney_fraction(report):
     values, out = report
     row = next(r for r in read_rows(out / "probability_of_improvement.csv")

@@ -200,6 +200,44 @@ pub fn of_results(results: &Path) -> Kind {
     }
 }
 
+/// Stop requests (SIGINT, SIGTERM), listened to from when this is made until the process ends: one
+/// listener for a whole queue of grids, so that a request between two grids, or while a grid is being
+/// prepared, is kept and stops the queue instead of waiting for the next grid's workers.
+#[derive(Clone)]
+pub struct StopRequests(tokio::sync::watch::Receiver<bool>);
+
+impl StopRequests {
+    /// Start listening (inside the tokio runtime).
+    pub fn listen() -> std::io::Result<StopRequests> {
+        use tokio::signal::unix::{signal, SignalKind};
+        let mut interrupt = signal(SignalKind::interrupt())?;
+        let mut terminate = signal(SignalKind::terminate())?;
+        let (requested, receiver) = tokio::sync::watch::channel(false);
+        tokio::spawn(async move {
+            tokio::select! {
+                _ = interrupt.recv() => {}
+                _ = terminate.recv() => {}
+            }
+            let _ = requested.send(true);
+            // Keep the sender (and with it the value) for the rest of the process.
+            std::future::pending::<()>().await;
+        });
+        Ok(StopRequests(receiver))
+    }
+
+    /// Whether a stop was requested since `listen`.
+    pub fn requested(&self) -> bool {
+        *self.0.borrow()
+    }
+
+    /// Wait until a stop is requested (at once if one was).
+    pub async fn wait(&mut self) {
+        if self.0.wait_for(|stop| *stop).await.is_err() {
+            std::future::pending::<()>().await;
+        }
+    }
+}
+
 /// How `run` ended.
 #[derive(Debug, PartialEq)]
 pub enum Ended {
@@ -217,7 +255,9 @@ pub enum Ended {
 /// handed over (directories prepared, old failure records cleared); with `follow` (or a backend
 /// that always follows) the jobs are followed to their end with one progress display, a stop
 /// request stops, and failures are printed with their stderr tails.
-pub async fn run(backend: &mut dyn Backend, grid: &Grid, todo: Vec<Job>, launch: &Launch, follow: bool) -> Result<Ended> {
+pub async fn run(
+    backend: &mut dyn Backend, grid: &Grid, todo: Vec<Job>, launch: &Launch, follow: bool, stop: &StopRequests,
+) -> Result<Ended> {
     let held = backend.held(&grid.results)?;
     let (held, submit): (Vec<Job>, Vec<Job>) = todo.into_iter().partition(|j| held.contains_key(&j.job_id));
     if !held.is_empty() {
@@ -239,7 +279,7 @@ pub async fn run(backend: &mut dyn Backend, grid: &Grid, todo: Vec<Job>, launch:
         );
         return Ok(Ended::HandedOver);
     }
-    let outcomes = match follow_to_end(backend, grid, held, submit, launch).await? {
+    let outcomes = match follow_to_end(backend, grid, held, submit, launch, stop).await? {
         Ok(outcomes) => outcomes,
         Err(stopped) => {
             crate::errln!("{}", stopped.message);
@@ -277,7 +317,7 @@ pub async fn run(backend: &mut dyn Backend, grid: &Grid, todo: Vec<Job>, launch:
 /// Hand `submit` over and follow it and `held` to their end with the progress display: the
 /// outcome of every job that ended, or what a stop request did.
 pub async fn follow_to_end(
-    backend: &mut dyn Backend, grid: &Grid, held: Vec<Job>, submit: Vec<Job>, launch: &Launch,
+    backend: &mut dyn Backend, grid: &Grid, held: Vec<Job>, submit: Vec<Job>, launch: &Launch, stop: &StopRequests,
 ) -> Result<std::result::Result<Vec<Outcome>, Stopped>> {
     let total = held.len() + submit.len();
     let progress = Progress::new(total as u64, backend.display_lines(grid, total));
@@ -293,7 +333,7 @@ pub async fn follow_to_end(
     }
     backend.follow(grid, held.into_iter().chain(submit).collect(), events);
     let mut display = Display::new(progress.clone());
-    let mut terminate = tokio::signal::unix::signal(tokio::signal::unix::SignalKind::terminate())?;
+    let mut stop = stop.clone();
     let stop_requested = loop {
         tokio::select! {
             event = received.recv() => match event {
@@ -307,8 +347,7 @@ pub async fn follow_to_end(
                 Some(event) => display.show(event),
                 None => break false,
             },
-            _ = tokio::signal::ctrl_c() => break true,
-            _ = terminate.recv() => break true,
+            _ = stop.wait() => break true,
         }
     };
     if stop_requested {
@@ -380,3 +419,25 @@ impl Display {
     }
 }
 
+
+#[cfg(test)]
+mod tests {
+    use super::StopRequests;
+    use std::time::Duration;
+
+    /// A request is kept from the moment it arrives, also while nobody waits for it (between two
+    /// grids of a queue), and every clone sees it.
+    #[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+    async fn a_stop_request_is_kept_until_asked_for() {
+        let stop = StopRequests::listen().unwrap();
+        let mut clone = stop.clone();
+        assert!(!stop.requested());
+        // SIGTERM, not SIGINT: a test binary's other tests never listen for it, and once tokio has its
+        // handler installed it no longer ends the process.
+        unsafe { libc::raise(libc::SIGTERM) };
+        tokio::time::sleep(Duration::from_millis(200)).await;
+        assert!(stop.requested(), "the request arrived while nothing waited and was lost");
+        tokio::time::timeout(Duration::from_secs(5), clone.wait()).await.expect("wait() returns at once after a request");
+        assert!(StopRequests::listen().is_ok());
+    }
+}

@@ -1,7 +1,8 @@
-//! Aggregates over seeds: per cell (task, state, action) the mean with its 95 % bootstrap interval,
-//! the interquartile mean and the seed count; the marginals per action representation (over the
-//! states) and per state representation (over the actions), with the bootstrap stratified by cell;
-//! and the probability of improvement of each action representation over each other one.
+//! Aggregates over seeds: per cell (task, state, action) the mean with its 95 % intervals (the
+//! percentile bootstrap and the Student-t interval), the interquartile mean and the seed count; the
+//! marginals per action representation (over the states) and per state representation (over the
+//! actions), with the bootstrap stratified by cell and Welch's t interval over the cells; and the
+//! probability of improvement of each action representation over each other one.
 //!
 //! The marginals are how the paper's claim "the action representation matters more than the state
 //! one" is read: the action marginals spread further apart than the state marginals.
@@ -18,8 +19,12 @@ use super::JobRow;
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct Summary {
     pub mean: f64,
-    /// None where a cell that went in holds one run (see `stats::resamplable`).
+    /// The percentile bootstrap interval; None where a cell that went in holds one run (see
+    /// `stats::resamplable`).
     pub ci: Option<(f64, f64)>,
+    /// The Student-t interval (Welch–Satterthwaite over the cells, each weighing the same), inside the
+    /// metric's range: the one that keeps its level at 2–5 seeds a cell; None where a cell holds one run.
+    pub t: Option<(f64, f64)>,
     pub iqm: f64,
     /// Seeds (runs) that went in.
     pub seeds: usize,
@@ -29,11 +34,17 @@ pub struct Summary {
     pub single_run_cells: usize,
 }
 
-pub fn summarize(strata: &[&[f64]], bootstrap: &Bootstrap, label: &str) -> Option<Summary> {
+/// The aggregate of one metric (values within `range`) over the strata (cells) of seeds.
+pub fn summarize(strata: &[&[f64]], range: (f64, f64), bootstrap: &Bootstrap, label: &str) -> Option<Summary> {
     let mean = Statistic::MeanOfMeans.of(strata)?;
+    let filled: Vec<&[f64]> = strata.iter().copied().filter(|s| !s.is_empty()).collect();
+    let weight = 1.0 / filled.len() as f64;
+    let parts: Vec<(f64, &[f64])> = filled.iter().map(|s| (weight, *s)).collect();
+    let t = welch_interval(mean, &parts, bootstrap.confidence).map(|(lo, hi)| (lo.max(range.0), hi.min(range.1)));
     Some(Summary {
         mean,
         ci: bootstrap.seed_interval(strata, Statistic::MeanOfMeans, label),
+        t,
         iqm: Statistic::PooledIqm.of(strata)?,
         seeds: strata.iter().map(|s| s.len()).sum(),
         cells: strata.iter().filter(|s| !s.is_empty()).count(),
@@ -88,7 +99,7 @@ impl Cells {
     pub fn cell(&self, task: &str, metric: usize, state: usize, action: usize, bootstrap: &Bootstrap) -> Option<Summary> {
         let (values, _) = self.values.get(&(task.to_string(), state, action))?;
         let label = format!("cell/{task}/{}/{}/{}", state_name(state), action_name(action), METRICS[metric].column);
-        summarize(&[&values[metric]], bootstrap, &label)
+        summarize(&[&values[metric]], METRICS[metric].range, bootstrap, &label)
     }
 
     /// The marginal of one action representation over the states (`by_action`), or of one state
@@ -99,7 +110,7 @@ impl Cells {
             Axis::Action => action_name(index),
             Axis::State => state_name(index),
         };
-        summarize(&strata, bootstrap, &format!("marginal/{task}/{}/{name}/{}", axis.column(), METRICS[metric].column))
+        summarize(&strata, METRICS[metric].range, bootstrap, &format!("marginal/{task}/{}/{name}/{}", axis.column(), METRICS[metric].column))
     }
 
     /// The cells a marginal averages: one stratum of seeds per cell along the other axis.
@@ -111,17 +122,6 @@ impl Cells {
             })
             .map(|(_, _, v)| v[metric].as_slice())
             .collect()
-    }
-
-    /// The marginal's Student-t interval with Welch–Satterthwaite degrees of freedom over its cells
-    /// (`stats::welch_interval`), inside the metric's range; None where a cell has one seed.
-    pub fn marginal_welch(&self, task: &str, metric: usize, axis: Axis, index: usize, confidence: f64) -> Option<(f64, f64)> {
-        let strata: Vec<&[f64]> = self.marginal_strata(task, metric, axis, index).into_iter().filter(|s| !s.is_empty()).collect();
-        let estimate = Statistic::MeanOfMeans.of(&strata)?;
-        let k = strata.len() as f64;
-        let parts: Vec<(f64, &[f64])> = strata.iter().map(|s| (1.0 / k, *s)).collect();
-        let (low, high) = METRICS[metric].range;
-        welch_interval(estimate, &parts, confidence).map(|(lo, hi)| (lo.max(low), hi.min(high)))
     }
 
     /// The fewest and the most seeds (finished jobs) a cell of `task` has.
@@ -218,19 +218,21 @@ impl Axis {
     }
 }
 
-fn metric_columns(metric: &Metric) -> [String; 4] {
+fn metric_columns(metric: &Metric) -> [String; 6] {
     let c = metric.column;
-    [c.to_string(), format!("{c}_ci_low"), format!("{c}_ci_high"), format!("{c}_iqm")]
+    [c.to_string(), format!("{c}_ci_low"), format!("{c}_ci_high"), format!("{c}_iqm"), format!("{c}_t_low"), format!("{c}_t_high")]
 }
 
 /// One row per cell: the grid columns, the job count (`seeds`), and per metric its mean over seeds
-/// (named like the per-job column), the 95 % interval, and the interquartile mean.
+/// (named like the per-job column), the 95 % percentile bootstrap interval (`_ci_low`, `_ci_high`: at
+/// 2–5 seeds the seeds' spread rather than 95 %), the interquartile mean, and the 95 % Student-t
+/// interval inside the metric's range (`_t_low`, `_t_high`: the one to read at few seeds).
 pub fn cells_table(cells: &Cells, bootstrap: &Bootstrap) -> PolarsResult<DataFrame> {
     let mut task = Vec::new();
     let mut state = Vec::new();
     let mut action = Vec::new();
     let mut seeds = Vec::new();
-    let mut stats: Vec<[Vec<Option<f64>>; 4]> = vec![Default::default(); METRICS.len()];
+    let mut stats: Vec<[Vec<Option<f64>>; 6]> = vec![Default::default(); METRICS.len()];
     for ((t, s, a), (_, jobs)) in &cells.values {
         task.push(t.clone());
         state.push(state_name(*s));
@@ -242,6 +244,8 @@ pub fn cells_table(cells: &Cells, bootstrap: &Bootstrap) -> PolarsResult<DataFra
             columns[1].push(summary.and_then(|x| x.ci).map(|c| c.0));
             columns[2].push(summary.and_then(|x| x.ci).map(|c| c.1));
             columns[3].push(summary.map(|x| x.iqm));
+            columns[4].push(summary.and_then(|x| x.t).map(|c| c.0));
+            columns[5].push(summary.and_then(|x| x.t).map(|c| c.1));
         }
     }
     let mut columns = vec![
@@ -280,9 +284,8 @@ pub fn marginals_table(cells: &Cells, bootstrap: &Bootstrap) -> PolarsResult<Dat
                     lo.push(s.ci.map(|c| c.0));
                     hi.push(s.ci.map(|c| c.1));
                     iqm.push(s.iqm);
-                    let welch = cells.marginal_welch(&t, m, ax, i, bootstrap.confidence);
-                    t_lo.push(welch.map(|c| c.0));
-                    t_hi.push(welch.map(|c| c.1));
+                    t_lo.push(s.t.map(|c| c.0));
+                    t_hi.push(s.t.map(|c| c.1));
                 }
             }
         }

@@ -1,6 +1,6 @@
 //! Heatmaps of one metric over state × action representations (the paper's Fig. "results"):
 //! rows are action representations (plus RM), columns state representations, every cell annotated
-//! with its mean, 95 % interval and seed count, on a fixed colour scale with the colour-blind-safe
+//! with its mean, 95 % Student-t interval and seed count, on a fixed colour scale with the colour-blind-safe
 //! viridis map; a last column and row hold the marginals (per action over the states, per state
 //! over the actions).
 
@@ -107,7 +107,7 @@ impl Heatmap {
             // One seed has no interval to show (a bootstrap of one value is [x, x]): say so.
             Some(s) if s.seeds == 1 => (self.colour(s.mean), format!("{:.2}", s.mean), "1 seed".to_string()),
             Some(s) if s.seeds == s.cells => (self.colour(s.mean), format!("{:.2}", s.mean), "1 seed per cell".to_string()),
-            Some(Summary { mean, ci: Some((lo, hi)), .. }) => (self.colour(*mean), format!("{mean:.2}"), format!("[{lo:.2}, {hi:.2}]")),
+            Some(Summary { mean, t: Some((lo, hi)), .. }) => (self.colour(*mean), format!("{mean:.2}"), format!("[{lo:.2}, {hi:.2}]")),
             Some(s) => (self.colour(s.mean), format!("{:.2}", s.mean), format!("{} of {} cells: 1 seed", s.single_run_cells, s.cells)),
             None => (RGBColor(220, 220, 220), "–".to_string(), "missing".to_string()),
         };
@@ -177,12 +177,12 @@ impl Heatmap {
             .pos(Pos::new(HPos::Center, VPos::Center));
         root.draw(&Text::new("action representation".to_string(), (28, TOP + actions.len() as i32 * CELL_H / 2), vertical))?;
         root.draw(&Text::new(
-            "cells: mean over seeds, [95 % bootstrap CI], n = seeds (* fewer than the fullest cell); grey: missing".to_string(),
+            "cells: mean over seeds, [95 % t interval], n = seeds (* fewer than the fullest cell); grey: missing".to_string(),
             (20, bottom + 66),
             TextStyle::from(("sans-serif", 13).into_font()).color(&BLACK),
         ))?;
         root.draw(&Text::new(
-            "last row and column: marginals (mean of the cells' means, CI stratified by cell)".to_string(),
+            "last row and column: marginals (mean of the cells' means, Welch's t interval over the cells)".to_string(),
             (20, bottom + 84),
             TextStyle::from(("sans-serif", 13).into_font()).color(&BLACK),
         ))?;

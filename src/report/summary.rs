@@ -21,8 +21,10 @@ pub fn summary_markdown(sweep: &str, cells: &Cells, bootstrap: &Bootstrap, count
          for one such cell; a cell of 2 seeds gets their range, ~50 %), so the Student-t interval with \
          Welch–Satterthwaite degrees of freedom over the cells (within the metric's range; exact for normal \
          seeds of equal spread, a little below its level where one noisy cell of few seeds dominates) stands \
-         beside it: read that one at few seeds, and a cell's interval (cells.csv, the heatmaps) as the \
-         spread of its seeds rather than a 95 % interval. \"X beats Y\" is a permutation test of the runs' labels within each state, valid at any seed \
+         beside it: read that one at few seeds. A cell's Student-t interval (cells.csv's `_t_low`, `_t_high`; \
+         the heatmaps) is exact for normal seeds and wide at few of them (± 12.7 s/√2 at 2 seeds, ± 4.3 s/√3 \
+         at 3); its bootstrap interval (cells.csv's `_ci_low`, `_ci_high`) is the spread of its seeds rather \
+         than a 95 % interval. \"X beats Y\" is a permutation test of the runs' labels within each state, valid at any seed \
          count.\n",
         bootstrap.confidence * 100.0,
         bootstrap.resamples,
@@ -73,9 +75,9 @@ pub fn summary_markdown(sweep: &str, cells: &Cells, bootstrap: &Bootstrap, count
             for axis in [Axis::Action, Axis::State] {
                 for i in cells.present(&task, axis) {
                     let label = if axis == Axis::Action { "action, over states" } else { "state, over actions" };
-                    let welch = cells.marginal_welch(&task, m, axis, i, bootstrap.confidence);
-                    let welch = welch.map_or("–".to_string(), |(lo, hi)| format!("[{lo:.3}, {hi:.3}]"));
-                    let _ = writeln!(md, "| {label} | {} | {} | {welch} |", axis.name(i), fmt(cells.marginal(&task, m, axis, i, bootstrap)));
+                    let marginal = cells.marginal(&task, m, axis, i, bootstrap);
+                    let welch = marginal.and_then(|s| s.t).map_or("–".to_string(), |(lo, hi)| format!("[{lo:.3}, {hi:.3}]"));
+                    let _ = writeln!(md, "| {label} | {} | {} | {welch} |", axis.name(i), fmt(marginal));
                 }
             }
             let actions = cells.present(&task, Axis::Action);
