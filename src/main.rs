@@ -438,6 +438,16 @@ async fn run(args: RunArgs) -> Result<ExitCode, BadInput> {
             grid.results.display()
         );
         let name = args.backend.or(grid.backend.name).unwrap_or(backend::Kind::Local);
+        let bfloat16 = todo.iter().filter(|j| j.algorithm.update_precision == lierl::job::Precision::Bfloat16).count();
+        if name == backend::Kind::Local && bfloat16 > 0 && local::native_bfloat16() == Some(false) {
+            lierl::errln!(
+                "lierl: warning: {bfloat16} job(s) of {} train with update_precision = \"bfloat16\", but this CPU has no \
+                 bfloat16 matrix units (no amx_bf16 or avx512_bf16 in /proc/cpuinfo): torch emulates bfloat16 here, \
+                 several times slower than float32; on this machine set \
+                 update_precision = \"float32\" (other job ids) or run them where the CPU has AMX-BF16",
+                grid.name
+            );
+        }
         let mut backend = backend::create(name, &options);
         let provenance = store::Provenance::here();
         if let Some(problem) = &provenance.code_mismatch {

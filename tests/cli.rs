@@ -796,3 +796,41 @@ fn seeds_select_the_jobs_run_and_plan_see() {
         assert!(stderr(&out).contains(says), "{bad}: {}", stderr(&out));
     }
 }
+
+#[test]
+fn the_demos_float32_twin_is_the_demo_but_its_precision() {
+    // `make run` runs experiments/quick_float32.toml on CPUs without bfloat16 units: it must be
+    // quick.toml's jobs (pairs, seed, steps, every setting) in float32, and float32 the study's.
+    let jobs = |grid: &str| -> Vec<serde_json::Value> {
+        let out = lierl().args(["plan", grid, "--json"]).output().unwrap();
+        assert!(out.status.success(), "{grid}: {}", stderr(&out));
+        let value: serde_json::Value = serde_json::from_slice(&out.stdout).unwrap();
+        value["jobs"].as_array().unwrap().iter().map(|j| j["job"].clone()).collect()
+    };
+    let (bf16, f32) = (jobs("experiments/quick.toml"), jobs("experiments/quick_float32.toml"));
+    assert_eq!(bf16.len(), 4);
+    assert_eq!(bf16.len(), f32.len());
+    let study = jobs("experiments/study_direct.toml");
+    for (mut a, mut b) in bf16.into_iter().zip(f32) {
+        assert_eq!(a["algorithm"]["update_precision"], "bfloat16");
+        assert_eq!(b["algorithm"]["update_precision"], "float32");
+        // The study's settings but the buffer's size (each grid's total_steps: never full in either, so
+        // the first 160,000 steps run alike).
+        let in_study = study.iter().find(|s| s["state_repr"] == b["state_repr"] && s["action_repr"] == b["action_repr"] && s["seed"] == b["seed"]);
+        let without_buffer = |j: &serde_json::Value| {
+            let mut a = j["algorithm"].clone();
+            a.as_object_mut().unwrap().remove("buffer_size");
+            a
+        };
+        assert_eq!(in_study.map(without_buffer), Some(without_buffer(&b)), "the study's float32 settings");
+        assert!(b["algorithm"]["buffer_size"].as_u64() >= b["total_steps"].as_u64(), "a buffer that fills would forget");
+        for j in [&mut a, &mut b] {
+            let o = j.as_object_mut().unwrap();
+            for k in ["job_id", "sweep"] {
+                o.remove(k);
+            }
+            o["algorithm"].as_object_mut().unwrap().remove("update_precision");
+        }
+        assert_eq!(a, b, "quick_float32.toml differs from quick.toml in more than its name and precision");
+    }
+}

@@ -167,13 +167,13 @@ fn report_writes_aggregates_figures_time_table_and_curves() {
             let svg = std::fs::read_to_string(figs.join(format!("heatmap_{task}_{metric}.svg"))).unwrap();
             assert!(svg.contains("action representation") && svg.contains("state representation"));
             // The PNG and the SVG have one size, the SVG's text layer holds every ran cell's value,
-            // interval and seed count as cells.csv has them, and the representations' names.
+            // Student-t interval and seed count as cells.csv has them, and the representations' names.
             let (w, h) = png_size(&figs.join(format!("heatmap_{task}_{metric}.png")));
             assert!(w >= 600 && h >= 400, "{w}×{h}");
             assert!(svg.starts_with(&format!("<svg width=\"{w}\" height=\"{h}\"")), "{}", &svg[..80]);
             let texts: Vec<&str> = svg.split("<text").skip(1).map(|t| t.split('>').nth(1).unwrap().split('<').next().unwrap().trim()).collect();
             for cell in cells.iter().filter(|c| c["task"] == task) {
-                let (mean, lo, hi) = (num(cell, metric), num(cell, &format!("{metric}_ci_low")), num(cell, &format!("{metric}_ci_high")));
+                let (mean, lo, hi) = (num(cell, metric), num(cell, &format!("{metric}_t_low")), num(cell, &format!("{metric}_t_high")));
                 assert!(texts.contains(&format!("{mean:.2}").as_str()), "{task} {metric}: {mean:.2} in {texts:?}");
                 assert!(texts.contains(&format!("[{lo:.2}, {hi:.2}]").as_str()), "{task} {metric}: [{lo:.2}, {hi:.2}]");
                 assert!(texts.contains(&format!("n={}", cell["seeds"]).as_str()), "{task} {metric}: n={}", cell["seeds"]);

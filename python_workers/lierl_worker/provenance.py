@@ -1,6 +1,7 @@
-"""What code produced a result: the worker's own sources, the orientation wheel's build and the
-`lierl` binary that launched the worker, each with its git commit and whether its sources differed
-from it, and where they disagree.
+"""What produced a result: the worker's own sources, the orientation wheel's build and the `lierl`
+binary that launched the worker, each with its git commit and whether its sources differed from it,
+and where they disagree; and the CPU it ran on (its model and matrix units: the seconds of a run,
+and with other kernels the last bits of its numbers, depend on them).
 
 The worker is installed in editable mode, so the code that runs is the checkout's: its commit and
 dirty state are read at run time. The wheel and lierl are compiled: their build scripts embed the
@@ -72,3 +73,28 @@ def code() -> dict:
         elif _dirty(root, path):
             mismatch.append(f"{path} has uncommitted changes that {name} may not have been built with")
     return {**record, "mismatch": mismatch}
+
+
+# The CPU features that decide which kernels torch's matrix products use: bfloat16 runs fast only with
+# AMX-BF16 or AVX512-BF16 (without them it is emulated, ~12x slower than float32 on an AVX2-only CPU),
+# and float32's kernels differ between AVX2 and AVX-512.
+MATRIX_FLAGS = ("amx_bf16", "amx_tile", "avx512_bf16", "avx512f", "avx2", "fma")
+
+
+def cpu(cpuinfo: str | None = None) -> dict:
+    """The CPU model name and which of ``MATRIX_FLAGS`` it has (from /proc/cpuinfo; "unknown" and no
+    flags where that cannot be read), for result.json's ``machine``."""
+    if cpuinfo is None:
+        try:
+            cpuinfo = Path("/proc/cpuinfo").read_text()
+        except OSError:
+            cpuinfo = ""
+    model, flags = "unknown", set()
+    for line in cpuinfo.splitlines():
+        key, _, value = line.partition(":")
+        key = key.strip()
+        if key == "model name" and model == "unknown":
+            model = " ".join(value.split()) or "unknown"
+        elif key == "flags" and not flags:
+            flags = set(value.split())
+    return {"cpu_model": model, "cpu_flags": [f for f in MATRIX_FLAGS if f in flags]}

@@ -259,6 +259,23 @@ def test_a_jobs_result_names_the_code_that_ran(tmp_path, monkeypatch):
                for m in provenance.code()["mismatch"])
 
 
+def test_a_jobs_machine_record_names_the_cpu_model_and_its_matrix_units():
+    """result.json's machine says which CPU ran the job: its seconds (and, with other kernels, the last
+    bits of its numbers) depend on it; bfloat16 is fast only with amx_bf16 or avx512_bf16."""
+    from lierl_worker import provenance
+
+    xeon = ("processor\t: 0\nmodel name\t: Intel(R) Xeon(R)  Platinum 8480+\n"
+            "flags\t\t: fpu avx2 fma avx512f avx512_bf16 amx_bf16 amx_tile avx512_bf16x\n"
+            "processor\t: 1\nmodel name\t: Intel(R) Xeon(R) Platinum 8480+\nflags\t\t: fpu\n")
+    assert provenance.cpu(xeon) == {"cpu_model": "Intel(R) Xeon(R) Platinum 8480+",
+                                    "cpu_flags": ["amx_bf16", "amx_tile", "avx512_bf16", "avx512f", "avx2", "fma"]}
+    assert provenance.cpu("model name\t: AMD EPYC\nflags\t: fpu avx avx2 fma sha_ni\n") == {
+        "cpu_model": "AMD EPYC", "cpu_flags": ["avx2", "fma"]}
+    assert provenance.cpu("") == {"cpu_model": "unknown", "cpu_flags": []}
+    here = provenance.cpu()
+    assert here["cpu_model"] and set(here["cpu_flags"]) <= set(provenance.MATRIX_FLAGS)
+
+
 def test_the_installed_wheel_was_built_from_the_checkouts_orientation_sources():
     # `make setup` rebuilds the wheel whenever python_workers/orientation changes; a stale one would
     # make every result's provenance wrong.

@@ -219,6 +219,22 @@ pub fn available_cores() -> Vec<usize> {
     }
 }
 
+/// Whether this machine's CPU multiplies bfloat16 matrices in hardware (AMX-BF16 or AVX512-BF16, from
+/// /proc/cpuinfo's flags); None where that cannot be read. Without them torch emulates bfloat16, which
+/// makes `update_precision = "bfloat16"` slower than float32 instead of ~3× faster (measured on an
+/// AVX2-only AMD EPYC: a 4,096 × 256 × 256 product 342 ms in bfloat16 against 28 ms in float32).
+pub fn native_bfloat16() -> Option<bool> {
+    native_bfloat16_in(&std::fs::read_to_string("/proc/cpuinfo").ok()?)
+}
+
+pub fn native_bfloat16_in(cpuinfo: &str) -> Option<bool> {
+    let flags = cpuinfo.lines().find_map(|line| {
+        let (key, value) = line.split_once(':')?;
+        (key.trim() == "flags").then_some(value)
+    })?;
+    Some(flags.split_whitespace().any(|f| f == "amx_bf16" || f == "avx512_bf16"))
+}
+
 /// Split the cores into slots of `per_worker` (a machine with fewer cores gets one slot of all).
 pub fn core_slots(cores: &[usize], per_worker: usize, workers: Option<usize>) -> Vec<Vec<usize>> {
     let per_worker = per_worker.max(1);
@@ -408,5 +424,23 @@ pub async fn run(jobs: Vec<Job>, results: PathBuf, launch: Launch, rules: Rules,
     }
     for handle in handles {
         let _ = handle.await;
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::native_bfloat16_in;
+
+    #[test]
+    fn bfloat16_units_are_read_from_the_cpu_flags() {
+        let epyc = "processor\t: 0\nmodel name\t: AMD EPYC\nflags\t\t: fpu sse avx avx2 fma sha_ni\n";
+        let xeon = "processor\t: 0\nmodel name\t: Intel Xeon\nflags\t\t: fpu avx2 avx512f avx512_bf16 amx_bf16 amx_tile\n";
+        let zen4 = "flags\t\t: avx2 avx512f avx512_bf16\n";
+        assert_eq!(native_bfloat16_in(epyc), Some(false));
+        assert_eq!(native_bfloat16_in(xeon), Some(true));
+        assert_eq!(native_bfloat16_in(zen4), Some(true));
+        assert_eq!(native_bfloat16_in("processor\t: 0\n"), None, "no flags line: unknown, not a warning");
+        // A flag that only starts like one is not it.
+        assert_eq!(native_bfloat16_in("flags\t: amx_bf16x avx512_bf16_extra\n"), Some(false));
     }
 }

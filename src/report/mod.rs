@@ -341,6 +341,8 @@ pub fn eval_points(dirs: &[PathBuf]) -> Result<Vec<EvalPoint>> {
 pub struct Machine {
     pub hostname: String,
     pub processor: String,
+    /// The CPU's model name (`/proc/cpuinfo`); None in results from before the worker recorded it.
+    pub cpu_model: Option<String>,
     /// The size of the job's CPU affinity set.
     pub cores: Option<usize>,
 }
@@ -352,6 +354,7 @@ fn read_machine(dir: &Path) -> Option<Machine> {
     Some(Machine {
         hostname: text("hostname"),
         processor: text("processor"),
+        cpu_model: machine.get("cpu_model").and_then(|v| v.as_str()).map(str::to_string),
         cores: machine.get("cpu_affinity").and_then(|v| v.as_array()).map(|a| a.len()),
     })
 }

@@ -5,7 +5,7 @@
 //! paper's: seconds on other hardware do not compare, their ratios do). Written as Markdown, LaTeX
 //! (booktabs), CSV and an image.
 
-use std::collections::BTreeSet;
+use std::collections::{BTreeMap, BTreeSet};
 use std::fmt::Write;
 use std::fs;
 use std::path::{Path, PathBuf};
@@ -285,6 +285,7 @@ impl TimeTable {
 /// The hardware, thread count and budget of the runs in the table, in one sentence each.
 fn setting(task: &str, runs: &[&JobRow]) -> String {
     let mut processors = BTreeSet::new();
+    let mut models: BTreeMap<String, usize> = BTreeMap::new();
     let mut hosts = BTreeSet::new();
     let mut cores = BTreeSet::new();
     let mut threads = BTreeSet::new();
@@ -294,6 +295,7 @@ fn setting(task: &str, runs: &[&JobRow]) -> String {
         match &job.machine {
             Some(m) => {
                 processors.insert(m.processor.clone());
+                *models.entry(m.cpu_model.clone().unwrap_or_else(|| "model not recorded".into())).or_default() += 1;
                 hosts.insert(m.hostname.clone());
                 if let Some(c) = m.cores {
                     cores.insert(c.to_string());
@@ -319,6 +321,14 @@ fn setting(task: &str, runs: &[&JobRow]) -> String {
             if unrecorded > 0 { format!("; {unrecorded} run(s) without a record") } else { String::new() }
         )
     };
+    if !models.is_empty() {
+        let listed: Vec<String> = models.iter().map(|(m, n)| format!("{m} ({n} run{})", if *n == 1 { "" } else { "s" })).collect();
+        let _ = write!(text, " CPU: {}.", listed.join(", "));
+        // Seconds from two CPU models (or from one named and others not) do not compare.
+        if models.len() > 1 {
+            let _ = write!(text, " The runs come from {} CPU models (or unrecorded ones): their seconds do not compare across them.", models.len());
+        }
+    }
     if !cores.is_empty() {
         let _ = write!(text, " CPU cores per run: {}.", join_sorted(&cores));
     }
@@ -331,4 +341,36 @@ fn setting(task: &str, runs: &[&JobRow]) -> String {
         text.push_str(" (the paper's time table is of task direct only).");
     }
     text
+}
+
+#[cfg(test)]
+mod tests {
+    use super::setting;
+    use crate::report::{JobRow, Machine};
+
+    fn run(model: Option<&str>) -> JobRow {
+        JobRow {
+            task: "direct".into(),
+            state: "tangent".into(),
+            action: "tangent".into(),
+            metrics: [None; 3],
+            train_seconds: Some(1.0),
+            rollout_seconds: Some(1.0),
+            total_steps: Some(200_000.0),
+            torch_threads: Some(1.0),
+            machine: Some(Machine { hostname: "vm".into(), processor: "x86_64".into(), cpu_model: model.map(str::to_string), cores: Some(1) }),
+        }
+    }
+
+    /// The setting names each CPU model with its run count, and says so where the runs' seconds come
+    /// from more than one (a hostname like "vm" does not tell two machines apart).
+    #[test]
+    fn the_setting_names_the_cpu_models_and_refuses_to_compare_across_them() {
+        let (xeon, epyc, old) = (run(Some("Intel Xeon")), run(Some("AMD EPYC")), run(None));
+        let one = setting("direct", &[&xeon, &xeon]);
+        assert!(one.contains("CPU: Intel Xeon (2 runs).") && !one.contains("do not compare"), "{one}");
+        let mixed = setting("direct", &[&xeon, &epyc, &old]);
+        assert!(mixed.contains("CPU: AMD EPYC (1 run), Intel Xeon (1 run), model not recorded (1 run)."), "{mixed}");
+        assert!(mixed.contains("The runs come from 3 CPU models (or unrecorded ones): their seconds do not compare"), "{mixed}");
+    }
 }
