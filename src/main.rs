@@ -442,9 +442,10 @@ async fn run(args: RunArgs) -> Result<ExitCode, BadInput> {
         if name == backend::Kind::Local && bfloat16 > 0 && local::native_bfloat16() == Some(false) {
             lierl::errln!(
                 "lierl: warning: {bfloat16} job(s) of {} train with update_precision = \"bfloat16\", but this CPU has no \
-                 bfloat16 matrix units (no amx_bf16 or avx512_bf16 in /proc/cpuinfo): torch emulates bfloat16 here, \
-                 several times slower than float32; on this machine set \
-                 update_precision = \"float32\" (other job ids) or run them where the CPU has AMX-BF16",
+                 bfloat16 matrix units (no amx_bf16 or avx512_bf16 in /proc/cpuinfo): with AVX-512 torch emulates \
+                 bfloat16, slower than float32, and without it the worker refuses such jobs (oneDNN cannot \
+                 multiply bfloat16 there); on this machine set update_precision = \"float32\" (other job ids) \
+                 or run them where the CPU has AMX-BF16",
                 grid.name
             );
         }

@@ -162,6 +162,15 @@ class PaperUpdates:
         self.target_update = target_update
         self.update_precision = update_precision
         self._fused_trunks = []
+        if update_precision == "bfloat16" and self.device.type == "cpu" and not fused.available(self.device):
+            from lierl_worker.job import JobError
+            from lierl_worker.provenance import cpu
+
+            raise JobError(
+                f"algorithm.update_precision = \"bfloat16\" needs a CPU whose oneDNN multiplies bfloat16 matrices "
+                f"(AVX-512; AMX-BF16 or AVX512-BF16 to be fast), and this one ({cpu()['cpu_model']}, "
+                f"{' '.join(cpu()['cpu_flags']) or 'no AVX'}) has none: set update_precision = \"float32\" (the "
+                "paper's precision; other job ids) or run these jobs on such a CPU")
         if update_precision == "bfloat16" and fused.available(self.device):
             self._fused_trunks = fused.fuse([self.actor, self.actor_target, self.critic, self.critic_target])
         self.minibatches = minibatches

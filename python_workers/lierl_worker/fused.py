@@ -22,9 +22,29 @@ from torch import nn
 BF16 = th.bfloat16
 
 
+_CPU_MATMUL: bool | None = None
+
+
+def cpu_matmul() -> bool:
+    """Whether oneDNN multiplies bfloat16 matrices on this CPU: it needs AVX-512 (AMX or AVX512-BF16 to be
+    fast); on an AVX2-only CPU (e.g. an AMD EPYC of the Zen 1 family) it cannot create the primitive.
+    Probed once with a 2 × 4 product."""
+    global _CPU_MATMUL
+    if _CPU_MATMUL is None:
+        try:
+            x, w, b = th.zeros(2, 4, dtype=BF16), th.zeros(4, 4, dtype=BF16), th.zeros(4, dtype=BF16)
+            th.ops.mkldnn._linear_pointwise(x, w, b, "none", [], "")
+            _CPU_MATMUL = True
+        except (RuntimeError, AttributeError):
+            _CPU_MATMUL = False
+    return _CPU_MATMUL
+
+
 def available(device: th.device) -> bool:
-    """Whether the fused path serves this device (CPU with oneDNN); elsewhere autocast does."""
-    return device.type == "cpu" and th.backends.mkldnn.is_available() and hasattr(th.ops.mkldnn, "_linear_pointwise")
+    """Whether the fused path serves this device (a CPU whose oneDNN runs bfloat16 matmuls); on other
+    devices (CUDA) autocast does."""
+    return (device.type == "cpu" and th.backends.mkldnn.is_available() and hasattr(th.ops.mkldnn, "_linear_pointwise")
+            and cpu_matmul())
 
 
 class _Trunk(th.autograd.Function):

@@ -92,6 +92,23 @@ def test_float32_updates_run_every_linear_in_float32():
     assert model._fused_trunks == []
 
 
+def test_a_bfloat16_job_is_refused_where_the_cpu_cannot_run_it():
+    """Where oneDNN cannot multiply bfloat16 matrices (an AVX2-only CPU), a bfloat16 model is refused
+    with the fix (a job error: exit 2, not a crash at the first update); elsewhere it takes the fused path."""
+    from lierl_worker import fused
+    from lierl_worker.job import JobError
+
+    if fused.cpu_matmul():
+        assert small_model(update_precision="bfloat16")._fused_trunks
+    else:
+        with pytest.raises(JobError, match='set update_precision = "float32"'):
+            small_model(update_precision="bfloat16")
+
+
+NO_BF16 = "this CPU's oneDNN has no bfloat16 matmul (it needs AVX-512): bfloat16 jobs are refused here"
+
+
+@pytest.mark.skipif(not __import__("lierl_worker.fused").fused.cpu_matmul(), reason=NO_BF16)
 def test_bfloat16_updates_take_the_fused_path_for_every_trunk_and_keep_float32_weights():
     from lierl_worker import fused
 

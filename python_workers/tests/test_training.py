@@ -107,6 +107,21 @@ def run_on_cores(job_file, cores: int = 1):
     assert json.loads((job_file.parent / "result.json").read_text())["torch_threads"] == cores
 
 
+def same_cpu_kind_as(committed) -> bool:
+    """Whether this CPU runs the float32 kernels the committed job ran with. Its result.json names the CPU's
+    matrix units since 2026-12-16; every job committed before ran on the development machine's Intel Xeon
+    (AVX-512, AMX-BF16). Another kind (an AVX2-only AMD EPYC) rounds the same products differently in the
+    last bits — the untrained policy's mean final angle 2.2653365195 against 2.2653364734 — and over
+    hundreds of updates the runs part: a job re-runs to its numbers on the kind of CPU that made it."""
+    from lierl_worker.provenance import cpu
+
+    here = set(cpu()["cpu_flags"])
+    recorded = json.loads((committed / "result.json").read_text()).get("machine", {}).get("cpu_flags")
+    if recorded is None:
+        return "avx512f" in here and "amx_bf16" in here
+    return set(recorded) == here
+
+
 def test_a_committed_schema_1_job_reruns_to_its_committed_numbers(tmp_path):
     """The reproduction's jobs were made under job schema 1; their job files, run by today's worker,
     give the committed evaluations to the last digit (on one thread, as they ran: provenance.json)."""
@@ -114,6 +129,10 @@ def test_a_committed_schema_1_job_reruns_to_its_committed_numbers(tmp_path):
 
     committed = Path(__file__).resolve().parents[2] / "experiments/results/quick_direct/direct/tangent/tangent/seed-0"
     assert json.loads((committed / "provenance.json").read_text())["cores"] == [1]  # one core, one torch thread
+    if not same_cpu_kind_as(committed):
+        pytest.skip("the committed job ran on another kind of CPU (an AVX-512 Intel Xeon): its float32 kernels round "
+                    "differently, so its numbers are not this CPU's to the last digit (same_cpu_kind_as); the "
+                    "paper-scale test below checks what does carry over")
     (tmp_path / "job.json").write_text((committed / "job.json").read_text())
     run_on_cores(tmp_path / "job.json")
 
@@ -127,7 +146,10 @@ def test_a_committed_schema_1_job_reruns_to_its_committed_numbers(tmp_path):
 @pytest.mark.parametrize("cores", [1, 2])
 @pytest.mark.parametrize("job", [
     "study_direct/direct/tangent/tangent/seed-0",  # the paper-scale study: float32
-    "precision_direct/direct/matrix/matrix/seed-1",  # its bfloat16 comparison: another head and action map
+    # its bfloat16 comparison: another head and action map
+    pytest.param("precision_direct/direct/matrix/matrix/seed-1", marks=pytest.mark.skipif(
+        not __import__("lierl_worker.fused").fused.cpu_matmul(),
+        reason="this CPU's oneDNN has no bfloat16 matmul (it needs AVX-512): bfloat16 jobs are refused here")),
 ])
 def test_a_committed_paper_scale_job_reruns_to_its_committed_numbers(tmp_path, job, cores):
     """A committed job of the paper-scale study, run from its own job file by today's worker, gives the
@@ -152,4 +174,12 @@ def test_a_committed_paper_scale_job_reruns_to_its_committed_numbers(tmp_path, j
 
     rerun, original = metrics(tmp_path / "eval.csv"), metrics(committed / "eval.csv")
     assert [r["env_steps"] for r in rerun] == ["0", "6400"]
-    assert rerun == original
+    if same_cpu_kind_as(committed):
+        assert rerun == original
+    else:
+        # Another kind of CPU: the same schedule, and the untrained policy (the same weights, envs and
+        # evaluation seeds) evaluates alike but for float32 rounding; after 160 updates the runs part.
+        assert [(r["env_steps"], r["updates"]) for r in rerun] == [(r["env_steps"], r["updates"]) for r in original]
+        (a, b) = (rerun[0], original[0])
+        assert (a["success_rate"], a["mean_reward"]) == (b["success_rate"], b["mean_reward"])
+        assert float(a["mean_final_angle"]) == pytest.approx(float(b["mean_final_angle"]), rel=1e-6)

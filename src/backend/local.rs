@@ -222,7 +222,8 @@ pub fn available_cores() -> Vec<usize> {
 /// Whether this machine's CPU multiplies bfloat16 matrices in hardware (AMX-BF16 or AVX512-BF16, from
 /// /proc/cpuinfo's flags); None where that cannot be read. Without them torch emulates bfloat16, which
 /// makes `update_precision = "bfloat16"` slower than float32 instead of ~3× faster (measured on an
-/// AVX2-only AMD EPYC: a 4,096 × 256 × 256 product 342 ms in bfloat16 against 28 ms in float32).
+/// AVX2-only AMD EPYC: a 4,096 × 256 × 256 product 342 ms in bfloat16 against 28 ms in float32), and
+/// without AVX-512 oneDNN cannot run the worker's fused bfloat16 trunks at all (the worker refuses).
 pub fn native_bfloat16() -> Option<bool> {
     native_bfloat16_in(&std::fs::read_to_string("/proc/cpuinfo").ok()?)
 }
