@@ -40,6 +40,10 @@ def cpu_matmul() -> bool:
     return _CPU_MATMUL
 
 
+# Why the bfloat16 tests do not run where `cpu_matmul()` is false (their skip reason).
+NO_CPU_MATMUL = "this CPU's oneDNN has no bfloat16 matmul (it needs AVX-512): bfloat16 jobs are refused here"
+
+
 def available(device: th.device) -> bool:
     """Whether the fused path serves this device (a CPU whose oneDNN runs bfloat16 matmuls); on other
     devices (CUDA) autocast does."""

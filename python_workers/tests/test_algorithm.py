@@ -5,6 +5,7 @@ import pytest
 import torch as th
 from stable_baselines3 import HerReplayBuffer
 
+from lierl_worker import fused
 from lierl_worker.algorithm import PaperDDPG
 from lierl_worker.envs.direct import DirectOrientationVecEnv
 from lierl_worker.heads import HeadPolicy
@@ -105,10 +106,7 @@ def test_a_bfloat16_job_is_refused_where_the_cpu_cannot_run_it():
             small_model(update_precision="bfloat16")
 
 
-NO_BF16 = "this CPU's oneDNN has no bfloat16 matmul (it needs AVX-512): bfloat16 jobs are refused here"
-
-
-@pytest.mark.skipif(not __import__("lierl_worker.fused").fused.cpu_matmul(), reason=NO_BF16)
+@pytest.mark.skipif(not fused.cpu_matmul(), reason=fused.NO_CPU_MATMUL)
 def test_bfloat16_updates_take_the_fused_path_for_every_trunk_and_keep_float32_weights():
     from lierl_worker import fused
 

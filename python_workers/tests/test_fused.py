@@ -10,7 +10,7 @@ from torch import nn
 
 from lierl_worker import fused
 
-pytestmark = pytest.mark.skipif(not fused.available(th.device("cpu")), reason="this torch has no oneDNN, or this CPU's oneDNN has no bfloat16 matmul (it needs AVX-512): bfloat16 jobs are refused here (test_a_bfloat16_job_is_refused_where_the_cpu_cannot_run_it)")
+pytestmark = pytest.mark.skipif(not fused.available(th.device("cpu")), reason="this torch has no oneDNN, or " + fused.NO_CPU_MATMUL)
 
 
 def trunk(inputs=11, outputs=4, tail=True, seed=0):

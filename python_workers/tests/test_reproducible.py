@@ -13,7 +13,7 @@ import pytest
 import torch
 from torch import nn
 
-from lierl_worker import reproducible
+from lierl_worker import fused, reproducible
 
 BATCHES = [1, 2, 32, 160, 256, 1024, 4096]  # a rollout's envs, an evaluation's episodes, the batch sizes
 LAYERS = [(3, 256), (9, 256), (12, 256), (22, 256), (30, 256), (256, 256), (256, 1), (256, 3), (256, 4), (256, 6), (256, 9)]  # (in, out)
@@ -121,9 +121,7 @@ print(json.dumps({"threads": torch.get_num_threads(), "params": digest.hexdigest
 
 @pytest.mark.parametrize("name, precision, action", [
     ("ddpg", "float32", "matrix"), ("td3", "float32", "tangent"),
-    pytest.param("td3", "bfloat16", "rm", marks=pytest.mark.skipif(
-        not __import__("lierl_worker.fused").fused.cpu_matmul(),
-        reason="this CPU's oneDNN has no bfloat16 matmul (it needs AVX-512): bfloat16 jobs are refused here")),
+    pytest.param("td3", "bfloat16", "rm", marks=pytest.mark.skipif(not fused.cpu_matmul(), reason=fused.NO_CPU_MATMUL)),
 ])
 def test_a_run_on_two_threads_computes_the_parameters_of_one(tmp_path, name, precision, action):
     """3,200 env steps (two training calls of 40 updates at batch 1,024 and 4,096-sample HER batches

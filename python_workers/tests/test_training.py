@@ -9,6 +9,8 @@ import sys
 
 import pytest
 
+from lierl_worker import fused
+
 from test_job import VALID
 
 
@@ -147,9 +149,7 @@ def test_a_committed_schema_1_job_reruns_to_its_committed_numbers(tmp_path):
 @pytest.mark.parametrize("job", [
     "study_direct/direct/tangent/tangent/seed-0",  # the paper-scale study: float32
     # its bfloat16 comparison: another head and action map
-    pytest.param("precision_direct/direct/matrix/matrix/seed-1", marks=pytest.mark.skipif(
-        not __import__("lierl_worker.fused").fused.cpu_matmul(),
-        reason="this CPU's oneDNN has no bfloat16 matmul (it needs AVX-512): bfloat16 jobs are refused here")),
+    pytest.param("precision_direct/direct/matrix/matrix/seed-1", marks=pytest.mark.skipif(not fused.cpu_matmul(), reason=fused.NO_CPU_MATMUL)),
 ])
 def test_a_committed_paper_scale_job_reruns_to_its_committed_numbers(tmp_path, job, cores):
     """A committed job of the paper-scale study, run from its own job file by today's worker, gives the
