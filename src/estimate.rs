@@ -9,25 +9,159 @@ use std::path::Path;
 
 use crate::job::Job;
 
-/// Measured seconds per env step, by task, from the `result.json` of finished jobs.
-pub fn measured_rates<'a>(done: impl Iterator<Item = &'a Job>, results: &Path) -> BTreeMap<String, (f64, usize)> {
-    let mut samples: BTreeMap<String, Vec<f64>> = BTreeMap::new();
+/// A task's measured seconds per env step: the median over its finished jobs, from those that ran on
+/// this machine's CPU model where there are any (a job's cost depends on the CPU as much as on its
+/// settings: a task-A run took ~3.5× as long on an AVX2-only AMD EPYC as on an AMX Xeon).
+#[derive(Debug, Clone, PartialEq)]
+pub struct Rate {
+    pub seconds_per_step: f64,
+    pub jobs: usize,
+    /// Where none of the task's finished jobs ran on this machine's CPU model: the models they ran on
+    /// ("not recorded" for jobs from before the record); empty where the rate is this CPU's own.
+    pub other_cpus: Vec<String>,
+}
+
+/// The CPU model a finished job's result.json records (`machine.cpu_model`; None where it is not
+/// recorded or unknown).
+pub fn recorded_cpu(result: &serde_json::Value) -> Option<String> {
+    result["machine"]["cpu_model"].as_str().filter(|m| !m.is_empty() && *m != "unknown").map(str::to_owned)
+}
+
+/// Of `entries` (the CPU model each was measured on, and what was measured), those measured on
+/// `this_cpu` where there are any, else all of them with the models they come from (see
+/// [`Rate::other_cpus`]). Where this machine's model is unknown, all of them count as its own.
+pub fn on_this_cpu<T>(entries: Vec<(Option<String>, T)>, this_cpu: Option<&str>) -> (Vec<T>, Vec<String>) {
+    let Some(this) = this_cpu else { return (entries.into_iter().map(|(_, t)| t).collect(), Vec::new()) };
+    if entries.iter().any(|(cpu, _)| cpu.as_deref() == Some(this)) {
+        return (entries.into_iter().filter(|(cpu, _)| cpu.as_deref() == Some(this)).map(|(_, t)| t).collect(), Vec::new());
+    }
+    let mut models: Vec<String> = entries.iter().map(|(cpu, _)| cpu.clone().unwrap_or_else(|| "not recorded".into())).collect();
+    models.sort();
+    models.dedup();
+    (entries.into_iter().map(|(_, t)| t).collect(), models)
+}
+
+/// Measured seconds per env step, by task, from the `result.json` of finished jobs (see [`Rate`];
+/// `this_cpu`: this machine's model, `backend::local::cpu_model()`).
+pub fn measured_rates<'a>(done: impl Iterator<Item = &'a Job>, results: &Path, this_cpu: Option<&str>) -> BTreeMap<String, Rate> {
+    let mut samples: BTreeMap<String, Vec<(Option<String>, f64)>> = BTreeMap::new();
     for job in done {
         let Ok(text) = std::fs::read_to_string(job.dir(results).join("result.json")) else { continue };
         let Ok(value) = serde_json::from_str::<serde_json::Value>(&text) else { continue };
         let (Some(wall), Some(steps)) = (value["wall_seconds"].as_f64(), value["total_steps"].as_f64()) else { continue };
         if steps > 0.0 {
-            samples.entry(job.task.to_string()).or_default().push(wall / steps);
+            samples.entry(job.task.to_string()).or_default().push((recorded_cpu(&value), wall / steps));
         }
     }
     samples
         .into_iter()
-        .map(|(task, mut rates)| {
+        .map(|(task, entries)| {
+            let (mut rates, other_cpus) = on_this_cpu(entries, this_cpu);
             rates.sort_by(|a, b| a.total_cmp(b));
             let median = rates[rates.len() / 2];
-            (task, (median, rates.len()))
+            (task, Rate { seconds_per_step: median, jobs: rates.len(), other_cpus })
         })
         .collect()
+}
+
+/// "measured on Intel Xeon …, not on this machine's AMD EPYC: …": why a rate from `models` (see
+/// [`Rate::other_cpus`]) may be far off here.
+fn another_cpu(models: &[String]) -> String {
+    let theirs = if models == ["not recorded"] { "CPUs not recorded (jobs from before the record)".to_string() } else { models.join(", ") };
+    let here = crate::backend::local::cpu_model().unwrap_or_else(|| "unknown".into());
+    format!("measured on {theirs}, not on this machine's {here}: a CPU of another kind can be several times faster or slower")
+}
+
+/// Seconds `job` is estimated to take from its task's measured rate, for the env steps it has left
+/// (`done_steps`, e.g. those of a partial job's checkpoint); None where its task has no rate.
+pub fn job_seconds(job: &Job, rates: &BTreeMap<String, Rate>, done_steps: u64) -> Option<f64> {
+    rates.get(job.task.name()).map(|r| r.seconds_per_step * job.total_steps.saturating_sub(done_steps) as f64)
+}
+
+/// The env steps a job that has not finished has behind it: the last evaluation in its eval.csv
+/// (0 where it has none; a partial job resumes from its checkpoint, at or a little before it).
+pub fn steps_done(job: &Job, results: &Path) -> u64 {
+    let Ok(text) = std::fs::read_to_string(job.dir(results).join("eval.csv")) else { return 0 };
+    let mut lines = text.lines();
+    let Some(column) = lines.next().and_then(|header| header.split(',').position(|c| c == "env_steps")) else { return 0 };
+    lines.filter_map(|line| line.split(',').nth(column)?.parse::<u64>().ok()).max().unwrap_or(0).min(job.total_steps)
+}
+
+/// Estimates for `lierl run --time-budget`: a job's seconds are the env steps it has left at its
+/// task's measured rate (the sweep's finished jobs, this CPU's where there are any), else at the prior
+/// from other sweeps (on `threads` torch threads); a job with neither has none. Asked again each time
+/// a job is about to start, so that the jobs finished meanwhile — the first ones on a new machine —
+/// count.
+pub struct BudgetEstimates {
+    jobs: Vec<Job>,
+    results: std::path::PathBuf,
+    threads: u64,
+    cpu: Option<String>,
+    prior: std::sync::OnceLock<Prior>,
+}
+
+/// Where an estimate comes from.
+#[derive(Debug, Clone, Copy, PartialEq)]
+enum Source {
+    Measured { other_cpu: bool },
+    Prior { other_cpu: bool },
+}
+
+impl BudgetEstimates {
+    /// For the jobs of a grid (all of them: the finished ones give the rates) in `results`.
+    pub fn new(jobs: Vec<Job>, results: &Path, threads: u64) -> BudgetEstimates {
+        let cpu = crate::backend::local::cpu_model();
+        BudgetEstimates { jobs, results: results.to_path_buf(), threads, cpu, prior: std::sync::OnceLock::new() }
+    }
+
+    fn estimate(&self, job: &Job, rates: &BTreeMap<String, Rate>) -> Option<(f64, Source)> {
+        let done = steps_done(job, &self.results);
+        if let Some(seconds) = job_seconds(job, rates, done) {
+            let other_cpu = rates.get(job.task.name()).is_some_and(|r| !r.other_cpus.is_empty());
+            return Some((seconds, Source::Measured { other_cpu }));
+        }
+        let prior = self.prior.get_or_init(|| Prior::for_results(&self.results));
+        let (seconds, _, _) = prior.seconds(job, self.threads)?;
+        let left = 1.0 - done as f64 / job.total_steps.max(1) as f64;
+        Some((seconds * left, Source::Prior { other_cpu: !prior.other_cpus.is_empty() }))
+    }
+
+    fn rates(&self) -> BTreeMap<String, Rate> {
+        measured_rates(self.jobs.iter(), &self.results, self.cpu.as_deref())
+    }
+
+    /// `job`'s estimated seconds from what has finished by now (None: no estimate).
+    pub fn seconds(&self, job: &Job) -> Option<f64> {
+        self.estimate(job, &self.rates()).map(|(seconds, _)| seconds)
+    }
+
+    /// "job estimates: 10 from this sweep's measured rates, …; 4 of the 12 job(s) left fit the 1.5 h of
+    /// the budget left".
+    pub fn describe(&self, todo: &[Job], left: f64) -> String {
+        let rates = self.rates();
+        let estimates: Vec<Option<(f64, Source)>> = todo.iter().map(|job| self.estimate(job, &rates)).collect();
+        let count = |keep: &dyn Fn(&Source) -> bool| estimates.iter().flatten().filter(|(_, s)| keep(s)).count();
+        let measured = count(&|s| matches!(s, Source::Measured { .. }));
+        let scaled = count(&|s| matches!(s, Source::Prior { .. }));
+        let other_cpu = count(&|s| matches!(s, Source::Measured { other_cpu: true } | Source::Prior { other_cpu: true })) > 0;
+        let none = todo.len() - measured - scaled;
+        let mut parts = Vec::new();
+        if measured > 0 {
+            parts.push(format!("{measured} from this sweep's measured rates"));
+        }
+        if scaled > 0 {
+            parts.push(format!("{scaled} from other sweeps' (the prior)"));
+        }
+        if none > 0 {
+            parts.push(format!("{none} without one (they start while time is left)"));
+        }
+        let fit = estimates.iter().filter(|e| e.is_none_or(|(seconds, _)| seconds <= left)).count();
+        let mut line = format!("job estimates: {}", parts.join(", "));
+        if other_cpu {
+            line.push_str(" (some measured on another CPU model than this machine's: they may be far off until jobs finish here)");
+        }
+        format!("{line}; {fit} of the {} job(s) left fit the {} of the budget left", todo.len(), human(left))
+    }
 }
 
 /// Human-readable duration: "42 s", "3.5 min", "2.1 h", "4.0 days".
@@ -41,7 +175,7 @@ pub fn human(seconds: f64) -> String {
 }
 
 /// Lines describing the remaining cost of `todo` on `workers` parallel workers.
-pub fn describe(todo: &[&Job], rates: &BTreeMap<String, (f64, usize)>, workers: usize) -> Vec<String> {
+pub fn describe(todo: &[&Job], rates: &BTreeMap<String, Rate>, workers: usize) -> Vec<String> {
     let mut by_task: BTreeMap<&str, (u64, usize)> = BTreeMap::new();
     for job in todo {
         let entry = by_task.entry(job.task.name()).or_default();
@@ -53,12 +187,14 @@ pub fn describe(todo: &[&Job], rates: &BTreeMap<String, (f64, usize)>, workers: 
     let mut unknown = false;
     for (task, (steps, jobs)) in &by_task {
         match rates.get(*task) {
-            Some((rate, n)) => {
-                let seconds = *steps as f64 * rate;
+            Some(rate) => {
+                let seconds = *steps as f64 * rate.seconds_per_step;
                 total += seconds;
+                let cpu = if rate.other_cpus.is_empty() { String::new() } else { format!(" ({})", another_cpu(&rate.other_cpus)) };
                 lines.push(format!(
-                    "  {task}: {jobs} job(s) left, {} of worker time at the median measured rate of {n} finished job(s)",
-                    human(seconds)
+                    "  {task}: {jobs} job(s) left, {} of worker time at the median measured rate of {} finished job(s){cpu}",
+                    human(seconds),
+                    rate.jobs
                 ));
             }
             None => {
@@ -89,6 +225,9 @@ pub struct Prior {
     /// How many reference jobs, and from how many results directories.
     pub jobs: usize,
     pub sources: Vec<String>,
+    /// Where no reference job ran on this machine's CPU model: the models they ran on (as
+    /// [`Rate::other_cpus`]); empty where the references are this CPU's own.
+    pub other_cpus: Vec<String>,
 }
 
 /// The settings a job's cost depends on, read from a job file of any schema.
@@ -185,17 +324,18 @@ impl Prior {
                 roots.push(root);
             }
         }
-        Prior::from_dirs(&roots, results)
+        Prior::from_dirs(&roots, results, crate::backend::local::cpu_model().as_deref())
     }
 
     /// Read the finished jobs under the first of `roots` that has any (skipping `exclude`, the
-    /// sweep being planned): the nearest sweeps first (those beside it), then the committed ones.
-    pub fn from_dirs(roots: &[std::path::PathBuf], exclude: &Path) -> Prior {
+    /// sweep being planned): the nearest sweeps first (those beside it), then the committed ones; of
+    /// those, the ones that ran on `this_cpu` where there are any ([`on_this_cpu`]).
+    pub fn from_dirs(roots: &[std::path::PathBuf], exclude: &Path, this_cpu: Option<&str>) -> Prior {
         let mut prior = Prior::default();
         let exclude = std::fs::canonicalize(exclude).ok();
         for root in roots {
             let Ok(dirs) = crate::store::finished_job_dirs(root) else { continue };
-            let mut used = 0;
+            let mut references = Vec::new();
             for dir in dirs {
                 if exclude.as_ref().is_some_and(|e| std::fs::canonicalize(&dir).is_ok_and(|d| d.starts_with(e))) {
                     continue;
@@ -207,17 +347,21 @@ impl Prior {
                 let (Some(train), Some(wall), Some(steps)) = (num("train_seconds"), num("wall_seconds"), num("total_steps")) else { continue };
                 let threads = result["torch_threads"].as_u64().unwrap_or(1);
                 let work = updates(&job) * job.algorithm.batch_size as f64 * update_work_per_sample(&job);
-                if work > 0.0 && train > 0.0 {
-                    prior.train.push((threads, job.algorithm.batch_size, job.algorithm.update_precision.clone(), train / work));
-                }
-                if steps > 0.0 {
-                    prior.other.push((job.task.clone(), (wall - train).max(0.0) / steps));
-                }
-                used += 1;
+                let update_rate = (work > 0.0 && train > 0.0)
+                    .then(|| (threads, job.algorithm.batch_size, job.algorithm.update_precision.clone(), train / work));
+                let other_rate = (steps > 0.0).then(|| (job.task.clone(), (wall - train).max(0.0) / steps));
+                references.push((recorded_cpu(&result), (update_rate, other_rate)));
             }
-            if used > 0 {
+            if !references.is_empty() {
+                let (references, other_cpus) = on_this_cpu(references, this_cpu);
+                let used = references.len();
+                for (train, other) in references {
+                    prior.train.extend(train);
+                    prior.other.extend(other);
+                }
                 prior.jobs += used;
                 prior.sources.push(format!("{} ({used})", root.display()));
+                prior.other_cpus = other_cpus;
                 break;
             }
         }
@@ -289,8 +433,8 @@ pub fn prior_total(todo: &[&Job], prior: &Prior, threads: u64) -> Option<f64> {
 }
 
 /// The measured-rate total for `todo` (None where a task has no finished job yet).
-pub fn measured_total(todo: &[&Job], rates: &BTreeMap<String, (f64, usize)>) -> Option<f64> {
-    todo.iter().map(|job| rates.get(job.task.name()).map(|(rate, _)| rate * job.total_steps as f64)).sum()
+pub fn measured_total(todo: &[&Job], rates: &BTreeMap<String, Rate>) -> Option<f64> {
+    todo.iter().map(|job| job_seconds(job, rates, 0)).sum()
 }
 
 /// Lines of a prior estimate of `todo` (no finished job of the sweep to measure from), on `workers`
@@ -342,6 +486,9 @@ pub fn describe_prior(todo: &[&Job], prior: &Prior, workers: usize, threads: u64
         prior.jobs,
         prior.sources.join(", ")
     )];
+    if !prior.other_cpus.is_empty() {
+        lines.push(format!("  ({})", another_cpu(&prior.other_cpus)));
+    }
     if other_threads {
         lines.push(format!("  (no reference job ran with {threads} torch thread(s): the update rate is from other thread counts)"));
     }

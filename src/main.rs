@@ -1,6 +1,7 @@
 //! The `lierl` command line: `run`, `plan`, `status`, `report`, `completions`. Errors are mapped to
 //! exit codes here only: 0 success, 1 some jobs failed (or the sweep was interrupted: 130), 2 bad
-//! input (a bad grid file, a results directory in use or holding other settings).
+//! input (a bad grid file, a results directory in use or holding other settings), 3 the time budget
+//! (`run --time-budget`) ended before every job had run.
 
 use std::path::{Path, PathBuf};
 use std::process::ExitCode;
@@ -20,7 +21,7 @@ use lierl::store::{self, JobState};
     name = "lierl",
     version,
     about = "Run and report orientation-representation RL sweeps",
-    after_help = "Examples:\n  lierl run experiments/smoke.toml\n  lierl plan experiments/quick.toml\n  lierl status results/smoke\n  lierl report results/smoke --out figures\n\nExit codes: 0 success, 1 a job failed, 2 bad input, 130 interrupted."
+    after_help = "Examples:\n  lierl run experiments/smoke.toml\n  lierl plan experiments/quick.toml\n  lierl status results/smoke\n  lierl report results/smoke --out figures\n\nExit codes: 0 success, 1 a job failed, 2 bad input, 3 time budget used up (jobs left), 130 interrupted."
 )]
 struct Cli {
     #[command(subcommand)]
@@ -30,7 +31,7 @@ struct Cli {
 #[derive(Subcommand)]
 enum Command {
     /// Run every job of a grid that is not finished yet (run it again to resume).
-    #[command(after_help = "Examples:\n  lierl run experiments/smoke.toml --workers 1\n  lierl run experiments/study_direct.toml --seeds 0-2          # only seeds 0, 1 and 2\n  lierl run experiments/quick.toml experiments/smoke.toml       # a queue: one grid after the other\n\nRunning it again skips finished jobs and resumes the rest.")]
+    #[command(after_help = "Examples:\n  lierl run experiments/smoke.toml --workers 1\n  lierl run experiments/study_direct.toml --seeds 0-2          # only seeds 0, 1 and 2\n  lierl run experiments/quick.toml experiments/smoke.toml       # a queue: one grid after the other\n  lierl run experiments/study_direct.toml --time-budget 2h30m   # start only what fits, stop at the end\n\nRunning it again skips finished jobs and resumes the rest.")]
     Run(RunArgs),
     /// Show the expanded jobs, how many are done, partial or new, and the estimated cost.
     #[command(after_help = "Example:\n  lierl plan experiments/paper_direct.toml --json")]
@@ -88,6 +89,12 @@ struct RunArgs {
     /// Per-job wall-clock limit in seconds.
     #[arg(long, value_parser = clap::value_parser!(u64).range(1..))]
     timeout: Option<u64>,
+    /// Run for at most this long (2h30m, 90m, 45s, 1.5h; a bare number is seconds), the whole queue:
+    /// a job starts only while its estimated time fits what is left (the rate measured on this CPU,
+    /// as `lierl plan` shows it), and at the end the running workers are stopped, keeping their
+    /// checkpoints. Exit code 3 if jobs are left: the same command continues. Local backend only.
+    #[arg(long, value_name = "DURATION", value_parser = parse_duration)]
+    time_budget: Option<Duration>,
     /// Move job directories whose settings changed under RESULTS/replaced/ and run the new settings.
     #[arg(long)]
     set_aside_changed: bool,
@@ -181,6 +188,38 @@ struct ReportArgs {
     /// writes OUT/compare_A_vs_B/.
     #[arg(long, num_args = 2, value_names = ["A", "B"])]
     compare: Option<Vec<String>>,
+}
+
+/// "2h30m", "90m", "45s", "1.5h", "5400" (seconds): a positive duration.
+fn parse_duration(text: &str) -> Result<Duration, String> {
+    let usage = "write it as 2h30m, 90m, 45s or 1.5h (a bare number is seconds)";
+    let t = text.trim().to_ascii_lowercase();
+    if t.is_empty() {
+        return Err(format!("an empty duration: {usage}"));
+    }
+    let mut seconds = 0.0;
+    let mut rest = t.as_str();
+    while !rest.is_empty() {
+        let number_end = rest.find(|c: char| !(c.is_ascii_digit() || c == '.')).unwrap_or(rest.len());
+        let (number, after) = rest.split_at(number_end);
+        let value: f64 = number.parse().map_err(|_| format!("{text:?} is not a duration: {usage}"))?;
+        let unit_end = after.find(|c: char| c.is_ascii_digit() || c == '.').unwrap_or(after.len());
+        let (unit, next) = after.split_at(unit_end);
+        let scale = match unit.trim() {
+            "" if next.is_empty() && seconds == 0.0 => 1.0,
+            "s" | "sec" | "secs" | "second" | "seconds" => 1.0,
+            "m" | "min" | "mins" | "minute" | "minutes" => 60.0,
+            "h" | "hr" | "hrs" | "hour" | "hours" => 3600.0,
+            "d" | "day" | "days" => 86_400.0,
+            other => return Err(format!("{text:?}: unknown unit {other:?} ({usage})")),
+        };
+        seconds += value * scale;
+        rest = next;
+    }
+    if !(seconds.is_finite() && seconds >= 1.0) {
+        return Err(format!("{text:?} is shorter than a second: {usage}"));
+    }
+    Ok(Duration::from_secs_f64(seconds))
 }
 
 fn parse_combination(s: &str) -> Result<lierl::report::Combination, String> {
@@ -281,7 +320,7 @@ fn plan(args: PlanArgs) -> Result<ExitCode, BadInput> {
     let (done, partial, new) = counts(&states);
     lierl::outln!("sweep {}: {} jobs, {done} done, {partial} partial, {new} new; results in {}", grid.name, states.len(), grid.results.display());
     let finished = states.iter().filter(|(_, s)| matches!(s, JobState::Done)).map(|(j, _)| j);
-    let rates = lierl::estimate::measured_rates(finished, &grid.results);
+    let rates = lierl::estimate::measured_rates(finished, &grid.results, local::cpu_model().as_deref());
     let todo: Vec<&Job> = states.iter().filter(|(_, s)| !matches!(s, JobState::Done)).map(|(j, _)| j).collect();
     let prior = || lierl::estimate::Prior::for_results(&grid.results);
     if !todo.is_empty() {
@@ -289,8 +328,8 @@ fn plan(args: PlanArgs) -> Result<ExitCode, BadInput> {
         for line in lierl::estimate::describe(&todo, &rates, workers.min(todo.len())) {
             lierl::outln!("{line}");
         }
-        // Before a task has a measured rate (and beside it, to compare): the prior from other sweeps.
-        if todo.iter().any(|j| !rates.contains_key(j.task.name())) || rates.values().all(|(_, n)| *n < 3) {
+        // Before a task has a measured rate on this CPU (and beside it, to compare): the prior from other sweeps.
+        if todo.iter().any(|j| !rates.contains_key(j.task.name())) || rates.values().all(|r| r.jobs < 3 || !r.other_cpus.is_empty()) {
             let prior = prior();
             let threads = args.cores_per_worker as u64;
             for line in lierl::estimate::describe_prior(&todo, &prior, workers.min(todo.len()), threads) {
@@ -384,6 +423,11 @@ async fn run(args: RunArgs) -> Result<ExitCode, BadInput> {
         }
         store::check_results_dir(&grid.results, &grid.name).map_err(|e| BadInput(anyhow::anyhow!(e)))?;
         let name = args.backend.or(grid.backend.name).unwrap_or(backend::Kind::Local);
+        if args.time_budget.is_some() && name != backend::Kind::Local {
+            return Err(BadInput(anyhow::anyhow!(
+                "--time-budget is for the local backend; on {name} each job's limit is the grid's [backend] time_limit"
+            )));
+        }
         if args.wait && backend::create(name, &Default::default()).follows_by_default() {
             // Refused before anything is written (no results directory, no lock file).
             return Err(BadInput(anyhow::anyhow!("--wait is for --backend slurm (the {name} backend always waits)")));
@@ -419,16 +463,32 @@ async fn run(args: RunArgs) -> Result<ExitCode, BadInput> {
         retries: args.retries,
         fail_fast: args.fail_fast,
         timeout: args.timeout.map(Duration::from_secs),
+        ..Default::default()
     };
-    let stop = backend::StopRequests::listen().map_err(|e| BadInput(anyhow::anyhow!("listening for Ctrl-C: {e}")))?;
-    let (count, mut failed) = (queue.len(), false);
+    let mut stop = backend::StopRequests::listen().map_err(|e| BadInput(anyhow::anyhow!("listening for Ctrl-C: {e}")))?;
+    if let Some(budget) = args.time_budget {
+        stop = stop.with_budget(budget);
+        lierl::errln!(
+            "time budget {}: a job starts only while its estimate fits what is left; at the end the running workers stop, keeping their checkpoints",
+            lierl::estimate::human(budget.as_secs_f64())
+        );
+    }
+    let (count, mut failed, mut left_for_lack_of_time) = (queue.len(), false, 0);
     for (k, (grid, states)) in queue.into_iter().enumerate() {
-        if stop.requested() {
-            lierl::errln!("interrupted before grid {} of {count} ({}); run the same command again to resume", k + 1, grid.name);
-            return Ok(ExitCode::from(130));
+        match stop.requested() {
+            Some(backend::StopReason::Signal) => {
+                lierl::errln!("interrupted before grid {} of {count} ({}); run the same command again to resume", k + 1, grid.name);
+                return Ok(ExitCode::from(130));
+            }
+            Some(backend::StopReason::Deadline) => {
+                lierl::errln!("{}", backend::out_of_time(&format!("grid {} of {count} ({}) and any after it were not started", k + 1, grid.name)));
+                return Ok(ExitCode::from(backend::OUT_OF_TIME));
+            }
+            None => {}
         }
         let (done, partial, new) = counts(&states);
-        let todo: Vec<Job> = states.into_iter().filter(|(_, s)| !matches!(s, JobState::Done)).map(|(j, _)| j).collect();
+        let (finished, todo): (Vec<_>, Vec<_>) = states.into_iter().partition(|(_, s)| matches!(s, JobState::Done));
+        let (finished, todo): (Vec<Job>, Vec<Job>) = (finished.into_iter().map(|(j, _)| j).collect(), todo.into_iter().map(|(j, _)| j).collect());
         let place = if count > 1 { format!(" (grid {} of {count})", k + 1) } else { String::new() };
         let selected = args.seeds.as_ref().map_or(String::new(), |s| format!(" of seeds {s}"));
         lierl::errln!(
@@ -449,7 +509,15 @@ async fn run(args: RunArgs) -> Result<ExitCode, BadInput> {
                 grid.name
             );
         }
-        let mut backend = backend::create(name, &options);
+        let mut grid_options = options.clone();
+        if let Some(left) = stop.time_left() {
+            let jobs = finished.iter().chain(&todo).cloned().collect();
+            let estimates = lierl::estimate::BudgetEstimates::new(jobs, &grid.results, args.cores_per_worker as u64);
+            lierl::errln!("{}", estimates.describe(&todo, left));
+            grid_options.deadline = stop.deadline();
+            grid_options.estimate = Some(std::sync::Arc::new(move |job: &Job| estimates.seconds(job)));
+        }
+        let mut backend = backend::create(name, &grid_options);
         let provenance = store::Provenance::here();
         if let Some(problem) = &provenance.code_mismatch {
             lierl::errln!("lierl: warning: {problem} (recorded in each job's provenance.json)");
@@ -458,6 +526,8 @@ async fn run(args: RunArgs) -> Result<ExitCode, BadInput> {
         let launch = Launch { command: backend::worker_command(&grid, args.python.clone()), provenance };
         match backend::run(backend.as_mut(), &grid, todo, &launch, args.wait, &stop).await.map_err(BadInput)? {
             Ended::AllFinished | Ended::HandedOver => {}
+            // Jobs too long for what was left of the time budget; a later grid's may still fit.
+            Ended::OutOfTime => left_for_lack_of_time += 1,
             Ended::SomeFailed => {
                 failed = true;
                 if args.fail_fast {
@@ -472,7 +542,14 @@ async fn run(args: RunArgs) -> Result<ExitCode, BadInput> {
         }
     }
     drop(locks);
-    Ok(if failed { ExitCode::from(1) } else { ExitCode::SUCCESS })
+    if failed {
+        return Ok(ExitCode::from(1));
+    }
+    if left_for_lack_of_time > 0 {
+        lierl::errln!("{}", backend::out_of_time("what was left of it was too short for the remaining jobs"));
+        return Ok(ExitCode::from(backend::OUT_OF_TIME));
+    }
+    Ok(ExitCode::SUCCESS)
 }
 
 fn report(args: ReportArgs) -> Result<ExitCode, BadInput> {

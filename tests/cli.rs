@@ -834,3 +834,117 @@ fn the_demos_float32_twin_is_the_demo_but_its_precision() {
         assert_eq!(a, b, "quick_float32.toml differs from quick.toml in more than its name and precision");
     }
 }
+
+/// `--time-budget`: at its end the running workers are stopped like on Ctrl-C (checkpoints kept,
+/// nothing recorded as failed, nothing started after), lierl exits 3, and the same command
+/// continues; bad durations and other backends are refused before anything runs.
+#[test]
+fn a_time_budget_stops_the_workers_at_its_end_and_the_same_command_continues() {
+    let dir = tempfile::tempdir().unwrap();
+    let grid = fake_grid(dir.path(), "budget", TWO_BY_TWO);
+    let results = dir.path().join("results");
+    let start = std::time::Instant::now();
+    let out = lierl()
+        .arg("run")
+        .arg(&grid)
+        .args(["--workers", "1", "--time-budget", "3s"])
+        .env("FAKE_WORKER_MODE", "sleep")
+        .env("FAKE_WORKER_ONCE_FILE", dir.path().join("once"))
+        .output()
+        .unwrap();
+    let took = start.elapsed();
+    let err = stderr(&out);
+    assert_eq!(out.status.code(), Some(3), "{err}");
+    assert!(err.contains("time budget used up: the running workers were stopped"), "{err}");
+    assert!(err.contains("run the same command again to continue"), "{err}");
+    assert!(took >= Duration::from_secs(3) && took < Duration::from_secs(12), "the budget was 3 s, the run took {took:?}");
+    let started: Vec<_> = lierl::status::job_dirs(&results).unwrap().into_iter().filter(|d| d.join("fake_attempts").exists()).collect();
+    assert_eq!(started.len(), 1, "the sleeping job only, nothing after the deadline: {started:?}");
+    assert!(!started[0].join("FAILED.json").exists(), "stopped by the budget, not failed");
+    let status = lierl().arg("status").arg(&results).output().unwrap();
+    assert!(String::from_utf8_lossy(&status.stdout).contains("1 interrupted"), "{}", String::from_utf8_lossy(&status.stdout));
+
+    let again = lierl().arg("run").arg(&grid).args(["--time-budget", "10m"]).output().unwrap();
+    assert!(again.status.success(), "{}", stderr(&again));
+    assert_eq!(done_dirs(&results).len(), 4);
+
+    for (budget, says) in [("0", "shorter than a second"), ("2x", "unknown unit \"x\""), ("h", "not a duration"), ("", "empty")] {
+        let out = lierl().arg("run").arg(&grid).args(["--time-budget", budget]).output().unwrap();
+        assert_eq!(out.status.code(), Some(2), "{budget:?}");
+        assert!(stderr(&out).contains(says), "{budget:?}: {}", stderr(&out));
+    }
+    let slurm = lierl().arg("run").arg(&grid).args(["--backend", "slurm", "--time-budget", "1h"]).output().unwrap();
+    assert_eq!(slurm.status.code(), Some(2));
+    assert!(stderr(&slurm).contains("--time-budget is for the local backend"), "{}", stderr(&slurm));
+}
+
+/// Under a time budget a job starts only if its estimate (the rate its task's finished jobs measured
+/// on this CPU) fits what is left: jobs that cannot finish are left for later instead of being cut at
+/// the end, and lierl says so and exits 3 at once, not after waiting out the budget.
+#[test]
+fn a_time_budget_starts_only_the_jobs_whose_estimate_fits() {
+    let dir = tempfile::tempdir().unwrap();
+    let body = TWO_BY_TWO.replace("action_reprs = [\"tangent\", \"rm\"]", "action_reprs = [\"tangent\"]").replace("seeds = 1", "seeds = 2");
+    let grid = fake_grid(dir.path(), "fits", &body);
+    let results = dir.path().join("results");
+    // Seed 0's two jobs record 100 s each for their 128 steps (on this CPU, as the fake reads it).
+    let first = lierl().arg("run").arg(&grid).args(["--seeds", "0"]).env("FAKE_WORKER_WALL", "100").output().unwrap();
+    assert!(first.status.success(), "{}", stderr(&first));
+
+    let start = std::time::Instant::now();
+    let out = lierl().arg("run").arg(&grid).args(["--time-budget", "60s"]).output().unwrap();
+    let err = stderr(&out);
+    assert_eq!(out.status.code(), Some(3), "{err}");
+    assert!(start.elapsed() < Duration::from_secs(30), "nothing fitted, so nothing was waited for: {err}");
+    assert!(err.contains("2 from this sweep's measured rates") && err.contains("0 of the 2 job(s) left fit"), "{err}");
+    assert!(err.contains("2 not started (their estimates exceed what is left of the time budget)"), "{err}");
+    assert_eq!(done_dirs(&results).len(), 2, "no job started");
+    assert!(!lierl::status::job_dirs(&results).unwrap().iter().any(|d| d.to_string_lossy().contains("seed-1") && d.join("fake_attempts").exists()));
+
+    let out = lierl().arg("run").arg(&grid).args(["--time-budget", "1h"]).output().unwrap();
+    assert!(out.status.success(), "{}", stderr(&out));
+    assert!(stderr(&out).contains("2 of the 2 job(s) left fit"), "{}", stderr(&out));
+    assert_eq!(done_dirs(&results).len(), 4);
+}
+
+/// A rate measured on another CPU model does not stand for this machine's once a job has run here:
+/// `plan` estimates from this CPU's finished jobs, and says so where it has only other CPUs' rates.
+#[test]
+fn plan_prefers_the_rates_measured_on_this_cpu() {
+    let Some(here) = lierl::backend::local::cpu_model() else {
+        eprintln!("skipped: this machine's /proc/cpuinfo has no model name, so no job can be matched to it");
+        return;
+    };
+    let dir = tempfile::tempdir().unwrap();
+    let body = TWO_BY_TWO.replace("seeds = 1", "seeds = 3");
+    let grid = fake_grid(dir.path(), "cpus", &body);
+    let run = |seeds: &str, wall: &str, cpu: &str| {
+        let out = lierl().arg("run").arg(&grid).args(["--seeds", seeds]).env("FAKE_WORKER_WALL", wall).env("FAKE_WORKER_CPU_MODEL", cpu).output().unwrap();
+        assert!(out.status.success(), "{}", stderr(&out));
+    };
+    let plan = || String::from_utf8_lossy(&lierl().arg("plan").arg(&grid).args(["--workers", "1"]).output().unwrap().stdout).into_owned();
+    run("0", "1280", "Another CPU Model @ 1.0GHz"); // 10 s per env step there
+    let text = plan();
+    assert!(text.contains("direct: 8 job(s) left, 2.8 h of worker time at the median measured rate of 4 finished job(s)"), "{text}");
+    assert!(text.contains(&format!("measured on Another CPU Model @ 1.0GHz, not on this machine's {here}")), "{text}");
+    run("1", "128", &here); // 1 s per env step here
+    let text = plan();
+    assert!(text.contains("direct: 4 job(s) left, 8.5 min of worker time at the median measured rate of 4 finished job(s)\n"), "{text}");
+    assert!(!text.contains("measured on Another CPU"), "{text}");
+}
+
+/// The estimates are asked again as each job is about to start: on a new machine (or a new sweep)
+/// the first job to finish sets the rate the rest are held to.
+#[test]
+fn a_time_budget_learns_the_rate_from_the_jobs_that_finish_meanwhile() {
+    let dir = tempfile::tempdir().unwrap();
+    let grid = fake_grid(dir.path(), "learns", TWO_BY_TWO);
+    let results = dir.path().join("results");
+    // Each job records 1,000 s: once the first has finished, no other fits the 60 s budget.
+    let out = lierl().arg("run").arg(&grid).args(["--workers", "1", "--time-budget", "60s"]).env("FAKE_WORKER_WALL", "1000").output().unwrap();
+    let err = stderr(&out);
+    assert_eq!(out.status.code(), Some(3), "{err}");
+    assert!(err.contains("4 of the 4 job(s) left fit"), "before any job of the sweep finished, all fitted: {err}");
+    assert!(err.contains("1 finished, 0 failed, 3 not started (their estimates exceed what is left of the time budget)"), "{err}");
+    assert_eq!(done_dirs(&results).len(), 1);
+}

@@ -11,6 +11,8 @@ than the state's, in the paper's order) and a little on the seed, and the times 
 representation, for the report's tests; without it every job records the same numbers.
 FAKE_WORKER_SHIFT adds a number to every by_repr success rate (two sweeps that differ, for --compare).
 FAKE_WORKER_SLEEP makes each job take that many seconds more; every job writes when it ran to fake_span.
+FAKE_WORKER_WALL is the wall seconds result.json records (default 2.0, the estimates' tests), and
+FAKE_WORKER_CPU_MODEL the CPU model it records (default: this machine's, read as the real worker does).
 """
 
 import json
@@ -93,14 +95,24 @@ summary_cols = ["schema_version", "job_id", "sweep", "task", "state_repr", "acti
                 "train_seconds", "rollout_seconds", "eval_seconds", "wall_seconds", "torch_threads"]
 summary = {**job, "evaluations": len(rows), "final_success_rate": rows[-1][6], "final_mean_reward": rows[-1][7],
            "final_mean_final_angle": 1.0, "train_seconds": 1.0, "rollout_seconds": 0.5, "eval_seconds": 0.1,
-           "wall_seconds": 2.0, "torch_threads": 1}
+           "wall_seconds": float(os.environ.get("FAKE_WORKER_WALL", "2.0")), "torch_threads": 1}
 if by_repr:
     train, rollout = TIMES[job["action_repr"]]
     spread = 1.0 + 0.1 * (job["seed"] % 3 - 1)
     summary.update(train_seconds=round(train * spread, 4), rollout_seconds=round(rollout * spread, 4))
 with open(out / "summary.csv", "w") as f:
     f.write(",".join(summary_cols) + "\n" + ",".join(str(summary[c]) for c in summary_cols) + "\n")
-(out / "result.json").write_text(json.dumps({**{c: summary[c] for c in summary_cols}, "machine": {"hostname": "fake-host", "processor": "fake-cpu", "cpu_affinity": sorted(os.sched_getaffinity(0))}}))
+def cpu_model() -> str:
+    for line in Path("/proc/cpuinfo").read_text().splitlines() if Path("/proc/cpuinfo").exists() else []:
+        key, _, value = line.partition(":")
+        if key.strip() == "model name":
+            return " ".join(value.split()) or "unknown"
+    return "unknown"
+
+
+machine = {"hostname": "fake-host", "processor": "fake-cpu", "cpu_affinity": sorted(os.sched_getaffinity(0)),
+           "cpu_model": os.environ.get("FAKE_WORKER_CPU_MODEL") or cpu_model()}
+(out / "result.json").write_text(json.dumps({**{c: summary[c] for c in summary_cols}, "machine": machine}))
 time.sleep(float(os.environ.get("FAKE_WORKER_SLEEP", "0")))  # a job that takes a while (concurrency tests)
 (out / "fake_span").write_text(f"{T0} {time.time()}")  # when it ran, for the concurrency tests
 (out / "DONE").write_text(job["job_id"] + "\n")

@@ -49,12 +49,29 @@ pub use store::MAX_LINE_BYTES;
 
 /// How the local backend runs jobs: on which cores, how often a failed job is tried again, whether
 /// the first failure stops the sweep, and each job's time limit.
-#[derive(Debug, Clone)]
+#[derive(Clone)]
 pub struct Rules {
     pub slots: Vec<Vec<usize>>,
     pub retries: u32,
     pub fail_fast: bool,
     pub timeout: Option<Duration>,
+    /// The time budget (see `Options::deadline`): a slot takes the first job whose estimate fits
+    /// what is left of it, and none once it has passed.
+    pub deadline: Option<tokio::time::Instant>,
+    pub estimate: Option<super::Estimate>,
+}
+
+impl Rules {
+    /// The next job a slot takes from `queue`: the first, or under a time budget the first whose
+    /// estimate fits the time left (one without an estimate always does, while time is left).
+    fn next(&self, queue: &mut VecDeque<Job>) -> Option<Job> {
+        let Some(deadline) = self.deadline else { return queue.pop_front() };
+        let left = deadline.saturating_duration_since(tokio::time::Instant::now()).as_secs_f64();
+        let estimate = |job: &Job| self.estimate.as_ref().and_then(|estimate| estimate(job));
+        let fits = |job: &Job| left > 0.0 && estimate(job).is_none_or(|seconds| seconds <= left);
+        let at = queue.iter().position(fits)?;
+        queue.remove(at)
+    }
 }
 
 /// The local backend (see the module's header).
@@ -92,7 +109,14 @@ impl Backend for Local {
             slots.len(),
             slots.iter().map(|s| format!("{s:?}")).collect::<Vec<_>>().join(" ")
         );
-        let rules = Rules { slots, retries: self.options.retries, fail_fast: self.options.fail_fast, timeout: self.options.timeout };
+        let rules = Rules {
+            slots,
+            retries: self.options.retries,
+            fail_fast: self.options.fail_fast,
+            timeout: self.options.timeout,
+            deadline: self.options.deadline,
+            estimate: self.options.estimate.clone(),
+        };
         tokio::spawn(run(jobs, grid.results.clone(), launch.clone(), rules, events.clone(), self.children.clone()));
         Ok(vec![line])
     }
@@ -229,11 +253,29 @@ pub fn native_bfloat16() -> Option<bool> {
 }
 
 pub fn native_bfloat16_in(cpuinfo: &str) -> Option<bool> {
-    let flags = cpuinfo.lines().find_map(|line| {
-        let (key, value) = line.split_once(':')?;
-        (key.trim() == "flags").then_some(value)
-    })?;
+    let flags = cpuinfo_field(cpuinfo, "flags")?;
     Some(flags.split_whitespace().any(|f| f == "amx_bf16" || f == "avx512_bf16"))
+}
+
+/// This machine's CPU model as the worker records it in result.json (`machine.cpu_model`: the first
+/// "model name" of /proc/cpuinfo, its whitespace collapsed); None where it cannot be read. Estimates
+/// measured on one CPU model do not carry over to another (a task-A run took ~3.5× as long on an
+/// AVX2-only AMD EPYC as on the AMX Xeon), so `plan` and `run --time-budget` prefer this one's jobs.
+pub fn cpu_model() -> Option<String> {
+    cpu_model_in(&std::fs::read_to_string("/proc/cpuinfo").ok()?)
+}
+
+pub fn cpu_model_in(cpuinfo: &str) -> Option<String> {
+    let model = cpuinfo_field(cpuinfo, "model name")?.split_whitespace().collect::<Vec<_>>().join(" ");
+    (!model.is_empty() && model != "unknown").then_some(model)
+}
+
+/// The value of the first `key: value` line of /proc/cpuinfo's text with this key.
+fn cpuinfo_field<'a>(cpuinfo: &'a str, key: &str) -> Option<&'a str> {
+    cpuinfo.lines().find_map(|line| {
+        let (k, value) = line.split_once(':')?;
+        (k.trim() == key).then_some(value)
+    })
 }
 
 /// Split the cores into slots of `per_worker` (a machine with fewer cores gets one slot of all).
@@ -373,7 +415,7 @@ pub async fn run(jobs: Vec<Job>, results: PathBuf, launch: Launch, rules: Rules,
                 if stop.load(Ordering::SeqCst) || children.stopping() {
                     break;
                 }
-                let Some(job) = queue.lock().unwrap().pop_front() else { break };
+                let Some(job) = rules.next(&mut queue.lock().unwrap()) else { break };
                 let start = Instant::now();
                 let started = store::now();
                 let _ = events.send(Event::Started(job.clone()));
@@ -430,7 +472,7 @@ pub async fn run(jobs: Vec<Job>, results: PathBuf, launch: Launch, rules: Rules,
 
 #[cfg(test)]
 mod tests {
-    use super::native_bfloat16_in;
+    use super::{cpu_model_in, native_bfloat16_in};
 
     #[test]
     fn bfloat16_units_are_read_from_the_cpu_flags() {
@@ -443,5 +485,16 @@ mod tests {
         assert_eq!(native_bfloat16_in("processor\t: 0\n"), None, "no flags line: unknown, not a warning");
         // A flag that only starts like one is not it.
         assert_eq!(native_bfloat16_in("flags\t: amx_bf16x avx512_bf16_extra\n"), Some(false));
+    }
+
+    /// The model as the worker writes it (lierl_worker.provenance.cpu): the first "model name", its
+    /// whitespace collapsed, so that a result's model and this machine's compare as strings.
+    #[test]
+    fn the_cpu_model_is_read_as_the_worker_records_it() {
+        let two = "processor\t: 0\nmodel name\t: Intel(R) Xeon(R)  Platinum 8481C CPU @ 2.70GHz \nflags\t: avx2\n\
+                   processor\t: 1\nmodel name\t: Something Else\n";
+        assert_eq!(cpu_model_in(two).as_deref(), Some("Intel(R) Xeon(R) Platinum 8481C CPU @ 2.70GHz"));
+        assert_eq!(cpu_model_in("processor\t: 0\nflags\t: avx2\n"), None);
+        assert_eq!(cpu_model_in("model name\t:   \n"), None);
     }
 }

@@ -120,14 +120,22 @@ pub trait Backend {
 pub use slurm::TaskState;
 
 /// Options of `lierl run` that are about the backend.
-#[derive(Debug, Clone, Default)]
+#[derive(Clone, Default)]
 pub struct Options {
     pub cores_per_worker: usize,
     pub workers: Option<usize>,
     pub retries: u32,
     pub fail_fast: bool,
     pub timeout: Option<std::time::Duration>,
+    /// The time budget's deadline (`StopRequests::deadline`): from then on nothing starts, and before
+    /// it a job starts only if its estimate (`estimate`: seconds, asked as the job is about to start;
+    /// None: it starts) fits what is left.
+    pub deadline: Option<tokio::time::Instant>,
+    pub estimate: Option<Estimate>,
 }
+
+/// A job's estimated seconds (see `Options::estimate`).
+pub type Estimate = std::sync::Arc<dyn Fn(&Job) -> Option<f64> + Send + Sync>;
 
 /// The worker's interpreter: `explicit` (`--python`), else $LIERL_PYTHON, ./.venv/bin/python,
 /// $VIRTUAL_ENV's, the .venv of the checkout this binary was built from (so `lierl run` works from
@@ -202,9 +210,26 @@ pub fn of_results(results: &Path) -> Kind {
 
 /// Stop requests (SIGINT, SIGTERM), listened to from when this is made until the process ends: one
 /// listener for a whole queue of grids, so that a request between two grids, or while a grid is being
-/// prepared, is kept and stops the queue instead of waiting for the next grid's workers.
+/// prepared, is kept and stops the queue instead of waiting for the next grid's workers. A time
+/// budget (`lierl run --time-budget`) is a stop request too, made in advance: at its deadline the
+/// queue stops the same way, and until then no job starts whose estimate does not fit what is left.
 #[derive(Clone)]
-pub struct StopRequests(tokio::sync::watch::Receiver<bool>);
+pub struct StopRequests {
+    signal: tokio::sync::watch::Receiver<bool>,
+    deadline: Option<tokio::time::Instant>,
+}
+
+/// Why a stop came.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub enum StopReason {
+    /// Ctrl-C or SIGTERM.
+    Signal,
+    /// The time budget's deadline passed.
+    Deadline,
+}
+
+/// The exit code of a run that ended because its time budget did (jobs are left to run).
+pub const OUT_OF_TIME: u8 = 3;
 
 impl StopRequests {
     /// Start listening (inside the tokio runtime).
@@ -222,20 +247,59 @@ impl StopRequests {
             // Keep the sender (and with it the value) for the rest of the process.
             std::future::pending::<()>().await;
         });
-        Ok(StopRequests(receiver))
+        Ok(StopRequests { signal: receiver, deadline: None })
     }
 
-    /// Whether a stop was requested since `listen`.
-    pub fn requested(&self) -> bool {
-        *self.0.borrow()
+    /// The same, and a stop at `budget` from now.
+    pub fn with_budget(self, budget: std::time::Duration) -> StopRequests {
+        StopRequests { deadline: Some(tokio::time::Instant::now() + budget), ..self }
     }
 
-    /// Wait until a stop is requested (at once if one was).
-    pub async fn wait(&mut self) {
-        if self.0.wait_for(|stop| *stop).await.is_err() {
-            std::future::pending::<()>().await;
+    /// Whether a stop was requested since `listen` (a signal first: it is the user's latest word).
+    pub fn requested(&self) -> Option<StopReason> {
+        if *self.signal.borrow() {
+            Some(StopReason::Signal)
+        } else if self.deadline.is_some_and(|d| tokio::time::Instant::now() >= d) {
+            Some(StopReason::Deadline)
+        } else {
+            None
         }
     }
+
+    /// The time budget's deadline, if there is one.
+    pub fn deadline(&self) -> Option<tokio::time::Instant> {
+        self.deadline
+    }
+
+    /// Seconds left of the time budget (None: no budget; 0 once it has passed).
+    pub fn time_left(&self) -> Option<f64> {
+        self.deadline.map(|d| d.saturating_duration_since(tokio::time::Instant::now()).as_secs_f64())
+    }
+
+    /// Wait until a stop is requested (at once if one was) and say why.
+    pub async fn wait(&mut self) -> StopReason {
+        let deadline = async {
+            match self.deadline {
+                Some(d) => tokio::time::sleep_until(d).await,
+                None => std::future::pending::<()>().await,
+            }
+        };
+        let signal = async {
+            if self.signal.wait_for(|stop| *stop).await.is_err() {
+                std::future::pending::<()>().await;
+            }
+        };
+        tokio::select! {
+            biased;
+            _ = signal => StopReason::Signal,
+            _ = deadline => StopReason::Deadline,
+        }
+    }
+}
+
+/// What a run stopped by its time budget says.
+pub fn out_of_time(what: &str) -> String {
+    format!("time budget used up: {what}; run the same command again to continue (finished jobs are kept, the others resume from their checkpoints)")
 }
 
 /// How `run` ended.
@@ -249,6 +313,9 @@ pub enum Ended {
     SomeFailed,
     /// Stopped on request; the exit code to return.
     Stopped(u8),
+    /// Every job that fitted the time budget finished; the others were not started (their estimates
+    /// exceed what was left of it).
+    OutOfTime,
 }
 
 /// Run a sweep's unfinished `todo` jobs on `backend`: what it holds already is followed, the rest
@@ -289,12 +356,14 @@ pub async fn run(
     let finished = outcomes.len();
     let failed: Vec<&Outcome> = outcomes.iter().filter(|o| o.failure.is_some()).collect();
     let not_started = total - finished;
+    let out_of_time = not_started > 0 && failed.is_empty() && stop.time_left().is_some();
+    let why = if out_of_time { "their estimates exceed what is left of the time budget" } else { "--fail-fast" };
     crate::errln!(
         "sweep {}: {} finished, {} failed{}",
         grid.name,
         finished - failed.len(),
         failed.len(),
-        if not_started > 0 { format!(", {not_started} not started (--fail-fast)") } else { String::new() }
+        if not_started > 0 { format!(", {not_started} not started ({why})") } else { String::new() }
     );
     // Each failure with its stderr tail; a big sweep's many failures (a broken environment) as
     // the first few and a count.
@@ -308,6 +377,8 @@ pub async fn run(
     if failed.is_empty() && not_started == 0 {
         crate::errln!("report: lierl report {}", grid.results.display());
         Ok(Ended::AllFinished)
+    } else if out_of_time {
+        Ok(Ended::OutOfTime)
     } else {
         crate::errln!("\n{}", backend.again());
         Ok(Ended::SomeFailed)
@@ -345,14 +416,17 @@ pub async fn follow_to_end(
                     );
                 }
                 Some(event) => display.show(event),
-                None => break false,
+                None => break None,
             },
-            _ = stop.wait() => break true,
+            reason = stop.wait() => break Some(reason),
         }
     };
-    if stop_requested {
-        let stopped = backend.stop().await;
+    if let Some(reason) = stop_requested {
+        let mut stopped = backend.stop().await;
         progress.finish();
+        if reason == StopReason::Deadline {
+            stopped = Stopped { code: OUT_OF_TIME, message: out_of_time("the running workers were stopped") };
+        }
         return Ok(Err(stopped));
     }
     progress.finish();
@@ -422,22 +496,35 @@ impl Display {
 
 #[cfg(test)]
 mod tests {
-    use super::StopRequests;
+    use super::{StopReason, StopRequests};
     use std::time::Duration;
 
     /// A request is kept from the moment it arrives, also while nobody waits for it (between two
     /// grids of a queue), and every clone sees it.
     #[tokio::test(flavor = "multi_thread", worker_threads = 2)]
     async fn a_stop_request_is_kept_until_asked_for() {
+        // A time budget (first: the signal below would reach this listener too): nothing until its
+        // deadline, then a stop that says so; a signal before it is the reason instead.
+        let mut budget = StopRequests::listen().unwrap().with_budget(Duration::from_millis(300));
+        assert_eq!(budget.requested(), None);
+        assert!(budget.time_left().is_some_and(|left| left > 0.0 && left <= 0.3));
+        let reason = tokio::time::timeout(Duration::from_secs(5), budget.wait()).await.expect("the deadline ends the wait");
+        assert_eq!(reason, StopReason::Deadline);
+        assert_eq!(budget.requested(), Some(StopReason::Deadline));
+        assert_eq!(budget.time_left(), Some(0.0));
+
         let stop = StopRequests::listen().unwrap();
+        let long_budget = stop.clone().with_budget(Duration::from_secs(3600));
         let mut clone = stop.clone();
-        assert!(!stop.requested());
+        assert_eq!(stop.requested(), None);
         // SIGTERM, not SIGINT: a test binary's other tests never listen for it, and once tokio has its
         // handler installed it no longer ends the process.
         unsafe { libc::raise(libc::SIGTERM) };
         tokio::time::sleep(Duration::from_millis(200)).await;
-        assert!(stop.requested(), "the request arrived while nothing waited and was lost");
-        tokio::time::timeout(Duration::from_secs(5), clone.wait()).await.expect("wait() returns at once after a request");
+        assert_eq!(stop.requested(), Some(StopReason::Signal), "the request arrived while nothing waited and was lost");
+        let reason = tokio::time::timeout(Duration::from_secs(5), clone.wait()).await.expect("wait() returns at once after a request");
+        assert_eq!(reason, StopReason::Signal);
+        assert_eq!(long_budget.requested(), Some(StopReason::Signal), "a signal is the reason while budget is left");
         assert!(StopRequests::listen().is_ok());
     }
 }
