@@ -100,6 +100,12 @@ pub struct BudgetEstimates {
     prior: std::sync::OnceLock<Prior>,
 }
 
+/// Whether two jobs cost about the same per env step: the same task, action representation,
+/// algorithm, update precision, batch and network (the calibration's kinds, and the network).
+fn same_kind(a: &Job, b: &Job) -> bool {
+    calibrate::kind(a) == calibrate::kind(b) && a.algorithm.net_arch == b.algorithm.net_arch
+}
+
 /// Where an estimate comes from.
 #[derive(Debug, Clone, Copy, PartialEq)]
 enum Source {
@@ -116,6 +122,14 @@ impl BudgetEstimates {
 
     fn estimate(&self, job: &Job, rates: &BTreeMap<String, Rate>) -> Option<(f64, Source)> {
         let done = steps_done(job, &self.results);
+        // The finished jobs of its own kind first (a matrix action's update costs ~1.3× a tangent's),
+        // on this CPU; else its task's.
+        let kind = measured_rates(self.jobs.iter().filter(|j| same_kind(j, job)), &self.results, self.cpu.as_deref());
+        let kind = kind.get(job.task.name()).filter(|r| r.other_cpus.is_empty()).map(|r| (job.task.to_string(), r.clone()));
+        let rates = match kind {
+            Some(rate) => &BTreeMap::from([rate]),
+            None => rates,
+        };
         if let Some(seconds) = job_seconds(job, rates, done) {
             let other_cpu = rates.get(job.task.name()).is_some_and(|r| !r.other_cpus.is_empty());
             return Some((seconds, Source::Measured { other_cpu }));
@@ -155,7 +169,7 @@ impl BudgetEstimates {
         if none > 0 {
             parts.push(format!("{none} without one (they start while time is left)"));
         }
-        let fit = estimates.iter().filter(|e| e.is_none_or(|(seconds, _)| seconds <= left)).count();
+        let fit = estimates.iter().filter(|e| crate::backend::fits(e.map(|(seconds, _)| seconds), left)).count();
         let mut line = format!("job estimates: {}", parts.join(", "));
         if other_cpu {
             line.push_str(" (some measured on another CPU model than this machine's: they may be far off until jobs finish here)");

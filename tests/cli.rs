@@ -948,3 +948,25 @@ fn a_time_budget_learns_the_rate_from_the_jobs_that_finish_meanwhile() {
     assert!(err.contains("1 finished, 0 failed, 3 not started (their estimates exceed what is left of the time budget)"), "{err}");
     assert_eq!(done_dirs(&results).len(), 1);
 }
+
+/// A job is held to the rate of the finished jobs of its own kind (its action representation, …)
+/// where there are some: cheap kinds still start when a costly kind no longer fits.
+#[test]
+fn a_time_budget_holds_each_job_to_its_own_kinds_rate() {
+    let dir = tempfile::tempdir().unwrap();
+    let tangent_only = TWO_BY_TWO.replace("action_reprs = [\"tangent\", \"rm\"]", "action_reprs = [\"tangent\"]").replace("seeds = 1", "seeds = 2");
+    let grid = fake_grid(dir.path(), "kinds", &tangent_only);
+    let run = |extra: &[&str], wall: &str| lierl().arg("run").arg(&grid).args(extra).env("FAKE_WORKER_WALL", wall).output().unwrap();
+    assert!(run(&["--seeds", "0"], "10").status.success()); // tangent actions: 10 s a job
+    fake_grid(dir.path(), "kinds", &TWO_BY_TWO.replace("seeds = 1", "seeds = 2")); // the same file, now with rm too
+    assert!(run(&["--seeds", "0"], "1000").status.success()); // rm actions: 1,000 s a job
+    let out = run(&["--time-budget", "5m"], "10");
+    let err = stderr(&out);
+    assert_eq!(out.status.code(), Some(3), "{err}");
+    assert!(err.contains("2 of the 4 job(s) left fit"), "{err}");
+    assert!(err.contains("2 finished, 0 failed, 2 not started"), "{err}");
+    let results = dir.path().join("results");
+    let done: Vec<String> = done_dirs(&results).iter().map(|d| d.strip_prefix(&results).unwrap().display().to_string()).collect();
+    assert_eq!(done.iter().filter(|d| d.contains("/rm/")).count(), 2, "only seed 0 of rm: {done:?}");
+    assert_eq!(done.len(), 6, "{done:?}");
+}

@@ -68,7 +68,7 @@ impl Rules {
         let Some(deadline) = self.deadline else { return queue.pop_front() };
         let left = deadline.saturating_duration_since(tokio::time::Instant::now()).as_secs_f64();
         let estimate = |job: &Job| self.estimate.as_ref().and_then(|estimate| estimate(job));
-        let fits = |job: &Job| left > 0.0 && estimate(job).is_none_or(|seconds| seconds <= left);
+        let fits = |job: &Job| super::fits(estimate(job), left);
         let at = queue.iter().position(fits)?;
         queue.remove(at)
     }

@@ -134,6 +134,12 @@ pub struct Options {
     pub estimate: Option<Estimate>,
 }
 
+/// Whether a job with this estimate fits `left` seconds of a time budget: its estimate and a tenth
+/// more (jobs of one kind vary around their median), or, without an estimate, any time left.
+pub fn fits(estimate: Option<f64>, left: f64) -> bool {
+    left > 0.0 && estimate.is_none_or(|seconds| seconds * 1.1 <= left)
+}
+
 /// A job's estimated seconds (see `Options::estimate`).
 pub type Estimate = std::sync::Arc<dyn Fn(&Job) -> Option<f64> + Send + Sync>;
 
