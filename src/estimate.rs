@@ -87,12 +87,12 @@ pub fn steps_done(job: &Job, results: &Path) -> u64 {
     lines.filter_map(|line| line.split(',').nth(column)?.parse::<u64>().ok()).max().unwrap_or(0).min(job.total_steps)
 }
 
-/// Estimates for `lierl run --time-budget`: a job's seconds are the env steps it has left at its
+/// Estimates for `lierl run` (its opening line, and `--time-budget`): a job's seconds are the env steps it has left at its
 /// task's measured rate (the sweep's finished jobs, this CPU's where there are any), else at the prior
 /// from other sweeps (on `threads` torch threads); a job with neither has none. Asked again each time
 /// a job is about to start, so that the jobs finished meanwhile — the first ones on a new machine —
 /// count.
-pub struct BudgetEstimates {
+pub struct JobEstimates {
     jobs: Vec<Job>,
     results: std::path::PathBuf,
     threads: u64,
@@ -113,11 +113,11 @@ enum Source {
     Prior { other_cpu: bool },
 }
 
-impl BudgetEstimates {
+impl JobEstimates {
     /// For the jobs of a grid (all of them: the finished ones give the rates) in `results`.
-    pub fn new(jobs: Vec<Job>, results: &Path, threads: u64) -> BudgetEstimates {
+    pub fn new(jobs: Vec<Job>, results: &Path, threads: u64) -> JobEstimates {
         let cpu = crate::backend::local::cpu_model();
-        BudgetEstimates { jobs, results: results.to_path_buf(), threads, cpu, prior: std::sync::OnceLock::new() }
+        JobEstimates { jobs, results: results.to_path_buf(), threads, cpu, prior: std::sync::OnceLock::new() }
     }
 
     fn estimate(&self, job: &Job, rates: &BTreeMap<String, Rate>) -> Option<(f64, Source)> {
@@ -149,9 +149,10 @@ impl BudgetEstimates {
         self.estimate(job, &self.rates()).map(|(seconds, _)| seconds)
     }
 
-    /// "job estimates: 10 from this sweep's measured rates, …; 4 of the 12 job(s) left fit the 1.5 h of
-    /// the budget left".
-    pub fn describe(&self, todo: &[Job], left: f64) -> String {
+    /// "estimate for the 12 job(s) left: 2.9 h of worker time, 1.5 h on 2 worker(s) (10 from this
+    /// sweep's measured rates, 2 from other sweeps'); 4 of them fit the 1.5 h of the budget left" —
+    /// the budget part where `left` (seconds of it) is given.
+    pub fn describe(&self, todo: &[Job], workers: usize, left: Option<f64>) -> String {
         let rates = self.rates();
         let estimates: Vec<Option<(f64, Source)>> = todo.iter().map(|job| self.estimate(job, &rates)).collect();
         let count = |keep: &dyn Fn(&Source) -> bool| estimates.iter().flatten().filter(|(_, s)| keep(s)).count();
@@ -167,14 +168,24 @@ impl BudgetEstimates {
             parts.push(format!("{scaled} from other sweeps' (the prior)"));
         }
         if none > 0 {
-            parts.push(format!("{none} without one (they start while time is left)"));
+            parts.push(format!("{none} without one"));
         }
-        let fit = estimates.iter().filter(|e| crate::backend::fits(e.map(|(seconds, _)| seconds), left)).count();
-        let mut line = format!("job estimates: {}", parts.join(", "));
+        let total: f64 = estimates.iter().flatten().map(|(seconds, _)| seconds).sum();
+        let mut line = format!(
+            "estimate for the {} job(s) left: {} of worker time, {} on {workers} worker(s) ({})",
+            todo.len(),
+            human(total),
+            human(total / workers.max(1) as f64),
+            parts.join(", ")
+        );
         if other_cpu {
-            line.push_str(" (some measured on another CPU model than this machine's: they may be far off until jobs finish here)");
+            line.push_str(", some measured on another CPU model than this machine's: they may be far off until jobs finish here");
         }
-        format!("{line}; {fit} of the {} job(s) left fit the {} of the budget left", todo.len(), human(left))
+        if let Some(left) = left {
+            let fit = estimates.iter().filter(|e| crate::backend::fits(e.map(|(seconds, _)| seconds), left)).count();
+            line.push_str(&format!("; {fit} of them fit the {} of the time budget left", human(left)));
+        }
+        line
     }
 }
 

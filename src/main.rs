@@ -510,12 +510,15 @@ async fn run(args: RunArgs) -> Result<ExitCode, BadInput> {
             );
         }
         let mut grid_options = options.clone();
-        if let Some(left) = stop.time_left() {
+        if name == backend::Kind::Local && !todo.is_empty() {
             let jobs = finished.iter().chain(&todo).cloned().collect();
-            let estimates = lierl::estimate::BudgetEstimates::new(jobs, &grid.results, args.cores_per_worker as u64);
-            lierl::errln!("{}", estimates.describe(&todo, left));
-            grid_options.deadline = stop.deadline();
-            grid_options.estimate = Some(std::sync::Arc::new(move |job: &Job| estimates.seconds(job)));
+            let estimates = lierl::estimate::JobEstimates::new(jobs, &grid.results, args.cores_per_worker as u64);
+            let workers = local::core_slots(&local::available_cores(), args.cores_per_worker, args.workers).len().min(todo.len());
+            lierl::errln!("{}", estimates.describe(&todo, workers, stop.time_left()));
+            if stop.time_left().is_some() {
+                grid_options.deadline = stop.deadline();
+                grid_options.estimate = Some(std::sync::Arc::new(move |job: &Job| estimates.seconds(job)));
+            }
         }
         let mut backend = backend::create(name, &grid_options);
         let provenance = store::Provenance::here();

@@ -892,18 +892,18 @@ fn a_time_budget_starts_only_the_jobs_whose_estimate_fits() {
     assert!(first.status.success(), "{}", stderr(&first));
 
     let start = std::time::Instant::now();
-    let out = lierl().arg("run").arg(&grid).args(["--time-budget", "60s"]).output().unwrap();
+    let out = lierl().arg("run").arg(&grid).args(["--time-budget", "60s", "--workers", "2"]).output().unwrap();
     let err = stderr(&out);
     assert_eq!(out.status.code(), Some(3), "{err}");
     assert!(start.elapsed() < Duration::from_secs(30), "nothing fitted, so nothing was waited for: {err}");
-    assert!(err.contains("2 from this sweep's measured rates") && err.contains("0 of the 2 job(s) left fit"), "{err}");
+    assert!(err.contains("estimate for the 2 job(s) left: 3.3 min of worker time, 100 s on 2 worker(s) (2 from this sweep's measured rates)") && err.contains("0 of them fit"), "{err}");
     assert!(err.contains("2 not started (their estimates exceed what is left of the time budget)"), "{err}");
     assert_eq!(done_dirs(&results).len(), 2, "no job started");
     assert!(!lierl::status::job_dirs(&results).unwrap().iter().any(|d| d.to_string_lossy().contains("seed-1") && d.join("fake_attempts").exists()));
 
     let out = lierl().arg("run").arg(&grid).args(["--time-budget", "1h"]).output().unwrap();
     assert!(out.status.success(), "{}", stderr(&out));
-    assert!(stderr(&out).contains("2 of the 2 job(s) left fit"), "{}", stderr(&out));
+    assert!(stderr(&out).contains("2 of them fit"), "{}", stderr(&out));
     assert_eq!(done_dirs(&results).len(), 4);
 }
 
@@ -944,7 +944,7 @@ fn a_time_budget_learns_the_rate_from_the_jobs_that_finish_meanwhile() {
     let out = lierl().arg("run").arg(&grid).args(["--workers", "1", "--time-budget", "60s"]).env("FAKE_WORKER_WALL", "1000").output().unwrap();
     let err = stderr(&out);
     assert_eq!(out.status.code(), Some(3), "{err}");
-    assert!(err.contains("4 of the 4 job(s) left fit"), "before any job of the sweep finished, all fitted: {err}");
+    assert!(err.contains("4 of them fit"), "before any job of the sweep finished, all fitted: {err}");
     assert!(err.contains("1 finished, 0 failed, 3 not started (their estimates exceed what is left of the time budget)"), "{err}");
     assert_eq!(done_dirs(&results).len(), 1);
 }
@@ -963,7 +963,7 @@ fn a_time_budget_holds_each_job_to_its_own_kinds_rate() {
     let out = run(&["--time-budget", "5m"], "10");
     let err = stderr(&out);
     assert_eq!(out.status.code(), Some(3), "{err}");
-    assert!(err.contains("2 of the 4 job(s) left fit"), "{err}");
+    assert!(err.contains("2 of them fit"), "{err}");
     assert!(err.contains("2 finished, 0 failed, 2 not started"), "{err}");
     let results = dir.path().join("results");
     let done: Vec<String> = done_dirs(&results).iter().map(|d| d.strip_prefix(&results).unwrap().display().to_string()).collect();
