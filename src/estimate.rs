@@ -44,22 +44,38 @@ pub fn on_this_cpu<T>(entries: Vec<(Option<String>, T)>, this_cpu: Option<&str>)
 /// Measured seconds per env step, by task, from the `result.json` of finished jobs (see [`Rate`];
 /// `this_cpu`: this machine's model, `backend::local::cpu_model()`).
 pub fn measured_rates<'a>(done: impl Iterator<Item = &'a Job>, results: &Path, this_cpu: Option<&str>) -> BTreeMap<String, Rate> {
-    let mut samples: BTreeMap<String, Vec<(Option<String>, f64)>> = BTreeMap::new();
+    median_rates(samples(done, results).into_iter().map(|(job, cpu, rate)| (job.task.to_string(), cpu, rate)), this_cpu)
+}
+
+/// Each finished job's CPU model and seconds per env step (jobs without a readable result.json are
+/// left out).
+fn samples<'a>(done: impl Iterator<Item = &'a Job>, results: &Path) -> Vec<(&'a Job, Option<String>, f64)> {
+    let mut samples = Vec::new();
     for job in done {
         let Ok(text) = std::fs::read_to_string(job.dir(results).join("result.json")) else { continue };
         let Ok(value) = serde_json::from_str::<serde_json::Value>(&text) else { continue };
         let (Some(wall), Some(steps)) = (value["wall_seconds"].as_f64(), value["total_steps"].as_f64()) else { continue };
         if steps > 0.0 {
-            samples.entry(job.task.to_string()).or_default().push((recorded_cpu(&value), wall / steps));
+            samples.push((job, recorded_cpu(&value), wall / steps));
         }
     }
     samples
+}
+
+/// The median rate per key of `samples` (key, CPU model, seconds per env step), this CPU's where it
+/// has any ([`on_this_cpu`]).
+fn median_rates<K: Ord>(samples: impl Iterator<Item = (K, Option<String>, f64)>, this_cpu: Option<&str>) -> BTreeMap<K, Rate> {
+    let mut by_key: BTreeMap<K, Vec<(Option<String>, f64)>> = BTreeMap::new();
+    for (key, cpu, rate) in samples {
+        by_key.entry(key).or_default().push((cpu, rate));
+    }
+    by_key
         .into_iter()
-        .map(|(task, entries)| {
+        .map(|(key, entries)| {
             let (mut rates, other_cpus) = on_this_cpu(entries, this_cpu);
             rates.sort_by(|a, b| a.total_cmp(b));
             let median = rates[rates.len() / 2];
-            (task, Rate { seconds_per_step: median, jobs: rates.len(), other_cpus })
+            (key, Rate { seconds_per_step: median, jobs: rates.len(), other_cpus })
         })
         .collect()
 }
@@ -70,12 +86,6 @@ fn another_cpu(models: &[String]) -> String {
     let theirs = if models == ["not recorded"] { "CPUs not recorded (jobs from before the record)".to_string() } else { models.join(", ") };
     let here = crate::backend::local::cpu_model().unwrap_or_else(|| "unknown".into());
     format!("measured on {theirs}, not on this machine's {here}: a CPU of another kind can be several times faster or slower")
-}
-
-/// Seconds `job` is estimated to take from its task's measured rate, for the env steps it has left
-/// (`done_steps`, e.g. those of a partial job's checkpoint); None where its task has no rate.
-pub fn job_seconds(job: &Job, rates: &BTreeMap<String, Rate>, done_steps: u64) -> Option<f64> {
-    rates.get(job.task.name()).map(|r| r.seconds_per_step * job.total_steps.saturating_sub(done_steps) as f64)
 }
 
 /// The env steps a job that has not finished has behind it: the last evaluation in its eval.csv
@@ -100,10 +110,18 @@ pub struct JobEstimates {
     prior: std::sync::OnceLock<Prior>,
 }
 
-/// Whether two jobs cost about the same per env step: the same task, action representation,
-/// algorithm, update precision, batch and network (the calibration's kinds, and the network).
-fn same_kind(a: &Job, b: &Job) -> bool {
-    calibrate::kind(a) == calibrate::kind(b) && a.algorithm.net_arch == b.algorithm.net_arch
+/// What sets a job's cost per env step beyond its task: the calibration's kinds (task, action
+/// representation, algorithm, update precision, batch) and the network.
+type Kind = ((String, String, String, String, u64), Vec<u64>);
+
+fn kind(job: &Job) -> Kind {
+    (calibrate::kind(job), job.algorithm.net_arch.clone())
+}
+
+/// The measured rates by task, and by kind where jobs of the kind finished on this CPU.
+struct Rates {
+    by_task: BTreeMap<String, Rate>,
+    by_kind: BTreeMap<Kind, Rate>,
 }
 
 /// Where an estimate comes from.
@@ -117,36 +135,38 @@ impl JobEstimates {
     /// For the jobs of a grid (all of them: the finished ones give the rates) in `results`.
     pub fn new(jobs: Vec<Job>, results: &Path, threads: u64) -> JobEstimates {
         let cpu = crate::backend::local::cpu_model();
-        JobEstimates { jobs, results: results.to_path_buf(), threads, cpu, prior: std::sync::OnceLock::new() }
+        JobEstimates { jobs, results: results.to_path_buf(), threads, cpu, prior: Default::default() }
     }
 
-    fn estimate(&self, job: &Job, rates: &BTreeMap<String, Rate>) -> Option<(f64, Source)> {
+    fn estimate(&self, job: &Job, rates: &Rates) -> Option<(f64, Source)> {
         let done = steps_done(job, &self.results);
+        let left = job.total_steps.saturating_sub(done) as f64;
         // The finished jobs of its own kind first (a matrix action's update costs ~1.3× a tangent's),
         // on this CPU; else its task's.
-        let kind = measured_rates(self.jobs.iter().filter(|j| same_kind(j, job)), &self.results, self.cpu.as_deref());
-        let kind = kind.get(job.task.name()).filter(|r| r.other_cpus.is_empty()).map(|r| (job.task.to_string(), r.clone()));
-        let rates = match kind {
-            Some(rate) => &BTreeMap::from([rate]),
-            None => rates,
-        };
-        if let Some(seconds) = job_seconds(job, rates, done) {
-            let other_cpu = rates.get(job.task.name()).is_some_and(|r| !r.other_cpus.is_empty());
-            return Some((seconds, Source::Measured { other_cpu }));
+        let own_kind = rates.by_kind.get(&kind(job)).filter(|r| r.other_cpus.is_empty());
+        if let Some(rate) = own_kind.or_else(|| rates.by_task.get(job.task.name())) {
+            return Some((rate.seconds_per_step * left, Source::Measured { other_cpu: !rate.other_cpus.is_empty() }));
         }
         let prior = self.prior.get_or_init(|| Prior::for_results(&self.results));
         let (seconds, _, _) = prior.seconds(job, self.threads)?;
-        let left = 1.0 - done as f64 / job.total_steps.max(1) as f64;
-        Some((seconds * left, Source::Prior { other_cpu: !prior.other_cpus.is_empty() }))
+        Some((seconds * left / job.total_steps.max(1) as f64, Source::Prior { other_cpu: !prior.other_cpus.is_empty() }))
     }
 
-    fn rates(&self) -> BTreeMap<String, Rate> {
-        measured_rates(self.jobs.iter(), &self.results, self.cpu.as_deref())
+    /// The rates of the jobs finished by now.
+    fn rates(&self) -> Rates {
+        let samples = samples(self.jobs.iter(), &self.results);
+        let cpu = self.cpu.as_deref();
+        Rates {
+            by_task: median_rates(samples.iter().map(|(job, c, r)| (job.task.to_string(), c.clone(), *r)), cpu),
+            by_kind: median_rates(samples.iter().map(|(job, c, r)| (kind(job), c.clone(), *r)), cpu),
+        }
     }
 
-    /// `job`'s estimated seconds from what has finished by now (None: no estimate).
-    pub fn seconds(&self, job: &Job) -> Option<f64> {
-        self.estimate(job, &self.rates()).map(|(seconds, _)| seconds)
+    /// The estimated seconds of each of `jobs` from what has finished by now (None: no estimate);
+    /// the finished jobs are read once for all of them.
+    pub fn seconds(&self, jobs: &[&Job]) -> Vec<Option<f64>> {
+        let rates = self.rates();
+        jobs.iter().map(|job| self.estimate(job, &rates).map(|(seconds, _)| seconds)).collect()
     }
 
     /// "estimate for the 12 job(s) left: 2.9 h of worker time, 1.5 h on 2 worker(s) (10 from this
@@ -459,7 +479,7 @@ pub fn prior_total(todo: &[&Job], prior: &Prior, threads: u64) -> Option<f64> {
 
 /// The measured-rate total for `todo` (None where a task has no finished job yet).
 pub fn measured_total(todo: &[&Job], rates: &BTreeMap<String, Rate>) -> Option<f64> {
-    todo.iter().map(|job| job_seconds(job, rates, 0)).sum()
+    todo.iter().map(|job| rates.get(job.task.name()).map(|r| r.seconds_per_step * job.total_steps as f64)).sum()
 }
 
 /// Lines of a prior estimate of `todo` (no finished job of the sweep to measure from), on `workers`

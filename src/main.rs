@@ -517,7 +517,7 @@ async fn run(args: RunArgs) -> Result<ExitCode, BadInput> {
             lierl::errln!("{}", estimates.describe(&todo, workers, stop.time_left()));
             if stop.time_left().is_some() {
                 grid_options.deadline = stop.deadline();
-                grid_options.estimate = Some(std::sync::Arc::new(move |job: &Job| estimates.seconds(job)));
+                grid_options.estimate = Some(std::sync::Arc::new(move |jobs: &[&Job]| estimates.seconds(jobs)));
             }
         }
         let mut backend = backend::create(name, &grid_options);

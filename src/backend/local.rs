@@ -67,9 +67,11 @@ impl Rules {
     fn next(&self, queue: &mut VecDeque<Job>) -> Option<Job> {
         let Some(deadline) = self.deadline else { return queue.pop_front() };
         let left = deadline.saturating_duration_since(tokio::time::Instant::now()).as_secs_f64();
-        let estimate = |job: &Job| self.estimate.as_ref().and_then(|estimate| estimate(job));
-        let fits = |job: &Job| super::fits(estimate(job), left);
-        let at = queue.iter().position(fits)?;
+        let estimates = match &self.estimate {
+            Some(estimate) => estimate(&queue.iter().collect::<Vec<_>>()),
+            None => vec![None; queue.len()],
+        };
+        let at = estimates.into_iter().position(|seconds| super::fits(seconds, left))?;
         queue.remove(at)
     }
 }

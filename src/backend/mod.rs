@@ -140,8 +140,8 @@ pub fn fits(estimate: Option<f64>, left: f64) -> bool {
     left > 0.0 && estimate.is_none_or(|seconds| seconds * 1.1 <= left)
 }
 
-/// A job's estimated seconds (see `Options::estimate`).
-pub type Estimate = std::sync::Arc<dyn Fn(&Job) -> Option<f64> + Send + Sync>;
+/// The estimated seconds of each of these jobs, from what has finished by now (see `Options::estimate`).
+pub type Estimate = std::sync::Arc<dyn Fn(&[&Job]) -> Vec<Option<f64>> + Send + Sync>;
 
 /// The worker's interpreter: `explicit` (`--python`), else $LIERL_PYTHON, ./.venv/bin/python,
 /// $VIRTUAL_ENV's, the .venv of the checkout this binary was built from (so `lierl run` works from
@@ -504,6 +504,16 @@ impl Display {
 mod tests {
     use super::{StopReason, StopRequests};
     use std::time::Duration;
+
+    /// A job fits a time budget with a tenth to spare; one without an estimate while time is left.
+    #[test]
+    fn a_job_fits_with_a_tenth_to_spare() {
+        assert!(!super::fits(Some(100.0), 109.0));
+        assert!(super::fits(Some(100.0), 111.0));
+        assert!(super::fits(None, 1.0));
+        assert!(!super::fits(None, 0.0));
+        assert!(!super::fits(Some(0.0), 0.0), "nothing starts once the budget has passed");
+    }
 
     /// A request is kept from the moment it arrives, also while nobody waits for it (between two
     /// grids of a queue), and every clone sees it.
