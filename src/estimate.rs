@@ -1,8 +1,10 @@
-//! Cost estimates for `lierl plan`: the measured wall seconds per env step of finished jobs (per
-//! task; a job's cost is close to linear in its env steps at fixed settings) applied to the jobs
-//! that are left; and, before a sweep has finished any job, a prior estimate from the finished jobs
-//! of other sweeps on this machine (`Prior`): their seconds per unit of gradient-update work and
-//! per env step outside the updates, scaled to the new settings.
+//! Cost estimates, for `lierl plan` and for `lierl run` (its opening line, and which jobs fit a
+//! `--time-budget`): the measured wall seconds per env step of finished jobs (per task, and per kind of
+//! job where that is known; a job's cost is close to linear in its env steps at fixed settings), from the
+//! jobs that ran on this machine's CPU model where there are any, applied to the jobs that are left;
+//! and, before a sweep has finished any job, a prior estimate from the finished jobs of other sweeps on
+//! this machine (`Prior`): their seconds per unit of gradient-update work and per env step outside the
+//! updates, scaled to the new settings.
 
 use std::collections::BTreeMap;
 use std::path::Path;
