@@ -23,12 +23,6 @@ pub struct Rate {
     pub other_cpus: Vec<String>,
 }
 
-/// The CPU model a finished job's result.json records (`machine.cpu_model`; None where it is not
-/// recorded or unknown).
-pub fn recorded_cpu(result: &serde_json::Value) -> Option<String> {
-    result["machine"]["cpu_model"].as_str().filter(|m| !m.is_empty() && *m != "unknown").map(str::to_owned)
-}
-
 /// Of `entries` (the CPU model each was measured on, and what was measured), those measured on
 /// `this_cpu` where there are any, else all of them with the models they come from (see
 /// [`Rate::other_cpus`]). Where this machine's model is unknown, all of them count as its own.
@@ -58,7 +52,7 @@ fn samples<'a>(done: impl Iterator<Item = &'a Job>, results: &Path) -> Vec<(&'a 
         let Ok(value) = serde_json::from_str::<serde_json::Value>(&text) else { continue };
         let (Some(wall), Some(steps)) = (value["wall_seconds"].as_f64(), value["total_steps"].as_f64()) else { continue };
         if steps > 0.0 {
-            samples.push((job, recorded_cpu(&value), wall / steps));
+            samples.push((job, crate::store::recorded_cpu(&value), wall / steps));
         }
     }
     samples
@@ -397,7 +391,7 @@ impl Prior {
                 let update_rate = (work > 0.0 && train > 0.0)
                     .then(|| (threads, job.algorithm.batch_size, job.algorithm.update_precision.clone(), train / work));
                 let other_rate = (steps > 0.0).then(|| (job.task.clone(), (wall - train).max(0.0) / steps));
-                references.push((recorded_cpu(&result), (update_rate, other_rate)));
+                references.push((crate::store::recorded_cpu(&result), (update_rate, other_rate)));
             }
             if !references.is_empty() {
                 let (references, other_cpus) = on_this_cpu(references, this_cpu);

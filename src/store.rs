@@ -52,6 +52,12 @@ pub const STDERR_TAIL_LINES: usize = 30;
 /// What is kept of one line of worker output for parsing and the stderr tail (the log keeps all).
 pub const MAX_LINE_BYTES: usize = 64 * 1024;
 
+/// The CPU model a finished job's result.json records (`machine.cpu_model`, as the worker reads it
+/// from /proc/cpuinfo; None where it is not recorded, from before the worker did, or unknown).
+pub fn recorded_cpu(result: &serde_json::Value) -> Option<String> {
+    result["machine"]["cpu_model"].as_str().filter(|m| !m.is_empty() && *m != "unknown").map(str::to_owned)
+}
+
 /// The last `STDERR_TAIL_LINES` lines of a job's `stderr.log`, each cut at `MAX_LINE_BYTES`,
 /// decoded lossily; only the file's end is read, so a huge log costs no memory.
 pub fn stderr_tail(dir: &Path) -> String {

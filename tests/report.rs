@@ -108,6 +108,9 @@ fn report_writes_aggregates_figures_time_table_and_curves() {
     for column in ["task", "state_repr", "action_repr", "seed", "avg_success_rate", "final_success_rate", "final_mean_reward", "train_seconds", "rollout_seconds"] {
         assert!(jobs[0].contains_key(column), "jobs.csv has {column}");
     }
+    // Where each ran: the CPU model its result.json records (the fake worker records this machine's).
+    let here = lierl::backend::local::cpu_model().unwrap_or_default();
+    assert!(jobs.iter().all(|j| j.get("cpu_model").map(String::as_str) == Some(here.as_str())), "jobs.csv's cpu_model: {:?}", jobs[0]);
     let job = find(&jobs, &[("task", "direct"), ("state_repr", "quat"), ("action_repr", "tangent"), ("seed", "2")]);
     // 0.9 (tangent action) − 0.02 (quat state) + 0.01 (seed 2); 4 evaluations rising linearly to it.
     assert!((num(job, "final_success_rate") - 0.89).abs() < 1e-9, "{job:?}");

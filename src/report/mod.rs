@@ -283,11 +283,21 @@ pub fn jobs_table(dirs: &[PathBuf]) -> Result<Option<DataFrame>> {
         }
         (m.last_rate, m.last_reward) = (rate, reward);
     }
+    // Where each job ran: the runs of one sweep can come from machines of different CPU kinds, whose
+    // seconds do not compare and whose numbers differ in the last bits.
+    let cpu_of: HashMap<String, Option<String>> = dirs
+        .iter()
+        .filter_map(|d| {
+            let value: serde_json::Value = serde_json::from_str(&fs::read_to_string(d.join("result.json")).ok()?).ok()?;
+            Some((value.get("job_id")?.as_str()?.to_string(), crate::store::recorded_cpu(&value)))
+        })
+        .collect();
     let metrics = DataFrame::new_infer_height(vec![
         Column::new("job_id".into(), per_job.iter().map(|m| m.id.clone()).collect::<Vec<_>>()),
         Column::new("avg_success_rate".into(), per_job.iter().map(|m| (m.n > 0).then(|| m.sum / m.n as f64)).collect::<Vec<_>>()),
         Column::new("eval_final_success_rate".into(), per_job.iter().map(|m| m.last_rate).collect::<Vec<_>>()),
         Column::new("eval_final_mean_reward".into(), per_job.iter().map(|m| m.last_reward).collect::<Vec<_>>()),
+        Column::new("cpu_model".into(), per_job.iter().map(|m| cpu_of.get(&m.id).cloned().flatten()).collect::<Vec<_>>()),
     ])?
     .lazy();
     let jobs = summaries
@@ -354,7 +364,7 @@ fn read_machine(dir: &Path) -> Option<Machine> {
     Some(Machine {
         hostname: text("hostname"),
         processor: text("processor"),
-        cpu_model: machine.get("cpu_model").and_then(|v| v.as_str()).map(str::to_string),
+        cpu_model: crate::store::recorded_cpu(&value),
         cores: machine.get("cpu_affinity").and_then(|v| v.as_array()).map(|a| a.len()),
     })
 }
