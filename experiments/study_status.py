@@ -67,6 +67,20 @@ def marginals_table(figures: Path) -> str:
     return "\n".join(lines)
 
 
+def wall_spread(jobs_csv: Path) -> str:
+    """"; 571–1919 s per job on one thread (CPU model not recorded, 114 jobs), 3045–3318 s (AMD EPYC, 2
+    jobs)": the wall seconds per CPU model, from lierl's jobs.csv (its `cpu_model` column: seconds from
+    CPUs of different kinds do not compare)."""
+    if not jobs_csv.is_file():
+        return ""
+    by_cpu: dict[str, list[float]] = {}
+    for row in csv.DictReader(jobs_csv.open()):
+        by_cpu.setdefault(row.get("cpu_model") or "CPU model not recorded", []).append(float(row["wall_seconds"]))
+    parts = [f"{min(w):.0f}–{max(w):.0f} s" + (" per job on one thread" if k == 0 else "") + f" ({cpu}, {len(w)} jobs)"
+             for k, (cpu, w) in enumerate(sorted(by_cpu.items(), key=lambda item: min(item[1])))]
+    return "; " + ", ".join(parts) if parts else ""
+
+
 def status(plan: dict, figures: Path) -> str:
     sweep = plan["sweep"]
     jobs = plan["jobs"]
@@ -79,8 +93,7 @@ def status(plan: dict, figures: Path) -> str:
         seeds[cell_of(r)] += 1
     most = max(sum(1 for j in jobs if cell_of(j["job"]) == c) for c in cells)
     counts = " / ".join(str(sum(1 for n in seeds.values() if n == k)) for k in range(most, 0, -1))
-    walls = [float(r["wall_seconds"]) for r in rows]
-    spread = f"; {min(walls):.0f}–{max(walls):.0f} s per job on one thread" if walls else ""
+    spread = wall_spread(figures / sweep / "jobs.csv")
     fewest = min(seeds.values())
     text = (
         f"**Status: {len(done)} of {len(jobs)} jobs done** (cells with {' / '.join(map(str, range(most, 0, -1)))} "
