@@ -211,6 +211,7 @@ fn parse_duration(text: &str) -> Result<Duration, String> {
             "m" | "min" | "mins" | "minute" | "minutes" => 60.0,
             "h" | "hr" | "hrs" | "hour" | "hours" => 3600.0,
             "d" | "day" | "days" => 86_400.0,
+            "" => return Err(format!("{text:?}: {number} has no unit ({usage})")),
             other => return Err(format!("{text:?}: unknown unit {other:?} ({usage})")),
         };
         seconds += value * scale;
@@ -648,6 +649,20 @@ fn main() -> ExitCode {
         Err(BadInput(e)) => {
             lierl::errln!("error: {e:#}");
             ExitCode::from(2)
+        }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    /// The time budget's spellings, each the same number of seconds.
+    #[test]
+    fn durations_read_as_people_write_them() {
+        for (text, seconds) in [("2h30m", 9000.0), ("1h 30m", 5400.0), ("1.5h", 5400.0), ("90min", 5400.0), ("5400", 5400.0), ("45s", 45.0), ("1d", 86_400.0), (" 2H ", 7200.0)] {
+            assert_eq!(super::parse_duration(text).map(|d| d.as_secs_f64()), Ok(seconds), "{text:?}");
+        }
+        for text in ["", "0", "0.5s", "h", "2x", "1h30", "-5m", "1..5h"] {
+            assert!(super::parse_duration(text).is_err(), "{text:?}");
         }
     }
 }

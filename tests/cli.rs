@@ -868,7 +868,7 @@ fn a_time_budget_stops_the_workers_at_its_end_and_the_same_command_continues() {
     assert!(again.status.success(), "{}", stderr(&again));
     assert_eq!(done_dirs(&results).len(), 4);
 
-    for (budget, says) in [("0", "shorter than a second"), ("2x", "unknown unit \"x\""), ("h", "not a duration"), ("", "empty")] {
+    for (budget, says) in [("0", "shorter than a second"), ("2x", "unknown unit \"x\""), ("h", "not a duration"), ("", "empty"), ("1h30", "30 has no unit")] {
         let out = lierl().arg("run").arg(&grid).args(["--time-budget", budget]).output().unwrap();
         assert_eq!(out.status.code(), Some(2), "{budget:?}");
         assert!(stderr(&out).contains(says), "{budget:?}: {}", stderr(&out));
