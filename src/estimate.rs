@@ -375,7 +375,10 @@ impl Prior {
         let mut prior = Prior::default();
         let exclude = std::fs::canonicalize(exclude).ok();
         for root in roots {
-            let Ok(dirs) = crate::store::finished_job_dirs(root) else { continue };
+            // The finished jobs of the sweeps at or directly in `root` (never a walk of whatever else a
+            // results directory's parent holds: `--results /scratch/run` must not read all of /scratch).
+            let Ok(sweeps) = crate::store::sweeps_in(root) else { continue };
+            let dirs = sweeps.iter().flat_map(|(_, dir)| crate::store::finished_job_dirs(dir).unwrap_or_default());
             let mut references = Vec::new();
             for dir in dirs {
                 if exclude.as_ref().is_some_and(|e| std::fs::canonicalize(&dir).is_ok_and(|d| d.starts_with(e))) {

@@ -648,6 +648,24 @@ pub fn write_sweep(results: &Path, name: &str, grid_path: &Path, grid_source: &s
 
 /// The sweep record of `dir`: None where there is none, an error naming the file where one is
 /// there but is not a sweep record (so a damaged file is not mistaken for "no sweep here").
+/// The sweeps at `dir`: itself if it is a sweep's results directory, and the sweeps directly inside
+/// it (a folder of sweeps, or a sweep with another's results in a subfolder), by name and directory,
+/// sorted. Never deeper: a folder of other data is not walked.
+pub fn sweeps_in(dir: &Path) -> Result<Vec<(String, PathBuf)>, String> {
+    let mut sweeps = Vec::new();
+    if let Some(record) = load_sweep(dir)? {
+        sweeps.push((record.name, dir.to_owned()));
+    }
+    for entry in fs::read_dir(dir).map_err(|e| format!("reading {}: {e}", dir.display()))? {
+        let path = entry.map_err(|e| format!("reading {}: {e}", dir.display()))?.path();
+        if let Some(record) = load_sweep(&path)? {
+            sweeps.push((record.name, path));
+        }
+    }
+    sweeps.sort();
+    Ok(sweeps)
+}
+
 pub fn load_sweep(dir: &Path) -> Result<Option<SweepRecord>, String> {
     let path = dir.join(SWEEP_FILE);
     let Ok(text) = fs::read_to_string(&path) else { return Ok(None) };

@@ -525,6 +525,11 @@ fn plan_estimates_a_new_sweep_from_other_sweeps_before_its_first_job() {
     // The fake worker's jobs: 2 s of wall time, 1 s of it in updates, per job.
     std::fs::write(&first, std::fs::read_to_string(&first).unwrap().replace("results\"", "results/first\"")).unwrap();
     assert!(lierl().arg("run").arg(&first).output().unwrap().status.success());
+    // Finished job folders beside the sweeps that belong to no sweep (a copy among other data) are
+    // not walked into: the references are the sweeps' own jobs.
+    std::fs::create_dir_all(dir.path().join("results/stray/deep")).unwrap();
+    let copied = std::process::Command::new("cp").arg("-r").arg(dir.path().join("results/first/direct")).arg(dir.path().join("results/stray/deep/")).status().unwrap();
+    assert!(copied.success() && !done_dirs(&dir.path().join("results/stray")).is_empty());
     let second = fake_grid(dir.path(), "second", &trained.replace("seeds = 1", "seeds = 2"));
     std::fs::write(&second, std::fs::read_to_string(&second).unwrap().replace("results\"", "results/second\"")).unwrap();
     let plan = lierl().arg("plan").arg(&second).output().unwrap();

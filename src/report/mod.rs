@@ -42,18 +42,7 @@ pub fn find_sweeps(input: &Path) -> Result<Vec<(String, PathBuf)>> {
     if !input.is_dir() {
         bail!("{} is not a results directory (run `lierl run GRID.toml` first, or pass the sweep's results directory)", input.display());
     }
-    let mut sweeps = Vec::new();
-    if let Some(record) = store::load_sweep(input).map_err(anyhow::Error::msg)? {
-        sweeps.push((record.name, input.to_owned()));
-    }
-    // The sweeps inside it (a folder of sweeps, or a sweep with another's results in a subfolder).
-    for entry in fs::read_dir(input).with_context(|| format!("reading {}", input.display()))? {
-        let path = entry?.path();
-        if let Some(record) = store::load_sweep(&path).map_err(anyhow::Error::msg)? {
-            sweeps.push((record.name, path));
-        }
-    }
-    sweeps.sort();
+    let sweeps = store::sweeps_in(input).map_err(anyhow::Error::msg)?;
     if sweeps.is_empty() {
         bail!("no sweep under {} (a sweep's results directory holds {})", input.display(), store::SWEEP_FILE);
     }
