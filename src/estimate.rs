@@ -167,8 +167,8 @@ impl JobEstimates {
 
     /// "estimate for the 12 job(s) left: 2.9 h of worker time, 1.5 h on 2 worker(s) (10 from this
     /// sweep's measured rates, 2 from other sweeps'); 4 of them fit the 1.5 h of the budget left" —
-    /// the budget part where `left` (seconds of it) is given.
-    pub fn describe(&self, todo: &[Job], workers: usize, left: Option<f64>) -> String {
+    /// the budget part where `left` (seconds of it) is given. Also how many fit (all, without a budget).
+    pub fn describe(&self, todo: &[Job], workers: usize, left: Option<f64>) -> (String, usize) {
         let rates = self.rates();
         let estimates: Vec<Option<(f64, Source)>> = todo.iter().map(|job| self.estimate(job, &rates)).collect();
         let count = |keep: &dyn Fn(&Source) -> bool| estimates.iter().flatten().filter(|(_, s)| keep(s)).count();
@@ -197,11 +197,12 @@ impl JobEstimates {
         if other_cpu {
             line.push_str(", some measured on another CPU model than this machine's: they may be far off until jobs finish here");
         }
+        let mut fit = todo.len();
         if let Some(left) = left {
-            let fit = estimates.iter().filter(|e| crate::backend::fits(e.map(|(seconds, _)| seconds), left)).count();
+            fit = estimates.iter().filter(|e| crate::backend::fits(e.map(|(seconds, _)| seconds), left)).count();
             line.push_str(&format!("; {fit} of them fit the {} of the time budget left", human(left)));
         }
-        line
+        (line, fit)
     }
 }
 

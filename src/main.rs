@@ -515,7 +515,14 @@ async fn run(args: RunArgs) -> Result<ExitCode, BadInput> {
             let jobs = finished.iter().chain(&todo).cloned().collect();
             let estimates = lierl::estimate::JobEstimates::new(jobs, &grid.results, args.cores_per_worker as u64);
             let workers = local::core_slots(&local::available_cores(), args.cores_per_worker, args.workers).len().min(todo.len());
-            lierl::errln!("{}", estimates.describe(&todo, workers, stop.time_left()));
+            let (line, fit) = estimates.describe(&todo, workers, stop.time_left());
+            lierl::errln!("{line}");
+            if fit == 0 {
+                // Nothing of this grid fits what is left; a later grid's jobs may.
+                lierl::errln!("sweep {}: none of its {} job(s) left is started (their estimates exceed what is left of the time budget)", grid.name, todo.len());
+                left_for_lack_of_time += 1;
+                continue;
+            }
             if stop.time_left().is_some() {
                 grid_options.deadline = stop.deadline();
                 grid_options.estimate = Some(std::sync::Arc::new(move |jobs: &[&Job]| estimates.seconds(jobs)));

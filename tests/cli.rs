@@ -902,7 +902,8 @@ fn a_time_budget_starts_only_the_jobs_whose_estimate_fits() {
     assert_eq!(out.status.code(), Some(3), "{err}");
     assert!(start.elapsed() < Duration::from_secs(30), "nothing fitted, so nothing was waited for: {err}");
     assert!(err.contains("estimate for the 2 job(s) left: 3.3 min of worker time, 100 s on 2 worker(s) (2 from this sweep's measured rates)") && err.contains("0 of them fit"), "{err}");
-    assert!(err.contains("2 not started (their estimates exceed what is left of the time budget)"), "{err}");
+    assert!(err.contains("sweep fits: none of its 2 job(s) left is started (their estimates exceed what is left of the time budget)"), "{err}");
+    assert!(!err.contains("running 2 job(s)"), "nothing is said to run: {err}");
     assert_eq!(done_dirs(&results).len(), 2, "no job started");
     assert!(!lierl::status::job_dirs(&results).unwrap().iter().any(|d| d.to_string_lossy().contains("seed-1") && d.join("fake_attempts").exists()));
 
