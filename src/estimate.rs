@@ -166,8 +166,11 @@ impl JobEstimates {
     }
 
     /// "estimate for the 12 job(s) left: 2.9 h of worker time, 1.5 h on 2 worker(s) (10 from this
-    /// sweep's measured rates, 2 from other sweeps'); 4 of them fit the 1.5 h of the budget left" —
-    /// the budget part where `left` (seconds of it) is given. Also how many fit (all, without a budget).
+    /// sweep's measured rates, 2 from other sweeps'); 4 of them fit the 1.5 h of the time budget left
+    /// on 2 worker(s)" — the budget part where `left` (seconds of it) is given: how many of the jobs,
+    /// started in queue order on the worker free first and each only while its estimate fits what is
+    /// left then (`backend::fits`, as the scheduler starts them), finish within the budget. Also
+    /// returned: how many fit on their own (all, without a budget), so that 0 means none can start.
     pub fn describe(&self, todo: &[Job], workers: usize, left: Option<f64>) -> (String, usize) {
         let rates = self.rates();
         let estimates: Vec<Option<(f64, Source)>> = todo.iter().map(|job| self.estimate(job, &rates)).collect();
@@ -199,11 +202,33 @@ impl JobEstimates {
         }
         let mut fit = todo.len();
         if let Some(left) = left {
-            fit = estimates.iter().filter(|e| crate::backend::fits(e.map(|(seconds, _)| seconds), left)).count();
-            line.push_str(&format!("; {fit} of them fit the {} of the time budget left", human(left)));
+            let seconds: Vec<Option<f64>> = estimates.iter().map(|e| e.map(|(seconds, _)| seconds)).collect();
+            fit = seconds.iter().filter(|s| crate::backend::fits(**s, left)).count();
+            line.push_str(&format!(
+                "; {} of them fit the {} of the time budget left on {workers} worker(s)",
+                packed(&seconds, workers, left),
+                human(left)
+            ));
         }
         (line, fit)
     }
+}
+
+/// How many of these jobs (estimated seconds, in queue order) finish within `left` seconds on
+/// `workers` workers: each goes to the worker free first and starts only if it fits what is left
+/// then; one that does not is passed over and the next tried (a job without an estimate always
+/// starts and is counted as taking no time, as the scheduler cannot know better).
+fn packed(seconds: &[Option<f64>], workers: usize, left: f64) -> usize {
+    let mut free = vec![0.0_f64; workers.max(1)];
+    let mut count = 0;
+    for &estimate in seconds {
+        let (worker, start) = free.iter().copied().enumerate().min_by(|a, b| a.1.total_cmp(&b.1)).expect("at least one worker");
+        if crate::backend::fits(estimate, left - start) {
+            free[worker] = start + estimate.unwrap_or(0.0);
+            count += 1;
+        }
+    }
+    count
 }
 
 /// Human-readable duration: "42 s", "3.5 min", "2.1 h", "4.0 days".
@@ -690,5 +715,23 @@ pub mod calibrate {
         // The calibration's evaluation cost is per 160 episodes; this job's evaluations have its own count.
         let per_eval = r.evaluation * job.eval.episodes as f64 / 160.0;
         Some(work * r.train + job.total_steps as f64 * r.rollout + evaluations as f64 * per_eval)
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::packed;
+
+    #[test]
+    fn packing_counts_the_jobs_that_finish_within_the_budget() {
+        // 18 jobs of 34 min, 2 workers, 40 min left: one round of 2, not 18 (each fits on its own).
+        assert_eq!(packed(&vec![Some(34.0 * 60.0); 18], 2, 40.0 * 60.0), 2);
+        // Four rounds of 10 min fit 45 min on 2 workers; a fifth would start at 40 min with 5 left.
+        assert_eq!(packed(&vec![Some(600.0); 10], 2, 45.0 * 60.0), 8);
+        // A long job that does not fit is passed over, shorter ones after it still start (backfill).
+        assert_eq!(packed(&[Some(10.0), Some(1000.0), Some(10.0)], 1, 60.0), 2);
+        // Without an estimate a job always starts.
+        assert_eq!(packed(&[None, None, None], 1, 1.0), 3);
+        assert_eq!(packed(&[Some(100.0)], 2, 0.0), 0);
     }
 }
