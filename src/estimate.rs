@@ -171,7 +171,10 @@ impl JobEstimates {
     /// started in queue order on the worker free first and each only while its estimate fits what is
     /// left then (`backend::fits`, as the scheduler starts them), finish within the budget. Also
     /// returned: how many fit on their own (all, without a budget), so that 0 means none can start.
-    pub fn describe(&self, todo: &[Job], workers: usize, left: Option<f64>) -> (String, usize) {
+    /// `busy`: when each of the queue's workers is free of the jobs queued before these (seconds from
+    /// now; all zero for the first grid), advanced by these jobs, so that a queue's later grid is told
+    /// how many of its jobs finish after the earlier ones.
+    pub fn describe(&self, todo: &[Job], workers: usize, left: Option<f64>, busy: &mut [f64]) -> (String, usize) {
         let rates = self.rates();
         let estimates: Vec<Option<(f64, Source)>> = todo.iter().map(|job| self.estimate(job, &rates)).collect();
         let count = |keep: &dyn Fn(&Source) -> bool| estimates.iter().flatten().filter(|(_, s)| keep(s)).count();
@@ -206,7 +209,7 @@ impl JobEstimates {
             fit = seconds.iter().filter(|s| crate::backend::fits(**s, left)).count();
             line.push_str(&format!(
                 "; {} of them fit the {} of the time budget left on {workers} worker(s)",
-                packed(&seconds, workers, left),
+                packed(&seconds, busy, left),
                 human(left)
             ));
         }
@@ -214,12 +217,15 @@ impl JobEstimates {
     }
 }
 
-/// How many of these jobs (estimated seconds, in queue order) finish within `left` seconds on
-/// `workers` workers: each goes to the worker free first and starts only if it fits what is left
-/// then; one that does not is passed over and the next tried (a job without an estimate always
-/// starts and is counted as taking no time, as the scheduler cannot know better).
-fn packed(seconds: &[Option<f64>], workers: usize, left: f64) -> usize {
-    let mut free = vec![0.0_f64; workers.max(1)];
+/// How many of these jobs (estimated seconds, in queue order) finish within `left` seconds on the
+/// workers, each free at `free` seconds from now (advanced by the jobs that start): each job goes to
+/// the worker free first and starts only if it fits what is left then; one that does not is passed
+/// over and the next tried (a job without an estimate always starts and is counted as taking no
+/// time, as the scheduler cannot know better).
+fn packed(seconds: &[Option<f64>], free: &mut [f64], left: f64) -> usize {
+    if free.is_empty() {
+        return 0;
+    }
     let mut count = 0;
     for &estimate in seconds {
         let (worker, start) = free.iter().copied().enumerate().min_by(|a, b| a.1.total_cmp(&b.1)).expect("at least one worker");
@@ -605,7 +611,8 @@ pub mod calibrate {
         let launch = Launch { command: backend::worker_command(grid, None), provenance: crate::store::Provenance::here() };
         let start = std::time::Instant::now();
         let stop = backend::StopRequests::listen()?;
-        let outcomes = backend::follow_to_end(&mut Local::new(&options), &short, Vec::new(), jobs.clone(), &launch, &stop).await;
+        let part = backend::Part { grid: short, jobs: jobs.clone(), held: Vec::new(), launch, estimate: None };
+        let outcomes = backend::follow_to_end(&mut Local::new(&options), &[part], &stop).await;
         let seconds = start.elapsed().as_secs_f64();
         let outcomes = match outcomes {
             Ok(Ok(outcomes)) => outcomes,
@@ -724,14 +731,22 @@ mod tests {
 
     #[test]
     fn packing_counts_the_jobs_that_finish_within_the_budget() {
+        let idle = |workers: usize| vec![0.0; workers];
         // 18 jobs of 34 min, 2 workers, 40 min left: one round of 2, not 18 (each fits on its own).
-        assert_eq!(packed(&vec![Some(34.0 * 60.0); 18], 2, 40.0 * 60.0), 2);
+        assert_eq!(packed(&vec![Some(34.0 * 60.0); 18], &mut idle(2), 40.0 * 60.0), 2);
         // Four rounds of 10 min fit 45 min on 2 workers; a fifth would start at 40 min with 5 left.
-        assert_eq!(packed(&vec![Some(600.0); 10], 2, 45.0 * 60.0), 8);
+        assert_eq!(packed(&vec![Some(600.0); 10], &mut idle(2), 45.0 * 60.0), 8);
         // A long job that does not fit is passed over, shorter ones after it still start (backfill).
-        assert_eq!(packed(&[Some(10.0), Some(1000.0), Some(10.0)], 1, 60.0), 2);
+        assert_eq!(packed(&[Some(10.0), Some(1000.0), Some(10.0)], &mut idle(1), 60.0), 2);
         // Without an estimate a job always starts.
-        assert_eq!(packed(&[None, None, None], 1, 1.0), 3);
-        assert_eq!(packed(&[Some(100.0)], 2, 0.0), 0);
+        assert_eq!(packed(&[None, None, None], &mut idle(1), 1.0), 3);
+        assert_eq!(packed(&[Some(100.0)], &mut idle(2), 0.0), 0);
+        // A queue's second grid starts where the first leaves the workers: three 30-min jobs on 2
+        // workers leave one free at 30 min and one at 60; in 70 min a 30-min job of the next grid fits
+        // on the first, a second does not.
+        let mut busy = idle(2);
+        assert_eq!(packed(&vec![Some(1800.0); 3], &mut busy, 70.0 * 60.0), 3);
+        assert_eq!(busy, vec![3600.0, 1800.0]);
+        assert_eq!(packed(&vec![Some(1800.0); 2], &mut busy, 70.0 * 60.0), 1);
     }
 }

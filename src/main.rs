@@ -458,14 +458,6 @@ async fn run(args: RunArgs) -> Result<ExitCode, BadInput> {
         let states = classify_to_run(&grid, args.set_aside_changed)?;
         queue.push((grid, states));
     }
-    let options = backend::Options {
-        cores_per_worker: args.cores_per_worker,
-        workers: args.workers,
-        retries: args.retries,
-        fail_fast: args.fail_fast,
-        timeout: args.timeout.map(Duration::from_secs),
-        ..Default::default()
-    };
     let mut stop = backend::StopRequests::listen().map_err(|e| BadInput(anyhow::anyhow!("listening for Ctrl-C: {e}")))?;
     if let Some(budget) = args.time_budget {
         stop = stop.with_budget(budget);
@@ -474,8 +466,37 @@ async fn run(args: RunArgs) -> Result<ExitCode, BadInput> {
             lierl::estimate::human(budget.as_secs_f64())
         );
     }
-    let (count, mut failed, mut left_for_lack_of_time) = (queue.len(), false, 0);
-    for (k, (grid, states)) in queue.into_iter().enumerate() {
+    let options = backend::Options {
+        cores_per_worker: args.cores_per_worker,
+        workers: args.workers,
+        retries: args.retries,
+        fail_fast: args.fail_fast,
+        timeout: args.timeout.map(Duration::from_secs),
+        deadline: stop.deadline(),
+    };
+    let kind_of = |grid: &Grid| args.backend.or(grid.backend.name).unwrap_or(backend::Kind::Local);
+    let slots = local::core_slots(&local::available_cores(), args.cores_per_worker, args.workers).len();
+    // When each local worker is free of the jobs queued so far, estimated (for the budget line).
+    let mut busy = vec![0.0; slots];
+    let count = queue.len();
+    let (mut failed, mut left_for_lack_of_time) = (false, 0);
+    // Consecutive local grids are gathered and run as one queue (a free worker goes on to the next
+    // grid's jobs once the previous grid's have all started); a Slurm grid runs on its own.
+    let mut gathered: Vec<backend::Part> = Vec::new();
+    let mut queue = queue.into_iter().enumerate().peekable();
+    loop {
+        let next_is_local = queue.peek().is_some_and(|(_, (grid, _))| kind_of(grid) == backend::Kind::Local);
+        if !next_is_local && !gathered.is_empty() {
+            let parts = std::mem::take(&mut gathered);
+            let mut backend = backend::create(backend::Kind::Local, &options);
+            let ended = backend::run(backend.as_mut(), parts, args.wait, args.fail_fast, &stop).await.map_err(BadInput)?;
+            match tally(&ended, queue.len(), &mut failed, &mut left_for_lack_of_time, args.fail_fast) {
+                Some(code) => return Ok(ExitCode::from(code)),
+                None if failed && args.fail_fast => break,
+                None => {}
+            }
+        }
+        let Some((k, (grid, states))) = queue.next() else { break };
         match stop.requested() {
             Some(backend::StopReason::Signal) => {
                 lierl::errln!("interrupted before grid {} of {count} ({}); run the same command again to resume", k + 1, grid.name);
@@ -498,7 +519,11 @@ async fn run(args: RunArgs) -> Result<ExitCode, BadInput> {
             grid.jobs.len(),
             grid.results.display()
         );
-        let name = args.backend.or(grid.backend.name).unwrap_or(backend::Kind::Local);
+        if todo.is_empty() {
+            lierl::errln!("nothing to run");
+            continue;
+        }
+        let name = kind_of(&grid);
         let bfloat16 = todo.iter().filter(|j| j.algorithm.update_precision == lierl::job::Precision::Bfloat16).count();
         if name == backend::Kind::Local && bfloat16 > 0 && local::native_bfloat16() == Some(false) {
             lierl::errln!(
@@ -510,12 +535,11 @@ async fn run(args: RunArgs) -> Result<ExitCode, BadInput> {
                 grid.name
             );
         }
-        let mut grid_options = options.clone();
-        if name == backend::Kind::Local && !todo.is_empty() {
+        let mut estimate = None;
+        if name == backend::Kind::Local {
             let jobs = finished.iter().chain(&todo).cloned().collect();
             let estimates = lierl::estimate::JobEstimates::new(jobs, &grid.results, args.cores_per_worker as u64);
-            let workers = local::core_slots(&local::available_cores(), args.cores_per_worker, args.workers).len().min(todo.len());
-            let (line, fit) = estimates.describe(&todo, workers, stop.time_left());
+            let (line, fit) = estimates.describe(&todo, slots.min(todo.len()), stop.time_left(), &mut busy);
             lierl::errln!("{line}");
             if fit == 0 {
                 // Nothing of this grid fits what is left; a later grid's jobs may.
@@ -524,32 +548,26 @@ async fn run(args: RunArgs) -> Result<ExitCode, BadInput> {
                 continue;
             }
             if stop.time_left().is_some() {
-                grid_options.deadline = stop.deadline();
-                grid_options.estimate = Some(std::sync::Arc::new(move |jobs: &[&Job]| estimates.seconds(jobs)));
+                estimate = Some(std::sync::Arc::new(move |jobs: &[&Job]| estimates.seconds(jobs)) as backend::Estimate);
             }
         }
-        let mut backend = backend::create(name, &grid_options);
         let provenance = store::Provenance::here();
         if let Some(problem) = &provenance.code_mismatch {
             lierl::errln!("lierl: warning: {problem} (recorded in each job's provenance.json)");
         }
         store::write_sweep(&grid.results, &grid.name, &grid.path, &grid.source, &provenance).map_err(|e| BadInput(e.into()))?;
         let launch = Launch { command: backend::worker_command(&grid, args.python.clone()), provenance };
-        match backend::run(backend.as_mut(), &grid, todo, &launch, args.wait, &stop).await.map_err(BadInput)? {
-            Ended::AllFinished | Ended::HandedOver => {}
-            // Jobs too long for what was left of the time budget; a later grid's may still fit.
-            Ended::OutOfTime => left_for_lack_of_time += 1,
-            Ended::SomeFailed => {
-                failed = true;
-                if args.fail_fast {
-                    if k + 1 < count {
-                        lierl::errln!("--fail-fast: the queue's {} later grid(s) are not started", count - k - 1);
-                    }
-                    break;
-                }
-            }
-            // Interrupted: the queue stops with it (run the same command again to resume).
-            Ended::Stopped(code) => return Ok(ExitCode::from(code)),
+        let part = backend::Part { grid, jobs: todo, held: Vec::new(), launch, estimate };
+        if name == backend::Kind::Local {
+            gathered.push(part);
+            continue;
+        }
+        let mut backend = backend::create(name, &options);
+        let ended = backend::run(backend.as_mut(), vec![part], args.wait, args.fail_fast, &stop).await.map_err(BadInput)?;
+        match tally(&ended, queue.len(), &mut failed, &mut left_for_lack_of_time, args.fail_fast) {
+            Some(code) => return Ok(ExitCode::from(code)),
+            None if failed && args.fail_fast => break,
+            None => {}
         }
     }
     drop(locks);
@@ -561,6 +579,29 @@ async fn run(args: RunArgs) -> Result<ExitCode, BadInput> {
         return Ok(ExitCode::from(backend::OUT_OF_TIME));
     }
     Ok(ExitCode::SUCCESS)
+}
+
+/// What a group of a queue's grids that ran together (`backend::run`) means for the queue: failures
+/// and grids left for lack of time are counted into `failed` and `left_for_lack_of_time`; returns the
+/// exit code when the queue must end now (a stop request). Under `--fail-fast` a failure ends the
+/// queue: the grids it did not reach, `later` of them after this group, are named in one line.
+fn tally(ended: &[Ended], later: usize, failed: &mut bool, left_for_lack_of_time: &mut usize, fail_fast: bool) -> Option<u8> {
+    if let Some(Ended::Stopped(code)) = ended.iter().find(|e| matches!(e, Ended::Stopped(_))) {
+        return Some(*code);
+    }
+    for e in ended {
+        match e {
+            Ended::SomeFailed => *failed = true,
+            // Jobs too long for what was left of the time budget; a later grid's may still fit.
+            Ended::OutOfTime => *left_for_lack_of_time += 1,
+            _ => {}
+        }
+    }
+    let not_reached = ended.iter().filter(|e| **e == Ended::NotReached).count() + if *failed && fail_fast { later } else { 0 };
+    if *failed && fail_fast && not_reached > 0 {
+        lierl::errln!("--fail-fast: the queue's {not_reached} later grid(s) are not started");
+    }
+    None
 }
 
 fn report(args: ReportArgs) -> Result<ExitCode, BadInput> {

@@ -694,10 +694,9 @@ fn a_queue_of_grids_runs_them_in_order_and_is_checked_before_it_starts() {
     assert!(out.status.success(), "{}", stderr(&out));
     let err = stderr(&out);
     assert!(err.contains("sweep first (grid 1 of 2): 4 jobs") && err.contains("sweep second (grid 2 of 2): 4 jobs"), "{err}");
+    assert!(err.contains("running 8 job(s) of 2 grids, one after the other on"), "{err}");
+    assert!(err.contains("sweep first: 4 finished, 0 failed") && err.contains("sweep second: 4 finished, 0 failed"), "{err}");
     assert_eq!((done_dirs(&ra).len(), done_dirs(&rb).len()), (4, 4));
-    let last_of_first = spans(&ra).iter().map(|s| s.1).fold(f64::MIN, f64::max);
-    let first_of_second = spans(&rb).iter().map(|s| s.0).fold(f64::MAX, f64::min);
-    assert!(last_of_first <= first_of_second, "the second grid started before the first had ended");
     // Again: nothing to do in either.
     let again = lierl().arg("run").arg(&a).arg(&b).output().unwrap();
     assert!(again.status.success() && stderr(&again).contains("4 jobs, 4 done, 0 partial, 0 new"), "{}", stderr(&again));
@@ -738,6 +737,47 @@ fn a_queue_of_grids_runs_them_in_order_and_is_checked_before_it_starts() {
     assert_eq!(results.status.code(), Some(2));
     assert!(stderr(&results).contains("--results names one sweep's directory"), "{}", stderr(&results));
     assert!(!fresh.join("results").exists() && !dir.path().join("x").exists());
+}
+
+/// A local queue is one stream of jobs: the next grid's jobs start in order, after every job of the
+/// grid before has started, and a worker that is free at a grid's end goes on to the next grid
+/// instead of waiting for the grid's last job; on one worker that is strictly one grid after the other.
+#[test]
+fn a_local_queue_streams_its_grids_in_order_without_idle_workers() {
+    let dir = tempfile::tempdir().unwrap();
+    let (a, b) = (dir.path().join("a"), dir.path().join("b"));
+    std::fs::create_dir_all(&a).unwrap();
+    std::fs::create_dir_all(&b).unwrap();
+    // Three jobs on two workers: the third runs alone unless the second grid fills the other worker.
+    let three = TWO_BY_TWO.replace(r#"state_reprs = ["tangent", "quat"]"#, r#"state_reprs = ["tangent"]"#).replace(
+        r#"action_reprs = ["tangent", "rm"]"#,
+        r#"action_reprs = ["tangent", "rm", "quat"]"#,
+    );
+    let (first, second) = (fake_grid(&a, "first", &three), fake_grid(&b, "second", TWO_BY_TWO));
+    let (ra, rb) = (a.join("results"), b.join("results"));
+    let out = lierl().arg("run").arg(&first).arg(&second).args(["--workers", "2"]).env("FAKE_WORKER_SLEEP", "1.5").output().unwrap();
+    assert!(out.status.success(), "{}", stderr(&out));
+    assert_eq!((done_dirs(&ra).len(), done_dirs(&rb).len()), (3, 4));
+    let (sa, sb) = (spans(&ra), spans(&rb));
+    let last_end_of_first = sa.iter().map(|s| s.1).fold(f64::MIN, f64::max);
+    let last_start_of_first = sa.iter().map(|s| s.0).fold(f64::MIN, f64::max);
+    let first_start_of_second = sb.iter().map(|s| s.0).fold(f64::MAX, f64::min);
+    assert!(first_start_of_second < last_end_of_first - 0.5, "a worker waited for the first grid's last job: {sa:?} {sb:?}");
+    // Started together (two free workers), the two workers' interpreters may come up in either order.
+    assert!(first_start_of_second >= last_start_of_first - 0.5, "the second grid started before the first's jobs had: {sa:?} {sb:?}");
+    // Each grid's provenance is its own: its sweep.json names its grid.
+    for (results, name) in [(&ra, "first"), (&rb, "second")] {
+        let sweep: serde_json::Value = serde_json::from_str(&std::fs::read_to_string(results.join("sweep.json")).unwrap()).unwrap();
+        assert_eq!(sweep["name"], name, "{sweep}");
+    }
+
+    // One worker: strictly one grid after the other.
+    let (_dir, [a, b], [ra, rb]) = two_grids();
+    let out = lierl().arg("run").arg(&a).arg(&b).args(["--workers", "1"]).output().unwrap();
+    assert!(out.status.success(), "{}", stderr(&out));
+    let last_of_first = spans(&ra).iter().map(|s| s.1).fold(f64::MIN, f64::max);
+    let first_of_second = spans(&rb).iter().map(|s| s.0).fold(f64::MAX, f64::min);
+    assert!(last_of_first <= first_of_second, "on one worker the second grid started before the first had ended");
 }
 
 #[test]
@@ -911,6 +951,46 @@ fn a_time_budget_starts_only_the_jobs_whose_estimate_fits() {
     assert!(out.status.success(), "{}", stderr(&out));
     assert!(stderr(&out).contains("2 of them fit"), "{}", stderr(&out));
     assert_eq!(done_dirs(&results).len(), 4);
+}
+
+/// A queue's budget line for a later grid counts its jobs after the earlier grids' (they hold the
+/// workers first), and a later grid's jobs that fit run where an earlier grid's do not.
+#[test]
+fn a_queue_under_a_time_budget_is_packed_in_its_order() {
+    let dir = tempfile::tempdir().unwrap();
+    let one = TWO_BY_TWO.replace(r#"state_reprs = ["tangent", "quat"]"#, r#"state_reprs = ["tangent"]"#).replace(r#"action_reprs = ["tangent", "rm"]"#, r#"action_reprs = ["tangent"]"#).replace("seeds = 1", "seeds = 3");
+    let (a, b) = (dir.path().join("a"), dir.path().join("b"));
+    std::fs::create_dir_all(&a).unwrap();
+    std::fs::create_dir_all(&b).unwrap();
+    let (first, second) = (fake_grid(&a, "first", &one), fake_grid(&b, "second", &one));
+    // Seed 0 of each records its rate: the first grid's jobs take 40 s, the second's 1,000 s.
+    for (grid, wall) in [(&first, "40"), (&second, "1000")] {
+        let out = lierl().arg("run").arg(grid).args(["--seeds", "0"]).env("FAKE_WORKER_WALL", wall).output().unwrap();
+        assert!(out.status.success(), "{}", stderr(&out));
+    }
+    // 100 s on one worker: the first grid's two jobs fit (40 + 40 s), then nothing of the second.
+    let out = lierl().arg("run").arg(&second).arg(&first).args(["--workers", "1", "--time-budget", "100s"]).env("FAKE_WORKER_WALL", "40").output().unwrap();
+    let err = stderr(&out);
+    assert_eq!(out.status.code(), Some(3), "{err}");
+    assert!(err.contains("sweep second: none of its 2 job(s) left is started"), "{err}");
+    assert!(err.contains("2 of them fit the"), "{err}");
+    assert!(err.contains("sweep first: 2 finished, 0 failed"), "{err}");
+    assert_eq!((done_dirs(&a.join("results")).len(), done_dirs(&b.join("results")).len()), (3, 1));
+
+    // Both grids 40 s a job, 100 s on one worker: the first grid's two fit, the second's none after them.
+    let (c, d) = (dir.path().join("c"), dir.path().join("d"));
+    std::fs::create_dir_all(&c).unwrap();
+    std::fs::create_dir_all(&d).unwrap();
+    let (third, fourth) = (fake_grid(&c, "third", &one), fake_grid(&d, "fourth", &one));
+    for grid in [&third, &fourth] {
+        let out = lierl().arg("run").arg(grid).args(["--seeds", "0"]).env("FAKE_WORKER_WALL", "40").output().unwrap();
+        assert!(out.status.success(), "{}", stderr(&out));
+    }
+    let out = lierl().arg("run").arg(&third).arg(&fourth).args(["--workers", "1", "--time-budget", "100s"]).env("FAKE_WORKER_WALL", "40").output().unwrap();
+    let err = stderr(&out);
+    let lines: Vec<&str> = err.lines().filter(|l| l.contains("of them fit the")).collect();
+    assert_eq!(lines.len(), 2, "{err}");
+    assert!(lines[0].contains("; 2 of them fit") && lines[1].contains("; 0 of them fit"), "{err}");
 }
 
 /// A rate measured on another CPU model does not stand for this machine's once a job has run here:

@@ -2,7 +2,8 @@
 //! cores, and reports them as they go.
 //!
 //! ⌊cores / cores_per_worker⌋ slots (at least one) each own a disjoint core set; a slot takes the next
-//! job, starts the worker with its CPU affinity set before the worker's Python starts (so torch sizes
+//! job of the queue (the parts handed over together, one grid's jobs after the other's, so that no
+//! worker waits at a grid's end while another still runs), starts the worker with its CPU affinity set before the worker's Python starts (so torch sizes
 //! its thread pool from it) and the thread variables exported to match, reads the worker's progress
 //! lines, and keeps its stdout and stderr beside the job. A job that fails is retried up to
 //! `retries` times (not when the worker rejected the job file), then recorded as failed with the tail
@@ -18,7 +19,7 @@
 //! lierl's memory.
 
 use std::collections::VecDeque;
-use std::path::{Path, PathBuf};
+use std::path::Path;
 use std::process::Stdio;
 use std::sync::atomic::{AtomicBool, Ordering};
 use std::sync::{Arc, Mutex};
@@ -28,8 +29,7 @@ use tokio::io::{AsyncBufReadExt, AsyncRead, AsyncWriteExt, BufReader};
 use tokio::process::Command;
 
 use super::progress::WorkerEvent;
-use super::{Backend, BoxFuture, Event, Events, Launch, Options, Outcome, Stopped, TaskState};
-use crate::grid::Grid;
+use super::{Backend, BoxFuture, Event, Events, Options, Outcome, Part, Stopped, TaskState};
 use crate::job::Job;
 use crate::store::{self, Failure};
 
@@ -55,22 +55,30 @@ pub struct Rules {
     pub retries: u32,
     pub fail_fast: bool,
     pub timeout: Option<Duration>,
-    /// The time budget (see `Options::deadline`): a slot takes the first job whose estimate fits
-    /// what is left of it, and none once it has passed.
+    /// The time budget (see `Options::deadline`): a slot takes the first job whose estimate (its
+    /// part's `estimate`) fits what is left of it, and none once it has passed.
     pub deadline: Option<tokio::time::Instant>,
-    pub estimate: Option<super::Estimate>,
 }
 
 impl Rules {
-    /// The next job a slot takes from `queue`: the first, or under a time budget the first whose
-    /// estimate fits the time left (one without an estimate always does, while time is left).
-    fn next(&self, queue: &mut VecDeque<Job>) -> Option<Job> {
+    /// The next job a slot takes from `queue` (each job with the index of its part): the first, or
+    /// under a time budget the first whose estimate fits the time left (one without an estimate
+    /// always does, while time is left).
+    fn next(&self, queue: &mut VecDeque<(usize, Job)>, parts: &[Part]) -> Option<(usize, Job)> {
         let Some(deadline) = self.deadline else { return queue.pop_front() };
         let left = deadline.saturating_duration_since(tokio::time::Instant::now()).as_secs_f64();
-        let estimates = match &self.estimate {
-            Some(estimate) => estimate(&queue.iter().collect::<Vec<_>>()),
-            None => vec![None; queue.len()],
-        };
+        let mut estimates = vec![None; queue.len()];
+        for (k, part) in parts.iter().enumerate() {
+            let Some(estimate) = &part.estimate else { continue };
+            let at: Vec<usize> = (0..queue.len()).filter(|&i| queue[i].0 == k).collect();
+            if at.is_empty() {
+                continue;
+            }
+            let seconds = estimate(&at.iter().map(|&i| &queue[i].1).collect::<Vec<_>>());
+            for (i, s) in at.into_iter().zip(seconds) {
+                estimates[i] = s;
+            }
+        }
         let at = estimates.into_iter().position(|seconds| super::fits(seconds, left))?;
         queue.remove(at)
     }
@@ -103,11 +111,15 @@ impl Backend for Local {
         Ok(Default::default())
     }
 
-    fn submit(&mut self, grid: &Grid, jobs: Vec<Job>, launch: &Launch, events: &Events) -> anyhow::Result<Vec<String>> {
-        let slots = self.slots(jobs.len());
+    /// The parts run as one queue: a free worker takes the next job, the next grid's once every job
+    /// of this one has started.
+    fn submit(&mut self, parts: &[Part], events: &Events) -> anyhow::Result<Vec<String>> {
+        let jobs: usize = parts.iter().map(|p| p.jobs.len()).sum();
+        let slots = self.slots(jobs);
+        let grids = parts.iter().filter(|p| !p.jobs.is_empty()).count();
         let line = format!(
-            "running {} job(s) on {} worker(s), cores {}",
-            jobs.len(),
+            "running {jobs} job(s){} on {} worker(s), cores {}",
+            if grids > 1 { format!(" of {grids} grids, one after the other") } else { String::new() },
             slots.len(),
             slots.iter().map(|s| format!("{s:?}")).collect::<Vec<_>>().join(" ")
         );
@@ -117,9 +129,8 @@ impl Backend for Local {
             fail_fast: self.options.fail_fast,
             timeout: self.options.timeout,
             deadline: self.options.deadline,
-            estimate: self.options.estimate.clone(),
         };
-        tokio::spawn(run(jobs, grid.results.clone(), launch.clone(), rules, events.clone(), self.children.clone()));
+        tokio::spawn(run(parts.to_vec(), rules, events.clone(), self.children.clone()));
         Ok(vec![line])
     }
 
@@ -128,7 +139,7 @@ impl Backend for Local {
     }
 
     /// The jobs report themselves as they run (`submit`); there is nothing else to follow.
-    fn follow(&mut self, _grid: &Grid, _jobs: Vec<Job>, _events: Events) {}
+    fn follow(&mut self, _parts: &[Part], _events: Events) {}
 
     fn stop(&mut self) -> BoxFuture<'_, Stopped> {
         Box::pin(async move {
@@ -148,8 +159,8 @@ impl Backend for Local {
         "run the same command again to retry what failed; finished jobs are kept"
     }
 
-    fn display_lines(&self, _grid: &Grid, jobs: usize) -> usize {
-        self.slots(jobs).len()
+    fn display_lines(&self, parts: &[Part]) -> usize {
+        self.slots(parts.iter().map(|p| p.jobs.len()).sum()).len()
     }
 }
 
@@ -317,7 +328,7 @@ fn pin(command: &mut Command, cores: &[usize]) {
     }
 }
 
-async fn run_once(job: &Job, job_file: &Path, cores: &[usize], launch: &Launch, timeout: Option<Duration>, events: &Events, children: &Children) -> Result<(), Failure> {
+async fn run_once(part: usize, job: &Job, job_file: &Path, cores: &[usize], launch: &super::Launch, timeout: Option<Duration>, events: &Events, children: &Children) -> Result<(), Failure> {
     let dir = job_file.parent().expect("a job file has a directory").to_owned();
     let failure = |exit: String, tail: String| Failure { job_id: job.job_id.clone(), attempts: 0, exit, stderr_tail: tail };
     let threads = cores.len().to_string();
@@ -353,7 +364,7 @@ async fn run_once(job: &Job, job_file: &Path, cores: &[usize], launch: &Launch, 
     let read_stdout = async move {
         pump(stdout, &out_log, |line| {
             if let Some(event) = WorkerEvent::parse(&line, &job_id) {
-                let _ = events_out.send(Event::Worker { job_id: job_id.clone(), event });
+                let _ = events_out.send(Event::Worker { part, job_id: job_id.clone(), event });
             }
         })
         .await
@@ -403,31 +414,35 @@ async fn run_once(job: &Job, job_file: &Path, cores: &[usize], launch: &Launch, 
     }
 }
 
-/// Run `jobs` on this machine by `rules`; reports every start, progress line, retry and outcome to
+/// Run the parts' jobs on this machine by `rules`, as one queue in order (each into its part's
+/// results with its part's worker); reports every start, progress line, retry and outcome to
 /// `events` (an outcome for each job that was started) and returns when they have all ended.
-pub async fn run(jobs: Vec<Job>, results: PathBuf, launch: Launch, rules: Rules, events: Events, children: Children) {
-    let queue = Arc::new(Mutex::new(VecDeque::from(jobs)));
+pub async fn run(parts: Vec<Part>, rules: Rules, events: Events, children: Children) {
+    let queue: VecDeque<(usize, Job)> = parts.iter().enumerate().flat_map(|(k, p)| p.jobs.iter().map(move |j| (k, j.clone()))).collect();
+    let queue = Arc::new(Mutex::new(queue));
+    let parts = Arc::new(parts);
     let stop = Arc::new(AtomicBool::new(false));
     let mut handles = Vec::new();
     for cores in rules.slots.iter().cloned() {
-        let (queue, stop, rules) = (queue.clone(), stop.clone(), rules.clone());
-        let (results, launch, events, children) = (results.clone(), launch.clone(), events.clone(), children.clone());
+        let (queue, stop, rules, parts) = (queue.clone(), stop.clone(), rules.clone(), parts.clone());
+        let (events, children) = (events.clone(), children.clone());
         handles.push(tokio::spawn(async move {
             loop {
                 if stop.load(Ordering::SeqCst) || children.stopping() {
                     break;
                 }
-                let Some(job) = rules.next(&mut queue.lock().unwrap()) else { break };
+                let Some((part, job)) = rules.next(&mut queue.lock().unwrap(), &parts) else { break };
+                let (results, launch) = (&parts[part].grid.results, &parts[part].launch);
                 let start = Instant::now();
                 let started = store::now();
-                let _ = events.send(Event::Started(job.clone()));
+                let _ = events.send(Event::Started { part, job: job.clone() });
                 let mut attempts = 0;
                 let failure = loop {
                     attempts += 1;
-                    let result = match store::prepare(&job, &results) {
+                    let result = match store::prepare(&job, results) {
                         Ok(path) => {
-                            store::clear_failure(&job, &results);
-                            run_once(&job, &path, &cores, &launch, rules.timeout, &events, &children).await
+                            store::clear_failure(&job, results);
+                            run_once(part, &job, &path, &cores, launch, rules.timeout, &events, &children).await
                         }
                         Err(e) => Err(Failure { job_id: job.job_id.clone(), attempts, exit: e.to_string(), stderr_tail: String::new() }),
                     };
@@ -444,10 +459,10 @@ pub async fn run(jobs: Vec<Job>, results: PathBuf, launch: Launch, rules: Rules,
                             f.attempts = attempts;
                             let bad_job = f.exit == format!("exit code {WORKER_BAD_JOB}");
                             if bad_job || attempts > rules.retries {
-                                let _ = store::record_failure(&job, &results, &f);
+                                let _ = store::record_failure(&job, results, &f);
                                 break Some(f);
                             }
-                            let _ = events.send(Event::Retrying { job: job.clone(), failure: f });
+                            let _ = events.send(Event::Retrying { part, job: job.clone(), failure: f });
                         }
                     }
                 };
@@ -459,11 +474,11 @@ pub async fn run(jobs: Vec<Job>, results: PathBuf, launch: Launch, rules: Rules,
                     finished: Some(store::now()),
                     ..store::JobProvenance::new(&job, &launch.provenance, "local", attempts, started)
                 };
-                let _ = store::write_job_provenance(&job, &results, &record);
+                let _ = store::write_job_provenance(&job, results, &record);
                 if failure.is_some() && rules.fail_fast {
                     stop.store(true, Ordering::SeqCst);
                 }
-                let _ = events.send(Event::Finished(Outcome { job, failure, seconds: start.elapsed().as_secs_f64() }));
+                let _ = events.send(Event::Finished(Outcome { part, job, failure, seconds: start.elapsed().as_secs_f64() }));
             }
         }));
     }
@@ -475,6 +490,42 @@ pub async fn run(jobs: Vec<Job>, results: PathBuf, launch: Launch, rules: Rules,
 #[cfg(test)]
 mod tests {
     use super::{cpu_model_in, native_bfloat16_in};
+
+    /// Under a time budget a free worker takes the queue's first job that fits, each job estimated by
+    /// its own grid's estimate: a later grid's short job goes before an earlier grid's long one.
+    #[test]
+    fn under_a_budget_each_job_is_estimated_by_its_own_grid() {
+        use super::super::{Estimate, Launch, Part};
+        use std::collections::VecDeque;
+        let grid = |name: &str, seconds: f64| {
+            let text = format!("name = \"{name}\"\nresults = \"/tmp/{name}\"\nstate_reprs = [\"tangent\"]\naction_reprs = [\"tangent\", \"rm\"]\n[[tasks]]\nname = \"direct\"\n");
+            let grid = crate::grid::Grid::parse(std::path::Path::new("g.toml"), text).unwrap();
+            let estimate: Estimate = std::sync::Arc::new(move |jobs: &[&crate::job::Job]| vec![Some(seconds); jobs.len()]);
+            let launch = Launch { command: vec!["true".into()], provenance: crate::store::Provenance::here() };
+            Part { jobs: grid.jobs.clone(), grid, held: Vec::new(), launch, estimate: Some(estimate) }
+        };
+        let parts = vec![grid("long", 100.0), grid("short", 10.0)];
+        let mut queue: VecDeque<(usize, crate::job::Job)> =
+            parts.iter().enumerate().flat_map(|(k, p)| p.jobs.iter().map(move |j| (k, j.clone()))).collect();
+        let rules = |left: f64| super::Rules {
+            slots: vec![vec![0]],
+            retries: 0,
+            fail_fast: false,
+            timeout: None,
+            deadline: Some(tokio::time::Instant::now() + std::time::Duration::from_secs_f64(left)),
+        };
+        let in_budget = |left: f64, queue: &mut VecDeque<(usize, crate::job::Job)>| rules(left).next(queue, &parts).map(|(k, j)| (k, j.job_id));
+        // Time for everything: the queue's order.
+        assert_eq!(in_budget(1000.0, &mut queue.clone()), Some((0, parts[0].jobs[0].job_id.clone())));
+        // 50 s left: the long grid's jobs are passed over, the short grid's first is taken.
+        assert_eq!(in_budget(50.0, &mut queue), Some((1, parts[1].jobs[0].job_id.clone())));
+        assert_eq!(in_budget(50.0, &mut queue), Some((1, parts[1].jobs[1].job_id.clone())));
+        assert_eq!(in_budget(50.0, &mut queue), None, "only the long jobs are left");
+        assert_eq!(queue.len(), 2);
+        // No budget: the first job, whatever its estimate.
+        let unlimited = super::Rules { deadline: None, ..rules(0.0) };
+        assert_eq!(unlimited.next(&mut queue, &parts).map(|(k, _)| k), Some(0));
+    }
 
     #[test]
     fn bfloat16_units_are_read_from_the_cpu_flags() {

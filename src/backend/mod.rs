@@ -38,20 +38,23 @@ pub const NAMES: &[&str] = Kind::NAMES;
 /// How a job that was handed over ended: finished (`failure` is None) or not.
 #[derive(Debug, Clone)]
 pub struct Outcome {
+    /// The [`Part`] it belongs to (its index in what was handed over).
+    pub part: usize,
     pub job: Job,
     pub failure: Option<Failure>,
     pub seconds: f64,
 }
 
-/// What a backend reports about the jobs it was given.
+/// What a backend reports about the jobs it was given; `part` is the job's [`Part`] (two grids of a
+/// queue may hold the same job, so a job id alone does not say which).
 #[derive(Debug)]
 pub enum Event {
     /// The job's worker started.
-    Started(Job),
+    Started { part: usize, job: Job },
     /// A progress line of the job's worker (docs/protocol.md).
-    Worker { job_id: String, event: WorkerEvent },
+    Worker { part: usize, job_id: String, event: WorkerEvent },
     /// The job's worker failed and is started again.
-    Retrying { job: Job, failure: Failure },
+    Retrying { part: usize, job: Job, failure: Failure },
     /// The job finished, failed for good, or left the backend unfinished.
     Finished(Outcome),
     /// The backend can no longer say what its jobs are doing (its queue does not answer); the jobs
@@ -77,6 +80,27 @@ pub struct Stopped {
 
 pub type BoxFuture<'a, T> = Pin<Box<dyn Future<Output = T> + 'a>>;
 
+/// One grid's share of what a backend is given: its jobs to hand over (`jobs`, their directories
+/// prepared as they start) and those it holds already (`held`: followed, not handed over again), how
+/// its worker is started, and under a time budget each job's estimate. Parts handed over together
+/// run as one queue, in order: a local worker that is free takes the next job, from the next grid
+/// once this one's have all started.
+#[derive(Clone)]
+pub struct Part {
+    pub grid: Grid,
+    pub jobs: Vec<Job>,
+    pub held: Vec<Job>,
+    pub launch: Launch,
+    pub estimate: Option<Estimate>,
+}
+
+impl Part {
+    /// Every job of the part that is followed: those held and those handed over.
+    pub fn followed(&self) -> Vec<Job> {
+        self.held.iter().chain(&self.jobs).cloned().collect()
+    }
+}
+
 /// Where a sweep's jobs run.
 pub trait Backend {
     /// Which backend it is.
@@ -97,14 +121,14 @@ pub trait Backend {
     fn status_note(&self, _ended_known: bool) -> Option<String> {
         None
     }
-    /// Hand `jobs` over (their directories are prepared). Events about them go to `events` as they
-    /// happen; returns lines saying what was done (e.g. the arrays submitted).
-    fn submit(&mut self, grid: &Grid, jobs: Vec<Job>, launch: &Launch, events: &Events) -> Result<Vec<String>>;
+    /// Hand every part's `jobs` over, as one queue in the parts' order. Events about them go to
+    /// `events` as they happen; returns lines saying what was done (e.g. the arrays submitted).
+    fn submit(&mut self, parts: &[Part], events: &Events) -> Result<Vec<String>>;
     /// Whether `lierl run` follows the jobs to their end without being asked (`--wait`).
     fn follows_by_default(&self) -> bool;
-    /// Report on `jobs`, handed over now or earlier, until each has ended (a backend that reports
-    /// as it runs, like the local one, has nothing to add). Closing `events` ends the following.
-    fn follow(&mut self, grid: &Grid, jobs: Vec<Job>, events: Events);
+    /// Report on the parts' jobs, handed over now or earlier, until each has ended (a backend that
+    /// reports as it runs, like the local one, has nothing to add). Closing `events` ends the following.
+    fn follow(&mut self, parts: &[Part], events: Events);
     /// A stop request while following.
     fn stop(&mut self) -> BoxFuture<'_, Stopped>;
     /// Stop `results`' jobs that this backend holds, queued or running (finished ones stay);
@@ -112,8 +136,8 @@ pub trait Backend {
     fn cancel(&self, results: &Path) -> Result<Option<String>>;
     /// The line after a run in which some jobs did not finish.
     fn again(&self) -> &'static str;
-    /// How many progress lines to show for `jobs` of `grid`'s jobs.
-    fn display_lines(&self, grid: &Grid, jobs: usize) -> usize;
+    /// How many progress lines to show while the parts' jobs run.
+    fn display_lines(&self, parts: &[Part]) -> usize;
 }
 
 /// A job held by a backend: its task there, its state and why it waits.
@@ -128,10 +152,9 @@ pub struct Options {
     pub fail_fast: bool,
     pub timeout: Option<std::time::Duration>,
     /// The time budget's deadline (`StopRequests::deadline`): from then on nothing starts, and before
-    /// it a job starts only if its estimate (`estimate`: seconds, asked as the job is about to start;
-    /// None: it starts) fits what is left.
+    /// it a job starts only if its estimate (its part's `estimate`: seconds, asked as the job is about
+    /// to start; None: it starts) fits what is left.
     pub deadline: Option<tokio::time::Instant>,
-    pub estimate: Option<Estimate>,
 }
 
 /// Whether a job with this estimate fits `left` seconds of a time budget: its estimate and a tenth
@@ -308,8 +331,8 @@ pub fn out_of_time(what: &str) -> String {
     format!("time budget used up: {what}; run the same command again to continue (finished jobs are kept, the others resume from their checkpoints)")
 }
 
-/// How `run` ended.
-#[derive(Debug, PartialEq)]
+/// How `run` ended, for one part.
+#[derive(Debug, Clone, Copy, PartialEq)]
 pub enum Ended {
     /// Every job handed over finished (or there was nothing to do).
     AllFinished,
@@ -317,6 +340,8 @@ pub enum Ended {
     HandedOver,
     /// Some jobs failed or did not start.
     SomeFailed,
+    /// None of its jobs started: the queue stopped at an earlier part's failure (`--fail-fast`).
+    NotReached,
     /// Stopped on request; the exit code to return.
     Stopped(u8),
     /// Every job that fitted the time budget finished; the others were not started (their estimates
@@ -324,83 +349,101 @@ pub enum Ended {
     OutOfTime,
 }
 
-/// Run a sweep's unfinished `todo` jobs on `backend`: what it holds already is followed, the rest
-/// handed over (directories prepared, old failure records cleared); with `follow` (or a backend
-/// that always follows) the jobs are followed to their end with one progress display, a stop
-/// request stops, and failures are printed with their stderr tails.
-pub async fn run(
-    backend: &mut dyn Backend, grid: &Grid, todo: Vec<Job>, launch: &Launch, follow: bool, stop: &StopRequests,
-) -> Result<Ended> {
-    let held = backend.held(&grid.results)?;
-    let (held, submit): (Vec<Job>, Vec<Job>) = todo.into_iter().partition(|j| held.contains_key(&j.job_id));
-    if !held.is_empty() {
-        crate::errln!("{} job(s) are already queued or running in {}; not handed over again", held.len(), backend.name());
+/// Run the unfinished jobs (`Part::jobs`) of a queue of `parts` on `backend`: what it holds already
+/// is followed, the rest handed over (directories prepared, old failure records cleared), all parts
+/// at once so that a free worker goes on to the next grid's jobs; with `follow` (or a backend that
+/// always follows) the jobs are followed to their end with one progress display, a stop request
+/// stops, and each part's outcome is printed, failures with their stderr tails. How each part
+/// ended, in order (all `Stopped` after a stop request).
+pub async fn run(backend: &mut dyn Backend, mut parts: Vec<Part>, follow: bool, fail_fast: bool, stop: &StopRequests) -> Result<Vec<Ended>> {
+    for part in &mut parts {
+        let held = backend.held(&part.grid.results)?;
+        let todo = std::mem::take(&mut part.jobs);
+        (part.held, part.jobs) = todo.into_iter().partition(|j| held.contains_key(&j.job_id));
+        if !part.held.is_empty() {
+            crate::errln!("{} job(s) are already queued or running in {}; not handed over again", part.held.len(), backend.name());
+        }
     }
-    if submit.is_empty() && held.is_empty() {
+    if parts.iter().all(|p| p.jobs.is_empty() && p.held.is_empty()) {
         crate::errln!("nothing to run");
-        return Ok(Ended::AllFinished);
+        return Ok(vec![Ended::AllFinished; parts.len()]);
     }
-    let total = held.len() + submit.len();
     if !(follow || backend.follows_by_default()) {
         let (events, _) = mpsc::unbounded_channel();
-        for line in backend.submit(grid, submit, launch, &events)? {
+        for line in backend.submit(&parts, &events)? {
             crate::errln!("{line}");
         }
-        crate::errln!(
-            "follow it with `lierl status {0}` (or `lierl run ... --wait`); stop it with `lierl cancel {0}`",
-            grid.results.display()
-        );
-        return Ok(Ended::HandedOver);
+        for part in &parts {
+            crate::errln!(
+                "follow it with `lierl status {0}` (or `lierl run ... --wait`); stop it with `lierl cancel {0}`",
+                part.grid.results.display()
+            );
+        }
+        return Ok(vec![Ended::HandedOver; parts.len()]);
     }
-    let outcomes = match follow_to_end(backend, grid, held, submit, launch, stop).await? {
+    let outcomes = match follow_to_end(backend, &parts, stop).await? {
         Ok(outcomes) => outcomes,
         Err(stopped) => {
             crate::errln!("{}", stopped.message);
-            return Ok(Ended::Stopped(stopped.code));
+            return Ok(vec![Ended::Stopped(stopped.code); parts.len()]);
         }
     };
-    let finished = outcomes.len();
-    let failed: Vec<&Outcome> = outcomes.iter().filter(|o| o.failure.is_some()).collect();
-    let not_started = total - finished;
-    let out_of_time = not_started > 0 && failed.is_empty() && stop.time_left().is_some();
+    let any_failed = outcomes.iter().any(|o| o.failure.is_some());
+    let out_of_time = !(fail_fast && any_failed) && stop.time_left().is_some();
     let why = if out_of_time { "their estimates exceed what is left of the time budget" } else { "--fail-fast" };
-    crate::errln!(
-        "sweep {}: {} finished, {} failed{}",
-        grid.name,
-        finished - failed.len(),
-        failed.len(),
-        if not_started > 0 { format!(", {not_started} not started ({why})") } else { String::new() }
-    );
-    // Each failure with its stderr tail; a big sweep's many failures (a broken environment) as
-    // the first few and a count.
-    const SHOWN: usize = 10;
-    for outcome in failed.iter().take(SHOWN) {
-        print_failure(outcome, &grid.results);
+    let mut ended = Vec::new();
+    for (k, part) in parts.iter().enumerate() {
+        let mine: Vec<&Outcome> = outcomes.iter().filter(|o| o.part == k).collect();
+        let total = part.jobs.len() + part.held.len();
+        if total == 0 {
+            ended.push(Ended::AllFinished);
+            continue;
+        }
+        if mine.is_empty() && fail_fast && any_failed {
+            ended.push(Ended::NotReached);
+            continue;
+        }
+        let failed: Vec<&Outcome> = mine.iter().copied().filter(|o| o.failure.is_some()).collect();
+        let not_started = total - mine.len();
+        crate::errln!(
+            "sweep {}: {} finished, {} failed{}",
+            part.grid.name,
+            mine.len() - failed.len(),
+            failed.len(),
+            if not_started > 0 { format!(", {not_started} not started ({why})") } else { String::new() }
+        );
+        // Each failure with its stderr tail; a big sweep's many failures (a broken environment) as
+        // the first few and a count.
+        const SHOWN: usize = 10;
+        for outcome in failed.iter().take(SHOWN) {
+            print_failure(outcome, &part.grid.results);
+        }
+        if failed.len() > SHOWN {
+            crate::errln!("\n… and {} more failed job(s): `lierl status {}` lists them all", failed.len() - SHOWN, part.grid.results.display());
+        }
+        ended.push(if failed.is_empty() && not_started == 0 {
+            crate::errln!("report: lierl report {}", part.grid.results.display());
+            Ended::AllFinished
+        } else if failed.is_empty() && out_of_time {
+            Ended::OutOfTime
+        } else {
+            Ended::SomeFailed
+        });
     }
-    if failed.len() > SHOWN {
-        crate::errln!("\n… and {} more failed job(s): `lierl status {}` lists them all", failed.len() - SHOWN, grid.results.display());
-    }
-    if failed.is_empty() && not_started == 0 {
-        crate::errln!("report: lierl report {}", grid.results.display());
-        Ok(Ended::AllFinished)
-    } else if out_of_time {
-        Ok(Ended::OutOfTime)
-    } else {
+    if ended.contains(&Ended::SomeFailed) {
         crate::errln!("\n{}", backend.again());
-        Ok(Ended::SomeFailed)
     }
+    Ok(ended)
 }
 
-/// Hand `submit` over and follow it and `held` to their end with the progress display: the
-/// outcome of every job that ended, or what a stop request did.
-pub async fn follow_to_end(
-    backend: &mut dyn Backend, grid: &Grid, held: Vec<Job>, submit: Vec<Job>, launch: &Launch, stop: &StopRequests,
-) -> Result<std::result::Result<Vec<Outcome>, Stopped>> {
-    let total = held.len() + submit.len();
-    let progress = Progress::new(total as u64, backend.display_lines(grid, total));
+/// Hand the parts' `jobs` over and follow them and those `held` to their end with the progress
+/// display: the outcome of every job that ended, or what a stop request did.
+pub async fn follow_to_end(backend: &mut dyn Backend, parts: &[Part], stop: &StopRequests) -> Result<std::result::Result<Vec<Outcome>, Stopped>> {
+    let total: usize = parts.iter().map(|p| p.held.len() + p.jobs.len()).sum();
+    let progress = Progress::new(total as u64, backend.display_lines(parts));
     let (events, mut received) = mpsc::unbounded_channel();
-    if !submit.is_empty() {
-        match backend.submit(grid, submit.clone(), launch, &events) {
+    if parts.iter().any(|p| !p.jobs.is_empty()) {
+        match backend.submit(parts, &events) {
             Ok(lines) => lines.iter().for_each(|line| progress.println(line)),
             Err(e) => {
                 progress.finish();
@@ -408,17 +451,19 @@ pub async fn follow_to_end(
             }
         }
     }
-    backend.follow(grid, held.into_iter().chain(submit).collect(), events);
-    let mut display = Display::new(progress.clone());
+    backend.follow(parts, events);
+    let grids: Vec<Option<String>> = parts.iter().map(|p| (parts.len() > 1).then(|| p.grid.name.clone())).collect();
+    let mut display = Display::new(progress.clone(), grids);
     let mut stop = stop.clone();
     let stop_requested = loop {
         tokio::select! {
             event = received.recv() => match event {
                 Some(Event::Lost(why)) => {
                     progress.finish();
+                    let places: Vec<String> = parts.iter().map(|p| p.grid.results.display().to_string()).collect();
                     anyhow::bail!(
-                        "stopped following: {why}; the jobs go on (`lierl status {0}`; `lierl run` again to follow them)",
-                        grid.results.display()
+                        "stopped following: {why}; the jobs go on (`lierl status {}`; `lierl run` again to follow them)",
+                        places.join("`, `lierl status ")
                     );
                 }
                 Some(event) => display.show(event),
@@ -458,40 +503,45 @@ pub fn print_failure(outcome: &Outcome, results: &Path) {
 struct Display {
     progress: Progress,
     free: Vec<usize>,
-    line_of: HashMap<String, usize>,
+    /// The line of each running job, by part and job id.
+    line_of: HashMap<(usize, String), usize>,
     outcomes: Vec<Outcome>,
+    /// Each part's grid name where lines name it (a queue of several).
+    grids: Vec<Option<String>>,
 }
 
 impl Display {
-    fn new(progress: Progress) -> Display {
+    fn new(progress: Progress, grids: Vec<Option<String>>) -> Display {
         let free = (0..progress.lines()).rev().collect();
-        Display { progress, free, line_of: HashMap::new(), outcomes: Vec::new() }
+        Display { progress, free, line_of: HashMap::new(), outcomes: Vec::new(), grids }
     }
 
     fn show(&mut self, event: Event) {
+        let grid = |part: usize| self.grids.get(part).and_then(|g| g.clone());
         match event {
-            Event::Started(job) => {
-                if !self.line_of.contains_key(&job.job_id) {
+            Event::Started { part, job } => {
+                if !self.line_of.contains_key(&(part, job.job_id.clone())) {
                     if let Some(line) = self.free.pop() {
-                        self.line_of.insert(job.job_id.clone(), line);
-                        self.progress.job_started(line, &job);
+                        self.line_of.insert((part, job.job_id.clone()), line);
+                        self.progress.job_started(line, &job, grid(part).as_deref());
                     }
                 }
             }
-            Event::Worker { job_id, event } => {
-                if let Some(&line) = self.line_of.get(&job_id) {
+            Event::Worker { part, job_id, event } => {
+                if let Some(&line) = self.line_of.get(&(part, job_id)) {
                     self.progress.worker_event(line, event);
                 }
             }
-            Event::Retrying { job, failure } => self.progress.job_retrying(&job, &failure),
+            Event::Retrying { part, job, failure } => self.progress.job_retrying(&job, &failure, grid(part).as_deref()),
             Event::Lost(_) => {}
             Event::Finished(outcome) => {
-                match self.line_of.remove(&outcome.job.job_id) {
+                let name = grid(outcome.part);
+                match self.line_of.remove(&(outcome.part, outcome.job.job_id.clone())) {
                     Some(line) => {
-                        self.progress.job_finished(line, &outcome);
+                        self.progress.job_finished(line, &outcome, name.as_deref());
                         self.free.push(line);
                     }
-                    None => self.progress.job_finished_elsewhere(&outcome),
+                    None => self.progress.job_finished_elsewhere(&outcome, name.as_deref()),
                 }
                 self.outcomes.push(outcome);
             }

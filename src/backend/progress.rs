@@ -93,14 +93,16 @@ impl Progress {
         self.0.lock().unwrap().slots.len()
     }
 
-    pub fn job_started(&self, slot: usize, job: &Job) {
+    /// `grid`: the name of the job's grid where the display follows several (a queue), so that
+    /// each line says which grid its job is of.
+    pub fn job_started(&self, slot: usize, job: &Job, grid: Option<&str>) {
         let mut inner = self.0.lock().unwrap();
         inner.running += 1;
-        inner.slots[slot] = SlotState { label: format!("{} [{}]", job.label(), job.job_id), total_steps: job.total_steps, ..Default::default() };
+        inner.slots[slot] = SlotState { label: format!("{} [{}]", label(job, grid), job.job_id), total_steps: job.total_steps, ..Default::default() };
         inner.redraw_slot(slot);
         inner.redraw_overall();
         if inner.bars.is_none() {
-            crate::errln!("start  {} [{}]", job.label(), job.job_id);
+            crate::errln!("start  {} [{}]", label(job, grid), job.job_id);
         }
     }
 
@@ -136,26 +138,26 @@ impl Progress {
         }
     }
 
-    pub fn job_retrying(&self, job: &Job, failure: &Failure) {
+    pub fn job_retrying(&self, job: &Job, failure: &Failure, grid: Option<&str>) {
         let inner = self.0.lock().unwrap();
-        let line = format!("retry  {} [{}] after {} (attempt {})", job.label(), job.job_id, failure.exit, failure.attempts);
+        let line = format!("retry  {} [{}] after {} (attempt {})", label(job, grid), job.job_id, failure.exit, failure.attempts);
         match &inner.bars {
             Some((multi, ..)) => { let _ = multi.println(line); }
             None => crate::errln!("{line}"),
         }
     }
 
-    pub fn job_finished(&self, slot: usize, outcome: &Outcome) {
+    pub fn job_finished(&self, slot: usize, outcome: &Outcome, grid: Option<&str>) {
         let mut inner = self.0.lock().unwrap();
         inner.running -= 1;
         let line = match &outcome.failure {
             None => {
                 inner.done += 1;
-                format!("done   {} [{}] in {:.1} s", outcome.job.label(), outcome.job.job_id, outcome.seconds)
+                format!("done   {} [{}] in {:.1} s", label(&outcome.job, grid), outcome.job.job_id, outcome.seconds)
             }
             Some(f) => {
                 inner.failed += 1;
-                format!("FAILED {} [{}]: {} after {} attempt(s)", outcome.job.label(), outcome.job.job_id, f.exit, f.attempts)
+                format!("FAILED {} [{}]: {} after {} attempt(s)", label(&outcome.job, grid), outcome.job.job_id, f.exit, f.attempts)
             }
         };
         inner.slots[slot] = SlotState { label: "idle".into(), ..Default::default() };
@@ -166,16 +168,16 @@ impl Progress {
 
     /// A job that finished without ever having a display line (the Slurm backend follows more
     /// jobs than it has lines).
-    pub fn job_finished_elsewhere(&self, outcome: &Outcome) {
+    pub fn job_finished_elsewhere(&self, outcome: &Outcome, grid: Option<&str>) {
         let mut inner = self.0.lock().unwrap();
         let line = match &outcome.failure {
             None => {
                 inner.done += 1;
-                format!("done   {} [{}]", outcome.job.label(), outcome.job.job_id)
+                format!("done   {} [{}]", label(&outcome.job, grid), outcome.job.job_id)
             }
             Some(f) => {
                 inner.failed += 1;
-                format!("FAILED {} [{}]: {}", outcome.job.label(), outcome.job.job_id, f.exit)
+                format!("FAILED {} [{}]: {}", label(&outcome.job, grid), outcome.job.job_id, f.exit)
             }
         };
         inner.redraw_overall();
@@ -190,6 +192,14 @@ impl Progress {
             }
             overall.finish();
         }
+    }
+}
+
+/// A job as its lines name it: "direct tangent→rm s0", after its grid's name where there are several.
+fn label(job: &Job, grid: Option<&str>) -> String {
+    match grid {
+        Some(grid) => format!("{grid}: {}", job.label()),
+        None => job.label(),
     }
 }
 

@@ -24,7 +24,7 @@ use anyhow::{bail, Context, Result};
 use serde::{Deserialize, Serialize};
 
 use super::progress::WorkerEvent;
-use super::{Backend, BoxFuture, Event, Events, Launch, Outcome, Stopped};
+use super::{Backend, BoxFuture, Event, Events, Outcome, Part, Stopped};
 use crate::grid::{BackendSpec, Grid};
 use crate::job::Job;
 use crate::store;
@@ -402,8 +402,9 @@ pub fn cancel(results: &Path) -> Result<Vec<String>> {
 /// The Slurm backend (see the module's header).
 #[derive(Default)]
 pub struct Slurm {
-    poller: Option<tokio::task::JoinHandle<()>>,
-    results: PathBuf,
+    /// One poller per part followed, and the parts' results directories.
+    pollers: Vec<tokio::task::JoinHandle<()>>,
+    results: Vec<PathBuf>,
 }
 
 impl Backend for Slurm {
@@ -415,17 +416,22 @@ impl Backend for Slurm {
         active(results)
     }
 
-    fn submit(&mut self, grid: &Grid, jobs: Vec<Job>, launch: &Launch, _events: &Events) -> Result<Vec<String>> {
-        for job in &jobs {
-            store::prepare(job, &grid.results)?;
-            store::clear_failure(job, &grid.results);
+    /// Each part's jobs as arrays of their own; the cluster schedules them.
+    fn submit(&mut self, parts: &[Part], _events: &Events) -> Result<Vec<String>> {
+        let mut lines = Vec::new();
+        for part in parts.iter().filter(|p| !p.jobs.is_empty()) {
+            let (grid, jobs) = (&part.grid, &part.jobs);
+            for job in jobs {
+                store::prepare(job, &grid.results)?;
+                store::clear_failure(job, &grid.results);
+            }
+            let made = submit(grid, jobs, &part.launch.command)?;
+            record_provenance(grid, jobs, &part.launch.provenance)?;
+            lines.extend(
+                made.iter().map(|s| format!("submitted Slurm array {} ({} task(s)); script {}", s.array_id, s.job_ids.len(), s.script.display())),
+            );
         }
-        let made = submit(grid, &jobs, &launch.command)?;
-        record_provenance(grid, &jobs, &launch.provenance)?;
-        Ok(made
-            .iter()
-            .map(|s| format!("submitted Slurm array {} ({} task(s)); script {}", s.array_id, s.job_ids.len(), s.script.display()))
-            .collect())
+        Ok(lines)
     }
 
     fn ended(&self, results: &Path) -> Option<BTreeMap<String, String>> {
@@ -444,23 +450,20 @@ impl Backend for Slurm {
         false
     }
 
-    fn follow(&mut self, grid: &Grid, jobs: Vec<Job>, events: Events) {
-        self.results = grid.results.clone();
-        self.poller = Some(tokio::spawn(follow(grid.results.clone(), jobs, events)));
+    fn follow(&mut self, parts: &[Part], events: Events) {
+        for (k, part) in parts.iter().enumerate() {
+            self.results.push(part.grid.results.clone());
+            self.pollers.push(tokio::spawn(follow(k, part.grid.results.clone(), part.followed(), events.clone())));
+        }
     }
 
     fn stop(&mut self) -> BoxFuture<'_, Stopped> {
         Box::pin(async move {
-            if let Some(poller) = self.poller.take() {
+            for poller in self.pollers.drain(..) {
                 poller.abort();
             }
-            Stopped {
-                code: 130,
-                message: format!(
-                    "stopped following; the jobs go on in Slurm (`lierl status {0}`, `lierl cancel {0}`)",
-                    self.results.display()
-                ),
-            }
+            let places: Vec<String> = self.results.iter().map(|r| format!("`lierl status {0}`, `lierl cancel {0}`", r.display())).collect();
+            Stopped { code: 130, message: format!("stopped following; the jobs go on in Slurm ({})", places.join("; ")) }
         })
     }
 
@@ -474,8 +477,9 @@ impl Backend for Slurm {
     }
 
     /// A line for each task running at once, at most 16 (8 where the array is not throttled).
-    fn display_lines(&self, grid: &Grid, jobs: usize) -> usize {
-        jobs.clamp(1, grid.backend.max_running.map_or(8, |n| n as usize).clamp(1, 16))
+    fn display_lines(&self, parts: &[Part]) -> usize {
+        let lines = |p: &Part| (p.jobs.len() + p.held.len()).clamp(1, p.grid.backend.max_running.map_or(8, |n| n as usize).clamp(1, 16));
+        parts.iter().map(lines).sum::<usize>().clamp(1, 16)
     }
 }
 
@@ -483,7 +487,7 @@ impl Backend for Slurm {
 /// one `squeue` per poll whatever the sweep's size, every 2 s (every 10 s while over 100 jobs are
 /// left: a big sweep's jobs take minutes, and squeue loads the controller); the workers' progress
 /// lines are read from their stdout.log, and only for tasks that are running.
-async fn follow(results: PathBuf, jobs: Vec<Job>, events: Events) {
+async fn follow(part: usize, results: PathBuf, jobs: Vec<Job>, events: Events) {
     use std::collections::{HashMap, HashSet};
     use std::io::{Read, Seek, SeekFrom};
     use std::time::{Duration, Instant};
@@ -516,7 +520,7 @@ async fn follow(results: PathBuf, jobs: Vec<Job>, events: Events) {
             let running = task.is_some_and(|t| t.state == "RUNNING" || t.state == "COMPLETING");
             if running && shown.insert(job.job_id.clone()) {
                 started.entry(job.job_id.clone()).or_insert_with(Instant::now);
-                let _ = events.send(Event::Started(job.clone()));
+                let _ = events.send(Event::Started { part, job: job.clone() });
             }
             if shown.contains(&job.job_id) {
                 // New whole lines of the worker's stdout since the last look.
@@ -527,7 +531,7 @@ async fn follow(results: PathBuf, jobs: Vec<Job>, events: Events) {
                         let complete = bytes.iter().rposition(|&b| b == b'\n').map_or(0, |i| i + 1);
                         for line in String::from_utf8_lossy(&bytes[..complete]).lines() {
                             if let Some(event) = WorkerEvent::parse(line, &job.job_id) {
-                                let _ = events.send(Event::Worker { job_id: job.job_id.clone(), event });
+                                let _ = events.send(Event::Worker { part, job_id: job.job_id.clone(), event });
                             }
                         }
                         *offset += complete as u64;
@@ -546,7 +550,7 @@ async fn follow(results: PathBuf, jobs: Vec<Job>, events: Events) {
                     exit: "left Slurm's queue without finishing (cancelled, failed or timed out)".into(),
                     stderr_tail: store::stderr_tail(&dir),
                 });
-                let _ = events.send(Event::Finished(Outcome { job, failure, seconds }));
+                let _ = events.send(Event::Finished(Outcome { part, job, failure, seconds }));
             } else {
                 still.push(job);
             }
