@@ -7,8 +7,8 @@ from), so what REPRODUCTION.md says between the markers always says what is comm
 - the marginal means per action and per state representation with their 95 % t intervals, from
   `figures/<sweep>/marginals.csv`, the metrics named as `summary.md` titles them;
 - the findings table, copied from `figures/<sweep>/claims_direct.md`;
-- the time table of `study_direct_time` (the runs made for it on an idle machine), from its
-  `time_table_direct.md`.
+- the time tables of `study_direct_time` and `study_direct_time_avx2` (the runs made for them on an
+  idle machine, one per kind of CPU), from their `time_table_direct.md`.
 `lierl report` owns every number and verdict; this script only places them.
 tests/reproduction.rs checks both against the committed jobs and figures.
 
@@ -21,7 +21,9 @@ import re
 import sys
 from pathlib import Path
 
-TIME_SWEEP = "study_direct_time"  # the time table's runs (experiments/study_direct_time.toml)
+# The time tables' runs, one grid per kind of CPU (experiments/<sweep>.toml): the first is the time table,
+# the others stand beside it once they have runs.
+TIME_SWEEPS = ["study_direct_time", "study_direct_time_avx2"]
 
 
 def markers(name: str) -> tuple[str, str]:
@@ -68,8 +70,8 @@ def marginals_table(figures: Path) -> str:
 
 
 def wall_spread(jobs_csv: Path) -> str:
-    """"; 571–1919 s per job on one thread (CPU model not recorded, 114 jobs), 3045–3318 s (AMD EPYC, 2
-    jobs)": the wall seconds per CPU model, from lierl's jobs.csv (its `cpu_model` column: seconds from
+    """"; 571–1919 s per job on one thread (Intel(R) Xeon(R) Processor, 114 jobs), 3045–3318 s (AMD EPYC,
+    2 jobs)": the wall seconds per CPU model, from lierl's jobs.csv (its `cpu_model` column: seconds from
     CPUs of different kinds do not compare)."""
     if not jobs_csv.is_file():
         return ""
@@ -125,17 +127,23 @@ def status(plan: dict, figures: Path) -> str:
 
 
 def time_table(figures: Path) -> str:
-    """The time table of the runs made for it on an idle machine: its setting line and its table."""
-    md = figures / TIME_SWEEP / "time_table_direct.md"
-    if not md.is_file():
-        return (f"Not run yet: `lierl run experiments/{TIME_SWEEP}.toml --cores-per-worker 1` on an otherwise idle "
-                f"machine, then `make figures`.\n")
-    lines = md.read_text().splitlines()
-    setting = next((line for line in lines if line.startswith("Hardware:")), "")
-    table = "\n".join(line for line in lines if line.startswith("|"))
-    return (f"[`figures/{TIME_SWEEP}/time_table_direct.md`](figures/{TIME_SWEEP}/time_table_direct.md) (also as LaTeX and "
-            f"an image): the study's 6 diagonal pairs and quat→rm × 3 seeds again, run with nothing else on the machine. "
-            f"{setting}\n\n{table}\n")
+    """The time tables of the runs made for them on an idle machine: each one's setting line and table
+    (the first's "not run yet" where it has none; a later one only once it has runs)."""
+    blocks = []
+    for k, sweep in enumerate(TIME_SWEEPS):
+        md = figures / sweep / "time_table_direct.md"
+        if not md.is_file():
+            if k == 0:
+                blocks.append(f"Not run yet: `lierl run experiments/{sweep}.toml --cores-per-worker 1` on an otherwise "
+                              f"idle machine, then `make figures`.\n")
+            continue
+        lines = md.read_text().splitlines()
+        setting = next((line for line in lines if line.startswith("Hardware:")), "")
+        table = "\n".join(line for line in lines if line.startswith("|"))
+        again = "the study's 6 diagonal pairs and quat→rm × 3 seeds again" if k == 0 else "the same 21 jobs on another kind of CPU"
+        blocks.append(f"[`figures/{sweep}/time_table_direct.md`](figures/{sweep}/time_table_direct.md) (also as LaTeX "
+                      f"and an image): {again}, run with nothing else on the machine. {setting}\n\n{table}\n")
+    return "\n".join(blocks)
 
 
 def replace_block(text: str, name: str, content: str, where: Path) -> str:

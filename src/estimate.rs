@@ -52,7 +52,7 @@ fn samples<'a>(done: impl Iterator<Item = &'a Job>, results: &Path) -> Vec<(&'a 
         let Ok(value) = serde_json::from_str::<serde_json::Value>(&text) else { continue };
         let (Some(wall), Some(steps)) = (value["wall_seconds"].as_f64(), value["total_steps"].as_f64()) else { continue };
         if steps > 0.0 {
-            samples.push((job, crate::store::recorded_cpu(&value), wall / steps));
+            samples.push((job, crate::store::recorded_cpu(&job.dir(results), &value), wall / steps));
         }
     }
     samples
@@ -426,7 +426,7 @@ impl Prior {
                 let update_rate = (work > 0.0 && train > 0.0)
                     .then(|| (threads, job.algorithm.batch_size, job.algorithm.update_precision.clone(), train / work));
                 let other_rate = (steps > 0.0).then(|| (job.task.clone(), (wall - train).max(0.0) / steps));
-                references.push((crate::store::recorded_cpu(&result), (update_rate, other_rate)));
+                references.push((crate::store::recorded_cpu(&dir, &result), (update_rate, other_rate)));
             }
             if !references.is_empty() {
                 let (references, other_cpus) = on_this_cpu(references, this_cpu);

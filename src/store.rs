@@ -52,10 +52,23 @@ pub const STDERR_TAIL_LINES: usize = 30;
 /// What is kept of one line of worker output for parsing and the stderr tail (the log keeps all).
 pub const MAX_LINE_BYTES: usize = 64 * 1024;
 
-/// The CPU model a finished job's result.json records (`machine.cpu_model`, as the worker reads it
-/// from /proc/cpuinfo; None where it is not recorded, from before the worker did, or unknown).
-pub fn recorded_cpu(result: &serde_json::Value) -> Option<String> {
-    result["machine"]["cpu_model"].as_str().filter(|m| !m.is_empty() && *m != "unknown").map(str::to_owned)
+/// The CPU model a finished job (`dir`, its `result`) ran on: its result.json's `machine.cpu_model`
+/// (as the worker reads it from /proc/cpuinfo), else, for a job from before the worker recorded it,
+/// the model in its provenance.json where the local backend ran it (lierl read it on the host that
+/// ran the worker; a Slurm job's provenance is the submitting host's, so it does not count); None
+/// where neither says.
+pub fn recorded_cpu(dir: &Path, result: &serde_json::Value) -> Option<String> {
+    let known = |m: &str| !m.is_empty() && m != "unknown" && m != std::env::consts::ARCH;
+    if let Some(model) = result["machine"]["cpu_model"].as_str().filter(|m| known(m)) {
+        return Some(model.to_owned());
+    }
+    let provenance: serde_json::Value = serde_json::from_str(&fs::read_to_string(dir.join("provenance.json")).ok()?).ok()?;
+    if provenance["backend"].as_str().unwrap_or("local") != "local" {
+        return None;
+    }
+    // Collapsed as the worker writes it, so that the two sources compare as strings.
+    let model = provenance["cpu_model"].as_str()?.split_whitespace().collect::<Vec<_>>().join(" ");
+    known(&model).then_some(model)
 }
 
 /// The last `STDERR_TAIL_LINES` lines of a job's `stderr.log`, each cut at `MAX_LINE_BYTES`,
@@ -884,6 +897,30 @@ pub fn is_locked(results: &Path) -> Option<LockHolder> {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    /// A job's CPU is its result's record, else (a job from before the worker recorded it) what lierl
+    /// recorded where it ran the worker itself, never a Slurm submitter's, never the bare architecture.
+    #[test]
+    fn a_jobs_cpu_is_its_results_record_else_its_local_provenance() {
+        let dir = tempfile::tempdir().unwrap();
+        let result = |model: Option<&str>| match model {
+            Some(m) => serde_json::json!({"machine": {"cpu_model": m}}),
+            None => serde_json::json!({"machine": {"hostname": "vm"}}),
+        };
+        let provenance = |text: &str| fs::write(dir.path().join("provenance.json"), text).unwrap();
+        assert_eq!(recorded_cpu(dir.path(), &result(Some("AMD EPYC"))).as_deref(), Some("AMD EPYC"));
+        assert_eq!(recorded_cpu(dir.path(), &result(None)), None, "no record anywhere");
+        provenance(r#"{"cpu_model": "Intel(R) Xeon(R)  Processor ", "backend": "local"}"#);
+        assert_eq!(recorded_cpu(dir.path(), &result(None)).as_deref(), Some("Intel(R) Xeon(R) Processor"));
+        assert_eq!(recorded_cpu(dir.path(), &result(Some("unknown"))).as_deref(), Some("Intel(R) Xeon(R) Processor"));
+        assert_eq!(recorded_cpu(dir.path(), &result(Some("AMD EPYC"))).as_deref(), Some("AMD EPYC"), "the worker's record first");
+        provenance(r#"{"cpu_model": "Intel(R) Xeon(R) Processor"}"#);
+        assert_eq!(recorded_cpu(dir.path(), &result(None)).as_deref(), Some("Intel(R) Xeon(R) Processor"), "older records: local");
+        provenance(r#"{"cpu_model": "Intel(R) Xeon(R) Processor", "backend": "slurm"}"#);
+        assert_eq!(recorded_cpu(dir.path(), &result(None)), None, "a Slurm job's provenance is the submitting host's");
+        provenance(&format!(r#"{{"cpu_model": "{}", "backend": "local"}}"#, std::env::consts::ARCH));
+        assert_eq!(recorded_cpu(dir.path(), &result(None)), None, "the architecture is no model");
+    }
 
     #[test]
     fn a_set_aside_copy_never_takes_the_name_of_an_earlier_one() {

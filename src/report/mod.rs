@@ -278,7 +278,7 @@ pub fn jobs_table(dirs: &[PathBuf]) -> Result<Option<DataFrame>> {
         .iter()
         .filter_map(|d| {
             let value: serde_json::Value = serde_json::from_str(&fs::read_to_string(d.join("result.json")).ok()?).ok()?;
-            Some((value.get("job_id")?.as_str()?.to_string(), crate::store::recorded_cpu(&value)))
+            Some((value.get("job_id")?.as_str()?.to_string(), crate::store::recorded_cpu(d, &value)))
         })
         .collect();
     let metrics = DataFrame::new_infer_height(vec![
@@ -353,7 +353,7 @@ fn read_machine(dir: &Path) -> Option<Machine> {
     Some(Machine {
         hostname: text("hostname"),
         processor: text("processor"),
-        cpu_model: crate::store::recorded_cpu(&value),
+        cpu_model: crate::store::recorded_cpu(dir, &value),
         cores: machine.get("cpu_affinity").and_then(|v| v.as_array()).map(|a| a.len()),
     })
 }
