@@ -4,7 +4,8 @@ A hand-made results set (task A, skewed success rates, cells with 12, 7 and 3 se
 real `lierl report` binary; its means and IQMs must equal numpy's and scipy's `trim_mean(x, 0.25)`
 (rliable's IQM) to rounding, and its 95 % percentile bootstrap intervals (per cell; stratified over
 cells for the marginals) must agree with numpy's within Monte-Carlo tolerance. The probability of
-improvement is checked against the Mann–Whitney count.
+improvement is checked against the Mann–Whitney count, its score interval against scipy's root of
+Newcombe's equation.
 """
 
 from __future__ import annotations
@@ -222,6 +223,48 @@ def test_probability_of_improvement_interval_is_the_stratified_bootstrap_and_hol
     for r in rows:
         supported = float(r["p_holm"]) < 0.05
         assert (r["verdict"] != "no detectable difference") == supported, r
+
+
+def newcombe_interval(estimate: float, sizes: list[tuple[int, int]]) -> tuple[float, float]:
+    """Newcombe's (2006) method 5 for P(X > Y), averaged over strata: the θ with
+    (θ̂ − θ)² = z² Σ V_s(θ) / S², V_s the Hanley–McNeil variance with m − 1 and n − 1 both N* = (m + n)/2 − 1;
+    solved here with scipy's brentq."""
+    from scipy.optimize import brentq
+    from scipy.stats import norm
+    z = norm.ppf(0.975)
+
+    def variance(t: float) -> float:
+        total = 0.0
+        for m, n in sizes:
+            star = (m + n) / 2 - 1
+            total += t * (1 - t) / (m * n) * (1 + star * ((1 - t) / (2 - t) + t / (1 + t)))
+        return total / len(sizes) ** 2
+
+    f = lambda t: (estimate - t) ** 2 - z * z * variance(t)  # noqa: E731
+    # Bracketed just inside the estimate: at θ̂ = 1 the equation also holds at θ = 1 itself.
+    low = 0.0 if f(0.0) <= 0 else brentq(f, 0.0, estimate - 1e-12, xtol=1e-12)
+    high = 1.0 if f(1.0) <= 0 else brentq(f, estimate + 1e-12, 1.0, xtol=1e-12)
+    return low, high
+
+
+def test_probability_of_improvement_score_interval_is_newcombes(report):
+    """score_low, score_high: Newcombe's score interval (what the Markdown prints), against scipy's root
+    of its equation; it holds the estimate, and where every X run beats every Y run it stays wide, not a
+    point as the bootstrap's."""
+    values, out = report
+    rows = [r for r in read_rows(out / "probability_of_improvement.csv") if r["metric"] == "final_success_rate"]
+    assert rows
+    for row in rows:
+        x_name, y_name = row["action_repr"], row["over_action_repr"]
+        sizes = [(len(values[(s, x_name)]), len(values[(s, y_name)])) for s in ("tangent", "matrix")
+                 if (s, x_name) in values and (s, y_name) in values]
+        low, high = newcombe_interval(float(row["probability"]), sizes)
+        assert float(row["score_low"]) == pytest.approx(low, abs=1e-6), row
+        assert float(row["score_high"]) == pytest.approx(high, abs=1e-6), row
+        assert float(row["score_low"]) <= float(row["probability"]) <= float(row["score_high"])
+    # Complete separation at 3 runs against 3: the bootstrap says [1, 1]; the score interval ~[0.50, 1].
+    low, high = newcombe_interval(1.0, [(3, 3)])
+    assert high == 1.0 and 0.4 < low < 0.6
 
 
 def test_performance_profiles_and_optimality_gaps_match_numpy(report):

@@ -178,7 +178,8 @@ pub fn improvements(cells: &Cells, task: &str, metric: usize, bootstrap: &Bootst
     let adjusted = holm(&found.iter().map(|(_, imp)| imp.p_value).collect::<Vec<_>>());
     let mut out = BTreeMap::new();
     for (((x, y), imp), p_holm) in found.into_iter().zip(adjusted) {
-        let reverse = Improvement { probability: 1.0 - imp.probability, ci: imp.ci.map(|(lo, hi)| (1.0 - hi, 1.0 - lo)), ..imp };
+        let flip = |ci: Option<(f64, f64)>| ci.map(|(lo, hi)| (1.0 - hi, 1.0 - lo));
+        let reverse = Improvement { probability: 1.0 - imp.probability, ci: flip(imp.ci), score: flip(imp.score), ..imp };
         out.insert((x, y), (imp, p_holm));
         out.insert((y, x), (reverse, p_holm));
     }
@@ -307,11 +308,12 @@ pub fn marginals_table(cells: &Cells, bootstrap: &Bootstrap) -> PolarsResult<Dat
 }
 
 /// One row per (task, metric, action x, action y ≠ x): P(x beats y), its 95 % stratified-bootstrap
-/// interval, the states it averages, the permutation p-value for "no difference", Holm-adjusted over
+/// interval (rliable's) and score interval (`stats::improvement_score_interval`), the states it averages, the permutation p-value for "no difference", Holm-adjusted over
 /// the task's pairs, and the verdict that follows from the adjusted value.
 pub fn improvement_table(cells: &Cells, bootstrap: &Bootstrap) -> PolarsResult<DataFrame> {
     let (mut task, mut metric, mut xs, mut ys, mut p, mut states) = (Vec::new(), Vec::new(), Vec::new(), Vec::new(), Vec::new(), Vec::new());
     let (mut lo, mut hi, mut pv, mut ph, mut verdicts) = (Vec::new(), Vec::new(), Vec::new(), Vec::new(), Vec::new());
+    let (mut score_lo, mut score_hi) = (Vec::new(), Vec::new());
     for t in cells.tasks() {
         let actions = cells.present(&t, Axis::Action);
         for (m, met) in METRICS.iter().enumerate() {
@@ -327,6 +329,8 @@ pub fn improvement_table(cells: &Cells, bootstrap: &Bootstrap) -> PolarsResult<D
                     states.push(imp.strata as u32);
                     lo.push(imp.ci.map(|c| c.0));
                     hi.push(imp.ci.map(|c| c.1));
+                    score_lo.push(imp.score.map(|c| c.0));
+                    score_hi.push(imp.score.map(|c| c.1));
                     pv.push(imp.p_value);
                     ph.push(*p_holm);
                     verdicts.push(verdict(action_name(x), action_name(y), imp, *p_holm));
@@ -342,6 +346,8 @@ pub fn improvement_table(cells: &Cells, bootstrap: &Bootstrap) -> PolarsResult<D
         Column::new("probability".into(), p),
         Column::new("ci_low".into(), lo),
         Column::new("ci_high".into(), hi),
+        Column::new("score_low".into(), score_lo),
+        Column::new("score_high".into(), score_hi),
         Column::new("states".into(), states),
         Column::new("p_value".into(), pv),
         Column::new("p_holm".into(), ph),

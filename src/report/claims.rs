@@ -5,8 +5,8 @@
 //! state, Holm over the task's 21 action pairs per metric). A finding is **confirmed** when every one
 //! of its comparisons holds (an intersection–union test: no further correction is needed for "all of
 //! them"), **contradicted** when one of them is significantly reversed, and **not shown** otherwise,
-//! with the count that held; each comparison quotes P(better > worse) with its bootstrap interval and
-//! its Holm-corrected p. "The action representation matters more than the state one" compares
+//! with the count that held; each comparison quotes P(better > worse) with its score interval
+//! (`stats::improvement_score_interval`) and its Holm-corrected p. "The action representation matters more than the state one" compares
 //! the spreads of the marginal means along the two axes, with a bootstrap interval of their
 //! difference that resamples the seeds within each cell (so it needs two seeds in every cell).
 
@@ -74,7 +74,7 @@ impl<'a> Comparisons<'a> {
         match self.found.get(&(x, y)) {
             None => self.missing.push(label),
             Some((imp, p)) => {
-                let text = format!("{label}: P = {:.2} {}, Holm p = {:.3}", imp.probability, super::stats::interval_text(imp.ci, 2), p);
+                let text = format!("{label}: P = {:.2} {}, Holm p = {:.3}", imp.probability, super::stats::interval_text(imp.score, 2), p);
                 if *p >= 0.05 {
                     self.open.push(text);
                 } else if imp.probability > 0.5 {
@@ -301,7 +301,7 @@ mod tests {
         for c in &clear[1..5] {
             assert_eq!(c.verdict, Verdict::Confirmed, "{c:?}");
         }
-        // Each comparison quotes P(better > worse) with its bootstrap interval and its corrected p.
+        // Each comparison quotes P(better > worse) with its score interval and its corrected p.
         assert!(clear[1].evidence.contains("tangent > matrix: P = 1.00 [1.00, 1.00], Holm p = "), "{}", clear[1].evidence);
         // Tangent has the best reward here: the "slightly lower" finding is contradicted.
         assert_eq!(clear[5].verdict, Verdict::Contradicted, "{:?}", clear[5]);

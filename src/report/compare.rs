@@ -341,7 +341,7 @@ impl Comparison {
 
     pub fn csv(&self) -> String {
         let mut out = String::from(
-            "task,state_repr,action_repr,metric,seeds_a,seeds_b,mean_a,mean_b,difference,difference_ci_low,difference_ci_high,p_value_holm,prob_b_beats_a,prob_ci_low,prob_ci_high,verdict\n",
+            "task,state_repr,action_repr,metric,seeds_a,seeds_b,mean_a,mean_b,difference,difference_ci_low,difference_ci_high,p_value_holm,prob_b_beats_a,prob_ci_low,prob_ci_high,prob_score_low,prob_score_high,verdict\n",
         );
         let mut line = |task: &str, state: &str, action: &str, sa: usize, sb: usize, ms: &[Option<(Difference, f64, Improvement)>; 3]| {
             let verdict = verdict(ms, &self.b);
@@ -349,8 +349,8 @@ impl Comparison {
                 if let Some((d, p, imp)) = m {
                     let _ = writeln!(
                         out,
-                        "{task},{state},{action},{},{sa},{sb},{},{},{},{},{},{},{},\"{verdict}\"",
-                        metric.column, d.a, d.b, d.difference, csv_interval(d.ci), p, imp.probability, csv_interval(imp.ci)
+                        "{task},{state},{action},{},{sa},{sb},{},{},{},{},{},{},{},{},\"{verdict}\"",
+                        metric.column, d.a, d.b, d.difference, csv_interval(d.ci), p, imp.probability, csv_interval(imp.ci), csv_interval(imp.score)
                     );
                 }
             }
@@ -387,7 +387,7 @@ impl Comparison {
              interval (pooled: over every cell's two sides, Welch–Satterthwaite degrees of freedom), the permutation p-value for \"no difference\" after Holm's correction over \
              every cell × metric (with 3 seeds against 3 the smallest p one cell can reach is 0.1, so only the pooled \
              row can show a difference), and P(B beats A): the chance that a run of B scores higher than a run of A (ties \
-             half). \"No difference detected\" is not \"equal\": the interval bounds the difference the seeds could \
+             half; its 95 % interval Newcombe's score interval, which does not collapse where every run of B beats every run of A). \"No difference detected\" is not \"equal\": the interval bounds the difference the seeds could \
              have missed.\n\n",
         );
         for (task, row) in &self.pooled {
@@ -399,7 +399,7 @@ impl Comparison {
                     let _ = writeln!(
                         md,
                         "| {} | {:.3} | {:.3} | {:+.3} {} | {:.3} | {:.2} {} |",
-                        metric.title, d.a, d.b, d.difference, signed_interval(d.ci), p, imp.probability, super::stats::interval_text(imp.ci, 2)
+                        metric.title, d.a, d.b, d.difference, signed_interval(d.ci), p, imp.probability, super::stats::interval_text(imp.score, 2)
                     );
                 }
             }
@@ -545,7 +545,7 @@ mod tests {
 
     #[test]
     fn the_verdict_names_only_corrected_differences() {
-        let d = |diff: f64, p: f64| Some((Difference { a: 0.0, b: diff, difference: diff, ci: Some((diff, diff)), p_value: p }, p, Improvement { probability: 1.0, strata: 1, ci: Some((1.0, 1.0)), p_value: p }));
+        let d = |diff: f64, p: f64| Some((Difference { a: 0.0, b: diff, difference: diff, ci: Some((diff, diff)), p_value: p }, p, Improvement { probability: 1.0, strata: 1, ci: Some((1.0, 1.0)), score: Some((0.5, 1.0)), p_value: p }));
         assert_eq!(verdict(&[d(0.1, 0.2), d(-0.3, 0.06), None], "B"), "no difference detected");
         assert_eq!(verdict(&[d(0.1, 0.01), d(-0.3, 0.06), d(-0.2, 0.001)], "B"), format!("differs: B higher on {}; B lower on {}", METRICS[0].title, METRICS[2].title));
     }

@@ -16,7 +16,10 @@
 //! every stratum holds two runs or more ([`resamplable`]; else None, and the report says why). And
 //! "X beats Y" is tested by permuting the runs' labels within each stratum ([`permutation_p`]), which
 //! is exact under "the label does not matter" at any seed count — with one seed per cell across six
-//! states it cannot go below 1/32, so one seed per cell can never carry a corrected claim.
+//! states it cannot go below 1/32, so one seed per cell can never carry a corrected claim. And the
+//! probability of improvement's interval that the reports print is Newcombe's score interval
+//! ([`improvement_score_interval`]), not the bootstrap's, which collapses to a point where the runs
+//! of a few seeds separate.
 
 /// SplitMix64 (Steele, Lea, Flood 2014): tiny, fast, and good enough for resampling indices.
 #[derive(Debug, Clone)]
@@ -329,7 +332,11 @@ pub fn prob_greater(x: &[f64], y: &[f64]) -> Option<f64> {
 pub struct Improvement {
     pub probability: f64,
     pub strata: usize,
+    /// The stratified-bootstrap interval (rliable's).
     pub ci: Option<(f64, f64)>,
+    /// The score interval ([`improvement_score_interval`]): the one the reports print, as the
+    /// bootstrap's collapses where the runs separate (3 runs beating 3: [1.00, 1.00]).
+    pub score: Option<(f64, f64)>,
     /// Two-sided permutation p-value of P = ½.
     pub p_value: f64,
 }
@@ -343,8 +350,10 @@ impl Bootstrap {
             (total / split.len() as f64 - 0.5).abs()
         }, self, label);
         if !pairs.iter().all(|(x, y)| x.len() >= 2 && y.len() >= 2) {
-            return Some(Improvement { probability, strata, ci: None, p_value });
+            return Some(Improvement { probability, strata, ci: None, score: None, p_value });
         }
+        let sizes: Vec<(usize, usize)> = pairs.iter().map(|(x, y)| (x.len(), y.len())).collect();
+        let score = improvement_score_interval(probability, &sizes, self.confidence);
         let mut rng = SplitMix64::new(stream_seed(self.seed, label));
         let resamples = self.resamples.max(1);
         let mut draws = Vec::with_capacity(resamples);
@@ -363,8 +372,77 @@ impl Bootstrap {
         draws.sort_by(f64::total_cmp);
         let tail = (1.0 - self.confidence) / 2.0;
         let ci = Some((quantile_sorted(&draws, tail)?, quantile_sorted(&draws, 1.0 - tail)?));
-        Some(Improvement { probability, strata, ci, p_value })
+        Some(Improvement { probability, strata, ci, score, p_value })
     }
+}
+
+/// The standard normal quantile, by bisection of erfc (exact to ~1e-12; only called a few times).
+pub fn normal_quantile(p: f64) -> f64 {
+    let upper_tail = |z: f64| 0.5 * erfc(z / std::f64::consts::SQRT_2);
+    let (mut lo, mut hi) = (-40.0_f64, 40.0_f64);
+    for _ in 0..200 {
+        let mid = 0.5 * (lo + hi);
+        if 1.0 - upper_tail(mid) < p { lo = mid } else { hi = mid }
+    }
+    0.5 * (lo + hi)
+}
+
+/// erfc by Chebyshev fitting (Numerical Recipes' erfcc): fractional error below 1.2e-7 everywhere,
+/// so a 95 % quantile to six decimals.
+fn erfc(x: f64) -> f64 {
+    let z = x.abs();
+    let t = 1.0 / (1.0 + 0.5 * z);
+    let poly = -z * z - 1.26551223
+        + t * (1.00002368 + t * (0.37409196 + t * (0.09678418 + t * (-0.18628806 + t * (0.27886807
+        + t * (-1.13520398 + t * (1.48851587 + t * (-0.82215223 + t * 0.17087277))))))));
+    let r = t * poly.exp();
+    if x >= 0.0 { r } else { 2.0 - r }
+}
+
+/// The score interval of a probability of improvement θ = P(X > Y), averaged over strata of `sizes`
+/// (m X runs, n Y runs each): Newcombe's method 5 ("Confidence intervals for an effect size measure
+/// based on the Mann–Whitney statistic. Part 2", Statistics in Medicine 2006) — the Hanley–McNeil
+/// variance of the Mann–Whitney estimate with both m − 1 and n − 1 replaced by N* = (m + n)/2 − 1,
+///   V(θ) = θ(1 − θ)/(mn) · [1 + N*((1 − θ)/(2 − θ) + θ/(1 + θ))],
+/// taken at the θ tested, not at the estimate (as Wilson's interval for a proportion), and for
+/// strata the variance of their average, Σ V_s(θ)/S². The interval is every θ with
+/// (θ̂ − θ)² ≤ z² V(θ). Unlike the percentile bootstrap it does not collapse where every X run beats
+/// every Y run (3 against 3: [0.50, 1.00], where the bootstrap says [1.00, 1.00]). Simulated with
+/// normal runs (tests, 300 data sets each), it covers 95 % at P = 0.92 over 6 strata of 3 against 3,
+/// where the bootstrap covers 84 %, and 97 % at P = 0.98 in one such stratum, where the bootstrap
+/// covers 11 %. None without strata.
+pub fn improvement_score_interval(estimate: f64, sizes: &[(usize, usize)], confidence: f64) -> Option<(f64, f64)> {
+    if sizes.is_empty() || sizes.iter().any(|&(m, n)| m == 0 || n == 0) || !estimate.is_finite() {
+        return None;
+    }
+    let z = normal_quantile(1.0 - (1.0 - confidence) / 2.0);
+    let strata = sizes.len() as f64;
+    let variance = |t: f64| -> f64 {
+        sizes
+            .iter()
+            .map(|&(m, n)| {
+                let (m, n) = (m as f64, n as f64);
+                let star = (m + n) / 2.0 - 1.0;
+                t * (1.0 - t) / (m * n) * (1.0 + star * ((1.0 - t) / (2.0 - t) + t / (1.0 + t)))
+            })
+            .sum::<f64>()
+            / (strata * strata)
+    };
+    let outside = |t: f64| (estimate - t).powi(2) > z * z * variance(t);
+    let estimate = estimate.clamp(0.0, 1.0);
+    // Each bound by bisection between the estimate (inside) and the end of [0, 1] it faces.
+    let bound = |end: f64| {
+        if !outside(end) {
+            return end;
+        }
+        let (mut inside, mut out) = (estimate, end);
+        for _ in 0..100 {
+            let mid = 0.5 * (inside + out);
+            if outside(mid) { out = mid } else { inside = mid }
+        }
+        inside
+    };
+    Some((bound(0.0), bound(1.0)))
 }
 
 /// A statistic of a labelled split: per stratum the runs labelled A and those labelled B.
@@ -551,6 +629,74 @@ mod tests {
         for (df, p, t) in [(1.0, 0.975, 12.706_205), (2.0, 0.975, 4.302_653), (5.0, 0.975, 2.570_582), (12.0, 0.975, 2.178_813),
             (30.0, 0.975, 2.042_272), (3.0, 0.95, 2.353_363), (1e6, 0.975, 1.959_966)] {
             assert!((t_quantile(p, df) - t).abs() < 2e-5, "t({df}, {p}) = {} not {t}", t_quantile(p, df));
+        }
+    }
+
+    #[test]
+    fn normal_quantiles_match_the_tables() {
+        for (p, z) in [(0.975, 1.959_964), (0.95, 1.644_854), (0.5, 0.0), (0.995, 2.575_829), (0.025, -1.959_964)] {
+            assert!((normal_quantile(p) - z).abs() < 2e-6, "z({p}) = {} not {z}", normal_quantile(p));
+        }
+    }
+
+    /// Newcombe's score interval for P(X > Y): its bounds solve (θ̂ − θ)² = z² V(θ), it is symmetric
+    /// under swapping X and Y, and it stays wide where the runs separate completely.
+    #[test]
+    fn the_score_interval_of_an_improvement_solves_newcombes_equation() {
+        let z = normal_quantile(0.975);
+        let v = |t: f64, m: f64, n: f64| t * (1.0 - t) / (m * n) * (1.0 + ((m + n) / 2.0 - 1.0) * ((1.0 - t) / (2.0 - t) + t / (1.0 + t)));
+        // 3 runs beating 3: [~0.50, 1].
+        let (lo, hi) = improvement_score_interval(1.0, &[(3, 3)], 0.95).unwrap();
+        assert_eq!(hi, 1.0);
+        assert!(((1.0 - lo).powi(2) - z * z * v(lo, 3.0, 3.0)).abs() < 1e-9 && lo > 0.45 && lo < 0.55, "{lo}");
+        // An interior estimate, two strata of unequal sizes: both bounds on the equation.
+        let (est, sizes) = (0.7, [(3usize, 5usize), (4, 4)]);
+        let (lo, hi) = improvement_score_interval(est, &sizes, 0.95).unwrap();
+        let var = |t: f64| (v(t, 3.0, 5.0) + v(t, 4.0, 4.0)) / 4.0;
+        for b in [lo, hi] {
+            assert!(((est - b).powi(2) - z * z * var(b)).abs() < 1e-9, "{b}");
+        }
+        assert!(lo < est && est < hi);
+        let (rlo, rhi) = improvement_score_interval(1.0 - est, &sizes, 0.95).unwrap();
+        assert!((rlo - (1.0 - hi)).abs() < 1e-9 && (rhi - (1.0 - lo)).abs() < 1e-9, "symmetric");
+        // More runs, a narrower interval; no strata, none.
+        let (lo6, _) = improvement_score_interval(1.0, &[(3, 3); 6], 0.95).unwrap();
+        assert!(lo6 > lo.max(0.55) && lo6 < 1.0, "{lo6}");
+        assert_eq!(improvement_score_interval(0.5, &[], 0.95), None);
+        // Through `Bootstrap::improvement`: the bootstrap collapses, the score interval does not.
+        let b = Bootstrap { resamples: 500, confidence: 0.95, seed: 3 };
+        let imp = b.improvement(&[(&[0.9, 0.8, 0.95][..], &[0.1, 0.2, 0.3][..])], "sep").unwrap();
+        assert_eq!(imp.ci, Some((1.0, 1.0)));
+        assert_eq!(imp.score, improvement_score_interval(1.0, &[(3, 3)], 0.95));
+    }
+
+    /// Normal runs, X shifted by δ (true P(X > Y) = Φ(δ/√2)): the score interval covers about what it
+    /// says at 3 runs a side, where the percentile bootstrap does not — least where P is near 1.
+    #[test]
+    fn at_three_runs_a_side_the_score_interval_covers_and_the_bootstrap_less() {
+        let mut rng = SplitMix64::new(11);
+        let mut normal = || {
+            let (u, v) = (((rng.next_u64() >> 11) as f64 + 0.5) / (1u64 << 53) as f64, (rng.next_u64() >> 11) as f64 / (1u64 << 53) as f64);
+            (-2.0 * u.ln()).sqrt() * (2.0 * std::f64::consts::PI * v).cos()
+        };
+        let boot = Bootstrap { resamples: 400, confidence: 0.95, seed: 5 };
+        let phi = |x: f64| 1.0 - 0.5 * erfc(x / std::f64::consts::SQRT_2);
+        for (strata, delta) in [(6usize, 2.0f64), (1, 3.0)] {
+            let truth = phi(delta / std::f64::consts::SQRT_2);
+            let trials = 300;
+            let (mut score, mut bootstrap) = (0, 0);
+            for trial in 0..trials {
+                let data: Vec<(Vec<f64>, Vec<f64>)> =
+                    (0..strata).map(|_| ((0..3).map(|_| delta + normal()).collect(), (0..3).map(|_| normal()).collect())).collect();
+                let pairs: Vec<(&[f64], &[f64])> = data.iter().map(|(x, y)| (x.as_slice(), y.as_slice())).collect();
+                let imp = boot.improvement(&pairs, &format!("coverage/{trial}")).unwrap();
+                let holds = |ci: Option<(f64, f64)>| ci.is_some_and(|(lo, hi)| lo <= truth && truth <= hi);
+                score += holds(imp.score) as usize;
+                bootstrap += holds(imp.ci) as usize;
+            }
+            let (score, bootstrap) = (score as f64 / trials as f64, bootstrap as f64 / trials as f64);
+            assert!(score >= 0.9, "{strata} strata, P = {truth:.2}: score interval covers {score}");
+            assert!(bootstrap < score - 0.05, "{strata} strata, P = {truth:.2}: bootstrap {bootstrap} vs score {score}");
         }
     }
 

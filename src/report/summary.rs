@@ -25,7 +25,10 @@ pub fn summary_markdown(sweep: &str, cells: &Cells, bootstrap: &Bootstrap, count
          the heatmaps) is exact for normal seeds and wide at few of them (± 12.7 s/√2 at 2 seeds, ± 4.3 s/√3 \
          at 3); its bootstrap interval (cells.csv's `_ci_low`, `_ci_high`) is the spread of its seeds rather \
          than a 95 % interval. \"X beats Y\" is a permutation test of the runs' labels within each state, valid at any seed \
-         count.\n",
+         count; P(X beats Y) has Newcombe's score interval (averaged over the states; it does not collapse where \
+         every run of X beats every run of Y, as a bootstrap of 3 runs a side does to [1.00, 1.00]; \
+         probability_of_improvement.csv's `score_low`, `score_high`, beside rliable's stratified bootstrap, \
+         `ci_low`, `ci_high`).\n",
         bootstrap.confidence * 100.0,
         bootstrap.resamples,
         bootstrap.seed
@@ -126,7 +129,7 @@ pub fn summary_markdown(sweep: &str, cells: &Cells, bootstrap: &Bootstrap, count
                             action_name(w),
                             action_name(l),
                             imp.probability,
-                            super::stats::interval_text(imp.ci, 2),
+                            super::stats::interval_text(imp.score, 2),
                             *p_holm
                         ));
                     }
