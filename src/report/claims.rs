@@ -302,7 +302,8 @@ mod tests {
             assert_eq!(c.verdict, Verdict::Confirmed, "{c:?}");
         }
         // Each comparison quotes P(better > worse) with its score interval and its corrected p.
-        assert!(clear[1].evidence.contains("tangent > matrix: P = 1.00 [1.00, 1.00], Holm p = "), "{}", clear[1].evidence);
+        // 3 runs beating 3 in each of 6 states: the score interval, not the bootstrap's point [1.00, 1.00].
+        assert!(clear[1].evidence.contains("tangent > matrix: P = 1.00 [0.87, 1.00], Holm p = "), "{}", clear[1].evidence);
         // Tangent has the best reward here: the "slightly lower" finding is contradicted.
         assert_eq!(clear[5].verdict, Verdict::Contradicted, "{:?}", clear[5]);
         // One seed per cell: the spread has no interval, and no pairwise comparison survives Holm.
