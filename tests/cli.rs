@@ -269,6 +269,59 @@ fn a_second_run_is_refused_and_sigint_stops_cleanly_then_resumes() {
     assert_eq!(done_dirs(&results).len(), 4);
 }
 
+/// A stop request waits for the workers to write their checkpoints — a paper-scale one takes seconds,
+/// more beside other work — saying so, and a second Ctrl-C stops them at once.
+#[test]
+fn a_stop_waits_for_the_checkpoints_and_a_second_ctrl_c_does_not() {
+    let dir = tempfile::tempdir().unwrap();
+    let grid = fake_grid(dir.path(), "grace", &TWO_BY_TWO.replace(r#"action_reprs = ["tangent", "rm"]"#, r#"action_reprs = ["tangent"]"#));
+    let results = dir.path().join("results");
+    let waiting = |results: &std::path::Path| {
+        (0..200).any(|_| {
+            std::thread::sleep(std::time::Duration::from_millis(50));
+            lierl::status::job_dirs(results).unwrap_or_default().iter().any(|d| d.join("fake_waiting").exists())
+        })
+    };
+    let checkpoints = |results: &std::path::Path| {
+        lierl::status::job_dirs(results).unwrap_or_default().iter().filter(|d| d.join("fake_checkpoint").exists()).count()
+    };
+    // One Ctrl-C: lierl waits the 7 s the worker takes (past the 5 s it once allowed) and says so.
+    let run = start_run(&grid, "slow_checkpoint");
+    assert!(waiting(&results), "the worker did not start");
+    let start = std::time::Instant::now();
+    unsafe { libc::kill(run.id() as i32, libc::SIGINT) };
+    let out = run.wait_with_output().unwrap();
+    assert_eq!(out.status.code(), Some(130), "{}", stderr(&out));
+    assert!(start.elapsed() >= std::time::Duration::from_secs(6), "{:?}", start.elapsed());
+    assert_eq!(checkpoints(&results), 1, "the checkpoint was cut short: {}", stderr(&out));
+    assert!(stderr(&out).contains("worker(s) to write their checkpoints (Ctrl-C again stops them now"), "{}", stderr(&out));
+
+    // Two: the second stops the wait, the checkpoint is not waited for.
+    let results2 = dir.path().join("results2");
+    let text = std::fs::read_to_string(&grid).unwrap().replace(&results.display().to_string(), &results2.display().to_string());
+    std::fs::write(&grid, text).unwrap();
+    let run = std::process::Command::new(assert_cmd::cargo::cargo_bin("lierl"))
+        .current_dir(repo())
+        .arg("run")
+        .arg(&grid)
+        .args(["--workers", "1"])
+        .env("FAKE_WORKER_MODE", "slow_checkpoint")
+        .env("FAKE_WORKER_CHECKPOINT_SECONDS", "30")
+        .stdout(std::process::Stdio::null())
+        .stderr(std::process::Stdio::piped())
+        .spawn()
+        .unwrap();
+    assert!(waiting(&results2), "the worker did not start");
+    let start = std::time::Instant::now();
+    unsafe { libc::kill(run.id() as i32, libc::SIGINT) };
+    std::thread::sleep(std::time::Duration::from_secs(3));
+    unsafe { libc::kill(run.id() as i32, libc::SIGINT) };
+    let out = run.wait_with_output().unwrap();
+    assert_eq!(out.status.code(), Some(130), "{}", stderr(&out));
+    assert!(start.elapsed() < std::time::Duration::from_secs(15), "the second Ctrl-C was not heeded: {:?}", start.elapsed());
+    assert_eq!(checkpoints(&results2), 0);
+}
+
 #[test]
 fn sigkill_of_lierl_leaves_no_orphan_worker_and_a_rerun_completes() {
     let dir = tempfile::tempdir().unwrap();

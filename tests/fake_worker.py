@@ -5,7 +5,9 @@ lines. FAKE_WORKER_MODE picks a behaviour: ok (default), crash (always), crash_o
 binary (prints bytes that are not UTF-8 and a 3 MB line first), binary_crash (the same, then crashes),
 huge_line (a 400 MB line on stderr and a 100 MB one on stdout, then crashes),
 bad_job (exit 2, like the real worker rejecting a job file), sleep (hang for 60 s), sleep_once
-(hang on the first attempt only; of the whole sweep if FAKE_WORKER_ONCE_FILE names a shared file).
+(hang on the first attempt only; of the whole sweep if FAKE_WORKER_ONCE_FILE names a shared file),
+slow_checkpoint (hang; on SIGTERM take FAKE_WORKER_CHECKPOINT_SECONDS, default 7, to write
+`fake_checkpoint` and exit 75, as the real worker checkpoints a paper-scale run).
 FAKE_WORKER_METRICS=by_repr makes the numbers depend on the representations (the action's far more
 than the state's, in the paper's order) and a little on the seed, and the times on the
 representation, for the report's tests; without it every job records the same numbers.
@@ -63,6 +65,17 @@ if mode == "crash" or (mode == "crash_once" and attempt == 1):
 if mode == "bad_job":
     print("lierl-worker: bad job file: state_repr: unknown", file=sys.stderr)
     sys.exit(2)
+if mode == "slow_checkpoint":
+    import signal
+
+    def checkpoint(signum, frame):
+        time.sleep(float(os.environ.get("FAKE_WORKER_CHECKPOINT_SECONDS", "7")))
+        (out / "fake_checkpoint").write_text("1")
+        sys.exit(75)
+
+    signal.signal(signal.SIGTERM, checkpoint)
+    (out / "fake_waiting").write_text("1")
+    time.sleep(120)
 once = Path(os.environ.get("FAKE_WORKER_ONCE_FILE", out / "slept"))
 if mode == "sleep" or (mode == "sleep_once" and not once.exists()):
     once.write_text("1")

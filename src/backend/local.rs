@@ -39,6 +39,12 @@ use crate::store::{self, Failure};
 /// bfloat16 — torch uses one core better than two at these sizes.
 pub const DEFAULT_CORES_PER_WORKER: usize = 1;
 
+/// How long a stop request waits for the workers to write their checkpoints and exit (a paper-scale
+/// worker finishes its training interval and pickles a replay buffer of ~50 MB: seconds idle, more
+/// beside other work; one cut short resumes from its previous periodic checkpoint, up to 32,000 env
+/// steps earlier). A second Ctrl-C or SIGTERM stops them at once.
+pub const STOP_GRACE: Duration = Duration::from_secs(90);
+
 /// What a job stopped by a stop request ends as (never recorded: it is continued, not failed).
 const STOPPED: &str = "stopped on request";
 
@@ -143,7 +149,7 @@ impl Backend for Local {
 
     fn stop(&mut self) -> BoxFuture<'_, Stopped> {
         Box::pin(async move {
-            self.children.terminate(Duration::from_secs(5)).await;
+            self.children.terminate(STOP_GRACE).await;
             Stopped { code: 130, message: "interrupted: the running workers were stopped; run the same command again to resume".into() }
         })
     }
@@ -199,17 +205,50 @@ impl Children {
 
     /// Stop: no new job or retry from now on; SIGTERM every running worker (it checkpoints at the
     /// end of its training interval and exits), then wait until they have all exited, at most
-    /// `grace` (the caller's runtime drop SIGKILLs whatever is left). Checkpoints stay on disk.
+    /// `grace`, or until a second stop signal (the caller's runtime drop SIGKILLs whatever is left).
+    /// Past two seconds it says what it waits for. Checkpoints stay on disk.
     pub async fn terminate(&self, grace: Duration) {
+        use tokio::signal::unix::{signal, SignalKind};
+        // Listening before the workers are signalled, so that a second Ctrl-C is never missed.
+        let (interrupt, term) = (signal(SignalKind::interrupt()), signal(SignalKind::terminate()));
         let pids: Vec<u32> = {
             let pids = self.pids.lock().unwrap();
             self.stopping.store(true, Ordering::SeqCst);
             pids.iter().copied().collect()
         };
         pids.into_iter().for_each(sigterm);
-        let deadline = Instant::now() + grace;
-        while Instant::now() < deadline && !self.pids.lock().unwrap().is_empty() {
-            tokio::time::sleep(Duration::from_millis(20)).await;
+        let again = async {
+            match (interrupt, term) {
+                (Ok(mut interrupt), Ok(mut term)) => tokio::select! {
+                    _ = interrupt.recv() => {}
+                    _ = term.recv() => {}
+                },
+                _ => std::future::pending::<()>().await,
+            }
+        };
+        let exited = async {
+            let start = Instant::now();
+            let mut told = false;
+            loop {
+                let left = self.pids.lock().unwrap().len();
+                if left == 0 {
+                    break;
+                }
+                if !told && start.elapsed() > Duration::from_secs(2) {
+                    told = true;
+                    crate::errln!(
+                        "waiting up to {} s for {left} worker(s) to write their checkpoints (Ctrl-C again stops them now; \
+                         they then resume from their previous checkpoint)",
+                        grace.as_secs()
+                    );
+                }
+                tokio::time::sleep(Duration::from_millis(20)).await;
+            }
+        };
+        tokio::select! {
+            _ = exited => {}
+            _ = tokio::time::sleep(grace) => {}
+            _ = again => {}
         }
     }
 }
