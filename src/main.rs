@@ -481,14 +481,15 @@ async fn run(args: RunArgs) -> Result<ExitCode, BadInput> {
     let count = queue.len();
     let (mut failed, mut left_for_lack_of_time) = (false, 0);
     // Consecutive local grids are gathered and run as one queue (a free worker goes on to the next
-    // grid's jobs once the previous grid's have all started); a Slurm grid runs on its own.
-    let mut gathered: Vec<backend::Part> = Vec::new();
+    // grid's jobs once the previous grid's have all started); a Slurm grid runs on its own. What is
+    // gathered runs when the next grid cannot join it (or there is none).
+    let (mut gathered, mut gathered_kind): (Vec<backend::Part>, backend::Kind) = (Vec::new(), backend::Kind::Local);
     let mut queue = queue.into_iter().enumerate().peekable();
     loop {
         let next_is_local = queue.peek().is_some_and(|(_, (grid, _))| kind_of(grid) == backend::Kind::Local);
-        if !next_is_local && !gathered.is_empty() {
+        if !gathered.is_empty() && !(next_is_local && gathered_kind == backend::Kind::Local) {
             let parts = std::mem::take(&mut gathered);
-            let mut backend = backend::create(backend::Kind::Local, &options);
+            let mut backend = backend::create(gathered_kind, &options);
             let ended = backend::run(backend.as_mut(), parts, args.wait, args.fail_fast, &stop).await.map_err(BadInput)?;
             match tally(&ended, queue.len(), &mut failed, &mut left_for_lack_of_time, args.fail_fast) {
                 Some(code) => return Ok(ExitCode::from(code)),
@@ -557,18 +558,9 @@ async fn run(args: RunArgs) -> Result<ExitCode, BadInput> {
         }
         store::write_sweep(&grid.results, &grid.name, &grid.path, &grid.source, &provenance).map_err(|e| BadInput(e.into()))?;
         let launch = Launch { command: backend::worker_command(&grid, args.python.clone()), provenance };
-        let part = backend::Part { grid, jobs: todo, held: Vec::new(), launch, estimate };
-        if name == backend::Kind::Local {
-            gathered.push(part);
-            continue;
-        }
-        let mut backend = backend::create(name, &options);
-        let ended = backend::run(backend.as_mut(), vec![part], args.wait, args.fail_fast, &stop).await.map_err(BadInput)?;
-        match tally(&ended, queue.len(), &mut failed, &mut left_for_lack_of_time, args.fail_fast) {
-            Some(code) => return Ok(ExitCode::from(code)),
-            None if failed && args.fail_fast => break,
-            None => {}
-        }
+        // Run at the top of the next turn: with the local grids after it, or (Slurm) alone.
+        gathered.push(backend::Part { grid, jobs: todo, held: Vec::new(), launch, estimate });
+        gathered_kind = name;
     }
     drop(locks);
     if failed {
