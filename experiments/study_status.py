@@ -8,11 +8,15 @@ from), so what REPRODUCTION.md says between the markers always says what is comm
   `figures/<sweep>/marginals.csv`, the metrics named as `summary.md` titles them;
 - the findings table, copied from `figures/<sweep>/claims_direct.md`;
 - the time tables of `study_direct_time` and `study_direct_time_avx2` (the runs made for them on an
-  idle machine, one per kind of CPU), from their `time_table_direct.md`.
+  idle machine, one per kind of CPU), from their `time_table_direct.md`;
+- the box-bound grid against the study (`study_direct_rel_scale`'s tangent actions against the study's,
+  pooled over the states), and the findings read with its tangent runs in place of the study's, from
+  `lierl report --compare study_direct study_direct_rel_scale`.
 `lierl report` owns every number and verdict; this script only places them.
 tests/reproduction.rs checks both against the committed jobs and figures.
 
-Usage: python3 experiments/study_status.py PLAN_JSON FIGURES_DIR REPRODUCTION.md
+Usage: python3 experiments/study_status.py PLAN_JSON BOX_BOUND_PLAN_JSON FIGURES_DIR REPRODUCTION.md
+(the plans: `lierl plan GRID --results COPY --json` of study_direct.toml and study_direct_rel_scale.toml)
 """
 
 import csv
@@ -146,6 +150,40 @@ def time_table(figures: Path) -> str:
     return "\n".join(blocks)
 
 
+# The box-bound tangent scale (SPEC §2's "rel_scale") against the study's default: A, B of --compare.
+BOX_BOUND = ("study_direct", "study_direct_rel_scale")
+
+
+def box_bound(figures: Path, plan: dict) -> str:
+    """The box-bound grid's pooled comparison with the study and the findings with its runs in place."""
+    a, b = BOX_BOUND
+    if plan["sweep"] != b:
+        raise SystemExit(f"the box-bound plan is sweep {plan['sweep']!r}, not {b!r}")
+    folder = figures / f"compare_{a}_vs_{b}"
+    compare = folder / f"compare_{a}_vs_{b}.md"
+    claims = folder / f"claims_direct_with_{b}.md"
+    if not compare.is_file() or not claims.is_file():
+        return f"Not run yet: `lierl run experiments/{b}.toml`, then `make figures`.\n"
+    lines = compare.read_text().splitlines()
+    head = next(i for i, line in enumerate(lines) if line.startswith("## Task direct, pooled"))
+    pooled = []
+    for line in lines[head + 2:]:
+        if not line.startswith("|"):
+            break
+        pooled.append(line)
+    verdict = lines[head].split(": ", 1)[1]
+    note = next(line for line in claims.read_text().splitlines() if line.startswith("Written by `lierl report --compare"))
+    left = note.split(" Left out, ", 1)[1].rstrip(".") if " Left out, " in note else ""
+    return (
+        f"**{plan['done']} of {len(plan['jobs'])} box-bound runs done** ([`{compare.relative_to(figures.parent)}`]({compare.relative_to(figures.parent)})). "
+        f"Tangent actions at 0.1π per component (B = `{b}`) against the study's π/√3 (A = `{a}`), pooled over "
+        f"the states both ran: {verdict}.\n\n" + "\n".join(pooled) + "\n\n"
+        f"The paper's findings with the box-bound tangent runs in place of the study's "
+        f"([`{claims.relative_to(figures.parent)}`]({claims.relative_to(figures.parent)}){'; left out: ' + left.split(': ', 1)[1] if left else ''}):\n\n"
+        + claims_table(claims) + "\n"
+    )
+
+
 def replace_block(text: str, name: str, content: str, where: Path) -> str:
     begin, end = markers(name)
     if begin not in text or end not in text:
@@ -154,15 +192,16 @@ def replace_block(text: str, name: str, content: str, where: Path) -> str:
     return text[:a] + "\n" + content + text[b:]
 
 
-def main(plan_json: Path, figures: Path, reproduction: Path) -> str:
+def main(plan_json: Path, box_plan_json: Path, figures: Path, reproduction: Path) -> str:
     text = status(json.loads(plan_json.read_text()), figures)
     s = replace_block(reproduction.read_text(), "study status", text, reproduction)
     s = replace_block(s, "time table", time_table(figures), reproduction)
+    s = replace_block(s, "box-bound comparison", box_bound(figures, json.loads(box_plan_json.read_text())), reproduction)
     reproduction.write_text(s)
     return text
 
 
 if __name__ == "__main__":
-    if len(sys.argv) != 4:
+    if len(sys.argv) != 5:
         raise SystemExit(__doc__)
-    print(main(Path(sys.argv[1]), Path(sys.argv[2]), Path(sys.argv[3])))
+    print(main(*map(Path, sys.argv[1:])))

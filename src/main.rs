@@ -623,6 +623,17 @@ fn report(args: ReportArgs) -> Result<ExitCode, BadInput> {
         for (task, row) in &comparison.pooled {
             lierl::errln!("task {task}, {} against {}: {}", comparison.b, comparison.a, lierl::report::compare::verdict(row, &comparison.b));
         }
+        for s in &comparison.substituted {
+            lierl::errln!(
+                "task {}, the paper's {} findings on {} with {}'s {} actions in its place: {}",
+                s.task,
+                s.claims.len(),
+                comparison.a,
+                comparison.b,
+                s.actions.join(", "),
+                s.counts()
+            );
+        }
         return Ok(ExitCode::SUCCESS);
     }
     let sweeps = lierl::report::report(&input, &args.out, &options).map_err(BadInput)?;

@@ -447,7 +447,66 @@ fn compare_names_what_differs_and_finds_only_real_differences() {
         assert!(num(cell, "p_value_holm") >= 0.1, "{cell:?}");
         assert!(rows.iter().filter(|r| r["state_repr"] != "all").all(|r| r["verdict"].contains("no difference detected")));
         assert!(is_png(&dir.join("compare_before_vs_after_curves.png")));
+        assert!(!dir.join("claims_direct_with_after.md").exists(), "B ran every action of A's: no findings with B in A's place");
     }
+}
+
+/// B ran a variant of one of A's actions (the box-bound tangent scale): the paper's findings are also
+/// read with B's runs in place of A's, and there they can turn (A's tangent is beaten on the final
+/// reward, B's beats the rest).
+#[test]
+fn compare_reads_the_findings_with_a_variant_of_some_actions_in_place() {
+    const BODY: &str = r#"
+state_reprs = ["tangent", "matrix", "quat", "euler"]
+action_reprs = ["tangent", "matrix", "r6", "quat_plus"]
+seeds = 3
+[eval]
+every = 64
+episodes = 8
+[[tasks]]
+name = "direct"
+total_steps = 128
+"#;
+    let tmp = tempfile::tempdir().unwrap();
+    let run = |name: &str, body: &str, tangent: &str| {
+        std::fs::create_dir_all(tmp.path().join(name)).unwrap();
+        let grid = fake_grid(&tmp.path().join(name), name, body);
+        let out = lierl().arg("run").arg(&grid).env("FAKE_WORKER_METRICS", "by_repr").env("FAKE_WORKER_ACTION_SKILL", format!("{{\"tangent\": {tangent}}}")).output().unwrap();
+        assert!(out.status.success(), "{}", stderr(&out));
+        tmp.path().join(name).join("results")
+    };
+    let a = run("study", BODY, "0.5");
+    let boxed = BODY
+        .replace(r#"["tangent", "matrix", "quat", "euler"]"#, r#"["tangent", "matrix", "quat"]"#)
+        .replace(r#"["tangent", "matrix", "r6", "quat_plus"]"#, r#"["tangent"]"#)
+        + "[env]\ntangent_scale = \"rel_scale\"\n";
+    let b = run("boxed", &boxed, "0.95");
+    let figures = tempfile::tempdir().unwrap();
+    let out = report(&a, figures.path(), &[]);
+    assert!(out.status.success(), "{}", stderr(&out));
+    let own = std::fs::read_to_string(figures.path().join("study/claims_direct.md")).unwrap();
+    let row = |md: &str, finding: &str| md.lines().find(|l| l.starts_with(&format!("| {finding}"))).unwrap_or_else(|| panic!("{finding}: {md}")).to_string();
+    const REWARD: &str = "Tangent actions' final reward is slightly lower";
+    assert!(row(&own, REWARD).contains("**confirmed**"), "{own}");
+
+    let out = lierl().args(["report", "--out"]).arg(figures.path()).arg("--compare").arg(&a).arg(&b).output().unwrap();
+    assert!(out.status.success(), "{}", stderr(&out));
+    assert!(
+        stderr(&out).contains("task direct, the paper's 6 findings on study with boxed's tangent actions in its place: 0 confirmed, 1 contradicted, 0 not shown, 5 not testable yet"),
+        "{}",
+        stderr(&out)
+    );
+    let dir = figures.path().join("compare_study_vs_boxed");
+    let md = std::fs::read_to_string(dir.join("claims_direct_with_boxed.md")).unwrap();
+    assert!(md.starts_with("# study with boxed's tangent action runs in place of its own: the paper's findings"), "{md}");
+    assert!(md.contains("(`env.tangent_scale: 1.8137993642342178 → 0.3141592653589793`)"), "{md}");
+    assert!(md.contains("Left out, boxed has not run them yet: euler→tangent."), "{md}");
+    let reward = row(&md, REWARD);
+    assert!(reward.contains("**contradicted**") && reward.contains("matrix > tangent: P = 0.00"), "{reward}");
+    // A's euler→tangent cell is left out, not kept: the square of states × actions has a hole.
+    assert!(row(&md, "The action representation matters more").contains("1 of the 16 cells of its 4 × 4 square"), "{md}");
+    let compare = std::fs::read_to_string(dir.join("compare_study_vs_boxed.md")).unwrap();
+    assert!(compare.contains("[`claims_direct_with_boxed.md`](claims_direct_with_boxed.md)"), "{compare}");
 }
 
 #[test]

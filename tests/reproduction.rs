@@ -157,6 +157,34 @@ fn the_study_status_says_what_is_committed() {
     }
 }
 
+/// REPRODUCTION.md's box-bound block says what is committed of `study_direct_rel_scale` ("N of M
+/// box-bound runs done") and holds the committed comparison's findings with its runs in place.
+#[test]
+fn the_box_bound_block_says_what_is_committed() {
+    let sweep = "study_direct_rel_scale";
+    let done = lierl::store::finished_job_dirs(&repo().join("experiments/results").join(sweep))
+        .unwrap()
+        .into_iter()
+        .filter(|job| {
+            let rel = job.strip_prefix(repo()).unwrap().join("DONE");
+            std::process::Command::new("git").args(["ls-files", "--error-unmatch"]).arg(&rel).current_dir(repo()).output().unwrap().status.success()
+        })
+        .count();
+    let text = std::fs::read_to_string(repo().join("REPRODUCTION.md")).unwrap();
+    let (begin, end) = ("<!-- box-bound comparison: written by `make figures`", "<!-- end of the box-bound comparison -->");
+    let block = &text[text.find(begin).expect("REPRODUCTION.md has the box-bound block")..text.find(end).expect("… and its end")];
+    if done == 0 {
+        assert!(block.contains("Not run yet"), "{block}");
+        return;
+    }
+    let line = format!("**{done} of 18 box-bound runs done**");
+    assert!(block.contains(&line), "REPRODUCTION.md should say {line:?}: run `make figures` after committing the box-bound jobs");
+    let claims = std::fs::read_to_string(repo().join(format!("figures/compare_study_direct_vs_{sweep}/claims_direct_with_{sweep}.md"))).unwrap();
+    let table: Vec<&str> = claims.lines().filter(|l| l.starts_with('|')).collect();
+    assert_eq!(table.len(), 2 + 6, "the findings table: header, rule and the paper's 6 findings");
+    assert!(block.contains(&table.join("\n")), "REPRODUCTION.md's box-bound findings are not the committed comparison's: `make figures`");
+}
+
 /// The time table's runs (`study_direct_time`) are the study's first 21 jobs again, with the same job
 /// ids, run on an otherwise idle machine: each committed one re-ran from its job file to the study's
 /// numbers, every evaluation to the last digit; only the seconds differ.

@@ -126,6 +126,15 @@ pub fn spread_difference(cells: &Cells, task: &str, metric: usize, bootstrap: &B
         .filter(|(k, (v, _))| k.0 == task && !v[metric].is_empty())
         .map(|(k, (v, _))| ((k.1, k.2), v[metric].as_slice()))
         .collect();
+    // Marginals compare only over a full square: a diagonal's action and state marginals are the same
+    // numbers, and a missing cell leaves its row's and column's means over other cells than the rest.
+    let states: std::collections::BTreeSet<usize> = data.keys().map(|k| k.0).collect();
+    let actions: std::collections::BTreeSet<usize> = data.keys().map(|k| k.1).filter(|&a| super::aggregate::action_name(a) != "rm").collect();
+    let square = states.len() * actions.len();
+    let filled = data.keys().filter(|k| actions.contains(&k.1)).count();
+    if filled < square {
+        return Err(format!("{} of the {square} cells of its {} × {} square of states and actions have no run", square - filled, states.len(), actions.len()));
+    }
     let single = data.values().filter(|v| v.len() < 2).count();
     let observed: BTreeMap<(usize, usize), f64> = data.iter().map(|(k, v)| (*k, mean(v).expect("non-empty"))).collect();
     let (Some((a, _)), Some((s, _))) = (spread_of_means(&observed, Axis::Action), spread_of_means(&observed, Axis::State)) else {
@@ -148,6 +157,11 @@ pub fn spread_difference(cells: &Cells, task: &str, metric: usize, bootstrap: &B
     let tail = (1.0 - bootstrap.confidence) / 2.0;
     let ci = (quantile_sorted(&draws, tail).expect("draws"), quantile_sorted(&draws, 1.0 - tail).expect("draws"));
     Ok((a, s, a - s, ci))
+}
+
+/// Whether `task`'s cells make a heatmap the findings can be read from: several states, more than three actions.
+pub fn has_heatmap(cells: &Cells, task: &str) -> bool {
+    cells.present(task, Axis::State).len() > 1 && cells.present(task, Axis::Action).len() > 3
 }
 
 /// The findings of SPEC §5 on `task`'s cells.
@@ -318,6 +332,13 @@ mod tests {
         let some = claims(&partial, "direct", &b);
         assert!(matches!(&some[2].verdict, Verdict::NotTestable(why) if why.contains("r6 > quat")), "{:?}", some[2]);
         assert_eq!(some[4].verdict, Verdict::NotTestable("no run of r6 > rm".into()));
+        // The spreads compare only over a full square: a missing cell (a diagonal, a grid of some
+        // pairs) leaves the marginals over different cells, and the finding says so.
+        let mut holed = cells(3, 1.0);
+        holed.values.retain(|k, _| !(state_name(k.1) == "quat" && action_name(k.2) == "euler"));
+        let holed = claims(&holed, "direct", &b);
+        assert!(matches!(&holed[0].verdict, Verdict::NotTestable(why) if why == "1 of the 36 cells of its 6 × 6 square of states and actions have no run"), "{:?}", holed[0]);
+        assert_eq!(holed[1].verdict, Verdict::Confirmed, "the pairwise findings need no full square: {:?}", holed[1]);
         // No effect at all: nothing is confirmed.
         let flat = claims(&cells(3, 0.0), "direct", &b);
         assert!(flat.iter().all(|c| c.verdict != Verdict::Confirmed), "{flat:?}");

@@ -16,6 +16,11 @@
 //! a difference the seeds could have missed. The settings that differ are read from the matched jobs'
 //! job files, so the report says what was compared. Also drawn: every seed's learning curve, A beside
 //! B, one panel per cell.
+//!
+//! Where B ran some of A's actions only (a variant of those actions: the box-bound tangent scale),
+//! the paper's findings are also tested on A with B's runs in their place (`claims_<task>_with_<B>.md`):
+//! what the findings would read had A used B's variant. Every finished run of both counts there,
+//! matched or not; A's cells of those actions that B did not run are left out, not kept.
 
 use std::collections::BTreeMap;
 use std::fmt::Write;
@@ -25,10 +30,12 @@ use std::path::{Path, PathBuf};
 use anyhow::{anyhow, bail, Context, Result};
 use plotters::prelude::*;
 
+use super::aggregate::Cells;
+use super::claims::{self, Claim};
 use super::font::font_ready;
 use super::vocabulary::METRICS;
 use super::stats::{holm, mean, welch_interval, Bootstrap, Improvement};
-use super::{column_f64, column_strings, eval_scan, find_sweeps, jobs_table, scan_jobs};
+use super::{column_f64, column_strings, eval_scan, find_sweeps, job_rows, jobs_table, scan_jobs, JobRow};
 use super::vocabulary::symbol;
 use crate::store;
 
@@ -47,14 +54,17 @@ type Cell = (String, String, String); // task, state, action
 struct Side {
     name: String,
     cells: BTreeMap<Cell, BTreeMap<i64, Run>>,
+    /// Every finished run as the sweep's own report reads it (for the findings with B in A's place).
+    rows: Vec<JobRow>,
 }
 
 fn load_side(name: &str, dir: &Path) -> Result<Side> {
     let scan = scan_jobs(dir)?;
     let mut cells: BTreeMap<Cell, BTreeMap<i64, Run>> = BTreeMap::new();
     let Some(jobs) = jobs_table(&scan.finished)? else {
-        return Ok(Side { name: name.into(), cells });
+        return Ok(Side { name: name.into(), cells, rows: Vec::new() });
     };
+    let rows = job_rows(&jobs, &scan.finished)?;
     let ids = column_strings(&jobs, "job_id")?;
     let (task, state, action) = (column_strings(&jobs, "task")?, column_strings(&jobs, "state_repr")?, column_strings(&jobs, "action_repr")?);
     let seeds = column_f64(&jobs, "seed")?;
@@ -84,7 +94,90 @@ fn load_side(name: &str, dir: &Path) -> Result<Side> {
         };
         cells.entry((task[i].clone(), state[i].clone(), action[i].clone())).or_default().insert(run.seed, run);
     }
-    Ok(Side { name: name.into(), cells })
+    Ok(Side { name: name.into(), cells, rows })
+}
+
+/// The paper's findings on A's runs with B's in place of A's for the actions B ran: written for a task
+/// where B ran some of A's actions only.
+pub struct Substituted {
+    pub task: String,
+    /// B's actions, which replace A's.
+    pub actions: Vec<String>,
+    /// Cells (state → action) of those actions that A ran and B did not: left out.
+    pub left_out: Vec<String>,
+    pub claims: Vec<Claim>,
+    pub markdown: String,
+}
+
+impl Substituted {
+    pub fn file_name(&self, b: &str) -> String {
+        format!("claims_{}_with_{b}.md", self.task)
+    }
+
+    /// "3 confirmed, 1 contradicted, …" of its findings.
+    pub fn counts(&self) -> String {
+        let count = |f: &dyn Fn(&claims::Verdict) -> bool| self.claims.iter().filter(|c| f(&c.verdict)).count();
+        format!(
+            "{} confirmed, {} contradicted, {} not shown, {} not testable yet",
+            count(&|v| *v == claims::Verdict::Confirmed),
+            count(&|v| *v == claims::Verdict::Contradicted),
+            count(&|v| *v == claims::Verdict::NotShown),
+            count(&|v| matches!(v, claims::Verdict::NotTestable(_)))
+        )
+    }
+}
+
+fn substituted(a: &Side, b: &Side, settings: &[String], bootstrap: &Bootstrap) -> Vec<Substituted> {
+    let actions_of = |rows: &[JobRow], task: &str| -> std::collections::BTreeSet<String> { rows.iter().filter(|r| r.task == task).map(|r| r.action.clone()).collect() };
+    let tasks: std::collections::BTreeSet<&str> = b.rows.iter().map(|r| r.task.as_str()).collect();
+    let mut out = Vec::new();
+    for task in tasks {
+        let (ours, theirs) = (actions_of(&a.rows, task), actions_of(&b.rows, task));
+        if !(theirs.is_subset(&ours) && theirs.len() < ours.len()) {
+            continue; // B is not a variant of some of A's actions (TD3, a precision: all of them)
+        }
+        let b_cells: std::collections::BTreeSet<(&str, &str)> = b.rows.iter().filter(|r| r.task == task).map(|r| (r.state.as_str(), r.action.as_str())).collect();
+        let left_out: Vec<String> = a
+            .rows
+            .iter()
+            .filter(|r| r.task == task && theirs.contains(&r.action) && !b_cells.contains(&(r.state.as_str(), r.action.as_str())))
+            .map(|r| format!("{}→{}", r.state, r.action))
+            .collect::<std::collections::BTreeSet<_>>()
+            .into_iter()
+            .collect();
+        let rows: Vec<JobRow> = a
+            .rows
+            .iter()
+            .filter(|r| r.task == task && !theirs.contains(&r.action))
+            .chain(b.rows.iter().filter(|r| r.task == task))
+            .cloned()
+            .collect();
+        let cells = Cells::new(&rows);
+        if !claims::has_heatmap(&cells, task) {
+            continue;
+        }
+        let found = claims::claims(&cells, task, bootstrap);
+        let actions: Vec<String> = theirs.into_iter().collect();
+        let what = format!("{}'s {} action runs", b.name, actions.join(", "));
+        let mut markdown = claims::markdown(&format!("{} with {what} in place of its own", a.name), task, &cells, &found);
+        let mut note = format!(
+            "Written by `lierl report --compare {} {}`: {}'s finished runs of task {task}, with every run of its {} actions replaced by {what} (all of its finished seeds, matched or not): what the findings would read had {} run {}'s variant of those actions{}.",
+            a.name,
+            b.name,
+            a.name,
+            actions.join(", "),
+            a.name,
+            b.name,
+            if settings.is_empty() { String::new() } else { format!(" (`{}`)", settings.join("`, `")) }
+        );
+        if !left_out.is_empty() {
+            let _ = write!(note, " Left out, {} has not run them yet: {}.", b.name, left_out.join(", "));
+        }
+        let at = markdown.find("\n\n").map_or(markdown.len(), |i| i + 2);
+        markdown.insert_str(at, &format!("{note}\n\n"));
+        out.push(Substituted { task: task.to_string(), actions, left_out, claims: found, markdown });
+    }
+    out
 }
 
 /// The sweep directory a `--compare` argument names: a sweep's results directory, or the name of a
@@ -189,6 +282,8 @@ pub struct Comparison {
     pub pooled: Vec<(String, [Option<(Difference, f64, Improvement)>; 3])>,
     /// Cells only one sweep has finished runs of.
     pub unmatched: Vec<String>,
+    /// The findings on A with B's runs in place of A's, per task where B ran some of A's actions only.
+    pub substituted: Vec<Substituted>,
     curves: Vec<(Cell, Vec<Vec<(f64, f64)>>, Vec<Vec<(f64, f64)>>)>,
 }
 
@@ -313,8 +408,9 @@ pub fn compare(a_dir: (&str, &Path), b_dir: (&str, &Path), bootstrap: &Bootstrap
         }
         pooled.push((task, row));
     }
-    let settings = differing.into_iter().map(|(k, v)| format!("{k}: {}", v.into_iter().collect::<Vec<_>>().join(", "))).collect();
-    Ok(Comparison { a: a.name, b: b.name, settings, cells, pooled, unmatched, curves })
+    let settings: Vec<String> = differing.into_iter().map(|(k, v)| format!("{k}: {}", v.into_iter().collect::<Vec<_>>().join(", "))).collect();
+    let substituted = substituted(&a, &b, &settings, bootstrap);
+    Ok(Comparison { a: a.name, b: b.name, settings, cells, pooled, unmatched, substituted, curves })
 }
 
 /// "no difference detected" or "differs: B higher on final success rate, …" at a family-wise 5 %.
@@ -421,6 +517,19 @@ impl Comparison {
         if !self.unmatched.is_empty() {
             let _ = writeln!(md, "\nNot compared (finished runs in one sweep only): {}.", self.unmatched.join("; "));
         }
+        for s in &self.substituted {
+            let _ = writeln!(
+                md,
+                "\n## The paper's findings with {}'s {} actions in place of {}'s\n\nTask {}: {} — [`{}`]({}).",
+                self.b,
+                s.actions.join(", "),
+                self.a,
+                s.task,
+                s.counts(),
+                s.file_name(&self.b),
+                s.file_name(&self.b)
+            );
+        }
         md
     }
 
@@ -432,6 +541,11 @@ impl Comparison {
         fs::write(&md, self.markdown()).with_context(|| format!("writing {}", md.display()))?;
         fs::write(&csv, self.csv()).with_context(|| format!("writing {}", csv.display()))?;
         let mut written = vec![md, csv];
+        for s in &self.substituted {
+            let path = dir.join(s.file_name(&self.b));
+            fs::write(&path, &s.markdown).with_context(|| format!("writing {}", path.display()))?;
+            written.push(path);
+        }
         let columns = self.curves.len().min(4).max(1);
         let rows = self.curves.len().div_ceil(columns);
         let size = (320 * columns as u32, 260 * rows as u32 + 40);

@@ -504,7 +504,7 @@ fn report_sweep(name: &str, dir: &Path, out: &Path, options: &ReportOptions) -> 
     // The paper's findings, where the task has a heatmap's worth of cells (several states and actions).
     for task in cells.tasks() {
         report.headline.push(headline(&cells, &task, boot));
-        if cells.present(&task, aggregate::Axis::State).len() > 1 && cells.present(&task, aggregate::Axis::Action).len() > 3 {
+        if claims::has_heatmap(&cells, &task) {
             let path = target.join(format!("claims_{task}.md"));
             let found = claims::claims(&cells, &task, boot);
             fs::write(&path, claims::markdown(name, &task, &cells, &found)).with_context(|| format!("writing {}", path.display()))?;
