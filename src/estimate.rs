@@ -193,6 +193,14 @@ impl JobEstimates {
             parts.push(format!("{none} without one"));
         }
         let total: f64 = estimates.iter().flatten().map(|(seconds, _)| seconds).sum();
+        if measured + scaled == 0 {
+            // Nothing to scale from: no finished job of this kind anywhere the prior looks.
+            let mut line = format!("no estimate yet for the {} job(s) left: no finished job of their kind to measure a rate from", todo.len());
+            if left.is_some() {
+                line.push_str("; under the time budget they start while it lasts, with no estimate to hold them to");
+            }
+            return (line, todo.len());
+        }
         let mut line = format!(
             "estimate for the {} job(s) left: {} of worker time, {} on {workers} worker(s) ({})",
             todo.len(),
@@ -239,7 +247,8 @@ fn packed(seconds: &[Option<f64>], free: &mut [f64], left: f64) -> usize {
 
 /// Human-readable duration: "42 s", "3.5 min", "2.1 h", "4.0 days".
 pub fn human(seconds: f64) -> String {
-    match seconds {
+    match seconds + 0.0 {
+        // (+ 0.0: an empty sum is −0.0, which would print as "-0 s")
         s if s < 120.0 => format!("{s:.0} s"),
         s if s < 7200.0 => format!("{:.1} min", s / 60.0),
         s if s < 172_800.0 => format!("{:.1} h", s / 3600.0),
@@ -728,6 +737,15 @@ pub mod calibrate {
 #[cfg(test)]
 mod tests {
     use super::packed;
+
+    #[test]
+    fn durations_read_as_people_write_them() {
+        assert_eq!(super::human(-0.0), "0 s", "an empty sum is -0.0");
+        assert_eq!(super::human(42.4), "42 s");
+        assert_eq!(super::human(210.0), "3.5 min");
+        assert_eq!(super::human(7560.0), "2.1 h");
+        assert_eq!(super::human(345_600.0), "4.0 days");
+    }
 
     #[test]
     fn packing_counts_the_jobs_that_finish_within_the_budget() {

@@ -986,8 +986,15 @@ fn a_time_budget_starts_only_the_jobs_whose_estimate_fits() {
     let grid = fake_grid(dir.path(), "fits", &body);
     let results = dir.path().join("results");
     // Seed 0's two jobs record 100 s each for their 128 steps (on this CPU, as the fake reads it).
-    let first = lierl().arg("run").arg(&grid).args(["--seeds", "0"]).env("FAKE_WORKER_WALL", "100").output().unwrap();
+    // (Run where no other sweep's finished jobs lie: the prior looks in ./experiments/results too.)
+    let first = lierl().arg("run").arg(&grid).args(["--seeds", "0", "--time-budget", "1h"]).current_dir(dir.path()).env("FAKE_WORKER_WALL", "100").output().unwrap();
     assert!(first.status.success(), "{}", stderr(&first));
+    // Nothing finished anywhere yet: no estimate, said so (not "-0 s of worker time"), and the jobs start.
+    assert!(
+        stderr(&first).contains("no estimate yet for the 2 job(s) left: no finished job of their kind to measure a rate from; under the time budget they start"),
+        "{}",
+        stderr(&first)
+    );
 
     let start = std::time::Instant::now();
     let out = lierl().arg("run").arg(&grid).args(["--time-budget", "60s", "--workers", "2"]).output().unwrap();
