@@ -106,9 +106,7 @@ figures: build
 			echo "figures: $${pair##*:} has no committed jobs yet; its comparison waits"; continue; fi; \
 		$(LIERL) report $(TARGET_DIR)/committed/experiments/results --out figures --compare $${pair%%:*} $${pair##*:} || exit 1; \
 	done
-	$(LIERL) plan experiments/study_direct.toml --results $(TARGET_DIR)/committed/experiments/results/study_direct --json > $(TARGET_DIR)/committed/study_direct_plan.json
-	$(LIERL) plan experiments/study_direct_rel_scale.toml --results $(TARGET_DIR)/committed/experiments/results/study_direct_rel_scale --json > $(TARGET_DIR)/committed/study_direct_rel_scale_plan.json
-	python3 experiments/study_status.py $(TARGET_DIR)/committed/study_direct_plan.json $(TARGET_DIR)/committed/study_direct_rel_scale_plan.json figures REPRODUCTION.md
+	python3 experiments/study_status.py $(LIERL) $(TARGET_DIR)/committed/experiments/results figures REPRODUCTION.md
 
 clean:
 	rm -rf $(VENV) results

@@ -11,17 +11,22 @@ from), so what REPRODUCTION.md says between the markers always says what is comm
   idle machine, one per kind of CPU), from their `time_table_direct.md`;
 - the box-bound grid against the study (`study_direct_rel_scale`'s tangent actions against the study's,
   pooled over the states), and the findings read with its tangent runs in place of the study's, from
-  `lierl report --compare study_direct study_direct_rel_scale`.
+  `lierl report --compare study_direct study_direct_rel_scale`;
+- the TD3 cross-check against the study (`study_direct_td3` against the same cells with DDPG), pooled and
+  by cell, beside the follow-up paper's TD3 numbers (`src/report/reference/primer_td3_final_success.csv`),
+  from `lierl report --compare study_direct study_direct_td3`.
 `lierl report` owns every number and verdict; this script only places them.
 tests/reproduction.rs checks both against the committed jobs and figures.
 
-Usage: python3 experiments/study_status.py PLAN_JSON BOX_BOUND_PLAN_JSON FIGURES_DIR REPRODUCTION.md
-(the plans: `lierl plan GRID --results COPY --json` of study_direct.toml and study_direct_rel_scale.toml)
+Usage: python3 experiments/study_status.py LIERL RESULTS FIGURES_DIR REPRODUCTION.md
+(LIERL the lierl binary, RESULTS the committed copy of experiments/results: the script runs
+`LIERL plan experiments/<sweep>.toml --results RESULTS/<sweep> --json` for each of PLANNED's grids)
 """
 
 import csv
 import json
 import re
+import subprocess
 import sys
 from pathlib import Path
 
@@ -152,6 +157,24 @@ def time_table(figures: Path) -> str:
 
 # The box-bound tangent scale (SPEC §2's "rel_scale") against the study's default: A, B of --compare.
 BOX_BOUND = ("study_direct", "study_direct_rel_scale")
+# The TD3 cross-check against the study's DDPG runs of the same cells: A, B of --compare.
+TD3 = ("study_direct", "study_direct_td3")
+# The grids whose plans `make figures` writes for this script (the grid owns its job count).
+PLANNED = ["study_direct", BOX_BOUND[1], TD3[1]]
+REPO = Path(__file__).resolve().parent.parent
+PRIMER = REPO / "src/report/reference/primer_td3_final_success.csv"
+
+
+def pooled_rows(compare: Path) -> tuple[str, list[str]]:
+    """A comparison's task-A pooled verdict and its table lines (header and rule included)."""
+    lines = compare.read_text().splitlines()
+    head = next(i for i, line in enumerate(lines) if line.startswith("## Task direct, pooled"))
+    table = []
+    for line in lines[head + 2:]:
+        if not line.startswith("|"):
+            break
+        table.append(line)
+    return lines[head].split(": ", 1)[1], table
 
 
 def box_bound(figures: Path, plan: dict) -> str:
@@ -164,14 +187,7 @@ def box_bound(figures: Path, plan: dict) -> str:
     claims = folder / f"claims_direct_with_{b}.md"
     if not compare.is_file() or not claims.is_file():
         return f"Not run yet: `lierl run experiments/{b}.toml`, then `make figures`.\n"
-    lines = compare.read_text().splitlines()
-    head = next(i for i, line in enumerate(lines) if line.startswith("## Task direct, pooled"))
-    pooled = []
-    for line in lines[head + 2:]:
-        if not line.startswith("|"):
-            break
-        pooled.append(line)
-    verdict = lines[head].split(": ", 1)[1]
+    verdict, pooled = pooled_rows(compare)
     note = next(line for line in claims.read_text().splitlines() if line.startswith("Written by `lierl report --compare"))
     left = note.split(" Left out, ", 1)[1].rstrip(".") if " Left out, " in note else ""
     return (
@@ -184,6 +200,43 @@ def box_bound(figures: Path, plan: dict) -> str:
     )
 
 
+def td3(figures: Path, plan: dict) -> str:
+    """The TD3 cross-check: pooled against DDPG, then final success by cell beside the Primer's TD3."""
+    a, b = TD3
+    if plan["sweep"] != b:
+        raise SystemExit(f"the TD3 plan is sweep {plan['sweep']!r}, not {b!r}")
+    stem = f"compare_{a}_vs_{b}"
+    compare, table = figures / stem / f"{stem}.md", figures / stem / f"{stem}.csv"
+    if not compare.is_file():
+        return f"Not run yet: `lierl run experiments/{b}.toml`, then `make figures`.\n"
+    verdict, pooled = pooled_rows(compare)
+    primer = {r["action_repr"]: r for r in csv.DictReader(PRIMER.open())}
+    cells = [r for r in csv.DictReader(table.open())
+             if r["metric"] == "final_success_rate" and r["state_repr"] != "all" and r["task"] == "direct"]
+    cells.sort(key=lambda r: -float(r["mean_b"]))
+
+    def paper(action: str) -> str:
+        r = primer.get(action)
+        if r is None:
+            return "–"
+        return f"{float(r['final_success_rate']):.3f}" if r["final_success_rate"] else r["note"]
+
+    rows = ["| cell (state → action) | seeds | DDPG (the study) | TD3 | TD3 − DDPG [95 % CI] | Primer, TD3 on its pick-and-place |",
+            "|---|---:|---:|---:|---:|---:|"]
+    for r in cells:
+        ci = f" [{float(r['difference_ci_low']):+.3f}, {float(r['difference_ci_high']):+.3f}]" if r["difference_ci_low"] else ""
+        rows.append(f"| {r['state_repr']} → {r['action_repr']} | {r['seeds_b']} | {float(r['mean_a']):.3f} | "
+                    f"{float(r['mean_b']):.3f} | {float(r['difference']):+.3f}{ci} | {paper(r['action_repr'])} |")
+    link = compare.relative_to(figures.parent)
+    return (
+        f"**{plan['done']} of {len(plan['jobs'])} TD3 runs done** ([`{link}`]({link})). TD3 (B = `{b}`) against "
+        f"DDPG (A = `{a}`) in the cells both ran, pooled: {verdict}.\n\n" + "\n".join(pooled) + "\n\n"
+        "Final success rate by cell, TD3's order, beside the follow-up paper's TD3 on another task "
+        f"([`{PRIMER.relative_to(REPO)}`]({PRIMER.relative_to(REPO)}); an ordering to compare, not numbers):\n\n"
+        + "\n".join(rows) + "\n"
+    )
+
+
 def replace_block(text: str, name: str, content: str, where: Path) -> str:
     begin, end = markers(name)
     if begin not in text or end not in text:
@@ -192,11 +245,25 @@ def replace_block(text: str, name: str, content: str, where: Path) -> str:
     return text[:a] + "\n" + content + text[b:]
 
 
-def main(plan_json: Path, box_plan_json: Path, figures: Path, reproduction: Path) -> str:
-    text = status(json.loads(plan_json.read_text()), figures)
+def plans(lierl: Path, results: Path) -> dict[str, dict]:
+    """Each planned grid's `lierl plan --json` against the committed results."""
+    out = {}
+    for name in PLANNED:
+        done = subprocess.run([str(lierl), "plan", str(REPO / "experiments" / f"{name}.toml"), "--results",
+                               str(results / name), "--json"], capture_output=True, text=True)
+        if done.returncode != 0:
+            raise SystemExit(f"lierl plan of {name} failed: {done.stderr.strip()}")
+        out[name] = json.loads(done.stdout)
+    return out
+
+
+def main(lierl: Path, results: Path, figures: Path, reproduction: Path) -> str:
+    plan = plans(lierl, results)
+    text = status(plan["study_direct"], figures)
     s = replace_block(reproduction.read_text(), "study status", text, reproduction)
     s = replace_block(s, "time table", time_table(figures), reproduction)
-    s = replace_block(s, "box-bound comparison", box_bound(figures, json.loads(box_plan_json.read_text())), reproduction)
+    s = replace_block(s, "box-bound comparison", box_bound(figures, plan[BOX_BOUND[1]]), reproduction)
+    s = replace_block(s, "TD3 comparison", td3(figures, plan[TD3[1]]), reproduction)
     reproduction.write_text(s)
     return text
 

@@ -157,22 +157,32 @@ fn the_study_status_says_what_is_committed() {
     }
 }
 
-/// REPRODUCTION.md's box-bound block says what is committed of `study_direct_rel_scale` ("N of M
-/// box-bound runs done") and holds the committed comparison's findings with its runs in place.
-#[test]
-fn the_box_bound_block_says_what_is_committed() {
-    let sweep = "study_direct_rel_scale";
-    let done = lierl::store::finished_job_dirs(&repo().join("experiments/results").join(sweep))
+/// How many finished jobs of `sweep` git holds (a study running in this checkout has more).
+fn committed_done(sweep: &str) -> usize {
+    lierl::store::finished_job_dirs(&repo().join("experiments/results").join(sweep))
         .unwrap()
         .into_iter()
         .filter(|job| {
             let rel = job.strip_prefix(repo()).unwrap().join("DONE");
             std::process::Command::new("git").args(["ls-files", "--error-unmatch"]).arg(&rel).current_dir(repo()).output().unwrap().status.success()
         })
-        .count();
+        .count()
+}
+
+/// REPRODUCTION.md's generated block `name` (`make figures`, experiments/study_status.py).
+fn block(name: &str) -> String {
     let text = std::fs::read_to_string(repo().join("REPRODUCTION.md")).unwrap();
-    let (begin, end) = ("<!-- box-bound comparison: written by `make figures`", "<!-- end of the box-bound comparison -->");
-    let block = &text[text.find(begin).expect("REPRODUCTION.md has the box-bound block")..text.find(end).expect("… and its end")];
+    let (begin, end) = (format!("<!-- {name}: written by `make figures`"), format!("<!-- end of the {name} -->"));
+    let (a, b) = (text.find(&begin).unwrap_or_else(|| panic!("REPRODUCTION.md has no {name} block")), text.find(&end).unwrap_or_else(|| panic!("… nor its end")));
+    text[a..b].to_string()
+}
+
+/// REPRODUCTION.md's box-bound block says what is committed of `study_direct_rel_scale` ("N of M
+/// box-bound runs done") and holds the committed comparison's findings with its runs in place.
+#[test]
+fn the_box_bound_block_says_what_is_committed() {
+    let sweep = "study_direct_rel_scale";
+    let (done, block) = (committed_done(sweep), block("box-bound comparison"));
     if done == 0 {
         assert!(block.contains("Not run yet"), "{block}");
         return;
@@ -183,6 +193,27 @@ fn the_box_bound_block_says_what_is_committed() {
     let table: Vec<&str> = claims.lines().filter(|l| l.starts_with('|')).collect();
     assert_eq!(table.len(), 2 + 6, "the findings table: header, rule and the paper's 6 findings");
     assert!(block.contains(&table.join("\n")), "REPRODUCTION.md's box-bound findings are not the committed comparison's: `make figures`");
+}
+
+/// REPRODUCTION.md's TD3 block says what is committed of `study_direct_td3` and holds each compared
+/// cell's TD3 final success as the committed comparison has it.
+#[test]
+fn the_td3_block_says_what_is_committed() {
+    let sweep = "study_direct_td3";
+    let (done, block) = (committed_done(sweep), block("TD3 comparison"));
+    if done == 0 {
+        assert!(block.contains("Not run yet"), "{block}");
+        return;
+    }
+    let line = format!("**{done} of 21 TD3 runs done**");
+    assert!(block.contains(&line), "REPRODUCTION.md should say {line:?}: run `make figures` after committing the TD3 jobs");
+    let csv = std::fs::read_to_string(repo().join(format!("figures/compare_study_direct_vs_{sweep}/compare_study_direct_vs_{sweep}.csv"))).unwrap();
+    for fields in csv.lines().skip(1).map(|l| l.split(',').collect::<Vec<_>>()).filter(|f| f[3] == "final_success_rate" && f[1] != "all") {
+        let td3: f64 = fields[7].parse().unwrap();
+        let row = format!("| {} → {} | {} |", fields[1], fields[2], fields[5]);
+        let line = block.lines().find(|l| l.starts_with(&row)).unwrap_or_else(|| panic!("no {row} row in {block}"));
+        assert!(line.contains(&format!("| {td3:.3} |")), "{line} should hold TD3's {td3:.3}: `make figures`");
+    }
 }
 
 /// The time table's runs (`study_direct_time`) are the study's first 21 jobs again, with the same job
