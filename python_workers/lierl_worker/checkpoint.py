@@ -12,10 +12,14 @@ bit for bit (on CPU, with the same torch thread count).
 Layout: ``DIR/checkpoint/step-<env steps>/`` holding ``state.pt`` and ``replay_buffer.pkl``. Each is
 written as ``step-<n>.tmp/``, flushed to disk, renamed (atomic), and only then are older ones removed,
 so a kill at any instant leaves the previous complete checkpoint or the new one, never a torn one.
+``state.pt`` records the replay buffer file's size and SHA-256, so a buffer damaged or swapped after
+the fact (a disk fault, a copy cut short, a hand) is found before anything is restored from it, and the
+run starts over instead of failing on every retry.
 """
 
 from __future__ import annotations
 
+import hashlib
 import os
 import random
 import re
@@ -59,6 +63,15 @@ def _complete(base: Path) -> list[tuple[int, Path]]:
     return sorted(found, reverse=True)
 
 
+def _digest(path: Path) -> tuple[int, str]:
+    """A file's size and SHA-256 (hex)."""
+    h = hashlib.sha256()
+    with open(path, "rb") as f:
+        for block in iter(lambda: f.read(1 << 20), b""):
+            h.update(block)
+    return path.stat().st_size, h.hexdigest()
+
+
 def _warn(message: str) -> None:
     print(f"lierl-worker: {message}", file=sys.stderr, flush=True)
 
@@ -94,6 +107,15 @@ def find(job) -> dict[str, Any] | None:
         )
         discard(job.dir)
         return None
+    recorded = state.get("buffer")  # absent in checkpoints written before the check: trusted as before
+    if recorded is not None:
+        buffer = path / BUFFER_FILE
+        found = _digest(buffer) if buffer.is_file() else None
+        if found != (recorded["bytes"], recorded["sha256"]):
+            what = "is missing" if found is None else f"has {found[0]} bytes and another SHA-256 than the {recorded['bytes']} it was written with"
+            _warn(f"checkpoint {path}: its replay buffer {BUFFER_FILE} {what}; removing the checkpoint and starting over")
+            discard(job.dir)
+            return None
     state["path"] = path
     return state
 
@@ -158,6 +180,11 @@ def save(job, model, env, progress: dict[str, Any]) -> Path:
     final, tmp = base / f"step-{steps}", base / f"step-{steps}.tmp"
     shutil.rmtree(tmp, ignore_errors=True)
     tmp.mkdir()
+    with open(tmp / BUFFER_FILE, "wb") as f:
+        model.save_replay_buffer(f)
+        f.flush()
+        os.fsync(f.fileno())
+    size, sha256 = _digest(tmp / BUFFER_FILE)
     state = {
         "format": FORMAT_VERSION,
         "job_id": job.job_id,
@@ -167,11 +194,8 @@ def save(job, model, env, progress: dict[str, Any]) -> Path:
         "env": env_state(env),
         "rng": _rng_states(model),
         "progress": progress,
+        "buffer": {"bytes": size, "sha256": sha256},
     }
-    with open(tmp / BUFFER_FILE, "wb") as f:
-        model.save_replay_buffer(f)
-        f.flush()
-        os.fsync(f.fileno())
     with open(tmp / STATE_FILE, "wb") as f:
         torch.save(state, f)
         f.flush()

@@ -72,6 +72,47 @@ def without_wall(rows):
 METRICS = ("total_steps", "evaluations", "final_success_rate", "final_mean_reward", "final_mean_final_angle")
 
 
+def kill_past_the_checkpoint(directory):
+    """Run the job and SIGKILL it at its 3,200-step evaluation, after the checkpoint at 2,560."""
+    with open(directory / "stderr.log", "w") as stderr:
+        worker = subprocess.Popen(command(directory), stdout=subprocess.PIPE, stderr=stderr, text=True)
+        events = []
+        for line in worker.stdout:
+            events.append(json.loads(line))
+            if events[-1]["event"] == "eval" and events[-1]["env_steps"] == 3200:
+                worker.send_signal(signal.SIGKILL)
+                break
+        worker.wait(timeout=60)
+        worker.stdout.close()
+    assert worker.returncode == -signal.SIGKILL
+    return events
+
+
+@pytest.mark.parametrize("damage", ["truncated", "flipped", "missing"])
+def test_a_damaged_replay_buffer_is_found_and_the_run_starts_over_to_the_same_numbers(tmp_path, damage):
+    """state.pt records the buffer's size and SHA-256: a buffer damaged after the checkpoint was written
+    is not restored from (a torn pickle would fail every retry, a silently altered one change the run)."""
+    reference = small_job(tmp_path, "reference", every=0)
+    run_to_end(reference)
+    damaged = small_job(tmp_path, "damaged")
+    kill_past_the_checkpoint(damaged)
+    buffer = damaged / "checkpoint" / f"step-{CHECKPOINT_AT}" / checkpoint.BUFFER_FILE
+    data = buffer.read_bytes()
+    if damage == "truncated":
+        buffer.write_bytes(data[: len(data) // 2])
+    elif damage == "flipped":  # same size, one byte changed
+        buffer.write_bytes(data[:100] + bytes([data[100] ^ 0xFF]) + data[101:])
+    else:
+        buffer.unlink()
+    done = subprocess.run(command(damaged), capture_output=True, text=True, timeout=300)
+    assert done.returncode == 0, done.stderr
+    assert "replay buffer replay_buffer.pkl" in done.stderr and "starting over" in done.stderr, done.stderr
+    events = [json.loads(line) for line in done.stdout.splitlines()]
+    assert events[0]["event"] == "start" and events[0]["resumed_from"] == 0
+    # Started over, so it ends as the uninterrupted run: every evaluation to the last digit.
+    assert without_wall(eval_rows(damaged)) == without_wall(eval_rows(reference))
+
+
 @pytest.mark.parametrize("algorithm", ["ddpg", "td3"])
 def test_a_killed_run_resumes_from_its_checkpoint_and_ends_as_an_uninterrupted_run(tmp_path, algorithm):
     # The reference never checkpoints: saving must not change the run either.
@@ -80,18 +121,7 @@ def test_a_killed_run_resumes_from_its_checkpoint_and_ends_as_an_uninterrupted_r
     assert not (reference / "checkpoint").exists()
 
     killed = small_job(tmp_path, "killed", algorithm)
-    with open(killed / "stderr.log", "w") as stderr:
-        worker = subprocess.Popen(command(killed), stdout=subprocess.PIPE, stderr=stderr, text=True)
-        events = []
-        for line in worker.stdout:
-            events.append(json.loads(line))
-            # Kill past the checkpoint, with an evaluation row written after it.
-            if events[-1]["event"] == "eval" and events[-1]["env_steps"] == 3200:
-                worker.send_signal(signal.SIGKILL)
-                break
-        worker.wait(timeout=60)
-        worker.stdout.close()
-    assert worker.returncode == -signal.SIGKILL
+    events = kill_past_the_checkpoint(killed)  # with an evaluation row written after the checkpoint
     assert [e["env_steps"] for e in events if e["event"] == "checkpoint"] == [CHECKPOINT_AT]
     assert not (killed / "DONE").exists()
     assert [int(r["env_steps"]) for r in eval_rows(killed)] == [0, 800, 1600, 2400, 3200]
