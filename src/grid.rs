@@ -363,6 +363,57 @@ fn normalise(table: &str, key: &str, value: &toml::Value) -> Result<toml::Value,
     })
 }
 
+/// Other names people give the representations — the paper's words, other libraries' — normalised
+/// (lower case, `_` for spaces and dashes), with lierl's name for each: a grid that uses one is told it.
+const OTHER_NAMES: &[(&str, &str)] = &[
+    ("lie", "tangent"), ("lie_algebra", "tangent"), ("so3_tangent", "tangent"), ("axis_angle", "tangent"),
+    ("rotvec", "tangent"), ("rotation_vector", "tangent"), ("m", "tangent"),
+    ("so3", "matrix"), ("rotation_matrix", "matrix"), ("rotmat", "matrix"), ("mat", "matrix"),
+    ("6d", "r6"), ("rot6", "r6"), ("rot6d", "r6"), ("r6d", "r6"), ("two_column", "r6"), ("two_column_matrix", "r6"), ("so3_1_2", "r6"),
+    ("quaternion", "quat"), ("quaternions", "quat"), ("s3", "quat"), ("unit_quaternion", "quat"),
+    ("quat+", "quat_plus"), ("s3+", "quat_plus"), ("positive_quaternion", "quat_plus"), ("positive_real_quaternion", "quat_plus"),
+    ("quaternion_plus", "quat_plus"), ("quatplus", "quat_plus"),
+    ("euler_angles", "euler"), ("eul", "euler"), ("rpy", "euler"),
+    ("riemannian", "rm"), ("riemannian_manifold", "rm"), ("manifold", "rm"),
+];
+
+/// Edits (insert, delete, substitute) between two names.
+fn edits(a: &str, b: &str) -> usize {
+    let b: Vec<char> = b.chars().collect();
+    let mut row: Vec<usize> = (0..=b.len()).collect();
+    for (i, ca) in a.chars().enumerate() {
+        let mut diagonal = row[0];
+        row[0] = i + 1;
+        for (j, cb) in b.iter().enumerate() {
+            let next = (row[j + 1] + 1).min(row[j] + 1).min(diagonal + usize::from(ca != *cb));
+            diagonal = row[j + 1];
+            row[j + 1] = next;
+        }
+    }
+    row[b.len()]
+}
+
+/// The hint after "unknown representation": that an action-only name is no state, the name lierl
+/// uses for another name of a representation, else the known name a typo is nearest (two edits at
+/// most), else nothing.
+fn hint(name: &str, known: &[&str]) -> String {
+    if ACTION_REPRS.contains(&name) {
+        return format!("; \"{name}\" is an action representation only (a state is one of the others)");
+    }
+    let normal = name.trim().to_lowercase().replace([' ', '-'], "_");
+    if let Some((_, ours)) = OTHER_NAMES.iter().find(|(other, ours)| *other == normal && known.contains(ours)) {
+        return format!("; lierl calls it \"{ours}\"");
+    }
+    if known.contains(&normal.as_str()) {
+        return format!("; names are lower case: \"{normal}\"");
+    }
+    let nearest = known.iter().map(|k| (edits(&normal, k), *k)).min();
+    match nearest {
+        Some((d, k)) if d <= 2 && d < k.len() => format!("; did you mean \"{k}\"?"),
+        _ => String::new(),
+    }
+}
+
 fn expand_names(field: &str, names: &Names, known: &[&str]) -> Result<Vec<String>, String> {
     let list = match names {
         Names::All(s) if s == "all" => return Ok(known.iter().map(|s| s.to_string()).collect()),
@@ -374,7 +425,7 @@ fn expand_names(field: &str, names: &Names, known: &[&str]) -> Result<Vec<String
     }
     for name in list {
         if !known.contains(&name.as_str()) {
-            return Err(format!("{field}: unknown representation \"{name}\" (known: {})", known.join(", ")));
+            return Err(format!("{field}: unknown representation \"{name}\" (known: {}){}", known.join(", "), hint(name, known)));
         }
     }
     Ok(list.clone())
@@ -821,6 +872,24 @@ mod tests {
         let err = |extra: &str| parse(&format!("{base}{extra}")).unwrap_err().to_string();
         assert!(err("[[exclude]]\n").contains("empty rule"));
         assert!(err("[[exclude]]\nstate_repr = \"rot6\"").contains("unknown representation \"rot6\""));
+        // The hint: lierl's name for another name of a representation, the nearest name to a typo, …
+        let hint = |field: &str, name: &str| {
+            let text = if field == "state_reprs" { format!("state_reprs = [\"{name}\"]\naction_reprs = [\"tangent\"]") } else { format!("state_reprs = [\"tangent\"]\naction_reprs = [\"{name}\"]") };
+            let err = parse(&format!("{text}\n[[tasks]]\nname = \"direct\"\n")).unwrap_err().to_string();
+            err[err.find(")").map_or(0, |i| i + 1)..].to_string()
+        };
+        assert!(hint("state_reprs", "quaternion").ends_with("; lierl calls it \"quat\""), "{}", hint("state_reprs", "quaternion"));
+        assert!(hint("action_reprs", "Lie algebra").ends_with("; lierl calls it \"tangent\""));
+        assert!(hint("action_reprs", "6D").ends_with("; lierl calls it \"r6\""));
+        assert!(hint("action_reprs", "Riemannian").ends_with("; lierl calls it \"rm\""));
+        assert!(hint("state_reprs", "tangnet").ends_with("; did you mean \"tangent\"?"));
+        assert!(hint("state_reprs", "Quat_Plus").ends_with("; names are lower case: \"quat_plus\""));
+        // … that rm is no state (not "did you mean r6?"), and nothing where nothing is near.
+        assert!(hint("state_reprs", "rm").ends_with("; \"rm\" is an action representation only (a state is one of the others)"), "{}", hint("state_reprs", "rm"));
+        assert!(hint("state_reprs", "riemannian").ends_with("(known: tangent, matrix, r6, quat, quat_plus, euler)"), "no rm among states: {}", hint("state_reprs", "riemannian"));
+        assert!(hint("state_reprs", "banana").ends_with("euler)"), "{}", hint("state_reprs", "banana"));
+        assert_eq!(edits("tangnet", "tangent"), 2);
+        assert_eq!(edits("", "r6"), 2);
         assert!(err("[[include]]\ntask = \"arm\"\nstate_repr = \"tangent\"\naction_repr = \"rm\"").contains("no [[tasks]] entry"));
         assert!(err("[[exclude]]\nseed = 0").contains("leave no job"));
         assert!(err("[tasks.algorithm]\ntarget_update = \"sometimes\"").contains("target_update"));
