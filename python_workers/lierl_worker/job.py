@@ -16,6 +16,7 @@ so an old job re-runs to its old numbers. A newer schema is refused with the way
 
 from __future__ import annotations
 
+import hashlib
 import json
 import math
 from dataclasses import dataclass, fields
@@ -118,6 +119,9 @@ class Job:
     eval: Eval
     checkpoint: Checkpoint
     path: Path  # the job file; the job's results go into its directory
+    # The id the file's settings hash to (`settings_id`; None for an older schema, hashed by another
+    # lierl): a job_id that differs says the file was edited after lierl wrote it.
+    settings_id: str | None
 
     @property
     def dir(self) -> Path:
@@ -212,11 +216,57 @@ def upgrade(raw: dict) -> dict:
     raise JobError(f"schema_version: this worker reads versions 1 to {SCHEMA_VERSION}, got {version!r}")
 
 
+def _ryu(x: float) -> str:
+    """A float as serde_json writes it: the shortest round-trip digits (Python's repr has the same)
+    laid out as the ryu crate does — "200000.0", "0.001", "0.00001", "1e-7", "1.5e16"."""
+    if x == 0:
+        return "-0.0" if math.copysign(1.0, x) < 0 else "0.0"
+    sign, text = ("-", repr(-x)) if x < 0 else ("", repr(x))
+    mantissa, _, exponent = text.partition("e")
+    whole, _, fraction = mantissa.partition(".")
+    digits = (whole + fraction).lstrip("0")
+    k = int(exponent or 0) - len(fraction)  # value = int(whole + fraction) × 10^k
+    stripped = digits.rstrip("0")
+    k += len(digits) - len(stripped)
+    digits, length = stripped, len(stripped)
+    kk = length + k  # 10^(kk-1) <= |x| < 10^kk
+    if 0 <= k and kk <= 16:
+        return f"{sign}{digits}{'0' * k}.0"
+    if 0 < kk <= 16:
+        return f"{sign}{digits[:kk]}.{digits[kk:]}"
+    if -5 < kk <= 0:
+        return f"{sign}0.{'0' * -kk}{digits}"
+    if length == 1:
+        return f"{sign}{digits}e{kk - 1}"
+    return f"{sign}{digits[0]}.{digits[1:]}e{kk - 1}"
+
+
+def _canonical(value: Any) -> str:
+    """The compact JSON that lierl hashes (serde_json of the job: keys sorted, floats as ryu writes them)."""
+    if isinstance(value, dict):
+        return "{" + ",".join(f"{json.dumps(k, ensure_ascii=False)}:{_canonical(value[k])}" for k in sorted(value)) + "}"
+    if isinstance(value, list):
+        return "[" + ",".join(_canonical(v) for v in value) + "]"
+    if isinstance(value, float):
+        return _ryu(value)
+    return json.dumps(value, ensure_ascii=False)  # str, int, bool, None
+
+
+def settings_id(raw: dict) -> str | None:
+    """The job id its settings hash to, as lierl computes it (src/job.rs `Job::identity`: SHA-256 of
+    the job without `job_id`, `sweep` and `checkpoint`, its first 8 bytes in hex); None for a job file
+    of an older schema, which another lierl hashed."""
+    if raw.get("schema_version") != SCHEMA_VERSION:
+        return None
+    settings = {k: v for k, v in raw.items() if k not in ("job_id", "sweep", "checkpoint")}
+    return hashlib.sha256(_canonical(settings).encode()).hexdigest()[:16]
+
+
 def parse(raw: dict, path: Path) -> Job:
     """Validate a decoded job file; raise JobError naming the first bad field."""
     if not isinstance(raw, dict):
         raise JobError("job file: expected a JSON object")
-    job = _build(Job, "", upgrade(raw), extra={"path": path})
+    job = _build(Job, "", upgrade(raw), extra={"path": path, "settings_id": settings_id(raw) if isinstance(raw, dict) else None})
     for path, rule in RULES.items():
         _check_rule(path, _lookup(job, path), rule)
     if job.total_steps % job.algorithm.n_envs:

@@ -245,6 +245,12 @@ def run(job: Job) -> dict:
     code = provenance.code()
     for problem in code["mismatch"]:
         print(f"lierl-worker: provenance: {problem}", file=sys.stderr, flush=True)
+    if job.settings_id is not None and job.settings_id != job.job_id:
+        # Run as asked (a shortened copy of a committed job is a fair check), but said: lierl would
+        # refuse this job file as a result of job_id's settings.
+        print(f"lierl-worker: warning: the job file's settings hash to {job.settings_id}, not to its job_id "
+              f"{job.job_id}: it was edited after lierl wrote it, so its results are not those of job "
+              f"{job.job_id} (lierl will not count them as that job's)", file=sys.stderr, flush=True)
     threads = _pin_threads()
     keep_freed_memory()
     torch.manual_seed(job.seed)

@@ -2,12 +2,14 @@
 
 import copy
 import json
+import os
 import subprocess
 import sys
+from pathlib import Path
 
 import pytest
 
-from lierl_worker.job import JobError, parse
+from lierl_worker.job import JobError, _ryu, parse, settings_id
 
 VALID = {
     "schema_version": 2, "job_id": "0123456789abcdef", "sweep": "t", "task": "direct",
@@ -189,3 +191,47 @@ def test_the_envs_take_their_defaults_from_lierls_paper_defaults():
     assert (batch.max_angle, batch.success_threshold, batch.episode_steps) == tuple(
         PAPER_DEFAULTS["direct"]["env"][k] for k in ("max_angle", "success_threshold", "episode_steps")
     )
+
+
+REPO = Path(__file__).resolve().parents[2]
+
+
+def test_every_committed_job_file_hashes_to_its_job_id():
+    """The worker's `settings_id` is lierl's `Job::identity`: on every committed schema-2 job file."""
+    files = sorted(REPO.glob("experiments/results/**/job.json"))
+    checked = 0
+    for path in files:
+        raw = json.loads(path.read_text())
+        if raw["schema_version"] == 1:
+            assert settings_id(raw) is None  # hashed by another lierl: not checked
+            continue
+        assert settings_id(raw) == raw["job_id"], path
+        checked += 1
+    assert checked > 100, f"only {checked} schema-2 job files under experiments/results"
+    edited = json.loads(files[-1].read_text())
+    if edited["schema_version"] == 2:
+        edited["total_steps"] += 32
+        assert settings_id(edited) != edited["job_id"]
+        assert settings_id({**edited, "sweep": "renamed", "checkpoint": {"every": 0}}) == settings_id(edited)
+
+
+def test_floats_are_laid_out_as_lierl_hashes_them(tmp_path):
+    """lierl (serde_json, ryu) writes 1e-5 as 0.00001 and 1.5e-7 as 1.5e-7: the jobs lierl plans with such
+    settings hash, in the worker, to their job ids."""
+    assert [_ryu(x) for x in (200000.0, 0.001, 1e-5, 1e-7, 1.5e-7, 1e15, 1e16, -0.0, -2.5)] == [
+        "200000.0", "0.001", "0.00001", "1e-7", "1.5e-7", "1000000000000000.0", "1e16", "-0.0", "-2.5"]
+    target = Path(os.environ.get("CARGO_TARGET_DIR", REPO / "target"))
+    lierl = target / "debug" / "lierl"
+    assert lierl.exists(), f"{lierl} is missing: build it with `make setup` (cargo build) before the Python tests"
+    grid = tmp_path / "g.toml"
+    grid.write_text(
+        f'name = "floats"\nresults = "{tmp_path / "results"}"\nstate_reprs = ["quat"]\naction_reprs = ["tangent", "rm"]\n'
+        "seeds = [0, 4294967295]\n[algorithm]\nlearning_rate = 1e-5\ntau = 1.5e-7\nnoise_sigma = 0.123456789\n"
+        '[env]\nmax_angle = 3e-7\ntangent_scale = "rel_scale"\n[[tasks]]\nname = "direct"\n'
+    )
+    done = subprocess.run([str(lierl), "plan", str(grid), "--json"], capture_output=True, text=True)
+    assert done.returncode == 0, done.stderr
+    jobs = [entry["job"] for entry in json.loads(done.stdout)["jobs"]]
+    assert len(jobs) == 4
+    for job in jobs:
+        assert settings_id(job) == job["job_id"], job

@@ -107,6 +107,7 @@ def run_on_cores(job_file, cores: int = 1):
     )
     assert done.returncode == 0, done.stderr
     assert json.loads((job_file.parent / "result.json").read_text())["torch_threads"] == cores
+    return done
 
 
 def same_cpu_kind_as(committed) -> bool:
@@ -166,7 +167,9 @@ def test_a_committed_paper_scale_job_reruns_to_its_committed_numbers(tmp_path, j
     settings = json.loads((committed / "job.json").read_text())
     settings["total_steps"] = 6400
     (tmp_path / "job.json").write_text(json.dumps(settings))
-    run_on_cores(tmp_path / "job.json", cores)
+    done = run_on_cores(tmp_path / "job.json", cores)
+    # Shortened, the file no longer holds its job_id's settings: it runs, and the worker says so.
+    assert f"not to its job_id {settings['job_id']}: it was edited after lierl wrote it" in done.stderr, done.stderr
 
     def metrics(path):
         with open(path) as f:
