@@ -122,7 +122,9 @@ struct CancelArgs {
 
 #[derive(Args)]
 struct PlanArgs {
-    grid: PathBuf,
+    /// The grid file (TOML); several are planned as `lierl run` would run them, one after another.
+    #[arg(required = true, num_args = 1..)]
+    grids: Vec<PathBuf>,
     #[arg(long)]
     results: Option<PathBuf>,
     /// Only the jobs of these seeds, as `lierl run --seeds` would run them: 3, 0-2 or 0,2,4.
@@ -299,8 +301,33 @@ fn runtime() -> Result<tokio::runtime::Runtime, BadInput> {
 }
 
 fn plan(args: PlanArgs) -> Result<ExitCode, BadInput> {
-    let grid = load_selected(&args.grid, args.results, args.seeds.as_ref())?;
-    let states = classify(&grid)?;
+    if args.grids.len() > 1 {
+        if args.results.is_some() || args.json {
+            return Err(BadInput(anyhow::anyhow!(
+                "{} takes one grid, and {} were given: plan them one at a time",
+                if args.json { "--json" } else { "--results" },
+                args.grids.len()
+            )));
+        }
+        // A queue, as `lierl run A B …` runs it: each grid's plan in order (every grid read and
+        // checked first, so that a mistake in the last is found before anything is printed).
+        let grids = args.grids.iter().map(|path| load_selected(path, None, args.seeds.as_ref())).collect::<Result<Vec<_>, _>>()?;
+        let mut left = 0;
+        for (k, (path, grid)) in args.grids.iter().zip(&grids).enumerate() {
+            lierl::outln!("{}== grid {} of {}: {} ==", if k > 0 { "\n" } else { "" }, k + 1, grids.len(), path.display());
+            left += plan_grid(grid, &args)?;
+        }
+        lierl::outln!("\nqueue: {left} job(s) left in {} grids, run one grid after the other by `lierl run` with the same grids", grids.len());
+        return Ok(ExitCode::SUCCESS);
+    }
+    let grid = load_selected(&args.grids[0], args.results.clone(), args.seeds.as_ref())?;
+    plan_grid(&grid, &args).map(|_| ExitCode::SUCCESS)
+}
+
+/// One grid's plan (its job table, counts and estimates, or with `--json` the table as JSON); returns
+/// how many of its jobs are left.
+fn plan_grid(grid: &Grid, args: &PlanArgs) -> Result<usize, BadInput> {
+    let states = classify(grid)?;
     if args.json {
         let jobs: Vec<_> = states
             .iter()
@@ -311,7 +338,7 @@ fn plan(args: PlanArgs) -> Result<ExitCode, BadInput> {
             "sweep": grid.name, "results": grid.results, "done": done, "partial": partial, "new": new, "jobs": jobs,
         });
         lierl::outln!("{}", serde_json::to_string_pretty(&value).expect("serialises"));
-        return Ok(ExitCode::SUCCESS);
+        return Ok(partial + new);
     }
     lierl::outln!("{:<18} {:<10} {:<10} {:<10} {:>5} {:>10}  state", "job", "task", "state", "action", "seed", "steps");
     for (job, state) in &states {
@@ -347,7 +374,7 @@ fn plan(args: PlanArgs) -> Result<ExitCode, BadInput> {
     if args.calibrate && !todo.is_empty() {
         let workers = local::core_slots(&local::available_cores(), args.cores_per_worker, args.workers).len();
         let lines = runtime()?
-            .block_on(lierl::estimate::calibrate::measure(&grid, &todo, args.cores_per_worker, workers.min(todo.len())))
+            .block_on(lierl::estimate::calibrate::measure(grid, &todo, args.cores_per_worker, workers.min(todo.len())))
             .map_err(BadInput)?;
         for line in lines {
             lierl::outln!("{line}");
@@ -361,7 +388,7 @@ fn plan(args: PlanArgs) -> Result<ExitCode, BadInput> {
             lierl::outln!("{line}");
         }
     }
-    Ok(ExitCode::SUCCESS)
+    Ok(todo.len())
 }
 
 fn status(args: StatusArgs) -> Result<ExitCode, BadInput> {

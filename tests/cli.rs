@@ -205,6 +205,36 @@ fn plan_counts_jobs_and_estimates_from_measured_rates() {
     assert!(text.contains("direct: 2 job(s) left, 4 s of worker time"), "{text}");
 }
 
+/// `lierl plan A B` previews the queue `lierl run A B` runs: each grid's plan in order, then what is
+/// left of the whole queue; `--results` and `--json` take one grid.
+#[test]
+fn plan_takes_the_grids_of_a_queue() {
+    let dir = tempfile::tempdir().unwrap();
+    let (a, b) = (dir.path().join("a"), dir.path().join("b"));
+    std::fs::create_dir_all(&a).unwrap();
+    std::fs::create_dir_all(&b).unwrap();
+    let first = fake_grid(&a, "first", TWO_BY_TWO);
+    let second = fake_grid(&b, "second", &TWO_BY_TWO.replace("action_reprs = [\"tangent\", \"rm\"]", "action_reprs = [\"tangent\"]"));
+    assert!(lierl().arg("run").arg(&second).output().unwrap().status.success());
+    let out = lierl().arg("plan").arg(&first).arg(&second).output().unwrap();
+    assert!(out.status.success(), "{}", stderr(&out));
+    let text = String::from_utf8_lossy(&out.stdout).into_owned();
+    let (one, two) = (text.find("== grid 1 of 2: ").expect(&text), text.find("== grid 2 of 2: ").expect(&text));
+    assert!(one < two && text[one..two].contains("sweep first: 4 jobs, 0 done, 0 partial, 4 new"), "{text}");
+    assert!(text[two..].contains("sweep second: 2 jobs, 2 done, 0 partial, 0 new"), "{text}");
+    assert!(text.contains("queue: 4 job(s) left in 2 grids"), "{text}");
+    for flag in [&["--json"][..], &["--results", "elsewhere"][..]] {
+        let out = lierl().arg("plan").arg(&first).arg(&second).args(flag).output().unwrap();
+        assert_eq!(out.status.code(), Some(2), "{flag:?}");
+        assert!(stderr(&out).contains(&format!("{} takes one grid, and 2 were given", flag[0])), "{}", stderr(&out));
+    }
+    // A mistake in the last grid is found before anything is planned.
+    let broken = fake_grid(&b, "broken", &TWO_BY_TWO.replace("\"quat\"", "\"quaternion\""));
+    let out = lierl().arg("plan").arg(&first).arg(&broken).output().unwrap();
+    assert_eq!(out.status.code(), Some(2));
+    assert!(out.stdout.is_empty() && stderr(&out).contains("lierl calls it \"quat\""), "{}", stderr(&out));
+}
+
 fn start_run(grid: &std::path::Path, mode: &str) -> std::process::Child {
     let once = grid.with_extension("once");
     std::process::Command::new(assert_cmd::cargo::cargo_bin("lierl"))
