@@ -349,11 +349,14 @@ impl Bootstrap {
             let total: f64 = split.iter().map(|(x, y)| prob_greater(x, y).expect("non-empty")).sum();
             (total / split.len() as f64 - 0.5).abs()
         }, self, label);
-        if !pairs.iter().all(|(x, y)| x.len() >= 2 && y.len() >= 2) {
-            return Some(Improvement { probability, strata, ci: None, score: None, p_value });
-        }
+        // The score interval's variance is the Mann–Whitney estimate's, defined for any run counts (a
+        // stratum of one run a side is a coin with variance θ(1 − θ)); the bootstrap's is not: it would
+        // read a single run as certain.
         let sizes: Vec<(usize, usize)> = pairs.iter().map(|(x, y)| (x.len(), y.len())).collect();
         let score = improvement_score_interval(probability, &sizes, self.confidence);
+        if !pairs.iter().all(|(x, y)| x.len() >= 2 && y.len() >= 2) {
+            return Some(Improvement { probability, strata, ci: None, score, p_value });
+        }
         let mut rng = SplitMix64::new(stream_seed(self.seed, label));
         let resamples = self.resamples.max(1);
         let mut draws = Vec::with_capacity(resamples);
@@ -809,7 +812,10 @@ mod tests {
         let pairs: Vec<(&[f64], &[f64])> = x.iter().zip(&y).map(|(a, c)| (a.as_slice(), c.as_slice())).collect();
         let imp = b.improvement(&pairs, "one-seed").unwrap();
         assert!((imp.probability - 5.0 / 6.0).abs() < 1e-12);
-        assert_eq!(imp.ci, None, "no interval from single runs");
+        assert_eq!(imp.ci, None, "no bootstrap interval from single runs");
+        // The score interval speaks for them: six coins of variance θ(1 − θ), wide.
+        let (lo, hi) = imp.score.expect("a score interval for single runs");
+        assert!(lo < 0.6 && hi > 0.95 && hi <= 1.0 && lo < imp.probability, "{:?}", imp.score);
         assert!((imp.p_value - 14.0 / 64.0).abs() < 0.03, "{imp:?}");
         // Even all six ahead: 2/64 before any correction — never a claim after Holm over 21 pairs.
         let ahead: Vec<(&[f64], &[f64])> = x.iter().zip(&y).map(|(a, _)| (a.as_slice(), &[0.0][..])).collect();
