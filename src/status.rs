@@ -43,6 +43,82 @@ pub struct JobStatus {
     /// How its last Slurm task ended (sacct), for a job that left the queue unfinished.
     #[serde(skip_serializing_if = "Option::is_none")]
     pub slurm_end: Option<String>,
+    /// How far an unfinished job has come (running or interrupted).
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub progress: Option<Progress>,
+}
+
+/// An unfinished job's progress, from its files: the last evaluation row and the newest checkpoint.
+#[derive(Debug, Clone, Serialize, PartialEq)]
+pub struct Progress {
+    pub total_steps: Option<u64>,
+    /// The last evaluation's env steps and success rate (eval.csv's last row).
+    pub evaluated_steps: Option<u64>,
+    pub success_rate: Option<f64>,
+    /// The env steps of the newest complete checkpoint: where `lierl run` resumes it (the worker's
+    /// layout, `checkpoint/step-<env steps>/`); None: it starts over.
+    pub checkpoint_steps: Option<u64>,
+}
+
+/// "12,800" for 12800.
+fn thousands(n: u64) -> String {
+    let digits = n.to_string();
+    let mut out = String::new();
+    for (i, c) in digits.chars().enumerate() {
+        if i > 0 && (digits.len() - i) % 3 == 0 {
+            out.push(',');
+        }
+        out.push(c);
+    }
+    out
+}
+
+impl Progress {
+    fn read(dir: &Path) -> Progress {
+        let total_steps = std::fs::read_to_string(dir.join(store::JOB_FILE))
+            .ok()
+            .and_then(|t| serde_json::from_str::<serde_json::Value>(&t).ok())
+            .and_then(|v| v["total_steps"].as_u64());
+        let (mut evaluated_steps, mut success_rate) = (None, None);
+        if let Ok(text) = std::fs::read_to_string(dir.join("eval.csv")) {
+            let mut lines = text.lines();
+            let header: Vec<&str> = lines.next().unwrap_or("").split(',').collect();
+            let column = |name: &str| header.iter().position(|h| *h == name);
+            // The last whole row (a row torn by a kill has fewer fields).
+            if let (Some(row), Some(steps), Some(rate)) = (
+                lines.rev().map(|l| l.split(',').collect::<Vec<_>>()).find(|r| r.len() == header.len()),
+                column("env_steps"),
+                column("success_rate"),
+            ) {
+                evaluated_steps = row[steps].parse().ok();
+                success_rate = row[rate].parse().ok();
+            }
+        }
+        let checkpoint_steps = std::fs::read_dir(dir.join("checkpoint"))
+            .into_iter()
+            .flatten()
+            .flatten()
+            .filter(|e| e.path().is_dir())
+            .filter_map(|e| e.file_name().to_str()?.strip_prefix("step-")?.parse::<u64>().ok())
+            .max();
+        Progress { total_steps, evaluated_steps, success_rate, checkpoint_steps }
+    }
+
+    /// "at 51,200 of 200,000 env steps (success rate 0.969)".
+    fn at(&self) -> String {
+        let Some(steps) = self.evaluated_steps else { return "no evaluation yet".into() };
+        let total = self.total_steps.map(|t| format!(" of {}", thousands(t))).unwrap_or_default();
+        let rate = self.success_rate.map(|r| format!(" (success rate {r:.3})")).unwrap_or_default();
+        format!("evaluated at {}{total} env steps{rate}", thousands(steps))
+    }
+
+    /// Where `lierl run` picks it up again.
+    fn resumes(&self) -> String {
+        match self.checkpoint_steps {
+            Some(steps) => format!("resumes from its checkpoint at {} env steps", thousands(steps)),
+            None => "no checkpoint: it starts over".into(),
+        }
+    }
 }
 
 #[derive(Debug, Clone, Serialize)]
@@ -104,6 +180,7 @@ pub fn sweep_status(name: &str, results: &Path) -> std::io::Result<SweepStatus> 
         let failure: Option<Failure> =
             std::fs::read_to_string(dir.join(store::FAILED_FILE)).ok().and_then(|t| serde_json::from_str(&t).ok());
         let slurm = queue.get(&job_id).filter(|_| !done).cloned();
+        let progress = (!done && problem.is_none()).then(|| Progress::read(&dir));
         let state = if done {
             State::Done
         } else if let Some(task) = &slurm {
@@ -127,6 +204,7 @@ pub fn sweep_status(name: &str, results: &Path) -> std::io::Result<SweepStatus> 
             running: running.filter(|_| !done && slurm.is_none()),
             slurm_end: ended.get(&job_id).filter(|_| !done && slurm.is_none()).cloned(),
             slurm,
+            progress,
         });
     }
     let count = |s: State| jobs.iter().filter(|j| j.state == s).count();
@@ -175,7 +253,8 @@ pub fn describe(sweeps: &[SweepStatus]) -> String {
                 State::Pending => writeln!(out, "  pending      {} [{}]", job.key, job.job_id).unwrap(),
                 State::Running => {
                     let r = job.running.as_ref().expect("running");
-                    writeln!(out, "  running      {} [{}] pid {} on cores {:?} since {}", job.key, job.job_id, r.pid, r.cores, r.started).unwrap();
+                    let at = job.progress.as_ref().map(|p| format!(", {}", p.at())).unwrap_or_default();
+                    writeln!(out, "  running      {} [{}] pid {} on cores {:?} since {}{at}", job.key, job.job_id, r.pid, r.cores, r.started).unwrap();
                 }
                 State::Failed => {
                     let f = job.failure.as_ref().expect("failed");
@@ -184,7 +263,10 @@ pub fn describe(sweeps: &[SweepStatus]) -> String {
                 }
                 State::Interrupted => match &job.slurm_end {
                     Some(end) => writeln!(out, "  interrupted  {} [{}]: its Slurm task ended {end}; `lierl run` resubmits it", job.key, job.job_id).unwrap(),
-                    None => writeln!(out, "  interrupted  {} [{}]", job.key, job.job_id).unwrap(),
+                    None => {
+                        let how = job.progress.as_ref().map(|p| format!(": {}; {}", p.at(), p.resumes())).unwrap_or_default();
+                        writeln!(out, "  interrupted  {} [{}]{how}", job.key, job.job_id).unwrap()
+                    }
                 },
                 State::Damaged => {
                     let problem = job.problem.as_deref().unwrap_or("");
@@ -196,4 +278,31 @@ pub fn describe(sweeps: &[SweepStatus]) -> String {
     }
 
     out
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn an_unfinished_jobs_progress_is_read_from_its_files() {
+        let dir = tempfile::tempdir().unwrap();
+        let job = dir.path();
+        std::fs::write(job.join(store::JOB_FILE), r#"{"job_id": "x", "total_steps": 200000}"#).unwrap();
+        // Two whole rows and one torn by a kill: the last whole row counts.
+        std::fs::write(job.join("eval.csv"), "job_id,env_steps,success_rate,mean_reward\nx,0,0.0,-1.0\nx,6400,0.25,-0.9\nx,12800,0.5").unwrap();
+        for name in ["step-6400", "step-3200", "step-12800.tmp"] {
+            std::fs::create_dir_all(job.join("checkpoint").join(name)).unwrap();
+        }
+        let progress = Progress::read(job);
+        assert_eq!(progress, Progress { total_steps: Some(200000), evaluated_steps: Some(6400), success_rate: Some(0.25), checkpoint_steps: Some(6400) });
+        assert_eq!(progress.at(), "evaluated at 6,400 of 200,000 env steps (success rate 0.250)");
+        assert_eq!(progress.resumes(), "resumes from its checkpoint at 6,400 env steps", "an unfinished .tmp checkpoint is none");
+        // A job that has written nothing yet.
+        let empty = tempfile::tempdir().unwrap();
+        let none = Progress::read(empty.path());
+        assert_eq!((none.at(), none.resumes()), ("no evaluation yet".to_string(), "no checkpoint: it starts over".to_string()));
+        assert_eq!(thousands(1_234_567), "1,234,567");
+        assert_eq!(thousands(999), "999");
+    }
 }

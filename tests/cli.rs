@@ -363,7 +363,10 @@ fn sigkill_of_lierl_leaves_no_orphan_worker_and_a_rerun_completes() {
     first.wait().unwrap();
     assert!(wait_gone(worker), "worker {worker} outlived lierl");
     let status = lierl().arg("status").arg(&results).output().unwrap();
-    assert!(String::from_utf8_lossy(&status.stdout).contains("1 interrupted"));
+    let text = String::from_utf8_lossy(&status.stdout);
+    assert!(text.contains("1 interrupted"), "{text}");
+    // Killed before its first evaluation and checkpoint: status says where it stands and what a rerun does.
+    assert!(text.contains("]: no evaluation yet; no checkpoint: it starts over"), "{text}");
     let out = lierl().arg("run").arg(&grid).output().unwrap();
     assert!(out.status.success(), "{}", stderr(&out));
     assert_eq!(done_dirs(&results).len(), 4);
