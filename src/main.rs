@@ -631,6 +631,12 @@ fn report(args: ReportArgs) -> Result<ExitCode, BadInput> {
     } else {
         args.input
     };
+    if args.out.exists() && !args.out.is_dir() {
+        return Err(BadInput(anyhow::anyhow!(
+            "--out {}: it is a file; give a directory for the figures (it is made if it does not exist)",
+            args.out.display()
+        )));
+    }
     let mut options = lierl::report::ReportOptions::default();
     if let Some(curves) = args.curves {
         options.curves = curves;

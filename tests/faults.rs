@@ -248,6 +248,10 @@ fn likely_mistakes_get_a_message_that_names_them() {
     assert_eq!(out.status.code(), Some(2));
     assert!(stderr(&out).contains("/nonexistent/sweep is not a sweep's results directory (it does not exist)"), "{}", stderr(&out));
 
+    let out = lierl().arg("report").arg(dir.path().join("results")).arg("--out").arg(&file).output().unwrap();
+    assert_eq!(out.status.code(), Some(2));
+    assert!(stderr(&out).contains("it is a file; give a directory for the figures"), "{}", stderr(&out));
+
     let out = lierl().arg("cancel").arg("/nonexistent/results").output().unwrap();
     assert_eq!(out.status.code(), Some(2));
     assert!(stderr(&out).contains("/nonexistent/results is not a results directory"), "{}", stderr(&out));
