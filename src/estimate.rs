@@ -245,6 +245,19 @@ fn packed(seconds: &[Option<f64>], free: &mut [f64], left: f64) -> usize {
     count
 }
 
+/// "12,800" for 12800: env steps and counts as the messages and tables write them.
+pub fn thousands(n: u64) -> String {
+    let digits = n.to_string();
+    let mut out = String::new();
+    for (i, c) in digits.chars().enumerate() {
+        if i > 0 && (digits.len() - i) % 3 == 0 {
+            out.push(',');
+        }
+        out.push(c);
+    }
+    out
+}
+
 /// Human-readable duration: "42 s", "3.5 min", "2.1 h", "4.0 days".
 pub fn human(seconds: f64) -> String {
     match seconds + 0.0 {
@@ -745,6 +758,8 @@ mod tests {
         assert_eq!(super::human(210.0), "3.5 min");
         assert_eq!(super::human(7560.0), "2.1 h");
         assert_eq!(super::human(345_600.0), "4.0 days");
+        assert_eq!(super::thousands(1_234_567), "1,234,567");
+        assert_eq!(super::thousands(999), "999");
     }
 
     #[test]

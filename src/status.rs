@@ -8,6 +8,7 @@ use std::path::{Path, PathBuf};
 
 use serde::Serialize;
 
+use crate::estimate::thousands;
 use crate::store::{self, Failure};
 
 #[derive(Debug, Clone, Serialize, PartialEq)]
@@ -58,19 +59,6 @@ pub struct Progress {
     /// The env steps of the newest complete checkpoint: where `lierl run` resumes it (the worker's
     /// layout, `checkpoint/step-<env steps>/`); None: it starts over.
     pub checkpoint_steps: Option<u64>,
-}
-
-/// "12,800" for 12800.
-fn thousands(n: u64) -> String {
-    let digits = n.to_string();
-    let mut out = String::new();
-    for (i, c) in digits.chars().enumerate() {
-        if i > 0 && (digits.len() - i) % 3 == 0 {
-            out.push(',');
-        }
-        out.push(c);
-    }
-    out
 }
 
 impl Progress {
@@ -302,7 +290,5 @@ mod tests {
         let empty = tempfile::tempdir().unwrap();
         let none = Progress::read(empty.path());
         assert_eq!((none.at(), none.resumes()), ("no evaluation yet".to_string(), "no checkpoint: it starts over".to_string()));
-        assert_eq!(thousands(1_234_567), "1,234,567");
-        assert_eq!(thousands(999), "999");
     }
 }

@@ -60,18 +60,6 @@ fn join_sorted(set: &BTreeSet<String>) -> String {
     set.iter().cloned().collect::<Vec<_>>().join(", ")
 }
 
-fn thousands(n: u64) -> String {
-    let s = n.to_string();
-    let mut out = String::new();
-    for (i, ch) in s.chars().enumerate() {
-        if i > 0 && (s.len() - i) % 3 == 0 {
-            out.push(',');
-        }
-        out.push(ch);
-    }
-    out
-}
-
 impl TimeTable {
     /// The table of one task, or None if it ran no representation for both state and action.
     pub fn new(task: &str, jobs: &[JobRow]) -> Option<TimeTable> {
@@ -336,7 +324,7 @@ fn setting(task: &str, runs: &[&JobRow]) -> String {
     let steps: Vec<String> = steps.into_iter().map(thousands).collect();
     let _ = write!(text, " Env steps per run: {}", if steps.is_empty() { "not recorded".into() } else { steps.join(", ") });
     if task == TIME_TABLE_TASK {
-        let _ = write!(text, " (paper: {}, its own hardware; times scale with the budget).", thousands(TIME_TABLE_STEPS));
+        let _ = write!(text, " (paper: {}, its own hardware; times scale with the budget).", crate::estimate::thousands(TIME_TABLE_STEPS));
     } else {
         text.push_str(" (the paper's time table is of task direct only).");
     }
