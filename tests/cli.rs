@@ -841,16 +841,19 @@ fn a_local_queue_streams_its_grids_in_order_without_idle_workers() {
     );
     let (first, second) = (fake_grid(&a, "first", &three), fake_grid(&b, "second", TWO_BY_TWO));
     let (ra, rb) = (a.join("results"), b.join("results"));
-    let out = lierl().arg("run").arg(&first).arg(&second).args(["--workers", "2"]).env("FAKE_WORKER_SLEEP", "1.5").output().unwrap();
+    // Jobs of 3 s, so that the interpreters' start-up jitter on a loaded machine (up to a second or
+    // so) stays well inside the tolerances below, and a second grid started too early (3 s early)
+    // stays outside them.
+    let out = lierl().arg("run").arg(&first).arg(&second).args(["--workers", "2"]).env("FAKE_WORKER_SLEEP", "3").output().unwrap();
     assert!(out.status.success(), "{}", stderr(&out));
     assert_eq!((done_dirs(&ra).len(), done_dirs(&rb).len()), (3, 4));
     let (sa, sb) = (spans(&ra), spans(&rb));
     let last_end_of_first = sa.iter().map(|s| s.1).fold(f64::MIN, f64::max);
     let last_start_of_first = sa.iter().map(|s| s.0).fold(f64::MIN, f64::max);
     let first_start_of_second = sb.iter().map(|s| s.0).fold(f64::MAX, f64::min);
-    assert!(first_start_of_second < last_end_of_first - 0.5, "a worker waited for the first grid's last job: {sa:?} {sb:?}");
+    assert!(first_start_of_second < last_end_of_first - 1.0, "a worker waited for the first grid's last job: {sa:?} {sb:?}");
     // Started together (two free workers), the two workers' interpreters may come up in either order.
-    assert!(first_start_of_second >= last_start_of_first - 0.5, "the second grid started before the first's jobs had: {sa:?} {sb:?}");
+    assert!(first_start_of_second >= last_start_of_first - 1.5, "the second grid started before the first's jobs had: {sa:?} {sb:?}");
     // Each grid's provenance is its own: its sweep.json names its grid.
     for (results, name) in [(&ra, "first"), (&rb, "second")] {
         let sweep: serde_json::Value = serde_json::from_str(&std::fs::read_to_string(results.join("sweep.json")).unwrap()).unwrap();

@@ -15,6 +15,7 @@ use plotters::prelude::*;
 use plotters::style::text_anchor::{HPos, Pos, VPos};
 
 use super::font::font_ready;
+use crate::estimate::thousands;
 use super::vocabulary::{latex, ACTION_ORDER};
 use super::reference::{paper_times, TIME_TABLE_STEPS, TIME_TABLE_TASK};
 use super::stats::{median, quartiles};
@@ -324,7 +325,7 @@ fn setting(task: &str, runs: &[&JobRow]) -> String {
     let steps: Vec<String> = steps.into_iter().map(thousands).collect();
     let _ = write!(text, " Env steps per run: {}", if steps.is_empty() { "not recorded".into() } else { steps.join(", ") });
     if task == TIME_TABLE_TASK {
-        let _ = write!(text, " (paper: {}, its own hardware; times scale with the budget).", crate::estimate::thousands(TIME_TABLE_STEPS));
+        let _ = write!(text, " (paper: {}, its own hardware; times scale with the budget).", thousands(TIME_TABLE_STEPS));
     } else {
         text.push_str(" (the paper's time table is of task direct only).");
     }
