@@ -244,6 +244,18 @@ pub fn claims(cells: &Cells, task: &str, bootstrap: &Bootstrap) -> Vec<Claim> {
     out
 }
 
+/// "3 confirmed, 1 contradicted, 2 not shown, 0 not testable yet": the verdicts of `claims`, counted.
+pub fn tally(claims: &[Claim]) -> String {
+    let count = |f: &dyn Fn(&Verdict) -> bool| claims.iter().filter(|c| f(&c.verdict)).count();
+    format!(
+        "{} confirmed, {} contradicted, {} not shown, {} not testable yet",
+        count(&|v| *v == Verdict::Confirmed),
+        count(&|v| *v == Verdict::Contradicted),
+        count(&|v| *v == Verdict::NotShown),
+        count(&|v| matches!(v, Verdict::NotTestable(_)))
+    )
+}
+
 /// `claims_<task>.md`.
 pub fn markdown(sweep: &str, task: &str, cells: &Cells, claims: &[Claim]) -> String {
     let states = cells.present(task, Axis::State).len();

@@ -116,14 +116,7 @@ impl Substituted {
 
     /// "3 confirmed, 1 contradicted, …" of its findings.
     pub fn counts(&self) -> String {
-        let count = |f: &dyn Fn(&claims::Verdict) -> bool| self.claims.iter().filter(|c| f(&c.verdict)).count();
-        format!(
-            "{} confirmed, {} contradicted, {} not shown, {} not testable yet",
-            count(&|v| *v == claims::Verdict::Confirmed),
-            count(&|v| *v == claims::Verdict::Contradicted),
-            count(&|v| *v == claims::Verdict::NotShown),
-            count(&|v| matches!(v, claims::Verdict::NotTestable(_)))
-        )
+        claims::tally(&self.claims)
     }
 }
 

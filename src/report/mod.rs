@@ -508,16 +508,7 @@ fn report_sweep(name: &str, dir: &Path, out: &Path, options: &ReportOptions) -> 
             let path = target.join(format!("claims_{task}.md"));
             let found = claims::claims(&cells, &task, boot);
             fs::write(&path, claims::markdown(name, &task, &cells, &found)).with_context(|| format!("writing {}", path.display()))?;
-            let count = |f: &dyn Fn(&claims::Verdict) -> bool| found.iter().filter(|c| f(&c.verdict)).count();
-            report.headline.push(format!(
-                "task {task}, the paper's {} findings: {} confirmed, {} contradicted, {} not shown, {} not testable yet ({})",
-                found.len(),
-                count(&|v| *v == claims::Verdict::Confirmed),
-                count(&|v| *v == claims::Verdict::Contradicted),
-                count(&|v| *v == claims::Verdict::NotShown),
-                count(&|v| matches!(v, claims::Verdict::NotTestable(_))),
-                path.display()
-            ));
+            report.headline.push(format!("task {task}, the paper's {} findings: {} ({})", found.len(), claims::tally(&found), path.display()));
             files.push(path);
         }
     }
