@@ -36,6 +36,8 @@ pub enum StoreError {
     Conflict { dir: PathBuf, found: String, expected: String, why: String },
     #[error("{path} is not a valid job file: {message}")]
     Corrupt { path: PathBuf, message: String },
+    #[error("cannot create the results directory {path}: {error}; give --results DIR (or the grid's `results`) where you may write")]
+    ResultsDir { path: PathBuf, error: io::Error },
     #[error("{0}")]
     Locked(String),
     /// Jobs whose directories hold other settings or cannot be read, with what would help.
@@ -848,7 +850,7 @@ pub fn hostname() -> String {
 pub fn lock(results: &Path) -> Result<SweepLock, StoreError> {
     use std::io::{Seek, Write};
     use std::os::fd::AsRawFd;
-    fs::create_dir_all(results).map_err(io_err(results))?;
+    fs::create_dir_all(results).map_err(|error| StoreError::ResultsDir { path: results.to_owned(), error })?;
     let path = results.join(LOCK_FILE);
     let mut file = fs::OpenOptions::new()
         .read(true)
@@ -920,6 +922,16 @@ mod tests {
         assert_eq!(recorded_cpu(dir.path(), &result(None)), None, "a Slurm job's provenance is the submitting host's");
         provenance(&format!(r#"{{"cpu_model": "{}", "backend": "local"}}"#, std::env::consts::ARCH));
         assert_eq!(recorded_cpu(dir.path(), &result(None)), None, "the architecture is no model");
+    }
+
+    /// A results directory that cannot be made is named as such, with the fix, not as a bare OS error.
+    #[test]
+    fn a_results_directory_that_cannot_be_made_says_so() {
+        let dir = tempfile::tempdir().unwrap();
+        fs::write(dir.path().join("file"), "").unwrap();
+        let err = lock(&dir.path().join("file/results")).err().expect("a directory under a file cannot be made").to_string();
+        assert!(err.starts_with("cannot create the results directory "), "{err}");
+        assert!(err.contains("file/results") && err.contains("give --results DIR"), "{err}");
     }
 
     #[test]
