@@ -250,7 +250,7 @@ pub fn thousands(n: u64) -> String {
     let digits = n.to_string();
     let mut out = String::new();
     for (i, c) in digits.chars().enumerate() {
-        if i > 0 && (digits.len() - i) % 3 == 0 {
+        if i > 0 && (digits.len() - i).is_multiple_of(3) {
             out.push(',');
         }
         out.push(c);
@@ -766,9 +766,9 @@ mod tests {
     fn packing_counts_the_jobs_that_finish_within_the_budget() {
         let idle = |workers: usize| vec![0.0; workers];
         // 18 jobs of 34 min, 2 workers, 40 min left: one round of 2, not 18 (each fits on its own).
-        assert_eq!(packed(&vec![Some(34.0 * 60.0); 18], &mut idle(2), 40.0 * 60.0), 2);
+        assert_eq!(packed(&[Some(34.0 * 60.0); 18], &mut idle(2), 40.0 * 60.0), 2);
         // Four rounds of 10 min fit 45 min on 2 workers; a fifth would start at 40 min with 5 left.
-        assert_eq!(packed(&vec![Some(600.0); 10], &mut idle(2), 45.0 * 60.0), 8);
+        assert_eq!(packed(&[Some(600.0); 10], &mut idle(2), 45.0 * 60.0), 8);
         // A long job that does not fit is passed over, shorter ones after it still start (backfill).
         assert_eq!(packed(&[Some(10.0), Some(1000.0), Some(10.0)], &mut idle(1), 60.0), 2);
         // Without an estimate a job always starts.
@@ -778,8 +778,8 @@ mod tests {
         // workers leave one free at 30 min and one at 60; in 70 min a 30-min job of the next grid fits
         // on the first, a second does not.
         let mut busy = idle(2);
-        assert_eq!(packed(&vec![Some(1800.0); 3], &mut busy, 70.0 * 60.0), 3);
+        assert_eq!(packed(&[Some(1800.0); 3], &mut busy, 70.0 * 60.0), 3);
         assert_eq!(busy, vec![3600.0, 1800.0]);
-        assert_eq!(packed(&vec![Some(1800.0); 2], &mut busy, 70.0 * 60.0), 1);
+        assert_eq!(packed(&[Some(1800.0); 2], &mut busy, 70.0 * 60.0), 1);
     }
 }

@@ -540,8 +540,8 @@ impl Grid {
             if !file.tasks.iter().any(|t| t.name == rule.task) {
                 return Err(at(format!("task \"{}\" has no [[tasks]] entry", rule.task)));
             }
-            expand_names("state_repr", &Names::List(vec![rule.state_repr.clone()]), &STATE_REPRS).map_err(at)?;
-            expand_names("action_repr", &Names::List(vec![rule.action_repr.clone()]), &ACTION_REPRS).map_err(at)?;
+            expand_names("state_repr", &Names::List(vec![rule.state_repr.clone()]), STATE_REPRS).map_err(at)?;
+            expand_names("action_repr", &Names::List(vec![rule.action_repr.clone()]), ACTION_REPRS).map_err(at)?;
         }
         for (k, rule) in file.exclude.iter().enumerate() {
             let at = |m: String| invalid(locate_in_array(&source, "exclude", k, m));
@@ -554,10 +554,10 @@ impl Grid {
                 }
             }
             if let Some(r) = &rule.state_repr {
-                expand_names("state_repr", &Names::List(vec![r.clone()]), &STATE_REPRS).map_err(at)?;
+                expand_names("state_repr", &Names::List(vec![r.clone()]), STATE_REPRS).map_err(at)?;
             }
             if let Some(r) = &rule.action_repr {
-                expand_names("action_repr", &Names::List(vec![r.clone()]), &ACTION_REPRS).map_err(at)?;
+                expand_names("action_repr", &Names::List(vec![r.clone()]), ACTION_REPRS).map_err(at)?;
             }
         }
         let mut jobs = Vec::new();
@@ -591,8 +591,8 @@ impl Grid {
                 .ok_or_else(|| at("state_reprs: missing (a list of names, or \"all\")".into()))?;
             let actions = task.action_reprs.as_ref().or(file.action_reprs.as_ref())
                 .ok_or_else(|| at("action_reprs: missing (a list of names, or \"all\")".into()))?;
-            let states = expand_names("state_reprs", states, &STATE_REPRS).map_err(at)?;
-            let actions = expand_names("action_reprs", actions, &ACTION_REPRS).map_err(at)?;
+            let states = expand_names("state_reprs", states, STATE_REPRS).map_err(at)?;
+            let actions = expand_names("action_reprs", actions, ACTION_REPRS).map_err(at)?;
             let seeds = expand_seeds(task.seeds.as_ref().or(file.seeds.as_ref()).unwrap_or(&Seeds::Count(1)))
                 .map_err(at)?;
             let mut combos: Vec<(String, String)> = match task.pairs.or(file.pairs).unwrap_or_default() {

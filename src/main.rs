@@ -514,7 +514,7 @@ async fn run(args: RunArgs) -> Result<ExitCode, BadInput> {
     let mut queue = queue.into_iter().enumerate().peekable();
     loop {
         let next_is_local = queue.peek().is_some_and(|(_, (grid, _))| kind_of(grid) == backend::Kind::Local);
-        if !gathered.is_empty() && !(next_is_local && gathered_kind == backend::Kind::Local) {
+        if !gathered.is_empty() && (!next_is_local || gathered_kind != backend::Kind::Local) {
             let parts = std::mem::take(&mut gathered);
             let mut backend = backend::create(gathered_kind, &options);
             let ended = backend::run(backend.as_mut(), parts, args.wait, args.fail_fast, &stop).await.map_err(BadInput)?;

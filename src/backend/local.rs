@@ -462,7 +462,7 @@ pub async fn run(parts: Vec<Part>, rules: Rules, events: Events, children: Child
     let parts = Arc::new(parts);
     let stop = Arc::new(AtomicBool::new(false));
     let mut handles = Vec::new();
-    for cores in rules.slots.iter().cloned() {
+    for cores in rules.slots.clone() {
         let (queue, stop, rules, parts) = (queue.clone(), stop.clone(), rules.clone(), parts.clone());
         let (events, children) = (events.clone(), children.clone());
         handles.push(tokio::spawn(async move {

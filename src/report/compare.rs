@@ -539,7 +539,7 @@ impl Comparison {
             fs::write(&path, &s.markdown).with_context(|| format!("writing {}", path.display()))?;
             written.push(path);
         }
-        let columns = self.curves.len().min(4).max(1);
+        let columns = self.curves.len().clamp(1, 4);
         let rows = self.curves.len().div_ceil(columns);
         let size = (320 * columns as u32, 260 * rows as u32 + 40);
         for ext in ["png", "svg"] {

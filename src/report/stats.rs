@@ -40,7 +40,7 @@ impl SplitMix64 {
 
     /// A uniform index in `0..n` (multiply-shift; the bias is below 2⁻³² for any n a report sees).
     pub fn below(&mut self, n: usize) -> usize {
-        ((self.next_u64() >> 32) * n as u64 >> 32) as usize
+        (((self.next_u64() >> 32) * n as u64) >> 32) as usize
     }
 }
 
