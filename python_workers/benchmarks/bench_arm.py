@@ -13,7 +13,6 @@ show how much of an env step is MuJoCo. Each figure is the median of 3 repeats o
 from __future__ import annotations
 
 import os
-import platform
 import statistics
 import time
 import warnings
@@ -22,6 +21,8 @@ from pathlib import Path
 import gymnasium as gym
 import mujoco
 import numpy as np
+
+from bench_common import write_table
 
 OUT = Path(__file__).parent / "results" / "arm.md"
 REPEATS = 3
@@ -123,8 +124,8 @@ def main() -> int:
             "# Tasks B and C (arm, pick-and-place): env steps per second",
             "",
             "Single process, single thread, one core, measured in the same run (median of "
-            f"{REPEATS} × {BUDGET:.0f} s). Machine: {platform.processor() or platform.machine()}, "
-            f"Python {platform.python_version()}, MuJoCo {mujoco.__version__}, gymnasium {gym.__version__}, "
+            f"{REPEATS} × {BUDGET:.0f} s). "
+            f"MuJoCo {mujoco.__version__}, gymnasium {gym.__version__}, "
             f"gymnasium-robotics {gymnasium_robotics.__version__}. Random actions, reset at truncation.",
             "",
             "| env | env steps/s |",
@@ -133,9 +134,7 @@ def main() -> int:
             "",
         ]
     )
-    OUT.parent.mkdir(parents=True, exist_ok=True)
-    OUT.write_text(text)
-    print(text)
+    write_table(OUT, text)
     return 0
 
 

@@ -16,7 +16,6 @@ from __future__ import annotations
 import csv
 import json
 import os
-import platform
 import statistics
 import subprocess
 import sys
@@ -24,6 +23,8 @@ import tempfile
 from pathlib import Path
 
 from bench_worker import paper_job, pinned
+
+from bench_common import write_table
 
 OUT = Path(__file__).parent / "results" / "bf16.md"
 STEPS = int(os.environ.get("LIERL_BENCH_BF16_STEPS", "128000"))
@@ -72,8 +73,7 @@ def main() -> int:
         "",
         f"Written by `python_workers/benchmarks/bench_bf16.py` (`make bench`): task A, tangent/tangent, the authors' "
         f"settings (batch 4,096, 3×256) but {STEPS:,} env steps, seeds {', '.join(map(str, SEEDS))}, each precision "
-        f"through the worker, pinned to the same 2 cores, interleaved. Machine: {platform.processor() or platform.machine()}, "
-        f"{os.cpu_count()} logical CPUs.",
+        f"through the worker, pinned to the same 2 cores, interleaved.",
         "",
         "| precision | seed | train s | wall s | final success | mean final angle (rad) | mean success over the curve | first eval ≥ 0.5 |",
         "|---|---|---:|---:|---:|---:|---:|---:|",
@@ -94,9 +94,7 @@ def main() -> int:
         "",
     ]
     text = "\n".join(lines)
-    OUT.parent.mkdir(parents=True, exist_ok=True)
-    OUT.write_text(text)
-    print(text)
+    write_table(OUT, text)
     return 0
 
 

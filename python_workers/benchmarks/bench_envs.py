@@ -20,7 +20,6 @@ from __future__ import annotations
 
 import math
 import os
-import platform
 import statistics
 import sys
 import time
@@ -302,6 +301,8 @@ def mujoco_rows() -> list[str]:
 
 
 def main() -> int:
+    from bench_common import write_table  # here, not above: the tests import this file as the numpy reference
+
     try:
         os.sched_setaffinity(0, {sorted(os.sched_getaffinity(0))[0]})  # single thread, single core
     except OSError:
@@ -318,9 +319,8 @@ def main() -> int:
         "# Environment steps: the wheel against numpy/scipy",
         "",
         "Written by `python_workers/benchmarks/bench_envs.py` (`make bench`). Single thread (one core, "
-        "`OMP_NUM_THREADS=1`), one process, every column measured in the same run. "
-        f"Machine: {platform.processor() or platform.machine()}, {os.cpu_count()} logical CPUs (shared: other "
-        f"work may have been running), Python {platform.python_version()}, numpy {np.__version__}, "
+        "`OMP_NUM_THREADS=1`), one process, every column measured in the same run (shared machine: other "
+        f"work may have been running). numpy {np.__version__}, "
         f"scipy {scipy.__version__}, lierl_orientation {lo.__version__}.",
         "",
         f"Task A (direct orientation control), one step of **{N_ENVS} parallel environments**, including the "
@@ -356,9 +356,7 @@ def main() -> int:
     lines += ["", "Missed targets: " + ("; ".join(misses) if misses else "none."), ""]
     lines += mujoco_rows()
     text = "\n".join(lines) + "\n"
-    OUT.parent.mkdir(parents=True, exist_ok=True)
-    OUT.write_text(text)
-    print(text)
+    write_table(OUT, text)
     return 0
 
 

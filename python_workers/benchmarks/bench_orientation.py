@@ -11,7 +11,6 @@ from __future__ import annotations
 
 import math
 import os
-import platform
 import statistics
 import sys
 import time
@@ -23,6 +22,9 @@ import scipy
 from scipy.spatial.transform import Rotation as R
 
 BATCHES = [1, 32, 4096, 1_000_000]
+
+from bench_common import write_table
+
 OUT = Path(__file__).parent / "results" / "orientation.md"
 
 
@@ -131,8 +133,8 @@ def main() -> int:
         "# Orientation wheel vs scipy's Rotation",
         "",
         "Written by `python_workers/benchmarks/bench_orientation.py` (`make bench`). Single thread, one process,",
-        f"both sides measured in the same run. Machine: {platform.processor() or platform.machine()}, "
-        f"Python {platform.python_version()}, numpy {np.__version__}, scipy {scipy.__version__}, "
+        f"both sides measured in the same run. "
+        f"numpy {np.__version__}, scipy {scipy.__version__}, "
         f"lierl_orientation {lo.__version__}. Baseline is scipy unless marked [numpy].",
         "Targets (issue 3): ≥ 10× faster at batch 1 and 32, ≥ 2× at 1,000,000, for every operation scipy has.",
         "",
@@ -155,9 +157,7 @@ def main() -> int:
     lines += ["", "Cells: lierl vs baseline (speed-up). ✗ marks a missed target."]
     lines += ["", "Missed targets: " + ("; ".join(misses) if misses else "none.")]
     text = "\n".join(lines) + "\n"
-    OUT.parent.mkdir(parents=True, exist_ok=True)
-    OUT.write_text(text)
-    print(text)
+    write_table(OUT, text)
     return 0
 
 

@@ -18,6 +18,9 @@ import time
 from pathlib import Path
 
 ROOT = Path(__file__).resolve().parents[2]
+
+from bench_common import write_table
+
 OUT = Path(__file__).parent / "results" / "packing.md"
 STEPS = int(os.environ.get("LIERL_BENCH_PACKING_STEPS", "200000"))
 SEEDS = 2
@@ -75,8 +78,7 @@ def main() -> int:
             lines.append(f"- {precision}: one core per worker gives **{one['per_hour'] / two['per_hour']:.2f}×** the jobs per hour "
                          "of one worker with both cores.")
     text = "\n".join(lines) + "\n"
-    OUT.write_text(text)
-    print(text)
+    write_table(OUT, text)
     return 0
 
 

@@ -14,6 +14,8 @@ import subprocess
 import sys
 from pathlib import Path
 
+from bench_common import write_table
+
 OUT = Path(__file__).parent / "results" / "profile.md"
 
 CHILD = r'''
@@ -89,8 +91,7 @@ def main() -> None:
         lines += ["", f"## {precision}, {threads} thread(s): the 12 costliest operators", "",
                   "| operator | ms per update | calls per update |", "|---|---:|---:|"]
         lines += [f"| `{name}` | {ms:.2f} | {calls} |" for name, ms, calls in r["ops"]]
-    OUT.write_text("\n".join(lines) + "\n")
-    print(OUT.read_text())
+    write_table(OUT, "\n".join(lines) + "\n")
 
 
 if __name__ == "__main__":

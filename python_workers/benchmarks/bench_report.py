@@ -19,6 +19,9 @@ from pathlib import Path
 import numpy as np
 
 ROOT = Path(__file__).resolve().parents[2]
+
+from bench_common import write_table
+
 OUT = Path(__file__).parent / "results" / "report.md"
 LIERL = Path(os.environ.get("CARGO_TARGET_DIR", str(ROOT / "target"))) / "debug" / "lierl"
 STATES = ["tangent", "matrix", "r6", "quat", "quat_plus", "euler"]
@@ -99,9 +102,7 @@ def main() -> int:
         f"| `lierl report` wall time (best of 2) | {best:.2f} s | under 5 s: {'met' if best < 5 else 'missed'} |",
     ]
     text = "\n".join(lines) + "\n"
-    OUT.parent.mkdir(parents=True, exist_ok=True)
-    OUT.write_text(text)
-    print(text)
+    write_table(OUT, text)
     return 0
 
 

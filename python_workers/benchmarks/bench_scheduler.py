@@ -21,6 +21,9 @@ import time
 from pathlib import Path
 
 ROOT = Path(__file__).resolve().parents[2]
+
+from bench_common import write_table
+
 OUT = Path(__file__).parent / "results" / "scheduler.md"
 JOB_SECONDS = 0.1
 WORKERS = 4
@@ -136,9 +139,7 @@ def main() -> int:
                   "atomically and reading the pipes; jobs of one second or more (real ones take minutes) are "
                   "within 5 %."]
     text = "\n".join(lines) + "\n"
-    OUT.parent.mkdir(parents=True, exist_ok=True)
-    OUT.write_text(text)
-    print(text)
+    write_table(OUT, text)
     return 0
 
 

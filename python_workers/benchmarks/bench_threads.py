@@ -17,6 +17,8 @@ import subprocess
 import sys
 from pathlib import Path
 
+from bench_common import write_table
+
 OUT = Path(__file__).parent / "results" / "threads.md"
 
 CHILD = r'''
@@ -101,8 +103,7 @@ def main() -> None:
         f"({bf_on['per_update_ms'] / bf_off['per_update_ms']:.2f}×).",
         "A worker of one thread, the default packing (packing.md), never enters the mode.",
     ]
-    OUT.write_text("\n".join(lines) + "\n")
-    print(OUT.read_text())
+    write_table(OUT, "\n".join(lines) + "\n")
 
 
 if __name__ == "__main__":

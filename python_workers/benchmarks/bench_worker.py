@@ -20,6 +20,8 @@ import tempfile
 import time
 from pathlib import Path
 
+from bench_common import write_table
+
 OUT = Path(__file__).parent / "results" / "worker.md"
 STEPS = int(os.environ.get("LIERL_BENCH_WORKER_STEPS", "200000"))
 HIDDEN = [256, 256, 256]
@@ -266,9 +268,7 @@ def main() -> int:
         "update per training call, plus the TD clamp and grad clip SB3 lacks)."
     )
     text = "\n".join(lines) + "\n"
-    OUT.parent.mkdir(parents=True, exist_ok=True)
-    OUT.write_text(text)
-    print(text)
+    write_table(OUT, text)
     return 0
 
 
