@@ -181,6 +181,13 @@ fn sorted(values: &[f64]) -> Vec<f64> {
     v
 }
 
+/// The indices of `values` in ascending order (`total_cmp`, stable).
+fn ascending(values: &[f64]) -> Vec<usize> {
+    let mut order: Vec<usize> = (0..values.len()).collect();
+    order.sort_by(|&i, &j| values[i].total_cmp(&values[j]));
+    order
+}
+
 /// The q-quantile of already sorted values, interpolated linearly between order statistics
 /// (numpy's default, "type 7").
 pub fn quantile_sorted(sorted: &[f64], q: f64) -> Option<f64> {
@@ -288,16 +295,49 @@ impl Bootstrap {
         let strata: Vec<&[f64]> = strata.iter().copied().filter(|s| !s.is_empty()).collect();
         statistic.of(&strata)?;
         let mut rng = SplitMix64::new(stream_seed(self.seed, label));
-        let mut buffers: Vec<Vec<f64>> = strata.iter().map(|s| vec![0.0; s.len()]).collect();
         let mut draws = Vec::with_capacity(self.resamples.max(1));
-        for _ in 0..self.resamples.max(1) {
-            for (stratum, buffer) in strata.iter().zip(buffers.iter_mut()) {
-                for slot in buffer.iter_mut() {
-                    *slot = stratum[rng.below(stratum.len())];
+        match statistic {
+            Statistic::MeanOfMeans => {
+                let mut buffers: Vec<Vec<f64>> = strata.iter().map(|s| vec![0.0; s.len()]).collect();
+                let mut means = Vec::with_capacity(strata.len());
+                for _ in 0..self.resamples.max(1) {
+                    for (stratum, buffer) in strata.iter().zip(buffers.iter_mut()) {
+                        for slot in buffer.iter_mut() {
+                            *slot = stratum[rng.below(stratum.len())];
+                        }
+                    }
+                    means.clear();
+                    means.extend(buffers.iter().map(|b| mean(b).expect("non-empty")));
+                    draws.push(mean(&means).expect("non-empty"));
                 }
             }
-            let views: Vec<&[f64]> = buffers.iter().map(|b| b.as_slice()).collect();
-            draws.push(statistic.of(&views).expect("non-empty"));
+            Statistic::PooledIqm => {
+                // The resample's sorted values, without sorting: each draw counts at its value's place
+                // in the pooled values sorted once; equal values under `total_cmp` are the same bits, so
+                // this is the sorted concatenation `iqm` would make (same draws, same order of draws).
+                let pooled: Vec<f64> = strata.concat();
+                let order = ascending(&pooled);
+                let mut place = vec![0usize; pooled.len()];
+                for (k, &i) in order.iter().enumerate() {
+                    place[i] = k;
+                }
+                let offsets: Vec<usize> = strata.iter().scan(0, |start, s| { let o = *start; *start += s.len(); Some(o) }).collect();
+                let mut counts = vec![0usize; pooled.len()];
+                let mut resample = Vec::with_capacity(pooled.len());
+                for _ in 0..self.resamples.max(1) {
+                    counts.iter_mut().for_each(|c| *c = 0);
+                    for (stratum, &offset) in strata.iter().zip(&offsets) {
+                        for _ in 0..stratum.len() {
+                            counts[place[offset + rng.below(stratum.len())]] += 1;
+                        }
+                    }
+                    resample.clear();
+                    for (k, &c) in counts.iter().enumerate() {
+                        resample.extend(std::iter::repeat_n(pooled[order[k]], c));
+                    }
+                    draws.push(iqm_sorted(&resample).expect("non-empty"));
+                }
+            }
         }
         draws.sort_by(f64::total_cmp);
         let tail = (1.0 - self.confidence) / 2.0;
@@ -345,10 +385,40 @@ impl Bootstrap {
     pub fn improvement(&self, pairs: &[(&[f64], &[f64])], label: &str) -> Option<Improvement> {
         let pairs: Vec<(&[f64], &[f64])> = pairs.iter().copied().filter(|(x, y)| !x.is_empty() && !y.is_empty()).collect();
         let (probability, strata) = probability_of_improvement(&pairs)?;
-        let p_value = permutation_p(&pairs, &|split| {
+        let statistic = |split: &[(Vec<f64>, Vec<f64>)]| {
             let total: f64 = split.iter().map(|(x, y)| prob_greater(x, y).expect("non-empty")).sum();
             (total / split.len() as f64 - 0.5).abs()
-        }, self, label);
+        };
+        // Ranked once, each permutation and resample below costs O(|x| + |y|) a stratum; NaN has no
+        // rank, so runs holding one take the general path (the same numbers, slower).
+        let ranked: Option<Vec<RankedPair>> =
+            pairs.iter().all(|(x, y)| x.iter().chain(y.iter()).all(|v| !v.is_nan())).then(|| pairs.iter().map(|&(x, y)| RankedPair::new(x, y)).collect());
+        let p_value = match &ranked {
+            Some(ranked) if !enumerated(&pairs) => {
+                let observed: Vec<(Vec<f64>, Vec<f64>)> = pairs.iter().map(|(a, b)| (a.to_vec(), b.to_vec())).collect();
+                let threshold = statistic(&observed) * (1.0 - 1e-12) - 1e-15; // as permutation_p
+                let mut rng = SplitMix64::new(stream_seed(self.seed, &format!("{label}/permutation")));
+                let permutations = self.resamples.max(1);
+                let mut extreme = 0usize;
+                let mut shuffled: Vec<Vec<usize>> = ranked.iter().map(|r| Vec::with_capacity(r.mid2.len())).collect();
+                for _ in 0..permutations {
+                    let mut total = 0.0;
+                    for (r, idx) in ranked.iter().zip(shuffled.iter_mut()) {
+                        idx.clear();
+                        idx.extend(0..r.mid2.len());
+                        for i in (1..idx.len()).rev() {
+                            idx.swap(i, rng.below(i + 1));
+                        }
+                        total += r.permuted(&idx[..r.x.len()]);
+                    }
+                    if (total / ranked.len() as f64 - 0.5).abs() >= threshold {
+                        extreme += 1;
+                    }
+                }
+                (1 + extreme) as f64 / (1 + permutations) as f64
+            }
+            _ => permutation_p(&pairs, &statistic, self, label),
+        };
         // The score interval's variance is the Mann–Whitney estimate's, defined for any run counts (a
         // stratum of one run a side is a coin with variance θ(1 − θ)); the bootstrap's is not: it would
         // read a single run as certain.
@@ -360,23 +430,109 @@ impl Bootstrap {
         let mut rng = SplitMix64::new(stream_seed(self.seed, label));
         let resamples = self.resamples.max(1);
         let mut draws = Vec::with_capacity(resamples);
-        let (mut xb, mut yb) = (Vec::new(), Vec::new());
-        for _ in 0..resamples {
-            let mut total = 0.0;
-            for (x, y) in &pairs {
-                xb.clear();
-                yb.clear();
-                xb.extend((0..x.len()).map(|_| x[rng.below(x.len())]));
-                yb.extend((0..y.len()).map(|_| y[rng.below(y.len())]));
-                total += prob_greater(&xb, &yb).expect("non-empty");
+        match &ranked {
+            Some(ranked) => {
+                let mut counts: Vec<(Vec<u64>, Vec<u64>)> = ranked.iter().map(|r| (vec![0; r.x.len()], vec![0; r.y.len()])).collect();
+                for _ in 0..resamples {
+                    let mut total = 0.0;
+                    for (r, (cx, cy)) in ranked.iter().zip(counts.iter_mut()) {
+                        cx.iter_mut().for_each(|c| *c = 0);
+                        cy.iter_mut().for_each(|c| *c = 0);
+                        for _ in 0..r.x.len() {
+                            cx[rng.below(r.x.len())] += 1;
+                        }
+                        for _ in 0..r.y.len() {
+                            cy[rng.below(r.y.len())] += 1;
+                        }
+                        total += r.resampled(cx, cy);
+                    }
+                    draws.push(total / ranked.len() as f64);
+                }
             }
-            draws.push(total / pairs.len() as f64);
+            None => {
+                let (mut xb, mut yb) = (Vec::new(), Vec::new());
+                for _ in 0..resamples {
+                    let mut total = 0.0;
+                    for (x, y) in &pairs {
+                        xb.clear();
+                        yb.clear();
+                        xb.extend((0..x.len()).map(|_| x[rng.below(x.len())]));
+                        yb.extend((0..y.len()).map(|_| y[rng.below(y.len())]));
+                        total += prob_greater(&xb, &yb).expect("non-empty");
+                    }
+                    draws.push(total / pairs.len() as f64);
+                }
+            }
         }
         draws.sort_by(f64::total_cmp);
         let tail = (1.0 - self.confidence) / 2.0;
         let ci = Some((quantile_sorted(&draws, tail)?, quantile_sorted(&draws, 1.0 - tail)?));
         Some(Improvement { probability, strata, ci, score, p_value })
     }
+}
+
+/// One stratum of an X-against-Y comparison without NaN, ranked once, so that P(X > Y) of a
+/// resample or of a permutation of its labels is a count, not a sort. Every count is a whole number
+/// of half-wins, exact in f64, so each gives [`prob_greater`]'s value to the last bit (tested).
+struct RankedPair<'a> {
+    x: &'a [f64],
+    y: &'a [f64],
+    x_order: Vec<usize>,
+    y_order: Vec<usize>,
+    /// Twice the midrank (1-based, ties by `==`) of each pooled value, x's first, then y's.
+    mid2: Vec<u64>,
+}
+
+impl<'a> RankedPair<'a> {
+    fn new(x: &'a [f64], y: &'a [f64]) -> RankedPair<'a> {
+        let pooled: Vec<f64> = x.iter().chain(y.iter()).copied().collect();
+        let order = ascending(&pooled);
+        let mut mid2 = vec![0u64; pooled.len()];
+        let mut start = 0;
+        while start < order.len() {
+            let mut end = start;
+            while end + 1 < order.len() && pooled[order[end + 1]] == pooled[order[start]] {
+                end += 1;
+            }
+            for &i in &order[start..=end] {
+                mid2[i] = (start + end + 2) as u64;
+            }
+            start = end + 1;
+        }
+        RankedPair { x, y, x_order: ascending(x), y_order: ascending(y), mid2 }
+    }
+
+    /// P(X > Y) where the pooled values at `as_x` (indices into x‖y) are labelled X, the rest Y:
+    /// Mann–Whitney's U = (rank sum of X) − |X|(|X| + 1)/2.
+    fn permuted(&self, as_x: &[usize]) -> f64 {
+        let (nx, ny) = (as_x.len() as u64, (self.mid2.len() - as_x.len()) as u64);
+        let u2 = as_x.iter().map(|&i| self.mid2[i]).sum::<u64>() - nx * (nx + 1);
+        (u2 as f64 / 2.0) / (nx * ny) as f64
+    }
+
+    /// P(X > Y) of the resample holding x[i] `cx[i]` times and y[j] `cy[j]` times.
+    fn resampled(&self, cx: &[u64], cy: &[u64]) -> f64 {
+        let (mut below, mut not_above, mut lo, mut hi, mut wins2) = (0u64, 0u64, 0usize, 0usize, 0u64);
+        for &i in &self.x_order {
+            let a = self.x[i];
+            while lo < self.y_order.len() && self.y[self.y_order[lo]] < a {
+                below += cy[self.y_order[lo]];
+                lo += 1;
+            }
+            while hi < self.y_order.len() && self.y[self.y_order[hi]] <= a {
+                not_above += cy[self.y_order[hi]];
+                hi += 1;
+            }
+            wins2 += cx[i] * (below + not_above);
+        }
+        let (nx, ny) = (cx.iter().sum::<u64>(), cy.iter().sum::<u64>());
+        (wins2 as f64 / 2.0) / (nx * ny) as f64
+    }
+}
+
+/// Whether [`permutation_p`] enumerates these strata's splits exactly (one stratum, ≤ 100,000 splits).
+fn enumerated(strata: &[(&[f64], &[f64])]) -> bool {
+    matches!(strata, [(a, b)] if combinations(a.len() + b.len(), a.len()).is_some_and(|c| c <= MAX_ENUMERATED))
 }
 
 /// The standard normal quantile, by bisection of erfc (exact to ~1e-12; only called a few times).
@@ -448,6 +604,9 @@ pub fn improvement_score_interval(estimate: f64, sizes: &[(usize, usize)], confi
     Some((bound(0.0), bound(1.0)))
 }
 
+/// The most splits of one stratum [`permutation_p`] enumerates; beyond, it samples permutations.
+const MAX_ENUMERATED: u64 = 100_000;
+
 /// A statistic of a labelled split: per stratum the runs labelled A and those labelled B.
 pub type SplitStatistic<'a> = &'a dyn Fn(&[(Vec<f64>, Vec<f64>)]) -> f64;
 
@@ -461,7 +620,7 @@ pub fn permutation_p(strata: &[(&[f64], &[f64])], statistic: SplitStatistic, boo
     let threshold = statistic(&observed) * (1.0 - 1e-12) - 1e-15; // ties count as extreme
     if let [(a, b)] = strata {
         let pooled: Vec<f64> = a.iter().chain(b.iter()).copied().collect();
-        if let Some(splits) = combinations(pooled.len(), a.len()).filter(|&c| c <= 100_000) {
+        if let Some(splits) = combinations(pooled.len(), a.len()).filter(|&c| c <= MAX_ENUMERATED) {
             let mut extreme = 0usize;
             let mut chosen: Vec<usize> = (0..a.len()).collect();
             loop {
@@ -781,6 +940,99 @@ mod tests {
             let pairwise = wins / (x.len() * y.len()) as f64;
             assert!((prob_greater(&x, &y).unwrap() - pairwise).abs() < 1e-12);
         }
+    }
+
+    /// The ranked counts give `prob_greater`'s value to the last bit, ties (and −0 = +0) included, for
+    /// any relabelling and any resample; and the counted iqm bootstrap is the sorting one, bit for bit.
+    #[test]
+    fn counted_statistics_are_the_sorted_ones_to_the_last_bit() {
+        let mut rng = SplitMix64::new(11);
+        let value = |rng: &mut SplitMix64| match rng.below(8) {
+            0 => -0.0,
+            1 => 0.0,
+            k => k as f64 / 7.0 - 0.4,
+        };
+        for _ in 0..300 {
+            let x: Vec<f64> = (0..1 + rng.below(12)).map(|_| value(&mut rng)).collect();
+            let y: Vec<f64> = (0..1 + rng.below(12)).map(|_| value(&mut rng)).collect();
+            let r = RankedPair::new(&x, &y);
+            let pooled: Vec<f64> = x.iter().chain(&y).copied().collect();
+            let mut idx: Vec<usize> = (0..pooled.len()).collect();
+            for i in (1..idx.len()).rev() {
+                idx.swap(i, rng.below(i + 1));
+            }
+            let k = 1 + rng.below(pooled.len() - 1).min(pooled.len() - 2);
+            let (a, b): (Vec<f64>, Vec<f64>) = (idx[..k].iter().map(|&i| pooled[i]).collect(), idx[k..].iter().map(|&i| pooled[i]).collect());
+            assert_eq!(r.permuted(&idx[..k]).to_bits(), prob_greater(&a, &b).unwrap().to_bits(), "{a:?} vs {b:?}");
+            let (mut cx, mut cy) = (vec![0u64; x.len()], vec![0u64; y.len()]);
+            let (mut xb, mut yb) = (Vec::new(), Vec::new());
+            for _ in 0..x.len() {
+                let i = rng.below(x.len());
+                cx[i] += 1;
+                xb.push(x[i]);
+            }
+            for _ in 0..y.len() {
+                let j = rng.below(y.len());
+                cy[j] += 1;
+                yb.push(y[j]);
+            }
+            assert_eq!(r.resampled(&cx, &cy).to_bits(), prob_greater(&xb, &yb).unwrap().to_bits());
+        }
+        // The iqm bootstrap against the sorting loop it replaced (same stream, same draws).
+        let strata: Vec<Vec<f64>> = (0..3).map(|s| (0..5 + s).map(|_| value(&mut rng)).collect()).collect();
+        let views: Vec<&[f64]> = strata.iter().map(|v| v.as_slice()).collect();
+        let boot = Bootstrap { resamples: 500, confidence: 0.9, seed: 5 };
+        let mut stream = SplitMix64::new(stream_seed(5, "iqm"));
+        let mut draws: Vec<f64> = (0..500)
+            .map(|_| {
+                let drawn: Vec<f64> = views.iter().flat_map(|s| (0..s.len()).map(|_| s[stream.below(s.len())]).collect::<Vec<_>>()).collect();
+                iqm(&drawn).unwrap()
+            })
+            .collect();
+        draws.sort_by(f64::total_cmp);
+        let tail = (1.0 - 0.9) / 2.0;
+        let expected = (quantile_sorted(&draws, tail).unwrap(), quantile_sorted(&draws, 1.0 - tail).unwrap());
+        assert_eq!(boot.interval(&views, Statistic::PooledIqm, "iqm"), Some(expected));
+    }
+
+    /// The ranked paths of `improvement` (no NaN) and the general ones (a NaN in a run) agree where the
+    /// NaN does not count: here a NaN-free comparison against the same one computed the slow way.
+    #[test]
+    fn the_ranked_improvement_is_the_general_one() {
+        let mut rng = SplitMix64::new(2);
+        let runs = |rng: &mut SplitMix64, n: usize| (0..n).map(|_| rng.below(10) as f64 / 9.0).collect::<Vec<f64>>();
+        let cells: Vec<(Vec<f64>, Vec<f64>)> = (0..6).map(|_| (runs(&mut rng, 8), runs(&mut rng, 7))).collect();
+        let pairs: Vec<(&[f64], &[f64])> = cells.iter().map(|(a, b)| (a.as_slice(), b.as_slice())).collect();
+        let boot = Bootstrap { resamples: 300, confidence: 0.95, seed: 9 };
+        let fast = boot.improvement(&pairs, "cmp").unwrap();
+        // The general path, step by step as it stood before the ranked one.
+        let statistic = |split: &[(Vec<f64>, Vec<f64>)]| {
+            let total: f64 = split.iter().map(|(x, y)| prob_greater(x, y).expect("non-empty")).sum();
+            (total / split.len() as f64 - 0.5).abs()
+        };
+        assert_eq!(fast.p_value.to_bits(), permutation_p(&pairs, &statistic, &boot, "cmp").to_bits());
+        let mut stream = SplitMix64::new(stream_seed(9, "cmp"));
+        let mut draws: Vec<f64> = (0..300)
+            .map(|_| {
+                let total: f64 = pairs
+                    .iter()
+                    .map(|(x, y)| {
+                        let xb: Vec<f64> = (0..x.len()).map(|_| x[stream.below(x.len())]).collect();
+                        let yb: Vec<f64> = (0..y.len()).map(|_| y[stream.below(y.len())]).collect();
+                        prob_greater(&xb, &yb).unwrap()
+                    })
+                    .fold(0.0, |a, b| a + b);
+                total / pairs.len() as f64
+            })
+            .collect();
+        draws.sort_by(f64::total_cmp);
+        let tail = (1.0 - 0.95) / 2.0; // as `improvement` computes it (not the literal 0.025: one ulp apart)
+        assert_eq!(fast.ci, Some((quantile_sorted(&draws, tail).unwrap(), quantile_sorted(&draws, 1.0 - tail).unwrap())));
+        // With a NaN in one run the general path answers (P treats NaN as neither above nor below).
+        let mut with_nan = cells.clone();
+        with_nan[0].0[0] = f64::NAN;
+        let pairs: Vec<(&[f64], &[f64])> = with_nan.iter().map(|(a, b)| (a.as_slice(), b.as_slice())).collect();
+        assert!(boot.improvement(&pairs, "cmp").is_some());
     }
 
     #[test]
