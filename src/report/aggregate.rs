@@ -12,7 +12,7 @@ use std::collections::BTreeMap;
 use polars::prelude::*;
 
 use super::vocabulary::{Metric, ACTION_ORDER, METRICS, STATE_ORDER};
-use super::stats::{holm, probability_of_improvement, welch_interval, Bootstrap, Improvement, Statistic};
+use super::stats::{holm, parallel_map, probability_of_improvement, welch_interval, Bootstrap, Improvement, Statistic};
 use super::JobRow;
 
 /// One aggregate of a metric over seeds (a cell) or over cells (a marginal).
@@ -164,17 +164,16 @@ pub fn improvements(cells: &Cells, task: &str, metric: usize, bootstrap: &Bootst
     let actions = cells.present(task, Axis::Action);
     let table: BTreeMap<(usize, usize), &[f64]> = cells.of_task(task).map(|(s, a, v)| ((s, a), v[metric].as_slice())).collect();
     let states = cells.present(task, Axis::State);
-    let mut found: Vec<((usize, usize), Improvement)> = Vec::new();
-    for (i, &x) in actions.iter().enumerate() {
-        for &y in &actions[i + 1..] {
-            let pairs: Vec<(&[f64], &[f64])> =
-                states.iter().filter_map(|&s| Some((*table.get(&(s, x))?, *table.get(&(s, y))?))).collect();
-            let label = format!("improvement/{task}/{metric}/{}/{}", action_name(x), action_name(y));
-            if let Some(imp) = bootstrap.improvement(&pairs, &label) {
-                found.push(((x, y), imp));
-            }
-        }
-    }
+    let ordered: Vec<(usize, usize)> = actions.iter().enumerate().flat_map(|(i, &x)| actions[i + 1..].iter().map(move |&y| (x, y))).collect();
+    let found: Vec<((usize, usize), Improvement)> = parallel_map(&ordered, |&(x, y)| {
+        let pairs: Vec<(&[f64], &[f64])> =
+            states.iter().filter_map(|&s| Some((*table.get(&(s, x))?, *table.get(&(s, y))?))).collect();
+        let label = format!("improvement/{task}/{metric}/{}/{}", action_name(x), action_name(y));
+        bootstrap.improvement(&pairs, &label).map(|imp| ((x, y), imp))
+    })
+    .into_iter()
+    .flatten()
+    .collect();
     let adjusted = holm(&found.iter().map(|(_, imp)| imp.p_value).collect::<Vec<_>>());
     let mut out = BTreeMap::new();
     for (((x, y), imp), p_holm) in found.into_iter().zip(adjusted) {

@@ -3,7 +3,8 @@
 //!
 //! - the performance profile: for every threshold τ on the metric's range, the fraction of runs
 //!   scoring above τ — each state's cell weighs the same (the mean over cells of the per-cell
-//!   fraction) — with a pointwise 95 % band from the bootstrap stratified by cell;
+//!   fraction) — with a pointwise 95 % band from the bootstrap stratified by cell, every threshold
+//!   read off the same resamples (so the band, like each resample's profile, never rises with τ);
 //! - the optimality gap: the mean of max(0, best − score), best the upper end of the metric's range
 //!   (1 for a success rate, 0 for the reward per step), with the same weighting and band;
 //! - the seed-count note: from the spread between seeds of the cells (their pooled standard
@@ -21,7 +22,7 @@ use super::aggregate::{action_name, Axis, Cells};
 use super::curves::PALETTE;
 use super::font::font_ready;
 use super::vocabulary::{Metric, METRICS};
-use super::stats::{Bootstrap, Statistic};
+use super::stats::{parallel_map, Bootstrap, Statistic};
 use super::vocabulary::symbol;
 
 /// Thresholds per profile: the metric's range in 40 steps (0.25, 0.5 and 0.75 of it among them).
@@ -59,20 +60,20 @@ fn strata_of(cells: &Cells, task: &str, metric: usize, action: usize) -> Vec<Vec
 
 pub fn profiles(cells: &Cells, task: &str, metric: usize, bootstrap: &Bootstrap) -> Vec<Profile> {
     let m = &METRICS[metric];
-    let mut out = Vec::new();
-    for action in cells.present(task, Axis::Action) {
+    parallel_map(&cells.present(task, Axis::Action), |&action| {
         let strata = strata_of(cells, task, metric, action);
         if strata.is_empty() {
-            continue;
+            return None;
         }
+        let taus = thresholds(m);
+        let views: Vec<&[f64]> = strata.iter().map(|v| v.as_slice()).collect();
+        let bands = bootstrap.profile_bands(&views, &taus, &format!("profile/{task}/{}/{}", action_name(action), m.column));
         let mut points = Vec::new();
-        for (i, tau) in thresholds(m).into_iter().enumerate() {
+        for (i, &tau) in taus.iter().enumerate() {
             let above: Vec<Vec<f64>> = strata.iter().map(|s| s.iter().map(|&x| f64::from(u8::from(x > tau))).collect()).collect();
             let views: Vec<&[f64]> = above.iter().map(|v| v.as_slice()).collect();
-            let label = format!("profile/{task}/{}/{}/{i}", action_name(action), m.column);
             let value = Statistic::MeanOfMeans.of(&views).expect("non-empty strata");
-            let band = bootstrap.seed_interval(&views, Statistic::MeanOfMeans, &label);
-            points.push((tau, value, band));
+            points.push((tau, value, bands.as_ref().map(|b| b[i])));
         }
         let best = m.best();
         let gaps: Vec<Vec<f64>> = strata.iter().map(|s| s.iter().map(|&x| (m.oriented(best) - m.oriented(x)).max(0.0)).collect()).collect();
@@ -82,9 +83,11 @@ pub fn profiles(cells: &Cells, task: &str, metric: usize, bootstrap: &Bootstrap)
             Statistic::MeanOfMeans.of(&views).expect("non-empty strata"),
             bootstrap.seed_interval(&views, Statistic::MeanOfMeans, &label),
         );
-        out.push(Profile { action, cells: strata.len(), runs: strata.iter().map(Vec::len).sum(), points, gap });
-    }
-    out
+        Some(Profile { action, cells: strata.len(), runs: strata.iter().map(Vec::len).sum(), points, gap })
+    })
+    .into_iter()
+    .flatten()
+    .collect()
 }
 
 /// The pooled standard deviation between seeds over the cells with at least 2 seeds (the square root

@@ -225,6 +225,73 @@ pub fn iqm(values: &[f64]) -> Option<f64> {
     iqm_sorted(&sorted(values))
 }
 
+/// Everything a bootstrap result is a function of: which computation, the bootstrap's settings, the
+/// stream's label and every value (its bits, each group after its length).
+#[derive(Debug, Hash, PartialEq, Eq)]
+struct MemoKey {
+    what: u8,
+    seed: u64,
+    resamples: usize,
+    confidence: u64,
+    label: String,
+    data: Vec<u64>,
+}
+
+type Memo<T> = std::sync::LazyLock<std::sync::Mutex<std::collections::HashMap<MemoKey, T>>>;
+
+// A report asks for the same interval several times (a cell's in its table, its heatmap, the summary
+// and the claims); each is a pure function of its key, so it is computed once (in any thread).
+static INTERVALS: Memo<Option<(f64, f64)>> = std::sync::LazyLock::new(Default::default);
+static IMPROVEMENTS: Memo<Option<Improvement>> = std::sync::LazyLock::new(Default::default);
+
+/// The most results a memo keeps before it starts over (a report needs tens of thousands).
+const MEMO_LIMIT: usize = 1 << 20;
+
+fn remembered<T: Clone>(memo: &Memo<T>, key: MemoKey, compute: impl FnOnce() -> T) -> T {
+    if let Some(found) = memo.lock().expect("the memo's lock").get(&key).cloned() {
+        return found;
+    }
+    let value = compute(); // outside the lock: two threads may compute one key, to the same value
+    let mut m = memo.lock().expect("the memo's lock");
+    if m.len() >= MEMO_LIMIT {
+        m.clear();
+    }
+    m.insert(key, value.clone());
+    value
+}
+
+/// `f` of every item, in the items' order, computed on as many threads as this process may use
+/// (its CPU mask): the report's independent bootstraps (each seeded by its own label, so the same
+/// numbers on any thread count).
+pub fn parallel_map<T: Sync, R: Send>(items: &[T], f: impl Fn(&T) -> R + Sync) -> Vec<R> {
+    let threads = std::thread::available_parallelism().map_or(1, |n| n.get()).min(items.len());
+    if threads <= 1 {
+        return items.iter().map(f).collect();
+    }
+    // Items dealt round-robin: neighbours (one action's thresholds, one task's pairs) cost alike.
+    let f = &f;
+    let mut parts: Vec<Vec<(usize, R)>> = std::thread::scope(|scope| {
+        let handles: Vec<_> = (0..threads)
+            .map(|t| scope.spawn(move || items.iter().enumerate().skip(t).step_by(threads).map(|(i, item)| (i, f(item))).collect::<Vec<_>>()))
+            .collect();
+        handles.into_iter().map(|h| h.join().expect("a report thread panicked")).collect()
+    });
+    let mut out: Vec<(usize, R)> = parts.drain(..).flatten().collect();
+    out.sort_by_key(|(i, _)| *i);
+    out.into_iter().map(|(_, r)| r).collect()
+}
+
+impl Bootstrap {
+    fn memo_key<'a>(&self, what: u8, label: &str, groups: impl Iterator<Item = &'a [f64]>) -> MemoKey {
+        let mut data = Vec::new();
+        for group in groups {
+            data.push(group.len() as u64);
+            data.extend(group.iter().map(|v| v.to_bits()));
+        }
+        MemoKey { what, seed: self.seed, resamples: self.resamples, confidence: self.confidence.to_bits(), label: label.into(), data }
+    }
+}
+
 /// What a bootstrap interval is computed for.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
 pub enum Statistic {
@@ -292,6 +359,11 @@ impl Bootstrap {
     /// At 2–5 seeds a cell it covers less than its nominal level (see the module's header); the
     /// summary prints [`welch_interval`] beside it.
     pub fn interval(&self, strata: &[&[f64]], statistic: Statistic, label: &str) -> Option<(f64, f64)> {
+        let key = self.memo_key(statistic as u8, label, strata.iter().copied());
+        remembered(&INTERVALS, key, || self.computed_interval(strata, statistic, label))
+    }
+
+    fn computed_interval(&self, strata: &[&[f64]], statistic: Statistic, label: &str) -> Option<(f64, f64)> {
         let strata: Vec<&[f64]> = strata.iter().copied().filter(|s| !s.is_empty()).collect();
         statistic.of(&strata)?;
         let mut rng = SplitMix64::new(stream_seed(self.seed, label));
@@ -345,6 +417,54 @@ impl Bootstrap {
     }
 }
 
+impl Bootstrap {
+    /// The pointwise percentile bands of a performance profile — at each threshold τ (ascending), the
+    /// mean over strata of the fraction of a stratum's values above τ — under the stratified
+    /// bootstrap, every threshold read off the same resamples (rliable's way: a resample is a set of
+    /// runs, and its whole profile is one draw). None unless [`resamplable`]. Each value is classed
+    /// once by how many thresholds it exceeds, so a resample costs O(runs + thresholds).
+    pub fn profile_bands(&self, strata: &[&[f64]], thresholds: &[f64], label: &str) -> Option<Vec<(f64, f64)>> {
+        assert!(thresholds.windows(2).all(|w| w[0] <= w[1]), "thresholds ascend");
+        let strata: Vec<&[f64]> = strata.iter().copied().filter(|s| !s.is_empty()).collect();
+        if !resamplable(&strata) || thresholds.is_empty() {
+            return None;
+        }
+        let levels: Vec<Vec<usize>> =
+            strata.iter().map(|s| s.iter().map(|&v| thresholds.partition_point(|&tau| v > tau)).collect()).collect();
+        let mut rng = SplitMix64::new(stream_seed(self.seed, label));
+        let resamples = self.resamples.max(1);
+        let mut draws: Vec<Vec<f64>> = vec![Vec::with_capacity(resamples); thresholds.len()];
+        let mut histogram = vec![0usize; thresholds.len() + 1];
+        let mut totals = vec![0.0; thresholds.len()];
+        for _ in 0..resamples {
+            totals.iter_mut().for_each(|t| *t = 0.0);
+            for level in &levels {
+                histogram.iter_mut().for_each(|h| *h = 0);
+                for _ in 0..level.len() {
+                    histogram[level[rng.below(level.len())]] += 1;
+                }
+                // Above threshold t: the drawn values exceeding more than t thresholds.
+                let mut above = 0usize;
+                for t in (0..thresholds.len()).rev() {
+                    above += histogram[t + 1];
+                    totals[t] += above as f64 / level.len() as f64;
+                }
+            }
+            for (t, total) in totals.iter().enumerate() {
+                draws[t].push(total / levels.len() as f64);
+            }
+        }
+        let tail = (1.0 - self.confidence) / 2.0;
+        draws
+            .iter_mut()
+            .map(|d| {
+                d.sort_by(f64::total_cmp);
+                Some((quantile_sorted(d, tail)?, quantile_sorted(d, 1.0 - tail)?))
+            })
+            .collect()
+    }
+}
+
 /// P(X > Y) for one value drawn from each set, ties counting half (the Mann–Whitney U statistic
 /// over |x|·|y|). Rank-based: O((|x| + |y|) log |y|), so it scales to 100 seeds per cell and to
 /// thousands of bootstrap resamples.
@@ -383,6 +503,11 @@ pub struct Improvement {
 
 impl Bootstrap {
     pub fn improvement(&self, pairs: &[(&[f64], &[f64])], label: &str) -> Option<Improvement> {
+        let key = self.memo_key(u8::MAX, label, pairs.iter().flat_map(|&(x, y)| [x, y]));
+        remembered(&IMPROVEMENTS, key, || self.computed_improvement(pairs, label))
+    }
+
+    fn computed_improvement(&self, pairs: &[(&[f64], &[f64])], label: &str) -> Option<Improvement> {
         let pairs: Vec<(&[f64], &[f64])> = pairs.iter().copied().filter(|(x, y)| !x.is_empty() && !y.is_empty()).collect();
         let (probability, strata) = probability_of_improvement(&pairs)?;
         let statistic = |split: &[(Vec<f64>, Vec<f64>)]| {
@@ -993,6 +1118,37 @@ mod tests {
         let tail = (1.0 - 0.9) / 2.0;
         let expected = (quantile_sorted(&draws, tail).unwrap(), quantile_sorted(&draws, 1.0 - tail).unwrap());
         assert_eq!(boot.interval(&views, Statistic::PooledIqm, "iqm"), Some(expected));
+    }
+
+    /// A profile band is read off one set of resamples: at every threshold the bootstrap of the
+    /// per-stratum fractions above it (checked against the sum of indicator values, draw by draw), and,
+    /// each resample's profile falling with τ, the band's ends fall with τ too.
+    #[test]
+    fn profile_bands_read_every_threshold_off_the_same_resamples() {
+        let mut rng = SplitMix64::new(4);
+        let strata: Vec<Vec<f64>> = (0..4).map(|s| (0..3 + s).map(|_| rng.below(11) as f64 / 10.0).collect()).collect();
+        let views: Vec<&[f64]> = strata.iter().map(|v| v.as_slice()).collect();
+        let taus: Vec<f64> = (0..21).map(|i| i as f64 / 20.0).collect();
+        let boot = Bootstrap { resamples: 400, confidence: 0.9, seed: 3 };
+        let bands = boot.profile_bands(&views, &taus, "p").expect("every stratum has two runs or more");
+        let mut stream = SplitMix64::new(stream_seed(3, "p"));
+        let mut draws = vec![Vec::new(); taus.len()];
+        for _ in 0..400 {
+            let drawn: Vec<Vec<f64>> = views.iter().map(|s| (0..s.len()).map(|_| s[stream.below(s.len())]).collect()).collect();
+            for (t, &tau) in taus.iter().enumerate() {
+                let fractions: Vec<f64> = drawn.iter().map(|d| d.iter().filter(|&&x| x > tau).count() as f64 / d.len() as f64).collect();
+                draws[t].push(fractions.iter().sum::<f64>() / fractions.len() as f64);
+            }
+        }
+        let tail = (1.0 - 0.9) / 2.0;
+        for (t, d) in draws.iter_mut().enumerate() {
+            d.sort_by(f64::total_cmp);
+            let (lo, hi) = (quantile_sorted(d, tail).unwrap(), quantile_sorted(d, 1.0 - tail).unwrap());
+            assert!((bands[t].0 - lo).abs() < 1e-12 && (bands[t].1 - hi).abs() < 1e-12, "τ = {}: {:?} vs {:?}", taus[t], bands[t], (lo, hi));
+        }
+        assert!(bands.windows(2).all(|w| w[1].0 <= w[0].0 && w[1].1 <= w[0].1), "{bands:?}");
+        assert!(bands[0].1 > bands[20].0, "the band spans the profile's fall");
+        assert_eq!(boot.profile_bands(&[&[0.5, 0.7], &[0.2]], &taus, "p"), None, "a stratum of one run: no band");
     }
 
     /// The ranked paths of `improvement` (no NaN) and the general ones (a NaN in a run) agree where the
