@@ -14,14 +14,16 @@ from pathlib import Path
 
 
 def machine() -> str:
-    """"AMD EPYC (avx2, fma), 2 logical CPUs, 2 in this process's CPU mask, Python 3.11.7"."""
+    """"AMD EPYC (avx2, fma), 2 logical CPUs, 2 in this process's CPU mask, load average 0.3 when written,
+    Python 3.11.7"."""
     from lierl_worker.provenance import cpu  # here: importing the worker imports torch, after the measurements
 
     record = cpu()
     units = ", ".join(record["cpu_flags"]) or "no AVX2"
     mask = len(os.sched_getaffinity(0))
+    load = os.getloadavg()[0]  # other work on the cores slows every row: compare within one table
     return (f"{record['cpu_model']} ({units}), {os.cpu_count()} logical CPUs, {mask} in this process's CPU mask, "
-            f"Python {platform.python_version()}")
+            f"load average {load:.1f} when written, Python {platform.python_version()}")
 
 
 def write_table(out: Path, text: str) -> None:

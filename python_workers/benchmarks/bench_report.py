@@ -9,6 +9,7 @@ from __future__ import annotations
 import csv
 import json
 import os
+import resource
 import shutil
 import subprocess
 import sys
@@ -77,13 +78,16 @@ def main() -> int:
     tmp = Path(tempfile.mkdtemp(prefix="lierl-bench-report-"))
     try:
         jobs = write_results(tmp / "results")
-        times = []
+        times, cpu = [], []
         for _ in range(2):
             shutil.rmtree(tmp / "figures", ignore_errors=True)
+            before = resource.getrusage(resource.RUSAGE_CHILDREN)
             start = time.perf_counter()
             done = subprocess.run([str(LIERL), "report", str(tmp / "results"), "--out", str(tmp / "figures")],
                                   capture_output=True, text=True)
             times.append(time.perf_counter() - start)
+            after = resource.getrusage(resource.RUSAGE_CHILDREN)
+            cpu.append(after.ru_utime - before.ru_utime + after.ru_stime - before.ru_stime)
             if done.returncode != 0:
                 raise SystemExit(f"lierl report failed:\n{done.stderr[-3000:]}")
         files = sum(1 for _ in (tmp / "figures").rglob("*") if _.is_file())
@@ -100,6 +104,10 @@ def main() -> int:
         "| measurement | result | target |",
         "|---|---|---|",
         f"| `lierl report` wall time (best of 2) | {best:.2f} s | under 5 s: {'met' if best < 5 else 'missed'} |",
+        f"| its CPU time, all threads (the same run) | {cpu[times.index(best)]:.2f} s | – |",
+        "",
+        "The report's independent bootstraps run on every core of its CPU mask, so other work on the cores "
+        "(the machine's load average, below) lengthens the wall time more than the CPU time.",
     ]
     text = "\n".join(lines) + "\n"
     write_table(OUT, text)
