@@ -20,6 +20,11 @@
 //! probability of improvement's interval that the reports print is Newcombe's score interval
 //! ([`improvement_score_interval`]), not the bootstrap's, which collapses to a point where the runs
 //! of a few seeds separate.
+//!
+//! What it costs at the paper's scale (100 seeds a cell, a billion resampled draws): each result is
+//! computed once (`remembered`: a memo keyed by every input), independent ones on every core
+//! ([`parallel_map`]), and P(X > Y) of a resample or a permutation from ranks taken once
+//! (`RankedPair`) — the same numbers to the last bit as the sorting loops they replace (tested).
 
 /// SplitMix64 (Steele, Lea, Flood 2014): tiny, fast, and good enough for resampling indices.
 #[derive(Debug, Clone)]
