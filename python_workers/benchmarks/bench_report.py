@@ -1,7 +1,10 @@
 """Benchmark: `lierl report` on a synthetic results set the size of the full paper study (issue 7):
 3 tasks × 42 state/action combinations × (100 seeds for task A, 10 for B, 5 for C) = 4,830 finished
 jobs with 32 evaluation rows each, every table and figure rendered. Target: under 5 s on 2 cores.
-Writes results/report.md and prints it.
+Beside it, in the same run, its baselines: the same report on one core of the CPU mask (the report's
+bootstraps one after another), and the report's costliest statistic, the probability of improvement
+at 100 seeds a cell, on its ranked path against the sorting path it replaced
+(`examples/bench_statistics.rs`, the same numbers to the last bit). Writes results/report.md and prints it.
 """
 
 from __future__ import annotations
@@ -24,7 +27,9 @@ ROOT = Path(__file__).resolve().parents[2]
 from bench_common import write_table
 
 OUT = Path(__file__).parent / "results" / "report.md"
-LIERL = Path(os.environ.get("CARGO_TARGET_DIR", str(ROOT / "target"))) / "debug" / "lierl"
+TARGET = Path(os.environ.get("CARGO_TARGET_DIR", str(ROOT / "target"))) / "debug"
+LIERL = TARGET / "lierl"
+STATISTICS = TARGET / "examples" / "bench_statistics"
 STATES = ["tangent", "matrix", "r6", "quat", "quat_plus", "euler"]
 ACTIONS = STATES + ["rm"]
 SEEDS = {"direct": 100, "arm": 10, "pickplace": 5}
@@ -72,42 +77,64 @@ def write_results(root: Path) -> int:
     return n
 
 
+def timed_report(results: Path, figures: Path, cores: set[int] | None) -> tuple[float, float]:
+    """Best of 2 `lierl report` runs on `cores` (None: this process's CPU mask): (wall s, CPU s of that run)."""
+    runs = []
+    for _ in range(2):
+        shutil.rmtree(figures, ignore_errors=True)
+        before = resource.getrusage(resource.RUSAGE_CHILDREN)
+        start = time.perf_counter()
+        done = subprocess.run([str(LIERL), "report", str(results), "--out", str(figures)], capture_output=True, text=True,
+                              preexec_fn=(lambda: os.sched_setaffinity(0, cores)) if cores else None)
+        wall = time.perf_counter() - start
+        after = resource.getrusage(resource.RUSAGE_CHILDREN)
+        if done.returncode != 0:
+            raise SystemExit(f"lierl report failed:\n{done.stderr[-3000:]}")
+        runs.append((wall, after.ru_utime - before.ru_utime + after.ru_stime - before.ru_stime))
+    return min(runs)
+
+
 def main() -> int:
-    if not LIERL.exists():
-        raise SystemExit(f"{LIERL} is missing: run `make setup`")
+    for binary in (LIERL, STATISTICS):
+        if not binary.exists():
+            raise SystemExit(f"{binary} is missing: run `make setup` (it builds every target)")
+    mask = sorted(os.sched_getaffinity(0))
     tmp = Path(tempfile.mkdtemp(prefix="lierl-bench-report-"))
     try:
         jobs = write_results(tmp / "results")
-        times, cpu = [], []
-        for _ in range(2):
-            shutil.rmtree(tmp / "figures", ignore_errors=True)
-            before = resource.getrusage(resource.RUSAGE_CHILDREN)
-            start = time.perf_counter()
-            done = subprocess.run([str(LIERL), "report", str(tmp / "results"), "--out", str(tmp / "figures")],
-                                  capture_output=True, text=True)
-            times.append(time.perf_counter() - start)
-            after = resource.getrusage(resource.RUSAGE_CHILDREN)
-            cpu.append(after.ru_utime - before.ru_utime + after.ru_stime - before.ru_stime)
-            if done.returncode != 0:
-                raise SystemExit(f"lierl report failed:\n{done.stderr[-3000:]}")
+        (wall, cpu) = timed_report(tmp / "results", tmp / "figures", None)
         files = sum(1 for _ in (tmp / "figures").rglob("*") if _.is_file())
+        (wall_1, cpu_1) = timed_report(tmp / "results", tmp / "figures", {mask[0]})
     finally:
         shutil.rmtree(tmp, ignore_errors=True)
-    best = min(times)
+    done = subprocess.run([str(STATISTICS), "3"], capture_output=True, text=True)
+    if done.returncode != 0:
+        raise SystemExit(f"{STATISTICS.name} failed:\n{done.stdout}{done.stderr[-3000:]}")
+    stat = json.loads(done.stdout.strip().splitlines()[-1])
     lines = [
         "# Report at the paper's scale",
         "",
         "Written by `python_workers/benchmarks/bench_report.py` (`make bench`): `lierl report` (the debug build",
         f"`make setup` makes) over a synthetic results set of {jobs:,} finished jobs (3 tasks × 42 combinations ×",
-        f"100/10/5 seeds, {EVALS} evaluation rows each), every table and figure written ({files} files), {os.cpu_count()} cores.",
+        f"100/10/5 seeds, {EVALS} evaluation rows each), every table and figure written ({files} files), and its",
+        "baselines, all in one run.",
         "",
-        "| measurement | result | target |",
+        "| measurement | result | target or baseline |",
         "|---|---|---|",
-        f"| `lierl report` wall time (best of 2) | {best:.2f} s | under 5 s: {'met' if best < 5 else 'missed'} |",
-        f"| its CPU time, all threads (the same run) | {cpu[times.index(best)]:.2f} s | – |",
+        f"| `lierl report` wall time, {len(mask)} cores (best of 2) | {wall:.2f} s | under 5 s: {'met' if wall < 5 else 'missed'} |",
+        f"| its CPU time, all threads (the same run) | {cpu:.2f} s | – |",
+        f"| `lierl report` on 1 core of the mask (best of 2) | {wall_1:.2f} s ({cpu_1:.2f} s CPU) | "
+        f"{len(mask)} cores: {wall_1 / wall:.2f}× faster |",
+        f"| probability of improvement, {stat['strata']} states × {stat['seeds']} seeds a side, "
+        f"{stat['resamples']:,} resamples and permutations: ranked (best of {stat['repeats']}) | "
+        f"{stat['ranked_seconds'] * 1e3:.0f} ms | by sorting, the path it replaced: {stat['sorting_seconds'] * 1e3:.0f} ms, "
+        f"{stat['sorting_seconds'] / stat['ranked_seconds']:.1f}× "
+        f"({'the same numbers to the last bit' if stat['identical'] else 'DIFFERENT NUMBERS'}) |",
         "",
         "The report's independent bootstraps run on every core of its CPU mask, so other work on the cores "
-        "(the machine's load average, below) lengthens the wall time more than the CPU time.",
+        "(the machine's load average, below) lengthens the wall time more than the CPU time. The statistic's "
+        "row is `examples/bench_statistics.rs`: one comparison of two actions pooled over the states, as the "
+        "report's claims make dozens of.",
     ]
     text = "\n".join(lines) + "\n"
     write_table(OUT, text)

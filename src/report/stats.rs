@@ -512,7 +512,19 @@ impl Bootstrap {
         remembered(&IMPROVEMENTS, key, || self.computed_improvement(pairs, label))
     }
 
+    /// [`Bootstrap::improvement`] computed on its general path, every P(X > Y) of a permutation or
+    /// a resample by sorting (the path runs holding a NaN take), and not remembered: the same numbers
+    /// to the last bit as the ranked path, several times slower — the baseline `make bench` times
+    /// the ranked path against (`examples/bench_statistics.rs`).
+    pub fn improvement_by_sorting(&self, pairs: &[(&[f64], &[f64])], label: &str) -> Option<Improvement> {
+        self.computed_improvement_on(pairs, label, false)
+    }
+
     fn computed_improvement(&self, pairs: &[(&[f64], &[f64])], label: &str) -> Option<Improvement> {
+        self.computed_improvement_on(pairs, label, true)
+    }
+
+    fn computed_improvement_on(&self, pairs: &[(&[f64], &[f64])], label: &str, rank: bool) -> Option<Improvement> {
         let pairs: Vec<(&[f64], &[f64])> = pairs.iter().copied().filter(|(x, y)| !x.is_empty() && !y.is_empty()).collect();
         let (probability, strata) = probability_of_improvement(&pairs)?;
         let statistic = |split: &[(Vec<f64>, Vec<f64>)]| {
@@ -521,8 +533,8 @@ impl Bootstrap {
         };
         // Ranked once, each permutation and resample below costs O(|x| + |y|) a stratum; NaN has no
         // rank, so runs holding one take the general path (the same numbers, slower).
-        let ranked: Option<Vec<RankedPair>> =
-            pairs.iter().all(|(x, y)| x.iter().chain(y.iter()).all(|v| !v.is_nan())).then(|| pairs.iter().map(|&(x, y)| RankedPair::new(x, y)).collect());
+        let ranked: Option<Vec<RankedPair>> = (rank && pairs.iter().all(|(x, y)| x.iter().chain(y.iter()).all(|v| !v.is_nan())))
+            .then(|| pairs.iter().map(|&(x, y)| RankedPair::new(x, y)).collect());
         let p_value = match &ranked {
             Some(ranked) if !enumerated(&pairs) => {
                 let observed: Vec<(Vec<f64>, Vec<f64>)> = pairs.iter().map(|(a, b)| (a.to_vec(), b.to_vec())).collect();
@@ -1172,6 +1184,8 @@ mod tests {
             (total / split.len() as f64 - 0.5).abs()
         };
         assert_eq!(fast.p_value.to_bits(), permutation_p(&pairs, &statistic, &boot, "cmp").to_bits());
+        let general = boot.improvement_by_sorting(&pairs, "cmp").unwrap();
+        assert_eq!((general.p_value.to_bits(), general.ci), (fast.p_value.to_bits(), fast.ci), "the benchmark's baseline");
         let mut stream = SplitMix64::new(stream_seed(9, "cmp"));
         let mut draws: Vec<f64> = (0..300)
             .map(|_| {
