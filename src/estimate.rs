@@ -4,7 +4,8 @@
 //! jobs that ran on this machine's CPU model where there are any, applied to the jobs that are left;
 //! and, before a sweep has finished any job, a prior estimate from the finished jobs of other sweeps on
 //! this machine (`Prior`): their seconds per unit of gradient-update work and per env step outside the
-//! updates, scaled to the new settings.
+//! updates, scaled to the new settings (a task only other CPUs ran: its time outside the updates scaled
+//! to this CPU through a task both ran, `borrowed_tasks`).
 
 use std::collections::BTreeMap;
 use std::path::Path;
@@ -145,7 +146,8 @@ impl JobEstimates {
         }
         let prior = self.prior.get_or_init(|| Prior::for_results(&self.results));
         let (seconds, _, _) = prior.seconds(job, self.threads)?;
-        Some((seconds * left / job.total_steps.max(1) as f64, Source::Prior { other_cpu: !prior.other_cpus.is_empty() }))
+        let other_cpu = !prior.other_cpus.is_empty() || prior.borrowed.iter().any(|b| b.task == job.task.name());
+        Some((seconds * left / job.total_steps.max(1) as f64, Source::Prior { other_cpu }))
     }
 
     /// The rates of the jobs finished by now.
@@ -323,6 +325,79 @@ pub struct Prior {
     /// Where no reference job ran on this machine's CPU model: the models they ran on (as
     /// [`Rate::other_cpus`]); empty where the references are this CPU's own.
     pub other_cpus: Vec<String>,
+    /// The tasks no reference job of this CPU ran, whose time outside the updates comes from other
+    /// CPUs' jobs, scaled to this CPU (see [`borrowed_tasks`]).
+    pub borrowed: Vec<Borrowed>,
+}
+
+/// A task's time outside the gradient updates taken from jobs that ran on other CPU models, where
+/// none of this CPU's reference jobs ran the task (tasks B and C of the reduced reproduction, run on
+/// the Xeon, seen from the EPYC): each job's seconds per env step times its model's factor.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Borrowed {
+    pub task: String,
+    /// The scaled seconds per env step, one per job.
+    pub rates: Vec<f64>,
+    /// (CPU model, or "not recorded"; how many of the jobs; the factor applied: this CPU's median
+    /// seconds per env step outside the updates over that model's, on `through`, the task both ran
+    /// most; None where they ran no task in common, so the rates are that CPU's unscaled).
+    pub from: Vec<(String, usize, Option<(f64, String)>)>,
+}
+
+/// (the CPU model of a reference job, (its update rate, (task, seconds per env step outside the updates))).
+type Reference = (Option<String>, (Option<(u64, u64, String, f64)>, Option<(String, f64)>));
+
+/// The tasks that only other CPUs' reference jobs ran, with their rates outside the updates scaled
+/// to this CPU: a job of model M gets the factor median(this CPU's rate) / median(M's rate) on the
+/// task this CPU and M both ran with the most of M's jobs (the time outside the updates is the
+/// simulator, the evaluations and Python, all scalar code, so one CPU's factor carries over from
+/// task to task far better than the updates' does). Empty where this CPU ran no reference job
+/// (then every reference is another CPU's, [`on_this_cpu`]) or its model is unknown.
+pub fn borrowed_tasks(references: &[Reference], this_cpu: Option<&str>) -> Vec<Borrowed> {
+    let Some(this) = this_cpu else { return Vec::new() };
+    let median = |mut v: Vec<f64>| {
+        v.sort_by(f64::total_cmp);
+        v.get(v.len() / 2).copied()
+    };
+    let model = |cpu: &Option<String>| cpu.clone().unwrap_or_else(|| "not recorded".into());
+    let ours = |task: &str| -> Vec<f64> {
+        references.iter().filter(|(c, _)| c.as_deref() == Some(this)).filter_map(|(_, (_, o))| o.as_ref()).filter(|(t, _)| t == task).map(|(_, r)| *r).collect()
+    };
+    if !references.iter().any(|(c, _)| c.as_deref() == Some(this)) {
+        return Vec::new();
+    }
+    let mut tasks: Vec<&str> = references.iter().filter_map(|(_, (_, o))| o.as_ref().map(|(t, _)| t.as_str())).collect();
+    tasks.sort();
+    tasks.dedup();
+    let mut borrowed = Vec::new();
+    for task in tasks.into_iter().filter(|t| ours(t).is_empty()) {
+        let mut models: Vec<String> = references.iter().filter(|(_, (_, o))| o.as_ref().is_some_and(|(t, _)| t == task)).map(|(c, _)| model(c)).collect();
+        models.sort();
+        models.dedup();
+        let (mut rates, mut from) = (Vec::new(), Vec::new());
+        for m in models {
+            let theirs = |t: &str| -> Vec<f64> {
+                references.iter().filter(|(c, _)| model(c) == m).filter_map(|(_, (_, o))| o.as_ref()).filter(|(tt, _)| tt == t).map(|(_, r)| *r).collect()
+            };
+            // The task both ran with the most of this model's jobs (ties: the first by name).
+            let mut through: Option<(usize, String)> = None;
+            for (t, _) in references.iter().filter(|(c, _)| model(c) == m).filter_map(|(_, (_, o))| o.as_ref()) {
+                let n = theirs(t).len();
+                if !ours(t).is_empty() && through.as_ref().is_none_or(|(best, name)| n > *best || (n == *best && t < name)) {
+                    through = Some((n, t.clone()));
+                }
+            }
+            let factor = through.and_then(|(_, t)| {
+                let (a, b) = (median(ours(&t))?, median(theirs(&t))?);
+                (a > 0.0 && b > 0.0).then(|| (a / b, t))
+            });
+            let own = theirs(task);
+            rates.extend(own.iter().map(|r| r * factor.as_ref().map_or(1.0, |(f, _)| *f)));
+            from.push((m, own.len(), factor));
+        }
+        borrowed.push(Borrowed { task: task.to_string(), rates, from });
+    }
+    borrowed
 }
 
 /// The settings a job's cost depends on, read from a job file of any schema.
@@ -433,7 +508,7 @@ impl Prior {
             // results directory's parent holds: `--results /scratch/run` must not read all of /scratch).
             let Ok(sweeps) = crate::store::sweeps_in(root) else { continue };
             let dirs = sweeps.iter().flat_map(|(_, dir)| crate::store::finished_job_dirs(dir).unwrap_or_default());
-            let mut references = Vec::new();
+            let mut references: Vec<Reference> = Vec::new();
             for dir in dirs {
                 if exclude.as_ref().is_some_and(|e| std::fs::canonicalize(&dir).is_ok_and(|d| d.starts_with(e))) {
                     continue;
@@ -451,15 +526,21 @@ impl Prior {
                 references.push((crate::store::recorded_cpu(&dir, &result), (update_rate, other_rate)));
             }
             if !references.is_empty() {
+                let borrowed = borrowed_tasks(&references, this_cpu);
                 let (references, other_cpus) = on_this_cpu(references, this_cpu);
-                let used = references.len();
+                let mut used = references.len();
                 for (train, other) in references {
                     prior.train.extend(train);
                     prior.other.extend(other);
                 }
+                for b in &borrowed {
+                    prior.other.extend(b.rates.iter().map(|&r| (b.task.clone(), r)));
+                    used += b.rates.len();
+                }
                 prior.jobs += used;
                 prior.sources.push(format!("{} ({used})", root.display()));
                 prior.other_cpus = other_cpus;
+                prior.borrowed = borrowed;
                 break;
             }
         }
@@ -586,6 +667,17 @@ pub fn describe_prior(todo: &[&Job], prior: &Prior, workers: usize, threads: u64
     )];
     if !prior.other_cpus.is_empty() {
         lines.push(format!("  ({})", another_cpu(&prior.other_cpus)));
+    }
+    for b in prior.borrowed.iter().filter(|b| todo.iter().any(|j| j.task.name() == b.task)) {
+        let from: Vec<String> = b
+            .from
+            .iter()
+            .map(|(model, n, factor)| match factor {
+                Some((f, through)) => format!("{n} job(s) on {model}, scaled by {f:.2}× (this CPU's time per env step outside the updates on {through} against theirs)"),
+                None => format!("{n} job(s) on {model}, unscaled (no task both CPUs ran): a CPU of another kind can be several times faster or slower"),
+            })
+            .collect();
+        lines.push(format!("  ({}: no reference job of this CPU ran it; its time outside the updates is from {})", b.task, from.join("; ")));
     }
     if other_threads {
         lines.push(format!("  (no reference job ran with {threads} torch thread(s): the update rate is from other thread counts)"));
@@ -750,6 +842,36 @@ pub mod calibrate {
 #[cfg(test)]
 mod tests {
     use super::packed;
+
+    /// A task only another CPU ran borrows its time outside the updates from that CPU's jobs, scaled
+    /// by this CPU's rate over theirs on the task both ran most; a model with no task in common is
+    /// taken unscaled, and tasks this CPU ran are never borrowed.
+    #[test]
+    fn a_task_only_another_cpu_ran_is_scaled_through_a_task_both_ran() {
+        use super::{borrowed_tasks, Reference};
+        let r = |cpu: Option<&str>, task: &str, rate: f64| -> Reference { (cpu.map(str::to_string), (None, Some((task.to_string(), rate)))) };
+        let refs = vec![
+            r(Some("here"), "direct", 3.0),
+            r(Some("here"), "direct", 2.0),
+            r(Some("here"), "direct", 4.0),
+            r(Some("xeon"), "direct", 1.0),
+            r(Some("xeon"), "direct", 1.5),
+            r(Some("xeon"), "arm", 10.0),
+            r(Some("xeon"), "arm", 20.0),
+            r(Some("xeon"), "pickplace", 7.0),
+            r(None, "pickplace", 5.0),
+        ];
+        let b = borrowed_tasks(&refs, Some("here"));
+        assert_eq!(b.len(), 2, "{b:?}");
+        // Medians (upper for even counts): here 3.0 on direct, the Xeon 1.5: a factor 2.
+        assert_eq!((b[0].task.as_str(), b[0].rates.clone()), ("arm", vec![20.0, 40.0]));
+        assert_eq!(b[0].from, vec![("xeon".to_string(), 2, Some((2.0, "direct".to_string())))]);
+        assert_eq!(b[1].task, "pickplace");
+        assert_eq!(b[1].from, vec![("not recorded".to_string(), 1, None), ("xeon".to_string(), 1, Some((2.0, "direct".to_string())))]);
+        assert_eq!(b[1].rates, vec![5.0, 14.0]);
+        assert!(borrowed_tasks(&refs, Some("elsewhere")).is_empty(), "no reference of this CPU: nothing to scale through");
+        assert!(borrowed_tasks(&refs, None).is_empty());
+    }
 
     #[test]
     fn durations_read_as_people_write_them() {

@@ -645,6 +645,46 @@ fn plan_estimates_a_new_sweep_from_other_sweeps_before_its_first_job() {
     assert!(text.contains("prior check: for the 8 finished job(s) the prior estimate (from other sweeps) said 16 s, they took 16 s (1.00×"), "{text}");
 }
 
+/// A task that only another CPU model ran (tasks B and C of the reduced reproduction, run on the
+/// Xeon, planned on the EPYC): `plan`'s prior takes its time outside the updates from that CPU's
+/// jobs, scaled by this CPU's time over theirs on a task both ran, and says so.
+#[test]
+fn plan_scales_a_task_only_another_cpu_ran_through_a_task_both_ran() {
+    let dir = tempfile::tempdir().unwrap();
+    let trained = TWO_BY_TWO.replace("[eval]", "[algorithm]\ntrain_freq = 64\n[env]\nepisode_steps = 2\n[eval]");
+    let sweep = |name: &str, body: &str| {
+        let grid = fake_grid(dir.path(), name, body);
+        std::fs::write(&grid, std::fs::read_to_string(&grid).unwrap().replace("results\"", &format!("results/{name}\""))).unwrap();
+        grid
+    };
+    let arm = trained.replace("name = \"direct\"", "name = \"arm\"");
+    // The fake's jobs spend 1 s in updates. On the other CPU a task-A job takes 2 s and a task-B job
+    // 5 s; here a task-A job takes 3 s: twice the other CPU's 1 s outside the updates.
+    for (name, body, cpu, wall) in [("there_a", &trained, "Other CPU 9000", "2.0"), ("there_b", &arm, "Other CPU 9000", "5.0"), ("here_a", &trained, "", "3.0")] {
+        let mut run = lierl();
+        run.arg("run").arg(sweep(name, body)).env("FAKE_WORKER_WALL", wall);
+        if !cpu.is_empty() {
+            run.env("FAKE_WORKER_CPU_MODEL", cpu);
+        }
+        let out = run.output().unwrap();
+        assert!(out.status.success(), "{name}: {}", stderr(&out));
+    }
+    let new_b = sweep("new_b", &arm.replace("seeds = 1", "seeds = 2"));
+    let out = lierl().arg("plan").arg(&new_b).output().unwrap();
+    let text = String::from_utf8_lossy(&out.stdout).into_owned();
+    assert!(out.status.success(), "{}", stderr(&out));
+    // 8 jobs × (1 s of updates at this CPU's rate + 4 s outside them on the other CPU × 2).
+    assert!(text.contains("prior estimate: 72 s of worker time"), "{text}");
+    assert!(
+        text.contains("(arm: no reference job of this CPU ran it; its time outside the updates is from 4 job(s) on Other CPU 9000, scaled by 2.00×"),
+        "{text}"
+    );
+    // Task A, which this CPU ran, is this CPU's own (8 × 3 s), and says nothing of another CPU.
+    let new_a = sweep("new_a", &trained.replace("seeds = 1", "seeds = 2"));
+    let text = String::from_utf8_lossy(&lierl().arg("plan").arg(&new_a).output().unwrap().stdout).into_owned();
+    assert!(text.contains("prior estimate: 24 s of worker time") && !text.contains("Other CPU"), "{text}");
+}
+
 /// An OS error is said once, with the path it is about; a device is not read as a grid.
 #[test]
 fn os_errors_are_printed_once_and_devices_are_refused() {
