@@ -230,6 +230,31 @@ def build_model(job: Job, env):
     return model
 
 
+def _segments_before(progress: dict) -> list[dict]:
+    """The parts of the run a checkpoint's progress records; a checkpoint from before the record knows
+    only where they began (CPU unknown: None)."""
+    if progress.get("segments"):
+        return list(progress["segments"])
+    starts = [0, *progress["resumed_from"]]
+    return [{"from_env_steps": s, "cpu_model": None, "cpu_flags": None} for s in starts]
+
+
+def _warn_of_another_cpu(segments: list[dict], job: Job) -> None:
+    """Say so when this part of the run is on another kind of CPU than the part before it."""
+    (before, now) = segments[-2:]
+    if before["cpu_flags"] is None or (before["cpu_model"], before["cpu_flags"]) == (now["cpu_model"], now["cpu_flags"]):
+        return
+
+    def kind(s: dict) -> str:
+        return f"{s['cpu_model']} ({', '.join(s['cpu_flags']) or 'no AVX2'})"
+
+    print(f"lierl-worker: warning: job {job.job_id} resumes at {now['from_env_steps']:,} env steps on {kind(now)}, its "
+          f"checkpoint was made on {kind(before)}: float32 kernels round differently on another kind of CPU, so the "
+          f"finished run is neither CPU's run of it to the last digit (result.json's segments records each part's CPU). "
+          f"To keep it one CPU's run, delete {checkpoint.directory(job.dir)} and run it again from the start.",
+          file=sys.stderr, flush=True)
+
+
 def run(job: Job) -> dict:
     import torch
     from stable_baselines3.common.callbacks import BaseCallback
@@ -272,6 +297,11 @@ def run(job: Job) -> dict:
     # eval_in_rollout: the part of eval spent inside collect_rollouts (schema-1 timing), not rollout time.
     seconds = {"eval": 0.0, "eval_in_rollout": 0.0, "checkpoint": 0.0, "wall": 0.0}
     resumed_from: list[int] = []
+    # The CPU of each part of the run (a sweep's job may be stopped on one machine and resumed on
+    # another): float32 kernels round differently on another kind of CPU, so only a run whose parts all
+    # ran on one kind re-runs there to its numbers to the last digit.
+    here = provenance.cpu()
+    segments = [{"from_env_steps": 0, **here}]
     eval_path = job.dir / "eval.csv"
     if saved:
         restore_start = time.perf_counter()
@@ -281,6 +311,8 @@ def run(job: Job) -> dict:
         for row in rows:
             row.setdefault("updates", "")  # rows of a checkpoint from before the column: unknown
         resumed_from = [*progress["resumed_from"], saved["env_steps"]]
+        segments = [*_segments_before(progress), {"from_env_steps": saved["env_steps"], **here}]
+        _warn_of_another_cpu(segments, job)
         # Rows past the checkpoint (and a line torn by the kill) go; they are evaluated again.
         _write_atomic(eval_path, _eval_csv(rows))
         seconds["checkpoint"] += load_seconds + time.perf_counter() - restore_start
@@ -359,7 +391,7 @@ def run(job: Job) -> dict:
         nonlocal next_checkpoint
         start = time.perf_counter()
         seconds["wall"] = wall_seconds()
-        checkpoint.save(job, model, env, {"rows": rows, "seconds": seconds, "resumed_from": resumed_from})
+        checkpoint.save(job, model, env, {"rows": rows, "seconds": seconds, "resumed_from": resumed_from, "segments": segments})
         spent = time.perf_counter() - start
         seconds["checkpoint"] += spent
         next_checkpoint = (steps // every + 1) * every
@@ -402,6 +434,7 @@ def run(job: Job) -> dict:
     result = {
         **summary,
         "resumed_from": resumed_from,  # env steps of each checkpoint this run was continued from
+        "segments": segments,  # each part of the run: the env steps it began at and the CPU it ran on
         "machine": {
             "hostname": platform.node(), "processor": platform.processor() or platform.machine(),
             "cpu_affinity": sorted(os.sched_getaffinity(0)), "python": platform.python_version(),

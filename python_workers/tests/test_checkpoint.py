@@ -11,7 +11,7 @@ import sys
 import pytest
 import torch
 
-from lierl_worker import checkpoint
+from lierl_worker import checkpoint, provenance
 from lierl_worker.job import JobError, parse
 from test_job import VALID, with_change
 
@@ -139,10 +139,51 @@ def test_a_killed_run_resumes_from_its_checkpoint_and_ends_as_an_uninterrupted_r
     assert {k: result[k] for k in METRICS} == {k: expected[k] for k in METRICS}
     assert result["total_steps"] == 4800 and result["evaluations"] == len(EVALS)
     assert result["resumed_from"] == [CHECKPOINT_AT] and expected["resumed_from"] == []
+    here = provenance.cpu()
+    assert result["segments"] == [{"from_env_steps": 0, **here}, {"from_env_steps": CHECKPOINT_AT, **here}]
+    assert expected["segments"] == [{"from_env_steps": 0, **here}]
     assert result["checkpoint_seconds"] > 0 and expected["checkpoint_seconds"] == 0
     # DONE last, then the checkpoint goes.
     assert (killed / "DONE").read_text().strip() == VALID["job_id"]
     assert not (killed / "checkpoint").exists()
+
+
+def rewrite_progress(directory, change):
+    """Edit the progress the job's one checkpoint holds, as another machine's worker would have written it."""
+    (state_file,) = (directory / "checkpoint").glob(f"step-*/{checkpoint.STATE_FILE}")
+    state = torch.load(state_file, map_location="cpu", weights_only=False)
+    change(state["progress"])
+    torch.save(state, state_file)
+
+
+def test_a_run_resumed_on_another_kind_of_cpu_says_so_and_records_each_parts_cpu(tmp_path):
+    """A sweep stopped on one machine goes on on another: the run resumes (its numbers are still a run
+    of the job), warns that it is no longer one CPU's run to the last digit, with the fix, and
+    result.json's segments names the CPU of each part. A checkpoint from before the record (no
+    segments) resumes without the warning, its first part's CPU unknown."""
+    here = provenance.cpu()
+    elsewhere = {"from_env_steps": 0, "cpu_model": "Intel(R) Xeon(R) Processor", "cpu_flags": ["avx512f", "amx_bf16"]}
+    if (elsewhere["cpu_model"], elsewhere["cpu_flags"]) == (here["cpu_model"], here["cpu_flags"]):
+        elsewhere["cpu_model"] = "Another CPU"
+    moved = small_job(tmp_path, "moved")
+    kill_past_the_checkpoint(moved)
+    rewrite_progress(moved, lambda progress: progress.update(segments=[elsewhere]))
+    done = subprocess.run(command(moved), capture_output=True, text=True, timeout=300)
+    assert done.returncode == 0, done.stderr
+    assert f"resumes at {CHECKPOINT_AT:,} env steps on {here['cpu_model']}" in done.stderr, done.stderr
+    assert f"its checkpoint was made on {elsewhere['cpu_model']} (avx512f, amx_bf16)" in done.stderr, done.stderr
+    assert f"delete {moved / 'checkpoint'} and run it again" in done.stderr, done.stderr
+    result = json.loads((moved / "result.json").read_text())
+    assert result["segments"] == [elsewhere, {"from_env_steps": CHECKPOINT_AT, **here}]
+
+    old = small_job(tmp_path, "old")
+    kill_past_the_checkpoint(old)
+    rewrite_progress(old, lambda progress: progress.pop("segments"))
+    done = subprocess.run(command(old), capture_output=True, text=True, timeout=300)
+    assert done.returncode == 0 and "another kind of CPU" not in done.stderr, done.stderr
+    result = json.loads((old / "result.json").read_text())
+    assert result["segments"] == [{"from_env_steps": 0, "cpu_model": None, "cpu_flags": None},
+                                  {"from_env_steps": CHECKPOINT_AT, **here}]
 
 
 def test_the_newest_complete_checkpoint_is_found_and_unfinished_ones_are_removed(tmp_path):

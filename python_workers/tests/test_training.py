@@ -119,7 +119,10 @@ def same_cpu_kind_as(committed) -> bool:
     from lierl_worker.provenance import cpu
 
     here = set(cpu()["cpu_flags"])
-    recorded = json.loads((committed / "result.json").read_text()).get("machine", {}).get("cpu_flags")
+    result = json.loads((committed / "result.json").read_text())
+    if result.get("segments"):  # every part of the run (since 2026-12-17): all of them on this kind
+        return all(s["cpu_flags"] is not None and set(s["cpu_flags"]) == here for s in result["segments"])
+    recorded = result.get("machine", {}).get("cpu_flags")
     if recorded is None:
         return "avx512f" in here and "amx_bf16" in here
     return set(recorded) == here
