@@ -58,9 +58,20 @@ pub const MAX_LINE_BYTES: usize = 64 * 1024;
 /// (as the worker reads it from /proc/cpuinfo), else, for a job from before the worker recorded it,
 /// the model in its provenance.json where the local backend ran it (lierl read it on the host that
 /// ran the worker; a Slurm job's provenance is the submitting host's, so it does not count); None
-/// where neither says.
+/// where neither says. A run resumed on other CPU models than it began on (result.json's `segments`)
+/// is "A + B", the models in the order they ran it: its seconds and its last digits are no one
+/// model's.
 pub fn recorded_cpu(dir: &Path, result: &serde_json::Value) -> Option<String> {
     let known = |m: &str| !m.is_empty() && m != "unknown" && m != std::env::consts::ARCH;
+    let mut models: Vec<&str> = Vec::new();
+    for part in result["segments"].as_array().into_iter().flatten() {
+        if let Some(model) = part["cpu_model"].as_str().filter(|m| known(m) && !models.contains(m)) {
+            models.push(model);
+        }
+    }
+    if models.len() > 1 {
+        return Some(models.join(" + "));
+    }
     if let Some(model) = result["machine"]["cpu_model"].as_str().filter(|m| known(m)) {
         return Some(model.to_owned());
     }
@@ -922,6 +933,15 @@ mod tests {
         assert_eq!(recorded_cpu(dir.path(), &result(None)), None, "a Slurm job's provenance is the submitting host's");
         provenance(&format!(r#"{{"cpu_model": "{}", "backend": "local"}}"#, std::env::consts::ARCH));
         assert_eq!(recorded_cpu(dir.path(), &result(None)), None, "the architecture is no model");
+        // A run resumed on another model: both, in order; parts on one model (or unknown ones) are that model.
+        let parts = |models: &[Option<&str>]| {
+            let segments: Vec<serde_json::Value> = models.iter().map(|m| serde_json::json!({"from_env_steps": 0, "cpu_model": m})).collect();
+            serde_json::json!({"machine": {"cpu_model": models.last().copied().flatten()}, "segments": segments})
+        };
+        let xeon = Some("Intel(R) Xeon(R) Processor");
+        assert_eq!(recorded_cpu(dir.path(), &parts(&[xeon, Some("AMD EPYC"), xeon])).as_deref(), Some("Intel(R) Xeon(R) Processor + AMD EPYC"));
+        assert_eq!(recorded_cpu(dir.path(), &parts(&[Some("AMD EPYC"), Some("AMD EPYC")])).as_deref(), Some("AMD EPYC"));
+        assert_eq!(recorded_cpu(dir.path(), &parts(&[None, Some("AMD EPYC")])).as_deref(), Some("AMD EPYC"), "a part from before the record");
     }
 
     /// A results directory that cannot be made is named as such, with the fix, not as a bare OS error.
