@@ -685,6 +685,19 @@ fn plan_scales_a_task_only_another_cpu_ran_through_a_task_both_ran() {
     assert!(text.contains("prior estimate: 24 s of worker time") && !text.contains("Other CPU"), "{text}");
 }
 
+/// A worker's `warning` line (a run resumed on another kind of CPU) is shown by `lierl run` with the
+/// job it is about, and the run goes on.
+#[test]
+fn a_workers_warning_is_shown_with_its_job() {
+    let dir = tempfile::tempdir().unwrap();
+    let grid = fake_grid(dir.path(), "warned", TWO_BY_TWO);
+    let out = lierl().arg("run").arg(&grid).env("FAKE_WORKER_WARNING", "resumes on another kind of CPU").output().unwrap();
+    assert!(out.status.success(), "{}", stderr(&out));
+    let err = stderr(&out);
+    assert_eq!(err.matches(": resumes on another kind of CPU").count(), 4, "{err}");
+    assert!(err.lines().any(|l| l.starts_with("warning direct tangent→tangent s0 [") && l.ends_with("]: resumes on another kind of CPU")), "{err}");
+}
+
 /// An OS error is said once, with the path it is about; a device is not read as a grid.
 #[test]
 fn os_errors_are_printed_once_and_devices_are_refused() {

@@ -15,6 +15,7 @@ FAKE_WORKER_SHIFT adds a number to every by_repr success rate (two sweeps that d
 FAKE_WORKER_SLEEP makes each job take that many seconds more; every job writes when it ran to fake_span.
 FAKE_WORKER_WALL is the wall seconds result.json records (default 2.0, the estimates' tests), and
 FAKE_WORKER_CPU_MODEL the CPU model it records (default: this machine's, read as the real worker does).
+FAKE_WORKER_WARNING: a `warning` protocol line with that message after `start`.
 """
 
 import json
@@ -38,6 +39,8 @@ def emit(event, **fields):
 
 
 emit("start", total_steps=job["total_steps"], torch_threads=len(os.sched_getaffinity(0)))
+if os.environ.get("FAKE_WORKER_WARNING"):
+    emit("warning", message=os.environ["FAKE_WORKER_WARNING"])
 if mode in ("binary", "binary_crash"):  # output that is not UTF-8, and a line far longer than any protocol line
     for stream in (sys.stdout, sys.stderr):
         stream.flush()

@@ -248,11 +248,12 @@ def _warn_of_another_cpu(segments: list[dict], job: Job) -> None:
     def kind(s: dict) -> str:
         return f"{s['cpu_model']} ({', '.join(s['cpu_flags']) or 'no AVX2'})"
 
-    print(f"lierl-worker: warning: job {job.job_id} resumes at {now['from_env_steps']:,} env steps on {kind(now)}, its "
-          f"checkpoint was made on {kind(before)}: float32 kernels round differently on another kind of CPU, so the "
-          f"finished run is neither CPU's run of it to the last digit (result.json's segments records each part's CPU). "
-          f"To keep it one CPU's run, delete {checkpoint.directory(job.dir)} and run it again from the start.",
-          file=sys.stderr, flush=True)
+    message = (f"resumes at {now['from_env_steps']:,} env steps on {kind(now)}, its checkpoint was made on "
+               f"{kind(before)}: float32 kernels round differently on another kind of CPU, so the finished run is "
+               f"neither CPU's run of it to the last digit (result.json's segments records each part's CPU). To keep "
+               f"it one CPU's run, delete {checkpoint.directory(job.dir)} and run it again from the start.")
+    print(f"lierl-worker: warning: job {job.job_id} {message}", file=sys.stderr, flush=True)
+    protocol.emit("warning", job.job_id, message=message)
 
 
 def run(job: Job) -> dict:

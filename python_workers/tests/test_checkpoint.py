@@ -173,6 +173,8 @@ def test_a_run_resumed_on_another_kind_of_cpu_says_so_and_records_each_parts_cpu
     assert f"resumes at {CHECKPOINT_AT:,} env steps on {here['cpu_model']}" in done.stderr, done.stderr
     assert f"its checkpoint was made on {elsewhere['cpu_model']} (avx512f, amx_bf16)" in done.stderr, done.stderr
     assert f"delete {moved / 'checkpoint'} and run it again" in done.stderr, done.stderr
+    warnings = [e for e in map(json.loads, done.stdout.splitlines()) if e["event"] == "warning"]
+    assert len(warnings) == 1 and warnings[0]["message"].startswith(f"resumes at {CHECKPOINT_AT:,} env steps"), warnings
     result = json.loads((moved / "result.json").read_text())
     assert result["segments"] == [elsewhere, {"from_env_steps": CHECKPOINT_AT, **here}]
 

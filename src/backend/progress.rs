@@ -18,6 +18,8 @@ pub enum WorkerEvent {
     Start { total_steps: u64 },
     Progress { env_steps: u64, total_steps: u64 },
     Eval { env_steps: u64, success_rate: f64 },
+    /// Something the user should see that does not stop the run (a resume on another kind of CPU).
+    Warning { message: String },
     Done,
 }
 
@@ -37,6 +39,7 @@ impl WorkerEvent {
                 success_rate: value.get("success_rate")?.as_f64()?,
             }),
             "done" => Some(WorkerEvent::Done),
+            "warning" => Some(WorkerEvent::Warning { message: value.get("message")?.as_str()?.to_string() }),
             _ => None,
         }
     }
@@ -120,6 +123,15 @@ impl Progress {
                 state.success_rate = Some(success_rate);
                 if inner.bars.is_none() {
                     crate::errln!("eval   {} at {} steps: success rate {:.3}", inner.slots[slot].label, env_steps, success_rate);
+                }
+            }
+            WorkerEvent::Warning { message } => {
+                let line = format!("warning {}: {message}", inner.slots[slot].label);
+                match &inner.bars {
+                    Some((multi, ..)) => {
+                        let _ = multi.println(&line);
+                    }
+                    None => crate::errln!("{line}"),
                 }
             }
             WorkerEvent::Done => {}
