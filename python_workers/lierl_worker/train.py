@@ -263,6 +263,7 @@ def run(job: Job) -> dict:
     from lierl_worker.evaluation import evaluate
 
     process_start = time.perf_counter()
+    process_cpu_start = time.process_time()  # this process's CPU seconds, every thread
     if job.total_steps % job.algorithm.n_envs:
         raise JobError(
             f"total_steps: {job.total_steps} is not a multiple of algorithm.n_envs = {job.algorithm.n_envs}"
@@ -296,7 +297,7 @@ def run(job: Job) -> dict:
     # What this run carries over from a checkpoint: its evaluation rows and seconds, and its resumes.
     rows: list[dict] = []
     # eval_in_rollout: the part of eval spent inside collect_rollouts (schema-1 timing), not rollout time.
-    seconds = {"eval": 0.0, "eval_in_rollout": 0.0, "checkpoint": 0.0, "wall": 0.0}
+    seconds = {"eval": 0.0, "eval_in_rollout": 0.0, "checkpoint": 0.0, "wall": 0.0, "cpu": 0.0}
     resumed_from: list[int] = []
     # The CPU of each part of the run (a sweep's job may be stopped on one machine and resumed on
     # another): float32 kernels round differently on another kind of CPU, so only a run whose parts all
@@ -309,6 +310,7 @@ def run(job: Job) -> dict:
         progress = checkpoint.restore(saved, model, env)
         rows, seconds = progress["rows"], progress["seconds"]
         seconds.setdefault("eval_in_rollout", seconds["eval"])  # older checkpoints: every evaluation was in a rollout
+        seconds.setdefault("cpu", None)  # older checkpoints: the CPU seconds before it are unknown
         for row in rows:
             row.setdefault("updates", "")  # rows of a checkpoint from before the column: unknown
         resumed_from = [*progress["resumed_from"], saved["env_steps"]]
@@ -322,10 +324,15 @@ def run(job: Job) -> dict:
         eval_file = eval_path.open("w", newline="")
         eval_file.write(_eval_csv([]))
     writer = csv.writer(eval_file)
-    carried_wall = seconds["wall"]
+    carried_wall, carried_cpu = seconds["wall"], seconds["cpu"]
 
     def wall_seconds() -> float:
         return carried_wall + time.perf_counter() - process_start
+
+    def cpu_seconds() -> float | None:
+        """The CPU seconds the run's processes used (all threads), over the same span as wall_seconds:
+        against wall seconds × threads, the share of its cores the run had (below 1: other work)."""
+        return None if carried_cpu is None else carried_cpu + time.process_time() - process_cpu_start
 
     def run_evaluation(env_steps: int, in_rollout: bool) -> None:
         start = time.perf_counter()
@@ -391,7 +398,7 @@ def run(job: Job) -> dict:
     def save_checkpoint(steps: int) -> None:
         nonlocal next_checkpoint
         start = time.perf_counter()
-        seconds["wall"] = wall_seconds()
+        seconds["wall"], seconds["cpu"] = wall_seconds(), cpu_seconds()
         checkpoint.save(job, model, env, {"rows": rows, "seconds": seconds, "resumed_from": resumed_from, "segments": segments})
         spent = time.perf_counter() - start
         seconds["checkpoint"] += spent
@@ -435,6 +442,7 @@ def run(job: Job) -> dict:
     result = {
         **summary,
         "resumed_from": resumed_from,  # env steps of each checkpoint this run was continued from
+        "cpu_seconds": None if (cpu := cpu_seconds()) is None else round(cpu, 4),  # over wall_seconds' span
         "segments": segments,  # each part of the run: the env steps it began at and the CPU it ran on
         "machine": {
             "hostname": platform.node(), "processor": platform.processor() or platform.machine(),

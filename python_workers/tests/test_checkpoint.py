@@ -143,6 +143,10 @@ def test_a_killed_run_resumes_from_its_checkpoint_and_ends_as_an_uninterrupted_r
     assert result["segments"] == [{"from_env_steps": 0, **here}, {"from_env_steps": CHECKPOINT_AT, **here}]
     assert expected["segments"] == [{"from_env_steps": 0, **here}]
     assert result["checkpoint_seconds"] > 0 and expected["checkpoint_seconds"] == 0
+    # CPU seconds over the same span as the wall seconds, carried across the resume: at most the
+    # wall time on every thread the run had.
+    for r in (result, expected):
+        assert 0 < r["cpu_seconds"] <= r["wall_seconds"] * r["torch_threads"] * 1.05 + 0.5, r
     # DONE last, then the checkpoint goes.
     assert (killed / "DONE").read_text().strip() == VALID["job_id"]
     assert not (killed / "checkpoint").exists()
@@ -180,12 +184,13 @@ def test_a_run_resumed_on_another_kind_of_cpu_says_so_and_records_each_parts_cpu
 
     old = small_job(tmp_path, "old")
     kill_past_the_checkpoint(old)
-    rewrite_progress(old, lambda progress: progress.pop("segments"))
+    rewrite_progress(old, lambda progress: (progress.pop("segments"), progress["seconds"].pop("cpu")))
     done = subprocess.run(command(old), capture_output=True, text=True, timeout=300)
     assert done.returncode == 0 and "another kind of CPU" not in done.stderr, done.stderr
     result = json.loads((old / "result.json").read_text())
     assert result["segments"] == [{"from_env_steps": 0, "cpu_model": None, "cpu_flags": None},
                                   {"from_env_steps": CHECKPOINT_AT, **here}]
+    assert result["cpu_seconds"] is None, "the CPU seconds before an old checkpoint are unknown"
 
 
 def test_the_newest_complete_checkpoint_is_found_and_unfinished_ones_are_removed(tmp_path):
