@@ -54,6 +54,15 @@ pub const STDERR_TAIL_LINES: usize = 30;
 /// What is kept of one line of worker output for parsing and the stderr tail (the log keeps all).
 pub const MAX_LINE_BYTES: usize = 64 * 1024;
 
+/// The share of its cores a finished job had (`result`: its result.json): its processes' CPU seconds
+/// over its wall seconds × torch threads (the worker records `cpu_seconds` since 2026-12-17). About 1
+/// for a one-thread run with its core to itself, less where other work shared the core (a run of two
+/// threads spends some of its time on one, so it stays below 1 even alone). None without the record.
+pub fn cpu_share(result: &serde_json::Value) -> Option<f64> {
+    let (cpu, wall, threads) = (result["cpu_seconds"].as_f64()?, result["wall_seconds"].as_f64()?, result["torch_threads"].as_f64()?);
+    (wall > 0.0 && threads > 0.0).then(|| cpu / (wall * threads))
+}
+
 /// The CPU model a finished job (`dir`, its `result`) ran on: its result.json's `machine.cpu_model`
 /// (as the worker reads it from /proc/cpuinfo), else, for a job from before the worker recorded it,
 /// the model in its provenance.json where the local backend ran it (lierl read it on the host that

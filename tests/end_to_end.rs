@@ -67,6 +67,9 @@ fn smoke_sweep_runs_resumes_and_reports() {
         // Pinned: torch's thread count is the size of the worker's core set.
         let cores = result["machine"]["cpu_affinity"].as_array().unwrap().len() as u64;
         assert_eq!(result["torch_threads"].as_u64().unwrap(), cores);
+        // The share of its cores the run had: positive, and no more than all of them.
+        let share = lierl::store::cpu_share(&result).expect("the worker records its CPU seconds");
+        assert!(share > 0.0 && share <= 1.05, "cpu share {share}: {result}");
     }
     let marker = done[0].join("DONE");
     let before = mtime(&marker);
@@ -89,6 +92,13 @@ fn smoke_sweep_runs_resumes_and_reports() {
     }
     let cells = std::fs::read_to_string(figures.join("smoke/cells.csv")).unwrap();
     assert_eq!(cells.lines().count(), 5, "{cells}");
+    let jobs = std::fs::read_to_string(figures.join("smoke/jobs.csv")).unwrap();
+    let header: Vec<&str> = jobs.lines().next().unwrap().split(',').collect();
+    let at = header.iter().position(|h| *h == "cpu_share").expect("jobs.csv has a cpu_share column");
+    for line in jobs.lines().skip(1) {
+        let share: f64 = line.split(',').nth(at).unwrap().parse().unwrap_or_else(|_| panic!("a share in {line}"));
+        assert!(share > 0.0 && share <= 1.05, "{line}");
+    }
 }
 
 /// `lierl run` from a directory outside the checkout, with no --python, $LIERL_PYTHON or virtualenv:

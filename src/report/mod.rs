@@ -274,11 +274,12 @@ pub fn jobs_table(dirs: &[PathBuf]) -> Result<Option<DataFrame>> {
     }
     // Where each job ran: the runs of one sweep can come from machines of different CPU kinds, whose
     // seconds do not compare and whose numbers differ in the last bits.
-    let cpu_of: HashMap<String, Option<String>> = dirs
+    // And the share of its cores it had (below 1: other work on them, so its seconds are longer).
+    let cpu_of: HashMap<String, (Option<String>, Option<f64>)> = dirs
         .iter()
         .filter_map(|d| {
             let value: serde_json::Value = serde_json::from_str(&fs::read_to_string(d.join("result.json")).ok()?).ok()?;
-            Some((value.get("job_id")?.as_str()?.to_string(), crate::store::recorded_cpu(d, &value)))
+            Some((value.get("job_id")?.as_str()?.to_string(), (crate::store::recorded_cpu(d, &value), crate::store::cpu_share(&value))))
         })
         .collect();
     let metrics = DataFrame::new_infer_height(vec![
@@ -286,7 +287,8 @@ pub fn jobs_table(dirs: &[PathBuf]) -> Result<Option<DataFrame>> {
         Column::new("avg_success_rate".into(), per_job.iter().map(|m| (m.n > 0).then(|| m.sum / m.n as f64)).collect::<Vec<_>>()),
         Column::new("eval_final_success_rate".into(), per_job.iter().map(|m| m.last_rate).collect::<Vec<_>>()),
         Column::new("eval_final_mean_reward".into(), per_job.iter().map(|m| m.last_reward).collect::<Vec<_>>()),
-        Column::new("cpu_model".into(), per_job.iter().map(|m| cpu_of.get(&m.id).cloned().flatten()).collect::<Vec<_>>()),
+        Column::new("cpu_model".into(), per_job.iter().map(|m| cpu_of.get(&m.id).and_then(|c| c.0.clone())).collect::<Vec<_>>()),
+        Column::new("cpu_share".into(), per_job.iter().map(|m| cpu_of.get(&m.id).and_then(|c| c.1).map(|s| (s * 1000.0).round() / 1000.0)).collect::<Vec<_>>()),
     ])?
     .lazy();
     let jobs = summaries
@@ -344,6 +346,8 @@ pub struct Machine {
     pub cpu_model: Option<String>,
     /// The size of the job's CPU affinity set.
     pub cores: Option<usize>,
+    /// The share of its cores the job had (`store::cpu_share`); None before the record.
+    pub cpu_share: Option<f64>,
 }
 
 fn read_machine(dir: &Path) -> Option<Machine> {
@@ -355,6 +359,7 @@ fn read_machine(dir: &Path) -> Option<Machine> {
         processor: text("processor"),
         cpu_model: crate::store::recorded_cpu(dir, &value),
         cores: machine.get("cpu_affinity").and_then(|v| v.as_array()).map(|a| a.len()),
+        cpu_share: crate::store::cpu_share(&value),
     })
 }
 

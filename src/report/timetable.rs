@@ -271,6 +271,9 @@ impl TimeTable {
     }
 }
 
+/// Below this share of its cores a run was slowed by other work (a one-thread run alone has ~0.99).
+const BUSY_SHARE: f64 = 0.9;
+
 /// The hardware, thread count and budget of the runs in the table, in one sentence each.
 fn setting(task: &str, runs: &[&JobRow]) -> String {
     let mut processors = BTreeSet::new();
@@ -280,9 +283,11 @@ fn setting(task: &str, runs: &[&JobRow]) -> String {
     let mut threads = BTreeSet::new();
     let mut steps = BTreeSet::new();
     let mut unrecorded = 0;
+    let mut shares: Vec<f64> = Vec::new();
     for job in runs {
         match &job.machine {
             Some(m) => {
+                shares.extend(m.cpu_share);
                 processors.insert(m.processor.clone());
                 *models.entry(m.cpu_model.clone().unwrap_or_else(|| "model not recorded".into())).or_default() += 1;
                 hosts.insert(m.hostname.clone());
@@ -322,6 +327,19 @@ fn setting(task: &str, runs: &[&JobRow]) -> String {
         let _ = write!(text, " CPU cores per run: {}.", join_sorted(&cores));
     }
     let _ = write!(text, " Torch threads per run: {}.", if threads.is_empty() { "not recorded".into() } else { join_sorted(&threads) });
+    // Whether the runs had their cores to themselves, as a time table's seconds need.
+    if !shares.is_empty() {
+        shares.sort_by(f64::total_cmp);
+        let busy = shares.iter().filter(|&&s| s < BUSY_SHARE).count();
+        let _ = write!(text, " Share of its cores each run had (CPU seconds over wall seconds × threads): {:.2}–{:.2}", shares[0], shares[shares.len() - 1]);
+        if shares.len() < runs.len() {
+            let _ = write!(text, " ({} of {} runs recorded it)", shares.len(), runs.len());
+        }
+        text.push('.');
+        if busy > 0 {
+            let _ = write!(text, " {busy} run(s) had under {BUSY_SHARE} of their cores: other work shared them, so their seconds are longer than on an idle machine.");
+        }
+    }
     let steps: Vec<String> = steps.into_iter().map(thousands).collect();
     let _ = write!(text, " Env steps per run: {}", if steps.is_empty() { "not recorded".into() } else { steps.join(", ") });
     if task == TIME_TABLE_TASK {
@@ -347,8 +365,28 @@ mod tests {
             rollout_seconds: Some(1.0),
             total_steps: Some(200_000.0),
             torch_threads: Some(1.0),
-            machine: Some(Machine { hostname: "vm".into(), processor: "x86_64".into(), cpu_model: model.map(str::to_string), cores: Some(1) }),
+            machine: Some(Machine { hostname: "vm".into(), processor: "x86_64".into(), cpu_model: model.map(str::to_string), cores: Some(1), cpu_share: None }),
         }
+    }
+
+    fn with_share(mut job: JobRow, share: f64) -> JobRow {
+        job.machine.as_mut().unwrap().cpu_share = Some(share);
+        job
+    }
+
+    /// The setting says how much of their cores the runs had, and which were slowed by other work;
+    /// runs from before the record are counted, not guessed.
+    #[test]
+    fn the_setting_says_whether_the_runs_had_their_cores_to_themselves() {
+        let idle = [with_share(run(Some("AMD EPYC")), 0.993), with_share(run(Some("AMD EPYC")), 0.998)];
+        let text = setting("direct", &[&idle[0], &idle[1]]);
+        assert!(text.contains("Share of its cores each run had (CPU seconds over wall seconds × threads): 0.99–1.00."), "{text}");
+        assert!(!text.contains("other work"), "{text}");
+        let busy = with_share(run(Some("AMD EPYC")), 0.52);
+        let old = run(Some("AMD EPYC"));
+        let text = setting("direct", &[&idle[0], &busy, &old]);
+        assert!(text.contains(": 0.52–0.99 (2 of 3 runs recorded it). 1 run(s) had under 0.9 of their cores: other work shared them"), "{text}");
+        assert!(!setting("direct", &[&old]).contains("Share of its cores"), "nothing recorded: nothing said");
     }
 
     /// The setting names each CPU model with its run count, and says so where the runs' seconds come
