@@ -355,48 +355,43 @@ type Reference = (Option<String>, (Option<(u64, u64, String, f64)>, Option<(Stri
 /// (then every reference is another CPU's, [`on_this_cpu`]) or its model is unknown.
 pub fn borrowed_tasks(references: &[Reference], this_cpu: Option<&str>) -> Vec<Borrowed> {
     let Some(this) = this_cpu else { return Vec::new() };
-    let median = |mut v: Vec<f64>| {
-        v.sort_by(f64::total_cmp);
-        v.get(v.len() / 2).copied()
-    };
-    let model = |cpu: &Option<String>| cpu.clone().unwrap_or_else(|| "not recorded".into());
-    let ours = |task: &str| -> Vec<f64> {
-        references.iter().filter(|(c, _)| c.as_deref() == Some(this)).filter_map(|(_, (_, o))| o.as_ref()).filter(|(t, _)| t == task).map(|(_, r)| *r).collect()
-    };
-    if !references.iter().any(|(c, _)| c.as_deref() == Some(this)) {
-        return Vec::new();
-    }
-    let mut tasks: Vec<&str> = references.iter().filter_map(|(_, (_, o))| o.as_ref().map(|(t, _)| t.as_str())).collect();
-    tasks.sort();
-    tasks.dedup();
-    let mut borrowed = Vec::new();
-    for task in tasks.into_iter().filter(|t| ours(t).is_empty()) {
-        let mut models: Vec<String> = references.iter().filter(|(_, (_, o))| o.as_ref().is_some_and(|(t, _)| t == task)).map(|(c, _)| model(c)).collect();
-        models.sort();
-        models.dedup();
-        let (mut rates, mut from) = (Vec::new(), Vec::new());
-        for m in models {
-            let theirs = |t: &str| -> Vec<f64> {
-                references.iter().filter(|(c, _)| model(c) == m).filter_map(|(_, (_, o))| o.as_ref()).filter(|(tt, _)| tt == t).map(|(_, r)| *r).collect()
-            };
-            // The task both ran with the most of this model's jobs (ties: the first by name).
-            let mut through: Option<(usize, String)> = None;
-            for (t, _) in references.iter().filter(|(c, _)| model(c) == m).filter_map(|(_, (_, o))| o.as_ref()) {
-                let n = theirs(t).len();
-                if !ours(t).is_empty() && through.as_ref().is_none_or(|(best, name)| n > *best || (n == *best && t < name)) {
-                    through = Some((n, t.clone()));
-                }
-            }
-            let factor = through.and_then(|(_, t)| {
-                let (a, b) = (median(ours(&t))?, median(theirs(&t))?);
-                (a > 0.0 && b > 0.0).then(|| (a / b, t))
-            });
-            let own = theirs(task);
-            rates.extend(own.iter().map(|r| r * factor.as_ref().map_or(1.0, |(f, _)| *f)));
-            from.push((m, own.len(), factor));
+    // Seconds per env step outside the updates, by (CPU model, task).
+    let mut rates: BTreeMap<(String, String), Vec<f64>> = BTreeMap::new();
+    for (cpu, (_, other)) in references {
+        if let Some((task, rate)) = other {
+            let model = cpu.clone().unwrap_or_else(|| "not recorded".into());
+            rates.entry((model, task.clone())).or_default().push(*rate);
         }
-        borrowed.push(Borrowed { task: task.to_string(), rates, from });
     }
+    if !rates.keys().any(|(m, _)| m == this) {
+        return Vec::new(); // no reference of this CPU: every one is another CPU's (`on_this_cpu`)
+    }
+    let median = |v: &[f64]| {
+        let mut v = v.to_vec();
+        v.sort_by(f64::total_cmp);
+        v[v.len() / 2]
+    };
+    let ours = |task: &str| rates.get(&(this.to_string(), task.to_string()));
+    let mut borrowed: Vec<Borrowed> = Vec::new();
+    for ((model, task), theirs) in rates.iter().filter(|((m, t), _)| m != this && ours(t).is_none()) {
+        // Through the task both ran with the most of this model's jobs (ties: the first by name).
+        let through = rates
+            .iter()
+            .filter(|((m, t), _)| m == model && ours(t).is_some())
+            .max_by(|((_, a), x), ((_, b), y)| x.len().cmp(&y.len()).then(b.cmp(a)));
+        let factor = through.map(|((_, t), v)| (median(ours(t).expect("a task this CPU ran")) / median(v), t.clone())).filter(|(f, _)| f.is_finite() && *f > 0.0);
+        let scale = factor.as_ref().map_or(1.0, |(f, _)| *f);
+        let entry = match borrowed.iter().position(|b| &b.task == task) {
+            Some(i) => &mut borrowed[i],
+            None => {
+                borrowed.push(Borrowed { task: task.clone(), rates: Vec::new(), from: Vec::new() });
+                borrowed.last_mut().expect("just pushed")
+            }
+        };
+        entry.rates.extend(theirs.iter().map(|r| r * scale));
+        entry.from.push((model.clone(), theirs.len(), factor));
+    }
+    borrowed.sort_by(|a, b| a.task.cmp(&b.task));
     borrowed
 }
 
