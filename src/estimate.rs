@@ -523,14 +523,13 @@ impl Prior {
             if !references.is_empty() {
                 let borrowed = borrowed_tasks(&references, this_cpu);
                 let (references, other_cpus) = on_this_cpu(references, this_cpu);
-                let mut used = references.len();
+                let used = references.len(); // this CPU's (the borrowed ones are named where they are used)
                 for (train, other) in references {
                     prior.train.extend(train);
                     prior.other.extend(other);
                 }
                 for b in &borrowed {
                     prior.other.extend(b.rates.iter().map(|&r| (b.task.clone(), r)));
-                    used += b.rates.len();
                 }
                 prior.jobs += used;
                 prior.sources.push(format!("{} ({used})", root.display()));
