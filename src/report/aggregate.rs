@@ -102,6 +102,29 @@ impl Cells {
         summarize(&[&values[metric]], METRICS[metric].range, bootstrap, &label)
     }
 
+    /// Every cell's and every marginal's summary computed once, on every core of the CPU mask: their
+    /// bootstrap intervals are remembered (`stats`), so the tables, heatmaps and summary that ask for
+    /// them one after another then find them (each seeded by its label: the same numbers).
+    pub fn summarize_all(&self, bootstrap: &Bootstrap) {
+        let mut asked: Vec<(String, usize, Option<Axis>, usize, usize)> = Vec::new();
+        for task in self.tasks() {
+            for metric in 0..METRICS.len() {
+                for (s, a, _) in self.of_task(&task) {
+                    asked.push((task.clone(), metric, None, s, a));
+                }
+                for axis in [Axis::Action, Axis::State] {
+                    for index in self.present(&task, axis) {
+                        asked.push((task.clone(), metric, Some(axis), index, 0));
+                    }
+                }
+            }
+        }
+        parallel_map(&asked, |(task, metric, axis, i, j)| match axis {
+            None => self.cell(task, *metric, *i, *j, bootstrap),
+            Some(axis) => self.marginal(task, *metric, *axis, *i, bootstrap),
+        });
+    }
+
     /// The marginal of one action representation over the states (`by_action`), or of one state
     /// representation over the actions, stratified by cell.
     pub fn marginal(&self, task: &str, metric: usize, axis: Axis, index: usize, bootstrap: &Bootstrap) -> Option<Summary> {

@@ -14,7 +14,7 @@ use std::collections::BTreeMap;
 use std::fmt::Write;
 
 use super::aggregate::{improvements, spread_of_means, state_name, Axis, Cells};
-use super::stats::{mean, quantile_sorted, resampled_mean, stream_seed, Bootstrap, Improvement, SplitMix64};
+use super::stats::{mean, parallel_map, quantile_sorted, resampled_mean, stream_seed, Bootstrap, Improvement, SplitMix64};
 use super::vocabulary::METRICS;
 
 /// What a finding's comparisons support.
@@ -174,8 +174,9 @@ pub fn claims(cells: &Cells, task: &str, bootstrap: &Bootstrap) -> Vec<Claim> {
     // 1. The action representation matters more than the state one.
     let mut lines = Vec::new();
     let mut verdicts = Vec::new();
-    for (m, met) in METRICS.iter().enumerate() {
-        match spread_difference(cells, task, m, bootstrap) {
+    let spreads = parallel_map(&(0..METRICS.len()).collect::<Vec<_>>(), |&m| spread_difference(cells, task, m, bootstrap));
+    for (met, spread) in METRICS.iter().zip(spreads) {
+        match spread {
             Ok((a, s, d, (lo, hi))) => {
                 lines.push(format!("{}: action spread {a:.3} − state spread {s:.3} = {d:+.3} [{lo:+.3}, {hi:+.3}]", met.title));
                 verdicts.push(if lo > 0.0 { Verdict::Confirmed } else if hi < 0.0 { Verdict::Contradicted } else { Verdict::NotShown });

@@ -14,7 +14,7 @@ use plotters::prelude::*;
 
 use super::font::font_ready;
 use super::reference::{paper_curve, CURVES_RUNS, CURVES_TASK};
-use super::stats::{mean, Bootstrap, Statistic};
+use super::stats::{mean, parallel_map, Bootstrap, Statistic};
 use super::vocabulary::symbol;
 use lierl_orientation::{ACTION_REPRESENTATION_NAMES as ACTION_REPRS, REPRESENTATION_NAMES as STATE_REPRS};
 
@@ -122,20 +122,21 @@ impl Curves {
             if by_step.is_empty() {
                 continue;
             }
-            let points = by_step
-                .into_iter()
-                .filter_map(|(steps, values)| {
-                    let label = format!("curve/{task}/{combo}/{steps}");
-                    Some(CurvePoint {
-                        env_steps: steps as f64,
-                        seeds: values.len(),
-                        mean: mean(&values)?,
-                        ci: bootstrap.interval(&[&values], Statistic::MeanOfMeans, &label)?,
-                        iqm: Statistic::PooledIqm.of(&[&values])?,
-                        iqm_ci: bootstrap.interval(&[&values], Statistic::PooledIqm, &format!("{label}/iqm"))?,
-                    })
+            // Each point's bootstraps are seeded by its own label: the same numbers on any thread.
+            let points = parallel_map(&by_step.into_iter().collect::<Vec<_>>(), |(steps, values)| {
+                let label = format!("curve/{task}/{combo}/{steps}");
+                Some(CurvePoint {
+                    env_steps: *steps as f64,
+                    seeds: values.len(),
+                    mean: mean(values)?,
+                    ci: bootstrap.interval(&[values], Statistic::MeanOfMeans, &label)?,
+                    iqm: Statistic::PooledIqm.of(&[values])?,
+                    iqm_ci: bootstrap.interval(&[values], Statistic::PooledIqm, &format!("{label}/iqm"))?,
                 })
-                .collect();
+            })
+            .into_iter()
+            .flatten()
+            .collect();
             if task == CURVES_TASK && combo.state == combo.action {
                 if let Some(reference) = paper_curve(&combo.state) {
                     paper.push((combo.clone(), reference));
@@ -170,18 +171,23 @@ impl Curves {
         let csv = dir.join(format!("{stem}.csv"));
         fs::write(&csv, self.csv()).with_context(|| format!("writing {}", csv.display()))?;
         let mut written = vec![csv];
-        for (iqm, stem) in [(false, stem.clone()), (true, format!("curves_iqm_{}", self.task))] {
-            for ext in ["png", "svg"] {
-                let path = dir.join(format!("{stem}.{ext}"));
-                font_ready();
-                let size = (900, 600);
-                match ext {
-                    "svg" => self.render(SVGBackend::new(&path, size).into_drawing_area(), iqm),
-                    _ => self.render(BitMapBackend::new(&path, size).into_drawing_area(), iqm),
-                }
-                .map_err(|e| anyhow!("drawing {}: {e}", path.display()))?;
-                written.push(path);
+        let figures: Vec<(bool, PathBuf)> = [(false, stem.clone()), (true, format!("curves_iqm_{}", self.task))]
+            .into_iter()
+            .flat_map(|(iqm, stem)| ["png", "svg"].map(|ext| (iqm, dir.join(format!("{stem}.{ext}")))))
+            .collect();
+        // Drawn side by side (the PNGs' compression is most of the drawing's time).
+        let drawn = parallel_map(&figures, |(iqm, path)| {
+            font_ready();
+            let size = (900, 600);
+            match path.extension().and_then(|e| e.to_str()) {
+                Some("svg") => self.render(SVGBackend::new(path, size).into_drawing_area(), *iqm),
+                _ => self.render(BitMapBackend::new(path, size).into_drawing_area(), *iqm),
             }
+            .map_err(|e| anyhow!("drawing {}: {e}", path.display()))
+        });
+        for (done, (_, path)) in drawn.into_iter().zip(figures) {
+            done?;
+            written.push(path);
         }
         Ok(written)
     }

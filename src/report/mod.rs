@@ -499,6 +499,7 @@ fn report_sweep(name: &str, dir: &Path, out: &Path, options: &ReportOptions) -> 
     let rows = job_rows(&jobs, dirs)?;
     let boot = &options.bootstrap;
     let cells = Cells::new(&rows);
+    cells.summarize_all(boot);
     files.extend(write_tables(&mut aggregate::cells_table(&cells, boot)?, &target, "cells")?);
     files.extend(write_tables(&mut aggregate::marginals_table(&cells, boot)?, &target, "marginals")?);
     files.extend(write_tables(&mut aggregate::improvement_table(&cells, boot)?, &target, "probability_of_improvement")?);
@@ -519,6 +520,7 @@ fn report_sweep(name: &str, dir: &Path, out: &Path, options: &ReportOptions) -> 
     }
 
     for task in cells.tasks() {
+        let mut maps = Vec::new();
         for (m, metric) in METRICS.iter().enumerate() {
             let mut map = Heatmap::new(name, &task, *metric);
             for ((t, s, a), (_, n)) in &cells.values {
@@ -534,11 +536,17 @@ fn report_sweep(name: &str, dir: &Path, out: &Path, options: &ReportOptions) -> 
                     }
                 }
             }
-            for ext in ["png", "svg"] {
-                let path = target.join(format!("heatmap_{task}_{}.{ext}", metric.column));
-                map.draw(&path)?;
-                files.push(path);
-            }
+            maps.push(map);
+        }
+        // Drawn on every core of the CPU mask (the PNGs' compression is most of a report's own time).
+        let drawings: Vec<(&Heatmap, PathBuf)> = maps
+            .iter()
+            .zip(METRICS.iter())
+            .flat_map(|(map, metric)| ["png", "svg"].map(|ext| (map, target.join(format!("heatmap_{task}_{}.{ext}", metric.column)))))
+            .collect();
+        for (drawn, (_, path)) in stats::parallel_map(&drawings, |(map, path)| map.draw(path)).into_iter().zip(drawings.iter()) {
+            drawn?;
+            files.push(path.clone());
         }
         match TimeTable::new(&task, &rows) {
             Some(table) => files.extend(table.write(&target)?),

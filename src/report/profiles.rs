@@ -186,16 +186,20 @@ pub fn write(cells: &Cells, task: &str, sweep: &str, bootstrap: &Bootstrap, dir:
         let path = dir.join(format!("{stem}.csv"));
         fs::write(&path, csv).with_context(|| format!("writing {}", path.display()))?;
         written.push(path);
-        for ext in ["png", "svg"] {
+        // The PNG (its compression is most of the drawing's time) and the SVG, side by side.
+        let drawn: Vec<Result<PathBuf>> = parallel_map(&["png", "svg"], |ext| {
             let path = dir.join(format!("{stem}.{ext}"));
             font_ready();
             let size = (800, 560);
-            match ext {
+            match *ext {
                 "svg" => render(SVGBackend::new(&path, size).into_drawing_area(), &profiles, m, sweep, task),
                 _ => render(BitMapBackend::new(&path, size).into_drawing_area(), &profiles, m, sweep, task),
             }
             .map_err(|e| anyhow!("drawing {}: {e}", path.display()))?;
-            written.push(path);
+            Ok(path)
+        });
+        for path in drawn {
+            written.push(path?);
         }
     }
     Ok(written)

@@ -44,8 +44,15 @@ impl SplitMix64 {
     }
 
     /// A uniform index in `0..n` (multiply-shift; the bias is below 2⁻³² for any n a report sees).
+    /// One [`SplitMix64::next_u64`] a call, whatever n.
     pub fn below(&mut self, n: usize) -> usize {
         (((self.next_u64() >> 32) * n as u64) >> 32) as usize
+    }
+
+    /// The state `k` calls of [`SplitMix64::next_u64`] (or of `below`) would leave, in one step: the
+    /// state only ever adds its increment, so a draw nothing uses need not be made.
+    pub fn skip(&mut self, k: u64) {
+        self.0 = self.0.wrapping_add(k.wrapping_mul(0x9E37_79B9_7F4A_7C15));
     }
 }
 
@@ -542,16 +549,24 @@ impl Bootstrap {
                 let mut rng = SplitMix64::new(stream_seed(self.seed, &format!("{label}/permutation")));
                 let permutations = self.resamples.max(1);
                 let mut extreme = 0usize;
-                let mut shuffled: Vec<Vec<usize>> = ranked.iter().map(|r| Vec::with_capacity(r.mid2.len())).collect();
+                let mut shuffled: Vec<Vec<u64>> = ranked.iter().map(|r| Vec::with_capacity(r.mid2.len())).collect();
                 for _ in 0..permutations {
                     let mut total = 0.0;
-                    for (r, idx) in ranked.iter().zip(shuffled.iter_mut()) {
-                        idx.clear();
-                        idx.extend(0..r.mid2.len());
-                        for i in (1..idx.len()).rev() {
-                            idx.swap(i, rng.below(i + 1));
+                    for (r, ranks) in ranked.iter().zip(shuffled.iter_mut()) {
+                        // Fisher–Yates from the end, as `permutation_p` shuffles, over the ranks: the
+                        // last |y| places are final once the swap reaches the first of them, so the X
+                        // side's rank sum is the total less theirs, and the |x| − 1 draws still due
+                        // move nothing this sum sees — the stream skips them (the same next stratum).
+                        ranks.clear();
+                        ranks.extend_from_slice(&r.mid2);
+                        let nx = r.x.len();
+                        let mut y_sum = 0u64;
+                        for i in (nx..ranks.len()).rev() {
+                            ranks.swap(i, rng.below(i + 1));
+                            y_sum += ranks[i];
                         }
-                        total += r.permuted(&idx[..r.x.len()]);
+                        rng.skip(nx as u64 - 1);
+                        total += r.with_x_rank_sum(r.mid2_total - y_sum);
                     }
                     if (total / ranked.len() as f64 - 0.5).abs() >= threshold {
                         extreme += 1;
@@ -574,17 +589,17 @@ impl Bootstrap {
         let mut draws = Vec::with_capacity(resamples);
         match &ranked {
             Some(ranked) => {
-                let mut counts: Vec<(Vec<u64>, Vec<u64>)> = ranked.iter().map(|r| (vec![0; r.x.len()], vec![0; r.y.len()])).collect();
+                let mut counts: Vec<(Vec<u64>, Vec<u64>)> = ranked.iter().map(|r| (vec![0; r.x.len()], vec![0; r.y.len() + 1])).collect();
                 for _ in 0..resamples {
                     let mut total = 0.0;
                     for (r, (cx, cy)) in ranked.iter().zip(counts.iter_mut()) {
                         cx.iter_mut().for_each(|c| *c = 0);
                         cy.iter_mut().for_each(|c| *c = 0);
                         for _ in 0..r.x.len() {
-                            cx[rng.below(r.x.len())] += 1;
+                            cx[r.x_place[rng.below(r.x.len())]] += 1;
                         }
                         for _ in 0..r.y.len() {
-                            cy[rng.below(r.y.len())] += 1;
+                            cy[r.y_place[rng.below(r.y.len())]] += 1;
                         }
                         total += r.resampled(cx, cy);
                     }
@@ -619,10 +634,24 @@ impl Bootstrap {
 struct RankedPair<'a> {
     x: &'a [f64],
     y: &'a [f64],
-    x_order: Vec<usize>,
-    y_order: Vec<usize>,
-    /// Twice the midrank (1-based, ties by `==`) of each pooled value, x's first, then y's.
+    /// Each x's and each y's place in its own side sorted ascending (`total_cmp`, stable).
+    x_place: Vec<usize>,
+    y_place: Vec<usize>,
+    /// For the x at each place: how many y are below it and how many not above it (ties by `==`).
+    below: Vec<usize>,
+    not_above: Vec<usize>,
+    /// Twice the midrank (1-based, ties by `==`) of each pooled value, x's first, then y's, and their sum.
     mid2: Vec<u64>,
+    mid2_total: u64,
+}
+
+/// The place of each value in `order` (the inverse permutation).
+fn places(order: &[usize]) -> Vec<usize> {
+    let mut place = vec![0; order.len()];
+    for (k, &i) in order.iter().enumerate() {
+        place[i] = k;
+    }
+    place
 }
 
 impl<'a> RankedPair<'a> {
@@ -641,34 +670,44 @@ impl<'a> RankedPair<'a> {
             }
             start = end + 1;
         }
-        RankedPair { x, y, x_order: ascending(x), y_order: ascending(y), mid2 }
+        let (x_order, y_order) = (ascending(x), ascending(y));
+        let (mut below, mut not_above) = (Vec::with_capacity(x.len()), Vec::with_capacity(x.len()));
+        let (mut lo, mut hi) = (0usize, 0usize);
+        for &i in &x_order {
+            let a = x[i];
+            while lo < y_order.len() && y[y_order[lo]] < a {
+                lo += 1;
+            }
+            while hi < y_order.len() && y[y_order[hi]] <= a {
+                hi += 1;
+            }
+            below.push(lo);
+            not_above.push(hi);
+        }
+        let mid2_total = mid2.iter().sum();
+        RankedPair { x, y, x_place: places(&x_order), y_place: places(&y_order), below, not_above, mid2, mid2_total }
     }
 
-    /// P(X > Y) where the pooled values at `as_x` (indices into x‖y) are labelled X, the rest Y:
-    /// Mann–Whitney's U = (rank sum of X) − |X|(|X| + 1)/2.
-    fn permuted(&self, as_x: &[usize]) -> f64 {
-        let (nx, ny) = (as_x.len() as u64, (self.mid2.len() - as_x.len()) as u64);
-        let u2 = as_x.iter().map(|&i| self.mid2[i]).sum::<u64>() - nx * (nx + 1);
+    /// P(X > Y) where the pooled values labelled X (|x| of them) have `rank_sum` as the sum of
+    /// their `mid2`: Mann–Whitney's U = (rank sum of X) − |X|(|X| + 1)/2.
+    fn with_x_rank_sum(&self, rank_sum: u64) -> f64 {
+        let (nx, ny) = (self.x.len() as u64, self.y.len() as u64);
+        let u2 = rank_sum - nx * (nx + 1);
         (u2 as f64 / 2.0) / (nx * ny) as f64
     }
 
-    /// P(X > Y) of the resample holding x[i] `cx[i]` times and y[j] `cy[j]` times.
-    fn resampled(&self, cx: &[u64], cy: &[u64]) -> f64 {
-        let (mut below, mut not_above, mut lo, mut hi, mut wins2) = (0u64, 0u64, 0usize, 0usize, 0u64);
-        for &i in &self.x_order {
-            let a = self.x[i];
-            while lo < self.y_order.len() && self.y[self.y_order[lo]] < a {
-                below += cy[self.y_order[lo]];
-                lo += 1;
-            }
-            while hi < self.y_order.len() && self.y[self.y_order[hi]] <= a {
-                not_above += cy[self.y_order[hi]];
-                hi += 1;
-            }
-            wins2 += cx[i] * (below + not_above);
+    /// P(X > Y) of the resample holding the x at place p `cx[p]` times and the y at place q `cy[q]`
+    /// times (`cy` has one slot more, a scratch slot for its running sums).
+    fn resampled(&self, cx: &[u64], cy: &mut [u64]) -> f64 {
+        // cy becomes its running sums: cy[k] = how many drawn y sit below place k.
+        let mut run = 0u64;
+        for c in cy.iter_mut() {
+            let here = *c;
+            *c = run;
+            run += here;
         }
-        let (nx, ny) = (cx.iter().sum::<u64>(), cy.iter().sum::<u64>());
-        (wins2 as f64 / 2.0) / (nx * ny) as f64
+        let wins2: u64 = cx.iter().zip(self.below.iter().zip(&self.not_above)).map(|(&c, (&lo, &hi))| c * (cy[lo] + cy[hi])).sum();
+        (wins2 as f64 / 2.0) / (self.x.len() * self.y.len()) as f64
     }
 }
 
@@ -1103,22 +1142,23 @@ mod tests {
             for i in (1..idx.len()).rev() {
                 idx.swap(i, rng.below(i + 1));
             }
-            let k = 1 + rng.below(pooled.len() - 1).min(pooled.len() - 2);
+            let k = x.len();
             let (a, b): (Vec<f64>, Vec<f64>) = (idx[..k].iter().map(|&i| pooled[i]).collect(), idx[k..].iter().map(|&i| pooled[i]).collect());
-            assert_eq!(r.permuted(&idx[..k]).to_bits(), prob_greater(&a, &b).unwrap().to_bits(), "{a:?} vs {b:?}");
-            let (mut cx, mut cy) = (vec![0u64; x.len()], vec![0u64; y.len()]);
+            let rank_sum: u64 = idx[..k].iter().map(|&i| r.mid2[i]).sum();
+            assert_eq!(r.with_x_rank_sum(rank_sum).to_bits(), prob_greater(&a, &b).unwrap().to_bits(), "{a:?} vs {b:?}");
+            let (mut cx, mut cy) = (vec![0u64; x.len()], vec![0u64; y.len() + 1]);
             let (mut xb, mut yb) = (Vec::new(), Vec::new());
             for _ in 0..x.len() {
                 let i = rng.below(x.len());
-                cx[i] += 1;
+                cx[r.x_place[i]] += 1;
                 xb.push(x[i]);
             }
             for _ in 0..y.len() {
                 let j = rng.below(y.len());
-                cy[j] += 1;
+                cy[r.y_place[j]] += 1;
                 yb.push(y[j]);
             }
-            assert_eq!(r.resampled(&cx, &cy).to_bits(), prob_greater(&xb, &yb).unwrap().to_bits());
+            assert_eq!(r.resampled(&cx, &mut cy).to_bits(), prob_greater(&xb, &yb).unwrap().to_bits());
         }
         // The iqm bootstrap against the sorting loop it replaced (same stream, same draws).
         let strata: Vec<Vec<f64>> = (0..3).map(|s| (0..5 + s).map(|_| value(&mut rng)).collect()).collect();
@@ -1168,6 +1208,18 @@ mod tests {
         assert_eq!(boot.profile_bands(&[&[0.5, 0.7], &[0.2]], &taus, "p"), None, "a stratum of one run: no band");
     }
 
+    #[test]
+    fn skipping_k_draws_is_making_them() {
+        for k in [0u64, 1, 2, 7, 1000] {
+            let (mut made, mut skipped) = (SplitMix64::new(42), SplitMix64::new(42));
+            for _ in 0..k {
+                made.below(5);
+            }
+            skipped.skip(k);
+            assert_eq!(made.next_u64(), skipped.next_u64(), "k = {k}");
+        }
+    }
+
     /// The ranked paths of `improvement` (no NaN) and the general ones (a NaN in a run) agree where the
     /// NaN does not count: here a NaN-free comparison against the same one computed the slow way.
     #[test]
@@ -1186,6 +1238,14 @@ mod tests {
         assert_eq!(fast.p_value.to_bits(), permutation_p(&pairs, &statistic, &boot, "cmp").to_bits());
         let general = boot.improvement_by_sorting(&pairs, "cmp").unwrap();
         assert_eq!((general.p_value.to_bits(), general.ci), (fast.p_value.to_bits(), fast.ci), "the benchmark's baseline");
+        // Uneven sides, one run a side included (the permutation's skipped draws are |x| − 1 of them).
+        for (nx, ny) in [(1, 5), (5, 1), (1, 1), (2, 2), (12, 3), (3, 12)] {
+            let cells: Vec<(Vec<f64>, Vec<f64>)> = (0..4).map(|_| (runs(&mut rng, nx), runs(&mut rng, ny))).collect();
+            let pairs: Vec<(&[f64], &[f64])> = cells.iter().map(|(a, b)| (a.as_slice(), b.as_slice())).collect();
+            let (ranked, general) = (boot.computed_improvement(&pairs, "sizes"), boot.improvement_by_sorting(&pairs, "sizes"));
+            let bits = |i: Option<Improvement>| i.map(|i| (i.probability.to_bits(), i.p_value.to_bits(), i.ci.map(|(a, b)| (a.to_bits(), b.to_bits()))));
+            assert_eq!(bits(ranked), bits(general), "{nx} against {ny}");
+        }
         let mut stream = SplitMix64::new(stream_seed(9, "cmp"));
         let mut draws: Vec<f64> = (0..300)
             .map(|_| {
