@@ -127,12 +127,7 @@ impl Progress {
             }
             WorkerEvent::Warning { message } => {
                 let line = format!("warning {}: {message}", inner.slots[slot].label);
-                match &inner.bars {
-                    Some((multi, ..)) => {
-                        let _ = multi.println(&line);
-                    }
-                    None => crate::errln!("{line}"),
-                }
+                inner.println(&line);
             }
             WorkerEvent::Done => {}
         }
@@ -141,22 +136,12 @@ impl Progress {
 
     /// A line of its own above the bars (or a plain line).
     pub fn println(&self, line: &str) {
-        let inner = self.0.lock().unwrap();
-        match &inner.bars {
-            Some((multi, ..)) => {
-                let _ = multi.println(line);
-            }
-            None => crate::errln!("{line}"),
-        }
+        self.0.lock().unwrap().println(line);
     }
 
     pub fn job_retrying(&self, job: &Job, failure: &Failure, grid: Option<&str>) {
-        let inner = self.0.lock().unwrap();
         let line = format!("retry  {} [{}] after {} (attempt {})", label(job, grid), job.job_id, failure.exit, failure.attempts);
-        match &inner.bars {
-            Some((multi, ..)) => { let _ = multi.println(line); }
-            None => crate::errln!("{line}"),
-        }
+        self.0.lock().unwrap().println(&line);
     }
 
     pub fn job_finished(&self, slot: usize, outcome: &Outcome, grid: Option<&str>) {
@@ -216,6 +201,16 @@ fn label(job: &Job, grid: Option<&str>) -> String {
 }
 
 impl Inner {
+    /// A line of its own above the bars (or a plain line), under the lock already held.
+    fn println(&self, line: &str) {
+        match &self.bars {
+            Some((multi, ..)) => {
+                let _ = multi.println(line);
+            }
+            None => crate::errln!("{line}"),
+        }
+    }
+
     /// A finished job's line above the bars (advancing the overall bar), or a plain counted line.
     fn print_finished(&self, line: &str) {
         match &self.bars {
