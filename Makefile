@@ -29,7 +29,7 @@ help:
 	@echo "make run    - set up, run the quick default sweep ($(GRID)) and write its report to results/figures/"
 	@echo "make test   - set up and run every test suite (cargo test incl. a real single-node Slurm, pytest)"
 	@echo "make setup  - build lierl, create $(VENV), build and install the orientation wheel"
-	@echo "make bench  - run the benchmarks and write their tables under benchmarks/"
+	@echo "make bench  - run the benchmarks and write their tables under python_workers/benchmarks/results/"
 	@echo "make figures - regenerate figures/ from the committed results (what tests/reproduction.rs checks)"
 
 setup: build $(VENV)/.lierl-worker
