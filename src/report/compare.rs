@@ -10,7 +10,8 @@
 //! (exact where small: it does not flatter a handful of seeds as a bootstrap p-value does),
 //! Holm-corrected over every cell × metric, and the probability that a run of B beats a run of A.
 //! Pooled: the mean over cells of the per-cell differences (its Welch t interval over every cell's two
-//! sides, Welch–Satterthwaite degrees of freedom) and the
+//! sides, Welch–Satterthwaite degrees of freedom; while a cell has one run on a side, that of the cells
+//! with two or more) and the
 //! probability of improvement averaged over the cells. A verdict says "differs" only where a corrected
 //! p-value is below 0.05; otherwise "no difference detected", with the interval that bounds how large
 //! a difference the seeds could have missed. The settings that differ are read from the matched jobs'
@@ -209,6 +210,9 @@ pub struct Difference {
     /// None where a stratum has one run on a side (see `stats::resamplable`).
     pub ci: Option<(f64, f64)>,
     pub p_value: f64,
+    /// Where `ci` is None but some strata have two runs a side or more: how many, their difference
+    /// and its interval — what the runs so far can bound while a cell has one run (a sweep under way).
+    pub of_resamplable: Option<(usize, f64, (f64, f64))>,
 }
 
 /// The mean over strata of mean(B) − mean(A), resampling each side of each stratum on its own.
@@ -226,13 +230,24 @@ pub fn difference(strata: &[(&[f64], &[f64])], bootstrap: &Bootstrap, label: &st
         }
         (sa / n, sb / n)
     };
-    let (a, b) = of(&mut strata.iter().map(|(a, b)| (mean(a).unwrap(), mean(b).unwrap())));
     // mean over strata of (mean B − mean A) = Σ (+1/k)·mean(Bᵢ) + (−1/k)·mean(Aᵢ): Welch's t interval.
-    let k = strata.len() as f64;
-    let parts: Vec<(f64, &[f64])> = strata.iter().flat_map(|&(xa, xb)| [(-1.0 / k, xa), (1.0 / k, xb)]).collect();
-    let ci = welch_interval(b - a, &parts, bootstrap.confidence);
+    let welch = |strata: &[(&[f64], &[f64])]| {
+        let (a, b) = of(&mut strata.iter().map(|(a, b)| (mean(a).unwrap(), mean(b).unwrap())));
+        let k = strata.len() as f64;
+        let parts: Vec<(f64, &[f64])> = strata.iter().flat_map(|&(xa, xb)| [(-1.0 / k, xa), (1.0 / k, xb)]).collect();
+        (a, b, welch_interval(b - a, &parts, bootstrap.confidence))
+    };
+    let (a, b, ci) = welch(&strata);
+    let resamplable: Vec<(&[f64], &[f64])> = strata.iter().copied().filter(|(a, b)| a.len() >= 2 && b.len() >= 2).collect();
+    let of_resamplable = match (ci, resamplable.is_empty()) {
+        (None, false) => match welch(&resamplable) {
+            (ra, rb, Some(rci)) => Some((resamplable.len(), rb - ra, rci)),
+            _ => None,
+        },
+        _ => None,
+    };
     let p_value = permutation_p(&strata, bootstrap, label);
-    Some(Difference { a, b, difference: b - a, ci, p_value })
+    Some(Difference { a, b, difference: b - a, ci, p_value, of_resamplable })
 }
 
 /// The permutation p-value of "no difference" for |mean over strata of (mean B − mean A)| (see
@@ -246,9 +261,16 @@ pub fn permutation_p(strata: &[(&[f64], &[f64])], bootstrap: &Bootstrap, label: 
     super::stats::permutation_p(strata, &statistic, bootstrap, label)
 }
 
-/// "[+lo, +hi]" to three decimals, or why there is none.
-fn signed_interval(ci: Option<(f64, f64)>) -> String {
-    ci.map_or("[no interval: a cell of one run]".to_string(), |(lo, hi)| format!("[{lo:+.3}, {hi:+.3}]"))
+/// "[+lo, +hi]" to three decimals, or why there is none (and, pooled, what the cells of two runs a
+/// side or more bound meanwhile).
+fn signed_interval(d: &Difference) -> String {
+    match (d.ci, d.of_resamplable) {
+        (Some((lo, hi)), _) => format!("[{lo:+.3}, {hi:+.3}]"),
+        (None, Some((k, diff, (lo, hi)))) => {
+            format!("[no interval: a cell of one run; over the {k} cell(s) of 2+ runs a side: {diff:+.3} [{lo:+.3}, {hi:+.3}]]")
+        }
+        (None, None) => "[no interval: a cell of one run]".to_string(),
+    }
 }
 
 /// An interval as two CSV fields, both empty where there is none.
@@ -473,7 +495,7 @@ impl Comparison {
         }
         md.push_str(
             "Per cell and metric: the means over the seeds both sweeps ran, the difference with its 95 % Welch t \
-             interval (pooled: over every cell's two sides, Welch–Satterthwaite degrees of freedom), the permutation p-value for \"no difference\" after Holm's correction over \
+             interval (pooled: over every cell's two sides, Welch–Satterthwaite degrees of freedom; while a cell has one run on a side, none, and the interval of the cells with two runs a side or more beside it), the permutation p-value for \"no difference\" after Holm's correction over \
              every cell × metric (with 3 seeds against 3 the smallest p one cell can reach is 0.1, so only the pooled \
              row can show a difference), and P(B beats A): the chance that a run of B scores higher than a run of A (ties \
              half; its 95 % interval Newcombe's score interval, which does not collapse where every run of B beats every run of A). \"No difference detected\" is not \"equal\": the interval bounds the difference the seeds could \
@@ -488,7 +510,7 @@ impl Comparison {
                     let _ = writeln!(
                         md,
                         "| {} | {:.3} | {:.3} | {:+.3} {} | {:.3} | {:.2} {} |",
-                        metric.title, d.a, d.b, d.difference, signed_interval(d.ci), p, imp.probability, super::stats::interval_text(imp.score, 2)
+                        metric.title, d.a, d.b, d.difference, signed_interval(d), p, imp.probability, super::stats::interval_text(imp.score, 2)
                     );
                 }
             }
@@ -502,7 +524,7 @@ impl Comparison {
                     let _ = writeln!(
                         md,
                         "| {} | {} | {} | {}/{} | {} | {:.3} | {:.3} | {:+.3} {} | {:.3} | {:.2} | {verdict} |",
-                        c.cell.0, c.cell.1, c.cell.2, c.seeds_a, c.seeds_b, metric.column, d.a, d.b, d.difference, signed_interval(d.ci), p, imp.probability
+                        c.cell.0, c.cell.1, c.cell.2, c.seeds_a, c.seeds_b, metric.column, d.a, d.b, d.difference, signed_interval(d), p, imp.probability
                     );
                 }
             }
@@ -639,7 +661,14 @@ mod tests {
         let d = difference(&[(&[0.1][..], &[0.9][..]), (&[0.2, 0.3][..], &[0.8, 0.7][..])], &Bootstrap::default(), "one").unwrap();
         assert_eq!(d.ci, None, "a stratum of one run per side has no spread to resample");
         assert!(d.p_value > 0.05, "two strata cannot show it: {}", d.p_value);
-        assert_eq!(signed_interval(d.ci), "[no interval: a cell of one run]");
+        // Meanwhile the cell of two runs a side bounds its own difference: +0.5 ± t(ν)·√V, with
+        // V = 0.005/2 + 0.005/2 and Welch's ν = 2, t = 4.303.
+        let (k, diff, (lo, hi)) = d.of_resamplable.expect("one cell of two runs a side");
+        let half = 4.302652729911275 * 0.005f64.sqrt();
+        assert!(k == 1 && (diff - 0.5).abs() < 1e-12 && (lo - (0.5 - half)).abs() < 1e-9 && (hi - (0.5 + half)).abs() < 1e-9, "{:?}", d.of_resamplable);
+        assert_eq!(signed_interval(&d), "[no interval: a cell of one run; over the 1 cell(s) of 2+ runs a side: +0.500 [+0.196, +0.804]]");
+        let alone = difference(&[(&[0.1][..], &[0.9][..])], &Bootstrap::default(), "one").unwrap();
+        assert_eq!((alone.of_resamplable, signed_interval(&alone).as_str()), (None, "[no interval: a cell of one run]"));
     }
 
     #[test]
@@ -652,7 +681,7 @@ mod tests {
 
     #[test]
     fn the_verdict_names_only_corrected_differences() {
-        let d = |diff: f64, p: f64| Some((Difference { a: 0.0, b: diff, difference: diff, ci: Some((diff, diff)), p_value: p }, p, Improvement { probability: 1.0, strata: 1, ci: Some((1.0, 1.0)), score: Some((0.5, 1.0)), p_value: p }));
+        let d = |diff: f64, p: f64| Some((Difference { a: 0.0, b: diff, difference: diff, ci: Some((diff, diff)), p_value: p, of_resamplable: None }, p, Improvement { probability: 1.0, strata: 1, ci: Some((1.0, 1.0)), score: Some((0.5, 1.0)), p_value: p }));
         assert_eq!(verdict(&[d(0.1, 0.2), d(-0.3, 0.06), None], "B"), "no difference detected");
         assert_eq!(verdict(&[d(0.1, 0.01), d(-0.3, 0.06), d(-0.2, 0.001)], "B"), format!("differs: B higher on {}; B lower on {}", METRICS[0].title, METRICS[2].title));
     }
