@@ -19,6 +19,9 @@ use crate::job::Job;
 pub struct Rate {
     pub seconds_per_step: f64,
     pub jobs: usize,
+    /// How many of those jobs count at their CPU seconds, not their wall seconds: one-thread runs
+    /// that other work shared a core with ([`crate::store::alone_seconds`]).
+    pub shared: usize,
     /// Where none of the task's finished jobs ran on this machine's CPU model: the models they ran on
     /// ("not recorded" for jobs from before the record); empty where the rate is this CPU's own.
     pub other_cpus: Vec<String>,
@@ -44,16 +47,22 @@ pub fn measured_rates<'a>(done: impl Iterator<Item = &'a Job>, results: &Path, t
     median_rates(samples(done, results).into_iter().map(|(job, cpu, rate)| (job.task.to_string(), cpu, rate)), this_cpu)
 }
 
-/// Each finished job's CPU model and seconds per env step (jobs without a readable result.json are
-/// left out).
-fn samples<'a>(done: impl Iterator<Item = &'a Job>, results: &Path) -> Vec<(&'a Job, Option<String>, f64)> {
+/// One finished job's CPU model and seconds per env step with its cores to itself (see
+/// [`crate::store::alone_seconds`]), and whether other work shared them.
+type Sample<'a> = (&'a Job, Option<String>, Measured);
+
+/// Seconds per env step, and whether they are a shared run's CPU seconds.
+type Measured = (f64, bool);
+
+/// Each finished job's sample (jobs without a readable result.json are left out).
+fn samples<'a>(done: impl Iterator<Item = &'a Job>, results: &Path) -> Vec<Sample<'a>> {
     let mut samples = Vec::new();
     for job in done {
         let Ok(text) = std::fs::read_to_string(job.dir(results).join("result.json")) else { continue };
         let Ok(value) = serde_json::from_str::<serde_json::Value>(&text) else { continue };
-        let (Some(wall), Some(steps)) = (value["wall_seconds"].as_f64(), value["total_steps"].as_f64()) else { continue };
+        let (Some(alone), Some(wall), Some(steps)) = (crate::store::alone_seconds(&value), value["wall_seconds"].as_f64(), value["total_steps"].as_f64()) else { continue };
         if steps > 0.0 {
-            samples.push((job, crate::store::recorded_cpu(&job.dir(results), &value), wall / steps));
+            samples.push((job, crate::store::recorded_cpu(&job.dir(results), &value), (alone / steps, alone != wall)));
         }
     }
     samples
@@ -61,18 +70,19 @@ fn samples<'a>(done: impl Iterator<Item = &'a Job>, results: &Path) -> Vec<(&'a 
 
 /// The median rate per key of `samples` (key, CPU model, seconds per env step), this CPU's where it
 /// has any ([`on_this_cpu`]).
-fn median_rates<K: Ord>(samples: impl Iterator<Item = (K, Option<String>, f64)>, this_cpu: Option<&str>) -> BTreeMap<K, Rate> {
-    let mut by_key: BTreeMap<K, Vec<(Option<String>, f64)>> = BTreeMap::new();
-    for (key, cpu, rate) in samples {
-        by_key.entry(key).or_default().push((cpu, rate));
+fn median_rates<K: Ord>(samples: impl Iterator<Item = (K, Option<String>, Measured)>, this_cpu: Option<&str>) -> BTreeMap<K, Rate> {
+    let mut by_key: BTreeMap<K, Vec<(Option<String>, Measured)>> = BTreeMap::new();
+    for (key, cpu, measured) in samples {
+        by_key.entry(key).or_default().push((cpu, measured));
     }
     by_key
         .into_iter()
         .map(|(key, entries)| {
             let (mut rates, other_cpus) = on_this_cpu(entries, this_cpu);
-            rates.sort_by(|a, b| a.total_cmp(b));
-            let median = rates[rates.len() / 2];
-            (key, Rate { seconds_per_step: median, jobs: rates.len(), other_cpus })
+            rates.sort_by(|a, b| a.0.total_cmp(&b.0));
+            let median = rates[rates.len() / 2].0;
+            let shared = rates.iter().filter(|r| r.1).count();
+            (key, Rate { seconds_per_step: median, jobs: rates.len(), shared, other_cpus })
         })
         .collect()
 }
@@ -155,8 +165,8 @@ impl JobEstimates {
         let samples = samples(self.jobs.iter(), &self.results);
         let cpu = self.cpu.as_deref();
         Rates {
-            by_task: median_rates(samples.iter().map(|(job, c, r)| (job.task.to_string(), c.clone(), *r)), cpu),
-            by_kind: median_rates(samples.iter().map(|(job, c, r)| (kind(job), c.clone(), *r)), cpu),
+            by_task: median_rates(samples.iter().map(|(job, c, m)| (job.task.to_string(), c.clone(), *m)), cpu),
+            by_kind: median_rates(samples.iter().map(|(job, c, m)| (kind(job), c.clone(), *m)), cpu),
         }
     }
 
@@ -186,7 +196,9 @@ impl JobEstimates {
         let none = todo.len() - measured - scaled;
         let mut parts = Vec::new();
         if measured > 0 {
-            parts.push(format!("{measured} from this sweep's measured rates"));
+            let shared: usize = rates.by_task.values().map(|r| r.shared).sum();
+            let at_cpu = if shared > 0 { format!(", {shared} of whose finished runs count at their CPU seconds: other work shared their core") } else { String::new() };
+            parts.push(format!("{measured} from this sweep's measured rates{at_cpu}"));
         }
         if scaled > 0 {
             parts.push(format!("{scaled} from other sweeps' (the prior)"));
@@ -288,8 +300,12 @@ pub fn describe(todo: &[&Job], rates: &BTreeMap<String, Rate>, workers: usize) -
                 let seconds = *steps as f64 * rate.seconds_per_step;
                 total += seconds;
                 let cpu = if rate.other_cpus.is_empty() { String::new() } else { format!(" ({})", another_cpu(&rate.other_cpus)) };
+                let shared = match rate.shared {
+                    0 => String::new(),
+                    n => format!(" ({n} of them at their CPU seconds: other work shared their core)"),
+                };
                 lines.push(format!(
-                    "  {task}: {jobs} job(s) left, {} of worker time at the median measured rate of {} finished job(s){cpu}",
+                    "  {task}: {jobs} job(s) left, {} of worker time at the median measured rate of {} finished job(s){shared}{cpu}",
                     human(seconds),
                     rate.jobs
                 ));
@@ -512,7 +528,10 @@ impl Prior {
                 let result: Option<serde_json::Value> = std::fs::read_to_string(dir.join("result.json")).ok().and_then(|t| serde_json::from_str(&t).ok());
                 let (Some(job), Some(result)) = (job, result) else { continue };
                 let num = |k: &str| result[k].as_f64();
-                let (Some(train), Some(wall), Some(steps)) = (num("train_seconds"), num("wall_seconds"), num("total_steps")) else { continue };
+                let (Some(train), Some(wall), Some(alone), Some(steps)) = (num("train_seconds"), num("wall_seconds"), crate::store::alone_seconds(&result), num("total_steps")) else { continue };
+                // A run that other work shared a core with: its parts at the share of its wall time
+                // it had the core ([`crate::store::alone_seconds`]).
+                let (train, wall) = if wall > 0.0 { (train * alone / wall, alone) } else { (train, wall) };
                 let threads = result["torch_threads"].as_u64().unwrap_or(1);
                 let work = updates(&job) * job.algorithm.batch_size as f64 * update_work_per_sample(&job);
                 let update_rate = (work > 0.0 && train > 0.0)
@@ -568,29 +587,32 @@ impl Prior {
 }
 
 /// "prior check: … the prior estimate said X, they took Y (×r)": the prior against the finished jobs'
-/// own wall seconds, each at the thread count it ran with. None without references or results.
+/// own wall seconds (a shared one-thread run's CPU seconds, [`crate::store::alone_seconds`]), each at
+/// the thread count it ran with. None without references or results.
 pub fn check_prior(finished: &[&Job], prior: &Prior, results: &Path) -> Option<String> {
     if prior.jobs == 0 {
         return None;
     }
-    let (mut predicted, mut actual, mut n) = (0.0, 0.0, 0usize);
+    let (mut predicted, mut actual, mut n, mut shared) = (0.0, 0.0, 0usize, 0usize);
     let mut ratios = Vec::new();
     for job in finished {
         let Ok(text) = std::fs::read_to_string(job.dir(results).join("result.json")) else { continue };
         let Ok(value) = serde_json::from_str::<serde_json::Value>(&text) else { continue };
-        let (Some(wall), Some(threads)) = (value["wall_seconds"].as_f64(), value["torch_threads"].as_u64()) else { continue };
+        let (Some(wall), Some(alone), Some(threads)) = (value["wall_seconds"].as_f64(), crate::store::alone_seconds(&value), value["torch_threads"].as_u64()) else { continue };
         let Some((seconds, _, _)) = prior.seconds(job, threads) else { continue };
         predicted += seconds;
-        actual += wall;
-        ratios.push(seconds / wall);
+        actual += alone;
+        ratios.push(seconds / alone);
         n += 1;
+        shared += usize::from(alone != wall);
     }
     if n == 0 || actual <= 0.0 {
         return None;
     }
     ratios.sort_by(f64::total_cmp);
+    let at_cpu = if shared > 0 { format!(" ({shared} of them at their CPU seconds: other work shared their core)") } else { String::new() };
     Some(format!(
-        "  prior check: for the {n} finished job(s) the prior estimate (from other sweeps) said {}, they took {} \
+        "  prior check: for the {n} finished job(s) the prior estimate (from other sweeps) said {}, they took {}{at_cpu} \
          ({:.2}×; per job {:.2}× to {:.2}×)",
         human(predicted),
         human(actual),

@@ -213,6 +213,9 @@ pub struct Grid {
     pub worker: WorkerSpec,
     pub backend: BackendSpec,
     pub jobs: Vec<Job>,
+    /// The jobs `--seeds` left out ([`Grid::select_seeds`]): not run, but those of them finished
+    /// still measure the rates the estimates hold the selected ones to.
+    pub other_seeds: Vec<Job>,
     /// The grid file's text, copied into the results directory for traceability.
     pub source: String,
 }
@@ -673,7 +676,7 @@ impl Grid {
         if file.backend.cpus_per_task == Some(0) {
             return Err(invalid("backend.cpus_per_task: must be at least 1".into()));
         }
-        Ok(Grid { path: path.to_owned(), name: file.name, results, worker: file.worker, backend: file.backend, jobs, source })
+        Ok(Grid { path: path.to_owned(), name: file.name, results, worker: file.worker, backend: file.backend, jobs, other_seeds: Vec::new(), source })
     }
 
     /// Keep only the jobs of the selected seeds (`--seeds`); the others stay as they are on disk. An
@@ -704,7 +707,9 @@ impl Grid {
 
     pub fn select_seeds(&mut self, seeds: &SeedSelection) -> Result<usize, String> {
         let had: std::collections::BTreeSet<u64> = self.jobs.iter().map(|j| j.seed).collect();
-        self.jobs.retain(|j| seeds.0.contains(&j.seed));
+        let (kept, left_out): (Vec<Job>, Vec<Job>) = std::mem::take(&mut self.jobs).into_iter().partition(|j| seeds.0.contains(&j.seed));
+        self.jobs = kept;
+        self.other_seeds.extend(left_out);
         if self.jobs.is_empty() {
             let list: Vec<String> = had.iter().map(u64::to_string).collect();
             return Err(format!(

@@ -279,6 +279,12 @@ fn classify_to_run(grid: &Grid, set_aside: bool) -> Result<Vec<(Job, JobState)>,
 }
 
 
+/// The finished jobs of the seeds `--seeds` left out: they measure rates too.
+fn finished_of_other_seeds(grid: &Grid) -> Result<Vec<Job>, BadInput> {
+    let states = store::classify(&grid.other_seeds, &grid.results, false, false).map_err(|e| BadInput(e.into()))?;
+    Ok(states.into_iter().filter(|(_, s)| matches!(s, JobState::Done)).map(|(j, _)| j).collect())
+}
+
 fn counts(states: &[(Job, JobState)]) -> (usize, usize, usize) {
     let done = states.iter().filter(|(_, s)| matches!(s, JobState::Done)).count();
     let partial = states.iter().filter(|(_, s)| matches!(s, JobState::Partial { .. })).count();
@@ -347,7 +353,8 @@ fn plan_grid(grid: &Grid, args: &PlanArgs) -> Result<usize, BadInput> {
     }
     let (done, partial, new) = counts(&states);
     lierl::outln!("sweep {}: {} jobs, {done} done, {partial} partial, {new} new; results in {}", grid.name, states.len(), grid.results.display());
-    let finished = states.iter().filter(|(_, s)| matches!(s, JobState::Done)).map(|(j, _)| j);
+    let other_seeds = finished_of_other_seeds(grid)?;
+    let finished = states.iter().filter(|(_, s)| matches!(s, JobState::Done)).map(|(j, _)| j).chain(&other_seeds);
     let rates = lierl::estimate::measured_rates(finished, &grid.results, local::cpu_model().as_deref());
     let todo: Vec<&Job> = states.iter().filter(|(_, s)| !matches!(s, JobState::Done)).map(|(j, _)| j).collect();
     let prior = || lierl::estimate::Prior::for_results(&grid.results);
@@ -565,7 +572,7 @@ async fn run(args: RunArgs) -> Result<ExitCode, BadInput> {
         }
         let mut estimate = None;
         if name == backend::Kind::Local {
-            let jobs = finished.iter().chain(&todo).cloned().collect();
+            let jobs = finished.iter().chain(&finished_of_other_seeds(&grid)?).chain(&todo).cloned().collect();
             let estimates = lierl::estimate::JobEstimates::new(jobs, &grid.results, args.cores_per_worker as u64);
             let (line, fit) = estimates.describe(&todo, slots.min(todo.len()), stop.time_left(), &mut busy);
             lierl::errln!("{line}");

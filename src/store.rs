@@ -63,6 +63,21 @@ pub fn cpu_share(result: &serde_json::Value) -> Option<f64> {
     (wall > 0.0 && threads > 0.0).then(|| cpu / (wall * threads))
 }
 
+/// Below this share of its cores ([`cpu_share`]) a run had other work on them: the time table names
+/// such runs, and the estimates take a one-thread one at its CPU seconds ([`alone_seconds`]).
+pub const BUSY_SHARE: f64 = 0.9;
+
+/// What a finished job's wall seconds would have been with its cores to itself, as far as its record
+/// says: a one-thread run that had under [`BUSY_SHARE`] of its core ran its work in its CPU seconds,
+/// the rest of its wall time waiting for the core (another process's); any other run, its wall seconds
+/// (a run of two threads spends some of its time on one, so its CPU seconds do not give its wall
+/// seconds alone). `result`: its result.json. None without wall seconds.
+pub fn alone_seconds(result: &serde_json::Value) -> Option<f64> {
+    let wall = result["wall_seconds"].as_f64()?;
+    let shared = result["torch_threads"].as_u64() == Some(1) && cpu_share(result).is_some_and(|s| s > 0.0 && s < BUSY_SHARE);
+    Some(if shared { result["cpu_seconds"].as_f64()? } else { wall })
+}
+
 /// The CPU model a finished job (`dir`, its `result`) ran on: its result.json's `machine.cpu_model`
 /// (as the worker reads it from /proc/cpuinfo), else, for a job from before the worker recorded it,
 /// the model in its provenance.json where the local backend ran it (lierl read it on the host that

@@ -1168,6 +1168,34 @@ fn plan_prefers_the_rates_measured_on_this_cpu() {
     assert!(!text.contains("measured on Another CPU"), "{text}");
 }
 
+/// A one-thread run that other work shared its core with took longer than the job costs: the
+/// estimates count it at its CPU seconds, and say so; a run that had its core counts at its wall
+/// seconds. The seeds `--seeds` leaves out measure rates too.
+#[test]
+fn plan_counts_a_run_that_shared_its_core_at_its_cpu_seconds() {
+    let dir = tempfile::tempdir().unwrap();
+    let grid = fake_grid(dir.path(), "shared", &TWO_BY_TWO.replace("seeds = 1", "seeds = 3"));
+    let run = |seeds: &str, wall: &str, cpu: &str| {
+        let out = lierl().arg("run").arg(&grid).args(["--seeds", seeds]).env("FAKE_WORKER_WALL", wall).env("FAKE_WORKER_CPU_SECONDS", cpu).output().unwrap();
+        assert!(out.status.success(), "{}", stderr(&out));
+    };
+    let plan = || String::from_utf8_lossy(&lierl().arg("plan").arg(&grid).args(["--workers", "1"]).output().unwrap().stdout).into_owned();
+    run("0", "256", "128"); // half of its core: 1 s per env step alone, not 2
+    let text = plan();
+    assert!(
+        text.contains("direct: 8 job(s) left, 17.1 min of worker time at the median measured rate of 4 finished job(s) (4 of them at their CPU seconds: other work shared their core)"),
+        "{text}"
+    );
+    run("1", "1280", "1200"); // 94 % of its core: its wall seconds, 10 s per env step
+    let text = plan();
+    assert!(text.contains("direct: 4 job(s) left, 85.3 min of worker time at the median measured rate of 8 finished job(s) (4 of them at their CPU seconds"), "{text}");
+    // `--seeds 2` runs seed 2 only, held to the rates its sweep's seeds 0 and 1 measured.
+    let out = lierl().arg("plan").arg(&grid).args(["--seeds", "2", "--workers", "1"]).output().unwrap();
+    assert!(String::from_utf8_lossy(&out.stdout).contains("direct: 4 job(s) left, 85.3 min of worker time at the median measured rate of 8 finished job(s)"), "{}", String::from_utf8_lossy(&out.stdout));
+    let out = lierl().arg("run").arg(&grid).args(["--seeds", "2", "--time-budget", "1h"]).env("FAKE_WORKER_WALL", "2").output().unwrap();
+    assert!(stderr(&out).contains("from this sweep's measured rates, 4 of whose finished runs count at their CPU seconds: other work shared their core"), "{}", stderr(&out));
+}
+
 /// The estimates are asked again as each job is about to start: on a new machine (or a new sweep)
 /// the first job to finish sets the rate the rest are held to.
 #[test]

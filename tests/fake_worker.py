@@ -15,6 +15,7 @@ FAKE_WORKER_SHIFT adds a number to every by_repr success rate (two sweeps that d
 FAKE_WORKER_SLEEP makes each job take that many seconds more; every job writes when it ran to fake_span.
 FAKE_WORKER_WALL is the wall seconds result.json records (default 2.0, the estimates' tests), and
 FAKE_WORKER_CPU_MODEL the CPU model it records (default: this machine's, read as the real worker does).
+FAKE_WORKER_CPU_SECONDS: the CPU seconds result.json records (none by default, as before the worker did).
 FAKE_WORKER_WARNING: a `warning` protocol line with that message after `start`.
 """
 
@@ -112,6 +113,8 @@ summary_cols = ["schema_version", "job_id", "sweep", "task", "state_repr", "acti
 summary = {**job, "evaluations": len(rows), "final_success_rate": rows[-1][6], "final_mean_reward": rows[-1][7],
            "final_mean_final_angle": 1.0, "train_seconds": 1.0, "rollout_seconds": 0.5, "eval_seconds": 0.1,
            "wall_seconds": float(os.environ.get("FAKE_WORKER_WALL", "2.0")), "torch_threads": 1}
+if os.environ.get("FAKE_WORKER_CPU_SECONDS"):
+    summary["cpu_seconds"] = float(os.environ["FAKE_WORKER_CPU_SECONDS"])
 if by_repr:
     train, rollout = TIMES[job["action_repr"]]
     spread = 1.0 + 0.1 * (job["seed"] % 3 - 1)
@@ -128,7 +131,8 @@ def cpu_model() -> str:
 
 machine = {"hostname": "fake-host", "processor": "fake-cpu", "cpu_affinity": sorted(os.sched_getaffinity(0)),
            "cpu_model": os.environ.get("FAKE_WORKER_CPU_MODEL") or cpu_model()}
-(out / "result.json").write_text(json.dumps({**{c: summary[c] for c in summary_cols}, "machine": machine}))
+extra = {"cpu_seconds": summary["cpu_seconds"]} if "cpu_seconds" in summary else {}
+(out / "result.json").write_text(json.dumps({**{c: summary[c] for c in summary_cols}, **extra, "machine": machine}))
 time.sleep(float(os.environ.get("FAKE_WORKER_SLEEP", "0")))  # a job that takes a while (concurrency tests)
 (out / "fake_span").write_text(f"{T0} {time.time()}")  # when it ran, for the concurrency tests
 (out / "DONE").write_text(job["job_id"] + "\n")

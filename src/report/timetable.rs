@@ -16,6 +16,7 @@ use plotters::style::text_anchor::{HPos, Pos, VPos};
 
 use super::font::font_ready;
 use crate::estimate::thousands;
+use crate::store;
 use super::vocabulary::{latex, ACTION_ORDER};
 use super::reference::{paper_times, TIME_TABLE_STEPS, TIME_TABLE_TASK};
 use super::stats::{median, quartiles};
@@ -271,9 +272,6 @@ impl TimeTable {
     }
 }
 
-/// Below this share of its cores a run was slowed by other work (a one-thread run alone has ~0.99).
-const BUSY_SHARE: f64 = 0.9;
-
 /// The hardware, thread count and budget of the runs in the table, in one sentence each.
 fn setting(task: &str, runs: &[&JobRow]) -> String {
     let mut processors = BTreeSet::new();
@@ -330,14 +328,14 @@ fn setting(task: &str, runs: &[&JobRow]) -> String {
     // Whether the runs had their cores to themselves, as a time table's seconds need.
     if !shares.is_empty() {
         shares.sort_by(f64::total_cmp);
-        let busy = shares.iter().filter(|&&s| s < BUSY_SHARE).count();
+        let busy = shares.iter().filter(|&&s| s < store::BUSY_SHARE).count();
         let _ = write!(text, " Share of its cores each run had (CPU seconds over wall seconds × threads): {:.2}–{:.2}", shares[0], shares[shares.len() - 1]);
         if shares.len() < runs.len() {
             let _ = write!(text, " ({} of {} runs recorded it)", shares.len(), runs.len());
         }
         text.push('.');
         if busy > 0 {
-            let _ = write!(text, " {busy} run(s) had under {BUSY_SHARE} of their cores: other work shared them, so their seconds are longer than on an idle machine.");
+            let _ = write!(text, " {busy} run(s) had under {} of their cores: other work shared them, so their seconds are longer than on an idle machine.", store::BUSY_SHARE);
         }
     }
     let steps: Vec<String> = steps.into_iter().map(thousands).collect();
