@@ -175,7 +175,7 @@ impl Curves {
             .into_iter()
             .flat_map(|(iqm, stem)| ["png", "svg"].map(|ext| (iqm, dir.join(format!("{stem}.{ext}")))))
             .collect();
-        // Drawn side by side (the PNGs' compression is most of the drawing's time).
+        // Drawn side by side (a PNG, its filtering and compression mostly, is the costliest figure to write).
         let drawn = parallel_map(&figures, |(iqm, path)| {
             font_ready();
             let size = (900, 600);

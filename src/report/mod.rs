@@ -538,7 +538,8 @@ fn report_sweep(name: &str, dir: &Path, out: &Path, options: &ReportOptions) -> 
             }
             maps.push(map);
         }
-        // Drawn on every core of the CPU mask (the PNGs' compression is most of a report's own time).
+        // Drawn side by side on every core of the CPU mask (a PNG, its filtering and compression mostly,
+        // is the costliest figure to write).
         let drawings: Vec<(&Heatmap, PathBuf)> = maps
             .iter()
             .zip(METRICS.iter())

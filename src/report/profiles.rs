@@ -186,7 +186,7 @@ pub fn write(cells: &Cells, task: &str, sweep: &str, bootstrap: &Bootstrap, dir:
         let path = dir.join(format!("{stem}.csv"));
         fs::write(&path, csv).with_context(|| format!("writing {}", path.display()))?;
         written.push(path);
-        // The PNG (its compression is most of the drawing's time) and the SVG, side by side.
+        // The PNG (its filtering and compression mostly, the costlier of the two) and the SVG, side by side.
         let drawn: Vec<Result<PathBuf>> = parallel_map(&["png", "svg"], |ext| {
             let path = dir.join(format!("{stem}.{ext}"));
             font_ready();
