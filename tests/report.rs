@@ -438,6 +438,10 @@ fn compare_names_what_differs_and_finds_only_real_differences() {
         let dir = figures.path().join("compare_before_vs_after");
         let md = std::fs::read_to_string(dir.join("compare_before_vs_after.md")).unwrap();
         assert!(md.contains("`algorithm.learning_rate: 0.001 → 0.002`"), "{md}");
+        // where the runs ran: both sides on this machine's CPU, 4 cells × 3 seeds each
+        let cpu = lierl::backend::local::cpu_model().unwrap_or_else(|| "not recorded".into());
+        assert!(md.contains(&format!("A, {cpu} (12 runs); B, {cpu} (12 runs).")), "{md}");
+        assert!(!md.contains("different CPUs"), "{md}");
         assert!(stderr(&out).contains(pooled), "shift {shift}: {}", stderr(&out));
         let rows = read_csv(&dir.join("compare_before_vs_after.csv"));
         assert_eq!(rows.len(), 4 * 3 + 3, "4 cells and the pooled row, 3 metrics each");

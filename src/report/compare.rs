@@ -47,6 +47,8 @@ struct Run {
     metrics: [Option<f64>; 3],
     dir: PathBuf,
     curve: Vec<(f64, f64)>,
+    /// The CPU model the run recorded ("" where none is).
+    cpu_model: String,
 }
 
 type Cell = (String, String, String); // task, state, action
@@ -69,6 +71,7 @@ fn load_side(name: &str, dir: &Path) -> Result<Side> {
     let ids = column_strings(&jobs, "job_id")?;
     let (task, state, action) = (column_strings(&jobs, "task")?, column_strings(&jobs, "state_repr")?, column_strings(&jobs, "action_repr")?);
     let seeds = column_f64(&jobs, "seed")?;
+    let cpus = column_strings(&jobs, "cpu_model")?;
     let metrics = METRICS.iter().map(|m| column_f64(&jobs, m.column)).collect::<Result<Vec<_>>>()?;
     let by_id: BTreeMap<String, PathBuf> = scan
         .finished
@@ -92,6 +95,7 @@ fn load_side(name: &str, dir: &Path) -> Result<Side> {
             metrics: [metrics[0][i], metrics[1][i], metrics[2][i]],
             dir: dir.clone(),
             curve: curves.remove(&ids[i]).unwrap_or_default(),
+            cpu_model: cpus[i].clone(),
         };
         cells.entry((task[i].clone(), state[i].clone(), action[i].clone())).or_default().insert(run.seed, run);
     }
@@ -292,6 +296,8 @@ pub struct Comparison {
     pub a: String,
     pub b: String,
     pub settings: Vec<String>,
+    /// The CPU models the compared runs of A and of B recorded, with how many runs each.
+    pub machines: [BTreeMap<String, usize>; 2],
     pub cells: Vec<CellComparison>,
     /// Per task and metric, pooled over that task's cells: (difference, Holm p over the metrics, P(B > A)).
     pub pooled: Vec<(String, [Option<(Difference, f64, Improvement)>; 3])>,
@@ -353,11 +359,17 @@ pub fn compare(a_dir: (&str, &Path), b_dir: (&str, &Path), bootstrap: &Bootstrap
     let mut differing: BTreeMap<String, std::collections::BTreeSet<String>> = BTreeMap::new();
     let mut cells = Vec::new();
     let mut curves = Vec::new();
+    let mut machines: [BTreeMap<String, usize>; 2] = Default::default();
     for (cell, runs_a) in &a.cells {
         let Some(runs_b) = b.cells.get(cell) else {
             unmatched.push(format!("{} {}→{} (only in {})", cell.0, cell.1, cell.2, a.name));
             continue;
         };
+        for (side, runs) in machines.iter_mut().zip([runs_a, runs_b]) {
+            for run in runs.values() {
+                *side.entry(run.cpu_model.clone()).or_default() += 1;
+            }
+        }
         for (seed, run) in runs_a {
             if let Some(other) = runs_b.get(seed) {
                 let (sa, sb) = (settings(&run.dir), settings(&other.dir));
@@ -425,7 +437,29 @@ pub fn compare(a_dir: (&str, &Path), b_dir: (&str, &Path), bootstrap: &Bootstrap
     }
     let settings: Vec<String> = differing.into_iter().map(|(k, v)| format!("{k}: {}", v.into_iter().collect::<Vec<_>>().join(", "))).collect();
     let substituted = substituted(&a, &b, &settings, bootstrap);
-    Ok(Comparison { a: a.name, b: b.name, settings, cells, pooled, unmatched, substituted, curves })
+    Ok(Comparison { a: a.name, b: b.name, settings, machines, cells, pooled, unmatched, substituted, curves })
+}
+
+/// Where the compared runs ran: each side's recorded CPU models with their run counts, and, where the
+/// two sides ran on different models, what that does to runs of the same job (their float32 kernels
+/// round differently, and a run's rounding moves all it does after).
+fn machines_text(machines: &[BTreeMap<String, usize>; 2]) -> String {
+    let list = |m: &BTreeMap<String, usize>| -> String {
+        m.iter()
+            .map(|(model, n)| format!("{} ({n} run{})", if model.is_empty() { "not recorded" } else { model }, if *n == 1 { "" } else { "s" }))
+            .collect::<Vec<_>>()
+            .join(", ")
+    };
+    let mut text = format!("The compared runs' CPUs (each run's recorded model): A, {}; B, {}.", list(&machines[0]), list(&machines[1]));
+    let models = |m: &BTreeMap<String, usize>| m.keys().cloned().collect::<std::collections::BTreeSet<String>>();
+    if models(&machines[0]) != models(&machines[1]) {
+        text.push_str(
+            " The two ran on different CPUs: their float32 kernels round differently in the last bits, and a run's \
+             rounding moves everything it learns after, so the same job's numbers differ between them even at the same \
+             settings and seed. Where the settings are the same, this comparison measures that alone.",
+        );
+    }
+    text + "\n\n"
 }
 
 /// "no difference detected" or "differs: B higher on final success rate, …" at a family-wise 5 %.
@@ -485,7 +519,7 @@ impl Comparison {
             self.a, self.b, self.b, self.a
         );
         if self.settings.is_empty() {
-            md.push_str("The matched jobs' settings are the same (only the job ids differ).\n\n");
+            md.push_str("The matched jobs' settings are the same: they are the same jobs (the same job ids), run again.\n\n");
         } else {
             md.push_str("What the matched jobs' settings differ in (from their job files):\n\n");
             for s in &self.settings {
@@ -493,6 +527,7 @@ impl Comparison {
             }
             md.push('\n');
         }
+        md.push_str(&machines_text(&self.machines));
         md.push_str(
             "Per cell and metric: the means over the seeds both sweeps ran, the difference with its 95 % Welch t \
              interval (pooled: over every cell's two sides, Welch–Satterthwaite degrees of freedom; while a cell has one run on a side, none, and the interval of the cells with two runs a side or more beside it), the permutation p-value for \"no difference\" after Holm's correction over \
@@ -616,6 +651,16 @@ impl Comparison {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn the_cpus_are_named_and_a_change_of_cpu_is_said() {
+        let side = |pairs: &[(&str, usize)]| pairs.iter().map(|(m, n)| (m.to_string(), *n)).collect::<BTreeMap<String, usize>>();
+        let same = machines_text(&[side(&[("AMD EPYC", 3)]), side(&[("AMD EPYC", 1)])]);
+        assert_eq!(same, "The compared runs' CPUs (each run's recorded model): A, AMD EPYC (3 runs); B, AMD EPYC (1 run).\n\n");
+        let moved = machines_text(&[side(&[("Intel(R) Xeon(R) Processor", 7), ("", 2)]), side(&[("AMD EPYC", 9)])]);
+        assert!(moved.starts_with("The compared runs' CPUs (each run's recorded model): A, not recorded (2 runs), Intel(R) Xeon(R) Processor (7 runs); B, AMD EPYC (9 runs). The two ran on different CPUs"), "{moved}");
+        assert!(moved.contains("measures that alone"), "{moved}");
+    }
 
     #[test]
     fn difference_of_identical_sides_is_zero_with_p_one() {
