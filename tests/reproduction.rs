@@ -243,11 +243,22 @@ fn the_time_tables_runs_re_ran_the_studys_jobs_to_the_same_numbers() {
         let twin = study.get(&job).unwrap_or_else(|| panic!("{}: job {job} is not a finished study_direct job", dir.display()));
         assert_eq!(numbers(dir), numbers(twin), "{} re-ran job {job} to other numbers than {}", dir.display(), twin.display());
     }
-    // REPRODUCTION.md's time table is the committed one of these runs.
-    let md = std::fs::read_to_string(repo().join("figures/study_direct_time/time_table_direct.md")).unwrap();
-    let table: Vec<&str> = md.lines().filter(|l| l.starts_with('|')).collect();
+    // REPRODUCTION.md's time tables are the committed ones of these runs and of their AVX2 twin's
+    // (`study_direct_time_avx2`, the same jobs on an AMD EPYC), once that has committed runs.
     let text = std::fs::read_to_string(repo().join("REPRODUCTION.md")).unwrap();
     let (begin, end) = ("<!-- time table: written by `make figures`", "<!-- end of the time table -->");
     let block = &text[text.find(begin).expect("REPRODUCTION.md has the time table block")..text.find(end).expect("… and its end")];
-    assert!(table.len() > 2 && block.contains(&table.join("\n")), "REPRODUCTION.md's time table is not figures/study_direct_time's: `make figures`");
+    let twin_ran = repo().join("experiments/results/study_direct_time_avx2").is_dir()
+        && !lierl::store::finished_job_dirs(&committed_copy(copy.path(), &["study_direct_time_avx2".to_string()]).join("study_direct_time_avx2"))
+        .unwrap_or_default()
+        .is_empty();
+    for (sweep, expected) in [("study_direct_time", true), ("study_direct_time_avx2", twin_ran)] {
+        let path = repo().join(format!("figures/{sweep}/time_table_direct.md"));
+        assert_eq!(path.is_file(), expected, "{}: `make figures` writes it once {sweep} has committed runs, and only then", path.display());
+        if expected {
+            let md = std::fs::read_to_string(&path).unwrap();
+            let table: Vec<&str> = md.lines().filter(|l| l.starts_with('|')).collect();
+            assert!(table.len() > 2 && block.contains(&table.join("\n")), "REPRODUCTION.md's time table is not figures/{sweep}'s: `make figures`");
+        }
+    }
 }

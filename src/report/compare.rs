@@ -15,8 +15,9 @@
 //! probability of improvement averaged over the cells. A verdict says "differs" only where a corrected
 //! p-value is below 0.05; otherwise "no difference detected", with the interval that bounds how large
 //! a difference the seeds could have missed. The settings that differ are read from the matched jobs'
-//! job files, so the report says what was compared. Also drawn: every seed's learning curve, A beside
-//! B, one panel per cell.
+//! job files and the CPUs from their records, so the report says what was compared (the same jobs run
+//! again on another CPU compare what that CPU's rounding alone does). Also drawn: every seed's learning
+//! curve, A beside B, one panel per cell.
 //!
 //! Where B ran some of A's actions only (a variant of those actions: the box-bound tangent scale),
 //! the paper's findings are also tested on A with B's runs in their place (`claims_<task>_with_<B>.md`):
@@ -608,6 +609,15 @@ impl Comparison {
             }
             .map_err(|e| anyhow!("drawing {}: {e}", path.display()))?;
             written.push(path);
+        }
+        // A findings file with B in A's place that this comparison no longer writes (B has since run
+        // every action of A's) would be read as current: the folder is the comparison's own, remove it.
+        let suffix = format!("_with_{}.md", self.b);
+        for entry in fs::read_dir(dir).with_context(|| format!("reading {}", dir.display()))?.flatten() {
+            let name = entry.file_name().to_string_lossy().into_owned();
+            if name.starts_with("claims_") && name.ends_with(&suffix) && !written.contains(&entry.path()) {
+                fs::remove_file(entry.path()).with_context(|| format!("removing the stale {}", entry.path().display()))?;
+            }
         }
         Ok(written)
     }
