@@ -1,7 +1,8 @@
 //! Cost estimates, for `lierl plan` and for `lierl run` (its opening line, and which jobs fit a
 //! `--time-budget`): the measured wall seconds per env step of finished jobs (per task, and per kind of
 //! job where that is known; a job's cost is close to linear in its env steps at fixed settings), from the
-//! jobs that ran on this machine's CPU model where there are any, applied to the jobs that are left;
+//! jobs that ran on this machine since it booted where there are any, else on its CPU model, applied
+//! to the jobs that are left;
 //! and, before a sweep has finished any job, a prior estimate from the finished jobs of other sweeps on
 //! this machine (`Prior`): their seconds per unit of gradient-update work and per env step outside the
 //! updates, scaled to the new settings (a task only other CPUs ran: its time outside the updates scaled
@@ -13,8 +14,9 @@ use std::path::Path;
 use crate::job::Job;
 
 /// A task's measured seconds per env step: the median over its finished jobs, from those that ran on
-/// this machine's CPU model where there are any (a job's cost depends on the CPU as much as on its
-/// settings: a task-A run took ~3.5× as long on an AVX2-only AMD EPYC as on an AMX Xeon).
+/// this machine since it booted where there are any, else on its CPU model (a job's cost depends on
+/// the CPU as much as on its settings: a task-A run took ~3.5× as long on an AVX2-only AMD EPYC as on
+/// an AMX Xeon, and ~1.7× as long on one AMD EPYC VM as on another).
 #[derive(Debug, Clone, PartialEq)]
 pub struct Rate {
     pub seconds_per_step: f64,
@@ -25,6 +27,51 @@ pub struct Rate {
     /// Where none of the task's finished jobs ran on this machine's CPU model: the models they ran on
     /// ("not recorded" for jobs from before the record); empty where the rate is this CPU's own.
     pub other_cpus: Vec<String>,
+    /// Whether the jobs ran on this machine since it booted ([`crate::store::ran_here_since`]).
+    pub here: bool,
+}
+
+/// Where a finished job ran: the CPU model it recorded (None: not recorded) and whether on this
+/// machine since it booted.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Origin {
+    pub cpu: Option<String>,
+    pub here: bool,
+}
+
+impl Origin {
+    /// The origin of the finished job in `dir` with result `result` (`boot`: [`crate::store::boot_time`]);
+    /// a job whose result names another CPU model than this machine's did not run here, whatever
+    /// its provenance says.
+    pub fn of(dir: &Path, result: &serde_json::Value, boot: Option<&str>) -> Origin {
+        let cpu = crate::store::recorded_cpu(dir, result);
+        let this_model = match (&cpu, crate::backend::local::cpu_model()) {
+            (Some(theirs), Some(ours)) => *theirs == ours,
+            _ => true,
+        };
+        let here = this_model && boot.is_some_and(|b| crate::store::ran_here_since(dir, b));
+        Origin { cpu, here }
+    }
+}
+
+/// What [`on_this_machine`] keeps of a set of measurements.
+pub struct Picked<T> {
+    pub values: Vec<T>,
+    /// As [`Rate::other_cpus`].
+    pub other_cpus: Vec<String>,
+    /// As [`Rate::here`].
+    pub here: bool,
+}
+
+/// Of `entries` (where each was measured, and what), those measured on this machine since it booted
+/// where there are any, else those on its CPU model ([`on_this_cpu`]).
+pub fn on_this_machine<T>(entries: Vec<(Origin, T)>, this_cpu: Option<&str>) -> Picked<T> {
+    if entries.iter().any(|(origin, _)| origin.here) {
+        let values = entries.into_iter().filter(|(origin, _)| origin.here).map(|(_, t)| t).collect();
+        return Picked { values, other_cpus: Vec::new(), here: true };
+    }
+    let (values, other_cpus) = on_this_cpu(entries.into_iter().map(|(origin, t)| (origin.cpu, t)).collect(), this_cpu);
+    Picked { values, other_cpus, here: false }
 }
 
 /// Of `entries` (the CPU model each was measured on, and what was measured), those measured on
@@ -44,12 +91,12 @@ pub fn on_this_cpu<T>(entries: Vec<(Option<String>, T)>, this_cpu: Option<&str>)
 /// Measured seconds per env step, by task, from the `result.json` of finished jobs (see [`Rate`];
 /// `this_cpu`: this machine's model, `backend::local::cpu_model()`).
 pub fn measured_rates<'a>(done: impl Iterator<Item = &'a Job>, results: &Path, this_cpu: Option<&str>) -> BTreeMap<String, Rate> {
-    median_rates(samples(done, results).into_iter().map(|(job, cpu, rate)| (job.task.to_string(), cpu, rate)), this_cpu)
+    median_rates(samples(done, results).into_iter().map(|(job, origin, rate)| (job.task.to_string(), origin, rate)), this_cpu)
 }
 
-/// One finished job's CPU model and seconds per env step with its cores to itself (see
+/// Where one finished job ran, and its seconds per env step with its cores to itself (see
 /// [`crate::store::alone_seconds`]), and whether other work shared them.
-type Sample<'a> = (&'a Job, Option<String>, Measured);
+type Sample<'a> = (&'a Job, Origin, Measured);
 
 /// Seconds per env step, and whether they are a shared run's CPU seconds.
 type Measured = (f64, bool);
@@ -57,32 +104,33 @@ type Measured = (f64, bool);
 /// Each finished job's sample (jobs without a readable result.json are left out).
 fn samples<'a>(done: impl Iterator<Item = &'a Job>, results: &Path) -> Vec<Sample<'a>> {
     let mut samples = Vec::new();
+    let boot = crate::store::boot_time();
     for job in done {
         let Ok(text) = std::fs::read_to_string(job.dir(results).join("result.json")) else { continue };
         let Ok(value) = serde_json::from_str::<serde_json::Value>(&text) else { continue };
         let (Some(alone), Some(wall), Some(steps)) = (crate::store::alone_seconds(&value), value["wall_seconds"].as_f64(), value["total_steps"].as_f64()) else { continue };
         if steps > 0.0 {
-            samples.push((job, crate::store::recorded_cpu(&job.dir(results), &value), (alone / steps, alone != wall)));
+            samples.push((job, Origin::of(&job.dir(results), &value, boot.as_deref()), (alone / steps, alone != wall)));
         }
     }
     samples
 }
 
-/// The median rate per key of `samples` (key, CPU model, seconds per env step), this CPU's where it
-/// has any ([`on_this_cpu`]).
-fn median_rates<K: Ord>(samples: impl Iterator<Item = (K, Option<String>, Measured)>, this_cpu: Option<&str>) -> BTreeMap<K, Rate> {
-    let mut by_key: BTreeMap<K, Vec<(Option<String>, Measured)>> = BTreeMap::new();
-    for (key, cpu, measured) in samples {
-        by_key.entry(key).or_default().push((cpu, measured));
+/// The median rate per key of `samples` (key, where it ran, seconds per env step), this machine's
+/// where it has any, else this CPU's ([`on_this_machine`]).
+fn median_rates<K: Ord>(samples: impl Iterator<Item = (K, Origin, Measured)>, this_cpu: Option<&str>) -> BTreeMap<K, Rate> {
+    let mut by_key: BTreeMap<K, Vec<(Origin, Measured)>> = BTreeMap::new();
+    for (key, origin, measured) in samples {
+        by_key.entry(key).or_default().push((origin, measured));
     }
     by_key
         .into_iter()
         .map(|(key, entries)| {
-            let (mut rates, other_cpus) = on_this_cpu(entries, this_cpu);
+            let Picked { values: mut rates, other_cpus, here } = on_this_machine(entries, this_cpu);
             rates.sort_by(|a, b| a.0.total_cmp(&b.0));
             let median = rates[rates.len() / 2].0;
             let shared = rates.iter().filter(|r| r.1).count();
-            (key, Rate { seconds_per_step: median, jobs: rates.len(), shared, other_cpus })
+            (key, Rate { seconds_per_step: median, jobs: rates.len(), shared, other_cpus, here })
         })
         .collect()
 }
@@ -135,7 +183,9 @@ struct Rates {
 #[derive(Debug, Clone, Copy, PartialEq)]
 enum Source {
     Measured { other_cpu: bool },
-    Prior { other_cpu: bool },
+    /// `over_measured`: taken over this sweep's rates, which ran before this machine booted (on
+    /// another machine of its CPU model, perhaps), as the prior's references ran here.
+    Prior { other_cpu: bool, over_measured: bool },
 }
 
 impl JobEstimates {
@@ -149,15 +199,31 @@ impl JobEstimates {
         let done = steps_done(job, &self.results);
         let left = job.total_steps.saturating_sub(done) as f64;
         // The finished jobs of its own kind first (a matrix action's update costs ~1.3× a tangent's),
-        // on this CPU; else its task's.
+        // on this CPU; else its task's. Measured on this machine since it booted, they stand; measured
+        // before, they give way to a prior from jobs that ran here (a machine of the same CPU model
+        // can be ~1.7× faster or slower).
         let own_kind = rates.by_kind.get(&kind(job)).filter(|r| r.other_cpus.is_empty());
-        if let Some(rate) = own_kind.or_else(|| rates.by_task.get(job.task.name())) {
-            return Some((rate.seconds_per_step * left, Source::Measured { other_cpu: !rate.other_cpus.is_empty() }));
+        let by_task = rates.by_task.get(job.task.name());
+        let measured = |rate: &Rate| (rate.seconds_per_step * left, Source::Measured { other_cpu: !rate.other_cpus.is_empty() });
+        if let Some(rate) = own_kind.filter(|r| r.here).or(by_task.filter(|r| r.here)) {
+            return Some(measured(rate));
         }
         let prior = self.prior.get_or_init(|| Prior::for_results(&self.results));
-        let (seconds, _, _) = prior.seconds(job, self.threads)?;
+        let scaled = || {
+            let (seconds, _, _) = prior.seconds(job, self.threads)?;
+            Some(seconds * left / job.total_steps.max(1) as f64)
+        };
+        let own = own_kind.or(by_task);
+        if prior.here {
+            if let Some(seconds) = scaled() {
+                return Some((seconds, Source::Prior { other_cpu: false, over_measured: own.is_some() }));
+            }
+        }
+        if let Some(rate) = own {
+            return Some(measured(rate));
+        }
         let other_cpu = !prior.other_cpus.is_empty() || prior.borrowed.iter().any(|b| b.task == job.task.name());
-        Some((seconds * left / job.total_steps.max(1) as f64, Source::Prior { other_cpu }))
+        Some((scaled()?, Source::Prior { other_cpu, over_measured: false }))
     }
 
     /// The rates of the jobs finished by now.
@@ -165,8 +231,8 @@ impl JobEstimates {
         let samples = samples(self.jobs.iter(), &self.results);
         let cpu = self.cpu.as_deref();
         Rates {
-            by_task: median_rates(samples.iter().map(|(job, c, m)| (job.task.to_string(), c.clone(), *m)), cpu),
-            by_kind: median_rates(samples.iter().map(|(job, c, m)| (kind(job), c.clone(), *m)), cpu),
+            by_task: median_rates(samples.iter().map(|(job, o, m)| (job.task.to_string(), o.clone(), *m)), cpu),
+            by_kind: median_rates(samples.iter().map(|(job, o, m)| (kind(job), o.clone(), *m)), cpu),
         }
     }
 
@@ -192,7 +258,8 @@ impl JobEstimates {
         let count = |keep: &dyn Fn(&Source) -> bool| estimates.iter().flatten().filter(|(_, s)| keep(s)).count();
         let measured = count(&|s| matches!(s, Source::Measured { .. }));
         let scaled = count(&|s| matches!(s, Source::Prior { .. }));
-        let other_cpu = count(&|s| matches!(s, Source::Measured { other_cpu: true } | Source::Prior { other_cpu: true })) > 0;
+        let other_cpu = count(&|s| matches!(s, Source::Measured { other_cpu: true } | Source::Prior { other_cpu: true, .. })) > 0;
+        let over_measured = count(&|s| matches!(s, Source::Prior { over_measured: true, .. }));
         let none = todo.len() - measured - scaled;
         let mut parts = Vec::new();
         if measured > 0 {
@@ -201,7 +268,13 @@ impl JobEstimates {
             parts.push(format!("{measured} from this sweep's measured rates{at_cpu}"));
         }
         if scaled > 0 {
-            parts.push(format!("{scaled} from other sweeps' (the prior)"));
+            let over = match over_measured {
+                0 => String::new(),
+                n => format!(
+                    "; {n} of them over this sweep's own rates, measured before this machine booted (on another machine of its CPU model, perhaps), as the prior's jobs ran here"
+                ),
+            };
+            parts.push(format!("{scaled} from other sweeps' (the prior){over}"));
         }
         if none > 0 {
             parts.push(format!("{none} without one"));
@@ -299,7 +372,13 @@ pub fn describe(todo: &[&Job], rates: &BTreeMap<String, Rate>, workers: usize) -
             Some(rate) => {
                 let seconds = *steps as f64 * rate.seconds_per_step;
                 total += seconds;
-                let cpu = if rate.other_cpus.is_empty() { String::new() } else { format!(" ({})", another_cpu(&rate.other_cpus)) };
+                let cpu = if !rate.other_cpus.is_empty() {
+                    format!(" ({})", another_cpu(&rate.other_cpus))
+                } else if !rate.here {
+                    " (measured before this machine booted: on another machine of its CPU model, perhaps, which can be ~2× faster or slower)".to_string()
+                } else {
+                    String::new()
+                };
                 let shared = match rate.shared {
                     0 => String::new(),
                     n => format!(" ({n} of them at their CPU seconds: other work shared their core)"),
@@ -341,6 +420,9 @@ pub struct Prior {
     /// Where no reference job ran on this machine's CPU model: the models they ran on (as
     /// [`Rate::other_cpus`]); empty where the references are this CPU's own.
     pub other_cpus: Vec<String>,
+    /// Whether the reference jobs ran on this machine since it booted (then they are the only ones
+    /// counted: [`on_this_machine`]).
+    pub here: bool,
     /// The tasks no reference job of this CPU ran, whose time outside the updates comes from other
     /// CPUs' jobs, scaled to this CPU (see [`borrowed_tasks`]).
     pub borrowed: Vec<Borrowed>,
@@ -359,6 +441,10 @@ pub struct Borrowed {
     /// most; None where they ran no task in common, so the rates are that CPU's unscaled).
     pub from: Vec<(String, usize, Option<(f64, String)>)>,
 }
+
+/// The CPU model [`Prior::from_dirs`] gives this machine's own reference jobs (since it booted), so
+/// that [`borrowed_tasks`] scales other machines' through them.
+const HERE: &str = "this machine (since it booted)";
 
 /// (the CPU model of a reference job, (its update rate, (task, seconds per env step outside the updates))).
 type Reference = (Option<String>, (Option<(u64, u64, String, f64)>, Option<(String, f64)>));
@@ -460,8 +546,13 @@ impl From<&Job> for CostShape {
     }
 }
 
-/// Multiply-adds per sample of one forward pass of the actor and the critic(s): the unit in which
-/// update work is counted (backward passes scale with it).
+/// Multiply-adds per sample of one gradient update (the unit in which update work is counted), in
+/// forward passes of the actor (A) and a critic (C), a backward pass costing two forward passes
+/// (weights and inputs) and one where only the inputs' gradients are needed: the target actor and
+/// critics (A + kC, k critics), each critic's update (3C), and every `d`-th update the actor's (its
+/// forward and backward, 3A, through the frozen first critic, 2C): A(1 + 3/d) + C(4k + 2/d). DDPG
+/// (k = d = 1) is 4A + 6C, TD3 (k = d = 2, SB3's policy delay) 2.5A + 9C, ~1.15× DDPG's where
+/// A ≈ C as in task A (measured on the AMD EPYC: ~1.15×).
 pub fn update_work_per_sample(job: &CostShape) -> f64 {
     let state = match job.state_repr.as_str() {
         "matrix" => 9.0,
@@ -483,8 +574,9 @@ pub fn update_work_per_sample(job: &CostShape) -> f64 {
         sizes.push(outputs);
         sizes.windows(2).map(|w| w[0] * w[1]).sum::<f64>()
     };
-    let critics = if job.algorithm.name == "td3" { 2.0 } else { 1.0 };
-    mlp(input, action) + critics * mlp(input + action, 1.0)
+    let (critics, delay) = if job.algorithm.name == "td3" { (2.0, 2.0) } else { (1.0, 1.0) };
+    let (actor, critic) = (mlp(input, action), mlp(input + action, 1.0));
+    actor * (1.0 + 3.0 / delay) + critic * (4.0 * critics + 2.0 / delay)
 }
 
 fn updates(job: &CostShape) -> f64 {
@@ -514,12 +606,13 @@ impl Prior {
     pub fn from_dirs(roots: &[std::path::PathBuf], exclude: &Path, this_cpu: Option<&str>) -> Prior {
         let mut prior = Prior::default();
         let exclude = std::fs::canonicalize(exclude).ok();
+        let boot = crate::store::boot_time();
         for root in roots {
             // The finished jobs of the sweeps at or directly in `root` (never a walk of whatever else a
             // results directory's parent holds: `--results /scratch/run` must not read all of /scratch).
             let Ok(sweeps) = crate::store::sweeps_in(root) else { continue };
             let dirs = sweeps.iter().flat_map(|(_, dir)| crate::store::finished_job_dirs(dir).unwrap_or_default());
-            let mut references: Vec<Reference> = Vec::new();
+            let mut references: Vec<(bool, Reference)> = Vec::new();
             for dir in dirs {
                 if exclude.as_ref().is_some_and(|e| std::fs::canonicalize(&dir).is_ok_and(|d| d.starts_with(e))) {
                     continue;
@@ -537,11 +630,29 @@ impl Prior {
                 let update_rate = (work > 0.0 && train > 0.0)
                     .then(|| (threads, job.algorithm.batch_size, job.algorithm.update_precision.clone(), train / work));
                 let other_rate = (steps > 0.0).then(|| (job.task.clone(), (wall - train).max(0.0) / steps));
-                references.push((crate::store::recorded_cpu(&dir, &result), (update_rate, other_rate)));
+                let origin = Origin::of(&dir, &result, boot.as_deref());
+                references.push((origin.here, (origin.cpu, (update_rate, other_rate))));
             }
             if !references.is_empty() {
-                let borrowed = borrowed_tasks(&references, this_cpu);
-                let (references, other_cpus) = on_this_cpu(references, this_cpu);
+                // This machine's references since it booted where there are any (then a task only
+                // others ran borrows from theirs through a task both ran), else this CPU model's.
+                let here = references.iter().any(|(h, _)| *h);
+                let mut ours: Vec<Reference> = Vec::new();
+                let mut all: Vec<Reference> = Vec::new();
+                for (h, (cpu, rates)) in references {
+                    if here && h {
+                        ours.push((Some(HERE.to_string()), rates.clone()));
+                    }
+                    all.push((cpu, rates));
+                }
+                let (borrowed, references, other_cpus) = if here {
+                    let borrowed = borrowed_tasks(&[ours.clone(), all].concat(), Some(HERE));
+                    (borrowed, ours.into_iter().map(|(_, r)| r).collect(), Vec::new())
+                } else {
+                    let borrowed = borrowed_tasks(&all, this_cpu);
+                    let (references, other_cpus) = on_this_cpu(all, this_cpu);
+                    (borrowed, references, other_cpus)
+                };
                 let used = references.len(); // this CPU's (the borrowed ones are named where they are used)
                 for (train, other) in references {
                     prior.train.extend(train);
@@ -553,6 +664,7 @@ impl Prior {
                 prior.jobs += used;
                 prior.sources.push(format!("{} ({used})", root.display()));
                 prior.other_cpus = other_cpus;
+                prior.here = here;
                 prior.borrowed = borrowed;
                 break;
             }
@@ -683,6 +795,9 @@ pub fn describe_prior(todo: &[&Job], prior: &Prior, workers: usize, threads: u64
     )];
     if !prior.other_cpus.is_empty() {
         lines.push(format!("  ({})", another_cpu(&prior.other_cpus)));
+    }
+    if prior.here {
+        lines.push("  (the reference jobs are those that ran on this machine since it booted)".to_string());
     }
     for b in prior.borrowed.iter().filter(|b| todo.iter().any(|j| j.task.name() == b.task)) {
         let from: Vec<String> = b
@@ -887,6 +1002,34 @@ mod tests {
         assert_eq!(b[1].rates, vec![5.0, 14.0]);
         assert!(borrowed_tasks(&refs, Some("elsewhere")).is_empty(), "no reference of this CPU: nothing to scale through");
         assert!(borrowed_tasks(&refs, None).is_empty());
+    }
+
+    /// TD3's update (two critics, the actor every second update) costs ~1.15× DDPG's on task A, as
+    /// measured on the AMD EPYC (~23 against ~20 min a paper-scale job); the unit counts the actor's
+    /// and the critics' passes, so a wider network or a larger state costs more.
+    #[test]
+    fn the_update_work_of_td3_is_a_little_more_than_ddpgs() {
+        use super::{update_work_per_sample, CostAlgorithm, CostShape};
+        let shape = |name: &str, state: &str, net: Vec<u64>| CostShape {
+            task: "direct".into(),
+            state_repr: state.into(),
+            action_repr: "tangent".into(),
+            total_steps: 200_000,
+            algorithm: CostAlgorithm {
+                name: name.into(),
+                train_freq: 1600,
+                gradient_steps: 40,
+                learning_starts: 0,
+                batch_size: 4096,
+                net_arch: net,
+                update_precision: "float32".into(),
+            },
+        };
+        let paper = vec![256, 256, 256];
+        let (ddpg, td3) = (update_work_per_sample(&shape("ddpg", "tangent", paper.clone())), update_work_per_sample(&shape("td3", "tangent", paper.clone())));
+        assert!((1.10..1.20).contains(&(td3 / ddpg)), "TD3 / DDPG = {}", td3 / ddpg);
+        assert!(update_work_per_sample(&shape("ddpg", "matrix", paper.clone())) > ddpg);
+        assert!(update_work_per_sample(&shape("ddpg", "tangent", vec![512, 512, 512])) > 3.5 * ddpg);
     }
 
     #[test]

@@ -363,8 +363,8 @@ fn plan_grid(grid: &Grid, args: &PlanArgs) -> Result<usize, BadInput> {
         for line in lierl::estimate::describe(&todo, &rates, workers.min(todo.len())) {
             lierl::outln!("{line}");
         }
-        // Before a task has a measured rate on this CPU (and beside it, to compare): the prior from other sweeps.
-        if todo.iter().any(|j| !rates.contains_key(j.task.name())) || rates.values().all(|r| r.jobs < 3 || !r.other_cpus.is_empty()) {
+        // Before a task has a measured rate on this machine (and beside it, to compare): the prior from other sweeps.
+        if todo.iter().any(|j| !rates.contains_key(j.task.name())) || rates.values().all(|r| r.jobs < 3 || !r.other_cpus.is_empty() || !r.here) {
             let prior = prior();
             let threads = args.cores_per_worker as u64;
             for line in lierl::estimate::describe_prior(&todo, &prior, workers.min(todo.len()), threads) {

@@ -844,6 +844,31 @@ pub fn now() -> String {
     timestamp(std::time::SystemTime::now())
 }
 
+/// When this machine last booted, as a [`timestamp`] (/proc/stat's `btime`; `LIERL_BOOT_TIME`, a
+/// timestamp, stands in for it in tests); None where it cannot be read.
+pub fn boot_time() -> Option<String> {
+    if let Ok(given) = std::env::var("LIERL_BOOT_TIME") {
+        return Some(given);
+    }
+    let stat = fs::read_to_string("/proc/stat").ok()?;
+    let seconds: u64 = stat.lines().find_map(|l| l.strip_prefix("btime "))?.trim().parse().ok()?;
+    Some(timestamp(std::time::UNIX_EPOCH + std::time::Duration::from_secs(seconds)))
+}
+
+/// Whether the finished job in `dir` ran on this machine since it booted (`boot`, [`boot_time`]):
+/// its provenance.json says the local backend on this host started its last attempt after the boot.
+/// Machines of one CPU model differ in speed (two AMD EPYC VMs of this project's: ~1.7×), and the
+/// model is all a result records of the machine; a job run here since the boot is this machine's
+/// own measure. (A checkpoint its last attempt resumed from lives in the results, never committed,
+/// so it was made here too, unless results were copied in from elsewhere.)
+pub fn ran_here_since(dir: &Path, boot: &str) -> bool {
+    let Ok(text) = fs::read_to_string(dir.join("provenance.json")) else { return false };
+    let Ok(record) = serde_json::from_str::<serde_json::Value>(&text) else { return false };
+    // Timestamps are `timestamp`'s fixed-width UTC form: they compare as strings.
+    let started = record["started"].as_str().unwrap_or("");
+    record["backend"].as_str().unwrap_or("local") == "local" && record["host"].as_str() == Some(hostname().as_str()) && started.len() == boot.len() && started >= boot
+}
+
 /// A running job's marker: which worker process, on which cores, since when.
 #[derive(Debug, Clone, Serialize, Deserialize)]
 pub struct Running {

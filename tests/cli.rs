@@ -1168,6 +1168,55 @@ fn plan_prefers_the_rates_measured_on_this_cpu() {
     assert!(!text.contains("measured on Another CPU"), "{text}");
 }
 
+/// Machines of one CPU model differ in speed (two AMD EPYC VMs of this project's: ~1.7×): a sweep's
+/// rates measured before this machine booted give way, in `run --time-budget`, to a prior from other
+/// sweeps' jobs that ran here since the boot, and once jobs finish here their rate alone counts.
+#[test]
+fn estimates_prefer_the_jobs_that_ran_on_this_machine_since_it_booted() {
+    let dir = tempfile::tempdir().unwrap();
+    let trained = TWO_BY_TWO.replace("[eval]", "[algorithm]\ntrain_freq = 64\n[env]\nepisode_steps = 2\n[eval]");
+    let beside = |name: &str, body: &str| {
+        let grid = fake_grid(dir.path(), name, body);
+        std::fs::write(&grid, std::fs::read_to_string(&grid).unwrap().replace("results\"", &format!("results/{name}\""))).unwrap();
+        grid
+    };
+    let boot = "2020-01-01T00:00:00Z"; // this machine booted then (LIERL_BOOT_TIME), long before the runs
+    let other = beside("other", &trained); // the fake's 2 s a job, run here: the prior
+    assert!(lierl().arg("run").arg(&other).env("LIERL_BOOT_TIME", boot).output().unwrap().status.success());
+    let mine = beside("mine", &trained.replace("seeds = 1", "seeds = 2"));
+    let out = lierl().arg("run").arg(&mine).args(["--seeds", "0"]).env("FAKE_WORKER_WALL", "1280").output().unwrap();
+    assert!(out.status.success(), "{}", stderr(&out));
+    // Seed 0's jobs ran before the boot (on another machine of this CPU model, say): 10 s per env step.
+    for job in done_dirs(&dir.path().join("results/mine")) {
+        let path = job.join("provenance.json");
+        let mut record: serde_json::Value = serde_json::from_str(&std::fs::read_to_string(&path).unwrap()).unwrap();
+        record["started"] = "2001-01-01T00:00:00Z".into();
+        std::fs::write(&path, record.to_string()).unwrap();
+    }
+    let plan = |grid: &std::path::Path| {
+        let out = lierl().arg("plan").arg(grid).args(["--workers", "1"]).env("LIERL_BOOT_TIME", boot).output().unwrap();
+        String::from_utf8_lossy(&out.stdout).into_owned()
+    };
+    let text = plan(&mine);
+    assert!(text.contains("direct: 4 job(s) left, 85.3 min of worker time at the median measured rate of 4 finished job(s) (measured before this machine booted"), "{text}");
+    assert!(text.contains("prior estimate: 8 s of worker time") && text.contains("(the reference jobs are those that ran on this machine since it booted)"), "{text}");
+    // Held to those rates, no job of seed 1 would fit 10 minutes; at the prior's, all four do.
+    let out = lierl().arg("run").arg(&mine).args(["--time-budget", "10m"]).env("LIERL_BOOT_TIME", boot).env("FAKE_WORKER_WALL", "128").output().unwrap();
+    let err = stderr(&out);
+    assert!(out.status.success(), "{err}");
+    assert!(err.contains("4 from other sweeps' (the prior); 4 of them over this sweep's own rates, measured before this machine booted"), "{err}");
+    assert!(err.contains("; 4 of them fit the"), "{err}");
+    assert_eq!(done_dirs(&dir.path().join("results/mine")).len(), 8);
+    // Seed 1 ran here (1 s per env step): a third seed is held to its rate alone, not to all 8 jobs'.
+    let mine = beside("mine", &trained.replace("seeds = 1", "seeds = 3"));
+    let text = plan(&mine);
+    assert!(text.contains("direct: 4 job(s) left, 8.5 min of worker time at the median measured rate of 4 finished job(s)\n"), "{text}");
+    // Without a boot time to go by (or on a machine booted after every run) all of this CPU's count.
+    let out = lierl().arg("plan").arg(&mine).args(["--workers", "1"]).env("LIERL_BOOT_TIME", "2999-01-01T00:00:00Z").output().unwrap();
+    let text = String::from_utf8_lossy(&out.stdout).into_owned();
+    assert!(text.contains("direct: 4 job(s) left, 85.3 min of worker time at the median measured rate of 8 finished job(s) (measured before this machine booted"), "{text}");
+}
+
 /// A one-thread run that other work shared its core with took longer than the job costs: the
 /// estimates count it at its CPU seconds, and say so; a run that had its core counts at its wall
 /// seconds. The seeds `--seeds` leaves out measure rates too.
