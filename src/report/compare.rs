@@ -218,6 +218,11 @@ pub struct Difference {
     /// Where `ci` is None but some strata have two runs a side or more: how many, their difference
     /// and its interval — what the runs so far can bound while a cell has one run (a sweep under way).
     pub of_resamplable: Option<(usize, f64, (f64, f64))>,
+    /// Where `ci` is None and two cells or more are pooled: the t interval of the cells'
+    /// differences taken as the sample (k − 1 degrees of freedom), with k. It needs no spread within
+    /// a cell, and it is wider than the Welch interval of the same runs would be: the cells' true
+    /// differences vary, and that spread is in it (so it bounds the average difference conservatively).
+    pub across_cells: Option<(usize, (f64, f64))>,
 }
 
 /// The mean over strata of mean(B) − mean(A), resampling each side of each stratum on its own.
@@ -251,8 +256,15 @@ pub fn difference(strata: &[(&[f64], &[f64])], bootstrap: &Bootstrap, label: &st
         },
         _ => None,
     };
+    let across_cells = match (ci, strata.len()) {
+        (None, k) if k >= 2 => {
+            let differences: Vec<f64> = strata.iter().map(|(a, b)| mean(b).unwrap() - mean(a).unwrap()).collect();
+            welch_interval(b - a, &[(1.0, &differences)], bootstrap.confidence).map(|ci| (k, ci))
+        }
+        _ => None,
+    };
     let p_value = permutation_p(&strata, bootstrap, label);
-    Some(Difference { a, b, difference: b - a, ci, p_value, of_resamplable })
+    Some(Difference { a, b, difference: b - a, ci, p_value, of_resamplable, across_cells })
 }
 
 /// The permutation p-value of "no difference" for |mean over strata of (mean B − mean A)| (see
@@ -266,16 +278,20 @@ pub fn permutation_p(strata: &[(&[f64], &[f64])], bootstrap: &Bootstrap, label: 
     super::stats::permutation_p(strata, &statistic, bootstrap, label)
 }
 
-/// "[+lo, +hi]" to three decimals, or why there is none (and, pooled, what the cells of two runs a
-/// side or more bound meanwhile).
+/// "[+lo, +hi]" to three decimals, or why there is none (and, pooled, the interval across the cells'
+/// differences and what the cells of two runs a side or more bound meanwhile).
 fn signed_interval(d: &Difference) -> String {
-    match (d.ci, d.of_resamplable) {
-        (Some((lo, hi)), _) => format!("[{lo:+.3}, {hi:+.3}]"),
-        (None, Some((k, diff, (lo, hi)))) => {
-            format!("[no interval: a cell of one run; over the {k} cell(s) of 2+ runs a side: {diff:+.3} [{lo:+.3}, {hi:+.3}]]")
-        }
-        (None, None) => "[no interval: a cell of one run]".to_string(),
+    if let Some((lo, hi)) = d.ci {
+        return format!("[{lo:+.3}, {hi:+.3}]");
     }
+    let mut text = "[no interval: a cell of one run".to_string();
+    if let Some((k, (lo, hi))) = d.across_cells {
+        let _ = write!(text, "; across the {k} cells' differences (t, {} df): [{lo:+.3}, {hi:+.3}]", k - 1);
+    }
+    if let Some((k, diff, (lo, hi))) = d.of_resamplable {
+        let _ = write!(text, "; over the {k} cell(s) of 2+ runs a side: {diff:+.3} [{lo:+.3}, {hi:+.3}]");
+    }
+    text + "]"
 }
 
 /// An interval as two CSV fields, both empty where there is none.
@@ -487,7 +503,7 @@ impl Comparison {
 
     pub fn csv(&self) -> String {
         let mut out = String::from(
-            "task,state_repr,action_repr,metric,seeds_a,seeds_b,mean_a,mean_b,difference,difference_ci_low,difference_ci_high,p_value_holm,prob_b_beats_a,prob_ci_low,prob_ci_high,prob_score_low,prob_score_high,verdict\n",
+            "task,state_repr,action_repr,metric,seeds_a,seeds_b,mean_a,mean_b,difference,difference_ci_low,difference_ci_high,p_value_holm,prob_b_beats_a,prob_ci_low,prob_ci_high,prob_score_low,prob_score_high,verdict,across_cells_ci_low,across_cells_ci_high\n",
         );
         let mut line = |task: &str, state: &str, action: &str, sa: usize, sb: usize, ms: &[Option<(Difference, f64, Improvement)>; 3]| {
             let verdict = verdict(ms, &self.b);
@@ -495,8 +511,17 @@ impl Comparison {
                 if let Some((d, p, imp)) = m {
                     let _ = writeln!(
                         out,
-                        "{task},{state},{action},{},{sa},{sb},{},{},{},{},{},{},{},{},\"{verdict}\"",
-                        metric.column, d.a, d.b, d.difference, csv_interval(d.ci), p, imp.probability, csv_interval(imp.ci), csv_interval(imp.score)
+                        "{task},{state},{action},{},{sa},{sb},{},{},{},{},{},{},{},{},\"{verdict}\",{}",
+                        metric.column,
+                        d.a,
+                        d.b,
+                        d.difference,
+                        csv_interval(d.ci),
+                        p,
+                        imp.probability,
+                        csv_interval(imp.ci),
+                        csv_interval(imp.score),
+                        csv_interval(d.across_cells.map(|(_, ci)| ci))
                     );
                 }
             }
@@ -531,7 +556,9 @@ impl Comparison {
         md.push_str(&machines_text(&self.machines));
         md.push_str(
             "Per cell and metric: the means over the seeds both sweeps ran, the difference with its 95 % Welch t \
-             interval (pooled: over every cell's two sides, Welch–Satterthwaite degrees of freedom; while a cell has one run on a side, none, and the interval of the cells with two runs a side or more beside it), the permutation p-value for \"no difference\" after Holm's correction over \
+             interval (pooled: over every cell's two sides, Welch–Satterthwaite degrees of freedom; while a cell has one run on a side, none, and \
+             in its place the t interval across the cells' differences, the cells taken as the sample — k − 1 degrees of freedom, \
+             their true differences' spread in it, so wider than Welch's would be — and the interval of the cells with two runs a side or more), the permutation p-value for \"no difference\" after Holm's correction over \
              every cell × metric (with 3 seeds against 3 the smallest p one cell can reach is 0.1, so only the pooled \
              row can show a difference), and P(B beats A): the chance that a run of B scores higher than a run of A (ties \
              half; its 95 % interval Newcombe's score interval, which does not collapse where every run of B beats every run of A). \"No difference detected\" is not \"equal\": the interval bounds the difference the seeds could \
@@ -721,9 +748,41 @@ mod tests {
         let (k, diff, (lo, hi)) = d.of_resamplable.expect("one cell of two runs a side");
         let half = 4.302652729911275 * 0.005f64.sqrt();
         assert!(k == 1 && (diff - 0.5).abs() < 1e-12 && (lo - (0.5 - half)).abs() < 1e-9 && (hi - (0.5 + half)).abs() < 1e-9, "{:?}", d.of_resamplable);
-        assert_eq!(signed_interval(&d), "[no interval: a cell of one run; over the 1 cell(s) of 2+ runs a side: +0.500 [+0.196, +0.804]]");
+        // Across the two cells' differences, +0.8 and +0.5: +0.65 ± t(1) · s/√2, s/√2 = 0.15.
+        let (k, (lo, hi)) = d.across_cells.expect("two cells");
+        assert!(k == 2 && (lo - (0.65 - 12.706204736174707 * 0.15)).abs() < 1e-6 && (hi - (0.65 + 12.706204736174707 * 0.15)).abs() < 1e-6, "{:?}", d.across_cells);
+        assert_eq!(
+            signed_interval(&d),
+            "[no interval: a cell of one run; across the 2 cells' differences (t, 1 df): [-1.256, +2.556]; over the 1 cell(s) of 2+ runs a side: +0.500 [+0.196, +0.804]]"
+        );
         let alone = difference(&[(&[0.1][..], &[0.9][..])], &Bootstrap::default(), "one").unwrap();
-        assert_eq!((alone.of_resamplable, signed_interval(&alone).as_str()), (None, "[no interval: a cell of one run]"));
+        assert_eq!((alone.of_resamplable, alone.across_cells, signed_interval(&alone).as_str()), (None, None, "[no interval: a cell of one run]"));
+    }
+
+    /// Seven cells of one run a side, each cell's true difference its own (fixed effects around +0.1,
+    /// as between representations), normal seeds of σ = 0.17: the interval across the cells'
+    /// differences covers the average true difference at least as often as it says.
+    #[test]
+    fn across_the_cells_differences_the_interval_covers_the_average_difference() {
+        let mut rng = crate::report::stats::SplitMix64::new(3);
+        let mut normal = || {
+            let (u, v) = (((rng.next_u64() >> 11) as f64 + 0.5) / (1u64 << 53) as f64, (rng.next_u64() >> 11) as f64 / (1u64 << 53) as f64);
+            (-2.0 * u.ln()).sqrt() * (2.0 * std::f64::consts::PI * v).cos()
+        };
+        let truths = [0.0, 0.05, 0.1, 0.1, 0.15, 0.2, 0.1];
+        let average = truths.iter().sum::<f64>() / truths.len() as f64;
+        let boot = Bootstrap { resamples: 50, confidence: 0.95, seed: 1 };
+        let (trials, mut covered) = (400, 0);
+        for _ in 0..trials {
+            let runs: Vec<([f64; 1], [f64; 1])> = truths.iter().map(|t| ([0.4 + 0.17 * normal()], [0.4 + t + 0.17 * normal()])).collect();
+            let strata: Vec<(&[f64], &[f64])> = runs.iter().map(|(a, b)| (a.as_slice(), b.as_slice())).collect();
+            let d = difference(&strata, &boot, "coverage").unwrap();
+            let (k, (lo, hi)) = d.across_cells.expect("seven cells");
+            assert_eq!((k, d.ci), (7, None));
+            covered += usize::from(lo <= average && average <= hi);
+        }
+        let coverage = covered as f64 / trials as f64;
+        assert!(coverage >= 0.92, "covered the average difference in {coverage:.3} of the trials");
     }
 
     #[test]
@@ -736,7 +795,7 @@ mod tests {
 
     #[test]
     fn the_verdict_names_only_corrected_differences() {
-        let d = |diff: f64, p: f64| Some((Difference { a: 0.0, b: diff, difference: diff, ci: Some((diff, diff)), p_value: p, of_resamplable: None }, p, Improvement { probability: 1.0, strata: 1, ci: Some((1.0, 1.0)), score: Some((0.5, 1.0)), p_value: p }));
+        let d = |diff: f64, p: f64| Some((Difference { a: 0.0, b: diff, difference: diff, ci: Some((diff, diff)), p_value: p, of_resamplable: None, across_cells: None }, p, Improvement { probability: 1.0, strata: 1, ci: Some((1.0, 1.0)), score: Some((0.5, 1.0)), p_value: p }));
         assert_eq!(verdict(&[d(0.1, 0.2), d(-0.3, 0.06), None], "B"), "no difference detected");
         assert_eq!(verdict(&[d(0.1, 0.01), d(-0.3, 0.06), d(-0.2, 0.001)], "B"), format!("differs: B higher on {}; B lower on {}", METRICS[0].title, METRICS[2].title));
     }
