@@ -565,9 +565,6 @@ pub fn build_env() -> [(&'static str, String); 3] {
 /// Where this binary's build and its checkout disagree: None when they agree or cannot be compared
 /// (no git, or the binary runs away from its source checkout).
 pub fn build_mismatch() -> Option<String> {
-    if BUILD_DIRTY {
-        return Some(format!("lierl was built from uncommitted changes to its sources (at commit {BUILD_COMMIT})"));
-    }
     let source = Path::new(env!("CARGO_MANIFEST_DIR"));
     let git = |args: &[&str]| {
         std::process::Command::new("git")
@@ -580,6 +577,14 @@ pub fn build_mismatch() -> Option<String> {
             .filter(|o| o.status.success())
             .map(|o| String::from_utf8_lossy(&o.stdout).trim().to_string())
     };
+    if BUILD_DIRTY {
+        let mut problem = format!("lierl was built from uncommitted changes to its sources (at commit {BUILD_COMMIT})");
+        // Built, then committed (the commit itself does not rebuild the binary): say how to name it.
+        if let Some(head) = git(&["rev-parse", "HEAD"]).filter(|h| h != BUILD_COMMIT) {
+            let _ = std::fmt::Write::write_fmt(&mut problem, format_args!("; the checkout is at commit {head} since: rebuild it (make build) so that results name that commit"));
+        }
+        return Some(problem);
+    }
     let tree = git(&["rev-parse", "HEAD:src"])?;
     if BUILD_SOURCE_TREE != "unknown" && tree != BUILD_SOURCE_TREE {
         let head = git(&["rev-parse", "HEAD"]).unwrap_or_default();

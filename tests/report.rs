@@ -562,3 +562,39 @@ fn the_papers_metrics_are_computed_from_the_evaluations() {
     let mean = evals.iter().map(|r| num(r, "success_rate")).sum::<f64>() / evals.len() as f64;
     assert!((num(reported, "avg_success_rate") - mean).abs() < 1e-12);
 }
+
+/// A report removes what an earlier report wrote and it no longer writes (a task gone from the
+/// results), says so, and leaves every file it never wrote; its list of files is the files it wrote.
+#[test]
+fn a_report_removes_its_own_stale_files_and_nothing_else() {
+    let body = format!("{SMALL}[[tasks]]\nname = \"pickplace\"\ntotal_steps = 128\nseeds = 1\n");
+    let (dir, results) = sweep("stale", &body);
+    let figures = dir.path().join("figures");
+    assert!(report(&results, &figures, &[]).status.success());
+    let out_dir = figures.join("stale");
+    let names = |d: &Path| -> std::collections::BTreeSet<String> { std::fs::read_dir(d).unwrap().flatten().map(|e| e.file_name().to_string_lossy().into_owned()).collect() };
+    let pickplace: Vec<String> = names(&out_dir).into_iter().filter(|n| n.contains("pickplace")).collect();
+    assert!(pickplace.iter().any(|n| n == "heatmap_pickplace_final_success_rate.png"), "{pickplace:?}");
+    std::fs::write(out_dir.join("my_notes_pickplace.md"), "mine").unwrap();
+    std::fs::write(figures.join("outside.txt"), "mine").unwrap();
+    // The task's jobs go (its results moved elsewhere): its figures must not stand beside the new ones.
+    std::fs::remove_dir_all(results.join("pickplace")).unwrap();
+    let out = report(&results, &figures, &[]);
+    assert!(out.status.success(), "{}", stderr(&out));
+    let err = stderr(&out);
+    assert!(err.contains(&format!("stale: removed {} file(s) an earlier report wrote", pickplace.len())), "{err}");
+    let now = names(&out_dir);
+    assert_eq!(now.iter().filter(|n| n.contains("pickplace")).cloned().collect::<Vec<_>>(), vec!["my_notes_pickplace.md".to_string()], "{now:?}");
+    assert!(now.contains("heatmap_direct_final_success_rate.png") && figures.join("outside.txt").is_file());
+    // The list names exactly the files this report wrote (stdout), and a third report removes nothing.
+    let written: std::collections::BTreeSet<String> = String::from_utf8_lossy(&out.stdout)
+        .lines()
+        .filter(|l| Path::new(l).parent() == Some(out_dir.as_path()))
+        .map(|l| Path::new(l).file_name().unwrap().to_string_lossy().into_owned())
+        .collect();
+    let listed: std::collections::BTreeSet<String> =
+        std::fs::read_to_string(out_dir.join(".lierl-report-files")).unwrap().lines().filter(|l| !l.starts_with('#')).map(str::to_string).collect();
+    assert_eq!(listed, written);
+    let again = report(&results, &figures, &[]);
+    assert!(again.status.success() && !stderr(&again).contains("removed"), "{}", stderr(&again));
+}

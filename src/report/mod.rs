@@ -7,6 +7,8 @@
 //! (`heatmap`); the time table (`timetable`); the learning curves (`curves`); the performance
 //! profiles, optimality gaps and seed-count notes (`profiles`); and a Markdown summary. The paper's published numbers (`reference`) are drawn or tabulated beside ours. Two
 //! sweeps of the same cells with a setting changed are compared by `compare` (`--compare A B`).
+//! Each sweep's directory lists what the report wrote there (`REPORT_FILES`); the next report
+//! removes the listed files it no longer writes, and nothing else.
 
 mod aggregate;
 pub mod claims;
@@ -566,5 +568,46 @@ fn report_sweep(name: &str, dir: &Path, out: &Path, options: &ReportOptions) -> 
             )),
         }
     }
+    let removed = prune_stale(&target, &report.files)?;
+    if !removed.is_empty() {
+        report.notes.push(format!(
+            "removed {} file(s) an earlier report wrote into {} and this one did not (of tasks or figures the results no longer have): {}",
+            removed.len(),
+            target.display(),
+            removed.join(", ")
+        ));
+    }
     Ok(report)
+}
+
+/// The list, in each sweep's output directory, of the files `lierl report` wrote there last.
+pub const REPORT_FILES: &str = ".lierl-report-files";
+
+/// Removes from `target` the files the previous report listed in [`REPORT_FILES`] that this one
+/// (`written`) did not write — a task gone from the results, a figure another option left out — so
+/// that no stale figure stands beside the new ones; files it never wrote (a user's notes) stay.
+/// Then lists this report's files. Returns the names removed.
+fn prune_stale(target: &Path, written: &[PathBuf]) -> Result<Vec<String>> {
+    let list = target.join(REPORT_FILES);
+    let mut names: Vec<String> = written
+        .iter()
+        .filter(|p| p.parent() == Some(target))
+        .filter_map(|p| p.file_name()?.to_str().map(str::to_string))
+        .collect();
+    names.sort();
+    names.dedup();
+    let mut removed = Vec::new();
+    if let Ok(before) = fs::read_to_string(&list) {
+        for old in before.lines().filter(|l| !l.starts_with('#') && !l.is_empty()) {
+            // Only a plain name of this directory (never a path out of it), not written this time.
+            let plain = !old.contains('/') && old != "." && old != ".." && old != REPORT_FILES;
+            if plain && names.binary_search(&old.to_string()).is_err() && target.join(old).is_file() {
+                fs::remove_file(target.join(old)).with_context(|| format!("removing the stale {}", target.join(old).display()))?;
+                removed.push(old.to_string());
+            }
+        }
+    }
+    let text = format!("# The files `lierl report` wrote here last; the next report removes those it no longer writes.\n{}\n", names.join("\n"));
+    fs::write(&list, text).with_context(|| format!("writing {}", list.display()))?;
+    Ok(removed)
 }
