@@ -607,35 +607,30 @@ fn plan_estimates_a_new_sweep_from_other_sweeps_before_its_first_job() {
     let dir = tempfile::tempdir().unwrap();
     // Settings under which the jobs train (train_freq ≤ total_steps, one-env-step episodes done by then).
     let trained = TWO_BY_TWO.replace("[eval]", "[algorithm]\ntrain_freq = 64\n[env]\nepisode_steps = 2\n[eval]");
-    let first = fake_grid(dir.path(), "first", &trained);
     // The fake worker's jobs: 2 s of wall time, 1 s of it in updates, per job.
-    std::fs::write(&first, std::fs::read_to_string(&first).unwrap().replace("results\"", "results/first\"")).unwrap();
+    let first = fake_grid_beside(dir.path(), "first", &trained);
     assert!(lierl().arg("run").arg(&first).output().unwrap().status.success());
     // Finished job folders beside the sweeps that belong to no sweep (a copy among other data) are
     // not walked into: the references are the sweeps' own jobs.
     std::fs::create_dir_all(dir.path().join("results/stray/deep")).unwrap();
     let copied = std::process::Command::new("cp").arg("-r").arg(dir.path().join("results/first/direct")).arg(dir.path().join("results/stray/deep/")).status().unwrap();
     assert!(copied.success() && !done_dirs(&dir.path().join("results/stray")).is_empty());
-    let second = fake_grid(dir.path(), "second", &trained.replace("seeds = 1", "seeds = 2"));
-    std::fs::write(&second, std::fs::read_to_string(&second).unwrap().replace("results\"", "results/second\"")).unwrap();
+    let second = fake_grid_beside(dir.path(), "second", &trained.replace("seeds = 1", "seeds = 2"));
     let plan = lierl().arg("plan").arg(&second).output().unwrap();
     let text = String::from_utf8_lossy(&plan.stdout).into_owned();
     assert!(text.contains("no finished job to measure a rate from yet"), "{text}");
     // 8 jobs of the same settings: 8 × 2 s, from the 4 jobs of sweep "first".
     assert!(text.contains("prior estimate: 16 s of worker time") && text.contains("from 4 finished job(s) of other sweeps"), "{text}");
     // Double the batch: the update work doubles, the rest does not (8 × (2 × 1 + 1) s).
-    let bigger = fake_grid(dir.path(), "bigger", &trained.replace("seeds = 1", "seeds = 2").replace("train_freq = 64", "train_freq = 64\nbatch_size = 8192"));
-    std::fs::write(&bigger, std::fs::read_to_string(&bigger).unwrap().replace("results\"", "results/bigger\"")).unwrap();
+    let bigger = fake_grid_beside(dir.path(), "bigger", &trained.replace("seeds = 1", "seeds = 2").replace("train_freq = 64", "train_freq = 64\nbatch_size = 8192"));
     let text = String::from_utf8_lossy(&lierl().arg("plan").arg(&bigger).output().unwrap().stdout).into_owned();
     assert!(text.contains("prior estimate: 24 s of worker time"), "{text}");
     // A precision no reference ran with: said, since bfloat16 runs ~3× faster than float32.
-    let bf16 = fake_grid(dir.path(), "bf16", &trained.replace("train_freq = 64", "train_freq = 64\nupdate_precision = \"bfloat16\""));
-    std::fs::write(&bf16, std::fs::read_to_string(&bf16).unwrap().replace("results\"", "results/bf16\"")).unwrap();
+    let bf16 = fake_grid_beside(dir.path(), "bf16", &trained.replace("train_freq = 64", "train_freq = 64\nupdate_precision = \"bfloat16\""));
     let text = String::from_utf8_lossy(&lierl().arg("plan").arg(&bf16).output().unwrap().stdout).into_owned();
     assert!(text.contains("(no reference job ran with bfloat16 updates"), "{text}");
     // Another task than any reference job's: no estimate, said so (not "0 s of worker time").
-    let arm = fake_grid(dir.path(), "arm", &trained.replace("name = \"direct\"", "name = \"arm\""));
-    std::fs::write(&arm, std::fs::read_to_string(&arm).unwrap().replace("results\"", "results/arm\"")).unwrap();
+    let arm = fake_grid_beside(dir.path(), "arm", &trained.replace("name = \"direct\"", "name = \"arm\""));
     let text = String::from_utf8_lossy(&lierl().arg("plan").arg(&arm).output().unwrap().stdout).into_owned();
     assert!(text.contains("prior estimate: none — the 4 finished job(s) of other sweeps") && text.contains("other tasks than this grid's arm"), "{text}");
     assert!(!text.contains("0 s of worker time"), "{text}");
@@ -652,11 +647,7 @@ fn plan_estimates_a_new_sweep_from_other_sweeps_before_its_first_job() {
 fn plan_scales_a_task_only_another_cpu_ran_through_a_task_both_ran() {
     let dir = tempfile::tempdir().unwrap();
     let trained = TWO_BY_TWO.replace("[eval]", "[algorithm]\ntrain_freq = 64\n[env]\nepisode_steps = 2\n[eval]");
-    let sweep = |name: &str, body: &str| {
-        let grid = fake_grid(dir.path(), name, body);
-        std::fs::write(&grid, std::fs::read_to_string(&grid).unwrap().replace("results\"", &format!("results/{name}\""))).unwrap();
-        grid
-    };
+    let sweep = |name: &str, body: &str| fake_grid_beside(dir.path(), name, body);
     let arm = trained.replace("name = \"direct\"", "name = \"arm\"");
     // The fake's jobs spend 1 s in updates. On the other CPU a task-A job takes 2 s and a task-B job
     // 5 s; here a task-A job takes 3 s: twice the other CPU's 1 s outside the updates.
@@ -1175,11 +1166,7 @@ fn plan_prefers_the_rates_measured_on_this_cpu() {
 fn estimates_prefer_the_jobs_that_ran_on_this_machine_since_it_booted() {
     let dir = tempfile::tempdir().unwrap();
     let trained = TWO_BY_TWO.replace("[eval]", "[algorithm]\ntrain_freq = 64\n[env]\nepisode_steps = 2\n[eval]");
-    let beside = |name: &str, body: &str| {
-        let grid = fake_grid(dir.path(), name, body);
-        std::fs::write(&grid, std::fs::read_to_string(&grid).unwrap().replace("results\"", &format!("results/{name}\""))).unwrap();
-        grid
-    };
+    let beside = |name: &str, body: &str| fake_grid_beside(dir.path(), name, body);
     let boot = "2020-01-01T00:00:00Z"; // this machine booted then (LIERL_BOOT_TIME), long before the runs
     let other = beside("other", &trained); // the fake's 2 s a job, run here: the prior
     assert!(lierl().arg("run").arg(&other).env("LIERL_BOOT_TIME", boot).output().unwrap().status.success());

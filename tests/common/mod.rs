@@ -42,6 +42,15 @@ pub fn fake_grid(dir: &Path, name: &str, body: &str) -> PathBuf {
     path
 }
 
+/// A fake-worker grid in `dir` whose results go to `dir/results/<name>`: one of several sweeps
+/// side by side (the prior reads the sweeps beside a sweep's results).
+pub fn fake_grid_beside(dir: &Path, name: &str, body: &str) -> PathBuf {
+    let grid = fake_grid(dir, name, body);
+    let text = std::fs::read_to_string(&grid).unwrap().replace("results\"", &format!("results/{name}\""));
+    std::fs::write(&grid, text).unwrap();
+    grid
+}
+
 pub fn stderr(output: &std::process::Output) -> String {
     String::from_utf8_lossy(&output.stderr).into_owned()
 }
