@@ -656,9 +656,13 @@ fn report(args: ReportArgs) -> Result<ExitCode, BadInput> {
             lierl::report::compare::locate(&input, &names[1]).map_err(BadInput)?,
         );
         let comparison = lierl::report::compare::compare((&a.0, &a.1), (&b.0, &b.1), &options.bootstrap).map_err(BadInput)?;
-        let files = comparison.write(&args.out.join(comparison.stem())).map_err(BadInput)?;
+        let dir = args.out.join(comparison.stem());
+        let (files, removed) = comparison.write(&dir).map_err(BadInput)?;
         for path in &files {
             lierl::outln!("{}", path.display());
+        }
+        if let Some(note) = lierl::report::removed_note(&dir, &removed) {
+            lierl::errln!("{note}");
         }
         for (task, row) in &comparison.pooled {
             lierl::errln!("task {task}, {} against {}: {}", comparison.b, comparison.a, lierl::report::compare::verdict(row, &comparison.b));

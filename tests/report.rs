@@ -431,10 +431,12 @@ fn compare_names_what_differs_and_finds_only_real_differences() {
     for (shift, pooled) in [("0.2", "after higher on final success rate"), ("0", "no difference detected")] {
         let (_a, _b, a, b) = compare_pair(shift);
         let figures = tempfile::tempdir().unwrap();
-        // a findings file of an earlier report, when B ran fewer actions, and a file of the user's
+        // a findings file of an earlier report, when B ran fewer actions (listed as its own), and a
+        // file of the user's
         let earlier = figures.path().join("compare_before_vs_after");
         std::fs::create_dir_all(&earlier).unwrap();
         std::fs::write(earlier.join("claims_direct_with_after.md"), "stale").unwrap();
+        std::fs::write(earlier.join(lierl::report::REPORT_FILES), "# an earlier comparison's\nclaims_direct_with_after.md\n").unwrap();
         std::fs::write(earlier.join("notes.md"), "mine").unwrap();
         let out = lierl()
             .args(["report", "--out"]).arg(figures.path()).arg("--compare").arg(&a).arg(&b)
@@ -457,6 +459,7 @@ fn compare_names_what_differs_and_finds_only_real_differences() {
         assert!(rows.iter().filter(|r| r["state_repr"] != "all").all(|r| r["verdict"].contains("no difference detected")));
         assert!(is_png(&dir.join("compare_before_vs_after_curves.png")));
         assert!(!dir.join("claims_direct_with_after.md").exists(), "B ran every action of A's: no findings with B in A's place, the earlier one removed");
+        assert!(stderr(&out).contains("removed 1 file(s) an earlier report wrote") && stderr(&out).contains("claims_direct_with_after.md"), "{}", stderr(&out));
         assert_eq!(std::fs::read_to_string(dir.join("notes.md")).unwrap(), "mine", "a file the comparison does not write stays");
     }
 }

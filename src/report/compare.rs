@@ -611,8 +611,9 @@ impl Comparison {
         md
     }
 
-    /// Writes `<stem>.md`, `<stem>.csv` and the per-seed curves (`<stem>_curves.png/.svg`) into `dir`.
-    pub fn write(&self, dir: &Path) -> Result<Vec<PathBuf>> {
+    /// Writes `<stem>.md`, `<stem>.csv` and the per-seed curves (`<stem>_curves.png/.svg`) into `dir`;
+    /// returns them, and the names of an earlier comparison's files there it removed.
+    pub fn write(&self, dir: &Path) -> Result<(Vec<PathBuf>, Vec<String>)> {
         fs::create_dir_all(dir).with_context(|| format!("creating {}", dir.display()))?;
         let stem = self.stem();
         let (md, csv) = (dir.join(format!("{stem}.md")), dir.join(format!("{stem}.csv")));
@@ -638,15 +639,10 @@ impl Comparison {
             written.push(path);
         }
         // A findings file with B in A's place that this comparison no longer writes (B has since run
-        // every action of A's) would be read as current: the folder is the comparison's own, remove it.
-        let suffix = format!("_with_{}.md", self.b);
-        for entry in fs::read_dir(dir).with_context(|| format!("reading {}", dir.display()))?.flatten() {
-            let name = entry.file_name().to_string_lossy().into_owned();
-            if name.starts_with("claims_") && name.ends_with(&suffix) && !written.contains(&entry.path()) {
-                fs::remove_file(entry.path()).with_context(|| format!("removing the stale {}", entry.path().display()))?;
-            }
-        }
-        Ok(written)
+        // every action of A's) would be read as current: an earlier comparison's files it no longer
+        // writes go (`super::prune_stale`).
+        let removed = super::prune_stale(dir, &written)?;
+        Ok((written, removed))
     }
 
     fn render<DB: DrawingBackend>(&self, root: DrawingArea<DB, plotters::coord::Shift>, rows: usize, columns: usize) -> Result<(), Box<dyn std::error::Error + '_>>

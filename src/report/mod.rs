@@ -568,16 +568,22 @@ fn report_sweep(name: &str, dir: &Path, out: &Path, options: &ReportOptions) -> 
             )),
         }
     }
-    let removed = prune_stale(&target, &report.files)?;
-    if !removed.is_empty() {
-        report.notes.push(format!(
-            "removed {} file(s) an earlier report wrote into {} and this one did not (of tasks or figures the results no longer have): {}",
-            removed.len(),
-            target.display(),
-            removed.join(", ")
-        ));
+    if let Some(note) = removed_note(&target, &prune_stale(&target, &report.files)?) {
+        report.notes.push(note);
     }
     Ok(report)
+}
+
+/// "removed N file(s) an earlier report wrote into DIR and this one did not: …", where any were.
+pub fn removed_note(dir: &Path, removed: &[String]) -> Option<String> {
+    (!removed.is_empty()).then(|| {
+        format!(
+            "removed {} file(s) an earlier report wrote into {} and this one did not (of tasks, figures or findings the results no longer have): {}",
+            removed.len(),
+            dir.display(),
+            removed.join(", ")
+        )
+    })
 }
 
 /// The list, in each sweep's output directory, of the files `lierl report` wrote there last.
@@ -586,8 +592,9 @@ pub const REPORT_FILES: &str = ".lierl-report-files";
 /// Removes from `target` the files the previous report listed in [`REPORT_FILES`] that this one
 /// (`written`) did not write — a task gone from the results, a figure another option left out — so
 /// that no stale figure stands beside the new ones; files it never wrote (a user's notes) stay.
-/// Then lists this report's files. Returns the names removed.
-fn prune_stale(target: &Path, written: &[PathBuf]) -> Result<Vec<String>> {
+/// Then lists this report's files. Returns the names removed. (A sweep's report and a comparison
+/// each own their directory's list.)
+pub fn prune_stale(target: &Path, written: &[PathBuf]) -> Result<Vec<String>> {
     let list = target.join(REPORT_FILES);
     let mut names: Vec<String> = written
         .iter()
