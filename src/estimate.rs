@@ -378,7 +378,7 @@ pub fn describe(todo: &[&Job], rates: &BTreeMap<String, Rate>, workers: usize) -
                 total += seconds;
                 let cpu = if !rate.other_cpus.is_empty() {
                     format!(" ({})", another_cpu(&rate.other_cpus))
-                } else if !rate.here {
+                } else if !rate.here && crate::store::boot_time().is_some() {
                     " (measured before this machine booted: on another machine of its CPU model, perhaps, which can be ~2× faster or slower)".to_string()
                 } else {
                     String::new()
