@@ -965,6 +965,37 @@ pub fn is_locked(results: &Path) -> Option<LockHolder> {
 mod tests {
     use super::*;
 
+    /// A job ran here since the boot only where this host's local backend started its last attempt
+    /// after the boot; a missing or torn record, a Slurm submission, another host or an earlier start
+    /// is not this machine's.
+    #[test]
+    fn a_job_ran_here_since_the_boot_only_by_its_local_provenance() {
+        let dir = tempfile::tempdir().unwrap();
+        let boot = "2026-12-17T12:30:00Z";
+        let record = |backend: &str, host: &str, started: &str| {
+            let text = serde_json::json!({"backend": backend, "host": host, "started": started, "run_started": "2000-01-01T00:00:00Z"});
+            fs::write(dir.path().join("provenance.json"), text.to_string()).unwrap();
+        };
+        assert!(!ran_here_since(dir.path(), boot), "no provenance.json");
+        fs::write(dir.path().join("provenance.json"), "{\"backend\": \"lo").unwrap();
+        assert!(!ran_here_since(dir.path(), boot), "a torn record");
+        let here = hostname();
+        record("local", &here, "2026-12-17T12:51:45Z");
+        assert!(ran_here_since(dir.path(), boot), "the job's own start counts, not its run's");
+        record("local", &here, "2026-12-17T12:30:00Z");
+        assert!(ran_here_since(dir.path(), boot), "started in the boot's second");
+        record("local", &here, "2026-12-17T12:29:59Z");
+        assert!(!ran_here_since(dir.path(), boot), "before the boot");
+        record("slurm", &here, "2026-12-17T12:51:45Z");
+        assert!(!ran_here_since(dir.path(), boot), "submitted to Slurm: the node ran it");
+        record("local", &format!("{here}-elsewhere"), "2026-12-17T12:51:45Z");
+        assert!(!ran_here_since(dir.path(), boot), "another host");
+        record("local", &here, "yesterday");
+        assert!(!ran_here_since(dir.path(), boot), "not a timestamp");
+        let booted = boot_time().expect("Linux has /proc/stat's btime, or LIERL_BOOT_TIME");
+        assert!(booted.len() == boot.len() && booted.ends_with('Z') && booted <= now(), "{booted}");
+    }
+
     /// A job's CPU is its result's record, else (a job from before the worker recorded it) what lierl
     /// recorded where it ran the worker itself, never a Slurm submitter's, never the bare architecture.
     #[test]
