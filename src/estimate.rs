@@ -638,25 +638,17 @@ impl Prior {
                 references.push((origin.here, (origin.cpu, (update_rate, other_rate))));
             }
             if !references.is_empty() {
-                // This machine's references since it booted where there are any (then a task only
-                // others ran borrows from theirs through a task both ran), else this CPU model's.
+                // This machine's references (since it booted) stand as a model of their own where there
+                // are any: the rest, other machines of its CPU model too, are then other CPUs', and a task
+                // only they ran borrows their rates through a task both ran.
                 let here = references.iter().any(|(h, _)| *h);
-                let mut ours: Vec<Reference> = Vec::new();
-                let mut all: Vec<Reference> = Vec::new();
-                for (h, (cpu, rates)) in references {
-                    if here && h {
-                        ours.push((Some(HERE.to_string()), rates.clone()));
-                    }
-                    all.push((cpu, rates));
-                }
-                let (borrowed, references, other_cpus) = if here {
-                    let borrowed = borrowed_tasks(&[ours.clone(), all].concat(), Some(HERE));
-                    (borrowed, ours.into_iter().map(|(_, r)| r).collect(), Vec::new())
+                let (this, labelled): (Option<&str>, Vec<Reference>) = if here {
+                    (Some(HERE), references.into_iter().map(|(h, (cpu, rates))| (if h { Some(HERE.to_string()) } else { cpu }, rates)).collect())
                 } else {
-                    let borrowed = borrowed_tasks(&all, this_cpu);
-                    let (references, other_cpus) = on_this_cpu(all, this_cpu);
-                    (borrowed, references, other_cpus)
+                    (this_cpu, references.into_iter().map(|(_, reference)| reference).collect())
                 };
+                let borrowed = borrowed_tasks(&labelled, this);
+                let (references, other_cpus) = on_this_cpu(labelled, this);
                 let used = references.len(); // this CPU's (the borrowed ones are named where they are used)
                 for (train, other) in references {
                     prior.train.extend(train);
