@@ -88,12 +88,6 @@ pub fn on_this_cpu<T>(entries: Vec<(Option<String>, T)>, this_cpu: Option<&str>)
     (entries.into_iter().map(|(_, t)| t).collect(), models)
 }
 
-/// Measured seconds per env step, by task, from the `result.json` of finished jobs (see [`Rate`];
-/// `this_cpu`: this machine's model, `backend::local::cpu_model()`).
-pub fn measured_rates<'a>(done: impl Iterator<Item = &'a Job>, results: &Path, this_cpu: Option<&str>) -> BTreeMap<String, Rate> {
-    median_rates(samples(done, results).into_iter().map(|(job, origin, rate)| (job.task.to_string(), origin, rate)), this_cpu)
-}
-
 /// Where one finished job ran, and its seconds per env step with its cores to itself (see
 /// [`crate::store::alone_seconds`]), and whether other work shared them.
 type Sample<'a> = (&'a Job, Origin, Measured);
@@ -179,10 +173,14 @@ struct Rates {
     by_kind: BTreeMap<Kind, Rate>,
 }
 
+/// A job and its estimate (seconds, and where they come from; None: no estimate).
+type JobEstimate<'a> = (&'a Job, Option<(f64, Source)>);
+
 /// Where an estimate comes from.
 #[derive(Debug, Clone, Copy, PartialEq)]
 enum Source {
-    Measured { other_cpu: bool },
+    /// `by_kind`: at the rate of the job's own kind, not its task's.
+    Measured { other_cpu: bool, by_kind: bool },
     /// `over_measured`: taken over this sweep's rates, which ran before this machine booted (on
     /// another machine of its CPU model, perhaps), as the prior's references ran here.
     Prior { other_cpu: bool, over_measured: bool },
@@ -204,7 +202,10 @@ impl JobEstimates {
         // can be ~1.7× faster or slower).
         let own_kind = rates.by_kind.get(&kind(job)).filter(|r| r.other_cpus.is_empty());
         let by_task = rates.by_task.get(job.task.name());
-        let measured = |rate: &Rate| (rate.seconds_per_step * left, Source::Measured { other_cpu: !rate.other_cpus.is_empty() });
+        let measured = |rate: &Rate| {
+            let by_kind = own_kind.is_some_and(|own| std::ptr::eq(own, rate));
+            (rate.seconds_per_step * left, Source::Measured { other_cpu: !rate.other_cpus.is_empty(), by_kind })
+        };
         if let Some(rate) = own_kind.filter(|r| r.here).or(by_task.filter(|r| r.here)) {
             return Some(measured(rate));
         }
@@ -258,7 +259,7 @@ impl JobEstimates {
         let count = |keep: &dyn Fn(&Source) -> bool| estimates.iter().flatten().filter(|(_, s)| keep(s)).count();
         let measured = count(&|s| matches!(s, Source::Measured { .. }));
         let scaled = count(&|s| matches!(s, Source::Prior { .. }));
-        let other_cpu = count(&|s| matches!(s, Source::Measured { other_cpu: true } | Source::Prior { other_cpu: true, .. })) > 0;
+        let other_cpu = count(&|s| matches!(s, Source::Measured { other_cpu: true, .. } | Source::Prior { other_cpu: true, .. })) > 0;
         let over_measured = count(&|s| matches!(s, Source::Prior { over_measured: true, .. }));
         let none = todo.len() - measured - scaled;
         let mut parts = Vec::new();
@@ -312,6 +313,94 @@ impl JobEstimates {
     }
 }
 
+impl JobEstimates {
+    /// The measured rates by task, as [`JobEstimates::describe_tasks`] reads them.
+    pub fn task_rates(&self) -> BTreeMap<String, Rate> {
+        self.rates().by_task
+    }
+
+    /// `lierl plan`'s lines: per task, the jobs left and their worker time — the sum of the very
+    /// estimates `lierl run` starts them by (each job's env steps left, at its kind's or its task's
+    /// measured rate, or at the prior: [`JobEstimates::describe`]) — and where the estimates come
+    /// from; then the total on `workers` workers.
+    pub fn describe_tasks(&self, todo: &[&Job], workers: usize) -> Vec<String> {
+        let rates = self.rates();
+        let mut by_task: BTreeMap<&str, Vec<JobEstimate>> = BTreeMap::new();
+        for job in todo {
+            by_task.entry(job.task.name()).or_default().push((job, self.estimate(job, &rates)));
+        }
+        let mut lines = Vec::new();
+        let (mut total, mut unknown) = (0.0, false);
+        for (task, jobs) in &by_task {
+            let n = jobs.len();
+            let estimated: Vec<(f64, Source)> = jobs.iter().filter_map(|(_, e)| *e).collect();
+            if estimated.is_empty() {
+                unknown = true;
+                lines.push(format!("  {task}: {n} job(s) left, no finished job to measure a rate from yet"));
+                continue;
+            }
+            let seconds: f64 = estimated.iter().map(|(s, _)| s).sum();
+            total += seconds;
+            let mut line = format!("  {task}: {n} job(s) left, {} of worker time", human(seconds));
+            let measured = estimated.iter().filter(|(_, s)| matches!(s, Source::Measured { .. })).count();
+            let by_kind = estimated.iter().filter(|(_, s)| matches!(s, Source::Measured { by_kind: true, .. })).count();
+            let prior = estimated.len() - measured;
+            let rate = rates.by_task.get(*task);
+            if let Some(rate) = rate.filter(|_| measured > 0) {
+                line.push_str(&format!(" at the median measured rate of {} finished job(s)", rate.jobs));
+                if rate.shared > 0 {
+                    line.push_str(&format!(" ({} of them at their CPU seconds: other work shared their core)", rate.shared));
+                }
+                if !rate.other_cpus.is_empty() {
+                    line.push_str(&format!(" ({})", another_cpu(&rate.other_cpus)));
+                } else if !rate.here && crate::store::boot_time().is_some() {
+                    line.push_str(" (measured before this machine booted: on another machine of its CPU model, perhaps, which can be ~2× faster or slower)");
+                }
+                match by_kind {
+                    0 => {}
+                    k if k == n => line.push_str("; each job at its own kind's rate (action, algorithm, precision and batch)"),
+                    k => line.push_str(&format!("; {k} of the {n} at their own kind's rate (action, algorithm, precision and batch)")),
+                }
+            }
+            if prior > 0 {
+                let of = if measured > 0 { format!("; {prior} of them") } else { String::new() };
+                let over: Vec<&Job> =
+                    jobs.iter().filter(|(_, e)| matches!(e, Some((_, Source::Prior { over_measured: true, .. })))).map(|(job, _)| *job).collect();
+                match rate.filter(|_| !over.is_empty()) {
+                    Some(rate) => {
+                        // What the sweep's own rate, measured before the boot, would have said of them.
+                        let at_rate: f64 = over.iter().map(|job| rate.seconds_per_step * job.total_steps.saturating_sub(steps_done(job, &self.results)) as f64).sum();
+                        line.push_str(&format!(
+                            "{of} at the prior from other sweeps' jobs that ran on this machine since it booted (below), in place \
+                             of this sweep's median rate of {} finished job(s), measured before this machine booted (on another \
+                             machine of its CPU model, perhaps): {} at that rate",
+                            rate.jobs,
+                            human(at_rate)
+                        ));
+                    }
+                    None => line.push_str(&format!("{of} at the prior from other sweeps' finished jobs (below)")),
+                }
+            }
+            if estimated.len() < n {
+                line.push_str(&format!("; {} without an estimate", n - estimated.len()));
+            }
+            let partial = jobs.iter().filter(|(job, _)| steps_done(job, &self.results) > 0).count();
+            if partial > 0 {
+                line.push_str(&format!("; for the env steps they have left ({partial} partly run)"));
+            }
+            lines.push(line);
+        }
+        if total > 0.0 {
+            lines.push(format!(
+                "  estimate: {} on {workers} worker(s){}",
+                human(total / workers.max(1) as f64),
+                if unknown { " for the tasks with an estimate" } else { "" }
+            ));
+        }
+        lines
+    }
+}
+
 /// How many of these jobs (estimated seconds, in queue order) finish within `left` seconds on the
 /// workers, each free at `free` seconds from now (advanced by the jobs that start): each job goes to
 /// the worker free first and starts only if it fits what is left then; one that does not is passed
@@ -358,55 +447,6 @@ pub fn human(seconds: f64) -> String {
         s if s < 172_800.0 => format!("{:.1} h", s / 3600.0),
         s => format!("{:.1} days", s / 86_400.0),
     }
-}
-
-/// Lines describing the remaining cost of `todo` on `workers` parallel workers.
-pub fn describe(todo: &[&Job], rates: &BTreeMap<String, Rate>, workers: usize) -> Vec<String> {
-    let mut by_task: BTreeMap<&str, (u64, usize)> = BTreeMap::new();
-    for job in todo {
-        let entry = by_task.entry(job.task.name()).or_default();
-        entry.0 += job.total_steps;
-        entry.1 += 1;
-    }
-    let mut lines = Vec::new();
-    let mut total = 0.0;
-    let mut unknown = false;
-    for (task, (steps, jobs)) in &by_task {
-        match rates.get(*task) {
-            Some(rate) => {
-                let seconds = *steps as f64 * rate.seconds_per_step;
-                total += seconds;
-                let cpu = if !rate.other_cpus.is_empty() {
-                    format!(" ({})", another_cpu(&rate.other_cpus))
-                } else if !rate.here && crate::store::boot_time().is_some() {
-                    " (measured before this machine booted: on another machine of its CPU model, perhaps, which can be ~2× faster or slower)".to_string()
-                } else {
-                    String::new()
-                };
-                let shared = match rate.shared {
-                    0 => String::new(),
-                    n => format!(" ({n} of them at their CPU seconds: other work shared their core)"),
-                };
-                lines.push(format!(
-                    "  {task}: {jobs} job(s) left, {} of worker time at the median measured rate of {} finished job(s){shared}{cpu}",
-                    human(seconds),
-                    rate.jobs
-                ));
-            }
-            None => {
-                unknown = true;
-                lines.push(format!("  {task}: {jobs} job(s) left, no finished job to measure a rate from yet"));
-            }
-        }
-    }
-    if total > 0.0 {
-        lines.push(format!(
-            "  estimate: {} on {workers} worker(s){}",
-            human(total / workers.max(1) as f64),
-            if unknown { " for the tasks with a measured rate" } else { "" }
-        ));
-    }
-    lines
 }
 
 /// What a prior estimate is made from: finished jobs of other sweeps (their job.json and
@@ -696,16 +736,24 @@ impl Prior {
 
 /// "prior check: … the prior estimate said X, they took Y (×r)": the prior against the finished jobs'
 /// own wall seconds (a shared one-thread run's CPU seconds, [`crate::store::alone_seconds`]), each at
-/// the thread count it ran with. None without references or results.
+/// the thread count it ran with; a prior from this machine's jobs against this machine's only. None
+/// without references or results.
 pub fn check_prior(finished: &[&Job], prior: &Prior, results: &Path) -> Option<String> {
     if prior.jobs == 0 {
         return None;
     }
-    let (mut predicted, mut actual, mut n, mut shared) = (0.0, 0.0, 0usize, 0usize);
+    let (mut predicted, mut actual, mut n, mut shared, mut elsewhere) = (0.0, 0.0, 0usize, 0usize, 0usize);
     let mut ratios = Vec::new();
+    let boot = crate::store::boot_time();
     for job in finished {
         let Ok(text) = std::fs::read_to_string(job.dir(results).join("result.json")) else { continue };
         let Ok(value) = serde_json::from_str::<serde_json::Value>(&text) else { continue };
+        // A prior from this machine's jobs is checked against this machine's: another machine of
+        // its CPU model can be ~1.7× faster or slower, which is not the prior's error.
+        if prior.here && !Origin::of(&job.dir(results), &value, boot.as_deref()).here {
+            elsewhere += 1;
+            continue;
+        }
         let (Some(wall), Some(alone), Some(threads)) = (value["wall_seconds"].as_f64(), crate::store::alone_seconds(&value), value["torch_threads"].as_u64()) else { continue };
         let Some((seconds, _, _)) = prior.seconds(job, threads) else { continue };
         predicted += seconds;
@@ -715,12 +763,22 @@ pub fn check_prior(finished: &[&Job], prior: &Prior, results: &Path) -> Option<S
         shared += usize::from(alone != wall);
     }
     if n == 0 || actual <= 0.0 {
-        return None;
+        return (elsewhere > 0).then(|| {
+            format!(
+                "  prior check: none — the prior is from jobs that ran on this machine since it booted, and none of this \
+                 sweep's {elsewhere} finished job(s) did (another machine's seconds would check the machines, not the prior)"
+            )
+        });
     }
     ratios.sort_by(f64::total_cmp);
     let at_cpu = if shared > 0 { format!(" ({shared} of them at their CPU seconds: other work shared their core)") } else { String::new() };
+    let here = match elsewhere {
+        0 if prior.here => " (on this machine since it booted, as the prior's)".to_string(),
+        0 => String::new(),
+        k => format!(" that ran on this machine since it booted, as the prior's (not the {k} that ran before)"),
+    };
     Some(format!(
-        "  prior check: for the {n} finished job(s) the prior estimate (from other sweeps) said {}, they took {}{at_cpu} \
+        "  prior check: for the {n} finished job(s){here} the prior estimate (from other sweeps) said {}, they took {}{at_cpu} \
          ({:.2}×; per job {:.2}× to {:.2}×)",
         human(predicted),
         human(actual),
@@ -742,7 +800,7 @@ pub fn measured_total(todo: &[&Job], rates: &BTreeMap<String, Rate>) -> Option<f
 
 /// Lines of a prior estimate of `todo` (no finished job of the sweep to measure from), on `workers`
 /// workers of `threads` torch threads each.
-pub fn describe_prior(todo: &[&Job], prior: &Prior, workers: usize, threads: u64) -> Vec<String> {
+pub fn describe_prior(todo: &[&Job], prior: &Prior, workers: usize, threads: u64, results: &Path) -> Vec<String> {
     if prior.jobs == 0 {
         return vec!["  prior estimate: none (no finished job of any sweep under the results' parent, experiments/results \
                      or results/ to scale from; `lierl plan` measures the rate once the first job has finished)"
@@ -755,7 +813,8 @@ pub fn describe_prior(todo: &[&Job], prior: &Prior, workers: usize, threads: u64
     for job in todo {
         match prior.seconds(job, threads) {
             Some((s, o, p)) => {
-                total += s;
+                // The env steps it has left, as `lierl run` counts them (a partial job resumes).
+                total += s * job.total_steps.saturating_sub(steps_done(job, results)) as f64 / job.total_steps.max(1) as f64;
                 covered += 1;
                 other_threads |= o;
                 if p && !other_precision.contains(&job.algorithm.update_precision.name()) {

@@ -353,21 +353,24 @@ fn plan_grid(grid: &Grid, args: &PlanArgs) -> Result<usize, BadInput> {
     }
     let (done, partial, new) = counts(&states);
     lierl::outln!("sweep {}: {} jobs, {done} done, {partial} partial, {new} new; results in {}", grid.name, states.len(), grid.results.display());
-    let other_seeds = finished_of_other_seeds(grid)?;
-    let finished = states.iter().filter(|(_, s)| matches!(s, JobState::Done)).map(|(j, _)| j).chain(&other_seeds);
-    let rates = lierl::estimate::measured_rates(finished, &grid.results, local::cpu_model().as_deref());
     let todo: Vec<&Job> = states.iter().filter(|(_, s)| !matches!(s, JobState::Done)).map(|(j, _)| j).collect();
     let prior = || lierl::estimate::Prior::for_results(&grid.results);
     if !todo.is_empty() {
+        // The estimates `lierl run` would start these jobs by (the finished jobs of the seeds
+        // `--seeds` leaves out measure rates too).
+        let finished = states.iter().filter(|(_, s)| matches!(s, JobState::Done)).map(|(j, _)| j.clone());
+        let jobs = finished.chain(finished_of_other_seeds(grid)?).collect();
+        let estimates = lierl::estimate::JobEstimates::new(jobs, &grid.results, args.cores_per_worker as u64);
+        let rates = estimates.task_rates();
         let workers = local::core_slots(&local::available_cores(), args.cores_per_worker, args.workers).len();
-        for line in lierl::estimate::describe(&todo, &rates, workers.min(todo.len())) {
+        for line in estimates.describe_tasks(&todo, workers.min(todo.len())) {
             lierl::outln!("{line}");
         }
         // Before a task has a measured rate on this machine (and beside it, to compare): the prior from other sweeps.
         if todo.iter().any(|j| !rates.contains_key(j.task.name())) || rates.values().all(|r| r.jobs < 3 || !r.other_cpus.is_empty() || !r.here) {
             let prior = prior();
             let threads = args.cores_per_worker as u64;
-            for line in lierl::estimate::describe_prior(&todo, &prior, workers.min(todo.len()), threads) {
+            for line in lierl::estimate::describe_prior(&todo, &prior, workers.min(todo.len()), threads, &grid.results) {
                 lierl::outln!("{line}");
             }
             let totals = (lierl::estimate::prior_total(&todo, &prior, threads), lierl::estimate::measured_total(&todo, &rates));

@@ -194,7 +194,8 @@ fn plan_counts_jobs_and_estimates_from_measured_rates() {
     assert!(out.status.success());
     let text = String::from_utf8_lossy(&out.stdout).into_owned();
     assert!(text.contains("4 jobs, 0 done, 0 partial, 4 new"), "{text}");
-    assert!(text.contains("no finished job to measure a rate from yet"), "{text}");
+    // No rate of its own yet (at most the prior from the committed sweeps, as `lierl run` would).
+    assert!(text.contains("direct: 4 job(s) left") && !text.contains("median measured rate"), "{text}");
 
     // Finish two jobs (the fake worker records 2 s for 128 steps), then plan the rest.
     let two = fake_grid(dir.path(), "plan_two", &TWO_BY_TWO.replace("action_reprs = [\"tangent\", \"rm\"]", "action_reprs = [\"tangent\"]"));
@@ -618,8 +619,9 @@ fn plan_estimates_a_new_sweep_from_other_sweeps_before_its_first_job() {
     let second = fake_grid_beside(dir.path(), "second", &trained.replace("seeds = 1", "seeds = 2"));
     let plan = lierl().arg("plan").arg(&second).output().unwrap();
     let text = String::from_utf8_lossy(&plan.stdout).into_owned();
-    assert!(text.contains("no finished job to measure a rate from yet"), "{text}");
-    // 8 jobs of the same settings: 8 × 2 s, from the 4 jobs of sweep "first".
+    // 8 jobs of the same settings: 8 × 2 s, from the 4 jobs of sweep "first" — the estimate `lierl
+    // run` starts them by, and the prior's own line with where it comes from.
+    assert!(text.contains("direct: 8 job(s) left, 16 s of worker time at the prior from other sweeps' finished jobs (below)"), "{text}");
     assert!(text.contains("prior estimate: 16 s of worker time") && text.contains("from 4 finished job(s) of other sweeps"), "{text}");
     // Double the batch: the update work doubles, the rest does not (8 × (2 × 1 + 1) s).
     let bigger = fake_grid_beside(dir.path(), "bigger", &trained.replace("seeds = 1", "seeds = 2").replace("train_freq = 64", "train_freq = 64\nbatch_size = 8192"));
@@ -637,7 +639,10 @@ fn plan_estimates_a_new_sweep_from_other_sweeps_before_its_first_job() {
     // Once the sweep's jobs finish, plan checks the prior against what they took (the fake's 2 s each).
     assert!(lierl().arg("run").arg(&second).output().unwrap().status.success());
     let text = String::from_utf8_lossy(&lierl().arg("plan").arg(&second).output().unwrap().stdout).into_owned();
-    assert!(text.contains("prior check: for the 8 finished job(s) the prior estimate (from other sweeps) said 16 s, they took 16 s (1.00×"), "{text}");
+    assert!(
+        text.contains("prior check: for the 8 finished job(s) (on this machine since it booted, as the prior's) the prior estimate (from other sweeps) said 16 s, they took 16 s (1.00×"),
+        "{text}"
+    );
 }
 
 /// A task that only another CPU model ran (tasks B and C of the reduced reproduction, run on the
@@ -1148,14 +1153,16 @@ fn plan_prefers_the_rates_measured_on_this_cpu() {
         let out = lierl().arg("run").arg(&grid).args(["--seeds", seeds]).env("FAKE_WORKER_WALL", wall).env("FAKE_WORKER_CPU_MODEL", cpu).output().unwrap();
         assert!(out.status.success(), "{}", stderr(&out));
     };
-    let plan = || String::from_utf8_lossy(&lierl().arg("plan").arg(&grid).args(["--workers", "1"]).output().unwrap().stdout).into_owned();
+    // Run from the temporary folder: no committed sweep (experiments/results) makes a prior that
+    // would take the place of another CPU's rate.
+    let plan = || String::from_utf8_lossy(&lierl().current_dir(dir.path()).arg("plan").arg(&grid).args(["--workers", "1"]).output().unwrap().stdout).into_owned();
     run("0", "1280", "Another CPU Model @ 1.0GHz"); // 10 s per env step there
     let text = plan();
     assert!(text.contains("direct: 8 job(s) left, 2.8 h of worker time at the median measured rate of 4 finished job(s)"), "{text}");
     assert!(text.contains(&format!("measured on Another CPU Model @ 1.0GHz, not on this machine's {here}")), "{text}");
     run("1", "128", &here); // 1 s per env step here
     let text = plan();
-    assert!(text.contains("direct: 4 job(s) left, 8.5 min of worker time at the median measured rate of 4 finished job(s)\n"), "{text}");
+    assert!(text.contains("direct: 4 job(s) left, 8.5 min of worker time at the median measured rate of 4 finished job(s); each job at its own kind's rate"), "{text}");
     assert!(!text.contains("measured on Another CPU"), "{text}");
 }
 
@@ -1185,8 +1192,18 @@ fn estimates_prefer_the_jobs_that_ran_on_this_machine_since_it_booted() {
         String::from_utf8_lossy(&out.stdout).into_owned()
     };
     let text = plan(&mine);
-    assert!(text.contains("direct: 4 job(s) left, 85.3 min of worker time at the median measured rate of 4 finished job(s) (measured before this machine booted"), "{text}");
+    // The plan says what `lierl run` will start the jobs by: the prior, over the rate it replaces.
+    assert!(
+        text.contains(
+            "direct: 4 job(s) left, 8 s of worker time at the prior from other sweeps' jobs that ran on this machine since it booted (below), \
+             in place of this sweep's median rate of 4 finished job(s), measured before this machine booted (on another machine of its CPU \
+             model, perhaps): 85.3 min at that rate"
+        ),
+        "{text}"
+    );
     assert!(text.contains("prior estimate: 8 s of worker time") && text.contains("(the reference jobs are those that ran on this machine since it booted)"), "{text}");
+    // The prior (this machine's) is not checked against another machine's seconds.
+    assert!(text.contains("prior check: none — the prior is from jobs that ran on this machine since it booted, and none of this sweep's 4 finished job(s) did"), "{text}");
     // Held to those rates, no job of seed 1 would fit 10 minutes; at the prior's, all four do.
     let out = lierl().arg("run").arg(&mine).args(["--time-budget", "10m"]).env("LIERL_BOOT_TIME", boot).env("FAKE_WORKER_WALL", "128").output().unwrap();
     let err = stderr(&out);
@@ -1197,11 +1214,43 @@ fn estimates_prefer_the_jobs_that_ran_on_this_machine_since_it_booted() {
     // Seed 1 ran here (1 s per env step): a third seed is held to its rate alone, not to all 8 jobs'.
     let mine = beside("mine", &trained.replace("seeds = 1", "seeds = 3"));
     let text = plan(&mine);
-    assert!(text.contains("direct: 4 job(s) left, 8.5 min of worker time at the median measured rate of 4 finished job(s)\n"), "{text}");
+    assert!(text.contains("direct: 4 job(s) left, 8.5 min of worker time at the median measured rate of 4 finished job(s); each job at its own kind's rate"), "{text}");
+    assert!(text.contains("prior check: for the 4 finished job(s) that ran on this machine since it booted, as the prior's (not the 4 that ran before)"), "{text}");
     // Without a boot time to go by (or on a machine booted after every run) all of this CPU's count.
     let out = lierl().arg("plan").arg(&mine).args(["--workers", "1"]).env("LIERL_BOOT_TIME", "2999-01-01T00:00:00Z").output().unwrap();
     let text = String::from_utf8_lossy(&out.stdout).into_owned();
     assert!(text.contains("direct: 4 job(s) left, 85.3 min of worker time at the median measured rate of 8 finished job(s) (measured before this machine booted"), "{text}");
+}
+
+/// `lierl plan` estimates the jobs left as `lierl run` starts them: a partial job at the env steps
+/// it has left (its eval.csv's last evaluation; it resumes from a checkpoint at or near it), and
+/// the same worker time in both.
+#[test]
+fn plan_and_run_estimate_a_partial_job_at_the_steps_it_has_left() {
+    let dir = tempfile::tempdir().unwrap();
+    let grid = fake_grid(dir.path(), "partial", &TWO_BY_TWO.replace("seeds = 1", "seeds = 2"));
+    let lierl_here = || {
+        let mut cmd = lierl();
+        cmd.current_dir(dir.path()); // no committed sweep's prior
+        cmd
+    };
+    let out = lierl_here().arg("run").arg(&grid).args(["--seeds", "0"]).env("FAKE_WORKER_WALL", "128").output().unwrap(); // 1 s per env step
+    assert!(out.status.success(), "{}", stderr(&out));
+    // One job of seed 1 stopped after 96 of its 128 env steps.
+    let plan = lierl_here().arg("plan").arg(&grid).arg("--json").output().unwrap();
+    let value: serde_json::Value = serde_json::from_slice(&plan.stdout).unwrap();
+    let new = value["jobs"].as_array().unwrap().iter().find(|j| j["state"] == "new").expect("a new job");
+    let job_dir = std::path::PathBuf::from(new["dir"].as_str().unwrap());
+    std::fs::create_dir_all(&job_dir).unwrap();
+    std::fs::write(job_dir.join("job.json"), new["job"].to_string()).unwrap();
+    std::fs::write(job_dir.join("eval.csv"), "env_steps,success_rate\n0,0.0\n96,0.5\n").unwrap();
+    let text = String::from_utf8_lossy(&lierl_here().arg("plan").arg(&grid).args(["--workers", "1"]).output().unwrap().stdout).into_owned();
+    assert!(text.contains("4 jobs, 4 done, 1 partial, 3 new") || text.contains("8 jobs, 4 done, 1 partial, 3 new"), "{text}");
+    // 3 × 128 s + 32 s = 416 s, where the whole job would be 512 s.
+    assert!(text.contains("direct: 4 job(s) left, 6.9 min of worker time at the median measured rate of 4 finished job(s)") && text.contains("(1 partly run)"), "{text}");
+    let out = lierl_here().arg("run").arg(&grid).args(["--workers", "1", "--time-budget", "1h"]).env("FAKE_WORKER_WALL", "128").output().unwrap();
+    assert!(out.status.success(), "{}", stderr(&out));
+    assert!(stderr(&out).contains("estimate for the 4 job(s) left: 6.9 min of worker time"), "{}", stderr(&out));
 }
 
 /// A one-thread run that other work shared its core with took longer than the job costs: the
