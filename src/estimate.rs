@@ -181,9 +181,10 @@ type JobEstimate<'a> = (&'a Job, Option<(f64, Source)>);
 enum Source {
     /// `by_kind`: at the rate of the job's own kind, not its task's.
     Measured { other_cpu: bool, by_kind: bool },
-    /// `over_measured`: taken over this sweep's rates, which ran before this machine booted (on
-    /// another machine of its CPU model, perhaps), as the prior's references ran here.
-    Prior { other_cpu: bool, over_measured: bool },
+    /// `over_measured`: the seconds at this sweep's own rate, where the prior took its place — the
+    /// rate ran before this machine booted (on another machine of its CPU model, perhaps), the
+    /// prior's references here.
+    Prior { other_cpu: bool, over_measured: Option<f64> },
 }
 
 impl JobEstimates {
@@ -217,14 +218,14 @@ impl JobEstimates {
         let own = own_kind.or(by_task);
         if prior.here {
             if let Some(seconds) = scaled() {
-                return Some((seconds, Source::Prior { other_cpu: false, over_measured: own.is_some() }));
+                return Some((seconds, Source::Prior { other_cpu: false, over_measured: own.map(|rate| measured(rate).0) }));
             }
         }
         if let Some(rate) = own {
             return Some(measured(rate));
         }
         let other_cpu = !prior.other_cpus.is_empty() || prior.borrowed.iter().any(|b| b.task == job.task.name());
-        Some((scaled()?, Source::Prior { other_cpu, over_measured: false }))
+        Some((scaled()?, Source::Prior { other_cpu, over_measured: None }))
     }
 
     /// The rates of the jobs finished by now.
@@ -260,7 +261,7 @@ impl JobEstimates {
         let measured = count(&|s| matches!(s, Source::Measured { .. }));
         let scaled = count(&|s| matches!(s, Source::Prior { .. }));
         let other_cpu = count(&|s| matches!(s, Source::Measured { other_cpu: true, .. } | Source::Prior { other_cpu: true, .. })) > 0;
-        let over_measured = count(&|s| matches!(s, Source::Prior { over_measured: true, .. }));
+        let over_measured = count(&|s| matches!(s, Source::Prior { over_measured: Some(_), .. }));
         let none = todo.len() - measured - scaled;
         let mut parts = Vec::new();
         if measured > 0 {
@@ -311,9 +312,7 @@ impl JobEstimates {
         }
         (line, fit)
     }
-}
 
-impl JobEstimates {
     /// The measured rates by task, as [`JobEstimates::describe_tasks`] reads them.
     pub fn task_rates(&self) -> BTreeMap<String, Rate> {
         self.rates().by_task
@@ -364,12 +363,11 @@ impl JobEstimates {
             }
             if prior > 0 {
                 let of = if measured > 0 { format!("; {prior} of them") } else { String::new() };
-                let over: Vec<&Job> =
-                    jobs.iter().filter(|(_, e)| matches!(e, Some((_, Source::Prior { over_measured: true, .. })))).map(|(job, _)| *job).collect();
+                // What the sweep's own rates, measured before the boot, say of the jobs the prior took over.
+                let over: Vec<f64> = estimated.iter().filter_map(|(_, s)| match s { Source::Prior { over_measured, .. } => *over_measured, _ => None }).collect();
                 match rate.filter(|_| !over.is_empty()) {
                     Some(rate) => {
-                        // What the sweep's own rate, measured before the boot, would have said of them.
-                        let at_rate: f64 = over.iter().map(|job| rate.seconds_per_step * job.total_steps.saturating_sub(steps_done(job, &self.results)) as f64).sum();
+                        let at_rate: f64 = over.iter().sum();
                         line.push_str(&format!(
                             "{of} at the prior from other sweeps' jobs that ran on this machine since it booted (below), in place \
                              of this sweep's median rate of {} finished job(s), measured before this machine booted (on another \
