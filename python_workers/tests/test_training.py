@@ -153,6 +153,7 @@ def test_a_committed_schema_1_job_reruns_to_its_committed_numbers(tmp_path):
 @pytest.mark.parametrize("job", [
     "study_direct/direct/tangent/tangent/seed-0",  # the paper-scale study: float32, on the Intel Xeon
     "study_direct/direct/quat_plus/tangent/seed-2",  # the same study on the AMD EPYC (AVX2 only), resumed once
+    "study_direct_td3/direct/quat/rm/seed-0",  # the TD3 cross-check (two critics, delayed actor): RM actions, AMD EPYC
     # its bfloat16 comparison: another head and action map
     pytest.param("precision_direct/direct/matrix/matrix/seed-1", marks=pytest.mark.skipif(not fused.cpu_matmul(), reason=fused.NO_CPU_MATMUL)),
 ])
