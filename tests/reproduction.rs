@@ -216,21 +216,21 @@ fn the_td3_block_says_what_is_committed() {
     }
 }
 
-/// The time table's runs (`study_direct_time`) are the study's first 21 jobs again, with the same job
-/// ids, run on an otherwise idle machine: each committed one re-ran from its job file to the study's
-/// numbers, every evaluation to the last digit; only the seconds differ.
+/// The committed re-runs: the Intel Xeon time table's runs (`study_direct_time`) are the study's first 21
+/// jobs again, with the same job ids, run on an otherwise idle machine of the kind that made them; and
+/// `study_direct_time_avx2_rerun` runs two of the AMD EPYC table's jobs again on an EPYC. Each committed
+/// re-run came from its job file to its original's numbers, every evaluation to the last digit; only the
+/// seconds differ.
 #[test]
 fn the_time_tables_runs_re_ran_the_studys_jobs_to_the_same_numbers() {
     let copy = tempfile::tempdir().unwrap();
-    let results = committed_copy(copy.path(), &["study_direct".to_string(), "study_direct_time".to_string()]);
+    let pairs = [("study_direct_time", "study_direct", true), ("study_direct_time_avx2_rerun", "study_direct_time_avx2", false)];
+    let sweeps: Vec<String> = pairs.iter().flat_map(|(rerun, original, _)| [rerun.to_string(), original.to_string()]).collect();
+    let results = committed_copy(copy.path(), &sweeps);
     let id = |dir: &Path| -> String {
         let job: serde_json::Value = serde_json::from_str(&std::fs::read_to_string(dir.join("job.json")).unwrap()).unwrap();
         job["job_id"].as_str().unwrap().to_string()
     };
-    let study: std::collections::HashMap<String, std::path::PathBuf> =
-        lierl::store::finished_job_dirs(&results.join("study_direct")).unwrap().into_iter().map(|d| (id(&d), d)).collect();
-    let timed = lierl::store::finished_job_dirs(&results.join("study_direct_time")).unwrap();
-    assert!(!timed.is_empty(), "no committed study_direct_time job: its finished jobs are committed with the study's");
     // eval.csv without its wall_seconds column (the last): the numbers a re-run must give again.
     let numbers = |dir: &Path| -> Vec<String> {
         let text = std::fs::read_to_string(dir.join("eval.csv")).unwrap();
@@ -238,10 +238,16 @@ fn the_time_tables_runs_re_ran_the_studys_jobs_to_the_same_numbers() {
         assert_eq!(header.last(), Some(&"wall_seconds"), "{}", dir.display());
         text.lines().map(|l| l.rsplit_once(',').unwrap().0.to_string()).collect()
     };
-    for dir in &timed {
-        let job = id(dir);
-        let twin = study.get(&job).unwrap_or_else(|| panic!("{}: job {job} is not a finished study_direct job", dir.display()));
-        assert_eq!(numbers(dir), numbers(twin), "{} re-ran job {job} to other numbers than {}", dir.display(), twin.display());
+    for (rerun, original, required) in pairs {
+        let originals: std::collections::HashMap<String, std::path::PathBuf> =
+            lierl::store::finished_job_dirs(&results.join(original)).unwrap_or_default().into_iter().map(|d| (id(&d), d)).collect();
+        let reruns = lierl::store::finished_job_dirs(&results.join(rerun)).unwrap_or_default();
+        assert!(!required || !reruns.is_empty(), "no committed {rerun} job: its finished jobs are committed with {original}'s");
+        for dir in &reruns {
+            let job = id(dir);
+            let twin = originals.get(&job).unwrap_or_else(|| panic!("{}: job {job} is not a finished {original} job", dir.display()));
+            assert_eq!(numbers(dir), numbers(twin), "{} re-ran job {job} to other numbers than {}", dir.display(), twin.display());
+        }
     }
     // REPRODUCTION.md's time tables are the committed ones of these runs and of their AVX2 twin's
     // (`study_direct_time_avx2`, the same jobs on an AMD EPYC), once that has committed runs.
