@@ -109,6 +109,10 @@ struct RunArgs {
     /// (the local backend always does; without it Slurm's returns once the arrays are submitted).
     #[arg(long)]
     wait: bool,
+    /// Start nothing: show the jobs this command would run, how many are done, partial or new, and
+    /// their estimate, as `lierl plan` with the same grids, results, seeds, workers and cores does.
+    #[arg(long, short = 'n')]
+    dry_run: bool,
 }
 
 #[derive(Args)]
@@ -733,6 +737,15 @@ fn main() -> ExitCode {
             clap_complete::generate(shell, &mut <Cli as clap::CommandFactory>::command(), "lierl", &mut std::io::stdout());
             Ok(ExitCode::SUCCESS)
         }
+        Command::Run(args) if args.dry_run => plan(PlanArgs {
+            grids: args.grids,
+            results: args.results,
+            seeds: args.seeds,
+            workers: args.workers,
+            cores_per_worker: args.cores_per_worker,
+            json: false,
+            calibrate: false,
+        }),
         Command::Run(args) => runtime().and_then(|rt| rt.block_on(run(args))),
         Command::Plan(args) => plan(args),
         Command::Schema { markdown } => {

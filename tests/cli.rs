@@ -1253,6 +1253,32 @@ fn plan_and_run_estimate_a_partial_job_at_the_steps_it_has_left() {
     assert!(stderr(&out).contains("estimate for the 4 job(s) left: 6.9 min of worker time"), "{}", stderr(&out));
 }
 
+/// `lierl run --dry-run` (or `-n`) starts nothing and shows what `lierl plan` shows for the same
+/// grid, seeds, workers and cores: the habit of make -n and rsync --dry-run, on lierl's own plan.
+#[test]
+fn run_dry_run_starts_nothing_and_shows_the_plan() {
+    let dir = tempfile::tempdir().unwrap();
+    let grid = fake_grid(dir.path(), "dry", &TWO_BY_TWO.replace("seeds = 1", "seeds = 2"));
+    let results = dir.path().join("results");
+    let here = |args: &[&str]| {
+        let out = lierl().current_dir(dir.path()).args(args).arg(&grid).args(["--seeds", "1", "--workers", "1"]).env("FAKE_WORKER_WALL", "128").output().unwrap();
+        assert!(out.status.success(), "{}", stderr(&out));
+        out
+    };
+    let out = lierl().current_dir(dir.path()).arg("run").arg(&grid).args(["--seeds", "0"]).env("FAKE_WORKER_WALL", "128").output().unwrap();
+    assert!(out.status.success(), "{}", stderr(&out));
+    assert_eq!(done_dirs(&results).len(), 4);
+    for flag in ["--dry-run", "-n"] {
+        let dry = here(&["run", flag]);
+        let plan = here(&["plan"]);
+        assert_eq!(String::from_utf8_lossy(&dry.stdout), String::from_utf8_lossy(&plan.stdout), "{flag}");
+        let text = String::from_utf8_lossy(&dry.stdout);
+        assert!(text.contains("4 jobs, 0 done, 0 partial, 4 new") && text.contains("at the median measured rate of 4 finished job(s)"), "{text}");
+        assert_eq!(done_dirs(&results).len(), 4, "{flag} ran a job");
+        assert!(!stderr(&dry).contains("start "), "{flag} started a job: {}", stderr(&dry));
+    }
+}
+
 /// A one-thread run that other work shared its core with took longer than the job costs: the
 /// estimates count it at its CPU seconds, and say so; a run that had its core counts at its wall
 /// seconds. The seeds `--seeds` leaves out measure rates too.
