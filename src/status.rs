@@ -59,6 +59,10 @@ pub struct Progress {
     /// The env steps of the newest complete checkpoint: where `lierl run` resumes it (the worker's
     /// layout, `checkpoint/step-<env steps>/`); None: it starts over.
     pub checkpoint_steps: Option<u64>,
+    /// Its pace so far, in wall seconds per env step: between its first and last evaluation rows
+    /// (their `wall_seconds`, which run on across resumes), so the start-up before the first
+    /// evaluation is left out. None before two evaluations, or without the column.
+    pub seconds_per_step: Option<f64>,
 }
 
 impl Progress {
@@ -67,19 +71,20 @@ impl Progress {
             .ok()
             .and_then(|t| serde_json::from_str::<serde_json::Value>(&t).ok())
             .and_then(|v| v["total_steps"].as_u64());
-        let (mut evaluated_steps, mut success_rate) = (None, None);
+        let (mut evaluated_steps, mut success_rate, mut seconds_per_step) = (None, None, None);
         if let Ok(text) = std::fs::read_to_string(dir.join("eval.csv")) {
             let mut lines = text.lines();
             let header: Vec<&str> = lines.next().unwrap_or("").split(',').collect();
             let column = |name: &str| header.iter().position(|h| *h == name);
-            // The last whole row (a row torn by a kill has fewer fields).
-            if let (Some(row), Some(steps), Some(rate)) = (
-                lines.rev().map(|l| l.split(',').collect::<Vec<_>>()).find(|r| r.len() == header.len()),
-                column("env_steps"),
-                column("success_rate"),
-            ) {
+            // The whole rows (a row torn by a kill has fewer fields); the last one says where it is.
+            let rows: Vec<Vec<&str>> = lines.map(|l| l.split(',').collect::<Vec<_>>()).filter(|r| r.len() == header.len()).collect();
+            if let (Some(row), Some(steps), Some(rate)) = (rows.last(), column("env_steps"), column("success_rate")) {
                 evaluated_steps = row[steps].parse().ok();
                 success_rate = row[rate].parse().ok();
+                let point = |r: &Vec<&str>| -> Option<(f64, f64)> { Some((r[steps].parse().ok()?, r[column("wall_seconds")?].parse().ok()?)) };
+                if let (Some((s0, w0)), Some((s1, w1))) = (rows.first().and_then(point), point(row)) {
+                    seconds_per_step = (s1 > s0 && w1 >= w0).then(|| (w1 - w0) / (s1 - s0));
+                }
             }
         }
         let checkpoint_steps = std::fs::read_dir(dir.join("checkpoint"))
@@ -89,7 +94,7 @@ impl Progress {
             .filter(|e| e.path().is_dir())
             .filter_map(|e| e.file_name().to_str()?.strip_prefix("step-")?.parse::<u64>().ok())
             .max();
-        Progress { total_steps, evaluated_steps, success_rate, checkpoint_steps }
+        Progress { total_steps, evaluated_steps, success_rate, checkpoint_steps, seconds_per_step }
     }
 
     /// "at 51,200 of 200,000 env steps (success rate 0.969)".
@@ -98,6 +103,12 @@ impl Progress {
         let total = self.total_steps.map(|t| format!(" of {}", thousands(t))).unwrap_or_default();
         let rate = self.success_rate.map(|r| format!(" (success rate {r:.3})")).unwrap_or_default();
         format!("evaluated at {}{total} env steps{rate}", thousands(steps))
+    }
+
+    /// A running job's time to its last step at its pace so far: "~12.5 min left at its pace so far".
+    fn left(&self) -> Option<String> {
+        let left = self.total_steps?.saturating_sub(self.evaluated_steps?) as f64 * self.seconds_per_step?;
+        Some(format!("~{} left at its pace so far", crate::estimate::human(left)))
     }
 
     /// Where `lierl run` picks it up again.
@@ -242,6 +253,10 @@ pub fn describe(sweeps: &[SweepStatus]) -> String {
                 State::Running => {
                     let r = job.running.as_ref().expect("running");
                     let at = job.progress.as_ref().map(|p| format!(", {}", p.at())).unwrap_or_default();
+                    let at = match job.progress.as_ref().and_then(Progress::left) {
+                        Some(left) => format!("{at}, {left}"),
+                        None => at,
+                    };
                     writeln!(out, "  running      {} [{}] pid {} on cores {:?} since {}{at}", job.key, job.job_id, r.pid, r.cores, r.started).unwrap();
                 }
                 State::Failed => {
@@ -283,12 +298,39 @@ mod tests {
             std::fs::create_dir_all(job.join("checkpoint").join(name)).unwrap();
         }
         let progress = Progress::read(job);
-        assert_eq!(progress, Progress { total_steps: Some(200000), evaluated_steps: Some(6400), success_rate: Some(0.25), checkpoint_steps: Some(6400) });
+        assert_eq!(
+            progress,
+            Progress { total_steps: Some(200000), evaluated_steps: Some(6400), success_rate: Some(0.25), checkpoint_steps: Some(6400), seconds_per_step: None }
+        );
+        assert_eq!(progress.left(), None, "no wall_seconds column: no pace");
         assert_eq!(progress.at(), "evaluated at 6,400 of 200,000 env steps (success rate 0.250)");
         assert_eq!(progress.resumes(), "resumes from its checkpoint at 6,400 env steps", "an unfinished .tmp checkpoint is none");
         // A job that has written nothing yet.
         let empty = tempfile::tempdir().unwrap();
         let none = Progress::read(empty.path());
         assert_eq!((none.at(), none.resumes()), ("no evaluation yet".to_string(), "no checkpoint: it starts over".to_string()));
+        assert_eq!(none.left(), None);
+    }
+
+    /// The time left is the steps left at the pace between the first and last evaluation: the
+    /// start-up before the first is not in it, and a resumed job's carried seconds are.
+    #[test]
+    fn a_running_jobs_time_left_is_its_steps_left_at_its_pace_so_far() {
+        let dir = tempfile::tempdir().unwrap();
+        let job = dir.path();
+        std::fs::write(job.join(store::JOB_FILE), r#"{"job_id": "x", "total_steps": 20000}"#).unwrap();
+        let header = "job_id,env_steps,success_rate,wall_seconds\n";
+        // 40 s of start-up, then 2 s per 100 env steps: 0.02 s a step, 14,000 steps left.
+        std::fs::write(job.join("eval.csv"), format!("{header}x,0,0.0,40\nx,3000,0.1,100\nx,6000,0.2,160\nx,9000")).unwrap();
+        let progress = Progress::read(job);
+        assert_eq!(progress.evaluated_steps, Some(6000));
+        assert!((progress.seconds_per_step.unwrap() - 0.02).abs() < 1e-12, "{progress:?}");
+        assert_eq!(progress.left().as_deref(), Some("~4.7 min left at its pace so far"));
+        // One evaluation: no pace yet.
+        std::fs::write(job.join("eval.csv"), format!("{header}x,0,0.0,40\n")).unwrap();
+        assert_eq!(Progress::read(job).left(), None);
+        // Rows that go back in time (a damaged file) give no pace rather than a negative one.
+        std::fs::write(job.join("eval.csv"), format!("{header}x,0,0.0,40\nx,3000,0.1,10\n")).unwrap();
+        assert_eq!(Progress::read(job).left(), None);
     }
 }
