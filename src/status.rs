@@ -252,11 +252,7 @@ pub fn describe(sweeps: &[SweepStatus]) -> String {
                 State::Pending => writeln!(out, "  pending      {} [{}]", job.key, job.job_id).unwrap(),
                 State::Running => {
                     let r = job.running.as_ref().expect("running");
-                    let at = job.progress.as_ref().map(|p| format!(", {}", p.at())).unwrap_or_default();
-                    let at = match job.progress.as_ref().and_then(Progress::left) {
-                        Some(left) => format!("{at}, {left}"),
-                        None => at,
-                    };
+                    let at = job.progress.as_ref().map(|p| format!(", {}{}", p.at(), p.left().map(|l| format!(", {l}")).unwrap_or_default())).unwrap_or_default();
                     writeln!(out, "  running      {} [{}] pid {} on cores {:?} since {}{at}", job.key, job.job_id, r.pid, r.cores, r.started).unwrap();
                 }
                 State::Failed => {
