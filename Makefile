@@ -96,7 +96,7 @@ bench: setup
 # unfinished jobs are not): every sweep's report, and the comparisons (A:B, B's settings against A's
 # in the cells both ran: the precision control, the box-bound tangent scale, TD3, and the same jobs
 # again on the AMD EPYC: what a CPU's rounding alone does) once B has committed jobs.
-COMPARISONS := study_direct:precision_direct study_direct:study_direct_rel_scale study_direct:study_direct_td3 study_direct:study_direct_time_avx2 study_direct_time_avx2:study_direct_time_avx2_rerun
+COMPARISONS := study_direct:precision_direct study_direct:study_direct_rel_scale study_direct:study_direct_box_bound study_direct:study_direct_quat_sign study_direct:study_direct_td3 study_direct:study_direct_time_avx2 study_direct_time_avx2:study_direct_time_avx2_rerun
 figures: build
 	rm -rf $(TARGET_DIR)/committed && mkdir -p $(TARGET_DIR)/committed
 	git archive HEAD experiments/results | tar -x -C $(TARGET_DIR)/committed

@@ -9,7 +9,7 @@ from), so what REPRODUCTION.md says between the markers always says what is comm
 - the findings table, copied from `figures/<sweep>/claims_direct.md`;
 - the time tables of `study_direct_time` and `study_direct_time_avx2` (the runs made for them on an
   idle machine, one per kind of CPU), from their `time_table_direct.md`;
-- the box-bound grid against the study (`study_direct_rel_scale`'s tangent actions against the study's,
+- the rel_scale grid against the study (`study_direct_rel_scale`'s runs against the study's,
   pooled over the states), and the findings read with its tangent runs in place of the study's, from
   `lierl report --compare study_direct study_direct_rel_scale`;
 - the TD3 cross-check against the study (`study_direct_td3` against the same cells with DDPG), pooled and
@@ -155,7 +155,7 @@ def time_table(figures: Path) -> str:
     return "\n".join(blocks)
 
 
-# The box-bound tangent scale (SPEC §2's "rel_scale") against the study's default: A, B of --compare.
+# The study in the authors' rel_scale mode (SPEC §2) against the study's rel: A, B of --compare.
 BOX_BOUND = ("study_direct", "study_direct_rel_scale")
 # The TD3 cross-check against the study's DDPG runs of the same cells: A, B of --compare.
 TD3 = ("study_direct", "study_direct_td3")
@@ -190,11 +190,17 @@ def box_bound(figures: Path, plan: dict) -> str:
     verdict, pooled = pooled_rows(compare)
     note = next(line for line in claims.read_text().splitlines() if line.startswith("Written by `lierl report --compare"))
     left = note.split(" Left out, ", 1)[1].rstrip(".") if " Left out, " in note else ""
+    # Until every action has run in rel_scale, B's runs sit beside the study's rel ones: a mixed comparison.
+    actions = {j["job"]["action_repr"] for j in plan["jobs"] if j["state"] == "done"}
+    mixed = "" if len(actions) == 7 else (
+        f" — a mixed comparison while only {', '.join(sorted(actions))} actions have run in `rel_scale` "
+        "(the others are the study's, in `rel`)")
     return (
-        f"**{plan['done']} of {len(plan['jobs'])} box-bound runs done** ([`{compare.relative_to(figures.parent)}`]({compare.relative_to(figures.parent)})). "
-        f"Tangent actions at 0.1π per component (B = `{b}`) against the study's π/√3 (A = `{a}`), pooled over "
-        f"the states both ran: {verdict}.\n\n" + "\n".join(pooled) + "\n\n"
-        f"The paper's findings with the box-bound tangent runs in place of the study's "
+        f"**{plan['done']} of {len(plan['jobs'])} `rel_scale` runs done** ([`{compare.relative_to(figures.parent)}`]({compare.relative_to(figures.parent)})). "
+        f"The authors' `rel_scale` mode (B = `{b}`: tangent at 0.1π per component, the other actions scaled "
+        f"towards the limit as their runs come in) against the study's `rel` mode (A = `{a}`), pooled over the "
+        f"cells both ran{mixed}: {verdict}.\n\n" + "\n".join(pooled) + "\n\n"
+        f"The paper's findings with B's runs in place of the study's{mixed} "
         f"([`{claims.relative_to(figures.parent)}`]({claims.relative_to(figures.parent)}){'; left out: ' + left.split(': ', 1)[1] if left else ''}):\n\n"
         + claims_table(claims) + "\n"
     )

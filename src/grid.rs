@@ -12,7 +12,7 @@ use std::path::{Path, PathBuf};
 use serde::{Deserialize, Serialize};
 
 use crate::job::task_defaults;
-use crate::job::{Algorithm, Checkpoint, Env, Eval, Job, Task};
+use crate::job::{ActionRepresentation, Algorithm, Checkpoint, Env, Eval, Job, Task};
 use lierl_orientation::{ACTION_REPRESENTATION_NAMES as ACTION_REPRS, REPRESENTATION_NAMES as STATE_REPRS};
 
 /// The tasks' names (SPEC §3; the type is `job::Task`).
@@ -87,18 +87,25 @@ pub struct Include {
 /// the paper's defaults for its task with the grid's top-level table over them, then the task's
 /// (`layered`); the job's own types say what a key may hold, so no field is declared twice.
 pub type Settings = toml::Table;
-/// The tangent action's scale: a number, or one of the authors' names for their two variants.
+/// The tangent action's scale: a number, or one of the names of `TANGENT_SCALES`.
 #[derive(Debug, Clone, Deserialize, Serialize)]
-#[serde(untagged, expecting = "a number, or \"rel\" (π/√3) or \"rel_scale\" (0.1π)")]
+#[serde(untagged, expecting = "a number, or \"rel\" (π/√3), \"rel_scale\" (0.1π) or \"box_bound\" (0.1π/√3)")]
 pub enum TangentScale {
     Value(f64),
     Named(String),
 }
 
-/// The authors' two tangent action scales (SPEC §2): "rel" = π/√3, so that a saturated action
-/// (every component ±1) turns by π; "rel_scale" = 0.1π, the box-bound variant (each component at
-/// most the 0.1π step limit), which the paper's discussion of tangent actions' final reward names.
-pub const TANGENT_SCALES: [(&str, f64); 2] = [("rel", lierl_orientation::DEFAULT_TANGENT_SCALE), ("rel_scale", 0.1 * PI)];
+/// The tangent action's named scales in the `rel` mode (SPEC §2): "rel" = π/√3, the authors' (a
+/// saturated action, every component ±1, turns by π); "rel_scale" = 0.1π, each component at most the
+/// 0.1π step limit (the authors' rel_scale for tangent: an `env.action_mode = "rel_scale"` grid writes
+/// its tangent jobs so); "box_bound" = 0.1π/√3, the cube whose corner reaches the limit, so that a
+/// saturated action turns by less than the limit along an axis (0.058π) and by it along a diagonal:
+/// the geometry the paper's discussion of tangent's final reward describes.
+pub const TANGENT_SCALES: [(&str, f64); 3] = [
+    ("rel", lierl_orientation::DEFAULT_TANGENT_SCALE),
+    ("rel_scale", 0.1 * PI),
+    ("box_bound", 0.1 * PI / 1.732_050_807_568_877_2),
+];
 
 impl TangentScale {
     fn value(&self) -> Result<f64, String> {
@@ -112,6 +119,28 @@ impl TangentScale {
             }),
         }
     }
+}
+
+/// A job's settings in their one form where two spellings give the same run: a tangent action in
+/// the `rel_scale` mode is `rel` with tangent_scale = max_angle (the same dynamics, bit for bit, so the
+/// box-bound study's tangent jobs are the fair study's); `quat_plus_head` is quat_plus's alone. An
+/// explicit tangent_scale in `rel_scale` mode, which the mode would ignore, is refused.
+fn canonical_settings(env: &mut Env, algorithm: &mut Algorithm, action: ActionRepresentation, tangent_scale_given: bool) -> Result<(), String> {
+    if env.action_mode == lierl_orientation::ActionMode::RelScale && tangent_scale_given {
+        return Err(
+            "env.tangent_scale: the rel_scale mode scales tangent actions by max_angle and ignores tangent_scale; \
+             leave tangent_scale out, or use action_mode = \"rel\" with it"
+                .into(),
+        );
+    }
+    if env.action_mode == lierl_orientation::ActionMode::RelScale && action == ActionRepresentation::Tangent {
+        env.action_mode = lierl_orientation::ActionMode::Rel;
+        env.tangent_scale = env.max_angle;
+    }
+    if action != ActionRepresentation::QuatPlus {
+        algorithm.quat_plus_head = crate::job::QuatPlusHead::default();
+    }
+    Ok(())
 }
 
 /// Env steps between checkpoints: at the paper's settings a killed run loses a few minutes.
@@ -504,6 +533,20 @@ fn check_job(job: &Job) -> Result<(), String> {
     if !(a.device == "cpu" || a.device == "auto" || cuda(&a.device)) {
         return Err(format!("algorithm.device = {:?}: not a torch device lierl knows (cpu, cuda, cuda:N, auto)", a.device));
     }
+    if job.env.quat_sign != lierl_orientation::QuatSign::Continuous && job.task != Task::Direct {
+        return Err(format!(
+            "env.quat_sign = \"{}\": task {} reads its orientation from MuJoCo, whose quaternion sign lierl does not \
+             choose; the sign convention is task direct's only (leave it out)",
+            job.env.quat_sign.name(), job.task
+        ));
+    }
+    if job.env.action_mode != lierl_orientation::ActionMode::Rel && job.task == Task::Pickplace {
+        return Err(format!(
+            "env.action_mode = \"{}\": task pickplace's scripted expert acts in the rel mode only; use it on tasks \
+             direct and arm (leave it out here)",
+            job.env.action_mode.name()
+        ));
+    }
     if a.expert_fraction > 0.0 && job.task != Task::Pickplace {
         return Err(format!(
             "algorithm.expert_fraction = {}: task {} has no scripted expert (only pickplace has one); set it to 0",
@@ -619,9 +662,13 @@ impl Grid {
                 )));
             }
             for (state, action) in &combos {
+                let action_repr: ActionRepresentation = action.parse().expect("a checked name");
+                let (mut algorithm, mut env) = (algorithm.clone(), env.clone());
+                let tangent_scale_given = file.env.contains_key("tangent_scale") || task.env.contains_key("tangent_scale");
+                canonical_settings(&mut env, &mut algorithm, action_repr, tangent_scale_given).map_err(at)?;
                 for &seed in &seeds {
                     let job = Job::new(
-                        &file.name, task_kind, state.parse().expect("a checked name"), action.parse().expect("a checked name"), seed, total_steps,
+                        &file.name, task_kind, state.parse().expect("a checked name"), action_repr, seed, total_steps,
                         algorithm.clone(), env.clone(), eval.clone(), checkpoint.clone(),
                     );
                     if file.exclude.iter().any(|rule| rule.matches(&job)) {
@@ -997,8 +1044,76 @@ mod tests {
         let default = parse("state_reprs = [\"tangent\"]\naction_reprs = [\"tangent\"]\n[[tasks]]\nname = \"direct\"").unwrap();
         assert!((default.jobs[0].env.tangent_scale - PI / 3f64.sqrt()).abs() < 1e-15);
         let err = scale("\"box\"").unwrap_err().to_string();
-        assert!(err.contains("env.tangent_scale: unknown name \"box\" (a number, or one of: \"rel\", \"rel_scale\")"), "{err}");
+        assert!(err.contains("env.tangent_scale: unknown name \"box\" (a number, or one of: \"rel\", \"rel_scale\", \"box_bound\")"), "{err}");
         assert!(scale("-1.0").unwrap_err().to_string().contains("env.tangent_scale = -1 must be in (0, ∞)"));
+    }
+
+    #[test]
+    fn the_authors_action_modes_are_one_setting_for_every_action() {
+        use lierl_orientation::{ActionMode, QuatSign};
+        let base = "state_reprs = [\"quat\"]\naction_reprs = \"all\"\n";
+        let fair = parse(&format!("{base}[env]\naction_mode = \"rel_scale\"\n[[tasks]]\nname = \"direct\"\nseeds = 3")).unwrap();
+        for job in &fair.jobs {
+            let expected = if job.action_repr == ActionRepresentation::Tangent { ActionMode::Rel } else { ActionMode::RelScale };
+            assert_eq!(job.env.action_mode, expected, "{}", job.label());
+        }
+        // Tangent in rel_scale is rel at the 0.1π per-component scale: the box-bound study's own jobs,
+        // whose committed job files hold their ids.
+        let committed = std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("experiments/results/study_direct_rel_scale/direct/quat/tangent");
+        for job in fair.jobs.iter().filter(|j| j.action_repr == ActionRepresentation::Tangent) {
+            let file = committed.join(format!("seed-{}", job.seed)).join("job.json");
+            let text = std::fs::read_to_string(&file).unwrap_or_else(|e| panic!("{}: {e}", file.display()));
+            let header: crate::job::JobHeader = serde_json::from_str(&text).unwrap();
+            assert_eq!(job.job_id, header.job_id, "{}", job.label());
+        }
+        // The other actions are new jobs, and a mode's default writes the job as before (its id too).
+        let rel = parse(&format!("{base}[env]\naction_mode = \"rel\"\n[[tasks]]\nname = \"direct\"")).unwrap();
+        let plain = parse(&format!("{base}[[tasks]]\nname = \"direct\"")).unwrap();
+        for (a, b) in rel.jobs.iter().zip(&plain.jobs) {
+            assert_eq!(a.job_id, b.job_id);
+        }
+        let quat = |g: &Grid| g.jobs.iter().find(|j| j.action_repr == ActionRepresentation::Quat).unwrap().job_id.clone();
+        assert_ne!(quat(&fair), quat(&plain));
+        let abs = parse(&format!("{base}[env]\naction_mode = \"abs\"\n[[tasks]]\nname = \"direct\"")).unwrap();
+        assert!(abs.jobs.iter().all(|j| j.env.action_mode == ActionMode::Abs));
+        // What rel_scale would ignore is refused, as are settings a task cannot honour.
+        let err = |t: &str| parse(&format!("{base}{t}")).unwrap_err().to_string();
+        assert!(err("[env]\naction_mode = \"rel_scale\"\ntangent_scale = 0.2\n[[tasks]]\nname = \"direct\"")
+            .contains("the rel_scale mode scales tangent actions by max_angle and ignores tangent_scale"));
+        assert!(err("[env]\naction_mode = \"relative\"\n[[tasks]]\nname = \"direct\"")
+            .contains("unknown action mode 'relative'; valid names are 'rel', 'rel_scale', 'abs'"));
+        assert!(err("[env]\nquat_sign = \"sign_preserving\"\n[[tasks]]\nname = \"arm\"").contains("the sign convention is task direct's only"));
+        assert!(err("[env]\naction_mode = \"abs\"\n[[tasks]]\nname = \"pickplace\"").contains("task pickplace's scripted expert acts in the rel mode only"));
+        let signed = parse(&format!("{base}[env]\nquat_sign = \"sign_preserving\"\n[[tasks]]\nname = \"direct\"")).unwrap();
+        assert!(signed.jobs.iter().all(|j| j.env.quat_sign == QuatSign::SignPreserving));
+        assert!(signed.jobs.iter().zip(&plain.jobs).all(|(a, b)| a.job_id != b.job_id));
+    }
+
+    #[test]
+    fn the_box_bound_scale_and_the_quat_plus_head_are_named_settings() {
+        let grid = |t: &str| parse(&format!("state_reprs = [\"quat\"]\naction_reprs = \"all\"\n{t}[[tasks]]\nname = \"direct\"")).unwrap();
+        let boxed = grid("[env]\ntangent_scale = \"box_bound\"\n");
+        assert!((boxed.jobs[0].env.tangent_scale - 0.1 * PI / 3f64.sqrt()).abs() < 1e-16);
+        let sigmoid = grid("[algorithm]\nquat_plus_head = \"sigmoid\"\n");
+        let plain = grid("");
+        for (a, b) in sigmoid.jobs.iter().zip(&plain.jobs) {
+            // The head is quat_plus's alone: every other action keeps its job.
+            assert_eq!(a.job_id == b.job_id, a.action_repr != ActionRepresentation::QuatPlus, "{}", a.label());
+        }
+        let qp = sigmoid.jobs.iter().find(|j| j.action_repr == ActionRepresentation::QuatPlus).unwrap();
+        assert_eq!(qp.algorithm.quat_plus_head, crate::job::QuatPlusHead::Sigmoid);
+        // The job file holds every setting; its id hashes an added one only where it is not the default.
+        let file = serde_json::to_value(&plain.jobs[0]).unwrap();
+        assert_eq!(file["env"]["action_mode"], "rel");
+        assert_eq!(file["env"]["quat_sign"], "continuous");
+        assert_eq!(file["algorithm"]["quat_plus_head"], "sigmoid_2z");
+        let mut old = file.clone();
+        old["env"].as_object_mut().unwrap().remove("action_mode");
+        old["env"].as_object_mut().unwrap().remove("quat_sign");
+        old["algorithm"].as_object_mut().unwrap().remove("quat_plus_head");
+        let read: Job = serde_json::from_value(old).unwrap();
+        assert_eq!(read, plain.jobs[0]);
+        assert_eq!(read.identity(), plain.jobs[0].job_id);
     }
 
     #[test]

@@ -14,7 +14,7 @@
 use std::f64::consts::PI;
 use std::path::{Path, PathBuf};
 
-pub use lierl_orientation::{ActionRepresentation, Representation};
+pub use lierl_orientation::{ActionMode, ActionRepresentation, QuatSign, Representation};
 use serde::{Deserialize, Serialize};
 use sha2::{Digest, Sha256};
 
@@ -33,6 +33,11 @@ choices! {
 choices! {
     /// The paper's per-representation heads after the tanh (SPEC §2), or the tanh alone.
     ActorHead, "value" { Manifold = "manifold", Tanh = "tanh" }
+}
+choices! {
+    /// quat_plus's w after the trunk: σ(2z) (tanh(z)/2 + 1/2, lierl's default and the authors' pose
+    /// actor) or σ(z) (the authors' orientation actor).
+    QuatPlusHead, "value" { Sigmoid2z = "sigmoid_2z", Sigmoid = "sigmoid" }
 }
 choices! {
     /// Precision of the gradient updates (bfloat16: fused trunks with float32 master weights, opt-in).
@@ -79,6 +84,16 @@ mod by_name {
             self.name()
         }
     }
+    impl Named for super::ActionMode {
+        fn name_of(self) -> &'static str {
+            self.name()
+        }
+    }
+    impl Named for super::QuatSign {
+        fn name_of(self) -> &'static str {
+            self.name()
+        }
+    }
 
     pub fn serialize<T: Named, S: Serializer>(value: &T, serializer: S) -> Result<S::Ok, S::Error> {
         serializer.serialize_str(value.name_of())
@@ -91,6 +106,15 @@ mod by_name {
         String::deserialize(deserializer)?.parse().map_err(serde::de::Error::custom)
     }
 }
+
+/// The fields added within schema 2, each with its default: the behaviour of every job before it.
+/// A job file may leave them out (every file written before them does), and a job's identity hashes
+/// them only where they differ from it (`Job::identity`; job.py `settings_id` the same).
+pub const OPTIONAL_FIELDS: &[(&str, &str)] = &[
+    ("algorithm.quat_plus_head", "sigmoid_2z"),
+    ("env.action_mode", "rel"),
+    ("env.quat_sign", "continuous"),
+];
 
 /// Version of the job file's schema; the worker reads this one and the older ones (docs/protocol.md).
 pub const JOB_SCHEMA_VERSION: u64 = 2;
@@ -132,6 +156,9 @@ pub struct Algorithm {
     pub warmup_actions: WarmupActions,
     pub her_future_start: HerFutureStart,
     pub device: String,
+    /// Added within schema 2 with the behaviour before it as its default (`OPTIONAL_FIELDS`).
+    #[serde(default)]
+    pub quat_plus_head: QuatPlusHead,
 }
 
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
@@ -139,7 +166,14 @@ pub struct Env {
     pub max_angle: f64,
     pub success_threshold: f64,
     pub episode_steps: u64,
+    /// Tangent's per-component scale in the `rel` mode (unused by the other actions and modes).
     pub tangent_scale: f64,
+    /// The authors' action mode (SPEC §2); added within schema 2, `rel` before (`OPTIONAL_FIELDS`).
+    #[serde(with = "by_name", default)]
+    pub action_mode: ActionMode,
+    /// The state quaternion's sign convention (SPEC §2); added within schema 2, `continuous` before.
+    #[serde(with = "by_name", default)]
+    pub quat_sign: QuatSign,
 }
 
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
@@ -211,6 +245,16 @@ impl Job {
         map.remove("job_id");
         map.remove("sweep");
         map.remove("checkpoint");
+        // A field added within the schema is hashed only when it differs from the behaviour before
+        // it: every job written before it keeps its id.
+        for &(path, default) in OPTIONAL_FIELDS {
+            let (table, key) = path.split_once('.').expect("a table.key path");
+            if let Some(t) = map.get_mut(table).and_then(|t| t.as_object_mut()) {
+                if t.get(key).and_then(|v| v.as_str()) == Some(default) {
+                    t.remove(key);
+                }
+            }
+        }
         let canonical = serde_json::to_string(&value).expect("a value serialises");
         let digest = Sha256::digest(canonical.as_bytes());
         digest.iter().take(8).map(|b| format!("{b:02x}")).collect()
@@ -284,11 +328,25 @@ pub fn task_defaults(task: Task) -> (u64, Algorithm, Env, Eval) {
         warmup_actions: WarmupActions::Policy,
         her_future_start: HerFutureStart::Current,
         device: "cpu".into(),
+        quat_plus_head: QuatPlusHead::Sigmoid2z,
     };
     // The success threshold and the tangent scale are the paper's for every task (SPEC §3).
     let success_threshold = lierl_orientation::direct::PAPER_SUCCESS_THRESHOLD;
-    let env = Env { max_angle, success_threshold, episode_steps, tangent_scale: lierl_orientation::DEFAULT_TANGENT_SCALE };
+    let env = Env {
+        max_angle,
+        success_threshold,
+        episode_steps,
+        tangent_scale: lierl_orientation::DEFAULT_TANGENT_SCALE,
+        action_mode: ActionMode::Rel,
+        quat_sign: QuatSign::Continuous,
+    };
     (total_steps, algorithm, env, Eval { every: 6400, episodes: 160, at_start: true, after_training: true })
+}
+
+impl Default for QuatPlusHead {
+    fn default() -> Self {
+        QuatPlusHead::Sigmoid2z
+    }
 }
 
 #[cfg(test)]

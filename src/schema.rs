@@ -13,8 +13,8 @@ use std::f64::consts::PI;
 use serde::Serialize;
 
 use crate::job::{
-    ActorHead, AlgorithmName, HerFutureStart, Job, Minibatches, NetworkInputs, NoiseSpace, Precision, TargetUpdate, Task,
-    WarmupActions,
+    ActorHead, AlgorithmName, HerFutureStart, Job, Minibatches, NetworkInputs, NoiseSpace, Precision, QuatPlusHead, TargetUpdate,
+    Task, WarmupActions,
 };
 
 /// What one field may hold.
@@ -40,6 +40,10 @@ pub struct Field {
     pub path: &'static str,
     #[serde(flatten)]
     pub rule: Rule,
+    /// For a field added within the schema (`job::OPTIONAL_FIELDS`): the value a job file that
+    /// leaves it out means, and which a job's identity does not hash.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub default: Option<&'static str>,
 }
 
 /// 10¹² env steps: 100,000 × the paper's task-C budget; past it a count is a typo (or would overflow).
@@ -47,24 +51,29 @@ const STEPS: u64 = 1_000_000_000_000;
 /// The largest seed numpy takes.
 pub const MAX_SEED: u64 = u32::MAX as u64;
 
+fn field(path: &'static str, rule: Rule) -> Field {
+    let default = crate::job::OPTIONAL_FIELDS.iter().find(|(p, _)| *p == path).map(|(_, d)| *d);
+    Field { path, rule, default }
+}
+
 fn int(path: &'static str, min: u64, max: u64) -> Field {
-    Field { path, rule: Rule::Integer { min, max } }
+    field(path, Rule::Integer { min, max })
 }
 
 fn real(path: &'static str, min: f64, min_open: bool, max: Option<f64>, max_open: bool, interval: &'static str) -> Field {
-    Field { path, rule: Rule::Real { min, min_open, max, max_open, interval } }
+    field(path, Rule::Real { min, min_open, max, max_open, interval })
 }
 
 fn choice(path: &'static str, choices: &[&'static str], noun: &'static str) -> Field {
-    Field { path, rule: Rule::Choice { choices: choices.to_vec(), noun } }
+    field(path, Rule::Choice { choices: choices.to_vec(), noun })
 }
 
 fn boolean(path: &'static str) -> Field {
-    Field { path, rule: Rule::Boolean }
+    field(path, Rule::Boolean)
 }
 
 fn text(path: &'static str) -> Field {
-    Field { path, rule: Rule::Text }
+    field(path, Rule::Text)
 }
 
 /// Every field of a job file of the current schema, in the order they are checked (the first
@@ -88,7 +97,7 @@ pub fn fields() -> Vec<Field> {
         real("algorithm.learning_rate", 0.0, true, None, true, "(0, ∞)"),
         real("algorithm.tau", 0.0, true, Some(1.0), false, "(0, 1]"),
         real("algorithm.gamma", 0.0, true, Some(1.0), true, "(0, 1)"),
-        Field { path: "algorithm.net_arch", rule: Rule::IntegerList { min_len: 0, max_len: 64, min: 1, max: 1_048_576 } },
+        field("algorithm.net_arch", Rule::IntegerList { min_len: 0, max_len: 64, min: 1, max: 1_048_576 }),
         int("algorithm.buffer_size", 1, 10_000_000_000),
         int("algorithm.her_n_sampled_goal", 0, 1_000),
         real("algorithm.noise_sigma", 0.0, false, None, true, "[0, ∞)"),
@@ -105,10 +114,13 @@ pub fn fields() -> Vec<Field> {
         choice("algorithm.warmup_actions", WarmupActions::NAMES, WarmupActions::NOUN),
         choice("algorithm.her_future_start", HerFutureStart::NAMES, HerFutureStart::NOUN),
         text("algorithm.device"),
+        choice("algorithm.quat_plus_head", QuatPlusHead::NAMES, QuatPlusHead::NOUN),
         real("env.max_angle", 0.0, true, Some(PI), false, "(0, π]"),
         real("env.success_threshold", 0.0, true, Some(PI), false, "(0, π]"),
         int("env.episode_steps", 1, 100_000_000),
         real("env.tangent_scale", 0.0, true, None, true, "(0, ∞)"),
+        choice("env.action_mode", lierl_orientation::ACTION_MODE_NAMES, "action mode"),
+        choice("env.quat_sign", lierl_orientation::QUAT_SIGN_NAMES, "quaternion sign convention"),
         int("eval.every", 1, STEPS),
         int("eval.episodes", 1, 100_000_000),
         boolean("eval.at_start"),
@@ -168,10 +180,13 @@ pub fn value<'a>(job: &'a Job, path: &str) -> Option<Value<'a>> {
         "algorithm.warmup_actions" => Text(a.warmup_actions.name()),
         "algorithm.her_future_start" => Text(a.her_future_start.name()),
         "algorithm.device" => Text(&a.device),
+        "algorithm.quat_plus_head" => Text(a.quat_plus_head.name()),
         "env.max_angle" => Real(e.max_angle),
         "env.success_threshold" => Real(e.success_threshold),
         "env.episode_steps" => Integer(e.episode_steps),
         "env.tangent_scale" => Real(e.tangent_scale),
+        "env.action_mode" => Text(e.action_mode.name()),
+        "env.quat_sign" => Text(e.quat_sign.name()),
         "eval.every" => Integer(v.every),
         "eval.episodes" => Integer(v.episodes),
         "eval.at_start" => Boolean(v.at_start),
@@ -274,7 +289,8 @@ pub fn json() -> String {
 pub fn markdown() -> String {
     let mut md = String::from("| field | allowed |\n|---|---|\n");
     for f in fields() {
-        md.push_str(&format!("| `{}` | {} |\n", f.path, f.rule.describe()));
+        let default = f.default.map(|d| format!(" (may be left out: `{d}`)")).unwrap_or_default();
+        md.push_str(&format!("| `{}` | {}{default} |\n", f.path, f.rule.describe()));
     }
     md
 }

@@ -7,7 +7,11 @@ huge_line (a 400 MB line on stderr and a 100 MB one on stdout, then crashes),
 bad_job (exit 2, like the real worker rejecting a job file), sleep (hang for 60 s), sleep_once
 (hang on the first attempt only; of the whole sweep if FAKE_WORKER_ONCE_FILE names a shared file),
 slow_checkpoint (hang; on SIGTERM take FAKE_WORKER_CHECKPOINT_SECONDS, default 7, to write
-`fake_checkpoint` and exit 75, as the real worker checkpoints a paper-scale run).
+`fake_checkpoint` and exit 75, as the real worker checkpoints a paper-scale run; a SIGINT, which it
+does not handle, kills it as KeyboardInterrupt kills the real one), done_then_crash (finish, then
+exit 1 as a worker killed past its DONE would), drop_last_row (finish, but leave the last evaluation
+out of eval.csv: a DONE beside a truncated result), leave_child (finish, leaving a background
+`sleep` that holds its output pipes and writes its pid to `fake_child`).
 FAKE_WORKER_METRICS=by_repr makes the numbers depend on the representations (the action's far more
 than the state's, in the paper's order) and a little on the seed, and the times on the
 representation, for the report's tests; without it every job records the same numbers.
@@ -72,14 +76,17 @@ if mode == "bad_job":
 if mode == "slow_checkpoint":
     import signal
 
-    def checkpoint(signum, frame):
-        time.sleep(float(os.environ.get("FAKE_WORKER_CHECKPOINT_SECONDS", "7")))
-        (out / "fake_checkpoint").write_text("1")
-        sys.exit(75)
-
-    signal.signal(signal.SIGTERM, checkpoint)
+    # As the real worker: SIGTERM asks for a checkpoint, which the main loop writes at its next step
+    # (the end of a training interval); a SIGINT interrupts the loop itself (KeyboardInterrupt).
+    asked = []
+    signal.signal(signal.SIGTERM, lambda signum, frame: asked.append(signum))
     (out / "fake_waiting").write_text("1")
-    time.sleep(120)
+    for _ in range(1200):
+        if asked:
+            time.sleep(float(os.environ.get("FAKE_WORKER_CHECKPOINT_SECONDS", "7")))
+            (out / "fake_checkpoint").write_text("1")
+            sys.exit(75)
+        time.sleep(0.1)
 once = Path(os.environ.get("FAKE_WORKER_ONCE_FILE", out / "slept"))
 if mode == "sleep" or (mode == "sleep_once" and not once.exists()):
     once.write_text("1")
@@ -135,5 +142,15 @@ extra = {"cpu_seconds": summary["cpu_seconds"]} if "cpu_seconds" in summary else
 (out / "result.json").write_text(json.dumps({**{c: summary[c] for c in summary_cols}, **extra, "machine": machine}))
 time.sleep(float(os.environ.get("FAKE_WORKER_SLEEP", "0")))  # a job that takes a while (concurrency tests)
 (out / "fake_span").write_text(f"{T0} {time.time()}")  # when it ran, for the concurrency tests
+if mode == "drop_last_row":
+    text = (out / "eval.csv").read_text().splitlines(keepends=True)
+    (out / "eval.csv").write_text("".join(text[:-1]))
+if mode == "leave_child":
+    import subprocess
+
+    child = subprocess.Popen(["sleep", "300"])  # inherits stdout and stderr: lierl's pipes stay open
+    (out / "fake_child").write_text(str(child.pid))
 (out / "DONE").write_text(job["job_id"] + "\n")
 emit("done")
+if mode == "done_then_crash":
+    sys.exit(1)

@@ -262,3 +262,84 @@ fn likely_mistakes_get_a_message_that_names_them() {
     let out = lierl().arg("status").arg(&upper).output().unwrap();
     assert!(out.status.success() && stdout(&out).contains("sweep mistakes"), "{}", stderr(&out));
 }
+
+/// What a terminal's Ctrl-C does: SIGINT to the whole foreground process group, lierl and (before the
+/// workers had a group of their own) every worker with it, which then died of it without checkpointing.
+/// Now only lierl hears it, and asks each worker to checkpoint.
+#[test]
+fn a_terminal_ctrl_c_to_the_process_group_keeps_the_workers_checkpoints() {
+    use std::os::unix::process::CommandExt;
+    let dir = tempfile::tempdir().unwrap();
+    let grid = fake_grid(dir.path(), "terminal", &TWO_BY_TWO.replace(r#"action_reprs = ["tangent", "rm"]"#, r#"action_reprs = ["tangent"]"#));
+    let results = dir.path().join("results");
+    let run = spawn_lierl()
+        .arg("run")
+        .arg(&grid)
+        .args(["--workers", "2"])
+        .env("FAKE_WORKER_MODE", "slow_checkpoint")
+        .env("FAKE_WORKER_CHECKPOINT_SECONDS", "1")
+        .stdout(Stdio::null())
+        .stderr(Stdio::piped())
+        .process_group(0) // lierl leads a group, as a shell's foreground job does
+        .spawn()
+        .unwrap();
+    let waiting = (0..200).any(|_| {
+        std::thread::sleep(std::time::Duration::from_millis(50));
+        lierl::status::job_dirs(&results).unwrap_or_default().iter().filter(|d| d.join("fake_waiting").exists()).count() == 2
+    });
+    assert!(waiting, "the workers did not start");
+    unsafe { libc::kill(-(run.id() as i32), libc::SIGINT) };
+    let out = run.wait_with_output().unwrap();
+    assert_eq!(out.status.code(), Some(130), "{}", stderr(&out));
+    let checkpointed = lierl::status::job_dirs(&results).unwrap().iter().filter(|d| d.join("fake_checkpoint").exists()).count();
+    assert_eq!(checkpointed, 2, "a worker died of the terminal's SIGINT: {}", stderr(&out));
+}
+
+/// A worker killed after it wrote DONE: the retry would truncate the result; and a worker that writes
+/// DONE beside a truncated eval.csv: `run` must not call that finished while `status` calls it damaged.
+#[test]
+fn a_finished_job_is_never_run_again_and_run_applies_the_one_finished_rule() {
+    let dir = tempfile::tempdir().unwrap();
+    let grid = fake_grid(dir.path(), "after_done", TWO_BY_TWO);
+    let results = dir.path().join("results");
+    let out = lierl().arg("run").arg(&grid).args(["--retries", "2"]).env("FAKE_WORKER_MODE", "done_then_crash").output().unwrap();
+    assert!(out.status.success(), "a result that was finished is not a failure: {}", stderr(&out));
+    for dir in done_dirs(&results) {
+        assert_eq!(attempts(&dir), "1", "{} ran again", dir.display());
+        assert!(dir.join("provenance.json").exists());
+    }
+    assert!(states(&results).values().all(|(state, _)| state == "done"), "{:?}", states(&results));
+
+    std::fs::create_dir(dir.path().join("b")).unwrap();
+    let grid = fake_grid(&dir.path().join("b"), "truncated", TWO_BY_TWO);
+    let results = dir.path().join("b/results");
+    let out = lierl().arg("run").arg(&grid).env("FAKE_WORKER_MODE", "drop_last_row").output().unwrap();
+    assert_eq!(out.status.code(), Some(1), "{}", stderr(&out));
+    assert!(stderr(&out).contains("exit code 0 but its result is damaged"), "{}", stderr(&out));
+    assert!(states(&results).values().all(|(state, _)| state == "damaged"), "{:?}", states(&results));
+}
+
+/// A worker that leaves a background process holding its pipes: lierl neither waits for it nor lets
+/// it outlive the job.
+#[test]
+fn a_workers_leftover_child_neither_stalls_lierl_nor_outlives_the_job() {
+    let dir = tempfile::tempdir().unwrap();
+    let grid = fake_grid(dir.path(), "leftover", TWO_BY_TWO);
+    let results = dir.path().join("results");
+    let start = std::time::Instant::now();
+    let out = lierl().arg("run").arg(&grid).args(["--timeout", "60"]).env("FAKE_WORKER_MODE", "leave_child").output().unwrap();
+    assert!(out.status.success(), "{}", stderr(&out));
+    assert!(start.elapsed() < std::time::Duration::from_secs(30), "lierl waited for the leftover: {:?}", start.elapsed());
+    let dirs = done_dirs(&results);
+    assert_eq!(dirs.len(), 4);
+    for dir in dirs {
+        let pid: i32 = std::fs::read_to_string(dir.join("fake_child")).unwrap().trim().parse().unwrap();
+        let gone = (0..100).any(|_| {
+            std::thread::sleep(std::time::Duration::from_millis(20));
+            // A zombie is gone too: it waits only for its parent (here the init process) to reap it.
+            let stat = std::fs::read_to_string(format!("/proc/{pid}/stat")).unwrap_or_default();
+            stat.is_empty() || stat.split(") ").nth(1).is_some_and(|rest| rest.starts_with('Z'))
+        });
+        assert!(gone, "the worker's leftover {pid} outlived its job");
+    }
+}

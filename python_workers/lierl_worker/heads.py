@@ -19,7 +19,9 @@ state (a tangent state then enters the actor as 9 numbers instead of 6).
 
 The heads work in SB3's scaled action space [-1, 1]^d. For quat_plus, whose w lives in [0, 1], SB3
 maps scaled w' to w = (w' + 1)/2, so the tanh output's w' gives the sigmoid w = σ(2z); the head
-normalises (x, y, z, w) and returns w scaled back, 2w − 1. The same layouts and the same degenerate
+normalises (x, y, z, w) and returns w scaled back, 2w − 1. ``quat_plus_head = "sigmoid"`` gives the
+authors' orientation actor's w = σ(z) instead: the trunk's last tanh takes z/2 on w (2σ(z) − 1 =
+tanh(z/2)), so the same head then yields σ(z). The same layouts and the same degenerate
 rules as the wheel's `project` (quaternions (x, y, z, w), matrix row-major, r6 = [column 1,
 column 2]; a zero quaternion is the identity), which the tests check against it.
 """
@@ -34,6 +36,20 @@ from stable_baselines3.common.torch_layers import BaseFeaturesExtractor, Combine
 from stable_baselines3.td3.policies import Actor, MultiInputPolicy
 
 ACTOR_HEADS = ("manifold", "tanh")
+QUAT_PLUS_HEADS = ("sigmoid_2z", "sigmoid")
+
+
+class HalfTanhAt(th.nn.Module):
+    """The trunk's last tanh with column `index` at half its input: tanh(z/2) = 2σ(z) − 1 there."""
+
+    def __init__(self, index: int):
+        super().__init__()
+        self.index = index
+
+    def forward(self, z: th.Tensor) -> th.Tensor:
+        half = th.ones(z.shape[-1], dtype=z.dtype, device=z.device)
+        half[self.index] = 0.5
+        return th.tanh(z * half)
 NETWORK_INPUTS = ("observation_goal", "all_keys")
 _EPS = 1e-12
 
@@ -136,8 +152,13 @@ class HeadPolicy(MultiInputPolicy):
 
     def __init__(
         self, *args, action_repr: str, actor_head: str = "manifold", rotation_offset: int = 0,
-        network_inputs: str = "observation_goal", **kwargs,
+        network_inputs: str = "observation_goal", quat_plus_head: str = "sigmoid_2z", **kwargs,
     ):
+        if quat_plus_head not in QUAT_PLUS_HEADS:
+            raise ValueError(f"unknown quat_plus head {quat_plus_head!r} (known: {', '.join(QUAT_PLUS_HEADS)})")
+        self.quat_plus_head = quat_plus_head
+        # make_actor runs inside super().__init__: what it needs is set before it.
+        self.half_tanh_index = rotation_offset + 3 if action_repr == "quat_plus" and quat_plus_head == "sigmoid" else None
         self.head_fn = head(action_repr, actor_head, rotation_offset)
         kwargs.setdefault("features_extractor_class", features_extractor(network_inputs))
         super().__init__(*args, **kwargs)
@@ -154,8 +175,13 @@ class HeadPolicy(MultiInputPolicy):
 
     def _get_constructor_parameters(self) -> dict:
         return {**super()._get_constructor_parameters(), "action_repr": self.action_repr, "actor_head": self.actor_head,
-                "rotation_offset": self.rotation_offset, "network_inputs": self.network_inputs}
+                "rotation_offset": self.rotation_offset, "network_inputs": self.network_inputs,
+                "quat_plus_head": self.quat_plus_head}
 
     def make_actor(self, features_extractor=None) -> HeadActor:
         kwargs = self._update_features_extractor(self.actor_kwargs, features_extractor)
-        return HeadActor(**kwargs, head_fn=self.head_fn).to(self.device)
+        actor = HeadActor(**kwargs, head_fn=self.head_fn)
+        if self.half_tanh_index is not None:
+            assert isinstance(actor.mu[-1], th.nn.Tanh), "SB3's actor ends in its tanh"
+            actor.mu[-1] = HalfTanhAt(self.half_tanh_index)
+        return actor.to(self.device)

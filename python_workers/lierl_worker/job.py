@@ -28,6 +28,9 @@ SCHEMA = json.loads((Path(__file__).with_name("job_schema.json")).read_text())
 SCHEMA_VERSION = SCHEMA["schema_version"]
 RULES = {field["path"]: field for field in SCHEMA["fields"]}
 TASKS = tuple(RULES["task"]["choices"])
+# The fields added within schema 2, with what a job file that leaves one out means (src/job.rs
+# `OPTIONAL_FIELDS`): a job id hashes them only where they differ from it.
+OPTIONAL = {path: rule["default"] for path, rule in RULES.items() if "default" in rule}
 # The paper's settings per task (src/job.rs `task_defaults`, the owner): the envs' defaults.
 PAPER_DEFAULTS = SCHEMA["paper_defaults"]
 
@@ -77,6 +80,9 @@ class Algorithm:
     warmup_actions: str  # before learning_starts: "policy" + exploration (authors) or "uniform" (SB3)
     her_future_start: str  # HER goals from the achieved goals of step t on ("current", authors) or t+1 ("next", SB3)
     device: str
+    # Fields added within schema 2 (their "default" in job_schema.json: what a file that leaves them
+    # out ran with, and what a job id does not hash).
+    quat_plus_head: str = "sigmoid_2z"  # quat_plus's w: σ(2z) (lierl's, the authors' pose actor) or "sigmoid", σ(z)
 
 
 @dataclass(frozen=True)
@@ -84,7 +90,9 @@ class Env:
     max_angle: float
     success_threshold: float
     episode_steps: int
-    tangent_scale: float
+    tangent_scale: float  # tangent's per-component scale in the rel mode
+    action_mode: str = "rel"  # the authors' modes: "rel", "rel_scale", "abs" (SPEC §2)
+    quat_sign: str = "continuous"  # the state quaternion's sign: lierl's "continuous", the authors' "sign_preserving"
 
 
 @dataclass(frozen=True)
@@ -153,6 +161,9 @@ def _build(cls, where: str, raw: Any, extra: dict | None = None):
     for f in wanted:
         key = f"{where}.{f.name}" if where else f.name
         if f.name not in raw:
+            if key in OPTIONAL:
+                values[f.name] = OPTIONAL[key]
+                continue
             raise JobError(f"{key}: missing field")
         kind = f.type if isinstance(f.type, type) else eval(f.type)  # noqa: S307 (dataclass annotations)
         if kind in (Algorithm, Env, Eval, Checkpoint):
@@ -259,6 +270,10 @@ def settings_id(raw: dict) -> str | None:
     if raw.get("schema_version") != SCHEMA_VERSION:
         return None
     settings = {k: v for k, v in raw.items() if k not in ("job_id", "sweep", "checkpoint")}
+    for path, default in OPTIONAL.items():
+        table, key = path.split(".")
+        if isinstance(settings.get(table), dict) and settings[table].get(key, default) == default:
+            settings[table] = {k: v for k, v in settings[table].items() if k != key}
     return hashlib.sha256(_canonical(settings).encode()).hexdigest()[:16]
 
 
@@ -279,6 +294,12 @@ def parse(raw: dict, path: Path) -> Job:
             f"algorithm.n_envs = {job.algorithm.n_envs}"
         )
     alg = job.algorithm
+    if job.env.quat_sign != "continuous" and job.task != "direct":
+        raise JobError(f"env.quat_sign: {job.env.quat_sign!r}: task {job.task!r} reads its orientation from MuJoCo; "
+                       "the sign convention is task direct's only (leave it out)")
+    if job.env.action_mode != "rel" and job.task == "pickplace":
+        raise JobError(f"env.action_mode: {job.env.action_mode!r}: task pickplace's scripted expert acts in the rel "
+                       "mode only (leave it out)")
     if alg.expert_fraction > 0 and job.task != "pickplace":
         raise JobError(f"algorithm.expert_fraction: {alg.expert_fraction}: task {job.task!r} has no scripted expert "
                        "(only pickplace has one); set it to 0")

@@ -170,6 +170,9 @@ def make_vec_env_factory(job: Job):
             success_threshold=job.env.success_threshold,
             episode_steps=job.env.episode_steps,
             tangent_scale=job.env.tangent_scale,
+            # Only where they differ from the study's: the MuJoCo tasks take no sign convention.
+            **({"action_mode": job.env.action_mode} if job.env.action_mode != "rel" else {}),
+            **({"quat_sign": job.env.quat_sign} if job.env.quat_sign != "continuous" else {}),
         )
 
     return make
@@ -206,6 +209,7 @@ def build_model(job: Job, env):
         },
         policy_kwargs={
             "net_arch": list(alg.net_arch), "action_repr": job.action_repr, "actor_head": alg.actor_head,
+            "quat_plus_head": alg.quat_plus_head,
             "network_inputs": alg.network_inputs,
             # Task C's action is translation (3) ‖ rotation ‖ gripper (1): the head acts on the rotation.
             "rotation_offset": 3 if job.task == "pickplace" else 0,

@@ -120,3 +120,38 @@ def test_task_c_heads_project_only_the_rotation(action_repr):
     action, _ = model.predict(env.reset(), deterministic=True)
     rotation = action[:, 3:3 + k].astype(np.float64)
     np.testing.assert_allclose(lo.project(rotation, action_repr), rotation, atol=1e-5)
+
+
+@pytest.mark.parametrize("offset", [0, 3])
+def test_the_authors_quat_plus_head_puts_a_sigmoid_of_z_on_w(offset):
+    """quat_plus_head = "sigmoid": w = σ(z) before normalising (the authors' orientation actor), where
+    the default gives σ(2z); x, y, z keep their tanh. Both checked on the actor's own trunk output z."""
+    from stable_baselines3 import HerReplayBuffer
+
+    from lierl_worker.algorithm import PaperDDPG
+    from lierl_worker.envs.direct import DirectOrientationVecEnv
+    from lierl_worker.envs.pickplace import PickPlaceVecEnv
+    from lierl_worker.heads import HalfTanhAt, HeadPolicy
+
+    env = (PickPlaceVecEnv(2, state_repr="tangent", action_repr="quat_plus") if offset
+           else DirectOrientationVecEnv(4, state_repr="quat", action_repr="quat_plus"))
+    env.seed(0)
+    obs = env.reset()
+    for choice in ("sigmoid_2z", "sigmoid"):
+        model = PaperDDPG(HeadPolicy, env, batch_size=32, buffer_size=1000, replay_buffer_class=HerReplayBuffer, seed=0,
+                          policy_kwargs={"net_arch": [16], "action_repr": "quat_plus", "rotation_offset": offset,
+                                         "quat_plus_head": choice})
+        actor = model.policy.actor
+        assert isinstance(actor.mu[-1], HalfTanhAt) == (choice == "sigmoid")
+        obs_t, _ = model.policy.obs_to_tensor(obs)
+        with th.no_grad():
+            features = actor.extract_features(obs_t, actor.features_extractor)
+            z = actor.mu[:-1](features)  # the trunk before its last squashing
+            y = actor.mu[-1](z)  # SB3's scaled action space; w' = 2w − 1
+        w = (y[:, offset + 3] + 1) / 2
+        expected = th.sigmoid(z[:, offset + 3] * (1.0 if choice == "sigmoid" else 2.0))
+        np.testing.assert_allclose(w.numpy(), expected.numpy(), atol=1e-6)
+        np.testing.assert_allclose(y[:, offset:offset + 3].numpy(), th.tanh(z[:, offset:offset + 3]).numpy(), atol=1e-6)
+    with pytest.raises(ValueError, match="unknown quat_plus head 'sigmoid_z'"):
+        HeadPolicy(env.observation_space, env.action_space, lambda _: 1e-3, action_repr="quat_plus",
+                   quat_plus_head="sigmoid_z")

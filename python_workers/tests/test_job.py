@@ -9,7 +9,7 @@ from pathlib import Path
 
 import pytest
 
-from lierl_worker.job import JobError, _ryu, parse, settings_id
+from lierl_worker.job import OPTIONAL, JobError, _ryu, parse, settings_id
 
 VALID = {
     "schema_version": 2, "job_id": "0123456789abcdef", "sweep": "t", "task": "direct",
@@ -176,6 +176,8 @@ def test_the_envs_take_their_defaults_from_lierls_paper_defaults():
     for task, env in [("direct", DirectOrientationCore), ("arm", ArmOrientationCore), ("pickplace", PickPlaceCore)]:
         defaults = {k: p.default for k, p in inspect.signature(env.__init__).parameters.items()}
         for key, value in PAPER_DEFAULTS[task]["env"].items():
+            if key not in defaults and f"env.{key}" in OPTIONAL:
+                continue  # a setting added later that this task takes only at its default (job.py refuses others)
             assert defaults[key] == value and type(defaults[key]) is type(value), (task, key, defaults[key], value)
         job = copy.deepcopy(VALID)
         job.update(task=task, total_steps=PAPER_DEFAULTS[task]["total_steps"])
@@ -215,23 +217,64 @@ def test_every_committed_job_file_hashes_to_its_job_id():
         assert settings_id({**edited, "sweep": "renamed", "checkpoint": {"every": 0}}) == settings_id(edited)
 
 
+def planned_jobs(tmp_path: Path, grid_body: str) -> list[dict]:
+    """The job files `lierl plan --json` would write for a grid of `grid_body` (the real binary)."""
+    target = Path(os.environ.get("CARGO_TARGET_DIR", REPO / "target"))
+    lierl = target / "debug" / "lierl"
+    assert lierl.exists(), f"{lierl} is missing: build it with `make setup` (cargo build) before the Python tests"
+    grid = tmp_path / "g.toml"
+    grid.write_text(f'name = "g"\nresults = "{tmp_path / "results"}"\n{grid_body}')
+    done = subprocess.run([str(lierl), "plan", str(grid), "--json"], capture_output=True, text=True)
+    assert done.returncode == 0, done.stderr
+    return [entry["job"] for entry in json.loads(done.stdout)["jobs"]]
+
+
 def test_floats_are_laid_out_as_lierl_hashes_them(tmp_path):
     """lierl (serde_json, ryu) writes 1e-5 as 0.00001 and 1.5e-7 as 1.5e-7: the jobs lierl plans with such
     settings hash, in the worker, to their job ids."""
     assert [_ryu(x) for x in (200000.0, 0.001, 1e-5, 1e-7, 1.5e-7, 1e15, 1e16, -0.0, -2.5)] == [
         "200000.0", "0.001", "0.00001", "1e-7", "1.5e-7", "1000000000000000.0", "1e16", "-0.0", "-2.5"]
-    target = Path(os.environ.get("CARGO_TARGET_DIR", REPO / "target"))
-    lierl = target / "debug" / "lierl"
-    assert lierl.exists(), f"{lierl} is missing: build it with `make setup` (cargo build) before the Python tests"
-    grid = tmp_path / "g.toml"
-    grid.write_text(
-        f'name = "floats"\nresults = "{tmp_path / "results"}"\nstate_reprs = ["quat"]\naction_reprs = ["tangent", "rm"]\n'
-        "seeds = [0, 4294967295]\n[algorithm]\nlearning_rate = 1e-5\ntau = 1.5e-7\nnoise_sigma = 0.123456789\n"
-        '[env]\nmax_angle = 3e-7\ntangent_scale = "rel_scale"\n[[tasks]]\nname = "direct"\n'
-    )
-    done = subprocess.run([str(lierl), "plan", str(grid), "--json"], capture_output=True, text=True)
-    assert done.returncode == 0, done.stderr
-    jobs = [entry["job"] for entry in json.loads(done.stdout)["jobs"]]
+    jobs = planned_jobs(tmp_path, 'state_reprs = ["quat"]\naction_reprs = ["tangent", "rm"]\n'
+                        "seeds = [0, 4294967295]\n[algorithm]\nlearning_rate = 1e-5\ntau = 1.5e-7\nnoise_sigma = 0.123456789\n"
+                        '[env]\nmax_angle = 3e-7\ntangent_scale = "rel_scale"\n[[tasks]]\nname = "direct"\n')
     assert len(jobs) == 4
     for job in jobs:
         assert settings_id(job) == job["job_id"], job
+
+
+def test_the_fields_added_within_schema_2_default_to_what_ran_before(tmp_path):
+    """action_mode, quat_sign and quat_plus_head may be left out (every job file before them does): they
+    then read as the study's behaviour, and a job id hashes each only where it is not that default."""
+    job = parse(VALID, tmp_path / "job.json")
+    assert (job.env.action_mode, job.env.quat_sign, job.algorithm.quat_plus_head) == ("rel", "continuous", "sigmoid_2z")
+    explicit = with_change("env.action_mode", "rel")
+    explicit["env"]["quat_sign"] = "continuous"
+    explicit["algorithm"]["quat_plus_head"] = "sigmoid_2z"
+    assert settings_id(explicit) == settings_id(VALID)
+    for path, value in (("env.action_mode", "rel_scale"), ("env.quat_sign", "sign_preserving"),
+                        ("algorithm.quat_plus_head", "sigmoid")):
+        changed = with_change(path, value)
+        assert settings_id(changed) != settings_id(VALID), path
+        assert parse(changed, tmp_path / "job.json") is not None
+    with pytest.raises(JobError, match="env.action_mode: unknown action mode 'relative' .known: rel, rel_scale, abs."):
+        parse(with_change("env.action_mode", "relative"), tmp_path / "job.json")
+    on_arm = with_change("env.quat_sign", "sign_preserving")
+    on_arm.update(task="arm", total_steps=6400)
+    on_arm["algorithm"]["learning_starts"] = 1600
+    on_arm["env"]["episode_steps"] = 100
+    with pytest.raises(JobError, match="env.quat_sign: 'sign_preserving': task 'arm' reads its orientation from MuJoCo"):
+        parse(on_arm, tmp_path / "job.json")
+
+
+def test_both_sides_hash_the_added_fields_alike(tmp_path):
+    """lierl's `Job::identity` and the worker's `settings_id` agree on jobs that set the added fields."""
+    jobs = planned_jobs(tmp_path, 'state_reprs = ["quat"]\naction_reprs = "all"\n[algorithm]\nquat_plus_head = "sigmoid"\n'
+                        '[env]\naction_mode = "rel_scale"\nquat_sign = "sign_preserving"\n[[tasks]]\nname = "direct"\n')
+    assert len(jobs) == 7
+    for job in jobs:
+        assert settings_id(job) == job["job_id"], job
+        parse(job, tmp_path / "job.json")
+    modes = {job["action_repr"]: job["env"]["action_mode"] for job in jobs}
+    assert modes["tangent"] == "rel" and modes["quat"] == "rel_scale"  # tangent's canonical form
+    heads = {job["action_repr"]: job["algorithm"]["quat_plus_head"] for job in jobs}
+    assert heads["quat_plus"] == "sigmoid" and heads["matrix"] == "sigmoid_2z"

@@ -385,7 +385,11 @@ async fn run_once(part: usize, job: &Job, job_file: &Path, cores: &[usize], laun
         .stdin(Stdio::null())
         .stdout(Stdio::piped())
         .stderr(Stdio::piped())
-        .kill_on_drop(true);
+        .kill_on_drop(true)
+        // Its own process group: a terminal's Ctrl-C (SIGINT to the foreground group) reaches lierl
+        // alone, which asks the worker to checkpoint (SIGTERM) instead of the worker dying of it; and
+        // whatever the worker leaves behind can be killed with it (`kill_group`).
+        .process_group(0);
     pin(&mut command, cores);
     let mut child = command
         .spawn()
@@ -420,13 +424,21 @@ async fn run_once(part: usize, job: &Job, job_file: &Path, cores: &[usize], laun
         tail.into_iter().collect::<Vec<_>>().join("\n")
     };
     let wait = async {
-        let (_, tail, status) = tokio::join!(read_stdout, read_stderr, child.wait());
+        let exited = async {
+            let status = child.wait().await;
+            // The worker has exited: a process it left in its group (one holding its pipes open)
+            // is killed now, so the pipes close and nothing outlives its job.
+            kill_group(pid);
+            status
+        };
+        let ((_, tail), status) = tokio::join!(async { tokio::join!(read_stdout, read_stderr) }, exited);
         (tail, status)
     };
     let (tail, status) = match timeout {
         Some(limit) => match tokio::time::timeout(limit, wait).await {
             Ok(done) => done,
             Err(_) => {
+                kill_group(pid);
                 children.unregister(pid);
                 let _ = std::fs::remove_file(dir.join(store::RUNNING_FILE));
                 let tail = store::stderr_tail(&dir);
@@ -447,10 +459,27 @@ async fn run_once(part: usize, job: &Job, job_file: &Path, cores: &[usize], laun
         };
         return Err(failure(exit, tail));
     }
-    match std::fs::read_to_string(dir.join(store::DONE_FILE)) {
-        Ok(done) if done.trim() == job.job_id => Ok(()),
-        _ => Err(failure("exit code 0 but no DONE marker for this job id".into(), tail)),
+    // The one finished rule (`store::finished`), as status and report apply it: a DONE beside
+    // metrics that do not hold up is no result.
+    match store::finished(&dir) {
+        store::Finished::Done(_) => Ok(()),
+        store::Finished::Damaged(what) => Err(failure(format!("exit code 0 but its result is damaged: {what}"), tail)),
+        store::Finished::No => Err(failure("exit code 0 but no DONE marker for this job id".into(), tail)),
     }
+}
+
+/// SIGKILL to the process group of a worker (its pid: it leads its own group).
+fn kill_group(pid: u32) {
+    if pid > 0 {
+        // SAFETY: killpg(2) of a group we created; at worst it is already empty.
+        unsafe { libc::killpg(pid as libc::pid_t, libc::SIGKILL) };
+    }
+}
+
+/// Whether the job's directory holds a finished result by the one rule: what a worker that failed,
+/// timed out or was stopped after writing it leaves, which is kept, never run again.
+fn is_finished(job: &Job, results: &Path) -> bool {
+    matches!(store::finished(&job.dir(results)), store::Finished::Done(_))
 }
 
 /// Run the parts' jobs on this machine by `rules`, as one queue in order (each into its part's
@@ -477,6 +506,11 @@ pub async fn run(parts: Vec<Part>, rules: Rules, events: Events, children: Child
                 let _ = events.send(Event::Started { part, job: job.clone() });
                 let mut attempts = 0;
                 let failure = loop {
+                    // A finished job is never started again (a retry after a worker that died past
+                    // its DONE would truncate the result).
+                    if is_finished(&job, results) {
+                        break None;
+                    }
                     attempts += 1;
                     let result = match store::prepare(&job, results) {
                         Ok(path) => {
@@ -487,6 +521,8 @@ pub async fn run(parts: Vec<Part>, rules: Rules, events: Events, children: Child
                     };
                     match result {
                         Ok(()) => break None,
+                        // Finished before it failed, timed out or was stopped: a result, kept.
+                        Err(_) if is_finished(&job, results) => break None,
                         // Stopped on request (lierl signalled it): neither retried nor a failure.
                         Err(_) if children.stopping() => break Some(Failure {
                             job_id: job.job_id.clone(),

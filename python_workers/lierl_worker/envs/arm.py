@@ -93,8 +93,9 @@ class ArmOrientationCore(MujocoCopies, TaskParameters):
         success_threshold: float = PAPER_SUCCESS_THRESHOLD,
         episode_steps: int = PAPER_EPISODE_STEPS,
         tangent_scale: float = PAPER_TANGENT_SCALE,
+        action_mode: str = "rel",
     ):
-        self.init_task(n, state_repr, action_repr, max_angle, success_threshold, episode_steps, tangent_scale)
+        self.init_task(n, state_repr, action_repr, max_angle, success_threshold, episode_steps, tangent_scale, action_mode)
         self.bound = observation_bound(state_repr)
         self.model = load_model()
         self.data = [mujoco.MjData(self.model) for _ in range(n)]
@@ -176,7 +177,8 @@ class ArmOrientationCore(MujocoCopies, TaskParameters):
         """Turn each mocap target from the current hand frame, simulate; return (reward, angle, truncated)."""
         actions = np.asarray(actions, dtype=np.float64).reshape(self.n, -1)
         target = lo.apply_action(
-            self.ee_quat(), actions, self.action_repr, self.max_angle, tangent_scale=self.tangent_scale
+            self.ee_quat(), actions, self.action_repr, self.max_angle, tangent_scale=self.tangent_scale,
+            action_mode=self.action_mode,
         )
         for i, d in enumerate(self.data):
             d.mocap_quat[self.mocap] = target[i, [3, 0, 1, 2]]

@@ -46,12 +46,16 @@ class DirectOrientationCore(TaskParameters):
         success_threshold: float = PAPER_SUCCESS_THRESHOLD,
         episode_steps: int = PAPER_EPISODE_STEPS,
         tangent_scale: float = PAPER_TANGENT_SCALE,
+        action_mode: str = "rel",
+        quat_sign: str = "continuous",
     ):
-        self.init_task(n, state_repr, action_repr, max_angle, success_threshold, episode_steps, tangent_scale)
+        self.init_task(
+            n, state_repr, action_repr, max_angle, success_threshold, episode_steps, tangent_scale, action_mode, quat_sign,
+        )
         self.bound = observation_bound(state_repr)
         self.batch = lo.DirectOrientationBatch(
             n, state_repr, action_repr, self.max_angle, self.success_threshold, self.episode_steps,
-            self.tangent_scale,
+            self.tangent_scale, action_mode=self.action_mode, quat_sign=self.quat_sign,
         )
         self.obs_shape = (3, n, lo.size(state_repr))
         # The final observations of the copies reset in a step; read (copied) only on such steps.

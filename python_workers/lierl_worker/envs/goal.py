@@ -62,9 +62,15 @@ class TaskParameters:
 
     def init_task(
         self, n: int, state_repr: str, action_repr: str, max_angle: float, success_threshold: float,
-        episode_steps: int, tangent_scale: float,
+        episode_steps: int, tangent_scale: float, action_mode: str = "rel", quat_sign: str = "continuous",
     ) -> None:
         check_representations(state_repr, action_repr)
+        if action_mode not in lo.ACTION_MODES:
+            raise ValueError(f"unknown action_mode {action_mode!r} (known: {', '.join(lo.ACTION_MODES)})")
+        if quat_sign not in lo.QUAT_SIGNS:
+            raise ValueError(f"unknown quat_sign {quat_sign!r} (known: {', '.join(lo.QUAT_SIGNS)})")
+        self.action_mode = action_mode
+        self.quat_sign = quat_sign
         self.n = n
         self.state_repr = state_repr
         self.action_repr = action_repr

@@ -206,7 +206,8 @@ pub fn project(repr: Representation, raw: &[f64], out: &mut [f64]) -> Result<(),
     Ok(())
 }
 
-/// Item-wise dynamics step: states (n·4) and raw actions (n·repr.size()) → new states (n·4).
+/// Item-wise dynamics step: states (n·4) and raw actions (n·repr.size()) → new states (n·4), in the
+/// study's dynamics (`rel`, continuous sign).
 pub fn apply_action(
     q: &[f64],
     repr: ActionRepresentation,
@@ -215,7 +216,18 @@ pub fn apply_action(
     tangent_scale: f64,
     out: &mut [f64],
 ) -> Result<(), Error> {
-    action::check_parameters(max_angle, tangent_scale)?;
+    step(q, repr, a, &action::Dynamics::study(max_angle, tangent_scale), out)
+}
+
+/// Item-wise dynamics step in any [`action::Dynamics`] (action mode, quaternion sign).
+pub fn step(
+    q: &[f64],
+    repr: ActionRepresentation,
+    a: &[f64],
+    dynamics: &action::Dynamics,
+    out: &mut [f64],
+) -> Result<(), Error> {
+    dynamics.check()?;
     let d = repr.size();
     let n = check_io("state quaternion input", q, 4, out, 4)?;
     check_same(n, items("action input", a.len(), d)?)?;
@@ -228,13 +240,7 @@ pub fn apply_action(
         .zip(a.chunks_exact(d))
         .zip(out.chunks_exact_mut(4))
     {
-        o.copy_from_slice(&action::apply_action(
-            &q4(qi),
-            repr,
-            ai,
-            max_angle,
-            tangent_scale,
-        ));
+        o.copy_from_slice(&dynamics.step(&q4(qi), repr, ai));
     }
     Ok(())
 }

@@ -11,7 +11,7 @@
 //! 1), exactly as the Python environment did it: the f64 encoding cast to f32, then clipped.
 //! `observation` and `achieved_goal` are both the current orientation, `desired_goal` the goal.
 
-use crate::action::{self, ActionRepresentation};
+use crate::action::{ActionMode, ActionRepresentation, Dynamics, QuatSign};
 use crate::error::Error;
 use crate::quat::{Quat, IDENTITY};
 use crate::random::Rng;
@@ -36,12 +36,26 @@ pub struct DirectParams {
     /// Steps per episode; the step that reaches it is truncated (done).
     pub episode_steps: u64,
     pub tangent_scale: f64,
+    /// The authors' action mode (`rel`, the study's, by default).
+    pub action_mode: ActionMode,
+    /// The state quaternion's sign from step to step (lierl's continuous one by default).
+    pub quat_sign: QuatSign,
 }
 
 impl DirectParams {
+    /// The dynamics these settings step by.
+    pub fn dynamics(&self) -> Dynamics {
+        Dynamics {
+            max_angle: self.max_angle,
+            tangent_scale: self.tangent_scale,
+            mode: self.action_mode,
+            quat_sign: self.quat_sign,
+        }
+    }
+
     /// Checks every setting; the error names the bad one.
     pub fn check(&self) -> Result<(), Error> {
-        action::check_parameters(self.max_angle, self.tangent_scale)?;
+        self.dynamics().check()?;
         if !(self.success_threshold.is_finite() && self.success_threshold >= 0.0) {
             return Err(Error::BadParameter {
                 name: "success_threshold",
@@ -311,6 +325,7 @@ impl DirectBatch {
         check_len("angle buffer", out.angle.len(), n, 1)?;
 
         let p = self.params;
+        let dynamics = p.dynamics();
         let StepOutput {
             observations: obs,
             reward,
@@ -324,13 +339,7 @@ impl DirectBatch {
             for (dst, src) in a.iter_mut().zip(ai) {
                 *dst = (*src).into();
             }
-            let s = action::apply_action(
-                &self.state[i],
-                p.action_repr,
-                &a[..da],
-                p.max_angle,
-                p.tangent_scale,
-            );
+            let s = dynamics.step(&self.state[i], p.action_repr, &a[..da]);
             self.state[i] = s;
             self.t[i] += 1;
             let theta = so3::distance(&s, &self.goal[i]);
@@ -375,6 +384,8 @@ mod tests {
             success_threshold: 0.1,
             episode_steps: 3,
             tangent_scale: DEFAULT_TANGENT_SCALE,
+            action_mode: ActionMode::Rel,
+            quat_sign: QuatSign::Continuous,
         }
     }
 
@@ -451,7 +462,7 @@ mod tests {
             let resets = buf.step(&mut b, &actions, true).unwrap();
             assert_eq!(resets, if step == 3 { n } else { 0 });
             for i in 0..n {
-                let s = action::apply_action(
+                let s = crate::action::apply_action(
                     &before[i],
                     ActionRepresentation::Tangent,
                     &actions[3 * i..3 * i + 3],

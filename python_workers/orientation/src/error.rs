@@ -23,6 +23,12 @@ pub enum Error {
     NonFinite { what: &'static str, index: usize },
     /// An angle (radians) so large that its float has no precision left (|x| > `MAX_ANGLE_VALUE`).
     AngleTooLarge { what: &'static str, index: usize, value: f64 },
+    /// A name of a setting (an action mode, a quaternion sign convention) that is not one of `valid`.
+    UnknownName {
+        what: &'static str,
+        name: String,
+        valid: &'static [&'static str],
+    },
     /// A scalar parameter outside its domain.
     BadParameter {
         name: &'static str,
@@ -60,6 +66,16 @@ impl fmt::Display for Error {
                 "{what} holds the angle {value:e} rad at flat index {index}: beyond ±{MAX_ANGLE_VALUE:e} rad a float \
                  cannot tell one turn from the next (reduce it modulo 2π first)"
             ),
+            Error::UnknownName { what, name, valid } => {
+                write!(f, "unknown {what} '{name}'; valid names are ")?;
+                for (i, v) in valid.iter().enumerate() {
+                    if i > 0 {
+                        f.write_str(", ")?;
+                    }
+                    write!(f, "'{v}'")?;
+                }
+                Ok(())
+            }
             Error::BadParameter { name, value, requirement } => {
                 write!(f, "{name} = {value} is invalid: it must be {requirement}")
             }

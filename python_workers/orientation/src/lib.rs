@@ -29,7 +29,10 @@ pub mod so3;
 #[cfg(feature = "python")]
 mod python;
 
-pub use action::{ActionRepresentation, ACTION_REPRESENTATION_NAMES, DEFAULT_TANGENT_SCALE};
+pub use action::{
+    ActionMode, ActionRepresentation, QuatSign, ACTION_MODE_NAMES, ACTION_REPRESENTATION_NAMES, DEFAULT_TANGENT_SCALE,
+    QUAT_SIGN_NAMES,
+};
 pub use error::Error;
 pub use quat::Quat;
 pub use repr::{Encoding, Representation, REPRESENTATION_NAMES};

@@ -39,13 +39,15 @@ Python API::
     convert(x, src, dst, observation=False)        # (..., size(src)) -> (..., size(dst))
     exp(tau), log(q), compose(a, b), inverse(q), oplus(q, tau), ominus(q1, q2), distance(q1, q2)
     project(raw, repr)                             # (..., size(repr)) -> (..., size(repr))
-    apply_action(q, action, action_repr, max_angle, tangent_scale=DEFAULT_TANGENT_SCALE)
+    apply_action(q, action, action_repr, max_angle, tangent_scale=DEFAULT_TANGENT_SCALE,
+                 action_mode="rel", quat_sign="continuous")   # ACTION_MODES, QUAT_SIGNS
     random_quat(n, seed)                           # (n, 4) float64
 
 Task A (direct orientation control) for n environments, stepped in one call (see its docstring)::
 
     batch = DirectOrientationBatch(n, state_repr, action_repr, max_angle, success_threshold,
-                                   episode_steps, tangent_scale, seed=None)
+                                   episode_steps, tangent_scale, seed=None, action_mode="rel",
+                                   quat_sign="continuous")
     batch.reset(obs)                               # obs: float32 (3, n, d): observation, achieved, desired
     batch.step(actions, obs, rewards, dones, angles, terminal_obs, autoreset=True) -> copies reset
     batch.state, batch.goal (n, 4), batch.t (n,), batch.rng_state   # read as copies, assignable
@@ -54,9 +56,11 @@ Task A (direct orientation control) for n environments, stepped in one call (see
 # The functions are the compiled ones, re-exported as they are: the binding converts arrays and
 # errors itself, so a Python wrapper would only add per-call overhead.
 from ._core import (
+    ACTION_MODES,
     ACTION_REPRESENTATIONS,
     BUILD,
     DEFAULT_TANGENT_SCALE,
+    QUAT_SIGNS,
     REPRESENTATIONS,
     DirectOrientationBatch,
     __version__,
@@ -78,9 +82,11 @@ from ._core import (
 )
 
 __all__ = [
+    "ACTION_MODES",
     "ACTION_REPRESENTATIONS",
     "BUILD",
     "DEFAULT_TANGENT_SCALE",
+    "QUAT_SIGNS",
     "REPRESENTATIONS",
     "DirectOrientationBatch",
     "__version__",

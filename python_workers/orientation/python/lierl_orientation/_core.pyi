@@ -15,6 +15,8 @@ from numpy.typing import ArrayLike, NDArray
 __version__: str
 REPRESENTATIONS: tuple[str, ...]
 ACTION_REPRESENTATIONS: tuple[str, ...]
+ACTION_MODES: tuple[str, ...]  # the authors' action modes: "rel", "rel_scale", "abs"
+QUAT_SIGNS: tuple[str, ...]  # "continuous" (lierl's), "sign_preserving" (the authors')
 DEFAULT_TANGENT_SCALE: float  # pi / sqrt(3), the authors' "rel" tangent action scale
 BUILD: dict  # what the wheel was built from: git_commit, git_dirty, source_tree (git tree of python_workers/orientation)
 
@@ -50,9 +52,13 @@ def apply_action(
     action_repr: str,
     max_angle: float,
     tangent_scale: float = ...,
+    action_mode: str = "rel",
+    quat_sign: str = "continuous",
 ) -> NDArray[Any]:
     """New state quaternions (..., 4): s * dR (euler: angles added; rm: S^3 step), reached along
-    the geodesic from s by at most ``max_angle`` radians (>= 0, inf = no limit)."""
+    the geodesic from s by at most ``max_angle`` radians (>= 0, inf = no limit). ``action_mode``
+    is one of ACTION_MODES (the authors' "rel", "rel_scale", "abs"), ``quat_sign`` one of
+    QUAT_SIGNS ("continuous": s' in s's hemisphere; "sign_preserving": the authors' s * delta**f)."""
 def random_quat(n: int, seed: int) -> NDArray[np.float64]:
     """``n`` uniform random unit quaternions (n, 4), float64, reproducible from ``seed``."""
 
@@ -80,6 +86,8 @@ class DirectOrientationBatch:
         episode_steps: int = 50,
         tangent_scale: float = ...,  # pi / sqrt(3)
         seed: int | None = None,
+        action_mode: str = "rel",
+        quat_sign: str = "continuous",
     ) -> None: ...
     def __len__(self) -> int: ...
     @property
@@ -94,6 +102,10 @@ class DirectOrientationBatch:
     def episode_steps(self) -> int: ...
     @property
     def tangent_scale(self) -> float: ...
+    @property
+    def action_mode(self) -> str: ...
+    @property
+    def quat_sign(self) -> str: ...
     @property
     def observation_bound(self) -> float: ...
     def seed(self, seed: int | None = None) -> None:

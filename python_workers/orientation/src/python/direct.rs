@@ -40,7 +40,8 @@ pub(super) fn quats_out<'py>(py: Python<'py>, q: &[[f64; 4]]) -> Bound<'py, PyAr
 }
 
 /// DirectOrientationBatch(n, state_repr="tangent", action_repr="tangent", max_angle=0.1*pi,
-/// success_threshold=0.1, episode_steps=50, tangent_scale=pi/sqrt(3), seed=None)
+/// success_threshold=0.1, episode_steps=50, tangent_scale=pi/sqrt(3), seed=None, action_mode="rel",
+/// quat_sign="continuous")
 ///
 /// Task A (SPEC 3 A) for n environments, stepped in one call. States and goals are unit
 /// quaternions (x, y, z, w); they start at the identity until `reset`. Observations are float32
@@ -58,7 +59,7 @@ impl PyDirectBatch {
     #[pyo3(signature = (
         n, state_repr="tangent", action_repr="tangent", max_angle=crate::direct::PAPER_MAX_ANGLE,
         success_threshold=crate::direct::PAPER_SUCCESS_THRESHOLD, episode_steps=crate::direct::PAPER_EPISODE_STEPS,
-        tangent_scale=crate::DEFAULT_TANGENT_SCALE, seed=None
+        tangent_scale=crate::DEFAULT_TANGENT_SCALE, seed=None, action_mode="rel", quat_sign="continuous"
     ))]
     #[allow(clippy::too_many_arguments)]
     fn new(
@@ -70,6 +71,8 @@ impl PyDirectBatch {
         episode_steps: u64,
         tangent_scale: f64,
         seed: Option<u64>,
+        action_mode: &str,
+        quat_sign: &str,
     ) -> PyResult<Self> {
         let params = DirectParams {
             state_repr: parse_repr(state_repr)?,
@@ -78,6 +81,8 @@ impl PyDirectBatch {
             success_threshold,
             episode_steps,
             tangent_scale,
+            action_mode: crate::action::ActionMode::parse(action_mode).map_err(value_error)?,
+            quat_sign: crate::action::QuatSign::parse(quat_sign).map_err(value_error)?,
         };
         let seed = seed.unwrap_or_else(entropy_seed);
         Ok(PyDirectBatch {
@@ -117,6 +122,16 @@ impl PyDirectBatch {
     #[getter]
     fn tangent_scale(&self) -> f64 {
         self.inner.params().tangent_scale
+    }
+
+    #[getter]
+    fn action_mode(&self) -> &'static str {
+        self.inner.params().action_mode.name()
+    }
+
+    #[getter]
+    fn quat_sign(&self) -> &'static str {
+        self.inner.params().quat_sign.name()
     }
 
     #[getter]

@@ -225,11 +225,18 @@ pub(super) fn project<'py>(
 /// (a, 0) from the identity to s on S^3 and takes the sphere exponential. The state then moves
 /// along the geodesic towards s_des by at most `max_angle` radians (>= 0, inf = no limit); the
 /// result stays in s's hemisphere of S^3.
+///
+/// That is the authors' "rel" mode with lierl's continuous sign, the study's. `action_mode`
+/// "rel_scale" scales every action towards the limit (tangent a * max_angle; quat, quat_plus,
+/// matrix, r6 dR ** (max_angle / pi); euler's increment times the authors' factor; rm a * max_angle
+/// / 2), "abs" takes the mapped action as the target itself. `quat_sign` "sign_preserving" is the
+/// authors' composition s * delta ** f (the state's sign flips when delta has w < 0).
 #[pyfunction]
 #[pyo3(
-    signature = (q, action, action_repr, max_angle, tangent_scale=crate::DEFAULT_TANGENT_SCALE),
-    text_signature = "(q, action, action_repr, max_angle, tangent_scale=math.pi / math.sqrt(3))"
+    signature = (q, action, action_repr, max_angle, tangent_scale=crate::DEFAULT_TANGENT_SCALE, action_mode="rel", quat_sign="continuous"),
+    text_signature = "(q, action, action_repr, max_angle, tangent_scale=math.pi / math.sqrt(3), action_mode='rel', quat_sign='continuous')"
 )]
+#[allow(clippy::too_many_arguments)]
 pub(super) fn apply_action<'py>(
     py: Python<'py>,
     q: &Bound<'py, PyAny>,
@@ -237,8 +244,16 @@ pub(super) fn apply_action<'py>(
     action_repr: &str,
     max_angle: f64,
     tangent_scale: f64,
+    action_mode: &str,
+    quat_sign: &str,
 ) -> PyResult<Bound<'py, PyAny>> {
     let r = parse_action_repr(action_repr)?;
+    let dynamics = crate::action::Dynamics {
+        max_angle,
+        tangent_scale,
+        mode: crate::action::ActionMode::parse(action_mode).map_err(value_error)?,
+        quat_sign: crate::action::QuatSign::parse(quat_sign).map_err(value_error)?,
+    };
     let q = extract("q", q)?;
     let a = extract("action", action)?;
     let lq = q.leading("q", 4, "'quat'")?;
@@ -250,7 +265,7 @@ pub(super) fn apply_action<'py>(
     same_leading(lq, la, ("q", "action"))?;
     let (vq, va) = (q.values(), a.values());
     run(py, lq, Some(4), q.is_f32() && a.is_f32(), |out| {
-        batch::apply_action(&vq, r, &va, max_angle, tangent_scale, out)
+        batch::step(&vq, r, &va, &dynamics, out)
     })
 }
 

@@ -31,6 +31,8 @@ fn core_module(m: &Bound<'_, PyModule>) -> PyResult<()> {
         PyTuple::new(py, ACTION_REPRESENTATION_NAMES)?,
     )?;
     m.add("DEFAULT_TANGENT_SCALE", crate::DEFAULT_TANGENT_SCALE)?;
+    m.add("ACTION_MODES", PyTuple::new(py, crate::action::ACTION_MODE_NAMES)?)?;
+    m.add("QUAT_SIGNS", PyTuple::new(py, crate::action::QUAT_SIGN_NAMES)?)?;
     // What the wheel was built from (build.rs): git commit, whether python_workers/orientation
     // differed from it, and that directory's git tree hash (equal trees, equal code).
     let build = pyo3::types::PyDict::new(py);
