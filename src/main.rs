@@ -86,8 +86,8 @@ struct RunArgs {
     /// Run every job even if some fail (the default).
     #[arg(long)]
     keep_going: bool,
-    /// Per-job wall-clock limit in seconds.
-    #[arg(long, value_parser = clap::value_parser!(u64).range(1..))]
+    /// Per-job wall-clock limit in seconds (at most a year).
+    #[arg(long, value_parser = clap::value_parser!(u64).range(1..=31_622_400))]
     timeout: Option<u64>,
     /// Run for at most this long (2h30m, 90m, 45s, 1.5h; a bare number is seconds), the whole queue:
     /// a job starts only while its estimated time fits what is left (the rate measured on this CPU,
@@ -196,7 +196,10 @@ struct ReportArgs {
     compare: Option<Vec<String>>,
 }
 
-/// "2h30m", "90m", "45s", "1.5h", "5400" (seconds): a positive duration.
+/// The longest duration a flag takes.
+const MAX_DURATION_DAYS: f64 = 366.0;
+
+/// "2h30m", "90m", "45s", "1.5h", "5400" (seconds): a positive duration, at most a year.
 fn parse_duration(text: &str) -> Result<Duration, String> {
     let usage = "write it as 2h30m, 90m, 45s or 1.5h (a bare number is seconds)";
     let t = text.trim().to_ascii_lowercase();
@@ -226,6 +229,10 @@ fn parse_duration(text: &str) -> Result<Duration, String> {
     if !(seconds.is_finite() && seconds >= 1.0) {
         return Err(format!("{text:?} is shorter than a second: {usage}"));
     }
+    // Past a year no sweep runs on one machine, and far past it the time arithmetic would overflow.
+    if seconds > MAX_DURATION_DAYS * 86_400.0 {
+        return Err(format!("{text:?} is longer than {MAX_DURATION_DAYS} days: leave the option out for no limit"));
+    }
     Ok(Duration::from_secs_f64(seconds))
 }
 
@@ -236,7 +243,23 @@ fn parse_combination(s: &str) -> Result<lierl::report::Combination, String> {
 /// A failure that is the user's input, not a job: exit 2.
 struct BadInput(anyhow::Error);
 
+/// A path lierl records (in sweep.json, job files, --json output) must be text: one that is not
+/// UTF-8 is refused, naming it, before anything is written.
+fn utf8_path(what: &str, path: &Path) -> Result<(), BadInput> {
+    if path.to_str().is_none() {
+        return Err(BadInput(anyhow::anyhow!(
+            "{what} {} is not UTF-8 text, which lierl's records (sweep.json, job files, --json) cannot hold; rename it",
+            path.display()
+        )));
+    }
+    Ok(())
+}
+
 fn load_grid(path: &Path, results: Option<PathBuf>) -> Result<Grid, BadInput> {
+    utf8_path("the grid file", path)?;
+    if let Some(results) = &results {
+        utf8_path("the results directory", results)?;
+    }
     let mut grid = Grid::load(path).map_err(|e| BadInput(e.into()))?;
     if let Some(results) = results {
         grid.results = results;
@@ -413,6 +436,7 @@ fn status(args: StatusArgs) -> Result<ExitCode, BadInput> {
     } else {
         args.input
     };
+    utf8_path("the results directory", &input)?;
     if args.finished {
         // What to keep of a sweep (e.g. to commit it): the sweep record and the finished job
         // directories, one path a line (checkpoints and other transient files are not listed).
@@ -645,6 +669,8 @@ fn report(args: ReportArgs) -> Result<ExitCode, BadInput> {
     } else {
         args.input
     };
+    utf8_path("the results directory", &input)?;
+    utf8_path("the output directory", &args.out)?;
     if args.out.exists() && !args.out.is_dir() {
         return Err(BadInput(anyhow::anyhow!(
             "--out {}: it is a file; give a directory for the figures (it is made if it does not exist)",
@@ -772,7 +798,7 @@ mod tests {
         for (text, seconds) in [("2h30m", 9000.0), ("1h 30m", 5400.0), ("1.5h", 5400.0), ("90min", 5400.0), ("5400", 5400.0), ("45s", 45.0), ("1d", 86_400.0), (" 2H ", 7200.0)] {
             assert_eq!(super::parse_duration(text).map(|d| d.as_secs_f64()), Ok(seconds), "{text:?}");
         }
-        for text in ["", "0", "0.5s", "h", "2x", "1h30", "-5m", "1..5h"] {
+        for text in ["", "0", "0.5s", "h", "2x", "1h30", "-5m", "1..5h", "99999999999999999999", "9999999999999999999", "400d", "1e400"] {
             assert!(super::parse_duration(text).is_err(), "{text:?}");
         }
     }

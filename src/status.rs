@@ -156,6 +156,9 @@ pub fn sweep_status(name: &str, results: &Path) -> std::io::Result<SweepStatus> 
     };
     let mut jobs = Vec::new();
     for dir in job_dirs(results)? {
+        if !dir.is_dir() {
+            continue; // removed since it was listed (set aside by a concurrent `lierl run`)
+        }
         // The job file names the job; one that cannot be read leaves the directory's own name and
         // the finished rule's verdict on it (every job directory is listed: none goes missing).
         let text = std::fs::read_to_string(dir.join(store::JOB_FILE));

@@ -344,8 +344,15 @@ pub enum Finished {
     Damaged(String),
 }
 
-/// The columns of the metrics files that must read as finite numbers (the report types them so).
-const NUMERIC: [&str; 8] = ["env_steps", "success_rate", "mean_reward", "mean_final_angle", "final_success_rate", "final_mean_reward", "train_seconds", "total_steps"];
+/// The metrics files' whole-number columns: the report reads them as integers, so a finished
+/// job's must be ("64.0" is not a step count).
+pub const INT_COLUMNS: [&str; 7] = ["schema_version", "seed", "env_steps", "updates", "total_steps", "evaluations", "torch_threads"];
+/// The metrics files' real-number columns: finite numbers in a finished job (the report reads them
+/// as floats; one odd value would stop it reading any job).
+pub const FLOAT_COLUMNS: [&str; 11] = [
+    "success_rate", "mean_reward", "mean_final_angle", "wall_seconds", "final_success_rate", "final_mean_reward",
+    "final_mean_final_angle", "train_seconds", "rollout_seconds", "eval_seconds", "checkpoint_seconds",
+];
 /// The columns that are fractions of episodes, so in [0, 1].
 const RATES: [&str; 2] = ["success_rate", "final_success_rate"];
 
@@ -371,6 +378,18 @@ pub fn finished(dir: &Path) -> Finished {
     };
     if value.get("job_id").and_then(|v| v.as_str()) != Some(id.as_str()) {
         return Finished::No; // a marker left by other settings: this job has not run
+    }
+    // A job lives where its key says (task/state/action/seed-N): a copy elsewhere (`cp -r seed-0
+    // seed-0.bak`) is not a second run of it, and would count as an extra seed.
+    if let Ok(header) = serde_json::from_value::<crate::job::JobHeader>(value.clone()) {
+        let tail: Vec<String> = dir.components().rev().take(4).map(|c| c.as_os_str().to_string_lossy().into_owned()).collect();
+        let here = tail.iter().rev().cloned().collect::<Vec<_>>().join("/");
+        if here != header.key() {
+            return Finished::Damaged(format!(
+                "a copy of job {} ({}), which lives in {}: not counted; delete or move it out of the results",
+                header.job_id, header.key(), header.key()
+            ));
+        }
     }
     // A job file of another job schema was hashed by another lierl: taken as written.
     let schema = value.get("schema_version").and_then(|v| v.as_u64());
@@ -418,7 +437,8 @@ fn read_table(dir: &Path, name: &str, id: &str) -> Result<Table, String> {
     let mut lines = text.lines();
     let header: Vec<String> = lines.next().unwrap_or_default().split(',').map(str::to_string).collect();
     let id_column = header.iter().position(|h| h == "job_id").ok_or_else(|| format!("{name} has no job_id column"))?;
-    let numeric: Vec<usize> = header.iter().enumerate().filter(|(_, h)| NUMERIC.contains(&h.as_str())).map(|(i, _)| i).collect();
+    let typed = |list: &[&str]| -> Vec<usize> { header.iter().enumerate().filter(|(_, h)| list.contains(&h.as_str())).map(|(i, _)| i).collect() };
+    let (integers, numeric) = (typed(&INT_COLUMNS), typed(&FLOAT_COLUMNS));
     let mut rows = Vec::new();
     for (k, line) in lines.enumerate() {
         let fields: Vec<String> = line.split(',').map(str::to_string).collect();
@@ -428,6 +448,9 @@ fn read_table(dir: &Path, name: &str, id: &str) -> Result<Table, String> {
         }
         if fields[id_column] != id {
             return Err(format!("{}: a row of job {}, not {id}", at(), fields[id_column]));
+        }
+        if let Some(&i) = integers.iter().find(|&&i| fields[i].parse::<i64>().is_err()) {
+            return Err(format!("{}: {} = {:?} is not a whole number", at(), header[i], fields[i]));
         }
         for &i in &numeric {
             match fields[i].parse::<f64>() {
@@ -791,17 +814,28 @@ pub fn job_dirs(root: &Path) -> Result<Vec<PathBuf>, StoreError> {
     let mut found = Vec::new();
     let mut stack = vec![root.to_owned()];
     let in_a_sweep = root.join(SWEEP_FILE).is_file();
+    // A folder that disappears while it is walked (another lierl setting jobs aside, a user's
+    // `rm -r`) is skipped: it holds no job any more. Only the root itself must be there.
+    let gone = |e: &io::Error| e.kind() == io::ErrorKind::NotFound;
     while let Some(dir) = stack.pop() {
         let mut is_job = false;
-        let entries = fs::read_dir(&dir).map_err(io_err(&dir))?;
+        let entries = match fs::read_dir(&dir) {
+            Err(e) if gone(&e) && dir != root => continue,
+            other => other.map_err(io_err(&dir))?,
+        };
         for entry in entries {
-            let entry = entry.map_err(io_err(&dir))?;
+            let entry = match entry {
+                Err(e) if gone(&e) => continue,
+                other => other.map_err(io_err(&dir))?,
+            };
             let path = entry.path();
             // Symlinked directories are followed (as `run` and `plan` do, reaching a job by its
             // path), once each: a link back up the tree is not walked twice.
-            let is_dir = match entry.file_type().map_err(io_err(&path))? {
-                t if t.is_symlink() => fs::metadata(&path).is_ok_and(|m| m.is_dir()),
-                t => t.is_dir(),
+            let is_dir = match entry.file_type() {
+                Err(e) if gone(&e) => continue,
+                Err(e) => return Err(io_err(&path)(e)),
+                Ok(t) if t.is_symlink() => fs::metadata(&path).is_ok_and(|m| m.is_dir()),
+                Ok(t) => t.is_dir(),
             };
             if is_dir {
                 let canonical = fs::canonicalize(&path).unwrap_or_else(|_| path.clone());

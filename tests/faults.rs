@@ -343,3 +343,110 @@ fn a_workers_leftover_child_neither_stalls_lierl_nor_outlives_the_job() {
         assert!(gone, "the worker's leftover {pid} outlived its job");
     }
 }
+
+/// A copied job directory (`cp -r seed-0 seed-0.bak`) is no second seed: status names it, report and
+/// `status --finished` leave it out. One odd metrics file (a word where a number belongs, "64.0" for a
+/// step count) is that job damaged, not a report that fails.
+#[test]
+fn a_copied_job_or_an_odd_metrics_file_is_left_out_and_named() {
+    let dir = tempfile::tempdir().unwrap();
+    let grid = fake_grid(dir.path(), "copies", TWO_BY_TWO);
+    let out = lierl().arg("run").arg(&grid).output().unwrap();
+    assert!(out.status.success(), "{}", stderr(&out));
+    let results = dir.path().join("results");
+    let job = |key: &str| results.join("direct").join(key).join("seed-0");
+    let copy = results.join("direct/tangent/tangent/seed-0.bak");
+    let status = std::process::Command::new("cp").arg("-r").arg(job("tangent/tangent")).arg(&copy).status().unwrap();
+    assert!(status.success());
+    let edit = |path: std::path::PathBuf, column: &str, value: &str| {
+        let text = std::fs::read_to_string(&path).unwrap();
+        let mut lines: Vec<Vec<String>> = text.lines().map(|l| l.split(',').map(str::to_string).collect()).collect();
+        let i = lines[0].iter().position(|h| h == column).unwrap();
+        lines[1][i] = value.to_string();
+        std::fs::write(&path, lines.iter().map(|l| l.join(",")).collect::<Vec<_>>().join("\n") + "\n").unwrap();
+    };
+    edit(job("tangent/rm").join("summary.csv"), "rollout_seconds", "abc");
+    edit(job("quat/tangent").join("eval.csv"), "env_steps", "64.0");
+
+    let states = states(&results);
+    assert_eq!(states.len(), 5, "{states:?}");
+    let (state, problem) = &states["direct/tangent/tangent/seed-0.bak"];
+    assert_eq!(state, "damaged");
+    assert!(problem.contains("a copy of job") && problem.contains("direct/tangent/tangent/seed-0"), "{problem}");
+    assert!(states["direct/tangent/rm/seed-0"].1.contains("rollout_seconds = \"abc\" is not a number"), "{states:?}");
+    assert!(states["direct/quat/tangent/seed-0"].1.contains("env_steps = \"64.0\" is not a whole number"), "{states:?}");
+    assert_eq!(states.values().filter(|(s, _)| s == "done").count(), 2);
+
+    let finished = lierl().arg("status").arg(&results).arg("--finished").output().unwrap();
+    assert!(!stdout(&finished).contains("seed-0.bak"), "{}", stdout(&finished));
+    let out_dir = dir.path().join("report");
+    let report = lierl().arg("report").arg(&results).arg("--out").arg(&out_dir).output().unwrap();
+    assert!(report.status.success(), "one odd file stopped the report: {}", stderr(&report));
+    assert!(stderr(&report).contains("seed-0.bak") || stdout(&report).contains("seed-0.bak"), "the copy is not named");
+    let jobs = std::fs::read_to_string(out_dir.join("copies/jobs.csv")).unwrap();
+    assert_eq!(jobs.lines().count(), 1 + 2, "{jobs}");
+}
+
+/// Inputs that once panicked (exit 101): a time budget past any clock, names that are not UTF-8.
+#[test]
+fn no_input_panics() {
+    use std::os::unix::ffi::OsStrExt;
+    let dir = tempfile::tempdir().unwrap();
+    let grid = fake_grid(dir.path(), "panics", TWO_BY_TWO);
+    for budget in ["99999999999999999999", "9999999999999999999", "400d"] {
+        let out = lierl().arg("run").arg(&grid).args(["--time-budget", budget]).output().unwrap();
+        assert_eq!(out.status.code(), Some(2), "--time-budget {budget}: {}", stderr(&out));
+    }
+    let out = lierl().arg("run").arg(&grid).args(["--timeout", "18446744073709551615"]).output().unwrap();
+    assert_eq!(out.status.code(), Some(2), "{}", stderr(&out));
+    let odd = dir.path().join(std::ffi::OsStr::from_bytes(b"bad\xff.toml"));
+    std::fs::copy(&grid, &odd).unwrap();
+    for args in [vec!["run"], vec!["plan", "--json"]] {
+        let out = lierl().args(&args).arg(&odd).output().unwrap();
+        assert_eq!(out.status.code(), Some(2), "{args:?}: {}", stderr(&out));
+        assert!(stderr(&out).contains("is not UTF-8 text"), "{}", stderr(&out));
+    }
+    let results = dir.path().join(std::ffi::OsStr::from_bytes(b"res\xff"));
+    std::fs::create_dir(&results).unwrap();
+    for command in ["status", "report"] {
+        let out = lierl().arg(command).arg(&results).arg("--json").output().unwrap();
+        assert_ne!(out.status.code(), Some(101), "{command}: {}", stderr(&out));
+    }
+    let out = lierl().arg("status").arg(&results).output().unwrap();
+    assert_eq!(out.status.code(), Some(2), "{}", stderr(&out));
+}
+
+/// `status` and `report` while another process makes and removes job folders (as `--set-aside-changed`
+/// does beside a `status`): every call answers.
+#[test]
+fn status_and_report_answer_while_job_folders_come_and_go() {
+    let dir = tempfile::tempdir().unwrap();
+    let grid = fake_grid(dir.path(), "churn", TWO_BY_TWO);
+    let out = lierl().arg("run").arg(&grid).output().unwrap();
+    assert!(out.status.success(), "{}", stderr(&out));
+    let results = dir.path().join("results");
+    let stop = std::sync::Arc::new(std::sync::atomic::AtomicBool::new(false));
+    let churn = {
+        let (stop, results) = (stop.clone(), results.clone());
+        std::thread::spawn(move || {
+            let mut k = 0u64;
+            while !stop.load(std::sync::atomic::Ordering::SeqCst) {
+                let deep = results.join(format!("direct/tangent/x{k}/a/b/c"));
+                std::fs::create_dir_all(&deep).unwrap();
+                std::fs::write(deep.join("job.json"), "{}").unwrap();
+                std::fs::remove_dir_all(results.join(format!("direct/tangent/x{k}"))).unwrap();
+                k += 1;
+            }
+        })
+    };
+    for _ in 0..40 {
+        let out = lierl().arg("status").arg(&results).output().unwrap();
+        assert!(out.status.success(), "{}", stderr(&out));
+    }
+    for _ in 0..5 {
+        let out = lierl().arg("report").arg(&results).arg("--out").arg(dir.path().join("figures")).output().unwrap();
+        assert!(out.status.success(), "{}", stderr(&out));
+    }
+    stop.store(true, std::sync::atomic::Ordering::SeqCst);
+    churn.join().unwrap();
+}

@@ -71,11 +71,9 @@ pub fn find_sweeps_to_report(input: &Path) -> Result<Vec<(String, PathBuf)>> {
 
 /// Columns whose type must not be left to per-file inference: a hex job id of only digits would read
 /// as an integer, a metric that happens to be integral ("1") as Int64, and files would not concatenate.
-const INT_COLUMNS: [&str; 7] = ["schema_version", "seed", "env_steps", "updates", "total_steps", "evaluations", "torch_threads"];
-const FLOAT_COLUMNS: [&str; 11] = [
-    "success_rate", "mean_reward", "mean_final_angle", "wall_seconds", "final_success_rate", "final_mean_reward",
-    "final_mean_final_angle", "train_seconds", "rollout_seconds", "eval_seconds", "checkpoint_seconds",
-];
+/// The finished rule (`store::finished`) holds a finished job's files to these types, so one odd file
+/// is a damaged job the report leaves out, not a report that fails.
+use crate::store::{FLOAT_COLUMNS, INT_COLUMNS};
 
 /// A CSV file's text, split into its header line and the rest (ending in a newline).
 fn read_csv_parts(path: &Path) -> Result<(String, Vec<u8>)> {
@@ -215,6 +213,9 @@ impl JobScan {
 pub fn scan_jobs(sweep_dir: &Path) -> Result<JobScan> {
     let mut scan = JobScan::default();
     for dir in store::job_dirs(sweep_dir)? {
+        if !dir.is_dir() {
+            continue; // removed since it was listed
+        }
         // As `store::state_of`: only a DONE holding the job's id counts (a stale DONE from other
         // settings does not); the worker writes it after its metrics, so those are complete.
         // The store's one rule (`store::finished`): DONE of this job, metrics sound and of this job.
