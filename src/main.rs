@@ -464,7 +464,9 @@ fn status(args: StatusArgs) -> Result<ExitCode, BadInput> {
     Ok(ExitCode::SUCCESS)
 }
 
-async fn run(args: RunArgs) -> Result<ExitCode, BadInput> {
+/// The queue `lierl run` would run, every grid read and checked as the run checks it (`run` and
+/// `run --dry-run` alike): nothing is written.
+fn checked_queue(args: &RunArgs) -> Result<Vec<Grid>, BadInput> {
     if args.results.is_some() && args.grids.len() > 1 {
         return Err(BadInput(anyhow::anyhow!(
             "--results names one sweep's directory, and {} grids were given: leave it out (each grid has its own `results`) or run them one at a time",
@@ -506,6 +508,11 @@ async fn run(args: RunArgs) -> Result<ExitCode, BadInput> {
         }
         grids.push(grid);
     }
+    Ok(grids)
+}
+
+async fn run(args: RunArgs) -> Result<ExitCode, BadInput> {
+    let grids = checked_queue(&args)?;
     let available = local::available_cores().len();
     if args.cores_per_worker > available {
         lierl::errln!(
@@ -763,7 +770,7 @@ fn main() -> ExitCode {
             clap_complete::generate(shell, &mut <Cli as clap::CommandFactory>::command(), "lierl", &mut std::io::stdout());
             Ok(ExitCode::SUCCESS)
         }
-        Command::Run(args) if args.dry_run => plan(PlanArgs {
+        Command::Run(args) if args.dry_run => checked_queue(&args).and_then(|_| plan(PlanArgs {
             grids: args.grids,
             results: args.results,
             seeds: args.seeds,
@@ -771,7 +778,7 @@ fn main() -> ExitCode {
             cores_per_worker: args.cores_per_worker,
             json: false,
             calibrate: false,
-        }),
+        })),
         Command::Run(args) => runtime().and_then(|rt| rt.block_on(run(args))),
         Command::Plan(args) => plan(args),
         Command::Schema { markdown } => {

@@ -163,7 +163,10 @@ pub fn sweep_status(name: &str, results: &Path) -> std::io::Result<SweepStatus> 
         // the finished rule's verdict on it (every job directory is listed: none goes missing).
         let text = std::fs::read_to_string(dir.join(store::JOB_FILE));
         let header = text.as_ref().ok().and_then(|t| serde_json::from_str::<crate::job::JobHeader>(t).ok());
-        let verdict = store::finished(&dir);
+        let verdict = match store::misplaced(&dir) {
+            Some(problem) => store::Finished::Damaged(problem),
+            None => store::finished(&dir),
+        };
         let problem = match (&verdict, &header, &text) {
             (store::Finished::Damaged(problem), _, _) => Some(problem.clone()),
             (_, None, Err(e)) => Some(format!("{} cannot be read: {e}", store::JOB_FILE)),

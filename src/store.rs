@@ -379,18 +379,7 @@ pub fn finished(dir: &Path) -> Finished {
     if value.get("job_id").and_then(|v| v.as_str()) != Some(id.as_str()) {
         return Finished::No; // a marker left by other settings: this job has not run
     }
-    // A job lives where its key says (task/state/action/seed-N): a copy elsewhere (`cp -r seed-0
-    // seed-0.bak`) is not a second run of it, and would count as an extra seed.
-    if let Ok(header) = serde_json::from_value::<crate::job::JobHeader>(value.clone()) {
-        let tail: Vec<String> = dir.components().rev().take(4).map(|c| c.as_os_str().to_string_lossy().into_owned()).collect();
-        let here = tail.iter().rev().cloned().collect::<Vec<_>>().join("/");
-        if here != header.key() {
-            return Finished::Damaged(format!(
-                "a copy of job {} ({}), which lives in {}: not counted; delete or move it out of the results",
-                header.job_id, header.key(), header.key()
-            ));
-        }
-    }
+
     // A job file of another job schema was hashed by another lierl: taken as written.
     let schema = value.get("schema_version").and_then(|v| v.as_u64());
     match serde_json::from_value::<Job>(value).map_err(|e| e.to_string()) {
@@ -765,7 +754,34 @@ pub fn check_results_dir(results: &Path, name: &str) -> Result<(), String> {
         return Err(format!("the results directory {} is a file, not a directory: give the sweep another `results` (or --results DIR)", results.display()));
     }
     if results.join(SWEEP_FILE).is_file() {
-        return Ok(()); // the sweep's own directory (its name is checked when the record is written)
+        // The sweep's own directory, or another sweep's: its record names which.
+        return match load_sweep(results)? {
+            Some(record) if record.name != name => Err(format!(
+                "{} holds the results of sweep {:?} (its {SWEEP_FILE}), not of {name:?}: a sweep's results directory is \
+                 its own; give this grid another `results` (or --results {}), or, if it is that sweep renamed, put the new \
+                 name into {} too",
+                results.display(),
+                record.name,
+                results.with_file_name(name).display(),
+                results.join(SWEEP_FILE).display()
+            )),
+            _ => Ok(()),
+        };
+    }
+    // Inside another sweep's directory a sweep of its own is kept apart (its sweep.json), but one
+    // whose directory already holds that sweep's jobs (its task folder, say) would count them as its own.
+    let holds_jobs = results.is_dir() && job_dirs(results).is_ok_and(|dirs| !dirs.is_empty());
+    if let (true, Ok(absolute)) = (holds_jobs, std::path::absolute(results)) {
+        if let Some(outer) = absolute.ancestors().skip(1).find(|a| a.join(SWEEP_FILE).is_file()) {
+            let other = load_sweep(outer).ok().flatten().map_or_else(|| "another sweep".to_string(), |r| format!("sweep {:?}", r.name));
+            return Err(format!(
+                "{} is inside the results directory of {other} ({}) and holds that sweep's jobs, which this sweep would \
+                 count as its own; give this grid a `results` of its own (e.g. {})",
+                results.display(),
+                outer.display(),
+                outer.with_file_name(name).display()
+            ));
+        }
     }
     let mut others: Vec<String> = fs::read_dir(results)
         .into_iter()
@@ -857,9 +873,22 @@ pub fn job_dirs(root: &Path) -> Result<Vec<PathBuf>, StoreError> {
     Ok(found)
 }
 
-/// Every finished job directory under `root` (the `finished` rule), sorted.
+/// What is wrong with a job directory found in a sweep's tree that is not where its job lives
+/// (task/state/action/seed-N, its key): a copy (`cp -r seed-0 seed-0.bak`) is not a second run of
+/// the job, and would count as an extra seed. None for a job in its place (or no readable job file).
+pub fn misplaced(dir: &Path) -> Option<String> {
+    let text = fs::read_to_string(dir.join(JOB_FILE)).ok()?;
+    let header: crate::job::JobHeader = serde_json::from_str(&text).ok()?;
+    let tail: Vec<String> = dir.components().rev().take(4).map(|c| c.as_os_str().to_string_lossy().into_owned()).collect();
+    let here = tail.into_iter().rev().collect::<Vec<_>>().join("/");
+    (here != header.key()).then(|| {
+        format!("a copy of job {} ({}), whose place is its key: not counted; delete it or move it out of the results", header.job_id, header.key())
+    })
+}
+
+/// Every finished job directory under `root` (the `finished` rule), in its place, sorted.
 pub fn finished_job_dirs(root: &Path) -> Result<Vec<PathBuf>, StoreError> {
-    Ok(job_dirs(root)?.into_iter().filter(|d| matches!(finished(d), Finished::Done(_))).collect())
+    Ok(job_dirs(root)?.into_iter().filter(|d| matches!(finished(d), Finished::Done(_)) && misplaced(d).is_none()).collect())
 }
 
 /// Seconds since the Unix epoch as an RFC 3339 UTC timestamp ("2026-12-12T19:03:46Z").

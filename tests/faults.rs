@@ -450,3 +450,32 @@ fn status_and_report_answer_while_job_folders_come_and_go() {
     stop.store(true, std::sync::atomic::Ordering::SeqCst);
     churn.join().unwrap();
 }
+
+/// Grid `beta` run into grid `alpha`'s results directory, or into its task folder, is refused before
+/// anything is written (it would read alpha's jobs as its own); `run --dry-run` refuses it alike.
+#[test]
+fn a_sweep_is_refused_another_sweeps_results_directory() {
+    let dir = tempfile::tempdir().unwrap();
+    let alpha = fake_grid(dir.path(), "alpha", TWO_BY_TWO);
+    let out = lierl().arg("run").arg(&alpha).output().unwrap();
+    assert!(out.status.success(), "{}", stderr(&out));
+    let results = dir.path().join("results");
+    let record = std::fs::read_to_string(results.join("sweep.json")).unwrap();
+    let beta = fake_grid(dir.path(), "beta", &TWO_BY_TWO.replace("seeds = 1", "seeds = [5]"));
+    for dry in [true, false] {
+        let mut cmd = lierl();
+        cmd.arg("run").arg(&beta);
+        if dry {
+            cmd.arg("-n");
+        }
+        let out = cmd.output().unwrap();
+        assert_eq!(out.status.code(), Some(2), "dry {dry}: {}", stderr(&out));
+        assert!(stderr(&out).contains("holds the results of sweep \"alpha\""), "{}", stderr(&out));
+        let out = lierl().arg("run").arg(&beta).args(if dry { vec!["-n"] } else { vec![] }).arg("--results").arg(results.join("direct")).output().unwrap();
+        assert_eq!(out.status.code(), Some(2), "dry {dry}: {}", stderr(&out));
+        assert!(stderr(&out).contains("is inside the results directory of sweep \"alpha\""), "{}", stderr(&out));
+    }
+    assert_eq!(std::fs::read_to_string(results.join("sweep.json")).unwrap(), record, "alpha's record unchanged");
+    assert!(!results.join("direct/sweep.json").exists());
+    assert_eq!(done_dirs(&results).len(), 4);
+}

@@ -219,7 +219,10 @@ pub fn scan_jobs(sweep_dir: &Path) -> Result<JobScan> {
         // As `store::state_of`: only a DONE holding the job's id counts (a stale DONE from other
         // settings does not); the worker writes it after its metrics, so those are complete.
         // The store's one rule (`store::finished`): DONE of this job, metrics sound and of this job.
-        let state = store::finished(&dir);
+        let state = match store::misplaced(&dir) {
+            Some(problem) => store::Finished::Damaged(problem),
+            None => store::finished(&dir),
+        };
         if let store::Finished::Done(_) = state {
             scan.finished.push(dir);
         } else if let store::Finished::Damaged(problem) = state {
