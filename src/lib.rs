@@ -38,6 +38,7 @@ macro_rules! errln {
 pub mod backend;
 mod choices;
 pub mod estimate;
+pub mod exit;
 pub mod grid;
 pub mod job;
 pub mod report;

@@ -1,7 +1,8 @@
 //! The `lierl` command line: `run`, `plan`, `status`, `report`, `completions`. Errors are mapped to
-//! exit codes here only: 0 success, 1 some jobs failed (or the sweep was interrupted: 130), 2 bad
-//! input (a bad grid file, a results directory in use or holding other settings), 3 the time budget
-//! (`run --time-budget`) ended before every job had run.
+//! exit codes here only, by kind (`lierl::exit`): 0 success, 1 some jobs failed, 2 bad input (a bad
+//! grid file, a results directory in use or holding other settings), 3 the time budget (`run
+//! --time-budget`) ended before every job had run, 4 the environment failed (a cluster command, the
+//! disk, permissions), 130 interrupted.
 
 use std::path::{Path, PathBuf};
 use std::process::ExitCode;
@@ -21,7 +22,7 @@ use lierl::store::{self, JobState};
     name = "lierl",
     version,
     about = "Run and report orientation-representation RL sweeps",
-    after_help = "Examples:\n  lierl run experiments/smoke.toml\n  lierl plan experiments/quick.toml\n  lierl status results/smoke\n  lierl report results/smoke --out figures\n\nExit codes: 0 success, 1 a job failed, 2 bad input, 3 time budget used up (jobs left), 130 interrupted."
+    after_help = "Examples:\n  lierl run experiments/smoke.toml\n  lierl plan experiments/quick.toml\n  lierl status results/smoke\n  lierl report results/smoke --out figures\n\nExit codes: 0 success, 1 a job failed, 2 bad input, 3 time budget used up (jobs left), 4 the environment failed (a cluster command, the disk, permissions), 130 interrupted."
 )]
 struct Cli {
     #[command(subcommand)]
@@ -240,7 +241,8 @@ fn parse_combination(s: &str) -> Result<lierl::report::Combination, String> {
     s.parse()
 }
 
-/// A failure that is the user's input, not a job: exit 2.
+/// A failure that ended the command (not a job's): exit 2 for bad input, 4 where its cause is the
+/// environment (`lierl::exit::code_of` tells them apart).
 struct BadInput(anyhow::Error);
 
 /// A path lierl records (in sweep.json, job files, --json output) must be text: one that is not
@@ -573,7 +575,7 @@ async fn run(args: RunArgs) -> Result<ExitCode, BadInput> {
         match stop.requested() {
             Some(backend::StopReason::Signal) => {
                 lierl::errln!("interrupted before grid {} of {count} ({}); run the same command again to resume", k + 1, grid.name);
-                return Ok(ExitCode::from(130));
+                return Ok(ExitCode::from(lierl::exit::INTERRUPTED));
             }
             Some(backend::StopReason::Deadline) => {
                 lierl::errln!("{}", backend::out_of_time(&format!("grid {} of {count} ({}) and any after it were not started", k + 1, grid.name)));
@@ -636,7 +638,7 @@ async fn run(args: RunArgs) -> Result<ExitCode, BadInput> {
     }
     drop(locks);
     if failed {
-        return Ok(ExitCode::from(1));
+        return Ok(ExitCode::from(lierl::exit::JOBS_FAILED));
     }
     if left_for_lack_of_time > 0 {
         lierl::errln!("{}", backend::out_of_time("what was left of it was too short for the remaining jobs"));
@@ -792,7 +794,7 @@ fn main() -> ExitCode {
         Ok(code) => code,
         Err(BadInput(e)) => {
             lierl::errln!("error: {e:#}");
-            ExitCode::from(2)
+            ExitCode::from(lierl::exit::code_of(&e))
         }
     }
 }

@@ -479,3 +479,32 @@ fn a_sweep_is_refused_another_sweeps_results_directory() {
     assert!(!results.join("direct/sweep.json").exists());
     assert_eq!(done_dirs(&results).len(), 4);
 }
+
+/// Exit codes say what kind of failure ended a command: bad input 2, the environment 4 (here a file
+/// system that refuses writes: /sys, even to root; and a cluster command that is not on PATH).
+#[test]
+fn exit_codes_tell_bad_input_from_a_failing_environment() {
+    let dir = tempfile::tempdir().unwrap();
+    let grid = fake_grid(dir.path(), "codes", TWO_BY_TWO);
+    let out = lierl().arg("run").arg(&grid).output().unwrap();
+    assert!(out.status.success(), "{}", stderr(&out));
+    let results = dir.path().join("results");
+    let out = lierl().arg("report").arg(&results).arg("--out").arg("/sys/lierl-exit-code-test").output().unwrap();
+    assert_eq!(out.status.code(), Some(4), "{}", stderr(&out));
+    let out = lierl().arg("run").arg(dir.path().join("missing.toml")).output().unwrap();
+    assert_eq!(out.status.code(), Some(2), "{}", stderr(&out));
+    std::fs::create_dir(dir.path().join("b")).unwrap();
+    let grid_b = fake_grid(&dir.path().join("b"), "codes_b", TWO_BY_TWO);
+    let empty_path = dir.path().join("empty_path");
+    std::fs::create_dir(&empty_path).unwrap();
+    std::os::unix::fs::symlink(which("python3"), empty_path.join("python3")).unwrap();
+    let out = lierl().arg("run").arg(&grid_b).args(["--backend", "slurm"]).env("PATH", &empty_path).output().unwrap();
+    assert_eq!(out.status.code(), Some(4), "{}", stderr(&out));
+    assert!(stderr(&out).contains("was not found"), "{}", stderr(&out));
+}
+
+fn which(program: &str) -> std::path::PathBuf {
+    std::env::var_os("PATH")
+        .and_then(|paths| std::env::split_paths(&paths).map(|p| p.join(program)).find(|p| p.is_file()))
+        .unwrap_or_else(|| panic!("{program} is not on PATH"))
+}

@@ -258,7 +258,7 @@ pub enum StopReason {
 }
 
 /// The exit code of a run that ended because its time budget did (jobs are left to run).
-pub const OUT_OF_TIME: u8 = 3;
+pub const OUT_OF_TIME: u8 = crate::exit::OUT_OF_TIME;
 
 impl StopRequests {
     /// Start listening (inside the tokio runtime).

@@ -174,6 +174,25 @@ pub fn sbatch_args(spec: &BackendSpec, sweep: &str, tasks: usize, logs: &Path, w
     args
 }
 
+/// The sbatch command as the batch script's comment line shows it. Every option goes into that line:
+/// one with a control character (a newline in the working directory's path, which `--chdir` names)
+/// would end the comment and run the rest as shell code, so it is refused.
+fn sbatch_command_line(args: &[String], script: &Path) -> Result<String> {
+    if let Some(arg) = args.iter().find(|a| a.chars().any(char::is_control)) {
+        bail!("the sbatch option {arg:?} holds a control character (from the working directory or the results path); \
+               run lierl from a directory whose path has none");
+    }
+    let script = script.to_string_lossy();
+    if script.chars().any(char::is_control) {
+        bail!("the batch script's path {script:?} holds a control character; give the sweep a results path without one");
+    }
+    Ok(std::iter::once("sbatch".to_string())
+        .chain(args.iter().map(|a| shell_quote(a)))
+        .chain(std::iter::once(shell_quote(&script)))
+        .collect::<Vec<_>>()
+        .join(" "))
+}
+
 fn slurm_dir(results: &Path) -> PathBuf {
     results.join(DIR)
 }
@@ -193,16 +212,24 @@ fn save_submissions(results: &Path, all: &[Submission]) -> Result<()> {
     store::write_atomic(&path, text.as_bytes()).map_err(|e| anyhow::anyhow!("writing {}: {e}", path.display()))
 }
 
+/// Run one of Slurm's client commands; its failure is the environment's (exit 4), not the input's.
 fn run_tool(program: &str, args: &[String]) -> Result<String> {
+    use crate::exit::EnvironmentError;
     let out = Command::new(program).args(args).output().map_err(|e| {
-        if e.kind() == std::io::ErrorKind::NotFound {
-            anyhow::anyhow!("`{program}` was not found: the Slurm backend needs Slurm's client commands on PATH (run lierl on a login node of the cluster)")
+        EnvironmentError(if e.kind() == std::io::ErrorKind::NotFound {
+            format!("`{program}` was not found: the Slurm backend needs Slurm's client commands on PATH (run lierl on a login node of the cluster)")
         } else {
-            anyhow::anyhow!("running {program}: {e}")
-        }
+            format!("running {program}: {e}")
+        })
     })?;
     if !out.status.success() {
-        bail!("{program} {} failed ({}): {}", args.join(" "), out.status, String::from_utf8_lossy(&out.stderr).trim());
+        return Err(EnvironmentError(format!(
+            "{program} {} failed ({}): {}",
+            args.join(" "),
+            out.status,
+            String::from_utf8_lossy(&out.stderr).trim()
+        ))
+        .into());
     }
     Ok(String::from_utf8_lossy(&out.stdout).into_owned())
 }
@@ -249,11 +276,7 @@ pub fn submit_in_arrays(grid: &Grid, jobs: &[Job], worker: &[String], limit: usi
         if let Some(previous) = &after {
             args.insert(1, format!("--dependency=afterany:{previous}"));
         }
-        let shown = std::iter::once("sbatch".to_string())
-            .chain(args.iter().map(|a| shell_quote(a)))
-            .chain(std::iter::once(shell_quote(&script.to_string_lossy())))
-            .collect::<Vec<_>>()
-            .join(" ");
+        let shown = sbatch_command_line(&args, &script)?;
         store::write_atomic(&script, batch_script(&worker, &list, &shown).as_bytes()).map_err(|e| anyhow::anyhow!("{e}"))?;
         let mut full = args.clone();
         full.push(script.to_string_lossy().into_owned());
@@ -607,5 +630,15 @@ mod tests {
             assert!(args.contains(&expected.to_string()), "{expected} in {args:?}");
         }
         assert!(!args.iter().any(|a| a.starts_with("--account")));
+    }
+
+    #[test]
+    fn a_newline_in_the_working_directory_never_reaches_the_batch_script() {
+        let args = sbatch_args(&BackendSpec::default(), "s", 2, Path::new("/r/slurm/logs"), Path::new("/tmp/a\nrm -rf ~"));
+        let err = sbatch_command_line(&args, Path::new("/r/slurm/array-0.sbatch")).unwrap_err().to_string();
+        assert!(err.contains("holds a control character"), "{err}");
+        let args = sbatch_args(&BackendSpec::default(), "s", 2, Path::new("/r/slurm/logs"), Path::new("/w"));
+        let line = sbatch_command_line(&args, Path::new("/r/slurm/array-0.sbatch")).unwrap();
+        assert!(line.starts_with("sbatch --parsable") && line.contains("--chdir=/w") && !line.contains('\n'), "{line}");
     }
 }
