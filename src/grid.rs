@@ -339,6 +339,19 @@ fn locate_in_array(source: &str, array: &str, k: usize, message: String) -> Stri
 
 /// serde's words for a count given a negative or fractional number ("invalid value: integer `-3200`,
 /// expected u64") in the grid's words: what the value must be.
+/// A parse error quotes the offending line: one of megabytes (a pasted blob) is cut to its start.
+fn short_lines(message: &str) -> String {
+    const KEEP: usize = 200;
+    message
+        .lines()
+        .map(|line| match line.char_indices().nth(KEEP) {
+            Some((at, _)) => format!("{}… ({} characters; cut)", &line[..at], line.chars().count()),
+            None => line.to_string(),
+        })
+        .collect::<Vec<_>>()
+        .join("\n")
+}
+
 fn plain_numbers(message: &str) -> String {
     let mut out = message.to_string();
     for unsigned in ["u64", "u32", "u16", "u8", "usize"] {
@@ -386,11 +399,13 @@ fn layered<T: Serialize + serde::de::DeserializeOwned>(table: &str, defaults: &T
     toml::Value::Table(merged).try_into::<T>().map_err(|e| format!("{table}: {}", plain_numbers(e.message().trim())))
 }
 
-/// The grid's spelling of a value as the job file's: the tangent scale's names ("rel", "rel_scale")
-/// as their numbers, and a whole number where a real one is meant.
+/// The grid's spelling of a value as the job file's: the tangent scale's names as their numbers,
+/// −0.0 as 0.0, and a whole number where a real one is meant.
 fn normalise(table: &str, key: &str, value: &toml::Value) -> Result<toml::Value, String> {
     Ok(match (table, key, value) {
         ("env", "tangent_scale", toml::Value::String(name)) => toml::Value::Float(TangentScale::Named(name.clone()).value()?),
+        // −0.0 is 0.0 to every setting: one job, one id.
+        (_, _, toml::Value::Float(x)) if *x == 0.0 => toml::Value::Float(0.0),
         _ => value.clone(),
     })
 }
@@ -575,7 +590,7 @@ impl Grid {
 
     pub fn parse(path: &Path, source: String) -> Result<Grid, GridError> {
         let file: GridFile = toml::from_str(&source)
-            .map_err(|e| GridError::Parse { path: path.to_owned(), message: plain_numbers(&e.to_string()) })?;
+            .map_err(|e| GridError::Parse { path: path.to_owned(), message: short_lines(&plain_numbers(&e.to_string())) })?;
         let invalid = |message: String| GridError::Invalid { path: path.to_owned(), message };
         crate::store::check_sweep_name(&file.name).map_err(invalid)?;
         if file.tasks.is_empty() {
@@ -778,7 +793,14 @@ impl std::str::FromStr for SeedSelection {
 
     fn from_str(text: &str) -> Result<Self, String> {
         let hint = "seeds as whole numbers from 0: one (3), a range (0-2) or a list (0,2,4)";
-        let number = |t: &str| t.trim().parse::<u64>().map_err(|_| format!("{t:?} is not a seed: give {hint}"));
+        // Digits only: u64's parser would take "+3" too.
+        let number = |t: &str| {
+            let t = t.trim();
+            if t.is_empty() || !t.bytes().all(|b| b.is_ascii_digit()) {
+                return Err(format!("{t:?} is not a seed: give {hint}"));
+            }
+            t.parse::<u64>().map_err(|_| format!("{t:?} is not a seed: give {hint}"))
+        };
         let mut seeds = std::collections::BTreeSet::new();
         for part in text.split(',') {
             if part.trim_start().starts_with('-') {
@@ -798,6 +820,10 @@ impl std::str::FromStr for SeedSelection {
                 None => {
                     seeds.insert(number(part)?);
                 }
+            }
+            // The total too, not each range alone: thirty ranges of a million would hold 30 million.
+            if seeds.len() > 1_000_000 {
+                return Err(format!("{text:?} selects more than a million seeds: give {hint}"));
             }
         }
         Ok(SeedSelection(seeds))
@@ -826,15 +852,27 @@ mod tests {
     use super::*;
 
     #[test]
+    fn a_parse_error_quotes_a_long_line_cut() {
+        let long = format!("name = \"t\"\nstate_reprs = [\"{}\" oops\n", "x".repeat(9 << 20));
+        let err = Grid::parse(Path::new("g.toml"), long).unwrap_err().to_string();
+        assert!(err.len() < 2_000, "{} bytes", err.len());
+        assert!(err.contains("characters; cut"), "{err}");
+    }
+
+    #[test]
     fn seed_selections_parse_ranges_and_lists_and_refuse_the_rest() {
         let parse = |t: &str| t.parse::<SeedSelection>();
         assert_eq!(parse("0-2,4").unwrap().0.into_iter().collect::<Vec<_>>(), vec![0, 1, 2, 4]);
         assert_eq!(parse(" 3 ").unwrap().0.into_iter().collect::<Vec<_>>(), vec![3]);
         assert_eq!(parse("4,0-2,1").unwrap().to_string(), "0-2,4");
         assert!(parse("2-0").unwrap_err().contains("write 0-2"));
-        for bad in ["", "a", "-1", "1,", "0-", "1.5", "0-99999999"] {
+        for bad in ["", "a", "-1", "1,", "0-", "1.5", "0-99999999", "+3", "0-+2"] {
             assert!(parse(bad).is_err(), "{bad:?}");
         }
+        let many = (0..30).map(|k| format!("{}-{}", k * 1_000_000, k * 1_000_000 + 999_999)).collect::<Vec<_>>().join(",");
+        let start = std::time::Instant::now();
+        assert!(parse(&many).unwrap_err().contains("more than a million seeds"));
+        assert!(start.elapsed() < std::time::Duration::from_secs(5), "{:?}", start.elapsed());
     }
 
     fn parse(text: &str) -> Result<Grid, GridError> {
@@ -1030,6 +1068,13 @@ mod tests {
         .unwrap_err()
         .to_string();
         assert!(err.contains("direct/quat/quat/seed-0 appears twice with different settings (also in tasks[0])"), "{err}");
+    }
+
+    #[test]
+    fn negative_zero_is_zero_to_every_setting() {
+        let id = |v: &str| parse(&format!("state_reprs = [\"quat\"]\naction_reprs = [\"quat\"]\n[algorithm]\nnoise_sigma = {v}\n[[tasks]]\nname = \"direct\"")).unwrap().jobs[0].job_id.clone();
+        assert_eq!(id("-0.0"), id("0.0"));
+        assert_ne!(id("0.1"), id("0.0"));
     }
 
     #[test]

@@ -175,6 +175,25 @@ pub fn write_atomic(path: &Path, contents: &[u8]) -> Result<(), StoreError> {
     Err(StoreError::Io { path: path.to_owned(), error: io::Error::new(io::ErrorKind::AlreadyExists, "no free temporary name") })
 }
 
+/// Removes the temporaries `write_atomic` left in `dir` when its process was killed mid-write
+/// (`.NAME.PID.….tmp` of a PID that is no longer alive): they are no result, and `git add -f` of a
+/// finished job directory would commit them.
+pub fn remove_stale_temporaries(dir: &Path) {
+    let Ok(entries) = fs::read_dir(dir) else { return };
+    for entry in entries.flatten() {
+        let name = entry.file_name().to_string_lossy().into_owned();
+        let Some(inner) = name.strip_prefix('.').and_then(|n| n.strip_suffix(".tmp")) else { continue };
+        // NAME may hold dots itself: the PID is the fourth field from the end (PID.COUNTER.NANOS.ATTEMPT).
+        let fields: Vec<&str> = inner.rsplitn(5, '.').collect();
+        let Some(pid) = fields.get(3).and_then(|p| p.parse::<i32>().ok()) else { continue };
+        // SAFETY: kill(2) with signal 0 only asks whether the process exists.
+        let alive = pid == std::process::id() as i32 || unsafe { libc::kill(pid, 0) } == 0 || io::Error::last_os_error().raw_os_error() == Some(libc::EPERM);
+        if fields.len() == 5 && !alive {
+            let _ = fs::remove_file(entry.path());
+        }
+    }
+}
+
 /// The state of every job; a job directory holding other settings (or a damaged job file) is an
 /// error, or with `set_aside` is moved under the results' `replaced/` folder (nothing is deleted)
 /// and run anew. An error `set_aside` cannot help with (an unreadable file) says what would.
@@ -188,6 +207,9 @@ pub fn classify(jobs: &[Job], results: &Path, set_aside: bool, run: bool) -> Res
     let mut movable = Vec::new();
     let mut stuck = Vec::new();
     for job in jobs {
+        if run {
+            remove_stale_temporaries(&job.dir(results));
+        }
         match state_of(job, results, run) {
             Ok(JobState::New) if run => states.push((job.clone(), bring_back(job, results)?)),
             Ok(state) => states.push((job.clone(), state)),
@@ -512,9 +534,13 @@ pub fn prepare(job: &Job, results: &Path) -> Result<PathBuf, StoreError> {
     if matches!(finished(&dir), Finished::Damaged(_)) {
         let _ = fs::remove_file(dir.join(DONE_FILE));
     }
+    // Written, or written again where it says other than the grid does now in what does not change
+    // the job's identity (the sweep's name, the checkpoint interval; classify has refused any other
+    // difference): the worker reads these from it.
     let path = dir.join(JOB_FILE);
-    if !path.exists() {
-        write_atomic(&path, job_text(job).as_bytes())?;
+    let text = job_text(job);
+    if fs::read_to_string(&path).ok().as_deref() != Some(text.as_str()) {
+        write_atomic(&path, text.as_bytes())?;
     }
     Ok(path)
 }

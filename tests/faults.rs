@@ -508,3 +508,36 @@ fn which(program: &str) -> std::path::PathBuf {
         .and_then(|paths| std::env::split_paths(&paths).map(|p| p.join(program)).find(|p| p.is_file()))
         .unwrap_or_else(|| panic!("{program} is not on PATH"))
 }
+
+/// What a SIGKILLed lierl leaves mid-write (a `.provenance.json.PID.….tmp` of a dead process) is
+/// removed by the next run, so `git add -f` of a finished job never commits it; a partial job's job
+/// file says the grid's current sweep name and checkpoint interval (neither changes the job).
+#[test]
+fn a_rerun_tidies_stale_temporaries_and_updates_what_does_not_change_a_job() {
+    let dir = tempfile::tempdir().unwrap();
+    let grid = fake_grid(dir.path(), "tidy", TWO_BY_TWO);
+    let out = lierl().arg("run").arg(&grid).output().unwrap();
+    assert!(out.status.success(), "{}", stderr(&out));
+    let results = dir.path().join("results");
+    let job = results.join("direct/tangent/rm/seed-0");
+    let mut gone = std::process::Command::new("true").spawn().unwrap();
+    let dead = gone.id();
+    gone.wait().unwrap();
+    let stale = job.join(format!(".provenance.json.{dead}.0.123.0.tmp"));
+    let mine = job.join(format!(".provenance.json.{}.0.123.0.tmp", std::process::id())); // a live writer's
+    std::fs::write(&stale, "{").unwrap();
+    std::fs::write(&mine, "{").unwrap();
+    // A partial job (its DONE gone) of a grid whose checkpoint interval changed since.
+    let partial = results.join("direct/quat/rm/seed-0");
+    std::fs::remove_file(partial.join("DONE")).unwrap();
+    let changed = std::fs::read_to_string(&grid).unwrap().replace("[[tasks]]", "[checkpoint]\nevery = 64\n[[tasks]]");
+    std::fs::write(&grid, changed).unwrap();
+    let out = lierl().arg("run").arg(&grid).output().unwrap();
+    assert!(out.status.success(), "{}", stderr(&out));
+    assert!(!stale.exists(), "the dead writer's temporary is still there");
+    assert!(mine.exists(), "a live writer's temporary was removed");
+    let job_file: serde_json::Value = serde_json::from_str(&std::fs::read_to_string(partial.join("job.json")).unwrap()).unwrap();
+    assert_eq!(job_file["checkpoint"]["every"], 64, "{job_file}");
+    assert_eq!(attempts(&partial), "2");
+    assert_eq!(attempts(&job), "1");
+}
