@@ -68,8 +68,13 @@ pub struct Progress(Arc<Mutex<Inner>>);
 impl Progress {
     /// `total` jobs to run on `slots` workers; bars on a terminal, plain lines otherwise.
     pub fn new(total: u64, slots: usize) -> Progress {
-        let bars = std::io::stderr().is_terminal().then(|| {
-            let multi = MultiProgress::with_draw_target(ProgressDrawTarget::stderr());
+        Self::drawn_to(total, slots, std::io::stderr().is_terminal().then(ProgressDrawTarget::stderr))
+    }
+
+    /// Bars drawn to `target` (none: plain lines only).
+    fn drawn_to(total: u64, slots: usize, target: Option<ProgressDrawTarget>) -> Progress {
+        let bars = target.map(|target| {
+            let multi = MultiProgress::with_draw_target(target);
             let overall = multi.add(ProgressBar::new(total));
             overall.set_style(
                 ProgressStyle::with_template("{bar:30.cyan/blue} {pos}/{len} jobs  {msg}  ETA {eta}")
@@ -187,7 +192,9 @@ impl Progress {
             for bar in workers {
                 bar.finish_and_clear();
             }
-            overall.finish();
+            // Left where it is: a sweep stopped part-way must not show as complete (`finish` would
+            // draw the bar full).
+            overall.abandon();
         }
     }
 }
@@ -235,5 +242,20 @@ impl Inner {
             let steps = if s.total_steps > 0 { format!(": {}/{} steps{success}", s.env_steps, s.total_steps) } else { String::new() };
             workers[slot].set_message(format!("{}{steps}", s.label));
         }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn a_stopped_sweeps_bar_stays_where_it_was() {
+        let progress = Progress::drawn_to(4, 1, Some(ProgressDrawTarget::hidden()));
+        progress.0.lock().unwrap().bars.as_ref().unwrap().1.inc(1); // one of four jobs done
+        progress.finish();
+        let inner = progress.0.lock().unwrap();
+        let (_, overall, _) = inner.bars.as_ref().unwrap();
+        assert_eq!((overall.position(), overall.length()), (1, Some(4)));
     }
 }
