@@ -1090,7 +1090,7 @@ mod tests {
         assert!((default.jobs[0].env.tangent_scale - PI / 3f64.sqrt()).abs() < 1e-15);
         let err = scale("\"box\"").unwrap_err().to_string();
         assert!(err.contains("env.tangent_scale: unknown name \"box\" (a number, or one of: \"rel\", \"rel_scale\", \"box_bound\")"), "{err}");
-        assert!(scale("-1.0").unwrap_err().to_string().contains("env.tangent_scale = -1 must be in (0, ∞)"));
+        assert!(scale("-1.0").unwrap_err().to_string().contains("env.tangent_scale = -1 must be in (0, 1e12]"));
     }
 
     #[test]

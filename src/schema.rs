@@ -118,7 +118,7 @@ pub fn fields() -> Vec<Field> {
         real("env.max_angle", 0.0, true, Some(PI), false, "(0, π]"),
         real("env.success_threshold", 0.0, true, Some(PI), false, "(0, π]"),
         int("env.episode_steps", 1, 100_000_000),
-        real("env.tangent_scale", 0.0, true, None, true, "(0, ∞)"),
+        real("env.tangent_scale", 0.0, true, Some(lierl_orientation::error::MAX_ANGLE_VALUE), false, "(0, 1e12]"),
         choice("env.action_mode", lierl_orientation::ACTION_MODE_NAMES, "action mode"),
         choice("env.quat_sign", lierl_orientation::QUAT_SIGN_NAMES, "quaternion sign convention"),
         int("eval.every", 1, STEPS),

@@ -570,3 +570,55 @@ def test_stub_matches_module():
     assert (stub.parent / "py.typed").exists()
     for name in lo.__all__:
         assert hasattr(lo, name)
+
+
+def test_quaternions_longer_than_the_largest_float_are_normalised_not_zeroed():
+    """Four components of 1e308 have a length past f64's range: the rotation is still (1, 1, 1, 1)/2."""
+    q = np.full(4, 1e308)
+    np.testing.assert_allclose(lo.to_quat(q, "quat"), 0.5, rtol=1e-15)
+    np.testing.assert_allclose(lo.inverse(q), [-0.5, -0.5, -0.5, 0.5], rtol=1e-15)
+    np.testing.assert_allclose(lo.distance(q, np.array([0.0, 0, 0, 1])), 2 * math.pi / 3, rtol=1e-12)
+    assert np.linalg.norm(lo.log(q)) > 2.0
+
+
+def test_batches_too_large_for_memory_raise_memory_error():
+    for n in (2**62, 2**40):
+        with pytest.raises(MemoryError):
+            lo.random_quat(n, 0)
+    with pytest.raises(MemoryError):
+        lo.DirectOrientationBatch(2**40)
+
+
+def test_an_input_changed_by_another_thread_never_lets_nan_through():
+    """A batch computed without the GIL reads a copy: a NaN written meanwhile by another thread is
+    either caught by the finite check or not seen at all, never computed on."""
+    import threading
+
+    q = lo.random_quat(200_000, 3)
+    stop = threading.Event()
+
+    def scribble():
+        while not stop.is_set():
+            q[100_000, 0] = np.nan
+            q[100_000, 0] = 0.5
+
+    writer = threading.Thread(target=scribble)
+    writer.start()
+    try:
+        for _ in range(38):
+            try:
+                out = lo.distance(q, q)
+            except ValueError:
+                continue
+            assert np.isfinite(out).all()
+    finally:
+        stop.set()
+        writer.join()
+
+
+def test_the_tangent_scale_is_a_positive_angle_up_to_1e12():
+    for bad in (-1.0, 0.0, 1e300):
+        with pytest.raises(ValueError, match="tangent_scale"):
+            lo.apply_action(np.array([0.0, 0, 0, 1]), np.zeros(3), "tangent", 0.1, tangent_scale=bad)
+        with pytest.raises(ValueError, match="tangent_scale"):
+            lo.DirectOrientationBatch(2, tangent_scale=bad)

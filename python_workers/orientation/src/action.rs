@@ -381,7 +381,8 @@ impl Dynamics {
 }
 
 /// Checks the scalar parameters of [`apply_action`]: max_angle ≥ 0 (+∞ = no limit), tangent_scale
-/// finite.
+/// in (0, 1e12] (an angle per unit of action: past `MAX_ANGLE_VALUE` a float cannot tell one turn
+/// from the next).
 pub fn check_parameters(max_angle: f64, tangent_scale: f64) -> Result<(), Error> {
     if max_angle.is_nan() || max_angle < 0.0 {
         return Err(Error::BadParameter {
@@ -390,11 +391,11 @@ pub fn check_parameters(max_angle: f64, tangent_scale: f64) -> Result<(), Error>
             requirement: "a non-negative angle in radians (inf for no limit)",
         });
     }
-    if !tangent_scale.is_finite() {
+    if !(tangent_scale > 0.0 && tangent_scale <= crate::error::MAX_ANGLE_VALUE) {
         return Err(Error::BadParameter {
             name: "tangent_scale",
             value: tangent_scale,
-            requirement: "finite",
+            requirement: "a positive angle per unit of action, at most 1e12 rad",
         });
     }
     Ok(())

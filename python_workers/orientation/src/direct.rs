@@ -143,13 +143,23 @@ pub struct DirectBatch {
 impl DirectBatch {
     pub fn new(n: usize, params: DirectParams, seed: u64) -> Result<Self, Error> {
         params.check()?;
+        // A batch that cannot be allocated is an error (MemoryError in Python), not an abort.
+        fn filled<T: Clone>(value: T, len: Option<usize>, n: usize) -> Result<Vec<T>, Error> {
+            let too_large = Error::TooLarge { what: "task A environments", n };
+            let len = len.ok_or(too_large.clone())?;
+            let mut v = Vec::new();
+            v.try_reserve_exact(len).map_err(|_| too_large)?;
+            v.resize(len, value);
+            Ok(v)
+        }
+        let d = params.state_repr.size();
         let mut batch = DirectBatch {
             params,
             bound: params.observation_bound() as f32,
-            state: vec![IDENTITY; n],
-            goal: vec![IDENTITY; n],
-            goal_obs: vec![0.0; n * params.state_repr.size()],
-            t: vec![0; n],
+            state: filled(IDENTITY, Some(n), n)?,
+            goal: filled(IDENTITY, Some(n), n)?,
+            goal_obs: filled(0.0, n.checked_mul(d), n)?,
+            t: filled(0, Some(n), n)?,
             rng: Rng::new(seed),
         };
         batch.encode_goals();

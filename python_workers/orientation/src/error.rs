@@ -29,6 +29,8 @@ pub enum Error {
         name: String,
         valid: &'static [&'static str],
     },
+    /// A batch too large to allocate (`n` items of `what`).
+    TooLarge { what: &'static str, n: usize },
     /// A scalar parameter outside its domain.
     BadParameter {
         name: &'static str,
@@ -76,6 +78,7 @@ impl fmt::Display for Error {
                 }
                 Ok(())
             }
+            Error::TooLarge { what, n } => write!(f, "{what}: {n} items do not fit in memory"),
             Error::BadParameter { name, value, requirement } => {
                 write!(f, "{name} = {value} is invalid: it must be {requirement}")
             }

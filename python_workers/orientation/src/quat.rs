@@ -69,6 +69,14 @@ pub fn normalize(q: &Quat) -> Quat {
     if n == 0.0 {
         return IDENTITY;
     }
+    if n.is_infinite() {
+        // Finite components whose length exceeds f64::MAX (four of 1e308): scaled to at most 1
+        // first, then normalised (q / ∞ would be the zero quaternion, read as the identity).
+        let m = q.iter().fold(0.0f64, |m, c| m.max(c.abs()));
+        let r = [q[0] / m, q[1] / m, q[2] / m, q[3] / m];
+        let nr = norm(&r);
+        return [r[0] / nr, r[1] / nr, r[2] / nr, r[3] / nr];
+    }
     if (ZERO_NORM..=1e150).contains(&n) {
         let r = 1.0 / n; // the common case (a reciprocal and four products)
         return [q[0] * r, q[1] * r, q[2] * r, q[3] * r];

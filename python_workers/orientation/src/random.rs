@@ -93,10 +93,18 @@ impl Rng {
 
 /// `n` uniform random unit quaternions (x, y, z, w) from `seed`, flat (length 4n).
 pub fn random_quat(n: usize, seed: u64) -> Vec<f64> {
+    try_random_quat(n, seed).expect("n random quaternions fit in memory")
+}
+
+/// [`random_quat`], or `Error::TooLarge` where 4·n values cannot be allocated.
+pub fn try_random_quat(n: usize, seed: u64) -> Result<Vec<f64>, crate::Error> {
+    let too_large = || crate::Error::TooLarge { what: "random quaternions", n };
+    let len = n.checked_mul(4).filter(|len| len.checked_mul(8).is_some_and(|b| b <= isize::MAX as usize)).ok_or_else(too_large)?;
+    let mut out = Vec::new();
+    out.try_reserve_exact(len).map_err(|_| too_large())?;
     let mut rng = Rng::new(seed);
-    let mut out = Vec::with_capacity(4 * n);
     for _ in 0..n {
         out.extend_from_slice(&rng.quat());
     }
-    out
+    Ok(out)
 }

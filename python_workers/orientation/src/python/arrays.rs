@@ -20,7 +20,10 @@ use std::borrow::Cow;
 pub(super) const DETACH_ITEMS: usize = 1024;
 
 pub(super) fn value_error(e: Error) -> PyErr {
-    PyValueError::new_err(e.to_string())
+    match e {
+        Error::TooLarge { .. } => pyo3::exceptions::PyMemoryError::new_err(e.to_string()),
+        e => PyValueError::new_err(e.to_string()),
+    }
 }
 
 pub(super) fn parse_repr(name: &str) -> PyResult<Representation> {
@@ -52,8 +55,12 @@ impl Input<'_> {
     /// answers for Fortran-ordered arrays, in memory order: never used without the C check.)
     pub(super) fn values(&self) -> Cow<'_, [f64]> {
         match &self.data {
+            // Borrowed only where the call keeps the GIL: a batch computed without it (DETACH_ITEMS)
+            // works on a copy, which another Python thread cannot change between the finite check
+            // and the use (a NaN written then would pass the check).
             Data::F64(a) => match c_slice(a) {
-                Some(s) => Cow::Borrowed(s),
+                Some(s) if s.len() < DETACH_ITEMS => Cow::Borrowed(s),
+                Some(s) => Cow::Owned(s.to_vec()),
                 None => Cow::Owned(a.as_array().iter().copied().collect()),
             },
             Data::F32(a) => match c_slice(a) {

@@ -214,7 +214,11 @@ impl PyDirectBatch {
         let detach = n >= DETACH_ITEMS;
         let result = match &a.data {
             Data::F32(x) => match c_slice(x) {
-                Some(v) if detach => py.detach(|| inner.step(v, autoreset, out)),
+                // Without the GIL on a copy: another thread cannot change it under the finite check.
+                Some(v) if detach => {
+                    let owned = v.to_vec();
+                    py.detach(|| inner.step(&owned, autoreset, out))
+                }
                 Some(v) => inner.step(v, autoreset, out),
                 None => inner.step(
                     &x.as_array().iter().copied().collect::<Vec<f32>>(),

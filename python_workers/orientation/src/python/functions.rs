@@ -272,18 +272,14 @@ pub(super) fn apply_action<'py>(
 /// `n` uniformly random unit quaternions (n, 4), float64, from `seed` (0 <= seed < 2**64):
 /// normalised 4-D Gaussians (xoshiro256++, Box-Muller). Same seed, same numbers.
 #[pyfunction]
-pub(super) fn random_quat<'py>(py: Python<'py>, n: usize, seed: u64) -> Bound<'py, PyAny> {
+pub(super) fn random_quat<'py>(py: Python<'py>, n: usize, seed: u64) -> PyResult<Bound<'py, PyAny>> {
     let v = if n >= DETACH_ITEMS {
-        py.detach(|| random::random_quat(n, seed))
+        py.detach(|| random::try_random_quat(n, seed))
     } else {
-        random::random_quat(n, seed)
-    };
-    // SAFETY: fully overwritten by the copy below.
-    let arr = unsafe { PyArrayDyn::<f64>::new(py, IxDyn(&[n, 4]), false) };
-    {
-        let mut rw = arr.try_readwrite().expect("fresh array");
-        rw.as_slice_mut().expect("contiguous").copy_from_slice(&v);
+        random::try_random_quat(n, seed)
     }
-    arr.into_any()
+    .map_err(value_error)?;
+    // The vector becomes the array's buffer: no second allocation of its size.
+    Ok(numpy::PyArray1::from_vec(py, v).reshape([n, 4])?.into_any())
 }
 
