@@ -124,3 +124,75 @@ fn a_sweep_runs_from_any_directory_with_the_checkouts_worker() {
     assert!(out.status.success(), "{}", stderr(&out));
     assert_eq!(done_dirs(&dir.path().join("res")).len(), 1, "{}", stderr(&out));
 }
+
+/// A terminal's Ctrl-C (SIGINT to lierl's whole process group) during a real task-A run: the worker
+/// checkpoints at the end of the training interval it is in and the same command resumes there,
+/// ending with the evaluations of an uninterrupted run. (Before workers had their own process group,
+/// the worker died of the SIGINT and the run started again from its last periodic checkpoint.)
+#[test]
+fn a_terminal_ctrl_c_during_a_real_run_resumes_from_the_step_it_stopped_at() {
+    use std::os::unix::process::CommandExt;
+    let python = venv_python();
+    let dir = tempfile::tempdir().unwrap();
+    // One job of 32 training intervals (1,600 env steps each), no periodic checkpoint (one past its end).
+    let grid = dir.path().join("ctrl_c.toml");
+    std::fs::write(
+        &grid,
+        "name = \"ctrl_c\"\nstate_reprs = [\"quat\"]\naction_reprs = [\"tangent\"]\nseeds = 1\n[algorithm]\nbatch_size = 256\n\
+         net_arch = [64, 64]\n[eval]\nevery = 1600\nepisodes = 16\n[checkpoint]\nevery = 1000000\n[[tasks]]\nname = \"direct\"\ntotal_steps = 51200\n",
+    )
+    .unwrap();
+    let run = |results: &std::path::Path| {
+        std::process::Command::new(assert_cmd::cargo::cargo_bin("lierl"))
+            .current_dir(repo())
+            .arg("run")
+            .arg(&grid)
+            .arg("--results")
+            .arg(results)
+            .arg("--python")
+            .arg(&python)
+            .stdout(std::process::Stdio::null())
+            .stderr(std::process::Stdio::piped())
+            .process_group(0)
+            .spawn()
+            .unwrap()
+    };
+    let evals = |results: &std::path::Path| {
+        let text = std::fs::read_to_string(results.join("direct/quat/tangent/seed-0/eval.csv")).unwrap_or_default();
+        let header: Vec<String> = text.lines().next().unwrap_or("").split(',').map(str::to_string).collect();
+        let keep: Vec<usize> = ["env_steps", "updates", "success_rate", "mean_reward", "mean_final_angle"]
+            .iter()
+            .filter_map(|c| header.iter().position(|h| h == c))
+            .collect();
+        text.lines().skip(1).map(|l| keep.iter().map(|&i| l.split(',').nth(i).unwrap().to_string()).collect::<Vec<_>>()).collect::<Vec<_>>()
+    };
+    let reference = dir.path().join("reference");
+    let out = run(&reference).wait_with_output().unwrap();
+    assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
+
+    let results = dir.path().join("results");
+    let first = run(&results);
+    let started = std::time::Instant::now();
+    while evals(&results).len() < 4 {
+        assert!(started.elapsed() < std::time::Duration::from_secs(300), "no evaluations");
+        std::thread::sleep(std::time::Duration::from_millis(100));
+    }
+    let seen = evals(&results).len();
+    unsafe { libc::kill(-(first.id() as i32), libc::SIGINT) };
+    let out = first.wait_with_output().unwrap();
+    assert_eq!(out.status.code(), Some(130), "{}", String::from_utf8_lossy(&out.stderr));
+    let job = results.join("direct/quat/tangent/seed-0");
+    let steps: Vec<u64> = std::fs::read_dir(job.join("checkpoint"))
+        .map(|d| d.flatten().filter_map(|e| e.file_name().to_str()?.strip_prefix("step-")?.parse().ok()).collect())
+        .unwrap_or_default();
+    assert_eq!(steps.len(), 1, "the worker died of the SIGINT without a checkpoint");
+    let at = steps[0];
+    // Where it stopped: at the end of the interval it was in, past every evaluation it had written.
+    assert!(at >= 1600 * (seen as u64 - 1) && at < 51200, "checkpoint at {at}, {seen} evaluations seen");
+
+    let out = run(&results).wait_with_output().unwrap();
+    assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
+    let result: serde_json::Value = serde_json::from_str(&std::fs::read_to_string(job.join("result.json")).unwrap()).unwrap();
+    assert_eq!(result["resumed_from"], serde_json::json!([at]), "{result}");
+    assert_eq!(evals(&results), evals(&reference), "the resumed run's evaluations are the uninterrupted run's");
+}
