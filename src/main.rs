@@ -144,6 +144,9 @@ struct PlanArgs {
     /// Print the job table as JSON (for scripts).
     #[arg(long)]
     json: bool,
+    /// List every job (by default a grid of more than 24 jobs lists the unfinished ones it runs first).
+    #[arg(long, conflicts_with = "json")]
+    jobs: bool,
     /// Measure before estimating: one short run (three training calls) of each kind of job left
     /// (task, action, algorithm, precision, batch) with the real worker on this machine, in a
     /// temporary directory; the sweep's results are not touched.
@@ -375,11 +378,6 @@ fn plan_grid(grid: &Grid, args: &PlanArgs) -> Result<usize, BadInput> {
         lierl::outln!("{}", serde_json::to_string_pretty(&value).expect("serialises"));
         return Ok(partial + new);
     }
-    lierl::outln!("{:<18} {:<10} {:<10} {:<10} {:>5} {:>10}  state", "job", "task", "state", "action", "seed", "steps");
-    for (job, state) in &states {
-        let state = state_name(state);
-        lierl::outln!("{:<18} {:<10} {:<10} {:<10} {:>5} {:>10}  {state}", job.job_id, job.task, job.state_repr, job.action_repr, job.seed, job.total_steps);
-    }
     let (done, partial, new) = counts(&states);
     lierl::outln!("sweep {}: {} jobs, {done} done, {partial} partial, {new} new; results in {}", grid.name, states.len(), grid.results.display());
     let todo: Vec<&Job> = states.iter().filter(|(_, s)| !matches!(s, JobState::Done)).map(|(j, _)| j).collect();
@@ -427,14 +425,48 @@ fn plan_grid(grid: &Grid, args: &PlanArgs) -> Result<usize, BadInput> {
             lierl::outln!("{line}");
         }
     }
+    // The jobs after the summary: every one with --jobs or in a small grid; in a large one the
+    // unfinished ones it runs first (partial and failed ones always), and how many are not shown.
+    const SHOWN: usize = 24;
+    let listed: Vec<&(Job, JobState)> = if args.jobs || states.len() <= SHOWN {
+        states.iter().collect()
+    } else {
+        let mut news = 0;
+        states
+            .iter()
+            .filter(|(_, s)| match s {
+                JobState::Done => false,
+                JobState::New => {
+                    news += 1;
+                    news <= SHOWN / 2
+                }
+                _ => true,
+            })
+            .collect()
+    };
+    lierl::outln!("\n{:<18} {:<10} {:<10} {:<10} {:>5} {:>10}  state", "job", "task", "state", "action", "seed", "steps");
+    for (job, state) in &listed {
+        let state = state_name(state);
+        lierl::outln!("{:<18} {:<10} {:<10} {:<10} {:>5} {:>10}  {state}", job.job_id, job.task, job.state_repr, job.action_repr, job.seed, job.total_steps);
+    }
+    if listed.len() < states.len() {
+        lierl::outln!(
+            "… {} more job(s) not shown ({done} done, {} new after these); `lierl plan {} --jobs` lists every job",
+            states.len() - listed.len(),
+            new.saturating_sub(SHOWN / 2),
+            grid.path.display()
+        );
+    }
     Ok(todo.len())
 }
 
 fn status(args: StatusArgs) -> Result<ExitCode, BadInput> {
+    let mut grid = None;
     let input = if let Some(results) = args.results {
         results
     } else if args.input.extension().is_some_and(|e| e.eq_ignore_ascii_case("toml")) {
-        load_grid(&args.input, None)?.results
+        grid = Some(load_grid(&args.input, None)?);
+        grid.as_ref().expect("just loaded").results.clone()
     } else {
         args.input
     };
@@ -463,6 +495,19 @@ fn status(args: StatusArgs) -> Result<ExitCode, BadInput> {
         return Ok(ExitCode::SUCCESS);
     }
     lierl::out!("{}", lierl::status::describe(&sweeps));
+    // Asked of a grid: its jobs that have no directory yet are part of it too.
+    if let Some(grid) = grid {
+        let started = grid.jobs.iter().filter(|j| j.dir(&grid.results).join(store::JOB_FILE).is_file()).count();
+        if started < grid.jobs.len() {
+            lierl::outln!(
+                "grid {}: {} of its {} jobs not started yet (`lierl run {}` starts them)",
+                grid.path.display(),
+                grid.jobs.len() - started,
+                grid.jobs.len(),
+                grid.path.display()
+            );
+        }
+    }
     Ok(ExitCode::SUCCESS)
 }
 
@@ -779,6 +824,7 @@ fn main() -> ExitCode {
             workers: args.workers,
             cores_per_worker: args.cores_per_worker,
             json: false,
+            jobs: false,
             calibrate: false,
         })),
         Command::Run(args) => runtime().and_then(|rt| rt.block_on(run(args))),

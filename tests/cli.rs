@@ -1344,3 +1344,25 @@ fn a_time_budget_holds_each_job_to_its_own_kinds_rate() {
     assert_eq!(done.iter().filter(|d| d.contains("/rm/")).count(), 2, "only seed 0 of rm: {done:?}");
     assert_eq!(done.len(), 6, "{done:?}");
 }
+
+/// `plan` of a large grid opens with its summary and lists the jobs it runs first (all with --jobs);
+/// `status GRID` counts the grid's jobs that have not started.
+#[test]
+fn plan_summarises_first_and_status_of_a_grid_counts_what_has_not_started() {
+    let dir = tempfile::tempdir().unwrap();
+    let grid = fake_grid(dir.path(), "large", &TWO_BY_TWO.replace(r#"state_reprs = ["tangent", "quat"]"#, "state_reprs = \"all\"").replace(r#"action_reprs = ["tangent", "rm"]"#, "action_reprs = \"all\""));
+    let plan = |extra: &[&str]| String::from_utf8_lossy(&lierl().arg("plan").arg(&grid).args(extra).output().unwrap().stdout).into_owned();
+    let text = plan(&[]);
+    assert!(text.lines().next().unwrap().starts_with("sweep large: 42 jobs, 0 done, 0 partial, 42 new"), "{text}");
+    let job_lines = text.lines().filter(|l| l.ends_with("  new")).count();
+    assert_eq!(job_lines, 12, "{text}");
+    assert!(text.contains("30 more job(s) not shown") && text.contains("--jobs` lists every job"), "{text}");
+    assert_eq!(plan(&["--jobs"]).lines().filter(|l| l.ends_with("  new")).count(), 42);
+
+    let out = lierl().arg("run").arg(&grid).args(["--seeds", "0"]).output().unwrap();
+    assert!(out.status.success(), "{}", stderr(&out));
+    let small = fake_grid(dir.path(), "large", &TWO_BY_TWO.replace(r#"state_reprs = ["tangent", "quat"]"#, "state_reprs = \"all\"").replace(r#"action_reprs = ["tangent", "rm"]"#, "action_reprs = \"all\"").replace("seeds = 1", "seeds = 2"));
+    let status = lierl().arg("status").arg(&small).output().unwrap();
+    let text = String::from_utf8_lossy(&status.stdout).into_owned();
+    assert!(text.contains("42 done") && text.contains("42 of its 84 jobs not started yet"), "{text}");
+}

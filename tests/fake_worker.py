@@ -9,7 +9,7 @@ bad_job (exit 2, like the real worker rejecting a job file), sleep (hang for 60 
 slow_checkpoint (hang; on SIGTERM take FAKE_WORKER_CHECKPOINT_SECONDS, default 7, to write
 `fake_checkpoint` and exit 75, as the real worker checkpoints a paper-scale run; a SIGINT, which it
 does not handle, kills it as KeyboardInterrupt kills the real one), done_then_crash (finish, then
-exit 1 as a worker killed past its DONE would), drop_last_row (finish, but leave the last evaluation
+exit 1 as a worker killed past its DONE would), done_then_hang (finish, then hang: a `--timeout` ends it), drop_last_row (finish, but leave the last evaluation
 out of eval.csv: a DONE beside a truncated result), leave_child (finish, leaving a background
 `sleep` that holds its output pipes and writes its pid to `fake_child`).
 FAKE_WORKER_METRICS=by_repr makes the numbers depend on the representations (the action's far more
@@ -154,3 +154,5 @@ if mode == "leave_child":
 emit("done")
 if mode == "done_then_crash":
     sys.exit(1)
+if mode == "done_then_hang":
+    time.sleep(60)

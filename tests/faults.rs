@@ -312,6 +312,14 @@ fn a_finished_job_is_never_run_again_and_run_applies_the_one_finished_rule() {
 
     std::fs::create_dir(dir.path().join("b")).unwrap();
     let grid = fake_grid(&dir.path().join("b"), "truncated", TWO_BY_TWO);
+    let hung = dir.path().join("c");
+    std::fs::create_dir(&hung).unwrap();
+    let hung_grid = fake_grid(&hung, "hung", TWO_BY_TWO);
+    // A worker that hangs past its DONE until --timeout ends it: finished, not FAILED.
+    let out = lierl().arg("run").arg(&hung_grid).args(["--timeout", "3"]).env("FAKE_WORKER_MODE", "done_then_hang").output().unwrap();
+    assert!(out.status.success(), "{}", stderr(&out));
+    assert!(states(&hung.join("results")).values().all(|(state, _)| state == "done"), "{:?}", states(&hung.join("results")));
+    assert!(done_dirs(&hung.join("results")).iter().all(|d| !d.join("FAILED.json").exists()));
     let results = dir.path().join("b/results");
     let out = lierl().arg("run").arg(&grid).env("FAKE_WORKER_MODE", "drop_last_row").output().unwrap();
     assert_eq!(out.status.code(), Some(1), "{}", stderr(&out));
