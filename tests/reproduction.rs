@@ -159,6 +159,11 @@ fn the_study_status_says_what_is_committed() {
 
 /// How many finished jobs of `sweep` git holds (a study running in this checkout has more).
 fn committed_done(sweep: &str) -> usize {
+    committed_jobs(sweep).len()
+}
+
+/// The finished job directories of `sweep` whose DONE is committed.
+fn committed_jobs(sweep: &str) -> Vec<std::path::PathBuf> {
     lierl::store::finished_job_dirs(&repo().join("experiments/results").join(sweep))
         .unwrap()
         .into_iter()
@@ -166,7 +171,7 @@ fn committed_done(sweep: &str) -> usize {
             let rel = job.strip_prefix(repo()).unwrap().join("DONE");
             std::process::Command::new("git").args(["ls-files", "--error-unmatch"]).arg(&rel).current_dir(repo()).output().unwrap().status.success()
         })
-        .count()
+        .collect()
 }
 
 /// REPRODUCTION.md's generated block `name` (`make figures`, experiments/study_status.py).
@@ -177,8 +182,9 @@ fn block(name: &str) -> String {
     text[a..b].to_string()
 }
 
-/// REPRODUCTION.md's box-bound block says what is committed of `study_direct_rel_scale` ("N of M
-/// box-bound runs done") and holds the committed comparison's findings with its runs in place.
+/// REPRODUCTION.md's rel_scale block says what is committed of `study_direct_rel_scale` ("N of 126
+/// `rel_scale` runs done", and that it is a mixed comparison until every action has run) and holds the
+/// committed comparison's findings with its runs in place.
 #[test]
 fn the_box_bound_block_says_what_is_committed() {
     let sweep = "study_direct_rel_scale";
@@ -187,8 +193,13 @@ fn the_box_bound_block_says_what_is_committed() {
         assert!(block.contains("Not run yet"), "{block}");
         return;
     }
-    let line = format!("**{done} of 18 box-bound runs done**");
-    assert!(block.contains(&line), "REPRODUCTION.md should say {line:?}: run `make figures` after committing the box-bound jobs");
+    let line = format!("**{done} of 126 `rel_scale` runs done**");
+    assert!(block.contains(&line), "REPRODUCTION.md should say {line:?}: run `make figures` after committing the rel_scale jobs");
+    let actions: std::collections::BTreeSet<String> = committed_jobs(sweep)
+        .iter()
+        .map(|d| d.parent().unwrap().file_name().unwrap().to_string_lossy().into_owned())
+        .collect();
+    assert_eq!(block.contains("a mixed comparison"), actions.len() < 7, "{actions:?}: {block}");
     let claims = std::fs::read_to_string(repo().join(format!("figures/compare_study_direct_vs_{sweep}/claims_direct_with_{sweep}.md"))).unwrap();
     let table: Vec<&str> = claims.lines().filter(|l| l.starts_with('|')).collect();
     assert_eq!(table.len(), 2 + 6, "the findings table: header, rule and the paper's 6 findings");
