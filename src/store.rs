@@ -8,6 +8,7 @@
 
 use std::fs;
 use std::io;
+use std::collections::BTreeMap;
 use std::path::{Path, PathBuf};
 
 use serde::{Deserialize, Serialize};
@@ -175,6 +176,37 @@ pub fn write_atomic(path: &Path, contents: &[u8]) -> Result<(), StoreError> {
     Err(StoreError::Io { path: path.to_owned(), error: io::Error::new(io::ErrorKind::AlreadyExists, "no free temporary name") })
 }
 
+/// The settings a job file on disk holds other than the grid's job now, as ": changed: path old → new,
+/// …" (at most six named), for the refusal of a directory with other settings.
+fn changed_settings(on_disk: &serde_json::Value, job: &Job) -> String {
+    fn leaves(value: &serde_json::Value, prefix: &str, out: &mut BTreeMap<String, String>) {
+        match value.as_object() {
+            Some(map) => map.iter().for_each(|(k, v)| leaves(v, &if prefix.is_empty() { k.clone() } else { format!("{prefix}.{k}") }, out)),
+            None => {
+                out.insert(prefix.to_string(), value.to_string());
+            }
+        }
+    }
+    let (mut old, mut new) = (BTreeMap::new(), BTreeMap::new());
+    leaves(on_disk, "", &mut old);
+    leaves(&serde_json::to_value(job).expect("a job serialises"), "", &mut new);
+    let skip = |k: &str| k == "job_id" || k == "sweep" || k.starts_with("checkpoint.");
+    let keys: std::collections::BTreeSet<&String> = old.keys().chain(new.keys()).filter(|k| !skip(k)).collect();
+    let absent = "(none)".to_string();
+    let changed: Vec<String> = keys
+        .into_iter()
+        .filter_map(|k| {
+            let (a, b) = (old.get(k).unwrap_or(&absent), new.get(k).unwrap_or(&absent));
+            (a != b).then(|| format!("{k} {a} → {b}"))
+        })
+        .collect();
+    match changed.len() {
+        0 => String::new(),
+        n if n <= 6 => format!(": changed: {}", changed.join(", ")),
+        n => format!(": changed: {}, and {} more", changed[..6].join(", "), n - 6),
+    }
+}
+
 /// Removes the temporaries `write_atomic` left in `dir` when its process was killed mid-write
 /// (`.NAME.PID.….tmp` of a PID that is no longer alive): they are no result, and `git add -f` of a
 /// finished job directory would commit them.
@@ -298,7 +330,7 @@ pub fn state_of(job: &Job, results: &Path, restore: bool) -> Result<JobState, St
                 job.schema_version,
                 if v == 1 { crate::job::SCHEMA_1_CHANGES } else { "see docs/protocol.md" }
             ),
-            _ => String::new(),
+            _ => changed_settings(&on_disk, job),
         };
         return Err(StoreError::Conflict { dir, found, expected: job.job_id.clone(), why });
     }

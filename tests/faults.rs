@@ -549,3 +549,18 @@ fn a_rerun_tidies_stale_temporaries_and_updates_what_does_not_change_a_job() {
     assert_eq!(attempts(&partial), "2");
     assert_eq!(attempts(&job), "1");
 }
+
+/// A refused directory with other settings names the settings that changed, with old and new values.
+#[test]
+fn a_refused_changed_grid_names_the_settings_that_changed() {
+    let dir = tempfile::tempdir().unwrap();
+    let grid = fake_grid(dir.path(), "changed", TWO_BY_TWO);
+    assert!(lierl().arg("run").arg(&grid).output().unwrap().status.success());
+    let text = std::fs::read_to_string(&grid).unwrap().replace("every = 64", "every = 128").replace("[[tasks]]", "[algorithm]\nlearning_rate = 0.0005\n[[tasks]]");
+    std::fs::write(&grid, text).unwrap();
+    for command in ["run", "plan"] {
+        let out = lierl().arg(command).arg(&grid).output().unwrap();
+        assert_eq!(out.status.code(), Some(2), "{}", stderr(&out));
+        assert!(stderr(&out).contains("changed: algorithm.learning_rate 0.001 → 0.0005, eval.every 64 → 128"), "{}", stderr(&out));
+    }
+}
