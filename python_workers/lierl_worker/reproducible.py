@@ -8,8 +8,10 @@ few updates a run's numbers, change with the thread count (measured: a study job
 6,400 env steps 2.2899 on one thread, 2.3338 on two). The other products of the networks (forward
 ``x @ W.T`` and input gradients ``grad @ W``, whose contraction is a layer's width) come out the same on
 any thread count on this MKL (every shape the networks use, checked in the tests), as do torch's own
-reductions (``sum``, ``mean``, the norm of the gradient clip) and oneDNN's bfloat16 products, weight
-gradients included (the fused trunks of ``update_precision = "bfloat16"``).
+reductions (``sum``, ``mean``, the norm of the gradient clip) and, on a CPU with AMX-BF16, oneDNN's
+bfloat16 products, weight gradients included (the fused trunks of ``update_precision = "bfloat16"``).
+Without AMX (an AMD EPYC with AVX512-BF16, measured 2026-12-24) oneDNN splits a bfloat16 weight
+gradient's 4,096-sample sum between threads too, so there the bfloat16 products join the mode.
 
 So inside `batch_sums_on_one_thread` (the worker enters it around each backward pass) a float32 CPU product
 whose contraction is long (≥ 512), whose left factor is a transposed view (how autograd writes a
@@ -31,7 +33,16 @@ from torch.utils._python_dispatch import TorchDispatchMode
 _aten = th.ops.aten
 _PRODUCTS = {_aten.mm.default, _aten.addmm.default, _aten.bmm.default, _aten.baddbmm.default}
 
-_MKL_DTYPES = {th.float32, th.float64}  # oneDNN's bfloat16 products come out the same on any thread count
+def _bfloat16_sums_split() -> bool:
+    """Whether oneDNN may split a bfloat16 product's sum between threads on this CPU: not with AMX-BF16
+    (the Intel Xeon: the same on any thread count), yes without it (see the module's text)."""
+    from lierl_worker.provenance import cpu
+
+    return "amx_bf16" not in cpu()["cpu_flags"]
+
+
+# The dtypes whose CPU products may split a long sum between threads.
+_MKL_DTYPES = {th.float32, th.float64} | ({th.bfloat16} if _bfloat16_sums_split() else set())
 LONG_CONTRACTION = 512  # from here on MKL may split the contraction between threads (measured: 1,024 does)
 
 

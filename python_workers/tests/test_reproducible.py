@@ -67,16 +67,27 @@ def test_without_the_mode_a_batch_s_weight_gradient_changes_with_the_thread_coun
 
 
 @pytest.mark.parametrize("batch", BATCHES)
-def test_bfloat16_products_need_no_mode(batch):
-    """oneDNN's bfloat16 products (the fused trunks) are the same on one thread and two without the mode."""
+def test_bfloat16_products_are_the_same_on_one_thread_and_two(batch):
+    """oneDNN's bfloat16 products (the fused trunks) are the same on one thread and two: without the mode
+    on a CPU with AMX-BF16 (the mode leaves them alone there), inside it elsewhere (where the mode takes
+    their weight gradients, because oneDNN splits their sums)."""
+    amx = not reproducible._bfloat16_sums_split()
+    mode = __import__("contextlib").nullcontext if amx else reproducible.batch_sums_on_one_thread
     gen = torch.Generator().manual_seed(batch)
     for width_in, width_out in LAYERS:
         grad = torch.randn(batch, width_out, generator=gen).bfloat16()
         x = torch.randn(batch, width_in, generator=gen).bfloat16()
         w = torch.randn(width_out, width_in, generator=gen).bfloat16()
-        one, two = (on_threads(n, lambda: (grad.t() @ x, grad @ w, x @ w.t())) for n in (1, 2))
+
+        def products():
+            with mode():
+                return grad.t() @ x, grad @ w, x @ w.t()
+
+        one, two = (on_threads(n, products) for n in (1, 2))
         for name, a, b in zip(("weight gradient", "input gradient", "forward"), one, two):
-            assert torch.equal(a, b), (name, batch, width_in, width_out)
+            assert torch.equal(a, b), (name, batch, width_in, width_out, "AMX" if amx else "no AMX")
+    big = torch.randn(4096, 256).bfloat16()
+    assert reproducible.sums_over_a_batch(torch.ops.aten.mm.default, (big.t(), big)) == (not amx)
 
 
 def test_which_products_run_on_one_thread():
@@ -88,7 +99,9 @@ def test_which_products_run_on_one_thread():
     assert not reproducible.sums_over_a_batch(aten.addmm.default, (torch.randn(256), x, w.t()))  # forward
     assert reproducible.sums_over_a_batch(aten.addmm.default, (torch.randn(256), grad.t(), x))
     assert not reproducible.sums_over_a_batch(aten.add.Tensor, (grad.t(), x))  # not a product
-    assert not reproducible.sums_over_a_batch(aten.mm.default, (grad.t().bfloat16(), x.bfloat16()))  # oneDNN
+    # oneDNN's bfloat16: left alone with AMX-BF16, taken without it (where it splits its sums).
+    bf16 = reproducible.sums_over_a_batch(aten.mm.default, (grad.t().bfloat16(), x.bfloat16()))
+    assert bf16 == reproducible._bfloat16_sums_split()
     on_meta = torch.empty(4096, 256, device="meta")
     assert not reproducible.sums_over_a_batch(aten.mm.default, (on_meta.t(), on_meta))  # not the CPU's threads
     assert reproducible.sums_over_a_batch(aten.mm.default, (torch.randn(256, 1).t(), torch.randn(256, 3)))  # one row
