@@ -126,12 +126,13 @@ impl TangentScale {
 /// box-bound study's tangent jobs are the fair study's); `quat_plus_head` is quat_plus's alone. An
 /// explicit tangent_scale in `rel_scale` mode, which the mode would ignore, is refused.
 fn canonical_settings(env: &mut Env, algorithm: &mut Algorithm, action: ActionRepresentation, tangent_scale_given: bool) -> Result<(), String> {
-    if env.action_mode == lierl_orientation::ActionMode::RelScale && tangent_scale_given {
-        return Err(
-            "env.tangent_scale: the rel_scale mode scales tangent actions by max_angle and ignores tangent_scale; \
-             leave tangent_scale out, or use action_mode = \"rel\" with it"
-                .into(),
-        );
+    if env.action_mode != lierl_orientation::ActionMode::Rel && tangent_scale_given {
+        return Err(format!(
+            "env.tangent_scale: the {} mode ignores tangent_scale (it scales tangent actions by {}); leave \
+             tangent_scale out, or use action_mode = \"rel\" with it",
+            env.action_mode.name(),
+            if env.action_mode == lierl_orientation::ActionMode::Abs { "π" } else { "max_angle" }
+        ));
     }
     if env.action_mode == lierl_orientation::ActionMode::RelScale && action == ActionRepresentation::Tangent {
         env.action_mode = lierl_orientation::ActionMode::Rel;
@@ -1124,7 +1125,9 @@ mod tests {
         // What rel_scale would ignore is refused, as are settings a task cannot honour.
         let err = |t: &str| parse(&format!("{base}{t}")).unwrap_err().to_string();
         assert!(err("[env]\naction_mode = \"rel_scale\"\ntangent_scale = 0.2\n[[tasks]]\nname = \"direct\"")
-            .contains("the rel_scale mode scales tangent actions by max_angle and ignores tangent_scale"));
+            .contains("the rel_scale mode ignores tangent_scale (it scales tangent actions by max_angle)"));
+        assert!(err("[env]\naction_mode = \"abs\"\ntangent_scale = 0.2\n[[tasks]]\nname = \"direct\"")
+            .contains("the abs mode ignores tangent_scale (it scales tangent actions by π)"));
         assert!(err("[env]\naction_mode = \"relative\"\n[[tasks]]\nname = \"direct\"")
             .contains("unknown action mode 'relative'; valid names are 'rel', 'rel_scale', 'abs'"));
         assert!(err("[env]\nquat_sign = \"sign_preserving\"\n[[tasks]]\nname = \"arm\"").contains("the sign convention is task direct's only"));
