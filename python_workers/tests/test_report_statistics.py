@@ -390,3 +390,119 @@ def test_the_committed_comparisons_difference_intervals_are_welchs_t_intervals()
         half = welch([p for xa, xb in strata for p in ((-1.0 / k, xa), (1.0 / k, xb))])
         assert float(row["difference_ci_low"]) == pytest.approx(difference - half, abs=1e-9), row["metric"]
         assert float(row["difference_ci_high"]) == pytest.approx(difference + half, abs=1e-9), row["metric"]
+
+
+def _exact_two_sided(per_stratum: list[dict], observed) -> float:
+    """P(|Σ statistic| ≥ |observed|) for independent strata, each a {value: probability} of
+    exact Fractions, convolved by brute force."""
+    from fractions import Fraction
+    total = {Fraction(0): Fraction(1)}
+    for dist in per_stratum:
+        nxt: dict = {}
+        for a, pa in total.items():
+            for b, pb in dist.items():
+                nxt[a + b] = nxt.get(a + b, 0) + pa * pb
+        total = nxt
+    return float(sum(p for v, p in total.items() if abs(v) >= abs(observed)))
+
+
+def _relabellings(x, y, statistic) -> dict:
+    """Every way to label |x| of the pooled runs X, each equally likely: {statistic: probability}."""
+    from fractions import Fraction
+    from itertools import combinations
+    pooled = list(x) + list(y)
+    splits = list(combinations(range(len(pooled)), len(x)))
+    dist: dict = {}
+    for chosen in splits:
+        xs = [pooled[i] for i in chosen]
+        ys = [pooled[i] for i in range(len(pooled)) if i not in chosen]
+        v = statistic(xs, ys)
+        dist[v] = dist.get(v, 0) + Fraction(1, len(splits))
+    return dist
+
+
+def _as_count(v: str):
+    """A metric as the fraction of episodes (or steps) it is."""
+    from fractions import Fraction
+    return Fraction(float(v)).limit_denominator(10 ** 8)
+
+
+def test_the_committed_improvement_p_values_are_exact_permutation_p_values():
+    """figures/study_direct/probability_of_improvement.csv: every p-value is the exact two-sided
+    permutation p of "P(X > Y) averaged over the states is ½" (every relabelling of the runs within
+    each state, enumerated here with itertools and Fractions), not a Monte-Carlo one with its floor
+    1/2001, and the Holm values and verdicts follow from them."""
+    from fractions import Fraction
+
+    with open(ROOT / "figures/study_direct/jobs.csv") as f:
+        jobs = list(csv.DictReader(f))
+    with open(ROOT / "figures/study_direct/probability_of_improvement.csv") as f:
+        rows = list(csv.DictReader(f))
+    assert rows, "the committed table is empty"
+
+    def poi(xs, ys):
+        wins = sum(Fraction(1) if a > b else Fraction(1, 2) if a == b else Fraction(0) for a in xs for b in ys)
+        return wins / (len(xs) * len(ys)) - Fraction(1, 2)
+
+    checked = 0
+    below_floor = 0
+    for row in rows:
+        if row["action_repr"] > row["over_action_repr"]:
+            continue  # each unordered pair once (the table holds both orders with one p)
+        metric, x, y = row["metric"], row["action_repr"], row["over_action_repr"]
+        strata, observed = [], Fraction(0)
+        states = sorted({j["state_repr"] for j in jobs})
+        for s in states:
+            xs = [_as_count(j[metric]) for j in jobs if (j["state_repr"], j["action_repr"]) == (s, x)]
+            ys = [_as_count(j[metric]) for j in jobs if (j["state_repr"], j["action_repr"]) == (s, y)]
+            if xs and ys:
+                strata.append(_relabellings(xs, ys, poi))
+                observed += poi(xs, ys)
+        assert len(strata) == int(row["states"])
+        # P(X > Y) with ties as ties: equal counts of successful episodes count half, whatever the
+        # float sums of their rates (tangent and r6 in the matrix state both won 1,248 of 5,280).
+        assert float(row["probability"]) == pytest.approx(float(observed / len(strata) + Fraction(1, 2)), abs=1e-12), (metric, x, y)
+        p = _exact_two_sided(strata, observed)
+        assert float(row["p_value"]) == pytest.approx(p, rel=1e-9, abs=1e-15), (metric, x, y)
+        below_floor += p < 1 / 2001
+        checked += 1
+    assert checked == 3 * 21
+    assert below_floor > 0, "the exact p-values reach below the old Monte-Carlo floor"
+
+
+def test_the_committed_comparisons_pooled_p_values_are_exact():
+    """figures/compare_study_direct_vs_study_direct_td3: the pooled row's p (Holm over the 3 metrics)
+    is the exact permutation p of the mean over cells of (mean B − mean A), the metrics as counts."""
+    from fractions import Fraction
+
+    def jobs(sweep):
+        with open(ROOT / "figures" / sweep / "jobs.csv") as f:
+            return list(csv.DictReader(f))
+
+    a, b = jobs("study_direct"), jobs("study_direct_td3")
+    with open(ROOT / "figures/compare_study_direct_vs_study_direct_td3/compare_study_direct_vs_study_direct_td3.csv") as f:
+        rows = [r for r in csv.DictReader(f) if r["state_repr"] == "all"]
+    assert len(rows) == 3
+
+    def difference(xa, xb):
+        return sum(xb, Fraction(0)) / len(xb) - sum(xa, Fraction(0)) / len(xa)
+
+    raw = []
+    for row in rows:
+        metric = row["metric"]
+        cells = sorted({(r["state_repr"], r["action_repr"]) for r in b})
+        strata, observed = [], Fraction(0)
+        for cell in cells:
+            seeds_b = {r["seed"] for r in b if (r["state_repr"], r["action_repr"]) == cell}
+            xa = [_as_count(r[metric]) for r in a if (r["state_repr"], r["action_repr"]) == cell and r["seed"] in seeds_b]
+            xb = [_as_count(r[metric]) for r in b if (r["state_repr"], r["action_repr"]) == cell]
+            # Labelled A: the statistic of a relabelling is mean(B side) − mean(A side).
+            strata.append(_relabellings(xa, xb, lambda sa, sb: difference(sa, sb)))
+            observed += difference(xa, xb)
+        raw.append(_exact_two_sided(strata, observed))
+    order = np.argsort(raw, kind="stable")
+    holm = np.maximum.accumulate(np.minimum(1, (3 - np.arange(3)) * np.array(raw)[order]))
+    expected = np.empty(3)
+    expected[order] = holm
+    for row, p in zip(rows, expected):
+        assert float(row["p_value_holm"]) == pytest.approx(p, rel=1e-9, abs=1e-15), row["metric"]

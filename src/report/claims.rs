@@ -74,7 +74,7 @@ impl<'a> Comparisons<'a> {
         match self.found.get(&(x, y)) {
             None => self.missing.push(label),
             Some((imp, p)) => {
-                let text = format!("{label}: P = {:.2} {}, Holm p = {:.3}", imp.probability, super::stats::interval_text(imp.score, 2), p);
+                let text = format!("{label}: P = {:.2} {}, Holm p = {}", imp.probability, super::stats::interval_text(imp.score, 2), super::stats::p_text(*p, imp.sampled, imp.p_value));
                 if *p >= 0.05 {
                     self.open.push(text);
                 } else if imp.probability > 0.5 {
@@ -270,8 +270,8 @@ pub fn markdown(sweep: &str, task: &str, cells: &Cells, claims: &[Claim]) -> Str
     let _ = writeln!(
         md,
         "Written by `lierl report` from the finished runs: {} cells over {states} state representation(s), {lo}–{hi} seeds \
-         per cell. Each pairwise comparison is the summary's: P(X beats Y) averaged over the states both ran with, a \
-         permutation test of the runs' labels within each state, Holm-corrected over the {pairs} action pair(s) of its metric \
+         per cell. Each pairwise comparison is the summary's: P(X beats Y) averaged over the states both ran with, an \
+         exact permutation test of the runs' labels within each state (every relabelling counted), Holm-corrected over the {pairs} action pair(s) of its metric \
          that share a state. \
          A finding is confirmed when all its comparisons hold, contradicted when one is significantly reversed, not \
          shown otherwise. States: {}.\n",

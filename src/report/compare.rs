@@ -215,6 +215,9 @@ pub struct Difference {
     /// None where a stratum has one run on a side (see `stats::resamplable`).
     pub ci: Option<(f64, f64)>,
     pub p_value: f64,
+    /// None for an exact p ([`super::exact::difference_p`]: the values are counts); Some(B) where B
+    /// random permutations were drawn instead (values that are not counts, or past the exact bound).
+    pub sampled: Option<usize>,
     /// Where `ci` is None but some strata have two runs a side or more: how many, their difference
     /// and its interval — what the runs so far can bound while a cell has one run (a sweep under way).
     pub of_resamplable: Option<(usize, f64, (f64, f64))>,
@@ -263,19 +266,24 @@ pub fn difference(strata: &[(&[f64], &[f64])], bootstrap: &Bootstrap, label: &st
         }
         _ => None,
     };
-    let p_value = permutation_p(&strata, bootstrap, label);
-    Some(Difference { a, b, difference: b - a, ci, p_value, of_resamplable, across_cells })
+    let (p_value, sampled) = permutation_p(&strata, bootstrap, label);
+    Some(Difference { a, b, difference: b - a, ci, p_value, sampled, of_resamplable, across_cells })
 }
 
-/// The permutation p-value of "no difference" for |mean over strata of (mean B − mean A)| (see
-/// [`stats::permutation_p`](super::stats::permutation_p)): three seeds against three in one cell
+/// The permutation p-value of "no difference" for |mean over strata of (mean B − mean A)|, with
+/// how it was found: exact where the values are counts ([`super::exact::difference_p`]; None), else
+/// from `bootstrap.resamples` random permutations (Some(B); see
+/// [`stats::permutation_p`](super::stats::permutation_p)). Three seeds against three in one cell
 /// cannot go below 0.1, and the report says so.
-pub fn permutation_p(strata: &[(&[f64], &[f64])], bootstrap: &Bootstrap, label: &str) -> f64 {
+pub fn permutation_p(strata: &[(&[f64], &[f64])], bootstrap: &Bootstrap, label: &str) -> (f64, Option<usize>) {
+    if let Some(p) = super::exact::difference_p(strata) {
+        return (p, None);
+    }
     let statistic = |split: &[(Vec<f64>, Vec<f64>)]| -> f64 {
         let total: f64 = split.iter().map(|(a, b)| b.iter().sum::<f64>() / b.len() as f64 - a.iter().sum::<f64>() / a.len() as f64).sum();
         (total / split.len() as f64).abs()
     };
-    super::stats::permutation_p(strata, &statistic, bootstrap, label)
+    (super::stats::permutation_p(strata, &statistic, bootstrap, label), Some(bootstrap.resamples.max(1)))
 }
 
 /// "[+lo, +hi]" to three decimals, or why there is none (and, pooled, the interval across the cells'
@@ -558,7 +566,8 @@ impl Comparison {
             "Per cell and metric: the means over the seeds both sweeps ran, the difference with its 95 % Welch t \
              interval (pooled: over every cell's two sides, Welch–Satterthwaite degrees of freedom; while a cell has one run on a side, none, and \
              in its place the t interval across the cells' differences, the cells taken as the sample — k − 1 degrees of freedom, \
-             their true differences' spread in it, so wider than Welch's would be — and the interval of the cells with two runs a side or more), the permutation p-value for \"no difference\" after Holm's correction over \
+             their true differences' spread in it, so wider than Welch's would be — and the interval of the cells with two runs a side or more), the permutation p-value for \"no difference\" (exact: every relabelling of the runs within each cell counted, \
+             the metrics compared as the counts of episodes they are) after Holm's correction over \
              every cell × metric (with 3 seeds against 3 the smallest p one cell can reach is 0.1, so only the pooled \
              row can show a difference), and P(B beats A): the chance that a run of B scores higher than a run of A (ties \
              half; its 95 % interval Newcombe's score interval, which does not collapse where every run of B beats every run of A). \"No difference detected\" is not \"equal\": the interval bounds the difference the seeds could \
@@ -572,8 +581,8 @@ impl Comparison {
                 if let Some((d, p, imp)) = m {
                     let _ = writeln!(
                         md,
-                        "| {} | {:.3} | {:.3} | {:+.3} {} | {:.3} | {:.2} {} |",
-                        metric.title, d.a, d.b, d.difference, signed_interval(d), p, imp.probability, super::stats::interval_text(imp.score, 2)
+                        "| {} | {:.3} | {:.3} | {:+.3} {} | {} | {:.2} {} |",
+                        metric.title, d.a, d.b, d.difference, signed_interval(d), super::stats::p_text(*p, d.sampled, d.p_value), imp.probability, super::stats::interval_text(imp.score, 2)
                     );
                 }
             }
@@ -586,8 +595,8 @@ impl Comparison {
                 if let Some((d, p, imp)) = m {
                     let _ = writeln!(
                         md,
-                        "| {} | {} | {} | {}/{} | {} | {:.3} | {:.3} | {:+.3} {} | {:.3} | {:.2} | {verdict} |",
-                        c.cell.0, c.cell.1, c.cell.2, c.seeds_a, c.seeds_b, metric.column, d.a, d.b, d.difference, signed_interval(d), p, imp.probability
+                        "| {} | {} | {} | {}/{} | {} | {:.3} | {:.3} | {:+.3} {} | {} | {:.2} | {verdict} |",
+                        c.cell.0, c.cell.1, c.cell.2, c.seeds_a, c.seeds_b, metric.column, d.a, d.b, d.difference, signed_interval(d), super::stats::p_text(*p, d.sampled, d.p_value), imp.probability
                     );
                 }
             }
@@ -728,10 +737,16 @@ mod tests {
             ([base, base + 0.01, base + 0.02], [base + 0.2, base + 0.21, base + 0.22])
         }).collect();
         let strata: Vec<(&[f64], &[f64])> = cells.iter().map(|(a, b)| (a.as_slice(), b.as_slice())).collect();
-        let p = permutation_p(&strata, &Bootstrap::default(), "t");
-        assert!(p < 0.01, "{p}");
+        let (p, sampled) = permutation_p(&strata, &Bootstrap::default(), "t");
+        // Counts over 100: exact, every B run above every A run in all 7 cells: 2 of the 20^7 splits.
+        assert_eq!(sampled, None);
+        assert!((p / (2.0 / 20f64.powi(7)) - 1.0).abs() < 1e-9, "{p}");
+        // Values that are not counts: sampled permutations, at their floor here.
+        let real: Vec<([f64; 3], [f64; 3])> = cells.iter().map(|(a, b)| (a.map(|v| v + std::f64::consts::PI * 1e-3), b.map(|v| v + std::f64::consts::E * 1e-3))).collect();
+        let strata: Vec<(&[f64], &[f64])> = real.iter().map(|(a, b)| (a.as_slice(), b.as_slice())).collect();
+        assert_eq!(permutation_p(&strata, &Bootstrap::default(), "t"), (1.0 / 2001.0, Some(2000)));
         let same: Vec<(&[f64], &[f64])> = cells.iter().map(|(a, _)| (a.as_slice(), a.as_slice())).collect();
-        assert!(permutation_p(&same, &Bootstrap::default(), "t") > 0.5);
+        assert!(permutation_p(&same, &Bootstrap::default(), "t").0 > 0.5);
     }
 
     #[test]
@@ -791,7 +806,7 @@ mod tests {
 
     #[test]
     fn the_verdict_names_only_corrected_differences() {
-        let d = |diff: f64, p: f64| Some((Difference { a: 0.0, b: diff, difference: diff, ci: Some((diff, diff)), p_value: p, of_resamplable: None, across_cells: None }, p, Improvement { probability: 1.0, strata: 1, ci: Some((1.0, 1.0)), score: Some((0.5, 1.0)), p_value: p }));
+        let d = |diff: f64, p: f64| Some((Difference { a: 0.0, b: diff, difference: diff, ci: Some((diff, diff)), p_value: p, sampled: None, of_resamplable: None, across_cells: None }, p, Improvement { probability: 1.0, strata: 1, ci: Some((1.0, 1.0)), score: Some((0.5, 1.0)), p_value: p, sampled: None }));
         assert_eq!(verdict(&[d(0.1, 0.2), d(-0.3, 0.06), None], "B"), "no difference detected");
         assert_eq!(verdict(&[d(0.1, 0.01), d(-0.3, 0.06), d(-0.2, 0.001)], "B"), format!("differs: B higher on {}; B lower on {}", METRICS[0].title, METRICS[2].title));
     }

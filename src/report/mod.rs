@@ -14,6 +14,7 @@ mod aggregate;
 pub mod claims;
 pub mod compare;
 mod curves;
+pub mod exact;
 mod font;
 mod heatmap;
 pub mod profiles;
@@ -241,7 +242,9 @@ pub fn scan_jobs(sweep_dir: &Path) -> Result<JobScan> {
 ///
 /// The paper's three metrics are defined here, from the job's evaluations (eval.csv, a row per
 /// evaluation in the order they ran): the average success rate over all evaluations, and the
-/// success rate and reward per step of the last one (the final policy). The worker's summary.csv
+/// success rate and reward per step of the last one (the final policy). Each is the count it is
+/// (successful episodes, steps short of the goal) divided once ([`exact::mean_of_counts`]), so runs
+/// with the same counts tie to the bit, as the tests compare them. The worker's summary.csv
 /// supplies the rest (the time split, the run's facts); its own `final_*` copies are not read.
 pub fn jobs_table(dirs: &[PathBuf]) -> Result<Option<DataFrame>> {
     if dirs.is_empty() {
@@ -259,8 +262,7 @@ pub fn jobs_table(dirs: &[PathBuf]) -> Result<Option<DataFrame>> {
     let (ids, rates, rewards) = (column_strings(&evals, "job_id")?, column_f64(&evals, "success_rate")?, column_f64(&evals, "mean_reward")?);
     struct Metrics {
         id: String,
-        sum: f64,
-        n: usize,
+        rates: Vec<f64>,
         last_rate: Option<f64>,
         last_reward: Option<f64>,
     }
@@ -268,13 +270,12 @@ pub fn jobs_table(dirs: &[PathBuf]) -> Result<Option<DataFrame>> {
     let mut index: HashMap<String, usize> = HashMap::new();
     for ((id, rate), reward) in ids.into_iter().zip(rates).zip(rewards) {
         let k = *index.entry(id.clone()).or_insert_with(|| {
-            per_job.push(Metrics { id, sum: 0.0, n: 0, last_rate: None, last_reward: None });
+            per_job.push(Metrics { id, rates: Vec::new(), last_rate: None, last_reward: None });
             per_job.len() - 1
         });
         let m = &mut per_job[k];
         if let Some(rate) = rate {
-            m.sum += rate;
-            m.n += 1;
+            m.rates.push(rate);
         }
         (m.last_rate, m.last_reward) = (rate, reward);
     }
@@ -290,9 +291,9 @@ pub fn jobs_table(dirs: &[PathBuf]) -> Result<Option<DataFrame>> {
         .collect();
     let metrics = DataFrame::new_infer_height(vec![
         Column::new("job_id".into(), per_job.iter().map(|m| m.id.clone()).collect::<Vec<_>>()),
-        Column::new("avg_success_rate".into(), per_job.iter().map(|m| (m.n > 0).then(|| m.sum / m.n as f64)).collect::<Vec<_>>()),
-        Column::new("eval_final_success_rate".into(), per_job.iter().map(|m| m.last_rate).collect::<Vec<_>>()),
-        Column::new("eval_final_mean_reward".into(), per_job.iter().map(|m| m.last_reward).collect::<Vec<_>>()),
+        Column::new("avg_success_rate".into(), per_job.iter().map(|m| exact::mean_of_counts(&m.rates)).collect::<Vec<_>>()),
+        Column::new("eval_final_success_rate".into(), per_job.iter().map(|m| m.last_rate.map(exact::as_fraction)).collect::<Vec<_>>()),
+        Column::new("eval_final_mean_reward".into(), per_job.iter().map(|m| m.last_reward.map(exact::as_fraction)).collect::<Vec<_>>()),
         Column::new("cpu_model".into(), per_job.iter().map(|m| cpu_of.get(&m.id).and_then(|c| c.0.clone())).collect::<Vec<_>>()),
         Column::new("cpu_share".into(), per_job.iter().map(|m| cpu_of.get(&m.id).and_then(|c| c.1).map(|s| (s * 1000.0).round() / 1000.0)).collect::<Vec<_>>()),
     ])?

@@ -14,9 +14,10 @@
 //! What the statistics claim from few seeds is kept honest two ways. A stratum (cell) of one run has
 //! no spread to resample, so the bootstrap would take it for certain: intervals are only given where
 //! every stratum holds two runs or more ([`resamplable`]; else None, and the report says why). And
-//! "X beats Y" is tested by permuting the runs' labels within each stratum ([`permutation_p`]), which
-//! is exact under "the label does not matter" at any seed count — with one seed per cell across six
-//! states it cannot go below 1/32, so one seed per cell can never carry a corrected claim. And the
+//! "X beats Y" is tested by permuting the runs' labels within each stratum, which is exact under "the
+//! label does not matter" at any seed count — with one seed per cell across six states it cannot go
+//! below 1/32, so one seed per cell can never carry a corrected claim. Its p-value counts every
+//! relabelling (`super::exact`); only strata past that module's bound sample them ([`permutation_p`]). And the
 //! probability of improvement's interval that the reports print is Newcombe's score interval
 //! ([`improvement_score_interval`]), not the bootstrap's, which collapses to a point where the runs
 //! of a few seeds separate.
@@ -341,6 +342,26 @@ impl Default for Bootstrap {
     }
 }
 
+/// A p-value as the reports print it: three decimals down to 0.001, then two significant digits
+/// ("5.4e-8"), for an exact p. A p from `sampled` random permutations says so with its standard
+/// error, and where the test statistic's own p (`raw`) is at the floor 1/(B + 1) it is a bound, "<"
+/// (Holm-adjusted, "≤"): no value below the floor is known.
+pub fn p_text(p: f64, sampled: Option<usize>, raw: f64) -> String {
+    let value = |p: f64| if p >= 0.001 || p == 0.0 { format!("{p:.3}") } else { format!("{p:.1e}") };
+    match sampled {
+        None => value(p),
+        Some(b) => {
+            let floor = 1.0 / (b as f64 + 1.0);
+            if raw <= floor * (1.0 + 1e-9) {
+                let sign = if p > raw * (1.0 + 1e-9) { "≤" } else { "<" };
+                format!("{sign} {} ({b} sampled permutations, none as extreme)", value(p.max(floor)))
+            } else {
+                format!("{} ± {} ({b} sampled permutations)", value(p), value((raw * (1.0 - raw) / b as f64).sqrt() * p / raw))
+            }
+        }
+    }
+}
+
 /// "[lo, hi]" with `digits` decimals, or why there is none ("[no interval: a cell of one run]").
 pub fn interval_text(ci: Option<(f64, f64)>, digits: usize) -> String {
     match ci {
@@ -509,8 +530,12 @@ pub struct Improvement {
     /// The score interval ([`improvement_score_interval`]): the one the reports print, as the
     /// bootstrap's collapses where the runs separate (3 runs beating 3: [1.00, 1.00]).
     pub score: Option<(f64, f64)>,
-    /// Two-sided permutation p-value of P = ½.
+    /// Two-sided permutation p-value of P = ½: exact ([`super::exact::improvement_p`]) unless
+    /// `sampled` says how many random permutations it came from instead.
     pub p_value: f64,
+    /// None for an exact p; Some(B) where the strata were past the exact bound and B permutations
+    /// were drawn (p = (1 + extreme)/(1 + B), never below 1/(1 + B)).
+    pub sampled: Option<usize>,
 }
 
 impl Bootstrap {
@@ -524,14 +549,17 @@ impl Bootstrap {
     /// to the last bit as the ranked path, several times slower — the baseline `make bench` times
     /// the ranked path against (`examples/bench_statistics.rs`).
     pub fn improvement_by_sorting(&self, pairs: &[(&[f64], &[f64])], label: &str) -> Option<Improvement> {
-        self.computed_improvement_on(pairs, label, false)
+        self.computed_improvement_on(pairs, label, false, true)
     }
 
     fn computed_improvement(&self, pairs: &[(&[f64], &[f64])], label: &str) -> Option<Improvement> {
-        self.computed_improvement_on(pairs, label, true)
+        self.computed_improvement_on(pairs, label, true, true)
     }
 
-    fn computed_improvement_on(&self, pairs: &[(&[f64], &[f64])], label: &str, rank: bool) -> Option<Improvement> {
+    /// `rank`: P(X > Y) of the permutations and resamples from ranks taken once (else by sorting);
+    /// `exact`: the p-value exact where the strata allow (else always from sampled permutations, the
+    /// path strata past the exact bound take, which the tests reach this way).
+    fn computed_improvement_on(&self, pairs: &[(&[f64], &[f64])], label: &str, rank: bool, exact: bool) -> Option<Improvement> {
         let pairs: Vec<(&[f64], &[f64])> = pairs.iter().copied().filter(|(x, y)| !x.is_empty() && !y.is_empty()).collect();
         let (probability, strata) = probability_of_improvement(&pairs)?;
         let statistic = |split: &[(Vec<f64>, Vec<f64>)]| {
@@ -542,8 +570,11 @@ impl Bootstrap {
         // rank, so runs holding one take the general path (the same numbers, slower).
         let ranked: Option<Vec<RankedPair>> = (rank && pairs.iter().all(|(x, y)| x.iter().chain(y.iter()).all(|v| !v.is_nan())))
             .then(|| pairs.iter().map(|&(x, y)| RankedPair::new(x, y)).collect());
-        let p_value = match &ranked {
-            Some(ranked) if !enumerated(&pairs) => {
+        let exact = if exact { super::exact::improvement_p(&pairs) } else { None };
+        let sampled = exact.is_none().then_some(self.resamples.max(1));
+        let p_value = match (&ranked, exact) {
+            (_, Some(p)) => p,
+            (Some(ranked), None) if !enumerated(&pairs) => {
                 let observed: Vec<(Vec<f64>, Vec<f64>)> = pairs.iter().map(|(a, b)| (a.to_vec(), b.to_vec())).collect();
                 let threshold = statistic(&observed) * (1.0 - 1e-12) - 1e-15; // as permutation_p
                 let mut rng = SplitMix64::new(stream_seed(self.seed, &format!("{label}/permutation")));
@@ -582,7 +613,7 @@ impl Bootstrap {
         let sizes: Vec<(usize, usize)> = pairs.iter().map(|(x, y)| (x.len(), y.len())).collect();
         let score = improvement_score_interval(probability, &sizes, self.confidence);
         if !pairs.iter().all(|(x, y)| x.len() >= 2 && y.len() >= 2) {
-            return Some(Improvement { probability, strata, ci: None, score, p_value });
+            return Some(Improvement { probability, strata, ci: None, score, p_value, sampled });
         }
         let mut rng = SplitMix64::new(stream_seed(self.seed, label));
         let resamples = self.resamples.max(1);
@@ -624,7 +655,7 @@ impl Bootstrap {
         draws.sort_by(f64::total_cmp);
         let tail = (1.0 - self.confidence) / 2.0;
         let ci = Some((quantile_sorted(&draws, tail)?, quantile_sorted(&draws, 1.0 - tail)?));
-        Some(Improvement { probability, strata, ci, score, p_value })
+        Some(Improvement { probability, strata, ci, score, p_value, sampled })
     }
 }
 
@@ -657,19 +688,7 @@ fn places(order: &[usize]) -> Vec<usize> {
 impl<'a> RankedPair<'a> {
     fn new(x: &'a [f64], y: &'a [f64]) -> RankedPair<'a> {
         let pooled: Vec<f64> = x.iter().chain(y.iter()).copied().collect();
-        let order = ascending(&pooled);
-        let mut mid2 = vec![0u64; pooled.len()];
-        let mut start = 0;
-        while start < order.len() {
-            let mut end = start;
-            while end + 1 < order.len() && pooled[order[end + 1]] == pooled[order[start]] {
-                end += 1;
-            }
-            for &i in &order[start..=end] {
-                mid2[i] = (start + end + 2) as u64;
-            }
-            start = end + 1;
-        }
+        let mid2: Vec<u64> = super::exact::midranks2(&pooled).into_iter().map(|r| r as u64).collect();
         let (x_order, y_order) = (ascending(x), ascending(y));
         let (mut below, mut not_above) = (Vec::with_capacity(x.len()), Vec::with_capacity(x.len()));
         let (mut lo, mut hi) = (0usize, 0usize);
@@ -1229,20 +1248,24 @@ mod tests {
         let cells: Vec<(Vec<f64>, Vec<f64>)> = (0..6).map(|_| (runs(&mut rng, 8), runs(&mut rng, 7))).collect();
         let pairs: Vec<(&[f64], &[f64])> = cells.iter().map(|(a, b)| (a.as_slice(), b.as_slice())).collect();
         let boot = Bootstrap { resamples: 300, confidence: 0.95, seed: 9 };
-        let fast = boot.improvement(&pairs, "cmp").unwrap();
+        let exact = boot.improvement(&pairs, "cmp").unwrap();
+        assert_eq!((exact.sampled, exact.p_value), (None, super::super::exact::improvement_p(&pairs).unwrap()));
+        // Past the exact bound the p-value is sampled; its two paths agree to the bit.
+        let fast = boot.computed_improvement_on(&pairs, "cmp", true, false).unwrap();
+        assert_eq!((fast.probability, fast.ci, fast.sampled), (exact.probability, exact.ci, Some(300)));
         // The general path, step by step as it stood before the ranked one.
         let statistic = |split: &[(Vec<f64>, Vec<f64>)]| {
             let total: f64 = split.iter().map(|(x, y)| prob_greater(x, y).expect("non-empty")).sum();
             (total / split.len() as f64 - 0.5).abs()
         };
         assert_eq!(fast.p_value.to_bits(), permutation_p(&pairs, &statistic, &boot, "cmp").to_bits());
-        let general = boot.improvement_by_sorting(&pairs, "cmp").unwrap();
+        let general = boot.computed_improvement_on(&pairs, "cmp", false, false).unwrap();
         assert_eq!((general.p_value.to_bits(), general.ci), (fast.p_value.to_bits(), fast.ci), "the benchmark's baseline");
         // Uneven sides, one run a side included (the permutation's skipped draws are |x| − 1 of them).
         for (nx, ny) in [(1, 5), (5, 1), (1, 1), (2, 2), (12, 3), (3, 12)] {
             let cells: Vec<(Vec<f64>, Vec<f64>)> = (0..4).map(|_| (runs(&mut rng, nx), runs(&mut rng, ny))).collect();
             let pairs: Vec<(&[f64], &[f64])> = cells.iter().map(|(a, b)| (a.as_slice(), b.as_slice())).collect();
-            let (ranked, general) = (boot.computed_improvement(&pairs, "sizes"), boot.improvement_by_sorting(&pairs, "sizes"));
+            let (ranked, general) = (boot.computed_improvement_on(&pairs, "sizes", true, false), boot.computed_improvement_on(&pairs, "sizes", false, false));
             let bits = |i: Option<Improvement>| i.map(|i| (i.probability.to_bits(), i.p_value.to_bits(), i.ci.map(|(a, b)| (a.to_bits(), b.to_bits()))));
             assert_eq!(bits(ranked), bits(general), "{nx} against {ny}");
         }

@@ -25,7 +25,8 @@ pub fn summary_markdown(sweep: &str, cells: &Cells, bootstrap: &Bootstrap, count
          the heatmaps) is exact for normal seeds and wide at few of them (± 12.7 s/√2 at 2 seeds, ± 4.3 s/√3 \
          at 3); its bootstrap interval (cells.csv's `_ci_low`, `_ci_high`) is the spread of its seeds rather \
          than a 95 % interval. \"X beats Y\" is a permutation test of the runs' labels within each state, valid at any seed \
-         count; P(X beats Y) has Newcombe's score interval (averaged over the states; it does not collapse where \
+         count, its p-value exact (every relabelling counted, not sampled; the metrics compared as the counts \
+         of episodes they are, so equal counts tie); P(X beats Y) has Newcombe's score interval (averaged over the states; it does not collapse where \
          every run of X beats every run of Y, as a bootstrap of 3 runs a side does to [1.00, 1.00]; \
          probability_of_improvement.csv's `score_low`, `score_high`, beside rliable's stratified bootstrap, \
          `ci_low`, `ci_high`).\n",
@@ -125,12 +126,12 @@ pub fn summary_markdown(sweep: &str, cells: &Cells, bootstrap: &Bootstrap, count
                             _ => (x, y, imp),
                         };
                         held.push(format!(
-                            "{v} (P({} > {}) = {:.2} {}, Holm p = {:.3})",
+                            "{v} (P({} > {}) = {:.2} {}, Holm p = {})",
                             action_name(w),
                             action_name(l),
                             imp.probability,
                             super::stats::interval_text(imp.score, 2),
-                            *p_holm
+                            super::stats::p_text(*p_holm, imp.sampled, imp.p_value)
                         ));
                     }
                 }
