@@ -506,3 +506,49 @@ def test_the_committed_comparisons_pooled_p_values_are_exact():
     expected[order] = holm
     for row, p in zip(rows, expected):
         assert float(row["p_value_holm"]) == pytest.approx(p, rel=1e-9, abs=1e-15), row["metric"]
+
+
+def test_no_committed_interval_has_zero_width_and_the_ceiling_gets_clopper_pearson():
+    """figures/*/cells.csv and marginals.csv: no 95 % t interval of width 0 from 2 seeds or more;
+    where a cell's seeds all scored alike, its success rates carry scipy's Clopper–Pearson interval of
+    the pooled evaluation episodes (`_t_source` = episodes), its reward none."""
+    from scipy.stats import binomtest
+
+    episodes_of = {}
+    for job_file in (ROOT / "experiments/results").glob("*/*/*/*/seed-*/job.json"):
+        job = json.loads(job_file.read_text())
+        episodes_of[job["job_id"]] = job["eval"]["episodes"]
+    checked = 0
+    for cells_csv in sorted((ROOT / "figures").glob("*/cells.csv")):
+        jobs_csv = cells_csv.parent / "jobs.csv"
+        if not jobs_csv.exists():
+            continue
+        jobs = list(csv.DictReader(open(jobs_csv)))
+        rows = list(csv.DictReader(open(cells_csv)))
+        if rows and "avg_success_rate_t_source" not in rows[0]:
+            # figures/quick: one `make run`'s report, its runs not committed, so `make figures` does not
+            # rewrite it (a newer `make run` does); every report made from committed runs is checked.
+            assert not any(cells_csv.parent.name == p.name for p in (ROOT / "experiments/results").iterdir()), cells_csv
+            continue
+        for row in rows:
+            for metric in ("avg_success_rate", "final_success_rate", "final_mean_reward"):
+                low, high = row[f"{metric}_t_low"], row[f"{metric}_t_high"]
+                if int(row["seeds"]) >= 2 and low and high:
+                    assert float(high) > float(low), (cells_csv, row["state_repr"], row["action_repr"], metric)
+                if row.get(f"{metric}_t_source") != "episodes":
+                    continue
+                runs = [j for j in jobs if (j["task"], j["state_repr"], j["action_repr"]) == (row["task"], row["state_repr"], row["action_repr"])]
+                if any(j["job_id"] not in episodes_of for j in runs):
+                    continue  # a sweep whose job files are not committed
+                trials = [episodes_of[j["job_id"]] * (int(j["evaluations"]) if metric == "avg_success_rate" else 1) for j in runs]
+                successes = sum(round(float(j[metric]) * n) for j, n in zip(runs, trials))
+                ci = binomtest(successes, sum(trials)).proportion_ci(confidence_level=0.95, method="exact")
+                assert float(low) == pytest.approx(ci.low, abs=1e-9) and float(high) == pytest.approx(ci.high, abs=1e-9), (cells_csv, row)
+                checked += 1
+    for marginals_csv in sorted((ROOT / "figures").glob("*/marginals.csv")):
+        for row in csv.DictReader(open(marginals_csv)):
+            if "t_source" not in row:
+                continue  # figures/quick, as above
+            if int(row["seeds"]) > int(row["cells"]) and row["t_low"] and row["t_high"]:
+                assert float(row["t_high"]) > float(row["t_low"]), (marginals_csv, row)
+    assert checked > 0, "the committed sweeps have cells at the ceiling"

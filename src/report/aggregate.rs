@@ -12,8 +12,21 @@ use std::collections::BTreeMap;
 use polars::prelude::*;
 
 use super::vocabulary::{Metric, ACTION_ORDER, METRICS, STATE_ORDER};
-use super::stats::{holm, parallel_map, probability_of_improvement, welch_interval, Bootstrap, Improvement, Statistic};
+use super::stats::{clopper_pearson, holm, parallel_map, probability_of_improvement, welch_interval, Bootstrap, Improvement, Statistic};
 use super::JobRow;
+
+/// What a summary's interval (`Summary::t`) is an interval of.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Spread {
+    /// The seeds: Student's t (a cell) or Welch's over the cells (a marginal).
+    Seeds,
+    /// The seeds have none (every cell's runs scored alike, at the ceiling say): in its place the
+    /// Clopper–Pearson interval of the pooled evaluation episodes, the runs' successes out of their
+    /// episodes — what the episodes still leave open. Wider than the binomial spread of a mix of runs.
+    Episodes,
+    /// The seeds have none and the metric is no share of episodes: no interval.
+    None,
+}
 
 /// One aggregate of a metric over seeds (a cell) or over cells (a marginal).
 #[derive(Debug, Clone, Copy, PartialEq)]
@@ -24,7 +37,10 @@ pub struct Summary {
     pub ci: Option<(f64, f64)>,
     /// The Student-t interval (Welch–Satterthwaite over the cells, each weighing the same), inside the
     /// metric's range: the one that keeps its level at 2–5 seeds a cell; None where a cell holds one run.
+    /// Where the seeds have no spread, never [x, x]: see `spread`.
     pub t: Option<(f64, f64)>,
+    /// What `t` is an interval of.
+    pub spread: Spread,
     pub iqm: f64,
     /// Seeds (runs) that went in.
     pub seeds: usize,
@@ -34,17 +50,35 @@ pub struct Summary {
     pub single_run_cells: usize,
 }
 
-/// The aggregate of one metric (values within `range`) over the strata (cells) of seeds.
-pub fn summarize(strata: &[&[f64]], range: (f64, f64), bootstrap: &Bootstrap, label: &str) -> Option<Summary> {
+/// The aggregate of one metric (values within `range`) over the strata (cells) of seeds, with each
+/// run's evaluation episodes where the metric is a success rate (`episodes`, stratum by stratum).
+pub fn summarize(strata: &[&[f64]], episodes: Option<&[&[u64]]>, range: (f64, f64), bootstrap: &Bootstrap, label: &str) -> Option<Summary> {
     let mean = Statistic::MeanOfMeans.of(strata)?;
     let filled: Vec<&[f64]> = strata.iter().copied().filter(|s| !s.is_empty()).collect();
     let weight = 1.0 / filled.len() as f64;
     let parts: Vec<(f64, &[f64])> = filled.iter().map(|s| (weight, *s)).collect();
-    let t = welch_interval(mean, &parts, bootstrap.confidence).map(|(lo, hi)| (lo.max(range.0), hi.min(range.1)));
+    let mut t = welch_interval(mean, &parts, bootstrap.confidence).map(|(lo, hi)| (lo.max(range.0), hi.min(range.1)));
+    let mut ci = bootstrap.seed_interval(strata, Statistic::MeanOfMeans, label);
+    let mut spread = Spread::Seeds;
+    // Every stratum's runs alike: an interval over the seeds would be [x, x], which no reader takes
+    // for 95 %. The episodes still bound a success rate; nothing bounds another metric.
+    if filled.iter().all(|s| s.len() >= 2 && s.iter().all(|v| *v == s[0])) {
+        ci = None;
+        let pooled = episodes.filter(|e| e.len() == strata.len() && e.iter().zip(strata).all(|(e, s)| e.len() == s.len())).map(|e| {
+            let trials: u64 = e.iter().flat_map(|e| e.iter()).sum();
+            let successes: u64 = e.iter().zip(strata).flat_map(|(e, s)| e.iter().zip(s.iter()).map(|(n, v)| (v * *n as f64).round() as u64)).sum();
+            (successes, trials)
+        });
+        (t, spread) = match pooled {
+            Some((k, n)) if n > 0 => (Some(clopper_pearson(k, n, bootstrap.confidence)), Spread::Episodes),
+            _ => (None, Spread::None),
+        };
+    }
     Some(Summary {
         mean,
-        ci: bootstrap.seed_interval(strata, Statistic::MeanOfMeans, label),
+        ci,
         t,
+        spread,
         iqm: Statistic::PooledIqm.of(strata)?,
         seeds: strata.iter().map(|s| s.len()).sum(),
         cells: strata.iter().filter(|s| !s.is_empty()).count(),
@@ -56,6 +90,9 @@ pub fn summarize(strata: &[&[f64]], range: (f64, f64), bootstrap: &Bootstrap, la
 pub struct Cells {
     /// (task, state, action) → per metric the values over seeds (NaN-free), and the job count.
     pub values: BTreeMap<(String, usize, usize), ([Vec<f64>; 3], usize)>,
+    /// Beside each value, its run's evaluation episodes where the metric is a success rate; a
+    /// metric's list is shorter than its values where a run's files did not say (then not used).
+    pub episodes: BTreeMap<(String, usize, usize), [Vec<u64>; 3]>,
 }
 
 fn order(list: &[&str], name: &str) -> usize {
@@ -73,17 +110,20 @@ pub fn action_name(i: usize) -> &'static str {
 impl Cells {
     pub fn new(jobs: &[JobRow]) -> Cells {
         let mut values: BTreeMap<_, ([Vec<f64>; 3], usize)> = BTreeMap::new();
+        let mut episodes: BTreeMap<_, [Vec<u64>; 3]> = BTreeMap::new();
         for job in jobs {
             let key = (job.task.clone(), order(&STATE_ORDER, &job.state), order(&ACTION_ORDER, &job.action));
+            let counted = episodes.entry(key.clone()).or_default();
             let entry = values.entry(key).or_default();
             entry.1 += 1;
             for (m, v) in job.metrics.iter().enumerate() {
                 if let Some(v) = v.filter(|v| v.is_finite()) {
                     entry.0[m].push(v);
+                    counted[m].extend(job.episodes[m]);
                 }
             }
         }
-        Cells { values }
+        Cells { values, episodes }
     }
 
     pub fn tasks(&self) -> Vec<String> {
@@ -97,9 +137,11 @@ impl Cells {
     }
 
     pub fn cell(&self, task: &str, metric: usize, state: usize, action: usize, bootstrap: &Bootstrap) -> Option<Summary> {
-        let (values, _) = self.values.get(&(task.to_string(), state, action))?;
+        let key = (task.to_string(), state, action);
+        let (values, _) = self.values.get(&key)?;
         let label = format!("cell/{task}/{}/{}/{}", state_name(state), action_name(action), METRICS[metric].column);
-        summarize(&[&values[metric]], METRICS[metric].range, bootstrap, &label)
+        let episodes: Option<Vec<&[u64]>> = self.episodes.get(&key).map(|e| vec![e[metric].as_slice()]);
+        summarize(&[&values[metric]], episodes.as_deref(), METRICS[metric].range, bootstrap, &label)
     }
 
     /// Every cell's and every marginal's summary computed once, on every core of the CPU mask: their
@@ -133,7 +175,14 @@ impl Cells {
             Axis::Action => action_name(index),
             Axis::State => state_name(index),
         };
-        summarize(&strata, METRICS[metric].range, bootstrap, &format!("marginal/{task}/{}/{name}/{}", axis.column(), METRICS[metric].column))
+        let episodes: Vec<&[u64]> = self
+            .episodes
+            .iter()
+            .filter(|(k, _)| k.0 == task && (if axis == Axis::Action { k.2 } else { k.1 }) == index)
+            .map(|(_, e)| e[metric].as_slice())
+            .collect();
+        let label = format!("marginal/{task}/{}/{name}/{}", axis.column(), METRICS[metric].column);
+        summarize(&strata, Some(&episodes), METRICS[metric].range, bootstrap, &label)
     }
 
     /// The cells a marginal averages: one stratum of seeds per cell along the other axis.
@@ -246,16 +295,30 @@ fn metric_columns(metric: &Metric) -> [String; 6] {
     [c.to_string(), format!("{c}_ci_low"), format!("{c}_ci_high"), format!("{c}_iqm"), format!("{c}_t_low"), format!("{c}_t_high")]
 }
 
+impl Spread {
+    /// Its name in the tables' `_t_source` column.
+    pub fn name(self) -> &'static str {
+        match self {
+            Spread::Seeds => "seeds",
+            Spread::Episodes => "episodes",
+            Spread::None => "none",
+        }
+    }
+}
+
 /// One row per cell: the grid columns, the job count (`seeds`), and per metric its mean over seeds
 /// (named like the per-job column), the 95 % percentile bootstrap interval (`_ci_low`, `_ci_high`: at
 /// 2–5 seeds the seeds' spread rather than 95 %), the interquartile mean, and the 95 % Student-t
-/// interval inside the metric's range (`_t_low`, `_t_high`: the one to read at few seeds).
+/// interval inside the metric's range (`_t_low`, `_t_high`: the one to read at few seeds), with what
+/// it is an interval of (`_t_source`: `seeds`; where they have no spread `episodes`, Clopper–Pearson
+/// over the pooled evaluation episodes, or `none`).
 pub fn cells_table(cells: &Cells, bootstrap: &Bootstrap) -> PolarsResult<DataFrame> {
     let mut task = Vec::new();
     let mut state = Vec::new();
     let mut action = Vec::new();
     let mut seeds = Vec::new();
     let mut stats: Vec<[Vec<Option<f64>>; 6]> = vec![Default::default(); METRICS.len()];
+    let mut sources: Vec<Vec<Option<&str>>> = vec![Vec::new(); METRICS.len()];
     for ((t, s, a), (_, jobs)) in &cells.values {
         task.push(t.clone());
         state.push(state_name(*s));
@@ -269,6 +332,7 @@ pub fn cells_table(cells: &Cells, bootstrap: &Bootstrap) -> PolarsResult<DataFra
             columns[3].push(summary.map(|x| x.iqm));
             columns[4].push(summary.and_then(|x| x.t).map(|c| c.0));
             columns[5].push(summary.and_then(|x| x.t).map(|c| c.1));
+            sources[m].push(summary.map(|x| x.spread.name()));
         }
     }
     let mut columns = vec![
@@ -277,10 +341,11 @@ pub fn cells_table(cells: &Cells, bootstrap: &Bootstrap) -> PolarsResult<DataFra
         Column::new("action_repr".into(), action),
         Column::new("seeds".into(), seeds),
     ];
-    for (metric, values) in METRICS.iter().zip(stats) {
+    for ((metric, values), source) in METRICS.iter().zip(stats).zip(sources) {
         for (name, v) in metric_columns(metric).into_iter().zip(values) {
             columns.push(Column::new(name.into(), v));
         }
+        columns.push(Column::new(format!("{}_t_source", metric.column).into(), source));
     }
     DataFrame::new_infer_height(columns)
 }
@@ -291,7 +356,7 @@ pub fn cells_table(cells: &Cells, bootstrap: &Bootstrap) -> PolarsResult<DataFra
 pub fn marginals_table(cells: &Cells, bootstrap: &Bootstrap) -> PolarsResult<DataFrame> {
     let (mut task, mut metric, mut axis, mut repr) = (Vec::new(), Vec::new(), Vec::new(), Vec::new());
     let (mut n_cells, mut seeds, mut mean, mut lo, mut hi, mut iqm) = (Vec::new(), Vec::new(), Vec::new(), Vec::new(), Vec::new(), Vec::new());
-    let (mut t_lo, mut t_hi) = (Vec::new(), Vec::new());
+    let (mut t_lo, mut t_hi, mut t_source) = (Vec::new(), Vec::new(), Vec::new());
     for t in cells.tasks() {
         for (m, met) in METRICS.iter().enumerate() {
             for ax in [Axis::Action, Axis::State] {
@@ -309,6 +374,7 @@ pub fn marginals_table(cells: &Cells, bootstrap: &Bootstrap) -> PolarsResult<Dat
                     iqm.push(s.iqm);
                     t_lo.push(s.t.map(|c| c.0));
                     t_hi.push(s.t.map(|c| c.1));
+                    t_source.push(s.spread.name());
                 }
             }
         }
@@ -326,6 +392,7 @@ pub fn marginals_table(cells: &Cells, bootstrap: &Bootstrap) -> PolarsResult<Dat
         Column::new("iqm".into(), iqm),
         Column::new("t_low".into(), t_lo),
         Column::new("t_high".into(), t_hi),
+        Column::new("t_source".into(), t_source),
     ])
 }
 

@@ -307,6 +307,7 @@ mod tests {
                         state: s.to_string(),
                         action: a.to_string(),
                         metrics: [Some(v), Some(v), Some(v - 1.0)],
+                        episodes: [None; 3],
                         train_seconds: None,
                         rollout_seconds: None,
                         total_steps: None,

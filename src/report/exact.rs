@@ -23,12 +23,16 @@
 /// The most elementary steps (additions of the counting and the convolution) an exact p-value may take.
 pub const MAX_WORK: f64 = 2e9;
 
-/// The largest common denominator [`counts`] looks for (an evaluation's episodes × evaluations × steps).
-const MAX_DENOMINATOR: u64 = 100_000_000;
+/// The largest denominator [`fraction`] looks for in one value (a metric's episodes × evaluations,
+/// or episodes × steps), and the largest common one [`counts`] takes.
+const MAX_DENOMINATOR: u64 = 1_000_000;
+const MAX_COMMON_DENOMINATOR: u64 = 1_000_000_000;
 
-/// How far a value may lie from its fraction and still be taken as it: the rounding of a mean of
-/// means (a few ulp), far below any difference of two counts over `MAX_DENOMINATOR`.
-const TOLERANCE: f64 = 1e-11;
+/// How far a value may lie from its fraction, relative to it, and still be taken as it: the rounding
+/// of a mean of means (a few ulp). A real value that is no such fraction is moved at most this far
+/// (and only where one of its convergents happens to lie this close, rarely), which no printed digit
+/// and no comparison of two runs' counts can see.
+const TOLERANCE: f64 = 8.0 * f64::EPSILON;
 
 /// The fraction p/q (q ≤ `max_q`) that `v` is, to [`TOLERANCE`], by its continued fraction; None
 /// for a value that is none of them (a dense reward, NaN).
@@ -36,7 +40,7 @@ pub fn fraction(v: f64, max_q: u64) -> Option<(i64, u64)> {
     if !v.is_finite() || v.abs() > 1e9 {
         return None;
     }
-    let close = |p: i64, q: u64| (v - p as f64 / q as f64).abs() <= TOLERANCE * v.abs().max(1.0);
+    let close = |p: i64, q: u64| (v - p as f64 / q as f64).abs() <= TOLERANCE * v.abs();
     let (mut p0, mut q0, mut p1, mut q1): (i128, i128, i128, i128) = (0, 1, 1, 0);
     let mut x = v;
     for _ in 0..64 {
@@ -72,7 +76,7 @@ pub fn counts(groups: &[&[f64]]) -> Option<(Vec<Vec<i64>>, u64)> {
     let mut denominator = 1u64;
     for v in groups.iter().flat_map(|g| g.iter()) {
         let (_, q) = fraction(*v, MAX_DENOMINATOR)?;
-        denominator = lcm(denominator, q).filter(|&d| d <= MAX_DENOMINATOR)?;
+        denominator = lcm(denominator, q).filter(|&d| d <= MAX_COMMON_DENOMINATOR)?;
     }
     let whole = groups.iter().map(|g| g.iter().map(|v| (v * denominator as f64).round() as i64).collect()).collect();
     Some((whole, denominator))
@@ -361,7 +365,13 @@ mod tests {
         assert_eq!(mean_of_counts(&rates).unwrap().to_bits(), mean_of_counts(&reversed).unwrap().to_bits());
         let (whole, d) = counts(&[&[0.25, 0.5], &[1.0 / 3.0]]).unwrap();
         assert_eq!((whole, d), (vec![vec![3, 6], vec![4]], 12));
-        assert!(counts(&[&[0.1 + 1e-7]]).is_none() || counts(&[&[0.1 + 1e-7]]).unwrap().1 > 1000);
+        // A value given to six decimals is that fraction, not a nearby one with a smaller denominator.
+        assert_eq!(as_fraction(0.742891).to_bits(), 0.742891f64.to_bits());
+        assert_eq!(fraction(0.742891, MAX_DENOMINATOR), Some((742_891, 1_000_000)));
+        // A real that is no fraction of a small denominator is left as it is.
+        for v in [std::f64::consts::PI / 4.0, 0.1 + 1e-7, 1.0 / 3.0 + 1e-12] {
+            assert_eq!(as_fraction(v).to_bits(), v.to_bits(), "{v}");
+        }
     }
 
     #[test]

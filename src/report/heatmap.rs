@@ -12,7 +12,7 @@ use plotters::prelude::*;
 use plotters::style::text_anchor::{HPos, Pos, VPos};
 use plotters::style::colors::colormaps::ViridisRGB;
 
-use super::aggregate::Summary;
+use super::aggregate::{Spread, Summary};
 use super::font::font_ready;
 use super::vocabulary::{symbol, Better, Metric, ACTION_ORDER, STATE_ORDER};
 
@@ -78,7 +78,7 @@ impl Heatmap {
         font_ready();
         let (states, actions) = self.axes();
         let width = LEFT + (states.len() as i32 + 1) * CELL_W + GAP + 130;
-        let height = TOP + (actions.len() as i32 + 1) * CELL_H + GAP + 110;
+        let height = TOP + (actions.len() as i32 + 1) * CELL_H + GAP + 128;
         let size = (width.max(720) as u32, height as u32);
         match path.extension().and_then(|e| e.to_str()) {
             Some("svg") => self.render(SVGBackend::new(path, size).into_drawing_area()),
@@ -107,6 +107,9 @@ impl Heatmap {
             // One seed has no interval to show (a bootstrap of one value is [x, x]): say so.
             Some(s) if s.seeds == 1 => (self.colour(s.mean), format!("{:.2}", s.mean), "1 seed".to_string()),
             Some(s) if s.seeds == s.cells => (self.colour(s.mean), format!("{:.2}", s.mean), "1 seed per cell".to_string()),
+            // The seeds alike: a success rate's interval over its pooled episodes (CP), else none.
+            Some(Summary { mean, t: Some((lo, hi)), spread: Spread::Episodes, .. }) => (self.colour(*mean), format!("{mean:.2}"), format!("CP [{lo:.2}, {hi:.2}]")),
+            Some(Summary { mean, spread: Spread::None, .. }) => (self.colour(*mean), format!("{mean:.2}"), "seeds alike".to_string()),
             Some(Summary { mean, t: Some((lo, hi)), .. }) => (self.colour(*mean), format!("{mean:.2}"), format!("[{lo:.2}, {hi:.2}]")),
             Some(s) => (self.colour(s.mean), format!("{:.2}", s.mean), format!("{} of {} cells: 1 seed", s.single_run_cells, s.cells)),
             None => (RGBColor(220, 220, 220), "–".to_string(), "missing".to_string()),
@@ -184,6 +187,11 @@ impl Heatmap {
         root.draw(&Text::new(
             "last row and column: marginals (mean of the cells' means, Welch's t interval over the cells)".to_string(),
             (20, bottom + 84),
+            TextStyle::from(("sans-serif", 13).into_font()).color(&BLACK),
+        ))?;
+        root.draw(&Text::new(
+            "where the seeds scored alike: CP [Clopper–Pearson interval of their pooled evaluation episodes], else \"seeds alike\"".to_string(),
+            (20, bottom + 102),
             TextStyle::from(("sans-serif", 13).into_font()).color(&BLACK),
         ))?;
         // Colour bar, on the metric's fixed range.

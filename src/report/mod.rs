@@ -378,6 +378,9 @@ pub struct JobRow {
     pub state: String,
     pub action: String,
     pub metrics: [Option<f64>; 3],
+    /// Per metric that is a success rate, the evaluation episodes it counts (`Metric::episodes`);
+    /// None for the others, or where the job's files do not say.
+    pub episodes: [Option<u64>; 3],
     pub train_seconds: Option<f64>,
     pub rollout_seconds: Option<f64>,
     pub total_steps: Option<f64>,
@@ -405,12 +408,28 @@ fn job_rows(jobs: &DataFrame, dirs: &[PathBuf]) -> Result<Vec<JobRow>> {
     let rollout = optional_f64(jobs, "rollout_seconds")?;
     let steps = optional_f64(jobs, "total_steps")?;
     let threads = optional_f64(jobs, "torch_threads")?;
+    let evaluations = optional_f64(jobs, "evaluations")?;
+    // The episodes of one evaluation, from the job's own settings.
+    let per_evaluation = |id: &str| -> Option<u64> {
+        let job: serde_json::Value = serde_json::from_str(&fs::read_to_string(by_id.get(id)?.join("job.json")).ok()?).ok()?;
+        job.get("eval")?.get("episodes")?.as_u64()
+    };
     Ok((0..jobs.height())
         .map(|i| JobRow {
             task: task[i].clone(),
             state: state[i].clone(),
             action: action[i].clone(),
             metrics: [metrics[0][i], metrics[1][i], metrics[2][i]],
+            episodes: std::array::from_fn(|m| {
+                let per = per_evaluation(&ids[i])?;
+                let episodes = match METRICS[m].episodes? {
+                    vocabulary::Episodes::AllEvaluations => per * evaluations[i].filter(|e| *e >= 1.0)? as u64,
+                    vocabulary::Episodes::LastEvaluation => per,
+                };
+                // Only where the rate is a whole count of them (else the files disagree: no count).
+                let count = metrics[m][i]? * episodes as f64;
+                ((count - count.round()).abs() < 1e-6).then_some(episodes)
+            }),
             train_seconds: train[i],
             rollout_seconds: rollout[i],
             total_steps: steps[i],

@@ -156,6 +156,27 @@ fn incomplete_beta(a: f64, b: f64, x: f64) -> f64 {
     front * f
 }
 
+/// The x with I_x(a, b) = p, by bisection (I is increasing in x).
+fn inverse_incomplete_beta(p: f64, a: f64, b: f64) -> f64 {
+    let (mut lo, mut hi) = (0.0_f64, 1.0_f64);
+    for _ in 0..200 {
+        let mid = 0.5 * (lo + hi);
+        if incomplete_beta(a, b, mid) < p { lo = mid } else { hi = mid }
+    }
+    0.5 * (lo + hi)
+}
+
+/// The Clopper–Pearson ("exact") interval of a proportion, k successes in n trials (n ≥ 1): the beta
+/// quantiles Beta(α/2; k, n − k + 1) and Beta(1 − α/2; k + 1, n − k), 0 and 1 at the ends — scipy's
+/// `binomtest(k, n).proportion_ci(method="exact")`. It covers at least its level for any p.
+pub fn clopper_pearson(k: u64, n: u64, confidence: f64) -> (f64, f64) {
+    let tail = (1.0 - confidence) / 2.0;
+    let (k, n) = (k.min(n) as f64, n as f64);
+    let low = if k == 0.0 { 0.0 } else { inverse_incomplete_beta(tail, k, n - k + 1.0) };
+    let high = if k == n { 1.0 } else { inverse_incomplete_beta(1.0 - tail, k + 1.0, n - k) };
+    (low, high)
+}
+
 /// One bootstrap draw of the mean of `values` (n ≥ 2): the mean of n values drawn with replacement,
 /// its deviation from the sample mean scaled by √(n/(n−1)) — resampling the residuals rescaled to the
 /// unbiased variance. The plain draw's variance is (n−1)/n · s²/n, too small by a third at 3 seeds a
@@ -983,6 +1004,20 @@ mod tests {
         assert!((hi - lo - 2.0 * half).abs() < 1e-12, "({lo}, {hi}) vs ±{half}");
         assert_eq!(welch_interval(1.0, &[(1.0, &[1.0, 1.0, 1.0])], 0.95), Some((1.0, 1.0)), "a constant cell: a point");
         assert_eq!(welch_interval(0.5, &[(1.0, &[0.5])], 0.95), None, "one run: no spread, no interval");
+    }
+
+    #[test]
+    fn clopper_pearson_intervals_match_scipy() {
+        // scipy.stats.binomtest(k, n).proportion_ci(confidence_level=0.95, method="exact").
+        for (k, n, lo, hi) in [
+            (480u64, 480u64, 0.992344290_f64, 1.0_f64),
+            (0, 160, 0.0, 0.022791749),
+            (15_838, 15_840, 0.999543971, 0.999984709),
+            (7, 10, 0.347547150, 0.933260489),
+        ] {
+            let (l, h) = clopper_pearson(k, n, 0.95);
+            assert!((l - lo).abs() < 1e-8 && (h - hi).abs() < 1e-8, "{k}/{n}: ({l}, {h}) vs ({lo}, {hi})");
+        }
     }
 
     #[test]

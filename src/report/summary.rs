@@ -2,7 +2,7 @@
 //! axis ("the action representation matters more"), the probability-of-improvement matrix with its
 //! corrected verdicts, and the profiles' optimality gaps and seed-count note.
 
-use super::aggregate::{action_name, improvements, spread, verdict, Axis, Cells, Summary};
+use super::aggregate::{action_name, improvements, spread, verdict, Axis, Cells, Spread, Summary};
 use super::stats::Bootstrap;
 use super::vocabulary::METRICS;
 
@@ -29,7 +29,9 @@ pub fn summary_markdown(sweep: &str, cells: &Cells, bootstrap: &Bootstrap, count
          of episodes they are, so equal counts tie); P(X beats Y) has Newcombe's score interval (averaged over the states; it does not collapse where \
          every run of X beats every run of Y, as a bootstrap of 3 runs a side does to [1.00, 1.00]; \
          probability_of_improvement.csv's `score_low`, `score_high`, beside rliable's stratified bootstrap, \
-         `ci_low`, `ci_high`).\n",
+         `ci_low`, `ci_high`). Where every cell's seeds scored alike (at the ceiling, say) an interval over the \
+         seeds would be [x, x]; a success rate then shows the Clopper–Pearson interval of the pooled evaluation \
+         episodes (its successes out of its episodes; `_t_source` = `episodes` in cells.csv), another metric none.\n",
         bootstrap.confidence * 100.0,
         bootstrap.resamples,
         bootstrap.seed
@@ -38,6 +40,9 @@ pub fn summary_markdown(sweep: &str, cells: &Cells, bootstrap: &Bootstrap, count
         Some(s) if s.seeds == 1 => format!("{:.3} (1 seed: no interval)", s.mean),
         // One seed in every cell: the stratified bootstrap has nothing to resample.
         Some(s) if s.seeds == s.cells => format!("{:.3} (IQM {:.3}, {} cells of 1 seed: no interval)", s.mean, s.iqm, s.cells),
+        Some(s) if s.spread != Spread::Seeds => {
+            format!("{:.3} (IQM {:.3}, {} cells, {} seeds; no spread across the seeds)", s.mean, s.iqm, s.cells, s.seeds)
+        }
         Some(Summary { ci: Some((lo, hi)), .. }) => {
             let s = s.expect("matched");
             format!("{:.3} [{lo:.3}, {hi:.3}] (IQM {:.3}, {} cells, {} seeds)", s.mean, s.iqm, s.cells, s.seeds)
@@ -80,7 +85,12 @@ pub fn summary_markdown(sweep: &str, cells: &Cells, bootstrap: &Bootstrap, count
                 for i in cells.present(&task, axis) {
                     let label = if axis == Axis::Action { "action, over states" } else { "state, over actions" };
                     let marginal = cells.marginal(&task, m, axis, i, bootstrap);
-                    let welch = marginal.and_then(|s| s.t).map_or("–".to_string(), |(lo, hi)| format!("[{lo:.3}, {hi:.3}]"));
+                    let welch = match marginal {
+                        Some(Summary { t: Some((lo, hi)), spread: Spread::Episodes, .. }) => format!("[{lo:.3}, {hi:.3}] (Clopper–Pearson over the episodes)"),
+                        Some(Summary { spread: Spread::None, .. }) => "none (no spread across the seeds)".to_string(),
+                        Some(Summary { t: Some((lo, hi)), .. }) => format!("[{lo:.3}, {hi:.3}]"),
+                        _ => "–".to_string(),
+                    };
                     let _ = writeln!(md, "| {label} | {} | {} | {welch} |", axis.name(i), fmt(marginal));
                 }
             }

@@ -359,6 +359,7 @@ mod tests {
             state: "tangent".into(),
             action: "tangent".into(),
             metrics: [None; 3],
+            episodes: [None; 3],
             train_seconds: Some(1.0),
             rollout_seconds: Some(1.0),
             total_steps: Some(200_000.0),

@@ -12,6 +12,15 @@ pub enum Better {
     Lower,
 }
 
+/// The evaluation episodes a success rate counts: a job's Bernoulli trials behind the metric.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Episodes {
+    /// Every evaluation's episodes (episodes × evaluations).
+    AllEvaluations,
+    /// The last evaluation's.
+    LastEvaluation,
+}
+
 #[derive(Debug, Clone, Copy)]
 pub struct Metric {
     pub column: &'static str,
@@ -19,6 +28,9 @@ pub struct Metric {
     /// The fixed scale of its figures, (low, high).
     pub range: (f64, f64),
     pub better: Better,
+    /// For a success rate, the episodes it counts (an interval over them stands in where the seeds
+    /// have no spread); None for a metric that is not a share of episodes.
+    pub episodes: Option<Episodes>,
 }
 
 impl Metric {
@@ -52,9 +64,9 @@ impl Metric {
 /// The paper's three heatmap metrics (SPEC §5): every one is better higher (the reward per step is
 /// in [−1, 0], closer to zero is better).
 pub const METRICS: [Metric; 3] = [
-    Metric { column: "avg_success_rate", title: "average success rate during training", range: (0.0, 1.0), better: Better::Higher },
-    Metric { column: "final_success_rate", title: "final success rate", range: (0.0, 1.0), better: Better::Higher },
-    Metric { column: "final_mean_reward", title: "average reward per step, final policy", range: (-1.0, 0.0), better: Better::Higher },
+    Metric { column: "avg_success_rate", title: "average success rate during training", range: (0.0, 1.0), better: Better::Higher, episodes: Some(Episodes::AllEvaluations) },
+    Metric { column: "final_success_rate", title: "final success rate", range: (0.0, 1.0), better: Better::Higher, episodes: Some(Episodes::LastEvaluation) },
+    Metric { column: "final_mean_reward", title: "average reward per step, final policy", range: (-1.0, 0.0), better: Better::Higher, episodes: None },
 ];
 
 const fn state_names<const N: usize>(reprs: [Representation; N]) -> [&'static str; N] {
@@ -120,7 +132,7 @@ mod tests {
 
     #[test]
     fn a_metric_knows_its_better_end() {
-        let lower = Metric { column: "x", title: "x", range: (0.0, 2.0), better: Better::Lower };
+        let lower = Metric { column: "x", title: "x", range: (0.0, 2.0), better: Better::Lower, episodes: None };
         assert_eq!(lower.best(), 0.0);
         assert_eq!(lower.goodness(0.5), 0.75);
         assert!(lower.oriented(0.1) > lower.oriented(0.2));
