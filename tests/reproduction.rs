@@ -144,6 +144,14 @@ fn the_study_status_says_what_is_committed() {
     let table: Vec<&str> = claims.lines().filter(|l| l.starts_with('|')).collect();
     assert_eq!(table.len(), 2 + 6, "the findings table: header, rule and the paper's 6 findings");
     assert!(block.contains(&table.join("\n")), "REPRODUCTION.md's findings table is not figures/study_direct/claims_direct.md's: `make figures`");
+    // The prose reads each finding ("- **<finding>: <verdict>…") as the table's verdict has it.
+    let prose = &text[text.find(end).unwrap()..];
+    for row in &table[2..] {
+        let cells: Vec<&str> = row.split(" | ").collect();
+        let (finding, verdict) = (cells[0].trim_start_matches("| "), cells[2].trim_matches('*'));
+        let bullet = prose.lines().find(|l| l.starts_with(&format!("- **{finding}: "))).unwrap_or_else(|| panic!("REPRODUCTION.md reads no finding {finding:?}"));
+        assert!(bullet.starts_with(&format!("- **{finding}: {verdict}")), "REPRODUCTION.md reads {finding:?} otherwise than claims_direct.md ({verdict}): {bullet}");
+    }
     // The marginal means: every task-A marginal of marginals.csv, its mean as the row's numbers.
     let marginals = std::fs::read_to_string(repo().join("figures/study_direct/marginals.csv")).unwrap();
     let header: Vec<&str> = marginals.lines().next().unwrap().split(',').collect();

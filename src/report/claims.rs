@@ -45,25 +45,51 @@ pub struct Claim {
     /// How it is tested, in words.
     pub test: String,
     pub evidence: String,
+    /// The verdict, its comparisons corrected over the finding's own (`Family::Finding`).
     pub verdict: Verdict,
+    /// The verdict were they corrected over all the metric's action pairs (`Family::AllPairs`);
+    /// None for a finding that is not a set of pairwise comparisons.
+    pub all_pairs: Option<Verdict>,
 }
 
 fn index(names: &[&str], name: &str) -> Option<usize> {
     names.iter().position(|n| *n == name)
 }
 
+/// The family a finding's comparisons are corrected over (Holm): its own comparisons — the
+/// prespecified primary family (docs/analysis_plan.md), as an intersection–union test needs no more —
+/// or every action pair of the metric that shares a state (the summary's family; secondary).
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Family {
+    Finding,
+    AllPairs,
+}
+
+/// One "x beats y" a finding needs: its test, and its p after Holm over each family.
+struct Entry {
+    label: String,
+    imp: Improvement,
+    finding_p: f64,
+    all_pairs_p: f64,
+}
+
 /// "x beats y" tests a finding needs, with what the corrected tests say about each.
 struct Comparisons<'a> {
     found: &'a BTreeMap<(usize, usize), (Improvement, f64)>,
-    held: Vec<String>,
-    open: Vec<String>,
-    reversed: Vec<String>,
+    entries: Vec<Entry>,
     missing: Vec<String>,
+}
+
+/// Which of a finding's comparisons hold, show no difference, or are reversed, under one family.
+struct Outcome<'e> {
+    held: Vec<&'e Entry>,
+    open: Vec<&'e Entry>,
+    reversed: Vec<&'e Entry>,
 }
 
 impl<'a> Comparisons<'a> {
     fn new(found: &'a BTreeMap<(usize, usize), (Improvement, f64)>) -> Self {
-        Comparisons { found, held: Vec::new(), open: Vec::new(), reversed: Vec::new(), missing: Vec::new() }
+        Comparisons { found, entries: Vec::new(), missing: Vec::new() }
     }
 
     fn require(&mut self, better: &str, worse: &str) {
@@ -73,26 +99,42 @@ impl<'a> Comparisons<'a> {
         let label = format!("{better} > {worse}");
         match self.found.get(&(x, y)) {
             None => self.missing.push(label),
-            Some((imp, p)) => {
-                let text = format!("{label}: P = {:.2} {}, Holm p = {}", imp.probability, super::stats::interval_text(imp.score, 2), super::stats::p_text(*p, imp.sampled, imp.p_value));
-                if *p >= 0.05 {
-                    self.open.push(text);
-                } else if imp.probability > 0.5 {
-                    self.held.push(text);
-                } else {
-                    self.reversed.push(text);
-                }
-            }
+            Some((imp, p)) => self.entries.push(Entry { label, imp: *imp, finding_p: f64::NAN, all_pairs_p: *p }),
+        }
+        // Holm over the finding's own comparisons, from their exact p-values.
+        let adjusted = super::stats::holm(&self.entries.iter().map(|e| e.imp.p_value).collect::<Vec<_>>());
+        for (e, p) in self.entries.iter_mut().zip(adjusted) {
+            e.finding_p = p;
         }
     }
 
-    fn verdict(&self) -> Verdict {
+    fn outcome(&self, family: Family) -> Outcome<'_> {
+        let mut out = Outcome { held: Vec::new(), open: Vec::new(), reversed: Vec::new() };
+        for e in &self.entries {
+            let p = match family {
+                Family::Finding => e.finding_p,
+                Family::AllPairs => e.all_pairs_p,
+            };
+            if p >= 0.05 {
+                out.open.push(e);
+            } else if e.imp.probability > 0.5 {
+                out.held.push(e);
+            } else {
+                out.reversed.push(e);
+            }
+        }
+        out
+    }
+
+    /// Every comparison must hold (an intersection–union test).
+    fn verdict(&self, family: Family) -> Verdict {
         if !self.missing.is_empty() {
             return Verdict::NotTestable(format!("no run of {}", self.missing.join(", ")));
         }
-        if !self.reversed.is_empty() {
+        let o = self.outcome(family);
+        if !o.reversed.is_empty() {
             Verdict::Contradicted
-        } else if self.open.is_empty() {
+        } else if o.open.is_empty() {
             Verdict::Confirmed
         } else {
             Verdict::NotShown
@@ -100,21 +142,32 @@ impl<'a> Comparisons<'a> {
     }
 
     fn evidence(&self) -> String {
-        let total = self.held.len() + self.open.len() + self.reversed.len();
-        let mut parts = vec![format!("{} of {total} comparisons hold", self.held.len())];
-        if !self.reversed.is_empty() {
-            parts.push(format!("reversed: {}", self.reversed.join("; ")));
+        let o = self.outcome(Family::Finding);
+        let k = self.entries.len();
+        let text = |e: &Entry| {
+            format!(
+                "{}: P = {:.2} {}, Holm p = {} over the finding's {k}, {} over all pairs",
+                e.label,
+                e.imp.probability,
+                super::stats::interval_text(e.imp.score, 2),
+                super::stats::p_text(e.finding_p, e.imp.sampled, e.imp.p_value),
+                super::stats::p_text(e.all_pairs_p, e.imp.sampled, e.imp.p_value)
+            )
+        };
+        let list = |es: &[&Entry]| es.iter().map(|e| text(e)).collect::<Vec<_>>().join("; ");
+        let mut parts = vec![format!("{} of {k} comparisons hold", o.held.len())];
+        if !o.reversed.is_empty() {
+            parts.push(format!("reversed: {}", list(&o.reversed)));
         }
-        if !self.open.is_empty() {
-            parts.push(format!("no detectable difference: {}", self.open.join("; ")));
+        if !o.open.is_empty() {
+            parts.push(format!("no detectable difference: {}", list(&o.open)));
         }
-        if !self.held.is_empty() {
-            parts.push(format!("held: {}", self.held.join("; ")));
+        if !o.held.is_empty() {
+            parts.push(format!("held: {}", list(&o.held)));
         }
         parts.join(". ")
     }
 }
-
 
 /// Action spread − state spread on one metric, with its bootstrap interval (each cell's mean drawn
 /// from its seeds by `stats::resampled_mean`, which keeps the spread between seeds unbiased), or why
@@ -200,6 +253,7 @@ pub fn claims(cells: &Cells, task: &str, bootstrap: &Bootstrap) -> Vec<Claim> {
             .into(),
         evidence: if lines.is_empty() { "–".into() } else { lines.join("; ") },
         verdict,
+        all_pairs: None,
     });
 
     // 2–6: pairwise findings on the actions.
@@ -209,7 +263,7 @@ pub fn claims(cells: &Cells, task: &str, bootstrap: &Bootstrap) -> Vec<Claim> {
         for (x, y) in pairs {
             c.require(x, y);
         }
-        out.push(Claim { finding, test, evidence: c.evidence(), verdict: c.verdict() });
+        out.push(Claim { finding, test, evidence: c.evidence(), verdict: c.verdict(Family::Finding), all_pairs: Some(c.verdict(Family::AllPairs)) });
     };
     let others: Vec<(&str, &str)> = ["matrix", "r6", "quat_plus", "quat", "euler", "rm"].iter().map(|y| ("tangent", *y)).collect();
     finding("Tangent actions train fastest", avg, "tangent beats each other action on average success during training".into(), &others);
@@ -225,15 +279,20 @@ pub fn claims(cells: &Cells, task: &str, bootstrap: &Bootstrap) -> Vec<Claim> {
     for y in ["matrix", "r6", "quat_plus"] {
         c.require(y, "tangent");
     }
-    let verdict = if !c.missing.is_empty() {
-        c.verdict()
-    } else if !c.held.is_empty() {
-        Verdict::Confirmed
-    } else if c.reversed.len() == 3 {
-        Verdict::Contradicted
-    } else {
-        Verdict::NotShown
+    // At least one must hold (a union of the three, so corrected over them too).
+    let at_least_one = |family: Family| {
+        let o = c.outcome(family);
+        if !c.missing.is_empty() {
+            c.verdict(family)
+        } else if !o.held.is_empty() {
+            Verdict::Confirmed
+        } else if o.reversed.len() == 3 {
+            Verdict::Contradicted
+        } else {
+            Verdict::NotShown
+        }
     };
+    let (verdict, all_pairs) = (at_least_one(Family::Finding), Some(at_least_one(Family::AllPairs)));
     out.push(Claim {
         finding: "Tangent actions' final reward is slightly lower (box-bound action scale)",
         test: "at least one of matrix, r6, quat_plus beats tangent on the final policy's reward per step (contradicted if \
@@ -241,6 +300,7 @@ pub fn claims(cells: &Cells, task: &str, bootstrap: &Bootstrap) -> Vec<Claim> {
             .into(),
         evidence: c.evidence(),
         verdict,
+        all_pairs,
     });
     out
 }
@@ -271,16 +331,19 @@ pub fn markdown(sweep: &str, task: &str, cells: &Cells, claims: &[Claim]) -> Str
         md,
         "Written by `lierl report` from the finished runs: {} cells over {states} state representation(s), {lo}–{hi} seeds \
          per cell. Each pairwise comparison is the summary's: P(X beats Y) averaged over the states both ran with, an \
-         exact permutation test of the runs' labels within each state (every relabelling counted), Holm-corrected over the {pairs} action pair(s) of its metric \
-         that share a state. \
+         exact permutation test of the runs' labels within each state (every relabelling counted). \
          A finding is confirmed when all its comparisons hold, contradicted when one is significantly reversed, not \
-         shown otherwise. States: {}.\n",
+         shown otherwise. The verdict corrects its comparisons by Holm over the finding's own (the prespecified primary \
+         family, docs/analysis_plan.md: an intersection–union test needs no more); the next column gives the verdict \
+         were they corrected over all the {pairs} action pair(s) of the metric that share a state, as the summary's table is. \
+         States: {}.\n",
         n_cells,
         cells.present(task, Axis::State).iter().map(|&s| state_name(s)).collect::<Vec<_>>().join(", ")
     );
-    md.push_str("| finding | test | verdict | evidence |\n|---|---|---|---|\n");
+    md.push_str("| finding | test | verdict (Holm over the finding's comparisons) | over all pairs | evidence |\n|---|---|---|---|---|\n");
     for c in claims {
-        let _ = writeln!(md, "| {} | {} | {} | {} |", c.finding, c.test, c.verdict.text(), c.evidence);
+        let all = c.all_pairs.as_ref().map_or("–".to_string(), |v| if *v == c.verdict { "the same".to_string() } else { v.text() });
+        let _ = writeln!(md, "| {} | {} | {} | {all} | {} |", c.finding, c.test, c.verdict.text(), c.evidence);
     }
     md
 }
@@ -290,6 +353,28 @@ mod tests {
     use super::*;
     use crate::report::aggregate::action_name;
     use crate::report::JobRow;
+
+    #[test]
+    fn the_verdict_is_the_findings_family_and_all_pairs_stand_beside_it() {
+        let imp = |probability: f64, p_value: f64| Improvement { probability, strata: 6, ci: None, score: None, p_value, sampled: None };
+        let (tangent, matrix, r6) = (0, 1, 2);
+        // Raw p 0.02 and 0.001; Holm over all 21 pairs made them 0.2 and 0.01.
+        let found: BTreeMap<(usize, usize), (Improvement, f64)> =
+            [((tangent, matrix), (imp(0.8, 0.02), 0.2)), ((tangent, r6), (imp(0.9, 0.001), 0.01))].into_iter().collect();
+        let mut c = Comparisons::new(&found);
+        c.require("tangent", "matrix");
+        c.require("tangent", "r6");
+        // Holm over the finding's two: 0.02 · 1 and 0.001 · 2, both below 0.05.
+        assert_eq!((c.entries[0].finding_p, c.entries[1].finding_p), (0.02, 0.002));
+        assert_eq!(c.verdict(Family::Finding), Verdict::Confirmed);
+        assert_eq!(c.verdict(Family::AllPairs), Verdict::NotShown);
+        assert!(c.evidence().contains("tangent > matrix: P = 0.80 [no interval: a cell of one run], Holm p = 0.020 over the finding's 2, 0.200 over all pairs"), "{}", c.evidence());
+        // A reversal within the finding contradicts it there and only there.
+        let found: BTreeMap<(usize, usize), (Improvement, f64)> = [((tangent, matrix), (imp(0.1, 0.01), 0.1))].into_iter().collect();
+        let mut c = Comparisons::new(&found);
+        c.require("tangent", "matrix");
+        assert_eq!((c.verdict(Family::Finding), c.verdict(Family::AllPairs)), (Verdict::Contradicted, Verdict::NotShown));
+    }
 
     /// A task-A grid where the actions differ (by `spread` × a fixed ladder) and the states barely.
     fn cells(seeds: usize, spread: f64) -> Cells {
