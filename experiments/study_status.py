@@ -78,6 +78,24 @@ def marginals_table(figures: Path) -> str:
     return "\n".join(lines)
 
 
+def decomposition_table(figures: Path) -> str:
+    """Task A's two-way decomposition of the cell means, from lierl's decomposition.csv: one row per
+    part, one column per metric."""
+    path = figures / "decomposition.csv"
+    rows = [r for r in csv.DictReader(path.open()) if r["task"] == "direct"] if path.is_file() else []
+    if not rows:
+        return ""
+    metrics = list(dict.fromkeys(r["metric"] for r in rows))
+    by = {(r["part"], r["metric"]): r for r in rows}
+    words = {"action": "action effects", "state": "state effects", "interaction": "interaction (with the seed noise)"}
+    lines = ["| part (SD) | " + " | ".join(metrics) + " |", "|---|" + "---:|" * len(metrics)]
+    for part in dict.fromkeys(r["part"] for r in rows):
+        cells = " | ".join(f"{float(r['sd']):.3f} [{float(r['ci_low']):.3f}, {float(r['ci_high']):.3f}]"
+                           for r in (by[(part, m)] for m in metrics))
+        lines.append(f"| {words.get(part, part)} | {cells} |")
+    return "\n".join(lines)
+
+
 def wall_spread(jobs_csv: Path) -> str:
     """"; 571–1919 s per job on one thread (Intel(R) Xeon(R) Processor, 114 jobs), 3045–3318 s (AMD EPYC,
     2 jobs)": the wall seconds per CPU model, from lierl's jobs.csv (its `cpu_model` column: seconds from
@@ -132,7 +150,14 @@ def status(plan: dict, figures: Path) -> str:
         f"intervals (Welch; [`summary.md`](figures/{sweep}/summary.md) has the bootstrap intervals, the "
         "probabilities of improvement and the optimality gaps):"
     )
-    return f"{text}\n\n{lead}\n\n{claims_table(claims)}\n\n{means}\n\n{marginals_table(figures / sweep)}\n"
+    decomposition = decomposition_table(figures / sweep)
+    if decomposition:
+        decomposition = (
+            "\n\nThe two-way decomposition of the 6 × 6 cell means (RM's cells left out): the standard deviation of "
+            "the action effects, the state effects and what neither explains, with 95 % basic bootstrap intervals "
+            f"over the seeds in each cell ([`decomposition.csv`](figures/{sweep}/decomposition.csv)):\n\n" + decomposition
+        )
+    return f"{text}\n\n{lead}\n\n{claims_table(claims)}\n\n{means}\n\n{marginals_table(figures / sweep)}{decomposition}\n"
 
 
 def time_table(figures: Path) -> str:

@@ -552,3 +552,34 @@ def test_no_committed_interval_has_zero_width_and_the_ceiling_gets_clopper_pears
             if int(row["seeds"]) > int(row["cells"]) and row["t_low"] and row["t_high"]:
                 assert float(row["t_high"]) > float(row["t_low"]), (marginals_csv, row)
     assert checked > 0, "the committed sweeps have cells at the ceiling"
+
+
+def test_the_committed_decomposition_is_the_least_squares_two_way_fit():
+    """figures/study_direct/decomposition.csv: the action and state effects and the interaction are
+    those of numpy's least-squares fit of the 6 × 6 cell means (RM left out) on action and state
+    dummies, each part's standard deviation on its degrees of freedom."""
+    cells = [r for r in csv.DictReader(open(ROOT / "figures/study_direct/cells.csv")) if r["action_repr"] != "rm"]
+    rows = {(r["metric"], r["part"]): r for r in csv.DictReader(open(ROOT / "figures/study_direct/decomposition.csv"))}
+    states = sorted({r["state_repr"] for r in cells})
+    actions = sorted({r["action_repr"] for r in cells})
+    assert len(cells) == len(states) * len(actions) == 36
+    for metric in ("avg_success_rate", "final_success_rate", "final_mean_reward"):
+        y = np.array([float(r[metric]) for r in cells])
+        design = np.column_stack([np.ones(len(cells))]
+                                 + [[r["action_repr"] == a for r in cells] for a in actions[1:]]
+                                 + [[r["state_repr"] == s for r in cells] for s in states[1:]]).astype(float)
+        coef, *_ = np.linalg.lstsq(design, y, rcond=None)
+        fitted = design @ coef
+        residual = y - fitted
+        # The fitted effects, centred: each action's fitted mean over states minus the grand mean.
+        by_action = np.array([fitted[[r["action_repr"] == a for r in cells]].mean() for a in actions]) - fitted.mean()
+        by_state = np.array([fitted[[r["state_repr"] == s for r in cells]].mean() for s in states]) - fitted.mean()
+        expected = {
+            "action": np.sqrt((by_action ** 2).sum() / (len(actions) - 1)),
+            "state": np.sqrt((by_state ** 2).sum() / (len(states) - 1)),
+            "interaction": np.sqrt((residual ** 2).sum() / ((len(actions) - 1) * (len(states) - 1))),
+        }
+        for part, value in expected.items():
+            row = rows[(metric, part)]
+            assert float(row["sd"]) == pytest.approx(value, abs=1e-12), (metric, part)
+            assert 0 <= float(row["ci_low"]) <= float(row["ci_high"]), row

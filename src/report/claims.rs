@@ -14,7 +14,7 @@ use std::collections::BTreeMap;
 use std::fmt::Write;
 
 use super::aggregate::{improvements, spread_of_means, state_name, Axis, Cells};
-use super::stats::{mean, parallel_map, quantile_sorted, resampled_mean, stream_seed, Bootstrap, Improvement, SplitMix64};
+use super::stats::{mean, parallel_map, resampled_mean, stream_seed, Bootstrap, Improvement, SplitMix64};
 use super::vocabulary::METRICS;
 
 /// What a finding's comparisons support.
@@ -169,33 +169,16 @@ impl<'a> Comparisons<'a> {
     }
 }
 
-/// Action spread − state spread on one metric, with its bootstrap interval (each cell's mean drawn
-/// from its seeds by `stats::resampled_mean`, which keeps the spread between seeds unbiased), or why
-/// there is none.
+/// Action spread − state spread on one metric, with its basic bootstrap interval (each cell's mean
+/// drawn from its seeds by `stats::resampled_mean`, which keeps the spread between seeds unbiased; the
+/// basic interval, 2θ̂ − the draws' quantiles, because a max − min of noisy means is biased upward and
+/// the percentile interval sits on that bias), or why there is none.
 pub fn spread_difference(cells: &Cells, task: &str, metric: usize, bootstrap: &Bootstrap) -> Result<(f64, f64, f64, (f64, f64)), String> {
-    let data: BTreeMap<(usize, usize), &[f64]> = cells
-        .values
-        .iter()
-        .filter(|(k, (v, _))| k.0 == task && !v[metric].is_empty())
-        .map(|(k, (v, _))| ((k.1, k.2), v[metric].as_slice()))
-        .collect();
-    // Marginals compare only over a full square: a diagonal's action and state marginals are the same
-    // numbers, and a missing cell leaves its row's and column's means over other cells than the rest.
-    let states: std::collections::BTreeSet<usize> = data.keys().map(|k| k.0).collect();
-    let actions: std::collections::BTreeSet<usize> = data.keys().map(|k| k.1).filter(|&a| super::aggregate::action_name(a) != "rm").collect();
-    let square = states.len() * actions.len();
-    let filled = data.keys().filter(|k| actions.contains(&k.1)).count();
-    if filled < square {
-        return Err(format!("{} of the {square} cells of its {} × {} square of states and actions have no run", square - filled, states.len(), actions.len()));
-    }
-    let single = data.values().filter(|v| v.len() < 2).count();
+    let data = super::decomposition::square(cells, task, metric)?;
     let observed: BTreeMap<(usize, usize), f64> = data.iter().map(|(k, v)| (*k, mean(v).expect("non-empty"))).collect();
     let (Some((a, _)), Some((s, _))) = (spread_of_means(&observed, Axis::Action), spread_of_means(&observed, Axis::State)) else {
         return Err("fewer than two representations along an axis".into());
     };
-    if single > 0 {
-        return Err(format!("{single} of {} cells have one seed", data.len()));
-    }
     let mut rng = SplitMix64::new(stream_seed(bootstrap.seed, &format!("claims/{task}/spread/{}", METRICS[metric].column)));
     let mut draws = Vec::with_capacity(bootstrap.resamples.max(1));
     for _ in 0..bootstrap.resamples.max(1) {
@@ -207,8 +190,7 @@ pub fn spread_difference(cells: &Cells, task: &str, metric: usize, bootstrap: &B
         draws.push(ra - rs);
     }
     draws.sort_by(f64::total_cmp);
-    let tail = (1.0 - bootstrap.confidence) / 2.0;
-    let ci = (quantile_sorted(&draws, tail).expect("draws"), quantile_sorted(&draws, 1.0 - tail).expect("draws"));
+    let ci = super::decomposition::basic_interval(a - s, &draws, bootstrap.confidence).expect("draws");
     Ok((a, s, a - s, ci))
 }
 
@@ -249,7 +231,8 @@ pub fn claims(cells: &Cells, task: &str, bootstrap: &Bootstrap) -> Vec<Claim> {
     out.push(Claim {
         finding: "The action representation matters more than the state representation",
         test: "on each of the three metrics, the spread of the action marginals exceeds that of the state marginals (both over the 6 × 6 square, RM left out)\
-               : the 95 % interval of the difference lies above 0 (all three must hold)"
+               : the 95 % interval of the difference (basic bootstrap over the seeds in each cell) lies above 0 (all three must hold); \
+               beside it the two-way decomposition of the cell means (summary.md, decomposition.csv)"
             .into(),
         evidence: if lines.is_empty() { "–".into() } else { lines.join("; ") },
         verdict,

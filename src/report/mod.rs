@@ -14,6 +14,7 @@ mod aggregate;
 pub mod claims;
 pub mod compare;
 mod curves;
+pub mod decomposition;
 pub mod exact;
 mod font;
 mod heatmap;
@@ -529,6 +530,7 @@ fn report_sweep(name: &str, dir: &Path, out: &Path, options: &ReportOptions) -> 
     files.extend(write_tables(&mut aggregate::cells_table(&cells, boot)?, &target, "cells")?);
     files.extend(write_tables(&mut aggregate::marginals_table(&cells, boot)?, &target, "marginals")?);
     files.extend(write_tables(&mut aggregate::improvement_table(&cells, boot)?, &target, "probability_of_improvement")?);
+    files.extend(write_tables(&mut decomposition::table(&cells, boot)?, &target, "decomposition")?);
     let summary = target.join("summary.md");
     fs::write(&summary, summary::summary_markdown(name, &cells, boot, &format!("{name}: {}.", report.scan.describe())))
         .with_context(|| format!("writing {}", summary.display()))?;

@@ -80,6 +80,20 @@ pub fn summary_markdown(sweep: &str, cells: &Cells, bootstrap: &Bootstrap, count
                     let _ = writeln!(md, "Too few representations along an axis to compare the spreads.\n");
                 }
             }
+            if let Ok(d) = super::decomposition::decompose(cells, &task, m, bootstrap) {
+                let part = |i: usize, v: f64| format!("{v:.3} [{:.3}, {:.3}]", d.intervals[i].0, d.intervals[i].1);
+                let _ = writeln!(
+                    md,
+                    "Two-way decomposition of the {} × {} cell means (state × action, RM's cells left out; standard deviations on \
+                     their degrees of freedom, 95 % basic bootstrap intervals over the seeds in each cell): action effects {}, \
+                     state effects {}, interaction {} (what neither explains, the cells' seed noise included).\n",
+                    d.states,
+                    d.actions,
+                    part(0, d.estimate.action),
+                    part(1, d.estimate.state),
+                    part(2, d.estimate.interaction)
+                );
+            }
             let _ = writeln!(md, "| marginal | representation | mean [95 % bootstrap CI] | 95 % t interval (Welch) |\n|---|---|---|---|");
             for axis in [Axis::Action, Axis::State] {
                 for i in cells.present(&task, axis) {
