@@ -583,3 +583,39 @@ def test_the_committed_decomposition_is_the_least_squares_two_way_fit():
             row = rows[(metric, part)]
             assert float(row["sd"]) == pytest.approx(value, abs=1e-12), (metric, part)
             assert 0 <= float(row["ci_low"]) <= float(row["ci_high"]), row
+
+
+def test_the_committed_seed_paired_p_values_are_exact_sign_flip_p_values():
+    """figures/study_direct/probability_of_improvement.csv's paired columns: for every action pair the
+    runs of one seed in one state are a pair; the p-value is the exact sign-flip p of the mean over states
+    of the mean paired difference (every flip pattern, convolved as Fractions here), Holm over the pairs."""
+    from fractions import Fraction
+
+    jobs = list(csv.DictReader(open(ROOT / "figures/study_direct/jobs.csv")))
+    rows = [r for r in csv.DictReader(open(ROOT / "figures/study_direct/probability_of_improvement.csv"))
+            if r["metric"] == "final_success_rate" and r["action_repr"] < r["over_action_repr"]]
+    value = {(j["state_repr"], j["action_repr"], j["seed"]): _as_count(j["final_success_rate"]) for j in jobs}
+    states = sorted({j["state_repr"] for j in jobs})
+    raw = []
+    for row in rows:
+        x, y = row["action_repr"], row["over_action_repr"]
+        strata, observed, blocks = [], Fraction(0), 0
+        for s in states:
+            seeds = sorted({k[2] for k in value if k[:2] == (s, x)} & {k[2] for k in value if k[:2] == (s, y)})
+            if not seeds:
+                continue
+            blocks += len(seeds)
+            for seed in seeds:
+                d = (value[(s, x, seed)] - value[(s, y, seed)]) / len(seeds)
+                strata.append({d: Fraction(1, 2), -d: Fraction(1, 2)} if d else {Fraction(0): Fraction(1)})
+                observed += d
+        assert int(row["paired_blocks"]) == blocks
+        raw.append((row, _exact_two_sided(strata, observed)))
+    for row, p in raw:
+        assert float(row["paired_p_value"]) == pytest.approx(p, rel=1e-9, abs=1e-15), (row["action_repr"], row["over_action_repr"])
+    p = np.array([v for _, v in raw])
+    order = np.argsort(p, kind="stable")
+    holm = np.empty(len(p))
+    holm[order] = np.maximum.accumulate(np.minimum(1, (len(p) - np.arange(len(p))) * p[order]))
+    for (row, _), h in zip(raw, holm):
+        assert float(row["paired_p_holm"]) == pytest.approx(h, rel=1e-9, abs=1e-15)

@@ -93,6 +93,8 @@ pub struct Cells {
     /// Beside each value, its run's evaluation episodes where the metric is a success rate; a
     /// metric's list is shorter than its values where a run's files did not say (then not used).
     pub episodes: BTreeMap<(String, usize, usize), [Vec<u64>; 3]>,
+    /// Beside each value, its run's seed (where recorded; else the list is shorter and not used).
+    pub seeds: BTreeMap<(String, usize, usize), [Vec<i64>; 3]>,
 }
 
 fn order(list: &[&str], name: &str) -> usize {
@@ -111,8 +113,10 @@ impl Cells {
     pub fn new(jobs: &[JobRow]) -> Cells {
         let mut values: BTreeMap<_, ([Vec<f64>; 3], usize)> = BTreeMap::new();
         let mut episodes: BTreeMap<_, [Vec<u64>; 3]> = BTreeMap::new();
+        let mut seeds: BTreeMap<_, [Vec<i64>; 3]> = BTreeMap::new();
         for job in jobs {
             let key = (job.task.clone(), order(&STATE_ORDER, &job.state), order(&ACTION_ORDER, &job.action));
+            let seeded = seeds.entry(key.clone()).or_default();
             let counted = episodes.entry(key.clone()).or_default();
             let entry = values.entry(key).or_default();
             entry.1 += 1;
@@ -120,10 +124,11 @@ impl Cells {
                 if let Some(v) = v.filter(|v| v.is_finite()) {
                     entry.0[m].push(v);
                     counted[m].extend(job.episodes[m]);
+                    seeded[m].extend(job.seed);
                 }
             }
         }
-        Cells { values, episodes }
+        Cells { values, episodes, seeds }
     }
 
     pub fn tasks(&self) -> Vec<String> {
@@ -227,6 +232,58 @@ impl Cells {
             .collect();
         probability_of_improvement(&pairs)
     }
+}
+
+/// The seed-paired comparison of two action representations: the runs of one seed in one state are a
+/// pair (the same torch seed, training and evaluation goals), and the test flips each pair's labels
+/// (`exact::paired_p`), which removes the seed's own effect from the noise the unpaired test sees.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Paired {
+    /// Mean over the states of the mean paired difference X − Y.
+    pub difference: f64,
+    /// The pairs (state × seed blocks both cells ran) and the states they are in.
+    pub blocks: usize,
+    pub states: usize,
+    /// The exact p-value, and after Holm over the task's pairs of this metric.
+    pub p_value: f64,
+    pub p_holm: f64,
+}
+
+/// Every ordered pair of action representations' seed-paired comparison on one metric, Holm over the
+/// unordered pairs (the same family as `improvements`). Pairs without blocks, or whose values are no
+/// counts (then no exact test; none is sampled), are left out.
+pub fn paired(cells: &Cells, task: &str, metric: usize) -> BTreeMap<(usize, usize), Paired> {
+    let actions = cells.present(task, Axis::Action);
+    let states = cells.present(task, Axis::State);
+    let runs = |s: usize, a: usize| -> Option<BTreeMap<i64, f64>> {
+        let key = (task.to_string(), s, a);
+        let (values, seeds) = (&cells.values.get(&key)?.0[metric], &cells.seeds.get(&key)?[metric]);
+        (values.len() == seeds.len()).then(|| seeds.iter().copied().zip(values.iter().copied()).collect())
+    };
+    let ordered: Vec<(usize, usize)> = actions.iter().enumerate().flat_map(|(i, &x)| actions[i + 1..].iter().map(move |&y| (x, y))).collect();
+    let found: Vec<((usize, usize), (f64, usize, usize, f64))> = parallel_map(&ordered, |&(x, y)| {
+        let strata: Vec<Vec<(f64, f64)>> = states
+            .iter()
+            .filter_map(|&s| {
+                let (rx, ry) = (runs(s, x)?, runs(s, y)?);
+                let blocks: Vec<(f64, f64)> = rx.iter().filter_map(|(seed, vx)| Some((*vx, *ry.get(seed)?))).collect();
+                (!blocks.is_empty()).then_some(blocks)
+            })
+            .collect();
+        let p = super::exact::paired_p(&strata)?;
+        let difference = strata.iter().map(|b| b.iter().map(|(x, y)| x - y).sum::<f64>() / b.len() as f64).sum::<f64>() / strata.len() as f64;
+        Some(((x, y), (difference, strata.iter().map(Vec::len).sum(), strata.len(), p)))
+    })
+    .into_iter()
+    .flatten()
+    .collect();
+    let adjusted = holm(&found.iter().map(|(_, f)| f.3).collect::<Vec<_>>());
+    let mut out = BTreeMap::new();
+    for (((x, y), (difference, blocks, states, p_value)), p_holm) in found.into_iter().zip(adjusted) {
+        out.insert((x, y), Paired { difference, blocks, states, p_value, p_holm });
+        out.insert((y, x), Paired { difference: -difference, blocks, states, p_value, p_holm });
+    }
+    out
 }
 
 /// The probability of improvement of every ordered pair of action representations on one metric,
@@ -403,10 +460,12 @@ pub fn improvement_table(cells: &Cells, bootstrap: &Bootstrap) -> PolarsResult<D
     let (mut task, mut metric, mut xs, mut ys, mut p, mut states) = (Vec::new(), Vec::new(), Vec::new(), Vec::new(), Vec::new(), Vec::new());
     let (mut lo, mut hi, mut pv, mut ph, mut verdicts) = (Vec::new(), Vec::new(), Vec::new(), Vec::new(), Vec::new());
     let (mut score_lo, mut score_hi) = (Vec::new(), Vec::new());
+    let (mut paired_difference, mut paired_blocks, mut paired_p, mut paired_holm) = (Vec::new(), Vec::new(), Vec::new(), Vec::new());
     for t in cells.tasks() {
         let actions = cells.present(&t, Axis::Action);
         for (m, met) in METRICS.iter().enumerate() {
             let found = improvements(cells, &t, m, bootstrap);
+            let pairs = paired(cells, &t, m);
             for &x in &actions {
                 for &y in actions.iter().filter(|&&y| y != x) {
                     let Some((imp, p_holm)) = found.get(&(x, y)) else { continue };
@@ -423,6 +482,11 @@ pub fn improvement_table(cells: &Cells, bootstrap: &Bootstrap) -> PolarsResult<D
                     pv.push(imp.p_value);
                     ph.push(*p_holm);
                     verdicts.push(verdict(action_name(x), action_name(y), imp, *p_holm));
+                    let pair = pairs.get(&(x, y));
+                    paired_difference.push(pair.map(|p| p.difference));
+                    paired_blocks.push(pair.map(|p| p.blocks as u32));
+                    paired_p.push(pair.map(|p| p.p_value));
+                    paired_holm.push(pair.map(|p| p.p_holm));
                 }
             }
         }
@@ -441,6 +505,10 @@ pub fn improvement_table(cells: &Cells, bootstrap: &Bootstrap) -> PolarsResult<D
         Column::new("p_value".into(), pv),
         Column::new("p_holm".into(), ph),
         Column::new("verdict".into(), verdicts),
+        Column::new("paired_difference".into(), paired_difference),
+        Column::new("paired_blocks".into(), paired_blocks),
+        Column::new("paired_p_value".into(), paired_p),
+        Column::new("paired_p_holm".into(), paired_holm),
     ])
 }
 

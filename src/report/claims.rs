@@ -376,6 +376,7 @@ mod tests {
                         action: a.to_string(),
                         metrics: [Some(v), Some(v), Some(v - 1.0)],
                         episodes: [None; 3],
+                        seed: None,
                         train_seconds: None,
                         rollout_seconds: None,
                         total_steps: None,

@@ -288,6 +288,33 @@ pub fn difference_p(strata: &[(&[f64], &[f64])]) -> Option<f64> {
     two_sided(&parts, constant)
 }
 
+/// The exact two-sided p-value of the paired permutation (sign-flip) test: in every block (one seed
+/// of one state, run in both cells) the two runs' labels are swapped or not, each with probability ½,
+/// and the statistic is |mean over strata of the mean paired difference X − Y|. `strata` holds per
+/// stratum its blocks (x, y); the values must be counts over one denominator ([`counts`]). None where
+/// they are not, a stratum has no block, or past [`MAX_WORK`].
+pub fn paired_p(strata: &[Vec<(f64, f64)>]) -> Option<f64> {
+    if strata.is_empty() || strata.iter().any(|s| s.is_empty()) {
+        return None;
+    }
+    let flat: Vec<f64> = strata.iter().flat_map(|s| s.iter().flat_map(|&(x, y)| [x, y])).collect();
+    let (whole, _) = counts(&[&flat])?;
+    let whole = &whole[0];
+    let l = strata.iter().try_fold(1u64, |l, s| lcm(l, s.len() as u64))?;
+    // A block labelled as run: S = x (its X value); swapped: S = y. X − Y = 2S − (x + y).
+    let (mut constant, mut parts, mut k) = (0i128, Vec::new(), 0);
+    for s in strata {
+        let scale = i64::try_from(l / s.len() as u64).ok()?;
+        for _ in s {
+            let (x, y) = (whole[k], whole[k + 1]);
+            k += 2;
+            constant += scale as i128 * (x + y) as i128;
+            parts.push(Part { values: vec![x, y], labelled: 1, observed: x, factor: 2 * scale });
+        }
+    }
+    two_sided(&parts, constant)
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -406,6 +433,31 @@ mod tests {
             assert!((exact - expected).abs() < 1e-12, "{case:?}: {exact} vs {expected}");
         }
         assert!(difference_p(&[(&[std::f64::consts::PI, 1.0], &[std::f64::consts::E, 2.0])]).is_none(), "reals are not counts");
+    }
+
+    #[test]
+    fn paired_p_is_the_enumerated_sign_flip_p() {
+        // Two strata: 3 blocks and 2; every sign pattern listed.
+        let strata = vec![vec![(10.0 / 160.0, 4.0 / 160.0), (7.0 / 160.0, 7.0 / 160.0), (9.0 / 160.0, 1.0 / 160.0)], vec![(3.0 / 160.0, 5.0 / 160.0), (8.0 / 160.0, 2.0 / 160.0)]];
+        let statistic = |signs: &[f64]| {
+            let mut k = 0;
+            let total: f64 = strata
+                .iter()
+                .map(|s| {
+                    let sum: f64 = s.iter().map(|(x, y)| { let d = signs[k] * (x - y); k += 1; d }).sum();
+                    sum / s.len() as f64
+                })
+                .sum();
+            (total / strata.len() as f64).abs()
+        };
+        let observed = statistic(&[1.0; 5]);
+        let extreme = (0u32..32).filter(|mask| statistic(&(0..5).map(|i| if mask >> i & 1 == 1 { -1.0 } else { 1.0 }).collect::<Vec<_>>()) >= observed - 1e-12).count();
+        let p = paired_p(&strata).unwrap();
+        assert!((p - extreme as f64 / 32.0).abs() < 1e-12, "{p} vs {extreme}/32");
+        // Every block favouring X: only the two all-equal-sign patterns are as extreme.
+        let all = vec![vec![(0.5, 0.25); 6]];
+        assert!((paired_p(&all).unwrap() - 2.0 / 64.0).abs() < 1e-12);
+        assert_eq!(paired_p(&[vec![(std::f64::consts::PI, 1.0)]]), None, "reals are not counts");
     }
 
     #[test]

@@ -379,6 +379,9 @@ pub struct JobRow {
     pub state: String,
     pub action: String,
     pub metrics: [Option<f64>; 3],
+    /// The run's seed: the same seed gives the same torch seed and the same training and evaluation
+    /// goals in every cell, so runs of one seed in two cells are a pair (`aggregate::paired`).
+    pub seed: Option<i64>,
     /// Per metric that is a success rate, the evaluation episodes it counts (`Metric::episodes`);
     /// None for the others, or where the job's files do not say.
     pub episodes: [Option<u64>; 3],
@@ -410,6 +413,7 @@ fn job_rows(jobs: &DataFrame, dirs: &[PathBuf]) -> Result<Vec<JobRow>> {
     let steps = optional_f64(jobs, "total_steps")?;
     let threads = optional_f64(jobs, "torch_threads")?;
     let evaluations = optional_f64(jobs, "evaluations")?;
+    let seeds = optional_f64(jobs, "seed")?;
     // The episodes of one evaluation, from the job's own settings.
     let per_evaluation = |id: &str| -> Option<u64> {
         let job: serde_json::Value = serde_json::from_str(&fs::read_to_string(by_id.get(id)?.join("job.json")).ok()?).ok()?;
@@ -421,6 +425,7 @@ fn job_rows(jobs: &DataFrame, dirs: &[PathBuf]) -> Result<Vec<JobRow>> {
             state: state[i].clone(),
             action: action[i].clone(),
             metrics: [metrics[0][i], metrics[1][i], metrics[2][i]],
+            seed: seeds[i].map(|s| s as i64),
             episodes: std::array::from_fn(|m| {
                 let per = per_evaluation(&ids[i])?;
                 let episodes = match METRICS[m].episodes? {

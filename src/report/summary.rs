@@ -164,6 +164,32 @@ pub fn summary_markdown(sweep: &str, cells: &Cells, bootstrap: &Bootstrap, count
                     "\nAfter Holm's correction: {}; {open} pair(s) with no detectable difference.",
                     if held.is_empty() { "no pair differs detectably".to_string() } else { held.join("; ") }
                 );
+                // The same pairs, paired by seed: the design's blocks (same seed, same goals in every cell).
+                let pairs = super::aggregate::paired(cells, &task, m);
+                if !pairs.is_empty() {
+                    let mut differ = Vec::new();
+                    let (mut only_paired, mut only_unpaired, mut total) = (0, 0, 0);
+                    for (&(x, y), p) in pairs.iter().filter(|((x, y), _)| x < y) {
+                        total += 1;
+                        let unpaired = found.get(&(x, y)).is_some_and(|(_, h)| *h < 0.05);
+                        if p.p_holm < 0.05 {
+                            let (w, l, d) = if p.difference >= 0.0 { (x, y, p.difference) } else { (y, x, -p.difference) };
+                            differ.push(format!("{} > {} by {d:.3} (Holm p = {})", action_name(w), action_name(l), super::stats::p_text(p.p_holm, None, p.p_value)));
+                            only_paired += usize::from(!unpaired);
+                        } else {
+                            only_unpaired += usize::from(unpaired);
+                        }
+                    }
+                    let blocks = pairs.values().map(|p| p.blocks).max().unwrap_or(0);
+                    let _ = writeln!(
+                        md,
+                        "\nPaired by seed (the runs of one seed in one state share their torch seed and goals: an exact sign-flip test \
+                         of the mean paired difference over up to {blocks} state × seed pairs, Holm over the {total} pairs): {} differ — {}; \
+                         {only_paired} of them not detected unpaired, {only_unpaired} detected unpaired only.",
+                        differ.len(),
+                        if differ.is_empty() { "none".to_string() } else { differ.join("; ") }
+                    );
+                }
             }
             md.push('\n');
             md.push_str(&super::profiles::markdown(cells, &task, m, bootstrap));

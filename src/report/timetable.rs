@@ -360,6 +360,7 @@ mod tests {
             action: "tangent".into(),
             metrics: [None; 3],
             episodes: [None; 3],
+            seed: None,
             train_seconds: Some(1.0),
             rollout_seconds: Some(1.0),
             total_steps: Some(200_000.0),
