@@ -552,6 +552,15 @@ def test_no_committed_interval_has_zero_width_and_the_ceiling_gets_clopper_pears
             if int(row["seeds"]) > int(row["cells"]) and row["t_low"] and row["t_high"]:
                 assert float(row["t_high"]) > float(row["t_low"]), (marginals_csv, row)
     assert checked > 0, "the committed sweeps have cells at the ceiling"
+    # Nor in any table of the committed reports (figures/quick, made before, aside: see above).
+    import re
+    for md in sorted((ROOT / "figures").glob("*/*.md")):
+        if md.parent.name == "quick":
+            continue
+        for line in md.read_text().splitlines():
+            if line.startswith("|"):
+                for lo, hi in re.findall(r"\[([+-]?\d+\.\d+), ([+-]?\d+\.\d+)\]", line):
+                    assert lo != hi, (md, line)
 
 
 def test_the_committed_decomposition_is_the_least_squares_two_way_fit():

@@ -226,6 +226,9 @@ pub struct Difference {
     /// a cell, and it is wider than the Welch interval of the same runs would be: the cells' true
     /// differences vary, and that spread is in it (so it bounds the average difference conservatively).
     pub across_cells: Option<(usize, (f64, f64))>,
+    /// Every stratum's runs alike on both sides (at the ceiling, say): Welch's interval would be
+    /// [d, d], so `ci` is None and the table says why.
+    pub no_spread: bool,
 }
 
 /// The mean over strata of mean(B) − mean(A), resampling each side of each stratum on its own.
@@ -251,8 +254,11 @@ pub fn difference(strata: &[(&[f64], &[f64])], bootstrap: &Bootstrap, label: &st
         (a, b, welch_interval(b - a, &parts, bootstrap.confidence))
     };
     let (a, b, ci) = welch(&strata);
+    // No spread within any stratum on either side: no interval over the seeds (not [d, d]).
+    let no_spread = ci.is_some_and(|(lo, hi)| hi - lo <= 0.0);
+    let ci = ci.filter(|_| !no_spread);
     let resamplable: Vec<(&[f64], &[f64])> = strata.iter().copied().filter(|(a, b)| a.len() >= 2 && b.len() >= 2).collect();
-    let of_resamplable = match (ci, resamplable.is_empty()) {
+    let of_resamplable = match (ci, resamplable.is_empty() || no_spread) {
         (None, false) => match welch(&resamplable) {
             (ra, rb, Some(rci)) => Some((resamplable.len(), rb - ra, rci)),
             _ => None,
@@ -262,12 +268,12 @@ pub fn difference(strata: &[(&[f64], &[f64])], bootstrap: &Bootstrap, label: &st
     let across_cells = match (ci, strata.len()) {
         (None, k) if k >= 2 => {
             let differences: Vec<f64> = strata.iter().map(|(a, b)| mean(b).unwrap() - mean(a).unwrap()).collect();
-            welch_interval(b - a, &[(1.0, &differences)], bootstrap.confidence).map(|ci| (k, ci))
+            welch_interval(b - a, &[(1.0, &differences)], bootstrap.confidence).filter(|(lo, hi)| hi > lo).map(|ci| (k, ci))
         }
         _ => None,
     };
     let (p_value, sampled) = permutation_p(&strata, bootstrap, label);
-    Some(Difference { a, b, difference: b - a, ci, p_value, sampled, of_resamplable, across_cells })
+    Some(Difference { a, b, difference: b - a, ci, p_value, sampled, of_resamplable, across_cells, no_spread })
 }
 
 /// The permutation p-value of "no difference" for |mean over strata of (mean B − mean A)|, with
@@ -292,7 +298,7 @@ fn signed_interval(d: &Difference) -> String {
     if let Some((lo, hi)) = d.ci {
         return format!("[{lo:+.3}, {hi:+.3}]");
     }
-    let mut text = "[no interval: a cell of one run".to_string();
+    let mut text = if d.no_spread { "[no interval: no spread across either side's seeds" } else { "[no interval: a cell of one run" }.to_string();
     if let Some((k, (lo, hi))) = d.across_cells {
         let _ = write!(text, "; across the {k} cells' differences (t, {} df): [{lo:+.3}, {hi:+.3}]", k - 1);
     }
@@ -725,6 +731,16 @@ mod tests {
     }
 
     #[test]
+    fn runs_alike_on_both_sides_get_no_interval_of_width_zero() {
+        let d = difference(&[(&[1.0, 1.0, 1.0][..], &[1.0, 1.0, 1.0][..])], &Bootstrap::default(), "alike").unwrap();
+        assert_eq!((d.ci, d.no_spread, d.p_value), (None, true, 1.0));
+        assert_eq!(signed_interval(&d), "[no interval: no spread across either side's seeds]");
+        // Pooled, the cells' differences may still vary: their t interval stands in.
+        let d = difference(&[(&[1.0, 1.0][..], &[1.0, 1.0][..]), (&[0.5, 0.5][..], &[0.75, 0.75][..])], &Bootstrap::default(), "alike").unwrap();
+        assert!(d.no_spread && d.ci.is_none() && d.across_cells.is_some(), "{d:?}");
+    }
+
+    #[test]
     fn three_seeds_against_three_cannot_reach_below_a_tenth() {
         let d = difference(&[(&[0.0, 0.01, 0.02], &[0.9, 0.95, 1.0])], &Bootstrap::default(), "t").unwrap();
         assert!((d.p_value - 0.1).abs() < 1e-12, "{}", d.p_value);
@@ -801,12 +817,15 @@ mod tests {
         let (a1, b1) = ([0.0, 0.0], [1.0, 1.0]);
         let (a2, b2) = ([0.5, 0.5], [0.5, 0.5]);
         let d = difference(&[(&a1, &b1), (&a2, &b2)], &Bootstrap::default(), "t").unwrap();
-        assert!((d.difference - 0.5).abs() < 1e-12 && d.ci == Some((0.5, 0.5)));
+        // Runs alike within every cell: no interval of width 0, the cells' differences' t interval instead.
+        assert!((d.difference - 0.5).abs() < 1e-12 && d.ci.is_none() && d.no_spread, "{d:?}");
+        let (k, (lo, hi)) = d.across_cells.expect("two cells");
+        assert!(k == 2 && lo < 0.5 && hi > 0.5, "{:?}", d.across_cells);
     }
 
     #[test]
     fn the_verdict_names_only_corrected_differences() {
-        let d = |diff: f64, p: f64| Some((Difference { a: 0.0, b: diff, difference: diff, ci: Some((diff, diff)), p_value: p, sampled: None, of_resamplable: None, across_cells: None }, p, Improvement { probability: 1.0, strata: 1, ci: Some((1.0, 1.0)), score: Some((0.5, 1.0)), p_value: p, sampled: None }));
+        let d = |diff: f64, p: f64| Some((Difference { a: 0.0, b: diff, difference: diff, ci: Some((diff, diff)), p_value: p, sampled: None, of_resamplable: None, across_cells: None, no_spread: false }, p, Improvement { probability: 1.0, strata: 1, ci: Some((1.0, 1.0)), score: Some((0.5, 1.0)), p_value: p, sampled: None }));
         assert_eq!(verdict(&[d(0.1, 0.2), d(-0.3, 0.06), None], "B"), "no difference detected");
         assert_eq!(verdict(&[d(0.1, 0.01), d(-0.3, 0.06), d(-0.2, 0.001)], "B"), format!("differs: B higher on {}; B lower on {}", METRICS[0].title, METRICS[2].title));
     }

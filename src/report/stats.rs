@@ -384,9 +384,15 @@ pub fn p_text(p: f64, sampled: Option<usize>, raw: f64) -> String {
 }
 
 /// "[lo, hi]" with `digits` decimals, or why there is none ("[no interval: a cell of one run]").
+/// An interval of width 0 (every stratum's runs alike) is no interval and says so; a narrow one
+/// gets the decimals (up to four more) that tell its ends apart.
 pub fn interval_text(ci: Option<(f64, f64)>, digits: usize) -> String {
     match ci {
-        Some((lo, hi)) => format!("[{lo:.digits$}, {hi:.digits$}]"),
+        Some((lo, hi)) if hi <= lo => "[no interval: no spread across the seeds]".into(),
+        Some((lo, hi)) => {
+            let digits = (digits..=digits + 4).find(|&d| format!("{lo:.d$}") != format!("{hi:.d$}")).unwrap_or(digits + 4);
+            format!("[{lo:.digits$}, {hi:.digits$}]")
+        }
         None => "[no interval: a cell of one run]".into(),
     }
 }
