@@ -525,11 +525,7 @@ def test_no_committed_interval_has_zero_width_and_the_ceiling_gets_clopper_pears
             continue
         jobs = list(csv.DictReader(open(jobs_csv)))
         rows = list(csv.DictReader(open(cells_csv)))
-        if rows and "avg_success_rate_t_source" not in rows[0]:
-            # figures/quick: one `make run`'s report, its runs not committed, so `make figures` does not
-            # rewrite it (a newer `make run` does); every report made from committed runs is checked.
-            assert not any(cells_csv.parent.name == p.name for p in (ROOT / "experiments/results").iterdir()), cells_csv
-            continue
+        assert not rows or "avg_success_rate_t_source" in rows[0], f"{cells_csv} was written by an older lierl: `make figures`"
         for row in rows:
             for metric in ("avg_success_rate", "final_success_rate", "final_mean_reward"):
                 low, high = row[f"{metric}_t_low"], row[f"{metric}_t_high"]
@@ -547,16 +543,12 @@ def test_no_committed_interval_has_zero_width_and_the_ceiling_gets_clopper_pears
                 checked += 1
     for marginals_csv in sorted((ROOT / "figures").glob("*/marginals.csv")):
         for row in csv.DictReader(open(marginals_csv)):
-            if "t_source" not in row:
-                continue  # figures/quick, as above
             if int(row["seeds"]) > int(row["cells"]) and row["t_low"] and row["t_high"]:
                 assert float(row["t_high"]) > float(row["t_low"]), (marginals_csv, row)
     assert checked > 0, "the committed sweeps have cells at the ceiling"
-    # Nor in any table of the committed reports (figures/quick, made before, aside: see above).
+    # Nor in any table of the committed reports.
     import re
     for md in sorted((ROOT / "figures").glob("*/*.md")):
-        if md.parent.name == "quick":
-            continue
         for line in md.read_text().splitlines():
             if line.startswith("|"):
                 for lo, hi in re.findall(r"\[([+-]?\d+\.\d+), ([+-]?\d+\.\d+)\]", line):
