@@ -221,6 +221,23 @@ impl Cells {
         seen
     }
 
+    /// Whether `task`'s cells are a diagonal (`pairs = "same"`): two cells or more, each state run with
+    /// one action only and each action with one state only. A state and its action then cannot be told
+    /// apart: the report compares the pairs as they are, not marginals (which would repeat the cells).
+    pub fn is_diagonal(&self, task: &str) -> bool {
+        let (mut per_state, mut per_action): (BTreeMap<usize, usize>, BTreeMap<usize, usize>) = Default::default();
+        for (s, a, _) in self.of_task(task) {
+            *per_state.entry(s).or_default() += 1;
+            *per_action.entry(a).or_default() += 1;
+        }
+        per_state.len() >= 2 && per_state.values().chain(per_action.values()).all(|&n| n == 1)
+    }
+
+    /// The cells of `task` as (state, action) in the paper's order.
+    pub fn cell_keys(&self, task: &str) -> Vec<(usize, usize)> {
+        self.of_task(task).map(|(s, a, _)| (s, a)).collect()
+    }
+
     /// P(action x beats action y) on a metric, averaged over the states both were run with.
     pub fn probability_of_improvement(&self, task: &str, metric: usize, x: usize, y: usize) -> Option<(f64, usize)> {
         let cells: BTreeMap<(usize, usize), &[f64]> =

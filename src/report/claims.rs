@@ -194,9 +194,10 @@ pub fn spread_difference(cells: &Cells, task: &str, metric: usize, bootstrap: &B
     Ok((a, s, a - s, ci))
 }
 
-/// Whether `task`'s cells make a heatmap the findings can be read from: several states, more than three actions.
+/// Whether `task`'s cells make a heatmap the findings can be read from: several states, more than
+/// three actions, and actions that share a state (a diagonal compares pairs, not actions).
 pub fn has_heatmap(cells: &Cells, task: &str) -> bool {
-    cells.present(task, Axis::State).len() > 1 && cells.present(task, Axis::Action).len() > 3
+    cells.present(task, Axis::State).len() > 1 && cells.present(task, Axis::Action).len() > 3 && !cells.is_diagonal(task)
 }
 
 /// The findings of SPEC §5 on `task`'s cells.
@@ -387,6 +388,28 @@ mod tests {
             }
         }
         Cells::new(&jobs)
+    }
+
+    #[test]
+    fn a_diagonal_is_compared_by_pair_and_has_no_findings() {
+        let full = cells(2, 1.0);
+        assert!(!full.is_diagonal("direct") && has_heatmap(&full, "direct"));
+        let diagonal = Cells {
+            values: full.values.iter().filter(|(k, _)| k.1 == k.2).map(|(k, v)| (k.clone(), v.clone())).collect(),
+            episodes: Default::default(),
+            seeds: Default::default(),
+        };
+        assert!(diagonal.is_diagonal("direct") && !has_heatmap(&diagonal, "direct"), "a diagonal answers no finding");
+        let md = crate::report::summary::summary_markdown("d", &diagonal, &Bootstrap::default(), "");
+        assert!(md.contains("| pair (state → action) | seeds | mean | 95 % t interval |") && md.contains("| tangent → tangent | 2 |"), "{md}");
+        assert!(!md.contains("Spread of the marginal means") && !md.contains("Probability of improvement"), "{md}");
+        // One action over several states is no diagonal: its marginal over the states means something.
+        let column = Cells {
+            values: full.values.iter().filter(|(k, _)| k.2 == 0).map(|(k, v)| (k.clone(), v.clone())).collect(),
+            episodes: Default::default(),
+            seeds: Default::default(),
+        };
+        assert!(!column.is_diagonal("direct"));
     }
 
     #[test]

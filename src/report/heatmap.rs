@@ -184,11 +184,12 @@ impl Heatmap {
             (20, bottom + 66),
             TextStyle::from(("sans-serif", 13).into_font()).color(&BLACK),
         ))?;
-        root.draw(&Text::new(
-            "last row and column: marginals (mean of the cells' means, Welch's t interval over the cells)".to_string(),
-            (20, bottom + 84),
-            TextStyle::from(("sans-serif", 13).into_font()).color(&BLACK),
-        ))?;
+        let marginals = if self.action_marginals.is_empty() && self.state_marginals.is_empty() {
+            "no marginals: a diagonal (each state ran with one action only), so a marginal would repeat its cell"
+        } else {
+            "last row and column: marginals (mean of the cells' means, Welch's t interval over the cells)"
+        };
+        root.draw(&Text::new(marginals.to_string(), (20, bottom + 84), TextStyle::from(("sans-serif", 13).into_font()).color(&BLACK)))?;
         root.draw(&Text::new(
             "where the seeds scored alike: CP [Clopper–Pearson interval of their pooled evaluation episodes], else \"seeds alike\"".to_string(),
             (20, bottom + 102),

@@ -493,6 +493,19 @@ pub struct SweepReport {
 /// per cell)": the line a terminal shows first.
 fn headline(cells: &Cells, task: &str, boot: &stats::Bootstrap) -> String {
     let m = METRICS.iter().position(|m| m.column == "final_success_rate").expect("a metric");
+    if cells.is_diagonal(task) {
+        // A diagonal: by pair, as the summary compares it.
+        let mut by: Vec<(f64, String)> = cells
+            .cell_keys(task)
+            .into_iter()
+            .filter_map(|(s, a)| Some((cells.cell(task, m, s, a, boot)?.mean, format!("{}→{}", aggregate::state_name(s), aggregate::action_name(a)))))
+            .collect();
+        by.sort_by(|x, y| y.0.total_cmp(&x.0));
+        return format!(
+            "task {task}, final success rate by pair (state→action, mean over seeds; each state ran one action): {}",
+            by.iter().map(|(v, p)| format!("{p} {v:.2}")).collect::<Vec<_>>().join(" > ")
+        );
+    }
     let mut by: Vec<(f64, &str)> = cells
         .present(task, aggregate::Axis::Action)
         .into_iter()
@@ -561,7 +574,9 @@ fn report_sweep(name: &str, dir: &Path, out: &Path, options: &ReportOptions) -> 
                     map.set(aggregate::state_name(*s), aggregate::action_name(*a), cells.cell(&task, m, *s, *a, boot), *n);
                 }
             }
-            for (axis, index) in [Axis::Action, Axis::State].into_iter().flat_map(|ax| cells.present(&task, ax).into_iter().map(move |i| (ax, i))) {
+            // A diagonal's marginals would repeat its cells: none drawn.
+            let axes = if cells.is_diagonal(&task) { Vec::new() } else { vec![Axis::Action, Axis::State] };
+            for (axis, index) in axes.into_iter().flat_map(|ax| cells.present(&task, ax).into_iter().map(move |i| (ax, i))) {
                 if let Some(summary) = cells.marginal(&task, m, axis, index, boot) {
                     match axis {
                         Axis::Action => map.set_action_marginal(axis.name(index), summary),

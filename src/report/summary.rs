@@ -55,8 +55,41 @@ pub fn summary_markdown(sweep: &str, cells: &Cells, bootstrap: &Bootstrap, count
     };
     for task in cells.tasks() {
         let _ = writeln!(md, "## Task {task}\n");
+        let pairs_only = cells.is_diagonal(&task);
+        if pairs_only {
+            let _ = writeln!(
+                md,
+                "Each state of this sweep ran with one action only (a diagonal, `pairs = \"same\"`): a state and its action \
+                 cannot be told apart, so there are no marginals, spreads or probabilities of improvement; each pair is one \
+                 cell, compared as it is.\n"
+            );
+        }
         for (m, metric) in METRICS.iter().enumerate() {
             let _ = writeln!(md, "### {} (`{}`)\n", metric.title, metric.column);
+            if pairs_only {
+                let _ = writeln!(md, "| pair (state → action) | seeds | mean | 95 % t interval |\n|---|---:|---:|---|");
+                let mut rows: Vec<(f64, String)> = cells
+                    .cell_keys(&task)
+                    .into_iter()
+                    .filter_map(|(s, a)| {
+                        let c = cells.cell(&task, m, s, a, bootstrap)?;
+                        let interval = match c {
+                            Summary { seeds: 1, .. } => "– (1 seed)".to_string(),
+                            Summary { t: Some(t), spread: Spread::Episodes, .. } => format!("{} (Clopper–Pearson over the episodes)", super::stats::interval_text(Some(t), 3)),
+                            Summary { spread: Spread::None, .. } => "none (no spread across the seeds)".to_string(),
+                            Summary { t, .. } => super::stats::interval_text(t, 3),
+                        };
+                        let row = format!("| {} → {} | {} | {:.3} | {interval} |", super::aggregate::state_name(s), action_name(a), c.seeds, c.mean);
+                        Some((metric.oriented(c.mean), row))
+                    })
+                    .collect();
+                rows.sort_by(|x, y| y.0.total_cmp(&x.0));
+                for (_, row) in rows {
+                    let _ = writeln!(md, "{row}");
+                }
+                md.push('\n');
+                continue;
+            }
             let action_spread = spread(cells, &task, m, Axis::Action);
             let state_spread = spread(cells, &task, m, Axis::State);
             match (action_spread, state_spread) {

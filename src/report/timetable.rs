@@ -65,7 +65,21 @@ fn join_sorted(set: &BTreeSet<String>) -> String {
 impl TimeTable {
     /// The table of one task, or None if it ran no representation for both state and action.
     pub fn new(task: &str, jobs: &[JobRow]) -> Option<TimeTable> {
-        let in_task: Vec<&JobRow> = jobs.iter().filter(|j| j.task == task).collect();
+        let all: Vec<&JobRow> = jobs.iter().filter(|j| j.task == task).collect();
+        // Seconds of different CPU models do not compare: the table holds the runs of the model with
+        // the most of them, and says what it left out.
+        let model = |j: &JobRow| j.machine.as_ref().and_then(|m| m.cpu_model.clone());
+        let mut by_model: BTreeMap<Option<String>, usize> = BTreeMap::new();
+        for j in &all {
+            *by_model.entry(model(j)).or_default() += 1;
+        }
+        let kept = by_model.iter().max_by_key(|(m, n)| (**n, std::cmp::Reverse((*m).clone()))).map(|(m, _)| m.clone());
+        let in_task: Vec<&JobRow> = all.iter().copied().filter(|j| by_model.len() < 2 || Some(model(j)) == kept).collect();
+        let left_out: Vec<String> = by_model
+            .iter()
+            .filter(|(m, _)| by_model.len() >= 2 && Some((*m).clone()) != kept)
+            .map(|(m, n)| format!("{} ({n} run{})", m.as_deref().unwrap_or("CPU model not recorded"), if *n == 1 { "" } else { "s" }))
+            .collect();
         let mut rows = Vec::new();
         let mut used: Vec<&JobRow> = Vec::new();
         for repr in ACTION_ORDER {
@@ -89,7 +103,11 @@ impl TimeTable {
         if rows.is_empty() {
             return None;
         }
-        Some(TimeTable { task: task.into(), rows, setting: setting(task, &used) })
+        let mut setting = setting(task, &used);
+        if !left_out.is_empty() {
+            let _ = write!(setting, " Left out, as their seconds do not compare with these: the runs on {}.", left_out.join(", "));
+        }
+        Some(TimeTable { task: task.into(), rows, setting })
     }
 
     pub fn markdown(&self) -> String {
@@ -211,9 +229,27 @@ impl TimeTable {
         Ok(written)
     }
 
+    /// The setting's sentences wrapped at about 150 characters, as the figure prints them under the table.
+    fn footnote(&self) -> Vec<String> {
+        let mut lines = vec![String::new()];
+        for word in self.setting.split(' ') {
+            let line = lines.last_mut().expect("one line");
+            if !line.is_empty() && line.len() + word.len() > 150 {
+                lines.push(word.to_string());
+            } else {
+                if !line.is_empty() {
+                    line.push(' ');
+                }
+                line.push_str(word);
+            }
+        }
+        lines
+    }
+
     fn draw(&self, path: &Path) -> Result<()> {
         font_ready();
-        let size = (1000u32, 150 + 34 * self.rows.len() as u32);
+        // Tall enough for every footnote line (16 px each) under the rows.
+        let size = (1200u32, 66 + 34 * self.rows.len() as u32 + 16 + 20 + 16 * self.footnote().len() as u32 + 12);
         match path.extension().and_then(|e| e.to_str()) {
             Some("svg") => self.render(SVGBackend::new(path, size).into_drawing_area()),
             _ => self.render(BitMapBackend::new(path, size).into_drawing_area()),
@@ -227,46 +263,40 @@ impl TimeTable {
     {
         root.fill(&WHITE)?;
         let text = |size: u32| TextStyle::from(("sans-serif", size).into_font()).color(&BLACK);
-        root.draw(&Text::new(format!("Time per run (s), task {}: median, IQR (q1–q3), paper", self.task), (20, 16), text(19)))?;
+        root.draw(&Text::new(format!("Time per run (s), task {}: median, IQR (q1–q3), paper; train time ÷ tangent's", self.task), (20, 16), text(19)))?;
         // Column right edges (the first column is left-aligned at 20).
-        let xs = [20, 260, 360, 480, 560, 680, 800, 880];
-        let headers = ["representation", "runs", "train", "train IQR", "paper", "rollout", "rollout IQR", "paper"];
+        let xs = [20, 260, 360, 480, 560, 680, 800, 880, 990, 1120];
+        let headers = ["representation", "runs", "train", "train IQR", "paper", "rollout", "rollout IQR", "paper", "÷ tangent", "paper ÷ tangent"];
+        let tangent = self.rows.iter().find(|r| r.repr == "tangent");
         let right = |size: u32| text(size).pos(Pos::new(HPos::Right, VPos::Center));
         let y0 = 66;
         for (i, h) in headers.iter().enumerate() {
             let style = if i == 0 { text(15).pos(Pos::new(HPos::Left, VPos::Center)) } else { right(15) };
             root.draw(&Text::new(h.to_string(), (xs[i] + if i == 0 { 0 } else { 60 }, y0), style))?;
         }
-        root.draw(&PathElement::new(vec![(20, y0 - 16), (960, y0 - 16)], BLACK.stroke_width(2)))?;
-        root.draw(&PathElement::new(vec![(20, y0 + 16), (960, y0 + 16)], BLACK.stroke_width(1)))?;
+        root.draw(&PathElement::new(vec![(20, y0 - 16), (1180, y0 - 16)], BLACK.stroke_width(2)))?;
+        root.draw(&PathElement::new(vec![(20, y0 + 16), (1180, y0 + 16)], BLACK.stroke_width(1)))?;
         for (r, row) in self.rows.iter().enumerate() {
             let y = y0 + 34 * (r as i32 + 1);
             if r % 2 == 1 {
-                root.draw(&Rectangle::new([(20, y - 16), (960, y + 16)], RGBColor(240, 240, 240).filled()))?;
+                root.draw(&Rectangle::new([(20, y - 16), (1180, y + 16)], RGBColor(240, 240, 240).filled()))?;
             }
             root.draw(&Text::new(label(row.repr), (xs[0], y), text(15).pos(Pos::new(HPos::Left, VPos::Center))))?;
-            for (i, cell) in self.cells(row, "–").into_iter().enumerate() {
-                let paper = i == 3 || i == 6;
+            let mut cells = self.cells(row, "–");
+            let (ours, paper) = self.train_ratios(row, tangent);
+            cells.push(ours.map_or("–".into(), |r| format!("{r:.2}")));
+            cells.push(paper.map_or("–".into(), |r| format!("{r:.2}")));
+            for (i, cell) in cells.into_iter().enumerate() {
+                let paper = i == 3 || i == 6 || i == 8;
                 let colour = if paper { RGBColor(90, 90, 90) } else { BLACK };
                 root.draw(&Text::new(cell, (xs[i + 1] + 60, y), right(15).color(&colour)))?;
             }
         }
         let bottom = y0 + 34 * self.rows.len() as i32 + 16;
-        root.draw(&PathElement::new(vec![(20, bottom), (960, bottom)], BLACK.stroke_width(2)))?;
-        // The setting can be long: wrap it at about 140 characters.
-        let mut line = String::new();
-        let mut y = bottom + 20;
-        for word in self.setting.split(' ') {
-            if line.len() + word.len() > 140 {
-                root.draw(&Text::new(std::mem::take(&mut line), (20, y), text(12)))?;
-                y += 16;
-            }
-            if !line.is_empty() {
-                line.push(' ');
-            }
-            line.push_str(word);
+        root.draw(&PathElement::new(vec![(20, bottom), (1180, bottom)], BLACK.stroke_width(2)))?;
+        for (k, line) in self.footnote().into_iter().enumerate() {
+            root.draw(&Text::new(line, (20, bottom + 20 + 16 * k as i32), text(12)))?;
         }
-        root.draw(&Text::new(line, (20, y), text(12)))?;
         root.present()?;
         Ok(())
     }
@@ -350,7 +380,7 @@ fn setting(task: &str, runs: &[&JobRow]) -> String {
 
 #[cfg(test)]
 mod tests {
-    use super::setting;
+    use super::{setting, TimeTable};
     use crate::report::{JobRow, Machine};
 
     fn run(model: Option<&str>) -> JobRow {
@@ -391,6 +421,22 @@ mod tests {
 
     /// The setting names each CPU model with its run count, and says so where the runs' seconds come
     /// from more than one (a hostname like "vm" does not tell two machines apart).
+    #[test]
+    fn the_table_keeps_the_runs_of_one_cpu_model_and_names_the_others() {
+        let slow = |mut j: JobRow| {
+            j.train_seconds = Some(9.0);
+            j
+        };
+        let jobs = [run(Some("Intel Xeon")), run(Some("Intel Xeon")), run(Some("Intel Xeon")), slow(run(Some("AMD EPYC")))];
+        let table = TimeTable::new("direct", &jobs).unwrap();
+        assert_eq!((table.rows[0].runs, table.rows[0].train.unwrap().median), (3, 1.0), "the EPYC run's seconds are not pooled in");
+        assert!(table.setting.contains("CPU: Intel Xeon (3 runs).") && table.setting.ends_with("Left out, as their seconds do not compare with these: the runs on AMD EPYC (1 run)."), "{}", table.setting);
+        // The figure is tall enough for its footnote.
+        assert!(table.footnote().iter().all(|l| l.len() <= 160) && table.footnote().len() >= 2);
+        let one = TimeTable::new("direct", &jobs[..2]).unwrap();
+        assert!(!one.setting.contains("Left out"), "{}", one.setting);
+    }
+
     #[test]
     fn the_setting_names_the_cpu_models_and_refuses_to_compare_across_them() {
         let (xeon, epyc, old) = (run(Some("Intel Xeon")), run(Some("AMD EPYC")), run(None));
