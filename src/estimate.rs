@@ -171,6 +171,8 @@ fn kind(job: &Job) -> Kind {
 struct Rates {
     by_task: BTreeMap<String, Rate>,
     by_kind: BTreeMap<Kind, Rate>,
+    /// The sweep's finished jobs' median start-up ([`crate::store::startup_seconds`]), where any says.
+    startup: Option<f64>,
 }
 
 /// A job and its estimate (seconds, and where they come from; None: no estimate).
@@ -194,7 +196,19 @@ impl JobEstimates {
         JobEstimates { jobs, results: results.to_path_buf(), threads, cpu, prior: Default::default() }
     }
 
+    /// A job's estimate: its env steps left at the rate below, plus a worker's start-up (the interpreter,
+    /// torch, the environments: ~3–5 s a job measured, all of a small job's time), from the same jobs
+    /// as the rate: the sweep's own finished ones, or the prior's references.
     fn estimate(&self, job: &Job, rates: &Rates) -> Option<(f64, Source)> {
+        let (seconds, source) = self.steps_estimate(job, rates)?;
+        let startup = match source {
+            Source::Measured { .. } => rates.startup.unwrap_or(0.0),
+            Source::Prior { .. } => self.prior.get_or_init(|| Prior::for_results(&self.results)).startup(),
+        };
+        Some((seconds + startup, source))
+    }
+
+    fn steps_estimate(&self, job: &Job, rates: &Rates) -> Option<(f64, Source)> {
         let done = steps_done(job, &self.results);
         let left = job.total_steps.saturating_sub(done) as f64;
         // The finished jobs of its own kind first (a matrix action's update costs ~1.3× a tangent's),
@@ -232,9 +246,12 @@ impl JobEstimates {
     fn rates(&self) -> Rates {
         let samples = samples(self.jobs.iter(), &self.results);
         let cpu = self.cpu.as_deref();
+        let mut startups: Vec<f64> = samples.iter().filter_map(|(job, _, _)| crate::store::startup_seconds(&job.dir(&self.results))).collect();
+        startups.sort_by(f64::total_cmp);
         Rates {
             by_task: median_rates(samples.iter().map(|(job, o, m)| (job.task.to_string(), o.clone(), *m)), cpu),
             by_kind: median_rates(samples.iter().map(|(job, o, m)| (kind(job), o.clone(), *m)), cpu),
+            startup: startups.get(startups.len() / 2).copied(),
         }
     }
 
@@ -468,6 +485,8 @@ pub struct Prior {
     /// The tasks no reference job of this CPU ran, whose time outside the updates comes from other
     /// CPUs' jobs, scaled to this CPU (see [`borrowed_tasks`]).
     pub borrowed: Vec<Borrowed>,
+    /// The reference jobs' start-ups ([`crate::store::startup_seconds`]).
+    pub startups: Vec<f64>,
 }
 
 /// A task's time outside the gradient updates taken from jobs that ran on other CPU models, where
@@ -662,6 +681,7 @@ impl Prior {
                 let job: Option<CostShape> = std::fs::read_to_string(dir.join(crate::store::JOB_FILE)).ok().and_then(|t| serde_json::from_str(&t).ok());
                 let result: Option<serde_json::Value> = std::fs::read_to_string(dir.join("result.json")).ok().and_then(|t| serde_json::from_str(&t).ok());
                 let (Some(job), Some(result)) = (job, result) else { continue };
+                prior.startups.extend(crate::store::startup_seconds(&dir));
                 let num = |k: &str| result[k].as_f64();
                 let (Some(train), Some(wall), Some(alone), Some(steps)) = (num("train_seconds"), num("wall_seconds"), crate::store::alone_seconds(&result), num("total_steps")) else { continue };
                 // A run that other work shared a core with: its parts at the share of its wall time
@@ -704,6 +724,11 @@ impl Prior {
             }
         }
         prior
+    }
+
+    /// The reference jobs' median start-up, 0 without any.
+    pub fn startup(&self) -> f64 {
+        Self::median(self.startups.clone()).unwrap_or(0.0)
     }
 
     fn median(mut values: Vec<f64>) -> Option<f64> {
@@ -788,7 +813,7 @@ pub fn check_prior(finished: &[&Job], prior: &Prior, results: &Path) -> Option<S
 
 /// The prior's total for `todo` (None where a task has no reference).
 pub fn prior_total(todo: &[&Job], prior: &Prior, threads: u64) -> Option<f64> {
-    todo.iter().map(|job| prior.seconds(job, threads).map(|(s, _, _)| s)).sum()
+    todo.iter().map(|job| prior.seconds(job, threads).map(|(s, _, _)| s + prior.startup())).sum()
 }
 
 /// The measured-rate total for `todo` (None where a task has no finished job yet).
@@ -812,7 +837,7 @@ pub fn describe_prior(todo: &[&Job], prior: &Prior, workers: usize, threads: u64
         match prior.seconds(job, threads) {
             Some((s, o, p)) => {
                 // The env steps it has left, as `lierl run` counts them (a partial job resumes).
-                total += s * job.total_steps.saturating_sub(steps_done(job, results)) as f64 / job.total_steps.max(1) as f64;
+                total += s * job.total_steps.saturating_sub(steps_done(job, results)) as f64 / job.total_steps.max(1) as f64 + prior.startup();
                 covered += 1;
                 other_threads |= o;
                 if p && !other_precision.contains(&job.algorithm.update_precision.name()) {
@@ -840,11 +865,12 @@ pub fn describe_prior(todo: &[&Job], prior: &Prior, workers: usize, threads: u64
     let mut lines = vec![format!(
         "  prior estimate{part}: {} of worker time, {} on {workers} worker(s) — scaled from {} finished job(s) of other sweeps \
          ({}): their seconds per unit of gradient-update work (batch × network size) and per env step outside the \
-         updates, applied to these settings (expect it within a factor of 2: README, \"Cost estimates\")",
+         updates, applied to these settings, and their start-up ({} a job; expect it within a factor of 2: docs/performance.md, \"Cost estimates\")",
         human(total),
         human(total / workers.max(1) as f64),
         prior.jobs,
-        prior.sources.join(", ")
+        prior.sources.join(", "),
+        human(prior.startup())
     )];
     if !prior.other_cpus.is_empty() {
         lines.push(format!("  ({})", another_cpu(&prior.other_cpus)));

@@ -970,6 +970,45 @@ pub fn now() -> String {
     timestamp(std::time::SystemTime::now())
 }
 
+/// A [`timestamp`] back to seconds since the Unix epoch; None for any other text.
+pub fn epoch_seconds(text: &str) -> Option<i64> {
+    let b = text.as_bytes();
+    if b.len() != 20 || b[4] != b'-' || b[7] != b'-' || b[10] != b'T' || b[13] != b':' || b[16] != b':' || b[19] != b'Z' {
+        return None;
+    }
+    let num = |r: std::ops::Range<usize>| text.get(r)?.parse::<i64>().ok();
+    let (year, month, day) = (num(0..4)?, num(5..7)?, num(8..10)?);
+    let (h, m, sec) = (num(11..13)?, num(14..16)?, num(17..19)?);
+    if !(1..=12).contains(&month) || !(1..=31).contains(&day) || h > 23 || m > 59 || sec > 60 {
+        return None;
+    }
+    // Days since 1970-01-01 from the civil date (Howard Hinnant's algorithm, the inverse of `timestamp`'s).
+    let y = year - i64::from(month <= 2);
+    let era = y.div_euclid(400);
+    let yoe = y.rem_euclid(400);
+    let mp = (month + 9) % 12;
+    let doy = (153 * mp + 2) / 5 + day - 1;
+    let doe = yoe * 365 + yoe / 4 - yoe / 100 + doy;
+    let days = era * 146_097 + doe - 719_468;
+    Some(days * 86_400 + h * 3600 + m * 60 + sec)
+}
+
+/// A finished job's start-up: the seconds its one attempt took outside the worker's own wall clock
+/// (provenance's `started` to `finished`, less result.json's `wall_seconds`: the interpreter, torch's
+/// import, the environments' construction). None for a job resumed or retried (its wall clock spans
+/// attempts), or without the records.
+pub fn startup_seconds(dir: &Path) -> Option<f64> {
+    let read = |name: &str| -> Option<serde_json::Value> { serde_json::from_str(&std::fs::read_to_string(dir.join(name)).ok()?).ok() };
+    let (provenance, result) = (read("provenance.json")?, read("result.json")?);
+    if provenance.get("attempts").and_then(|a| a.as_u64()) != Some(1) || result.get("resumed_from").is_some_and(|r| !(r.is_null() || r.as_array().is_some_and(|a| a.is_empty()))) {
+        return None;
+    }
+    let span = epoch_seconds(provenance.get("finished")?.as_str()?)? - epoch_seconds(provenance.get("started")?.as_str()?)?;
+    let outside = span as f64 - result.get("wall_seconds")?.as_f64()?;
+    // Whole seconds against a float: a start-up of under a second reads as up to one below zero.
+    (-1.0..600.0).contains(&outside).then_some(outside.max(0.0))
+}
+
 /// When this machine last booted, as a [`timestamp`] (/proc/stat's `btime`; `LIERL_BOOT_TIME`, a
 /// timestamp, stands in for it in tests); None where it cannot be read.
 pub fn boot_time() -> Option<String> {
@@ -1084,6 +1123,33 @@ pub fn is_locked(results: &Path) -> Option<LockHolder> {
 
 #[cfg(test)]
 mod tests {
+
+    #[test]
+    fn a_jobs_startup_is_its_attempt_less_the_workers_wall_clock() {
+        let dir = tempfile::tempdir().unwrap();
+        let write = |attempts: u64, resumed: &str| {
+            std::fs::write(dir.path().join("provenance.json"), format!(r#"{{"attempts": {attempts}, "started": "2026-12-24T14:06:06Z", "finished": "2026-12-24T14:21:42Z"}}"#)).unwrap();
+            std::fs::write(dir.path().join("result.json"), format!(r#"{{"wall_seconds": 931.8, "resumed_from": {resumed}}}"#)).unwrap();
+        };
+        write(1, "[]");
+        let startup = startup_seconds(dir.path()).unwrap();
+        assert!((startup - (936.0 - 931.8)).abs() < 1e-9, "{startup}");
+        write(2, "[]");
+        assert_eq!(startup_seconds(dir.path()), None, "a retried job's wall clock spans attempts");
+        write(1, "[32000]");
+        assert_eq!(startup_seconds(dir.path()), None, "so does a resumed one's");
+    }
+
+    #[test]
+    fn timestamps_read_back_to_their_seconds() {
+        for secs in [0u64, 86_399, 951_782_400, 1_798_099_566, 4_102_444_800] {
+            let t = std::time::UNIX_EPOCH + std::time::Duration::from_secs(secs);
+            assert_eq!(epoch_seconds(&timestamp(t)), Some(secs as i64), "{}", timestamp(t));
+        }
+        assert_eq!(epoch_seconds("2026-12-24T14:06:06"), None);
+        assert_eq!(epoch_seconds("2026-13-24T14:06:06Z"), None);
+    }
+
     use super::*;
 
     /// A job ran here since the boot only where this host's local backend started its last attempt

@@ -1027,10 +1027,13 @@ fn a_time_budget_stops_the_workers_at_its_end_and_the_same_command_continues() {
     let grid = fake_grid(dir.path(), "budget", TWO_BY_TWO);
     let results = dir.path().join("results");
     let start = std::time::Instant::now();
+    // Run where no other sweep's finished jobs lie (the prior looks in ./experiments/results too, and
+    // its start-up of a few seconds a job would not fit 3 s): no estimate, so the first job starts.
     let out = lierl()
         .arg("run")
         .arg(&grid)
         .args(["--workers", "1", "--time-budget", "3s"])
+        .current_dir(dir.path())
         .env("FAKE_WORKER_MODE", "sleep")
         .env("FAKE_WORKER_ONCE_FILE", dir.path().join("once"))
         .output()
