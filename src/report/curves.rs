@@ -35,13 +35,21 @@ impl Combination {
         ["tangent", "matrix", "quat_plus"].into_iter().map(Combination::same).collect()
     }
 
+    /// "state m (tangent) → action SO(3) (matrix)": the pair, both named, as a legend reads it.
     fn label(&self) -> String {
-        if self.state == self.action {
-            symbol(&self.state).to_string()
-        } else {
-            format!("state {}, action {}", symbol(&self.state), symbol(&self.action))
+        format!("state {} → action {}", symbol(&self.state), symbol(&self.action))
+    }
+}
+
+/// A curve's points up to `x`, ended at `x` by linear interpolation where it goes on beyond.
+fn cut_at(points: &[(f64, f64)], x: f64) -> Vec<(f64, f64)> {
+    let mut kept: Vec<(f64, f64)> = points.iter().copied().take_while(|p| p.0 <= x).collect();
+    if let (Some(&(x0, y0)), Some(&(x1, y1))) = (kept.last(), points.get(kept.len())) {
+        if x1 > x0 && x0 < x {
+            kept.push((x, y0 + (y1 - y0) * (x - x0) / (x1 - x0)));
         }
     }
+    kept
 }
 
 impl fmt::Display for Combination {
@@ -200,12 +208,15 @@ impl Curves {
         root.fill(&WHITE)?;
         let ours = self.curves.iter().flat_map(|(_, p)| p.iter().map(|p| p.env_steps)).fold(1.0, f64::max);
         let theirs = self.paper.iter().flat_map(|(_, p)| p.iter().map(|p| p.0)).fold(0.0, f64::max);
-        let x_max = ours.max(theirs);
-        // Both budgets in the axis title: a short sweep's curves sit at the left of the paper's.
-        let x_desc = if self.paper.is_empty() {
-            "env steps".to_string()
-        } else {
-            format!("env steps (this sweep: up to {ours:.0}; paper: up to {theirs:.0})")
+        // A sweep far shorter than the paper's (200k of 10M steps) would be a sliver at the left of the
+        // paper's axis: the axis is the sweep's then, the paper's curves cut at its end, and the title
+        // says both budgets.
+        let cut = theirs > 5.0 * ours;
+        let x_max = if cut { ours } else { ours.max(theirs) };
+        let x_desc = match (self.paper.is_empty(), cut) {
+            (true, _) => "env steps".to_string(),
+            (false, false) => format!("env steps (this sweep: up to {ours:.0}; paper: up to {theirs:.0})"),
+            (false, true) => format!("env steps (this sweep: up to {ours:.0}; the paper's curves, to {theirs:.0}, cut here)"),
         };
         let max_seeds = self.curves.iter().flat_map(|(_, p)| p.iter().map(|p| p.seeds)).max().unwrap_or(0);
         let mut chart = ChartBuilder::on(&root)
@@ -249,7 +260,7 @@ impl Curves {
             let i = self.curves.iter().position(|(c, _)| c == combo).unwrap_or(0);
             let colour = PALETTE[i % PALETTE.len()];
             chart
-                .draw_series(DashedLineSeries::new(points.iter().copied(), 6, 4, colour.stroke_width(2)))?
+                .draw_series(DashedLineSeries::new(cut_at(points, x_max), 6, 4, colour.stroke_width(2)))?
                 .label(format!("{} (paper, mean of {CURVES_RUNS} runs)", combo.label()))
                 .legend(move |(x, y)| DashedPathElement::new(vec![(x, y), (x + 20, y)], 4, 3, colour.stroke_width(2)));
         }
@@ -262,5 +273,17 @@ impl Curves {
             .draw()?;
         root.present()?;
         Ok(())
+    }
+}
+
+
+#[cfg(test)]
+mod tests {
+    #[test]
+    fn a_curve_cut_at_the_axis_ends_there() {
+        let points = [(0.0, 0.0), (100.0, 0.2), (1000.0, 0.8)];
+        assert_eq!(super::cut_at(&points, 400.0), vec![(0.0, 0.0), (100.0, 0.2), (400.0, 0.4)]);
+        assert_eq!(super::cut_at(&points, 1000.0), points.to_vec());
+        assert_eq!(super::cut_at(&points, 2000.0), points.to_vec());
     }
 }
