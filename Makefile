@@ -23,7 +23,7 @@ SLURM_DIR ?= $(HOME)/.cache/lierl/slurm
 
 ORIENTATION_SRC := $(shell find python_workers/orientation -type f \( -name '*.rs' -o -name '*.toml' -o -name '*.py' -o -name '*.pyi' \) 2>/dev/null)
 
-.PHONY: help setup build run test test-rust test-slurm test-python bench figures clean FORCE
+.PHONY: help setup build build-bin run test test-rust test-slurm test-python bench figures clean FORCE
 
 help:
 	@echo "make run    - set up, run the quick default sweep ($(GRID)) and write its report to results/figures/"
@@ -36,6 +36,10 @@ setup: build $(VENV)/.lierl-worker
 
 build:
 	cargo build --workspace --all-targets
+
+# `make run` and `make figures` need the binary alone, not every test binary (each links polars).
+build-bin:
+	cargo build --bin lierl
 
 $(VENV)/.deps: python_workers/requirements.lock
 	test -x $(PY) || $(PYTHON) -m venv $(VENV)
@@ -63,7 +67,7 @@ $(VENV)/.lierl-worker: $(VENV)/.orientation python_workers/pyproject.toml
 	$(PY) -m pip install --quiet --no-deps --no-build-isolation -e python_workers
 	touch $@
 
-run: setup
+run: build-bin $(VENV)/.lierl-worker
 	$(LIERL) run $(GRID) --cores-per-worker 1
 	$(LIERL) report $(GRID) --out results/figures $(CURVES)
 
@@ -97,7 +101,7 @@ bench: setup
 # in the cells both ran: the precision control, the box-bound tangent scale, TD3, and the same jobs
 # again on the AMD EPYC: what a CPU's rounding alone does) once B has committed jobs.
 COMPARISONS := study_direct:precision_direct study_direct:study_direct_rel_scale study_direct:study_direct_box_bound study_direct:study_direct_quat_sign study_direct:study_direct_td3 study_direct:study_direct_time_avx2 study_direct_time_avx2:study_direct_time_avx2_rerun
-figures: build
+figures: build-bin
 	rm -rf $(TARGET_DIR)/committed && mkdir -p $(TARGET_DIR)/committed
 	git archive HEAD experiments/results | tar -x -C $(TARGET_DIR)/committed
 	$(LIERL) report $(TARGET_DIR)/committed/experiments/results --out figures
