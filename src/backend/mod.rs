@@ -440,7 +440,12 @@ pub async fn run(backend: &mut dyn Backend, mut parts: Vec<Part>, follow: bool, 
 /// display: the outcome of every job that ended, or what a stop request did.
 pub async fn follow_to_end(backend: &mut dyn Backend, parts: &[Part], stop: &StopRequests) -> Result<std::result::Result<Vec<Outcome>, Stopped>> {
     let total: usize = parts.iter().map(|p| p.held.len() + p.jobs.len()).sum();
-    let progress = Progress::new(total as u64, backend.display_lines(parts));
+    // The env steps the jobs have left (a resumed one's from its checkpoint): the ETA's measure.
+    let steps_left: u64 = parts
+        .iter()
+        .flat_map(|p| p.held.iter().chain(p.jobs.iter()).map(move |job| job.total_steps.saturating_sub(crate::estimate::steps_done(job, &p.grid.results))))
+        .sum();
+    let progress = Progress::new(total as u64, backend.display_lines(parts), steps_left);
     let (events, mut received) = mpsc::unbounded_channel();
     if parts.iter().any(|p| !p.jobs.is_empty()) {
         match backend.submit(parts, &events) {

@@ -51,6 +51,9 @@ struct SlotState {
     env_steps: u64,
     total_steps: u64,
     success_rate: Option<f64>,
+    /// The env step its job's steps have been counted to in `Inner::advanced` (None before its first
+    /// report: a resumed job reports from its checkpoint's step, which this run did not do).
+    counted: Option<u64>,
 }
 
 struct Inner {
@@ -60,26 +63,37 @@ struct Inner {
     done: u64,
     failed: u64,
     running: u64,
+    /// The env steps the run's jobs have left at its start (a resumed job's from its checkpoint),
+    /// and those its workers have done since: the ETA is the rest at the pace so far.
+    steps_left: u64,
+    advanced: u64,
+    started: std::time::Instant,
+}
+
+/// Seconds until `left` more env steps are done at the pace of `advanced` in `elapsed` seconds; None
+/// before there is a pace to go by (the first seconds, or nothing advanced yet).
+pub fn eta_seconds(left: u64, advanced: u64, elapsed: f64) -> Option<f64> {
+    (advanced > 0 && elapsed >= 1.0).then(|| left.saturating_sub(advanced) as f64 * elapsed / advanced as f64)
 }
 
 #[derive(Clone)]
 pub struct Progress(Arc<Mutex<Inner>>);
 
 impl Progress {
-    /// `total` jobs to run on `slots` workers; bars on a terminal, plain lines otherwise.
-    pub fn new(total: u64, slots: usize) -> Progress {
-        Self::drawn_to(total, slots, std::io::stderr().is_terminal().then(ProgressDrawTarget::stderr))
+    /// `total` jobs to run on `slots` workers, with `steps_left` env steps left among them (a resumed
+    /// job's from its checkpoint); bars on a terminal, plain lines otherwise.
+    pub fn new(total: u64, slots: usize, steps_left: u64) -> Progress {
+        Self::drawn_to(total, slots, steps_left, std::io::stderr().is_terminal().then(ProgressDrawTarget::stderr))
     }
 
     /// Bars drawn to `target` (none: plain lines only).
-    fn drawn_to(total: u64, slots: usize, target: Option<ProgressDrawTarget>) -> Progress {
+    fn drawn_to(total: u64, slots: usize, steps_left: u64, target: Option<ProgressDrawTarget>) -> Progress {
         let bars = target.map(|target| {
             let multi = MultiProgress::with_draw_target(target);
             let overall = multi.add(ProgressBar::new(total));
-            overall.set_style(
-                ProgressStyle::with_template("{bar:30.cyan/blue} {pos}/{len} jobs  {msg}  ETA {eta}")
-                    .expect("a valid template"),
-            );
+            // The ETA is lierl's, in env steps (`eta_seconds`): indicatif's counts finished jobs, and reads
+            // 0 s after a resume while the resumed jobs are still half to run.
+            overall.set_style(ProgressStyle::with_template("{bar:30.cyan/blue} {pos}/{len} jobs  {msg}").expect("a valid template"));
             overall.enable_steady_tick(Duration::from_millis(500));
             let workers = (0..slots)
                 .map(|_| {
@@ -90,7 +104,17 @@ impl Progress {
                 .collect();
             (multi, overall, workers)
         });
-        let inner = Inner { bars, slots: (0..slots).map(|_| SlotState::default()).collect(), total, done: 0, failed: 0, running: 0 };
+        let inner = Inner {
+            bars,
+            slots: (0..slots).map(|_| SlotState::default()).collect(),
+            total,
+            done: 0,
+            failed: 0,
+            running: 0,
+            steps_left,
+            advanced: 0,
+            started: std::time::Instant::now(),
+        };
         let progress = Progress(Arc::new(Mutex::new(inner)));
         progress.0.lock().unwrap().redraw_overall();
         progress
@@ -117,6 +141,17 @@ impl Progress {
     pub fn worker_event(&self, slot: usize, event: WorkerEvent) {
         let mut inner = self.0.lock().unwrap();
         let state = &mut inner.slots[slot];
+        // The env steps this report adds to the run's, counted once per step.
+        let advanced = match &event {
+            WorkerEvent::Progress { env_steps, .. } | WorkerEvent::Eval { env_steps, .. } => {
+                let added = state.counted.map_or(0, |c| env_steps.saturating_sub(c));
+                state.counted = Some(state.counted.map_or(*env_steps, |c| c.max(*env_steps)));
+                added
+            }
+            _ => 0,
+        };
+        inner.advanced += advanced;
+        let state = &mut inner.slots[slot];
         match event {
             WorkerEvent::Start { total_steps } => state.total_steps = total_steps,
             WorkerEvent::Progress { env_steps, total_steps } => {
@@ -137,6 +172,7 @@ impl Progress {
             WorkerEvent::Done => {}
         }
         inner.redraw_slot(slot);
+        inner.redraw_overall();
     }
 
     /// A line of its own above the bars (or a plain line).
@@ -225,13 +261,25 @@ impl Inner {
                 let _ = multi.println(line);
                 overall.inc(1);
             }
-            None => crate::errln!("[{}/{}] {line}", self.done + self.failed, self.total),
+            None => {
+                let eta = eta_seconds(self.steps_left, self.advanced, self.started.elapsed().as_secs_f64())
+                    .filter(|_| self.done + self.failed < self.total)
+                    .map_or(String::new(), |s| format!(" (ETA {} for the rest at this run's pace)", crate::estimate::human(s)));
+                crate::errln!("[{}/{}] {line}{eta}", self.done + self.failed, self.total)
+            }
         }
+    }
+
+    /// "3 done, 2 running, 0 failed, ETA 41.2 min": the ETA from the env steps left at the pace so far.
+    fn overall_message(&self) -> String {
+        let eta = eta_seconds(self.steps_left, self.advanced, self.started.elapsed().as_secs_f64())
+            .map_or(String::new(), |s| format!(", ETA {}", crate::estimate::human(s)));
+        format!("{} done, {} running, {} failed{eta}", self.done, self.running, self.failed)
     }
 
     fn redraw_overall(&self) {
         if let Some((_, overall, _)) = &self.bars {
-            overall.set_message(format!("{} done, {} running, {} failed", self.done, self.running, self.failed));
+            overall.set_message(self.overall_message());
         }
     }
 
@@ -250,8 +298,33 @@ mod tests {
     use super::*;
 
     #[test]
+    fn the_eta_counts_the_steps_left_of_resumed_jobs_at_the_pace_so_far() {
+        assert_eq!(eta_seconds(1000, 0, 30.0), None, "no pace yet");
+        assert_eq!(eta_seconds(1000, 100, 0.5), None, "too early");
+        assert_eq!(eta_seconds(1000, 250, 10.0), Some(30.0));
+        // Two jobs resumed at 100,000 of 200,000 steps: 200,000 left. Their first reports (from the
+        // checkpoints) count nothing; 20,000 steps in 1 s after, 180,000 remain at that pace.
+        let progress = Progress::drawn_to(2, 2, 200_000, Some(ProgressDrawTarget::hidden()));
+        for slot in 0..2 {
+            progress.worker_event(slot, WorkerEvent::Progress { env_steps: 100_000, total_steps: 200_000 });
+        }
+        assert_eq!(progress.0.lock().unwrap().advanced, 0);
+        for slot in 0..2 {
+            progress.worker_event(slot, WorkerEvent::Eval { env_steps: 110_000, success_rate: 0.5 });
+            progress.worker_event(slot, WorkerEvent::Progress { env_steps: 110_000, total_steps: 200_000 });
+        }
+        let mut inner = progress.0.lock().unwrap();
+        assert_eq!(inner.advanced, 20_000, "each step once");
+        inner.started = std::time::Instant::now() - Duration::from_secs(1);
+        let message = inner.overall_message();
+        assert!(message.starts_with("0 done, 0 running, 0 failed, ETA "), "{message}");
+        let eta = eta_seconds(inner.steps_left, inner.advanced, inner.started.elapsed().as_secs_f64()).unwrap();
+        assert!((eta - 9.0).abs() < 0.1, "{eta}");
+    }
+
+    #[test]
     fn a_stopped_sweeps_bar_stays_where_it_was() {
-        let progress = Progress::drawn_to(4, 1, Some(ProgressDrawTarget::hidden()));
+        let progress = Progress::drawn_to(4, 1, 0, Some(ProgressDrawTarget::hidden()));
         progress.0.lock().unwrap().bars.as_ref().unwrap().1.inc(1); // one of four jobs done
         progress.finish();
         let inner = progress.0.lock().unwrap();
