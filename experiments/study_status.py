@@ -6,7 +6,8 @@ from), so what REPRODUCTION.md says between the markers always says what is comm
   GRID --results COPY --json` (the grid owns the job count, lierl's store what "finished" means);
 - the marginal means per action and per state representation with their 95 % t intervals, from
   `figures/<sweep>/marginals.csv`, the metrics named as `summary.md` titles them;
-- the findings table, copied from `figures/<sweep>/claims_direct.md`;
+- the findings table, copied from `figures/<sweep>/claims_direct.md`, and the opening page's verdict table
+  (its finding and verdict columns);
 - the time tables of `study_direct_time` and `study_direct_time_avx2` (the runs made for them on an
   idle machine, one per kind of CPU), from their `time_table_direct.md`;
 - the rel_scale grid against the study (`study_direct_rel_scale`'s runs against the study's,
@@ -268,6 +269,22 @@ def td3(figures: Path, plan: dict) -> str:
     )
 
 
+def verdicts(figures: Path, plan: dict) -> str:
+    """The opening page's table: each finding with its verdict under both families, from the study's
+    claims file (its Markdown table's first, third and fourth columns), and how many runs it rests on."""
+    claims = figures / plan["sweep"] / "claims_direct.md"
+    if not claims.is_file():
+        return "No verdicts yet: the study has no claims file.\n"
+    rows = [line.split(" | ") for line in claims_table(claims).splitlines()[2:]]
+    done = sum(1 for j in plan["jobs"] if j["state"] == "done")
+    lines = [f"The paper's findings on task A, from the {done} runs of `{plan['sweep']}` committed so far "
+             f"([`figures/{plan['sweep']}/claims_direct.md`](figures/{plan['sweep']}/claims_direct.md) has the evidence):",
+             "", "| finding | verdict | Holm over all pairs instead |", "|---|---|---|"]
+    for cells in rows:
+        lines.append(f"| {cells[0].removeprefix('| ')} | {cells[2]} | {cells[3]} |")
+    return "\n".join(lines) + "\n"
+
+
 def replace_block(text: str, name: str, content: str, where: Path) -> str:
     begin, end = markers(name)
     if begin not in text or end not in text:
@@ -292,6 +309,7 @@ def main(lierl: Path, results: Path, figures: Path, reproduction: Path) -> str:
     plan = plans(lierl, results)
     text = status(plan["study_direct"], figures)
     s = replace_block(reproduction.read_text(), "study status", text, reproduction)
+    s = replace_block(s, "verdicts", verdicts(figures, plan["study_direct"]), reproduction)
     s = replace_block(s, "time table", time_table(figures), reproduction)
     s = replace_block(s, "box-bound comparison", box_bound(figures, plan[BOX_BOUND[1]]), reproduction)
     s = replace_block(s, "TD3 comparison", td3(figures, plan[TD3[1]]), reproduction)

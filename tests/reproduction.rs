@@ -144,6 +144,15 @@ fn the_study_status_says_what_is_committed() {
     let table: Vec<&str> = claims.lines().filter(|l| l.starts_with('|')).collect();
     assert_eq!(table.len(), 2 + 6, "the findings table: header, rule and the paper's 6 findings");
     assert!(block.contains(&table.join("\n")), "REPRODUCTION.md's findings table is not figures/study_direct/claims_direct.md's: `make figures`");
+    // The opening page's verdict table has every finding with the table's two verdicts.
+    let (vbegin, vend) = ("<!-- verdicts: written by `make figures`", "<!-- end of the verdicts -->");
+    let opening = &text[text.find(vbegin).expect("REPRODUCTION.md opens with the verdicts")..text.find(vend).expect("… and their end")];
+    assert!(text.find(vbegin).unwrap() < text.find(begin).unwrap(), "the verdicts come first");
+    for row in &table[2..] {
+        let cells: Vec<&str> = row.split(" | ").collect();
+        let line = format!("{} | {} | {} |", cells[0], cells[2], cells[3]);
+        assert!(opening.contains(&line), "the opening page lacks {line:?}: `make figures`");
+    }
     // The prose reads each finding ("- **<finding>: <verdict>…") as the table's verdict has it.
     let prose = &text[text.find(end).unwrap()..];
     for row in &table[2..] {
