@@ -11,7 +11,7 @@ use std::collections::BTreeMap;
 
 use polars::prelude::*;
 
-use super::vocabulary::{Metric, ACTION_ORDER, METRICS, STATE_ORDER};
+use super::vocabulary::{Metric, ACTION_ORDER, METRICS, METRIC_COUNT, STATE_ORDER};
 use super::stats::{clopper_pearson, holm, parallel_map, probability_of_improvement, welch_interval, Bootstrap, Improvement, Statistic};
 use super::JobRow;
 
@@ -89,12 +89,12 @@ pub fn summarize(strata: &[&[f64]], episodes: Option<&[&[u64]]>, range: (f64, f6
 /// The values of every metric per cell, in a fixed order: by task, then the paper's figure order.
 pub struct Cells {
     /// (task, state, action) → per metric the values over seeds (NaN-free), and the job count.
-    pub values: BTreeMap<(String, usize, usize), ([Vec<f64>; 3], usize)>,
+    pub values: BTreeMap<(String, usize, usize), ([Vec<f64>; METRIC_COUNT], usize)>,
     /// Beside each value, its run's evaluation episodes where the metric is a success rate; a
     /// metric's list is shorter than its values where a run's files did not say (then not used).
-    pub episodes: BTreeMap<(String, usize, usize), [Vec<u64>; 3]>,
+    pub episodes: BTreeMap<(String, usize, usize), [Vec<u64>; METRIC_COUNT]>,
     /// Beside each value, its run's seed (where recorded; else the list is shorter and not used).
-    pub seeds: BTreeMap<(String, usize, usize), [Vec<i64>; 3]>,
+    pub seeds: BTreeMap<(String, usize, usize), [Vec<i64>; METRIC_COUNT]>,
 }
 
 fn order(list: &[&str], name: &str) -> usize {
@@ -111,9 +111,9 @@ pub fn action_name(i: usize) -> &'static str {
 
 impl Cells {
     pub fn new(jobs: &[JobRow]) -> Cells {
-        let mut values: BTreeMap<_, ([Vec<f64>; 3], usize)> = BTreeMap::new();
-        let mut episodes: BTreeMap<_, [Vec<u64>; 3]> = BTreeMap::new();
-        let mut seeds: BTreeMap<_, [Vec<i64>; 3]> = BTreeMap::new();
+        let mut values: BTreeMap<_, ([Vec<f64>; METRIC_COUNT], usize)> = BTreeMap::new();
+        let mut episodes: BTreeMap<_, [Vec<u64>; METRIC_COUNT]> = BTreeMap::new();
+        let mut seeds: BTreeMap<_, [Vec<i64>; METRIC_COUNT]> = BTreeMap::new();
         for job in jobs {
             let key = (job.task.clone(), order(&STATE_ORDER, &job.state), order(&ACTION_ORDER, &job.action));
             let seeded = seeds.entry(key.clone()).or_default();
@@ -137,7 +137,7 @@ impl Cells {
         tasks
     }
 
-    fn of_task<'a>(&'a self, task: &'a str) -> impl Iterator<Item = (usize, usize, &'a [Vec<f64>; 3])> + 'a {
+    fn of_task<'a>(&'a self, task: &'a str) -> impl Iterator<Item = (usize, usize, &'a [Vec<f64>; METRIC_COUNT])> + 'a {
         self.values.iter().filter(move |(k, _)| k.0 == task).map(|(k, (v, _))| (k.1, k.2, v))
     }
 

@@ -35,7 +35,7 @@ use plotters::prelude::*;
 use super::aggregate::Cells;
 use super::claims::{self, Claim};
 use super::font::font_ready;
-use super::vocabulary::METRICS;
+use super::vocabulary::{METRICS, METRIC_COUNT};
 use super::stats::{holm, mean, welch_interval, Bootstrap, Improvement};
 use super::{column_f64, column_strings, eval_scan, find_sweeps, job_rows, jobs_table, scan_jobs, JobRow};
 use super::vocabulary::symbol;
@@ -45,7 +45,7 @@ use crate::store;
 #[derive(Debug, Clone)]
 struct Run {
     seed: i64,
-    metrics: [Option<f64>; 3],
+    metrics: [Option<f64>; METRIC_COUNT],
     dir: PathBuf,
     curve: Vec<(f64, f64)>,
     /// The CPU model the run recorded ("" where none is).
@@ -93,7 +93,7 @@ fn load_side(name: &str, dir: &Path) -> Result<Side> {
         let (Some(seed), Some(dir)) = (seeds[i], by_id.get(&ids[i])) else { continue };
         let run = Run {
             seed: seed as i64,
-            metrics: [metrics[0][i], metrics[1][i], metrics[2][i]],
+            metrics: std::array::from_fn(|m| metrics[m][i]),
             dir: dir.clone(),
             curve: curves.remove(&ids[i]).unwrap_or_default(),
             cpu_model: cpus[i].clone(),
@@ -319,7 +319,7 @@ pub struct CellComparison {
     pub cell: (String, String, String),
     pub seeds_a: usize,
     pub seeds_b: usize,
-    pub metrics: [Option<(Difference, f64, Improvement)>; 3],
+    pub metrics: [Option<(Difference, f64, Improvement)>; METRIC_COUNT],
 }
 
 /// The whole comparison: what differs between the sweeps, the cells, the pooled rows.
@@ -331,7 +331,7 @@ pub struct Comparison {
     pub machines: [BTreeMap<String, usize>; 2],
     pub cells: Vec<CellComparison>,
     /// Per task and metric, pooled over that task's cells: (difference, Holm p over the metrics, P(B > A)).
-    pub pooled: Vec<(String, [Option<(Difference, f64, Improvement)>; 3])>,
+    pub pooled: Vec<(String, [Option<(Difference, f64, Improvement)>; METRIC_COUNT])>,
     /// Cells only one sweep has finished runs of.
     pub unmatched: Vec<String>,
     /// The findings on A with B's runs in place of A's, per task where B ran some of A's actions only.
@@ -412,7 +412,7 @@ pub fn compare(a_dir: (&str, &Path), b_dir: (&str, &Path), bootstrap: &Bootstrap
                 }
             }
         }
-        let mut metrics: [Option<(Difference, f64, Improvement)>; 3] = [None, None, None];
+        let mut metrics: [Option<(Difference, f64, Improvement)>; METRIC_COUNT] = [None; METRIC_COUNT];
         for (m, metric) in METRICS.iter().enumerate() {
             let (va, vb) = (values(runs_a, m), values(runs_b, m));
             let label = format!("compare/{}/{}/{}/{}", cell.0, cell.1, cell.2, metric.column);
@@ -449,7 +449,7 @@ pub fn compare(a_dir: (&str, &Path), b_dir: (&str, &Path), bootstrap: &Bootstrap
     let tasks: std::collections::BTreeSet<String> = cells.iter().map(|c| c.cell.0.clone()).collect();
     for task in tasks {
         let in_task: Vec<&Cell> = cells.iter().filter(|c| c.cell.0 == task).map(|c| &c.cell).collect();
-        let mut row: [Option<(Difference, f64, Improvement)>; 3] = [None, None, None];
+        let mut row: [Option<(Difference, f64, Improvement)>; METRIC_COUNT] = [None; METRIC_COUNT];
         for (m, metric) in METRICS.iter().enumerate() {
             let data: Vec<(Vec<f64>, Vec<f64>)> = in_task.iter().map(|c| (values(&a.cells[*c], m), values(&b.cells[*c], m))).collect();
             let strata: Vec<(&[f64], &[f64])> = data.iter().map(|(x, y)| (x.as_slice(), y.as_slice())).collect();
@@ -494,7 +494,7 @@ fn machines_text(machines: &[BTreeMap<String, usize>; 2]) -> String {
 }
 
 /// "no difference detected" or "differs: B higher on final success rate, …" at a family-wise 5 %.
-pub fn verdict(metrics: &[Option<(Difference, f64, Improvement)>; 3], b: &str) -> String {
+pub fn verdict(metrics: &[Option<(Difference, f64, Improvement)>; METRIC_COUNT], b: &str) -> String {
     let differing: Vec<String> = METRICS
         .iter()
         .zip(metrics)
@@ -519,7 +519,7 @@ impl Comparison {
         let mut out = String::from(
             "task,state_repr,action_repr,metric,seeds_a,seeds_b,mean_a,mean_b,difference,difference_ci_low,difference_ci_high,p_value_holm,prob_b_beats_a,prob_ci_low,prob_ci_high,prob_score_low,prob_score_high,verdict,across_cells_ci_low,across_cells_ci_high\n",
         );
-        let mut line = |task: &str, state: &str, action: &str, sa: usize, sb: usize, ms: &[Option<(Difference, f64, Improvement)>; 3]| {
+        let mut line = |task: &str, state: &str, action: &str, sa: usize, sb: usize, ms: &[Option<(Difference, f64, Improvement)>; METRIC_COUNT]| {
             let verdict = verdict(ms, &self.b);
             for (metric, m) in METRICS.iter().zip(ms) {
                 if let Some((d, p, imp)) = m {

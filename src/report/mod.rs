@@ -378,13 +378,13 @@ pub struct JobRow {
     pub task: String,
     pub state: String,
     pub action: String,
-    pub metrics: [Option<f64>; 3],
+    pub metrics: [Option<f64>; vocabulary::METRIC_COUNT],
     /// The run's seed: the same seed gives the same torch seed and the same training and evaluation
     /// goals in every cell, so runs of one seed in two cells are a pair (`aggregate::paired`).
     pub seed: Option<i64>,
     /// Per metric that is a success rate, the evaluation episodes it counts (`Metric::episodes`);
     /// None for the others, or where the job's files do not say.
-    pub episodes: [Option<u64>; 3],
+    pub episodes: [Option<u64>; vocabulary::METRIC_COUNT],
     pub train_seconds: Option<f64>,
     pub rollout_seconds: Option<f64>,
     pub total_steps: Option<f64>,
@@ -424,7 +424,7 @@ fn job_rows(jobs: &DataFrame, dirs: &[PathBuf]) -> Result<Vec<JobRow>> {
             task: task[i].clone(),
             state: state[i].clone(),
             action: action[i].clone(),
-            metrics: [metrics[0][i], metrics[1][i], metrics[2][i]],
+            metrics: std::array::from_fn(|m| metrics[m][i]),
             seed: seeds[i].map(|s| s as i64),
             episodes: std::array::from_fn(|m| {
                 let per = per_evaluation(&ids[i])?;

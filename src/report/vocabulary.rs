@@ -63,7 +63,10 @@ impl Metric {
 
 /// The paper's three heatmap metrics (SPEC §5): every one is better higher (the reward per step is
 /// in [−1, 0], closer to zero is better).
-pub const METRICS: [Metric; 3] = [
+/// How many metrics the report reads: every per-metric array is this long.
+pub const METRIC_COUNT: usize = 3;
+
+pub const METRICS: [Metric; METRIC_COUNT] = [
     Metric { column: "avg_success_rate", title: "average success rate during training", range: (0.0, 1.0), better: Better::Higher, episodes: Some(Episodes::AllEvaluations) },
     Metric { column: "final_success_rate", title: "final success rate", range: (0.0, 1.0), better: Better::Higher, episodes: Some(Episodes::LastEvaluation) },
     Metric { column: "final_mean_reward", title: "average reward per step, final policy", range: (-1.0, 0.0), better: Better::Higher, episodes: None },
@@ -90,9 +93,9 @@ const fn action_names<const N: usize>(reprs: [ActionRepresentation; N]) -> [&'st
 }
 
 /// The paper's figure order of the state representations (its columns).
-pub const STATE_ORDER: [&str; 6] = state_names(Representation::PAPER_ORDER);
+pub const STATE_ORDER: [&str; Representation::PAPER_ORDER.len()] = state_names(Representation::PAPER_ORDER);
 /// The paper's figure order of the action representations (its rows), RM last.
-pub const ACTION_ORDER: [&str; 7] = action_names(ActionRepresentation::PAPER_ORDER);
+pub const ACTION_ORDER: [&str; ActionRepresentation::PAPER_ORDER.len()] = action_names(ActionRepresentation::PAPER_ORDER);
 
 /// The paper's symbol of a representation, for figure labels (an unknown name is shown as it is).
 pub fn symbol(name: &str) -> &str {
