@@ -1,5 +1,5 @@
 //! Exit codes by kind of failure: the one statement of them (main maps every outcome through here;
-//! README and `lierl --help` list them). 0 success; 1 a job failed; 2 bad input (a grid, a flag, a
+//! docs/usage.md and `lierl --help` list them). 0 success; 1 a job failed; 2 bad input (a grid, a flag, a
 //! results directory that cannot be this sweep's); 3 the time budget ended with jobs left; 4 the
 //! environment failed (a cluster command, the disk, permissions); 130 interrupted (Ctrl-C, SIGTERM).
 

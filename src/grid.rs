@@ -742,9 +742,6 @@ impl Grid {
         Ok(Grid { path: path.to_owned(), name: file.name, results, worker: file.worker, backend: file.backend, jobs, other_seeds: Vec::new(), source })
     }
 
-    /// Keep only the jobs of the selected seeds (`--seeds`); the others stay as they are on disk. An
-    /// error names the grid's seeds when the selection matches none of its jobs. Returns how many jobs
-    /// are kept.
     /// Tasks whose jobs end before their first training call (the agent is never trained: a
     /// `total_steps` typo, or an evaluation-only run on purpose), one line each, for a warning.
     pub fn untrained(&self) -> Vec<String> {
@@ -768,6 +765,9 @@ impl Grid {
         lines.into_iter().collect()
     }
 
+    /// Keep only the jobs of the selected seeds (`--seeds`); the others stay as they are on disk. An
+    /// error names the grid's seeds when the selection matches none of its jobs. Returns how many jobs
+    /// are kept.
     pub fn select_seeds(&mut self, seeds: &SeedSelection) -> Result<usize, String> {
         let had: std::collections::BTreeSet<u64> = self.jobs.iter().map(|j| j.seed).collect();
         let (kept, left_out): (Vec<Job>, Vec<Job>) = std::mem::take(&mut self.jobs).into_iter().partition(|j| seeds.0.contains(&j.seed));
