@@ -137,15 +137,6 @@ fn another_cpu(models: &[String]) -> String {
     format!("measured on {theirs}, not on this machine's {here}: a CPU of another kind can be several times faster or slower")
 }
 
-/// The env steps a job that has not finished has behind it: the last evaluation in its eval.csv
-/// (0 where it has none; a partial job resumes from its checkpoint, at or a little before it).
-pub fn steps_done(job: &Job, results: &Path) -> u64 {
-    let Ok(text) = std::fs::read_to_string(job.dir(results).join("eval.csv")) else { return 0 };
-    let mut lines = text.lines();
-    let Some(column) = lines.next().and_then(|header| header.split(',').position(|c| c == "env_steps")) else { return 0 };
-    lines.filter_map(|line| line.split(',').nth(column)?.parse::<u64>().ok()).max().unwrap_or(0).min(job.total_steps)
-}
-
 /// Estimates for `lierl run` (its opening line, and `--time-budget`): a job's seconds are the env steps it has left at its
 /// task's measured rate (the sweep's finished jobs, this CPU's where there are any), else at the prior
 /// from other sweeps (on `threads` torch threads); a job with neither has none. Asked again each time
@@ -209,7 +200,7 @@ impl JobEstimates {
     }
 
     fn steps_estimate(&self, job: &Job, rates: &Rates) -> Option<(f64, Source)> {
-        let done = steps_done(job, &self.results);
+        let done = crate::store::steps_done(job, &self.results);
         let left = job.total_steps.saturating_sub(done) as f64;
         // The finished jobs of its own kind first (a matrix action's update costs ~1.3× a tangent's),
         // on this CPU; else its task's. Measured on this machine since it booted, they stand; measured
@@ -399,7 +390,7 @@ impl JobEstimates {
             if estimated.len() < n {
                 line.push_str(&format!("; {} without an estimate", n - estimated.len()));
             }
-            let partial = jobs.iter().filter(|(job, _)| steps_done(job, &self.results) > 0).count();
+            let partial = jobs.iter().filter(|(job, _)| crate::store::steps_done(job, &self.results) > 0).count();
             if partial > 0 {
                 line.push_str(&format!("; for the env steps they have left ({partial} partly run)"));
             }
@@ -436,33 +427,7 @@ fn packed(seconds: &[Option<f64>], free: &mut [f64], left: f64) -> usize {
     count
 }
 
-/// "12,800" for 12800: env steps and counts as the messages and tables write them.
-pub fn thousands(n: u64) -> String {
-    let digits = n.to_string();
-    let mut out = String::new();
-    for (i, c) in digits.chars().enumerate() {
-        if i > 0 && (digits.len() - i).is_multiple_of(3) {
-            out.push(',');
-        }
-        out.push(c);
-    }
-    out
-}
-
-/// Human-readable duration: "42 s", "3.5 min", "2.1 h", "4.0 days".
-pub fn human(seconds: f64) -> String {
-    match seconds + 0.0 {
-        // (+ 0.0: an empty sum is −0.0, which would print as "-0 s")
-        0.0 => "0 s".into(),
-        // Under a second to a tenth (a short job's 0.4 s is not "0 s").
-        s if s < 0.05 => "under 0.1 s".into(),
-        s if s < 0.95 => format!("{s:.1} s"),
-        s if s < 120.0 => format!("{s:.0} s"),
-        s if s < 7200.0 => format!("{:.1} min", s / 60.0),
-        s if s < 172_800.0 => format!("{:.1} h", s / 3600.0),
-        s => format!("{:.1} days", s / 86_400.0),
-    }
-}
+use crate::text::human;
 
 /// What a prior estimate is made from: finished jobs of other sweeps (their job.json and
 /// result.json), reduced to two rates per torch thread count.
@@ -837,7 +802,7 @@ pub fn describe_prior(todo: &[&Job], prior: &Prior, workers: usize, threads: u64
         match prior.seconds(job, threads) {
             Some((s, o, p)) => {
                 // The env steps it has left, as `lierl run` counts them (a partial job resumes).
-                total += s * job.total_steps.saturating_sub(steps_done(job, results)) as f64 / job.total_steps.max(1) as f64 + prior.startup();
+                total += s * job.total_steps.saturating_sub(crate::store::steps_done(job, results)) as f64 / job.total_steps.max(1) as f64 + prior.startup();
                 covered += 1;
                 other_threads |= o;
                 if p && !other_precision.contains(&job.algorithm.update_precision.name()) {
@@ -1109,18 +1074,6 @@ mod tests {
         assert!((1.10..1.20).contains(&(td3 / ddpg)), "TD3 / DDPG = {}", td3 / ddpg);
         assert!(update_work_per_sample(&shape("ddpg", "matrix", paper.clone())) > ddpg);
         assert!(update_work_per_sample(&shape("ddpg", "tangent", vec![512, 512, 512])) > 3.5 * ddpg);
-    }
-
-    #[test]
-    fn durations_read_as_people_write_them() {
-        assert_eq!(super::human(-0.0), "0 s", "an empty sum is -0.0");
-        assert_eq!(super::human(42.4), "42 s");
-        assert_eq!((super::human(0.04), super::human(0.4), super::human(0.96), super::human(4.0)), ("under 0.1 s".into(), "0.4 s".into(), "1 s".into(), "4 s".into()));
-        assert_eq!(super::human(210.0), "3.5 min");
-        assert_eq!(super::human(7560.0), "2.1 h");
-        assert_eq!(super::human(345_600.0), "4.0 days");
-        assert_eq!(super::thousands(1_234_567), "1,234,567");
-        assert_eq!(super::thousands(999), "999");
     }
 
     #[test]

@@ -45,3 +45,4 @@ pub mod report;
 pub mod schema;
 pub mod status;
 pub mod store;
+pub mod text;

@@ -8,7 +8,7 @@ use std::path::{Path, PathBuf};
 
 use serde::Serialize;
 
-use crate::estimate::thousands;
+use crate::text::thousands;
 use crate::store::{self, Failure};
 
 #[derive(Debug, Clone, Serialize, PartialEq)]
@@ -108,7 +108,7 @@ impl Progress {
     /// A running job's time to its last step at its pace so far: "~12.5 min left at its pace so far".
     fn left(&self) -> Option<String> {
         let left = self.total_steps?.saturating_sub(self.evaluated_steps?) as f64 * self.seconds_per_step?;
-        Some(format!("~{} left at its pace so far", crate::estimate::human(left)))
+        Some(format!("~{} left at its pace so far", crate::text::human(left)))
     }
 
     /// Where `lierl run` picks it up again.

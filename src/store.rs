@@ -944,6 +944,15 @@ pub fn misplaced(dir: &Path) -> Option<String> {
     })
 }
 
+/// The env steps a job that has not finished has behind it: the last evaluation in its eval.csv
+/// (0 where it has none; a partial job resumes from its checkpoint, at or a little before it).
+pub fn steps_done(job: &Job, results: &Path) -> u64 {
+    let Ok(text) = std::fs::read_to_string(job.dir(results).join("eval.csv")) else { return 0 };
+    let mut lines = text.lines();
+    let Some(column) = lines.next().and_then(|header| header.split(',').position(|c| c == "env_steps")) else { return 0 };
+    lines.filter_map(|line| line.split(',').nth(column)?.parse::<u64>().ok()).max().unwrap_or(0).min(job.total_steps)
+}
+
 /// Every finished job directory under `root` (the `finished` rule), in its place, sorted.
 pub fn finished_job_dirs(root: &Path) -> Result<Vec<PathBuf>, StoreError> {
     Ok(job_dirs(root)?.into_iter().filter(|d| matches!(finished(d), Finished::Done(_)) && misplaced(d).is_none()).collect())

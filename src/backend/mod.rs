@@ -443,7 +443,7 @@ pub async fn follow_to_end(backend: &mut dyn Backend, parts: &[Part], stop: &Sto
     // The env steps the jobs have left (a resumed one's from its checkpoint): the ETA's measure.
     let steps_left: u64 = parts
         .iter()
-        .flat_map(|p| p.held.iter().chain(p.jobs.iter()).map(move |job| job.total_steps.saturating_sub(crate::estimate::steps_done(job, &p.grid.results))))
+        .flat_map(|p| p.held.iter().chain(p.jobs.iter()).map(move |job| job.total_steps.saturating_sub(crate::store::steps_done(job, &p.grid.results))))
         .sum();
     let progress = Progress::new(total as u64, backend.display_lines(parts), steps_left);
     let (events, mut received) = mpsc::unbounded_channel();

@@ -264,7 +264,7 @@ impl Inner {
             None => {
                 let eta = eta_seconds(self.steps_left, self.advanced, self.started.elapsed().as_secs_f64())
                     .filter(|_| self.done + self.failed < self.total)
-                    .map_or(String::new(), |s| format!(" (ETA {} for the rest at this run's pace)", crate::estimate::human(s)));
+                    .map_or(String::new(), |s| format!(" (ETA {} for the rest at this run's pace)", crate::text::human(s)));
                 crate::errln!("[{}/{}] {line}{eta}", self.done + self.failed, self.total)
             }
         }
@@ -273,7 +273,7 @@ impl Inner {
     /// "3 done, 2 running, 0 failed, ETA 41.2 min": the ETA from the env steps left at the pace so far.
     fn overall_message(&self) -> String {
         let eta = eta_seconds(self.steps_left, self.advanced, self.started.elapsed().as_secs_f64())
-            .map_or(String::new(), |s| format!(", ETA {}", crate::estimate::human(s)));
+            .map_or(String::new(), |s| format!(", ETA {}", crate::text::human(s)));
         format!("{} done, {} running, {} failed{eta}", self.done, self.running, self.failed)
     }
 

@@ -15,7 +15,7 @@ use plotters::prelude::*;
 use plotters::style::text_anchor::{HPos, Pos, VPos};
 
 use super::font::font_ready;
-use crate::estimate::thousands;
+use crate::text::thousands;
 use crate::store;
 use super::vocabulary::{latex, ACTION_ORDER};
 use super::reference::{paper_times, TIME_TABLE_STEPS, TIME_TABLE_TASK};
