@@ -17,7 +17,7 @@
 //! Each stratum's distribution of the labelled sum comes from counting subsets by size and sum
 //! (dynamic programming over its runs), the strata's total from convolving them, and the two tails
 //! from running sums taken from each end (so a p of 1e-8 keeps its digits). The work is bounded by
-//! [`MAX_WORK`] elementary steps (about 2 s); beyond it the functions return None and the caller
+//! [`MAX_WORK`] elementary steps (not timed by a benchmark; `make figures`, every committed report with exact p-values, took ~5 s on the 2-core EPYC); beyond it the functions return None and the caller
 //! samples permutations and says so. Every sweep of a few seeds a cell is far inside the bound.
 
 /// The most elementary steps (additions of the counting and the convolution) an exact p-value may take.
