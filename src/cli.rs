@@ -50,6 +50,9 @@ pub enum Command {
         #[arg(long)]
         markdown: bool,
     },
+    /// Print a job's resolved settings as TOML: what the worker reads, the paper's defaults included.
+    #[command(after_help = "Examples:\n  lierl show experiments/smoke.toml                       # the grid's first job\n  lierl show experiments/smoke.toml --job direct/quat/tangent/seed-0\n  lierl show experiments/smoke.toml --set algorithm.batch_size=1024\n  lierl show results/smoke/direct/tangent/tangent/seed-0  # a job directory")]
+    Show(ShowArgs),
     /// Cancel the sweep's Slurm array tasks that are still queued or running (finished jobs stay).
     #[command(after_help = "Example:\n  lierl cancel experiments/paper_direct.toml\n\n`lierl run --backend slurm` later submits what is not finished; checkpoints are kept.")]
     Cancel(CancelArgs),
@@ -64,6 +67,11 @@ pub struct RunArgs {
     /// Results directory (default: the grid's `results`, else results/<name>; one grid only).
     #[arg(long)]
     pub results: Option<PathBuf>,
+    /// Change a setting of every job, over the grid's own: PATH=VALUE, as algorithm.batch_size=1024
+    /// or env.action_mode=rel_scale (repeatable; recorded in the sweep's sweep.json). The jobs are
+    /// other jobs then (their ids hash the settings): run them into another --results.
+    #[arg(long = "set", value_name = "PATH=VALUE", value_parser = parse_override)]
+    pub set: Vec<lierl::grid::Assignment>,
     /// Run only the jobs of these seeds: 3, 0-2 or 0,2,4 (the others are left as they are).
     #[arg(long, value_name = "SEEDS")]
     pub seeds: Option<SeedSelection>,
@@ -112,6 +120,24 @@ pub struct RunArgs {
 }
 
 #[derive(Args)]
+pub struct ShowArgs {
+    /// A grid file, or a job's directory (its job.json).
+    pub input: PathBuf,
+    /// Which of the grid's jobs: its key (task/state/action/seed-N, under its variant's folder where
+    /// the grid has axes); default: the first.
+    #[arg(long, value_name = "KEY")]
+    pub job: Option<String>,
+    /// Every job of the grid, one TOML document each (separated by a `# job` comment line).
+    #[arg(long, conflicts_with = "job")]
+    pub all: bool,
+    /// Change a setting of every job, over the grid's own: PATH=VALUE, as algorithm.batch_size=1024
+    /// or env.action_mode=rel_scale (repeatable; recorded in the sweep's sweep.json). The jobs are
+    /// other jobs then (their ids hash the settings): run them into another --results.
+    #[arg(long = "set", value_name = "PATH=VALUE", value_parser = parse_override)]
+    pub set: Vec<lierl::grid::Assignment>,
+}
+
+#[derive(Args)]
 pub struct CancelArgs {
     /// The grid file, or the sweep's results directory.
     pub input: Option<PathBuf>,
@@ -127,6 +153,11 @@ pub struct PlanArgs {
     pub grids: Vec<PathBuf>,
     #[arg(long)]
     pub results: Option<PathBuf>,
+    /// Change a setting of every job, over the grid's own: PATH=VALUE, as algorithm.batch_size=1024
+    /// or env.action_mode=rel_scale (repeatable; recorded in the sweep's sweep.json). The jobs are
+    /// other jobs then (their ids hash the settings): run them into another --results.
+    #[arg(long = "set", value_name = "PATH=VALUE", value_parser = parse_override)]
+    pub set: Vec<lierl::grid::Assignment>,
     /// Only the jobs of these seeds, as `lierl run --seeds` would run them: 3, 0-2 or 0,2,4.
     #[arg(long, value_name = "SEEDS")]
     pub seeds: Option<SeedSelection>,
@@ -193,6 +224,11 @@ pub struct ReportArgs {
     /// writes OUT/compare_A_vs_B/.
     #[arg(long, num_args = 2, value_names = ["A", "B"])]
     pub compare: Option<Vec<String>>,
+}
+
+/// A `--set PATH=VALUE` (`grid::parse_override`).
+fn parse_override(text: &str) -> Result<lierl::grid::Assignment, String> {
+    lierl::grid::parse_override(text)
 }
 
 /// The longest duration a flag takes.

@@ -231,7 +231,222 @@ with_layer_keys! {
         pub exclude: Vec<Exclude>,
         #[serde(rename = "tasks")]
         pub tasks: Vec<TaskSpec>,
+        /// Settings swept as a product, each a list of values (`"algorithm.learning_rate" = [1e-3,
+        /// 3e-4]`): every combination is a variant, run over the whole grid.
+        #[serde(default)]
+        pub axes: toml::Table,
+        /// Variants listed one by one where a product is not wanted: each a table of settings (and
+        /// an optional `name`, its folder).
+        #[serde(default)]
+        pub variants: Vec<toml::Table>,
+        /// The variant the report compares the others with (its name); default: the first.
+        pub baseline: Option<String>,
     }
+}
+
+/// A setting of a job by its path and value: ("algorithm.learning_rate", 0.001).
+pub type Assignment = (String, toml::Value);
+
+/// One variant of a grid with axes: the folder its jobs live in and the settings it puts over the
+/// grid's (an axis value each, or a `[[variants]]` entry's).
+#[derive(Debug, Clone, PartialEq)]
+pub struct Variant {
+    pub name: String,
+    pub settings: Vec<Assignment>,
+}
+
+/// What a variant or a `--set` may change: a key of the job's `[algorithm]`, `[env]` or `[eval]`
+/// tables (`checkpoint.every` for `--set` only: it never changes a result), or `total_steps`.
+fn check_setting_path(path: &str, what: &str) -> Result<(), String> {
+    let dimension = ["seeds", "state_reprs", "action_reprs", "pairs", "tasks"];
+    if dimension.contains(&path) {
+        return Err(format!("{path}: every grid sweeps it already; list its values in the grid's `{path}` instead of {what}"));
+    }
+    match path.split_once('.') {
+        _ if path == "total_steps" => Ok(()),
+        Some(("algorithm" | "env" | "eval", key)) if !key.is_empty() && !key.contains('.') => Ok(()),
+        Some(("checkpoint", "every")) if what == "--set" => Ok(()),
+        Some(("checkpoint", _)) => Err(format!("{path}: the checkpoint interval never changes a result, so it is no axis (set it in [checkpoint])")),
+        _ => Err(format!(
+            "{path}: not a job setting {what} can change (a key of [algorithm], [env] or [eval], as \"algorithm.learning_rate\", \
+             or total_steps)"
+        )),
+    }
+}
+
+/// A table's values by their dotted paths (`algorithm = { tau = 0.1 }` and `"algorithm.tau" = 0.1`
+/// alike), in the order the source writes them where it can tell.
+fn flatten(prefix: &str, table: &toml::Table, out: &mut Vec<Assignment>) {
+    for (key, value) in table {
+        let path = if prefix.is_empty() { key.clone() } else { format!("{prefix}.{key}") };
+        match value {
+            toml::Value::Table(inner) => flatten(&path, inner, out),
+            _ => out.push((path, value.clone())),
+        }
+    }
+}
+
+/// A value as a folder name writes it: strings bare, lists joined by '-'.
+fn value_text(value: &toml::Value) -> String {
+    match value {
+        toml::Value::String(s) => s.clone(),
+        toml::Value::Array(items) => items.iter().map(value_text).collect::<Vec<_>>().join("-"),
+        other => other.to_string(),
+    }
+}
+
+/// "learning_rate=0.001,action_mode=rel_scale": each setting by its last key (its whole path where
+/// two settings share one).
+fn variant_name(settings: &[Assignment]) -> String {
+    let last = |p: &str| p.rsplit('.').next().unwrap_or(p).to_string();
+    let short = |p: &str| if settings.iter().filter(|(q, _)| last(q) == last(p)).count() > 1 { p.to_string() } else { last(p) };
+    settings.iter().map(|(p, v)| format!("{}={}", short(p), value_text(v))).collect::<Vec<_>>().join(",")
+}
+
+/// A variant's name names a folder: refused where it cannot (a '/', a control character, a leading '.').
+fn check_variant_name(name: &str) -> Result<(), String> {
+    if name.is_empty() || name.len() > 200 || name.starts_with('.') || name.chars().any(|c| c == '/' || c == '\\' || c.is_control()) {
+        return Err(format!(
+            "variant {name:?} cannot name a folder (empty, over 200 bytes, a leading '.', a '/' or a control character); \
+             give the [[variants]] entry a `name`"
+        ));
+    }
+    if TASKS.contains(&name) || crate::store::NOT_JOBS.contains(&name) {
+        return Err(format!("variant {name:?}: the name of a folder lierl uses itself; give the variant another `name`"));
+    }
+    Ok(())
+}
+
+/// The grid's variants: the product of `[axes]`, or the `[[variants]]` list; none for a grid with
+/// neither (its jobs live where they always have). `overrides` (`--set`) may not name an axis.
+fn expand_variants(file: &GridFile, source: &str, overrides: &[Assignment]) -> Result<Vec<Variant>, String> {
+    if !file.axes.is_empty() && !file.variants.is_empty() {
+        return Err("give [axes] (every combination of their values) or [[variants]] (a list of them), not both".into());
+    }
+    let mut variants = Vec::new();
+    if !file.axes.is_empty() {
+        let mut axes = Vec::new();
+        flatten("", &file.axes, &mut axes);
+        // The source's order (toml's tables are sorted): the first axis varies slowest.
+        let at = |path: &str| span_of(source, &["axes", path]).or_else(|| span_of(source, &["axes".to_string()].iter().map(String::as_str).chain(path.split('.')).collect::<Vec<_>>())).map(|s| s.start);
+        axes.sort_by_key(|(path, _)| at(path).unwrap_or(usize::MAX));
+        let mut lists = Vec::new();
+        for (path, values) in &axes {
+            check_setting_path(path, "an axis").map_err(|e| format!("axes.{e}"))?;
+            let toml::Value::Array(values) = values else {
+                return Err(format!("axes.{path}: an axis is a list of values (\"{path}\" = [{values}, ...]); a single value goes in the grid's [{}]", path.split('.').next().unwrap_or(path)));
+            };
+            if values.is_empty() {
+                return Err(format!("axes.{path}: the list is empty"));
+            }
+            if let Some(twice) = values.iter().enumerate().find(|(i, v)| values[..*i].contains(v)) {
+                return Err(format!("axes.{path}: {} is listed twice", twice.1));
+            }
+            if let Some((p, _)) = overrides.iter().find(|(p, _)| p == path) {
+                return Err(format!("--set {p}: an axis of this grid; sweep it there, or set the axis to one value"));
+            }
+            lists.push((path.clone(), values.clone()));
+        }
+        let count = lists.iter().map(|(_, v)| v.len()).try_fold(1usize, |n, k| n.checked_mul(k)).filter(|n| *n <= MAX_JOBS);
+        let Some(count) = count else { return Err(format!("axes: more than {MAX_JOBS} combinations; split the sweep")) };
+        for mut index in 0..count {
+            let mut settings = vec![(String::new(), toml::Value::Boolean(false)); lists.len()];
+            for (k, (path, values)) in lists.iter().enumerate().rev() {
+                settings[k] = (path.clone(), values[index % values.len()].clone());
+                index /= values.len();
+            }
+            variants.push(Variant { name: variant_name(&settings), settings });
+        }
+    }
+    for (k, entry) in file.variants.iter().enumerate() {
+        let mut entry = entry.clone();
+        let name = match entry.remove("name") {
+            Some(toml::Value::String(name)) => Some(name),
+            Some(other) => return Err(format!("variants[{k}].name: expected a folder name (text), got {other}")),
+            None => None,
+        };
+        let mut settings = Vec::new();
+        flatten("", &entry, &mut settings);
+        for (path, _) in &settings {
+            check_setting_path(path, "a variant").map_err(|e| format!("variants[{k}].{e}"))?;
+        }
+        let name = match name {
+            Some(name) => name,
+            None if settings.is_empty() => return Err(format!("variants[{k}]: no settings and no `name`; give it a name (it is the grid's settings as they are)")),
+            None => variant_name(&settings),
+        };
+        variants.push(Variant { name, settings });
+    }
+    for (k, v) in variants.iter().enumerate() {
+        check_variant_name(&v.name)?;
+        if variants[..k].iter().any(|w| w.name == v.name) {
+            return Err(format!("variant {:?} is listed twice; give each variant its own settings or `name`", v.name));
+        }
+    }
+    if let Some(base) = &file.baseline {
+        if !variants.iter().any(|v| &v.name == base) {
+            let names: Vec<String> = variants.iter().map(|v| format!("{:?}", v.name)).collect();
+            return Err(if variants.is_empty() {
+                format!("baseline = {base:?}: the grid has no [axes] or [[variants]] to compare; leave it out")
+            } else {
+                format!("baseline = {base:?}: not a variant of this grid (its variants: {})", names.join(", "))
+            });
+        }
+    }
+    Ok(variants)
+}
+
+/// A variant's (or `--set`'s) settings as the layers `layered` puts over the grid's tables.
+#[derive(Debug, Clone, Default)]
+struct Layer {
+    algorithm: Settings,
+    env: Settings,
+    eval: Settings,
+    checkpoint: Settings,
+    total_steps: Option<u64>,
+}
+
+impl Layer {
+    fn of(settings: &[Assignment]) -> Result<Layer, String> {
+        let mut layer = Layer::default();
+        for (path, value) in settings {
+            let table = match path.split_once('.') {
+                Some(("algorithm", key)) => Some((&mut layer.algorithm, key)),
+                Some(("env", key)) => Some((&mut layer.env, key)),
+                Some(("eval", key)) => Some((&mut layer.eval, key)),
+                Some(("checkpoint", key)) => Some((&mut layer.checkpoint, key)),
+                _ => None,
+            };
+            match table {
+                Some((table, key)) => {
+                    table.insert(key.to_string(), value.clone());
+                }
+                None => match value {
+                    toml::Value::Integer(n) if *n >= 0 => layer.total_steps = Some(*n as u64),
+                    other => return Err(format!("total_steps = {other}: expected a whole number, 0 or more")),
+                },
+            }
+        }
+        Ok(layer)
+    }
+}
+
+/// A `--set PATH=VALUE` override: the value read as TOML ("1e-3", "[64, 64]", "true", "\"rel\""), or
+/// as text where it is none (`--set env.action_mode=rel_scale`).
+pub fn parse_override(text: &str) -> Result<Assignment, String> {
+    let Some((path, value)) = text.split_once('=') else {
+        return Err(format!("--set {text:?}: expected PATH=VALUE, as algorithm.batch_size=1024"));
+    };
+    let path = path.trim().to_string();
+    check_setting_path(&path, "--set").map_err(|e| format!("--set {e}"))?;
+    let value = value.trim();
+    let parsed = toml::from_str::<toml::Table>(&format!("v = {value}")).ok().and_then(|mut t| t.remove("v"));
+    let value = match parsed {
+        Some(v) => v,
+        None if value.is_empty() => return Err(format!("--set {path}=: no value")),
+        None => toml::Value::String(value.to_string()),
+    };
+    Ok((path, value))
 }
 
 /// A parsed, validated grid with its jobs expanded.
@@ -248,6 +463,14 @@ pub struct Grid {
     pub other_seeds: Vec<Job>,
     /// The grid file's text, copied into the results directory for traceability.
     pub source: String,
+    /// The variants of a grid with axes (each job's `variant` names one); empty without axes.
+    pub variants: Vec<Variant>,
+    /// The variant the report compares the others with: the grid's `baseline`, else the first.
+    pub baseline: Option<String>,
+    /// Jobs of a later variant identical to an earlier variant's (one line each): run once, there.
+    pub shared: Vec<String>,
+    /// The `--set` overrides the jobs were expanded with.
+    pub overrides: Vec<Assignment>,
 }
 
 
@@ -574,6 +797,11 @@ fn check_job(job: &Job) -> Result<(), String> {
 
 impl Grid {
     pub fn load(path: &Path) -> Result<Grid, GridError> {
+        Self::load_with(path, &[])
+    }
+
+    /// [`Grid::load`] with `--set` overrides ([`Grid::parse_with`]).
+    pub fn load_with(path: &Path, overrides: &[Assignment]) -> Result<Grid, GridError> {
         // A grid is a small text file: a device (/dev/zero), a directory or a huge file is refused
         // before reading, not read forever.
         const MAX_BYTES: u64 = 10 << 20;
@@ -586,10 +814,15 @@ impl Grid {
             });
         }
         let source = std::fs::read_to_string(path).map_err(read_err)?;
-        Self::parse(path, source)
+        Self::parse_with(path, source, overrides)
     }
 
     pub fn parse(path: &Path, source: String) -> Result<Grid, GridError> {
+        Self::parse_with(path, source, &[])
+    }
+
+    /// [`Grid::parse`] with `--set` overrides put over every task's and variant's settings.
+    pub fn parse_with(path: &Path, source: String, overrides: &[Assignment]) -> Result<Grid, GridError> {
         let file: GridFile = toml::from_str(&source)
             .map_err(|e| GridError::Parse { path: path.to_owned(), message: short_lines(&plain_numbers(&e.to_string())) })?;
         let invalid = |message: String| GridError::Invalid { path: path.to_owned(), message };
@@ -622,89 +855,131 @@ impl Grid {
                 expand_names("action_repr", &Names::List(vec![r.clone()]), ACTION_REPRS).map_err(at)?;
             }
         }
+        let variants = expand_variants(&file, &source, overrides).map_err(invalid)?;
+        let set_layer = Layer::of(overrides).map_err(|e| invalid(format!("--set {e}")))?;
+        let plain = [Variant { name: String::new(), settings: Vec::new() }];
+        let variant_list: &[Variant] = if variants.is_empty() { &plain } else { &variants };
         let mut jobs = Vec::new();
         let mut seen: BTreeMap<String, (usize, String)> = BTreeMap::new();
+        // A job two variants share (a setting only some actions read: quat_plus_head) runs once, in
+        // the first variant that has it.
+        let mut first_of_id: BTreeMap<String, String> = BTreeMap::new();
+        let mut shared = Vec::new();
         for (i, task) in file.tasks.iter().enumerate() {
-            let at = |m: String| invalid(locate_task_error(&source, i, &task.name, m));
             let Ok(task_kind) = task.name.parse::<Task>() else {
-                return Err(at(format!("unknown task (known: {})", TASKS.join(", "))));
+                return Err(invalid(locate_task_error(&source, i, &task.name, format!("unknown task (known: {})", TASKS.join(", ")))));
             };
-            let (default_steps, mut algorithm, env, eval) = task_defaults(task_kind);
-            let total_steps = task.total_steps.unwrap_or(default_steps);
-            // Checked before it sizes the replay buffer below.
-            crate::schema::check_one("total_steps", &crate::schema::Value::Integer(total_steps)).map_err(at)?;
-            algorithm.buffer_size = total_steps;
-            let mut algorithm: Algorithm = layered("algorithm", &algorithm, &[&file.algorithm, &task.algorithm]).map_err(at)?;
-            let env: Env = layered("env", &env, &[&file.env, &task.env]).map_err(at)?;
-            let eval: Eval = layered("eval", &eval, &[&file.eval, &task.eval]).map_err(at)?;
-            let buffer_given = file.algorithm.contains_key("buffer_size") || task.algorithm.contains_key("buffer_size");
-            if !buffer_given && crate::schema::check_one("algorithm.buffer_size", &crate::schema::Value::Integer(total_steps)).is_err() {
-                return Err(at(format!(
-                    "total_steps = {total_steps}: the replay buffer holds the whole run unless algorithm.buffer_size is set, \
-                     and that many transitions is above the buffer's limit; lower total_steps or set algorithm.buffer_size"
-                )));
-            }
-            if !file.algorithm.contains_key("learning_starts") && !task.algorithm.contains_key("learning_starts") {
-                algorithm.learning_starts = default_learning_starts(&algorithm, &env);
-            }
-            let checkpoint: Checkpoint = layered("checkpoint", &Checkpoint { every: DEFAULT_CHECKPOINT_EVERY }, &[&file.checkpoint, &task.checkpoint])
-                .map_err(at)?;
-            let states = task.state_reprs.as_ref().or(file.state_reprs.as_ref())
-                .ok_or_else(|| at("state_reprs: missing (a list of names, or \"all\")".into()))?;
-            let actions = task.action_reprs.as_ref().or(file.action_reprs.as_ref())
-                .ok_or_else(|| at("action_reprs: missing (a list of names, or \"all\")".into()))?;
-            let states = expand_names("state_reprs", states, STATE_REPRS).map_err(at)?;
-            let actions = expand_names("action_reprs", actions, ACTION_REPRS).map_err(at)?;
-            let seeds = expand_seeds(task.seeds.as_ref().or(file.seeds.as_ref()).unwrap_or(&Seeds::Count(1)))
-                .map_err(at)?;
-            let mut combos: Vec<(String, String)> = match task.pairs.or(file.pairs).unwrap_or_default() {
-                Pairs::Product => states.iter().flat_map(|s| actions.iter().map(move |a| (s.clone(), a.clone()))).collect(),
-                Pairs::Same => states.iter().filter(|s| actions.contains(s)).map(|s| (s.clone(), s.clone())).collect(),
-            };
-            if combos.is_empty() {
-                return Err(at("pairs = \"same\" but no representation is in both state_reprs and action_reprs".into()));
-            }
-            for rule in file.include.iter().filter(|r| r.task == task.name) {
-                let combo = (rule.state_repr.clone(), rule.action_repr.clone());
-                if !combos.contains(&combo) {
-                    combos.push(combo);
-                }
-            }
-            if combos.len().saturating_mul(seeds.len()).saturating_add(jobs.len()) > MAX_JOBS {
-                return Err(at(format!(
-                    "{} combinations × {} seeds would make more than {MAX_JOBS} jobs in one grid; split the sweep",
-                    combos.len(),
-                    seeds.len()
-                )));
-            }
-            for (state, action) in &combos {
-                let action_repr: ActionRepresentation = action.parse().expect("a checked name");
-                let (mut algorithm, mut env) = (algorithm.clone(), env.clone());
-                let tangent_scale_given = file.env.contains_key("tangent_scale") || task.env.contains_key("tangent_scale");
-                canonical_settings(&mut env, &mut algorithm, action_repr, tangent_scale_given).map_err(at)?;
-                for &seed in &seeds {
-                    let job = Job::new(
-                        &file.name, task_kind, state.parse().expect("a checked name"), action_repr, seed, total_steps,
-                        algorithm.clone(), env.clone(), eval.clone(), checkpoint.clone(),
-                    );
-                    if file.exclude.iter().any(|rule| rule.matches(&job)) {
-                        continue;
+            for variant in variant_list {
+                let layer = Layer::of(&variant.settings).map_err(|e| invalid(format!("variant {:?}: {e}", variant.name)))?;
+                let at = |m: String| {
+                    let field = field_of(&m);
+                    if overrides.iter().any(|(p, _)| p == field) {
+                        invalid(format!("--set {m}"))
+                    } else if variant.settings.iter().any(|(p, _)| p == field) {
+                        let span = span_of(&source, &["axes", field])
+                            .or_else(|| span_of(&source, &std::iter::once("axes").chain(field.split('.')).collect::<Vec<_>>()));
+                        let where_ = span.map(|s| format!("{} (in [axes]), ", line_column(&source, s.start))).unwrap_or_default();
+                        invalid(format!("{where_}variant {:?} of [[tasks]] entry {} \"{}\": {m}", variant.name, i + 1, task.name))
+                    } else if variant.name.is_empty() {
+                        invalid(locate_task_error(&source, i, &task.name, m))
+                    } else {
+                        invalid(format!("{} (variant {:?})", locate_task_error(&source, i, &task.name, m), variant.name))
                     }
-                    check_job(&job).map_err(at)?;
-                    // The same job from two [[tasks]] entries (e.g. a first block of the diagonal pairs,
-                    // then all pairs) runs once, where it first appears: entries order a sweep.
-                    if let Some(&(previous, ref id)) = seen.get(&job.key()) {
-                        if *id == job.job_id {
+                };
+                let given = |table: &str, key: &str| {
+                    let pick = |l: &Layer| match table { "algorithm" => l.algorithm.contains_key(key), _ => l.env.contains_key(key) };
+                    let grid = match table { "algorithm" => file.algorithm.contains_key(key) || task.algorithm.contains_key(key), _ => file.env.contains_key(key) || task.env.contains_key(key) };
+                    grid || pick(&layer) || pick(&set_layer)
+                };
+                let (default_steps, mut algorithm, env, eval) = task_defaults(task_kind);
+                let total_steps = set_layer.total_steps.or(layer.total_steps).or(task.total_steps).unwrap_or(default_steps);
+                // Checked before it sizes the replay buffer below.
+                crate::schema::check_one("total_steps", &crate::schema::Value::Integer(total_steps)).map_err(at)?;
+                algorithm.buffer_size = total_steps;
+                let mut algorithm: Algorithm =
+                    layered("algorithm", &algorithm, &[&file.algorithm, &task.algorithm, &layer.algorithm, &set_layer.algorithm]).map_err(at)?;
+                let env: Env = layered("env", &env, &[&file.env, &task.env, &layer.env, &set_layer.env]).map_err(at)?;
+                let eval: Eval = layered("eval", &eval, &[&file.eval, &task.eval, &layer.eval, &set_layer.eval]).map_err(at)?;
+                let buffer_given = given("algorithm", "buffer_size");
+                if !buffer_given && crate::schema::check_one("algorithm.buffer_size", &crate::schema::Value::Integer(total_steps)).is_err() {
+                    return Err(at(format!(
+                        "total_steps = {total_steps}: the replay buffer holds the whole run unless algorithm.buffer_size is set, \
+                         and that many transitions is above the buffer's limit; lower total_steps or set algorithm.buffer_size"
+                    )));
+                }
+                if !given("algorithm", "learning_starts") {
+                    algorithm.learning_starts = default_learning_starts(&algorithm, &env);
+                }
+                let checkpoint: Checkpoint = layered(
+                    "checkpoint",
+                    &Checkpoint { every: DEFAULT_CHECKPOINT_EVERY },
+                    &[&file.checkpoint, &task.checkpoint, &set_layer.checkpoint],
+                )
+                .map_err(at)?;
+                let states = task.state_reprs.as_ref().or(file.state_reprs.as_ref())
+                    .ok_or_else(|| at("state_reprs: missing (a list of names, or \"all\")".into()))?;
+                let actions = task.action_reprs.as_ref().or(file.action_reprs.as_ref())
+                    .ok_or_else(|| at("action_reprs: missing (a list of names, or \"all\")".into()))?;
+                let states = expand_names("state_reprs", states, STATE_REPRS).map_err(at)?;
+                let actions = expand_names("action_reprs", actions, ACTION_REPRS).map_err(at)?;
+                let seeds = expand_seeds(task.seeds.as_ref().or(file.seeds.as_ref()).unwrap_or(&Seeds::Count(1)))
+                    .map_err(at)?;
+                let mut combos: Vec<(String, String)> = match task.pairs.or(file.pairs).unwrap_or_default() {
+                    Pairs::Product => states.iter().flat_map(|s| actions.iter().map(move |a| (s.clone(), a.clone()))).collect(),
+                    Pairs::Same => states.iter().filter(|s| actions.contains(s)).map(|s| (s.clone(), s.clone())).collect(),
+                };
+                if combos.is_empty() {
+                    return Err(at("pairs = \"same\" but no representation is in both state_reprs and action_reprs".into()));
+                }
+                for rule in file.include.iter().filter(|r| r.task == task.name) {
+                    let combo = (rule.state_repr.clone(), rule.action_repr.clone());
+                    if !combos.contains(&combo) {
+                        combos.push(combo);
+                    }
+                }
+                if combos.len().saturating_mul(seeds.len()).saturating_add(jobs.len()) > MAX_JOBS {
+                    return Err(at(format!(
+                        "{} combinations × {} seeds would make more than {MAX_JOBS} jobs in one grid; split the sweep",
+                        combos.len(),
+                        seeds.len()
+                    )));
+                }
+                for (state, action) in &combos {
+                    let action_repr: ActionRepresentation = action.parse().expect("a checked name");
+                    let (mut algorithm, mut env) = (algorithm.clone(), env.clone());
+                    let tangent_scale_given = given("env", "tangent_scale");
+                    canonical_settings(&mut env, &mut algorithm, action_repr, tangent_scale_given).map_err(at)?;
+                    for &seed in &seeds {
+                        let job = Job::new(
+                            &file.name, task_kind, state.parse().expect("a checked name"), action_repr, seed, total_steps,
+                            algorithm.clone(), env.clone(), eval.clone(), checkpoint.clone(),
+                        );
+                        let mut job = job;
+                        job.variant = variant.name.clone();
+                        if file.exclude.iter().any(|rule| rule.matches(&job)) {
                             continue;
                         }
-                        return Err(at(format!(
-                            "{} appears twice with different settings (also in tasks[{previous}]); give the second a \
-                             different seed list",
-                            job.key()
-                        )));
+                        check_job(&job).map_err(at)?;
+                        // The same job from two [[tasks]] entries (e.g. a first block of the diagonal pairs,
+                        // then all pairs) runs once, where it first appears: entries order a sweep.
+                        if let Some(&(previous, ref id)) = seen.get(&job.key()) {
+                            if *id == job.job_id {
+                                continue;
+                            }
+                            return Err(at(format!(
+                                "{} appears twice with different settings (also in tasks[{previous}]); give the second a \
+                                 different seed list",
+                                job.key()
+                            )));
+                        }
+                        seen.insert(job.key(), (i, job.job_id.clone()));
+                        if let Some(first) = first_of_id.get(&job.job_id) {
+                            shared.push(format!("{} is {first}: the same settings, run once there", job.label()));
+                            continue;
+                        }
+                        first_of_id.insert(job.job_id.clone(), job.label());
+                        jobs.push(job);
                     }
-                    seen.insert(job.key(), (i, job.job_id.clone()));
-                    jobs.push(job);
                 }
             }
         }
@@ -739,7 +1014,30 @@ impl Grid {
         if file.backend.cpus_per_task == Some(0) {
             return Err(invalid("backend.cpus_per_task: must be at least 1".into()));
         }
-        Ok(Grid { path: path.to_owned(), name: file.name, results, worker: file.worker, backend: file.backend, jobs, other_seeds: Vec::new(), source })
+        let baseline = file.baseline.clone().or_else(|| variants.first().map(|v| v.name.clone()));
+        Ok(Grid {
+            path: path.to_owned(),
+            name: file.name,
+            results,
+            worker: file.worker,
+            backend: file.backend,
+            jobs,
+            other_seeds: Vec::new(),
+            source,
+            variants,
+            baseline,
+            shared,
+            overrides: overrides.to_vec(),
+        })
+    }
+
+    /// What the sweep's record keeps of the grid's shape (`store::SweepRecord`).
+    pub fn layout(&self) -> crate::store::SweepLayout {
+        crate::store::SweepLayout {
+            variants: self.variants.iter().map(|v| v.name.clone()).collect(),
+            baseline: self.baseline.clone(),
+            overrides: self.overrides.iter().map(|(p, v)| format!("{p}={v}")).collect(),
+        }
     }
 
     /// Tasks whose jobs end before their first training call (the agent is never trained: a
@@ -882,6 +1180,98 @@ mod tests {
 
     fn keys(grid: &Grid) -> Vec<String> {
         grid.jobs.iter().map(|j| j.key()).collect()
+    }
+
+    const AXES_TOP: &str = "state_reprs = [\"tangent\"]\naction_reprs = [\"tangent\", \"quat_plus\"]\nseeds = 2\n";
+    const AXES_BASE: &str = "[[tasks]]\nname = \"direct\"\ntotal_steps = 3200\n";
+
+    /// The plain grid's jobs with `settings` put over them: what an axes grid's variant must hold.
+    fn plain_with(settings: &[(&str, &str)]) -> Vec<Job> {
+        let overrides: Vec<Assignment> = settings.iter().map(|(p, v)| parse_override(&format!("{p}={v}")).unwrap()).collect();
+        Grid::parse_with(Path::new("test.toml"), format!("name = \"t\"\n{AXES_TOP}{AXES_BASE}"), &overrides).unwrap().jobs
+    }
+
+    #[test]
+    fn axes_make_every_combination_in_the_files_order_with_the_ids_of_the_same_settings_written_out() {
+        let grid = parse(&format!(
+            "{AXES_TOP}[axes]\n\"env.action_mode\" = [\"rel\", \"rel_scale\"]\n\"algorithm.learning_rate\" = [1e-3, 3e-4]\n{AXES_BASE}"
+        ))
+        .unwrap();
+        let names: Vec<&str> = grid.variants.iter().map(|v| v.name.as_str()).collect();
+        // The file's order (toml sorts its tables): the first axis varies slowest.
+        assert_eq!(names, [
+            "action_mode=rel,learning_rate=0.001",
+            "action_mode=rel,learning_rate=0.0003",
+            "action_mode=rel_scale,learning_rate=0.001",
+            "action_mode=rel_scale,learning_rate=0.0003",
+        ]);
+        assert_eq!(grid.baseline.as_deref(), Some("action_mode=rel,learning_rate=0.001"));
+        assert_eq!(grid.jobs.len(), 4 * 2 * 2);
+        for (k, (mode, lr)) in [("rel", "1e-3"), ("rel", "3e-4"), ("rel_scale", "1e-3"), ("rel_scale", "3e-4")].into_iter().enumerate() {
+            let ours: Vec<&Job> = grid.jobs.iter().filter(|j| j.variant == names[k]).collect();
+            let plain = plain_with(&[("env.action_mode", mode), ("algorithm.learning_rate", lr)]);
+            assert_eq!(ours.iter().map(|j| &j.job_id).collect::<Vec<_>>(), plain.iter().map(|j| &j.job_id).collect::<Vec<_>>());
+            for (a, b) in ours.iter().zip(&plain) {
+                assert_eq!(a.key(), format!("{}/{}", names[k], b.key()));
+                assert_eq!(a.dir(Path::new("r")), Path::new("r").join(names[k]).join(b.key()));
+            }
+        }
+        // The grid's layout goes into the sweep's record.
+        assert_eq!(grid.layout().variants.len(), 4);
+        // No axes: no variant folder, the job ids of today.
+        let plain = parse(&format!("{AXES_TOP}{AXES_BASE}")).unwrap();
+        assert!(plain.variants.is_empty() && plain.jobs.iter().all(|j| j.variant.is_empty() && !j.key().contains('=')));
+    }
+
+    #[test]
+    fn a_job_two_variants_share_runs_once_and_variants_lists_name_their_settings() {
+        let grid = parse(&format!("{AXES_TOP}[axes]\nalgorithm.quat_plus_head = [\"sigmoid_2z\", \"sigmoid\"]\n{AXES_BASE}")).unwrap();
+        // tangent actions ignore quat_plus's head: 2 seeds of tangent run once, in the first variant.
+        assert_eq!(grid.jobs.len(), 2 * 2 + 2);
+        assert_eq!(grid.shared.len(), 2, "{:?}", grid.shared);
+        assert!(grid.shared[0].contains("[quat_plus_head=sigmoid] is direct tangent→tangent s0 [quat_plus_head=sigmoid_2z]"), "{:?}", grid.shared);
+        let listed = parse(&format!(
+            "{AXES_TOP}baseline = \"paper\"\n[[variants]]\nname = \"paper\"\n[[variants]]\nalgorithm = {{ tau = 0.1 }}\ntotal_steps = 6400\n{AXES_BASE}"
+        ))
+        .unwrap();
+        let names: Vec<&str> = listed.variants.iter().map(|v| v.name.as_str()).collect();
+        assert_eq!(names, ["paper", "tau=0.1,total_steps=6400"]);
+        let second: Vec<&Job> = listed.jobs.iter().filter(|j| j.variant == names[1]).collect();
+        assert!(second.iter().all(|j| j.algorithm.tau == 0.1 && j.total_steps == 6400 && j.algorithm.buffer_size == 6400), "{second:?}");
+        assert!(listed.jobs.iter().filter(|j| j.variant == "paper").all(|j| j.algorithm.tau == 0.05 && j.total_steps == 3200));
+    }
+
+    #[test]
+    fn axes_and_overrides_refuse_what_they_cannot_mean_naming_the_fix() {
+        let err = |text: &str| parse(&format!("{AXES_TOP}{text}\n{AXES_BASE}")).unwrap_err().to_string();
+        assert!(err("[axes]\n\"algorithm.learning_rate\" = 1e-3").contains("an axis is a list of values"));
+        assert!(err("[axes]\n\"algorithm.learning_rate\" = []").contains("the list is empty"));
+        assert!(err("[axes]\n\"algorithm.learning_rate\" = [1e-3, 1e-3]").contains("listed twice"));
+        assert!(err("[axes]\nseeds = [1, 2]").contains("every grid sweeps it already"));
+        assert!(err("[axes]\n\"checkpoint.every\" = [1, 2]").contains("never changes a result"));
+        assert!(err("[axes]\n\"algorithm.lr\" = [1, 2]").contains("algorithm.lr: unknown setting"));
+        let typed = err("[axes]\n\"algorithm.learning_rate\" = [1e-3, \"fast\"]");
+        assert!(typed.contains("line 6") && typed.contains("variant \"learning_rate=fast\"") && typed.contains("algorithm.learning_rate"), "{typed}");
+        assert!(err("[axes]\n\"env.action_mode\" = [\"rel\"]\n[[variants]]\nname = \"x\"").contains("not both"));
+        assert!(err("baseline = \"nope\"\n[axes]\n\"env.action_mode\" = [\"rel\"]").contains("not a variant of this grid (its variants: \"action_mode=rel\")"));
+        assert!(err("baseline = \"nope\"").contains("has no [axes] or [[variants]]"));
+        assert!(err("[[variants]]\n[[variants]]\nname = \"b\"").contains("no settings and no `name`"));
+        assert!(err("[[variants]]\nname = \"a/b\"").contains("cannot name a folder"));
+        // --set
+        assert!(parse_override("algorithm.batch_size").unwrap_err().contains("expected PATH=VALUE"));
+        assert!(parse_override("batch_size=3").unwrap_err().contains("not a job setting --set can change"));
+        assert_eq!(parse_override("env.action_mode=rel_scale").unwrap().1, toml::Value::String("rel_scale".into()));
+        assert_eq!(parse_override("algorithm.net_arch=[64, 64]").unwrap().1, toml::Value::Array(vec![64.into(), 64.into()]));
+        assert_eq!(parse_override("algorithm.learning_rate=3e-4").unwrap().1, toml::Value::Float(3e-4));
+        let set = |o: &str, text: &str| {
+            Grid::parse_with(Path::new("test.toml"), format!("name = \"t\"\n{AXES_TOP}{text}\n{AXES_BASE}"), &[parse_override(o).unwrap()]).map_err(|e| e.to_string())
+        };
+        assert!(set("algorithm.batch_size=-1", "").unwrap_err().starts_with("grid file test.toml: --set algorithm.batch_size"));
+        assert!(set("env.action_mode=rel", "[axes]\n\"env.action_mode\" = [\"rel\", \"abs\"]").unwrap_err().contains("an axis of this grid"));
+        // An override wins over a task's own value.
+        let grid = set("algorithm.tau=0.5", "[algorithm]\ntau = 0.2").unwrap();
+        assert!(grid.jobs.iter().all(|j| j.algorithm.tau == 0.5));
+        assert_eq!(grid.layout().overrides, ["algorithm.tau=0.5"]);
     }
 
     #[test]

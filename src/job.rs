@@ -200,6 +200,11 @@ pub struct Job {
     pub schema_version: u64,
     pub job_id: String,
     pub sweep: String,
+    /// The grid's variant the job belongs to (its folder under the sweep's directory: the values of
+    /// the grid's axes, "learning_rate=0.001,action_mode=rel_scale"); empty for a grid without axes.
+    /// Like `sweep`, a name: not part of the identity.
+    #[serde(default, skip_serializing_if = "String::is_empty")]
+    pub variant: String,
     pub task: Task,
     #[serde(with = "by_name")]
     pub state_repr: Representation,
@@ -223,6 +228,7 @@ impl Job {
             schema_version: JOB_SCHEMA_VERSION,
             job_id: String::new(),
             sweep: sweep.into(),
+            variant: String::new(),
             task,
             state_repr,
             action_repr,
@@ -237,13 +243,14 @@ impl Job {
         job
     }
 
-    /// Hex digest of the result-relevant settings (all but `sweep` and `checkpoint`, with the schema
-    /// version), as canonical JSON (keys sorted by serde_json's map).
+    /// Hex digest of the result-relevant settings (all but `sweep`, `variant` and `checkpoint`, with
+    /// the schema version), as canonical JSON (keys sorted by serde_json's map).
     pub fn identity(&self) -> String {
         let mut value = serde_json::to_value(self).expect("a job serialises");
         let map = value.as_object_mut().expect("a job is an object");
         map.remove("job_id");
         map.remove("sweep");
+        map.remove("variant");
         map.remove("checkpoint");
         // A field added within the schema is hashed only when it differs from the behaviour before
         // it: every job written before it keeps its id.
@@ -260,19 +267,27 @@ impl Job {
         digest.iter().take(8).map(|b| format!("{b:02x}")).collect()
     }
 
-    /// Where the job lives under a results directory: task/state/action/seed-N.
+    /// Where the job lives under a results directory: task/state/action/seed-N, under its variant's
+    /// folder where the grid has axes.
     pub fn key(&self) -> String {
-        format!("{}/{}/{}/seed-{}", self.task, self.state_repr, self.action_repr, self.seed)
+        key_of(&self.variant, self.task.name(), self.state_repr.name(), self.action_repr.name(), self.seed)
     }
 
     pub fn dir(&self, results: &Path) -> PathBuf {
-        results.join(self.task.name()).join(self.state_repr.name()).join(self.action_repr.name()).join(format!("seed-{}", self.seed))
+        results.join(self.key())
     }
 
-    /// A short human label: "direct tangent→quat s0".
+    /// A short human label: "direct tangent→quat s0", with "[variant]" after it where there is one.
     pub fn label(&self) -> String {
-        format!("{} {}→{} s{}", self.task, self.state_repr, self.action_repr, self.seed)
+        let variant = if self.variant.is_empty() { String::new() } else { format!(" [{}]", self.variant) };
+        format!("{} {}→{} s{}{variant}", self.task, self.state_repr, self.action_repr, self.seed)
     }
+}
+
+/// "variant/task/state/action/seed-N" ("task/…" where the variant is empty).
+fn key_of(variant: &str, task: &str, state: &str, action: &str, seed: u64) -> String {
+    let prefix = if variant.is_empty() { String::new() } else { format!("{variant}/") };
+    format!("{prefix}{task}/{state}/{action}/seed-{seed}")
 }
 
 /// The part of a job file every schema has: enough to place and name a job of any version.
@@ -280,6 +295,8 @@ impl Job {
 pub struct JobHeader {
     pub schema_version: u64,
     pub job_id: String,
+    #[serde(default)]
+    pub variant: String,
     pub task: String,
     pub state_repr: String,
     pub action_repr: String,
@@ -288,7 +305,7 @@ pub struct JobHeader {
 
 impl JobHeader {
     pub fn key(&self) -> String {
-        format!("{}/{}/{}/seed-{}", self.task, self.state_repr, self.action_repr, self.seed)
+        key_of(&self.variant, &self.task, &self.state_repr, &self.action_repr, self.seed)
     }
 }
 

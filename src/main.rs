@@ -1,4 +1,4 @@
-//! The `lierl` command line: `run`, `plan`, `status`, `report`, `completions`. Errors are mapped to
+//! The `lierl` command line: `run`, `plan`, `status`, `report`, `show`, `cancel`, `schema`, `completions`. Errors are mapped to
 //! exit codes here only, by kind (`lierl::exit`): 0 success, 1 some jobs failed, 2 bad input (a bad
 //! grid file, a results directory in use or holding other settings), 3 the time budget (`run
 //! --time-budget`) ended before every job had run, 4 the environment failed (a cluster command, the
@@ -14,7 +14,7 @@ mod commands;
 
 use cli::{Cli, Command, PlanArgs};
 use commands::BadInput;
-use commands::{cancel::cancel, plan::plan, report::report, run::{checked_queue, run}, runtime, status::status};
+use commands::{cancel::cancel, plan::plan, report::report, run::{checked_queue, run}, runtime, show::show, status::status};
 
 fn main() -> ExitCode {
     if std::env::var_os("NO_COLOR").is_some_and(|v| !v.is_empty()) {
@@ -31,6 +31,7 @@ fn main() -> ExitCode {
         Command::Run(args) if args.dry_run => checked_queue(&args).and_then(|_| plan(PlanArgs {
             grids: args.grids,
             results: args.results,
+            set: args.set,
             seeds: args.seeds,
             workers: args.workers,
             cores_per_worker: args.cores_per_worker,
@@ -46,6 +47,7 @@ fn main() -> ExitCode {
         }
         Command::Report(args) => report(args),
         Command::Cancel(args) => cancel(args),
+        Command::Show(args) => show(args),
     };
     match result {
         Ok(code) => code,

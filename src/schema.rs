@@ -84,6 +84,8 @@ pub fn fields() -> Vec<Field> {
         int("schema_version", 1, crate::job::JOB_SCHEMA_VERSION),
         text("job_id"),
         text("sweep"),
+        // A name, like `sweep` (not hashed); left out of the job files of grids without axes.
+        Field { default: Some(""), ..text("variant") },
         choice("task", Task::NAMES, Task::NOUN),
         choice("state_repr", REPRESENTATION_NAMES, "representation"),
         choice("action_repr", ACTION_REPRESENTATION_NAMES, "representation"),
@@ -149,6 +151,7 @@ pub fn value<'a>(job: &'a Job, path: &str) -> Option<Value<'a>> {
         "schema_version" => Integer(job.schema_version),
         "job_id" => Text(&job.job_id),
         "sweep" => Text(&job.sweep),
+        "variant" => Text(&job.variant),
         "task" => Text(job.task.name()),
         "state_repr" => Text(job.state_repr.name()),
         "action_repr" => Text(job.action_repr.name()),
@@ -289,7 +292,11 @@ pub fn json() -> String {
 pub fn markdown() -> String {
     let mut md = String::from("| field | allowed |\n|---|---|\n");
     for f in fields() {
-        let default = f.default.map(|d| format!(" (may be left out: `{d}`)")).unwrap_or_default();
+        let default = match f.default {
+            Some("") => " (may be left out: empty)".to_string(),
+            Some(d) => format!(" (may be left out: `{d}`)"),
+            None => String::new(),
+        };
         md.push_str(&format!("| `{}` | {}{default} |\n", f.path, f.rule.describe()));
     }
     md
@@ -321,7 +328,8 @@ mod tests {
 
     #[test]
     fn every_field_of_a_job_file_has_exactly_one_rule() {
-        let job = some_job();
+        let mut job = some_job();
+        job.variant = "learning_rate=0.001".into(); // written only where the grid has axes
         let mut paths = Vec::new();
         leaves(&serde_json::to_value(&job).unwrap(), "", &mut paths);
         let mut ruled: Vec<String> = fields().iter().map(|f| f.path.to_string()).collect();

@@ -600,6 +600,24 @@ pub struct SweepRecord {
     /// Where and from what the last `lierl run` ran (absent in records of older versions).
     #[serde(default)]
     pub provenance: Option<Provenance>,
+    /// The grid's variants, each a folder of the sweep's directory, in the grid's order (absent for a
+    /// grid without axes).
+    #[serde(default, skip_serializing_if = "Vec::is_empty")]
+    pub variants: Vec<String>,
+    /// The variant the report compares the others with.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub baseline: Option<String>,
+    /// The last `lierl run`'s `--set` overrides, "PATH=VALUE" each.
+    #[serde(default, skip_serializing_if = "Vec::is_empty")]
+    pub overrides: Vec<String>,
+}
+
+/// What a sweep's record says of its grid beyond its name: variants, baseline, overrides.
+#[derive(Debug, Clone, Default)]
+pub struct SweepLayout {
+    pub variants: Vec<String>,
+    pub baseline: Option<String>,
+    pub overrides: Vec<String>,
 }
 
 /// The commit this lierl binary was built from, whether its sources (src, build.rs, Cargo.*)
@@ -758,13 +776,18 @@ pub fn write_job_provenance(job: &Job, results: &Path, record: &JobProvenance) -
 }
 
 /// The sweep's record in `results` (its name, grid file, provenance) and a copy of the grid's text.
-pub fn write_sweep(results: &Path, name: &str, grid_path: &Path, grid_source: &str, provenance: &Provenance) -> Result<(), StoreError> {
+pub fn write_sweep(
+    results: &Path, name: &str, grid_path: &Path, grid_source: &str, provenance: &Provenance, layout: &SweepLayout,
+) -> Result<(), StoreError> {
     fs::create_dir_all(results).map_err(io_err(results))?;
     let record = SweepRecord {
         name: name.to_string(),
         grid: grid_path.to_path_buf(),
         lierl_version: env!("CARGO_PKG_VERSION").into(),
         provenance: Some(provenance.clone()),
+        variants: layout.variants.clone(),
+        baseline: layout.baseline.clone(),
+        overrides: layout.overrides.clone(),
     };
     let text = serde_json::to_string_pretty(&record).expect("a record serialises") + "\n";
     write_atomic(&results.join(SWEEP_FILE), text.as_bytes())?;
@@ -937,7 +960,8 @@ pub fn job_dirs(root: &Path) -> Result<Vec<PathBuf>, StoreError> {
 pub fn misplaced(dir: &Path) -> Option<String> {
     let text = fs::read_to_string(dir.join(JOB_FILE)).ok()?;
     let header: crate::job::JobHeader = serde_json::from_str(&text).ok()?;
-    let tail: Vec<String> = dir.components().rev().take(4).map(|c| c.as_os_str().to_string_lossy().into_owned()).collect();
+    let depth = header.key().split('/').count();
+    let tail: Vec<String> = dir.components().rev().take(depth).map(|c| c.as_os_str().to_string_lossy().into_owned()).collect();
     let here = tail.into_iter().rev().collect::<Vec<_>>().join("/");
     (here != header.key()).then(|| {
         format!("a copy of job {} ({}), whose place is its key: not counted; delete it or move it out of the results", header.job_id, header.key())

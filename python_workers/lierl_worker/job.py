@@ -117,6 +117,9 @@ class Job:
     schema_version: int
     job_id: str
     sweep: str
+    # The grid variant's folder ("learning_rate=0.001,action_mode=rel_scale"), "" without axes; a
+    # name like `sweep`, not hashed.
+    variant: str
     task: str
     state_repr: str
     action_repr: str
@@ -265,12 +268,14 @@ def _canonical(value: Any) -> str:
 
 def settings_id(raw: dict) -> str | None:
     """The job id its settings hash to, as lierl computes it (src/job.rs `Job::identity`: SHA-256 of
-    the job without `job_id`, `sweep` and `checkpoint`, its first 8 bytes in hex); None for a job file
+    the job without `job_id`, `sweep`, `variant` and `checkpoint`, its first 8 bytes in hex); None for a job file
     of an older schema, which another lierl hashed."""
     if raw.get("schema_version") != SCHEMA_VERSION:
         return None
-    settings = {k: v for k, v in raw.items() if k not in ("job_id", "sweep", "checkpoint")}
+    settings = {k: v for k, v in raw.items() if k not in ("job_id", "sweep", "variant", "checkpoint")}
     for path, default in OPTIONAL.items():
+        if "." not in path:
+            continue  # a top-level name (`variant`), never hashed
         table, key = path.split(".")
         if isinstance(settings.get(table), dict) and settings[table].get(key, default) == default:
             settings[table] = {k: v for k, v in settings[table].items() if k != key}

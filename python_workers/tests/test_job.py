@@ -279,3 +279,19 @@ def test_both_sides_hash_the_added_fields_alike(tmp_path):
     assert modes["tangent"] == "rel" and modes["quat"] == "rel_scale"  # tangent's canonical form
     heads = {job["action_repr"]: job["algorithm"]["quat_plus_head"] for job in jobs}
     assert heads["quat_plus"] == "sigmoid" and heads["matrix"] == "sigmoid_2z"
+
+
+def test_a_variants_job_file_names_its_variant_and_hashes_without_it(tmp_path):
+    """A grid with axes writes each job's variant (its folder) into the job file: the worker reads it,
+    and the id, as lierl's, leaves it out (the same settings are the same job in any variant)."""
+    jobs = planned_jobs(tmp_path, 'state_reprs = ["tangent"]\naction_reprs = ["quat"]\n'
+                        '[axes]\n"algorithm.learning_rate" = [1e-3, 3e-4]\n[[tasks]]\nname = "direct"\n')
+    assert [job["variant"] for job in jobs] == ["learning_rate=0.001", "learning_rate=0.0003"]
+    for job in jobs:
+        assert settings_id(job) == job["job_id"]
+        assert parse(job, tmp_path / "job.json").variant == job["variant"]
+        assert settings_id({k: v for k, v in job.items() if k != "variant"}) == job["job_id"]
+    plain = planned_jobs(tmp_path, 'state_reprs = ["tangent"]\naction_reprs = ["quat"]\n'
+                         '[algorithm]\nlearning_rate = 3e-4\n[[tasks]]\nname = "direct"\n')
+    assert "variant" not in plain[0] and parse(plain[0], tmp_path / "job.json").variant == ""
+    assert plain[0]["job_id"] == jobs[1]["job_id"]

@@ -6,6 +6,7 @@ pub mod cancel;
 pub mod plan;
 pub mod report;
 pub mod run;
+pub mod show;
 pub mod status;
 
 use std::path::{Path, PathBuf};
@@ -33,11 +34,16 @@ pub fn utf8_path(what: &str, path: &Path) -> Result<(), BadInput> {
 }
 
 pub fn load_grid(path: &Path, results: Option<PathBuf>) -> Result<Grid, BadInput> {
+    load_grid_with(path, results, &[])
+}
+
+/// [`load_grid`] with `--set` overrides.
+pub fn load_grid_with(path: &Path, results: Option<PathBuf>, overrides: &[lierl::grid::Assignment]) -> Result<Grid, BadInput> {
     utf8_path("the grid file", path)?;
     if let Some(results) = &results {
         utf8_path("the results directory", results)?;
     }
-    let mut grid = Grid::load(path).map_err(|e| BadInput(e.into()))?;
+    let mut grid = Grid::load_with(path, overrides).map_err(|e| BadInput(e.into()))?;
     if let Some(results) = results {
         grid.results = results;
     }
@@ -62,9 +68,11 @@ pub fn same_place(a: &Path, b: &Path) -> bool {
     a == b || resolved(a).is_some_and(|r| Some(r) == resolved(b))
 }
 
-/// A grid with `--seeds` applied.
-pub fn load_selected(path: &Path, results: Option<PathBuf>, seeds: Option<&SeedSelection>) -> Result<Grid, BadInput> {
-    let mut grid = load_grid(path, results)?;
+/// A grid with `--set` and `--seeds` applied.
+pub fn load_selected(
+    path: &Path, results: Option<PathBuf>, seeds: Option<&SeedSelection>, overrides: &[lierl::grid::Assignment],
+) -> Result<Grid, BadInput> {
+    let mut grid = load_grid_with(path, results, overrides)?;
     if let Some(seeds) = seeds {
         grid.select_seeds(seeds).map_err(|e| BadInput(anyhow::anyhow!(e)))?;
     }

@@ -24,7 +24,7 @@ pub fn plan(args: PlanArgs) -> Result<ExitCode, BadInput> {
         }
         // A queue, as `lierl run A B …` runs it: each grid's plan in order (every grid read and
         // checked first, so that a mistake in the last is found before anything is printed).
-        let grids = args.grids.iter().map(|path| load_selected(path, None, args.seeds.as_ref())).collect::<Result<Vec<_>, _>>()?;
+        let grids = args.grids.iter().map(|path| load_selected(path, None, args.seeds.as_ref(), &args.set)).collect::<Result<Vec<_>, _>>()?;
         let mut left = 0;
         for (k, (path, grid)) in args.grids.iter().zip(&grids).enumerate() {
             lierl::outln!("{}== grid {} of {}: {} ==", if k > 0 { "\n" } else { "" }, k + 1, grids.len(), path.display());
@@ -33,7 +33,7 @@ pub fn plan(args: PlanArgs) -> Result<ExitCode, BadInput> {
         lierl::outln!("\nqueue: {left} job(s) left in {} grids, run one grid after the other by `lierl run` with the same grids", grids.len());
         return Ok(ExitCode::SUCCESS);
     }
-    let grid = load_selected(&args.grids[0], args.results.clone(), args.seeds.as_ref())?;
+    let grid = load_selected(&args.grids[0], args.results.clone(), args.seeds.as_ref(), &args.set)?;
     plan_grid(&grid, &args).map(|_| ExitCode::SUCCESS)
 }
 
@@ -55,6 +55,9 @@ pub fn plan_grid(grid: &Grid, args: &PlanArgs) -> Result<usize, BadInput> {
     }
     let (done, partial, new) = counts(&states);
     lierl::outln!("sweep {}: {} jobs, {done} done, {partial} partial, {new} new; results in {}", grid.name, states.len(), grid.results.display());
+    for line in variant_lines(grid, &states) {
+        lierl::outln!("{line}");
+    }
     let todo: Vec<&Job> = states.iter().filter(|(_, s)| !matches!(s, JobState::Done)).map(|(j, _)| j).collect();
     let prior = || lierl::estimate::Prior::for_results(&grid.results);
     if !todo.is_empty() {
@@ -119,10 +122,15 @@ pub fn plan_grid(grid: &Grid, args: &PlanArgs) -> Result<usize, BadInput> {
             })
             .collect()
     };
-    lierl::outln!("\n{:<18} {:<10} {:<10} {:<10} {:>5} {:>10}  state", "job", "task", "state", "action", "seed", "steps");
+    let variant = |job: &Job| if grid.variants.is_empty() { String::new() } else { format!("  {}", job.variant) };
+    let header = if grid.variants.is_empty() { "" } else { "  variant" };
+    lierl::outln!("\n{:<18} {:<10} {:<10} {:<10} {:>5} {:>10}  state    {header}", "job", "task", "state", "action", "seed", "steps");
     for (job, state) in &listed {
         let state = state_name(state);
-        lierl::outln!("{:<18} {:<10} {:<10} {:<10} {:>5} {:>10}  {state}", job.job_id, job.task, job.state_repr, job.action_repr, job.seed, job.total_steps);
+        lierl::outln!(
+            "{:<18} {:<10} {:<10} {:<10} {:>5} {:>10}  {state:<8} {}",
+            job.job_id, job.task, job.state_repr, job.action_repr, job.seed, job.total_steps, variant(job)
+        );
     }
     if listed.len() < states.len() {
         lierl::outln!(
@@ -135,3 +143,26 @@ pub fn plan_grid(grid: &Grid, args: &PlanArgs) -> Result<usize, BadInput> {
     Ok(todo.len())
 }
 
+
+/// A grid with axes: per variant (the baseline first named) its jobs, done and left, and the jobs
+/// it shares with an earlier variant.
+pub fn variant_lines(grid: &Grid, states: &[(Job, JobState)]) -> Vec<String> {
+    if grid.variants.is_empty() {
+        return Vec::new();
+    }
+    let mut lines = vec![format!(
+        "{} variant(s) of {}, each in its folder under {} (the report compares each with the baseline, {}):",
+        grid.variants.len(),
+        grid.variants.first().map(|v| v.settings.iter().map(|(p, _)| p.as_str()).collect::<Vec<_>>().join(" × ")).unwrap_or_default(),
+        grid.results.display(),
+        grid.baseline.as_deref().unwrap_or("the first"),
+    )];
+    for v in &grid.variants {
+        let of: Vec<&JobState> = states.iter().filter(|(j, _)| j.variant == v.name).map(|(_, s)| s).collect();
+        let done = of.iter().filter(|s| matches!(s, JobState::Done)).count();
+        let shared = grid.shared.iter().filter(|line| line.contains(&format!("[{}] is ", v.name))).count();
+        let shared = if shared > 0 { format!(", {shared} shared with an earlier variant (the same settings, run there)") } else { String::new() };
+        lines.push(format!("  {:<40} {} job(s), {done} done, {} left{shared}", v.name, of.len(), of.len() - done));
+    }
+    lines
+}

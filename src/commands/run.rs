@@ -27,7 +27,7 @@ pub fn checked_queue(args: &RunArgs) -> Result<Vec<Grid>, BadInput> {
     // last one is found now, not after the first has run for hours.
     let mut grids = Vec::new();
     for path in &args.grids {
-        let grid = load_selected(path, args.results.clone(), args.seeds.as_ref())?;
+        let grid = load_selected(path, args.results.clone(), args.seeds.as_ref(), &args.set)?;
         if let Some(other) = grids.iter().find(|g: &&Grid| same_place(&g.path, &grid.path)) {
             return Err(BadInput(anyhow::anyhow!("{} is given twice (as {} too): give each grid once", grid.path.display(), other.path.display())));
         }
@@ -40,6 +40,20 @@ pub fn checked_queue(args: &RunArgs) -> Result<Vec<Grid>, BadInput> {
             )));
         }
         store::check_results_dir(&grid.results, &grid.name).map_err(|e| BadInput(anyhow::anyhow!(e)))?;
+        // A resume without the --set of the run before (or with another) makes other jobs.
+        if let Ok(Some(record)) = store::load_sweep(&grid.results) {
+            let now = grid.layout().overrides;
+            if record.overrides != now {
+                let said = |o: &[String]| if o.is_empty() { "no --set".to_string() } else { o.iter().map(|o| format!("--set {o}")).collect::<Vec<_>>().join(" ") };
+                lierl::errln!(
+                    "lierl: note: {} was last run with {}, this run has {}: jobs whose settings changed are refused below \
+                     (repeat the same --set to resume it)",
+                    grid.results.display(),
+                    said(&record.overrides),
+                    said(&now)
+                );
+            }
+        }
         let name = args.backend.or(grid.backend.name).unwrap_or(backend::Kind::Local);
         if args.time_budget.is_some() && name != backend::Kind::Local {
             return Err(BadInput(anyhow::anyhow!(
@@ -178,7 +192,7 @@ pub async fn run(args: RunArgs) -> Result<ExitCode, BadInput> {
         if let Some(problem) = &provenance.code_mismatch {
             lierl::errln!("lierl: warning: {problem} (recorded in each job's provenance.json)");
         }
-        store::write_sweep(&grid.results, &grid.name, &grid.path, &grid.source, &provenance).map_err(|e| BadInput(e.into()))?;
+        store::write_sweep(&grid.results, &grid.name, &grid.path, &grid.source, &provenance, &grid.layout()).map_err(|e| BadInput(e.into()))?;
         let launch = Launch { command: backend::worker_command(&grid, args.python.clone()), provenance };
         // Run at the top of the next turn: with the local grids after it, or (Slurm) alone.
         gathered.push(backend::Part { grid, jobs: todo, held: Vec::new(), launch, estimate });

@@ -294,7 +294,7 @@ pub fn permutation_p(strata: &[(&[f64], &[f64])], bootstrap: &Bootstrap, label: 
 
 /// "[+lo, +hi]" to three decimals, or why there is none (and, pooled, the interval across the cells'
 /// differences and what the cells of two runs a side or more bound meanwhile).
-fn signed_interval(d: &Difference) -> String {
+pub fn signed_interval(d: &Difference) -> String {
     if let Some((lo, hi)) = d.ci {
         return format!("[{lo:+.3}, {hi:+.3}]");
     }
@@ -362,7 +362,7 @@ fn settings(dir: &Path) -> BTreeMap<String, String> {
     if let Some(value) = fs::read_to_string(dir.join("job.json")).ok().and_then(|t| serde_json::from_str(&t).ok()) {
         walk("", &value, &mut out);
     }
-    for key in ["job_id", "sweep", "seed"] {
+    for key in ["job_id", "sweep", "variant", "seed"] {
         out.remove(key);
     }
     out

@@ -525,7 +525,79 @@ fn headline(cells: &Cells, task: &str, boot: &stats::Bootstrap) -> String {
 
 /// Write every table and figure for the sweeps under `input` into `out/<sweep>/`.
 pub fn report(input: &Path, out: &Path, options: &ReportOptions) -> Result<Vec<SweepReport>> {
-    find_sweeps_to_report(input)?.into_iter().map(|(name, dir)| report_sweep(&name, &dir, out, options)).collect()
+    let mut reports = Vec::new();
+    for (name, dir) in find_sweeps_to_report(input)? {
+        match store::load_sweep(&dir).map_err(anyhow::Error::msg)? {
+            Some(record) if !record.variants.is_empty() => reports.extend(report_variants(&name, &dir, &record, out, options)?),
+            _ => reports.push(report_sweep(&name, &dir, out, options)?),
+        }
+    }
+    Ok(reports)
+}
+
+/// A sweep whose grid has axes: each variant's report in OUT/<sweep>/<variant>/, as a sweep's own, then
+/// each variant against the baseline (`compare`, per cell and pooled, Holm over each comparison's
+/// cells × metrics) in OUT/<sweep>/compare_<baseline>_vs_<variant>/, and `variants.md`, the table of
+/// the pooled differences. The last report returned is the sweep's: its headline holds the verdicts.
+fn report_variants(name: &str, dir: &Path, record: &store::SweepRecord, out: &Path, options: &ReportOptions) -> Result<Vec<SweepReport>> {
+    let mut reports = Vec::new();
+    let present: Vec<&String> = record.variants.iter().filter(|v| dir.join(v).is_dir()).collect();
+    for v in &present {
+        reports.push(report_sweep(&format!("{name}/{v}"), &dir.join(v), out, options)?);
+    }
+    let target = out.join(name);
+    fs::create_dir_all(&target).with_context(|| format!("creating {}", target.display()))?;
+    let mut scan = JobScan::default();
+    for r in &reports {
+        scan.finished.extend(r.scan.finished.iter().cloned());
+        scan.unfinished += r.scan.unfinished;
+        scan.failed += r.scan.failed;
+        scan.damaged.extend(r.scan.damaged.iter().cloned());
+    }
+    let mut sweep = SweepReport { name: name.into(), scan, files: Vec::new(), notes: Vec::new(), headline: Vec::new() };
+    let base = record.baseline.clone().or_else(|| record.variants.first().cloned()).unwrap_or_default();
+    let mut md = format!(
+        "# {name}: each variant against the baseline\n\nWritten by `lierl report`. The baseline is `{base}`; each row is the \
+         variant − the baseline, pooled over the cells both ran (the mean of the cells' differences, its 95 % t interval, the \
+         exact permutation p-value Holm-corrected over that comparison's metrics; per cell in its `compare_*` folder). \
+         The comparisons are not corrected for each other.\n\n| variant | settings that differ | task | {} | verdict |\n|---|---|---|{}---|\n",
+        METRICS.iter().map(|m| m.title).collect::<Vec<_>>().join(" | "),
+        "---|".repeat(METRICS.len())
+    );
+    if !present.iter().any(|v| **v == base) {
+        sweep.notes.push(format!("the baseline variant {base} has no results yet; no comparison"));
+    }
+    for v in present.iter().filter(|v| ***v != base && present.iter().any(|w| **w == base)) {
+        let comparison = match compare::compare((&base, &dir.join(&base)), (v, &dir.join(v)), &options.bootstrap) {
+            Ok(c) => c,
+            Err(e) => {
+                sweep.notes.push(format!("{v} against {base}: not compared ({e})"));
+                continue;
+            }
+        };
+        let (files, _) = comparison.write(&target.join(comparison.stem()))?;
+        sweep.files.extend(files);
+        for (task, row) in &comparison.pooled {
+            let verdict = compare::verdict(row, v);
+            let cells: Vec<String> = row
+                .iter()
+                .map(|m| match m {
+                    Some((d, p, _)) => format!("{:+.3} {} p {}", d.difference, compare::signed_interval(d), stats::p_text(*p, d.sampled, d.p_value)),
+                    None => "n/a".into(),
+                })
+                .collect();
+            md.push_str(&format!("| {v} | {} | {task} | {} | {verdict} |\n", comparison.settings.join("; "), cells.join(" | ")));
+            sweep.headline.push(format!("task {task}, {v} against {base}: {verdict}"));
+        }
+    }
+    let path = target.join("variants.md");
+    fs::write(&path, md).with_context(|| format!("writing {}", path.display()))?;
+    sweep.files.push(path);
+    if let Some(note) = removed_note(&target, &prune_stale(&target, &sweep.files)?) {
+        sweep.notes.push(note);
+    }
+    reports.push(sweep);
+    Ok(reports)
 }
 
 fn report_sweep(name: &str, dir: &Path, out: &Path, options: &ReportOptions) -> Result<SweepReport> {
