@@ -2,8 +2,10 @@
 //!
 //! A grid names a sweep, its results directory, one or more tasks with budgets, the state and action
 //! representations, the seeds and overrides of the algorithm, environment and evaluation settings
-//! (globally and per task). Defaults are the paper's (SPEC §3–5); everything is resolved here, so a
-//! job file alone says exactly what produced its result.
+//! (globally and per task), and the settings it sweeps beyond those: its variants (`[axes]`, every
+//! combination of their values, or a `[[variants]]` list), each run over the grid into its own folder,
+//! and the command line's `--set` overrides over everything. Defaults are the paper's (SPEC §3–5);
+//! everything is resolved here, so a job file alone says exactly what produced its result.
 
 use std::collections::BTreeMap;
 use std::f64::consts::PI;
@@ -249,10 +251,15 @@ pub type Assignment = (String, toml::Value);
 
 /// One variant of a grid with axes: the folder its jobs live in and the settings it puts over the
 /// grid's (an axis value each, or a `[[variants]]` entry's).
-#[derive(Debug, Clone, PartialEq)]
+#[derive(Debug, Clone, Default)]
 pub struct Variant {
     pub name: String,
     pub settings: Vec<Assignment>,
+    /// A `[[variants]]` entry may run on fewer cells or seeds than the grid: its own lists, over the
+    /// tasks' and the grid's (the box-bound tangent scale on tangent actions only, say).
+    pub state_reprs: Option<Names>,
+    pub action_reprs: Option<Names>,
+    pub seeds: Option<Seeds>,
 }
 
 /// What a variant or a `--set` may change: a key of the job's `[algorithm]`, `[env]` or `[eval]`
@@ -355,7 +362,7 @@ fn expand_variants(file: &GridFile, source: &str, overrides: &[Assignment]) -> R
                 settings[k] = (path.clone(), values[index % values.len()].clone());
                 index /= values.len();
             }
-            variants.push(Variant { name: variant_name(&settings), settings });
+            variants.push(Variant { name: variant_name(&settings), settings, ..Variant::default() });
         }
     }
     for (k, entry) in file.variants.iter().enumerate() {
@@ -365,6 +372,16 @@ fn expand_variants(file: &GridFile, source: &str, overrides: &[Assignment]) -> R
             Some(other) => return Err(format!("variants[{k}].name: expected a folder name (text), got {other}")),
             None => None,
         };
+        let list = |key: &str, entry: &mut toml::Table| -> Result<Option<toml::Value>, String> { Ok(entry.remove(key)) };
+        let (states, actions, seeds) = (list("state_reprs", &mut entry)?, list("action_reprs", &mut entry)?, list("seeds", &mut entry)?);
+        let read = |key: &str, value: Option<toml::Value>| -> Result<Option<Names>, String> {
+            value.map(|v| v.try_into::<Names>().map_err(|e| format!("variants[{k}].{key}: {}", e.message().trim()))).transpose()
+        };
+        let (state_reprs, action_reprs) = (read("state_reprs", states)?, read("action_reprs", actions)?);
+        let seeds = seeds
+            .map(|v| v.try_into::<Seeds>().map_err(|e| format!("variants[{k}].seeds: {}", plain_numbers(e.message().trim()))))
+            .transpose()?;
+        let narrowed = state_reprs.is_some() || action_reprs.is_some() || seeds.is_some();
         let mut settings = Vec::new();
         flatten("", &entry, &mut settings);
         for (path, _) in &settings {
@@ -372,10 +389,15 @@ fn expand_variants(file: &GridFile, source: &str, overrides: &[Assignment]) -> R
         }
         let name = match name {
             Some(name) => name,
-            None if settings.is_empty() => return Err(format!("variants[{k}]: no settings and no `name`; give it a name (it is the grid's settings as they are)")),
+            None if settings.is_empty() => {
+                return Err(format!(
+                    "variants[{k}]: no settings and no `name`; give it a name (it is the grid's settings as they are{})",
+                    if narrowed { ", on its own cells or seeds" } else { "" }
+                ))
+            }
             None => variant_name(&settings),
         };
-        variants.push(Variant { name, settings });
+        variants.push(Variant { name, settings, state_reprs, action_reprs, seeds });
     }
     for (k, v) in variants.iter().enumerate() {
         check_variant_name(&v.name)?;
@@ -857,7 +879,7 @@ impl Grid {
         }
         let variants = expand_variants(&file, &source, overrides).map_err(invalid)?;
         let set_layer = Layer::of(overrides).map_err(|e| invalid(format!("--set {e}")))?;
-        let plain = [Variant { name: String::new(), settings: Vec::new() }];
+        let plain = [Variant::default()];
         let variant_list: &[Variant] = if variants.is_empty() { &plain } else { &variants };
         let mut jobs = Vec::new();
         let mut seen: BTreeMap<String, (usize, String)> = BTreeMap::new();
@@ -916,14 +938,17 @@ impl Grid {
                     &[&file.checkpoint, &task.checkpoint, &set_layer.checkpoint],
                 )
                 .map_err(at)?;
-                let states = task.state_reprs.as_ref().or(file.state_reprs.as_ref())
+                // A variant's own lists are its [[variants]] entry's: named with it where wrong.
+                let of_variant = |m: String| if variant.name.is_empty() { at(m) } else { invalid(format!("variant {:?}: {m}", variant.name)) };
+                let states = variant.state_reprs.as_ref().or(task.state_reprs.as_ref()).or(file.state_reprs.as_ref())
                     .ok_or_else(|| at("state_reprs: missing (a list of names, or \"all\")".into()))?;
-                let actions = task.action_reprs.as_ref().or(file.action_reprs.as_ref())
+                let actions = variant.action_reprs.as_ref().or(task.action_reprs.as_ref()).or(file.action_reprs.as_ref())
                     .ok_or_else(|| at("action_reprs: missing (a list of names, or \"all\")".into()))?;
-                let states = expand_names("state_reprs", states, STATE_REPRS).map_err(at)?;
-                let actions = expand_names("action_reprs", actions, ACTION_REPRS).map_err(at)?;
-                let seeds = expand_seeds(task.seeds.as_ref().or(file.seeds.as_ref()).unwrap_or(&Seeds::Count(1)))
-                    .map_err(at)?;
+                let from_variant = (variant.state_reprs.is_some(), variant.action_reprs.is_some(), variant.seeds.is_some());
+                let states = expand_names("state_reprs", states, STATE_REPRS).map_err(|m| if from_variant.0 { of_variant(m) } else { at(m) })?;
+                let actions = expand_names("action_reprs", actions, ACTION_REPRS).map_err(|m| if from_variant.1 { of_variant(m) } else { at(m) })?;
+                let seeds = expand_seeds(variant.seeds.as_ref().or(task.seeds.as_ref()).or(file.seeds.as_ref()).unwrap_or(&Seeds::Count(1)))
+                    .map_err(|m| if from_variant.2 { of_variant(m) } else { at(m) })?;
                 let mut combos: Vec<(String, String)> = match task.pairs.or(file.pairs).unwrap_or_default() {
                     Pairs::Product => states.iter().flat_map(|s| actions.iter().map(move |a| (s.clone(), a.clone()))).collect(),
                     Pairs::Same => states.iter().filter(|s| actions.contains(s)).map(|s| (s.clone(), s.clone())).collect(),
@@ -1241,6 +1266,33 @@ mod tests {
         assert!(listed.jobs.iter().filter(|j| j.variant == "paper").all(|j| j.algorithm.tau == 0.05 && j.total_steps == 3200));
     }
 
+    /// The fair-comparison study as one grid of [[variants]] holds, id for id and under its variant's
+    /// folder, the jobs of the four sweeps that ran it: the committed sweeps keep their own folders,
+    /// and nothing about a job changes with the grid that names it.
+    #[test]
+    fn the_fair_comparison_study_as_one_grid_is_the_four_sweeps_jobs() {
+        let root = PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("experiments");
+        let fair = Grid::load(&root.join("study_direct_fair.toml")).unwrap();
+        let mut total = 0;
+        for (variant, sweep) in [
+            ("rel", "study_direct"),
+            ("action_mode=rel_scale", "study_direct_rel_scale"),
+            ("tangent_scale=box_bound", "study_direct_box_bound"),
+            ("quat_sign=sign_preserving", "study_direct_quat_sign"),
+        ] {
+            let ours: Vec<(String, String)> =
+                fair.jobs.iter().filter(|j| j.variant == variant).map(|j| (j.key().replacen(&format!("{variant}/"), "", 1), j.job_id.clone())).collect();
+            let theirs: Vec<(String, String)> =
+                Grid::load(&root.join(format!("{sweep}.toml"))).unwrap().jobs.iter().map(|j| (j.key(), j.job_id.clone())).collect();
+            let (mut a, mut b) = (ours.clone(), theirs.clone());
+            a.sort();
+            b.sort();
+            assert_eq!(a, b, "variant {variant} against {sweep}");
+            total += ours.len();
+        }
+        assert_eq!((total, fair.jobs.len(), fair.baseline.as_deref()), (375, 375, Some("rel")));
+    }
+
     #[test]
     fn axes_and_overrides_refuse_what_they_cannot_mean_naming_the_fix() {
         let err = |text: &str| parse(&format!("{AXES_TOP}{text}\n{AXES_BASE}")).unwrap_err().to_string();
@@ -1257,6 +1309,9 @@ mod tests {
         assert!(err("baseline = \"nope\"").contains("has no [axes] or [[variants]]"));
         assert!(err("[[variants]]\n[[variants]]\nname = \"b\"").contains("no settings and no `name`"));
         assert!(err("[[variants]]\nname = \"a/b\"").contains("cannot name a folder"));
+        let narrowed = err("[[variants]]\nname = \"few\"\naction_reprs = [\"quaternion\"]");
+        assert!(narrowed.contains("variant \"few\": action_reprs: unknown representation \"quaternion\"") && narrowed.contains("lierl calls it \"quat\""), "{narrowed}");
+        assert!(err("[[variants]]\nname = \"few\"\nseeds = -1").contains("variants[0].seeds"));
         // --set
         assert!(parse_override("algorithm.batch_size").unwrap_err().contains("expected PATH=VALUE"));
         assert!(parse_override("batch_size=3").unwrap_err().contains("not a job setting --set can change"));

@@ -247,6 +247,20 @@ pub fn describe(sweeps: &[SweepStatus]) -> String {
         if let Some(note) = &sweep.slurm_note {
             writeln!(out, "  ({note})").unwrap();
         }
+        // A grid with axes: the counts per variant (its folder), in the grid's order.
+        let variants = store::load_sweep(&sweep.results).ok().flatten().map(|r| r.variants).unwrap_or_default();
+        let width = variants.iter().map(|v| v.chars().count()).max().unwrap_or(0);
+        for v in &variants {
+            let of: Vec<&JobStatus> = sweep.jobs.iter().filter(|j| j.key.starts_with(&format!("{v}/"))).collect();
+            let count = |s: State| of.iter().filter(|j| j.state == s).count();
+            let mut parts = vec![format!("{} done", count(State::Done))];
+            for (state, word) in [(State::Running, "running"), (State::Pending, "pending"), (State::Failed, "failed"), (State::Interrupted, "interrupted"), (State::Damaged, "damaged")] {
+                if count(state.clone()) > 0 {
+                    parts.push(format!("{} {word}", count(state)));
+                }
+            }
+            writeln!(out, "  {v:<width$}  {}", parts.join(", ")).unwrap();
+        }
         for job in &sweep.jobs {
             match job.state {
                 State::Running | State::Pending if job.slurm.is_some() => {

@@ -128,6 +128,13 @@ fn a_grid_with_two_axes_runs_resumes_and_reports_each_variant_against_the_baseli
         assert!(text.lines().any(|l| l.trim_start().starts_with(name) && l.contains("4 job(s), 4 done, 0 left")), "{name}:\n{text}");
     }
 
+    // ... and so does `status`.
+    let status = lierl().arg("status").arg(&results).output().unwrap();
+    let text = String::from_utf8_lossy(&status.stdout).into_owned();
+    for (name, _, _) in VARIANTS {
+        assert!(text.lines().any(|l| l.trim_start().starts_with(name) && l.trim_end().ends_with("  4 done")), "{name}:\n{text}");
+    }
+
     // The report: each variant's own, and the variants against the baseline.
     let figures = dir.path().join("figures");
     let report = lierl().arg("report").arg(&results).arg("--out").arg(&figures).output().unwrap();
@@ -195,6 +202,10 @@ fn set_is_recorded_and_a_resume_without_it_is_told_why_its_jobs_are_refused() {
     assert_eq!(without.status.code(), Some(2), "{}", stderr(&without));
     assert!(stderr(&without).contains("was last run with --set algorithm.tau=0.5, this run has no --set"), "{}", stderr(&without));
     assert_eq!(done_dirs(&results).len(), 4, "nothing finished was lost");
+    // `plan` shows the overrides it planned with.
+    let plan = lierl().arg("plan").arg(&grid).args(["--set", "algorithm.tau=0.5"]).output().unwrap();
+    let text = String::from_utf8_lossy(&plan.stdout).into_owned();
+    assert!(text.contains("with --set algorithm.tau=0.5 over every job's settings") && text.contains("4 done, 0 partial, 0 new"), "{text}");
     // A bad override is named as one.
     let bad = lierl().arg("plan").arg(&grid).args(["--set", "algorithm.tau=fast"]).output().unwrap();
     assert_eq!(bad.status.code(), Some(2));

@@ -55,6 +55,10 @@ pub fn plan_grid(grid: &Grid, args: &PlanArgs) -> Result<usize, BadInput> {
     }
     let (done, partial, new) = counts(&states);
     lierl::outln!("sweep {}: {} jobs, {done} done, {partial} partial, {new} new; results in {}", grid.name, states.len(), grid.results.display());
+    if !grid.overrides.is_empty() {
+        let set: Vec<String> = grid.layout().overrides.iter().map(|o| format!("--set {o}")).collect();
+        lierl::outln!("with {} over every job's settings", set.join(" "));
+    }
     for line in variant_lines(grid, &states) {
         lierl::outln!("{line}");
     }
@@ -124,13 +128,15 @@ pub fn plan_grid(grid: &Grid, args: &PlanArgs) -> Result<usize, BadInput> {
     };
     let variant = |job: &Job| if grid.variants.is_empty() { String::new() } else { format!("  {}", job.variant) };
     let header = if grid.variants.is_empty() { "" } else { "  variant" };
-    lierl::outln!("\n{:<18} {:<10} {:<10} {:<10} {:>5} {:>10}  state    {header}", "job", "task", "state", "action", "seed", "steps");
+    let header = format!("{:<18} {:<10} {:<10} {:<10} {:>5} {:>10}  state    {header}", "job", "task", "state", "action", "seed", "steps");
+    lierl::outln!("\n{}", header.trim_end());
     for (job, state) in &listed {
         let state = state_name(state);
-        lierl::outln!(
+        let line = format!(
             "{:<18} {:<10} {:<10} {:<10} {:>5} {:>10}  {state:<8} {}",
             job.job_id, job.task, job.state_repr, job.action_repr, job.seed, job.total_steps, variant(job)
         );
+        lierl::outln!("{}", line.trim_end());
     }
     if listed.len() < states.len() {
         lierl::outln!(
@@ -150,10 +156,17 @@ pub fn variant_lines(grid: &Grid, states: &[(Job, JobState)]) -> Vec<String> {
     if grid.variants.is_empty() {
         return Vec::new();
     }
+    let paths = |v: &lierl::grid::Variant| v.settings.iter().map(|(p, _)| p.clone()).collect::<Vec<_>>();
+    let first = paths(&grid.variants[0]);
+    let of = if !first.is_empty() && grid.variants.iter().all(|v| paths(v) == first) {
+        format!("of {}", first.join(" × "))
+    } else {
+        "listed in [[variants]]".to_string()
+    };
+    let width = grid.variants.iter().map(|v| v.name.chars().count()).max().unwrap_or(0);
     let mut lines = vec![format!(
-        "{} variant(s) of {}, each in its folder under {} (the report compares each with the baseline, {}):",
+        "{} variant(s) {of}, each in its folder under {} (the report compares each with the baseline, {}):",
         grid.variants.len(),
-        grid.variants.first().map(|v| v.settings.iter().map(|(p, _)| p.as_str()).collect::<Vec<_>>().join(" × ")).unwrap_or_default(),
         grid.results.display(),
         grid.baseline.as_deref().unwrap_or("the first"),
     )];
@@ -162,7 +175,7 @@ pub fn variant_lines(grid: &Grid, states: &[(Job, JobState)]) -> Vec<String> {
         let done = of.iter().filter(|s| matches!(s, JobState::Done)).count();
         let shared = grid.shared.iter().filter(|line| line.contains(&format!("[{}] is ", v.name))).count();
         let shared = if shared > 0 { format!(", {shared} shared with an earlier variant (the same settings, run there)") } else { String::new() };
-        lines.push(format!("  {:<40} {} job(s), {done} done, {} left{shared}", v.name, of.len(), of.len() - done));
+        lines.push(format!("  {:<width$}  {} job(s), {done} done, {} left{shared}", v.name, of.len(), of.len() - done));
     }
     lines
 }
