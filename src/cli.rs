@@ -53,6 +53,10 @@ pub enum Command {
     /// Print a job's resolved settings as TOML: what the worker reads, the paper's defaults included.
     #[command(after_help = "Examples:\n  lierl show experiments/smoke.toml                       # the grid's first job\n  lierl show experiments/smoke.toml --job direct/quat/tangent/seed-0\n  lierl show experiments/smoke.toml --set algorithm.batch_size=1024\n  lierl show results/smoke/direct/tangent/tangent/seed-0  # a job directory")]
     Show(ShowArgs),
+    /// Re-evaluate a finished job's saved policy with the worker's own evaluation and print its metrics
+    /// (by default its final evaluation, checked against the job's row).
+    #[command(after_help = "Examples:\n  lierl eval results/smoke/direct/tangent/tangent/seed-0\n  lierl eval results/smoke/direct/tangent/tangent/seed-0 --episodes 1000 --seed 7")]
+    Eval(EvalArgs),
     /// Cancel the sweep's Slurm array tasks that are still queued or running (finished jobs stay).
     #[command(after_help = "Example:\n  lierl cancel experiments/paper_direct.toml\n\n`lierl run --backend slurm` later submits what is not finished; checkpoints are kept.")]
     Cancel(CancelArgs),
@@ -135,6 +139,27 @@ pub struct ShowArgs {
     /// other jobs then (their ids hash the settings): run them into another --results.
     #[arg(long = "set", value_name = "PATH=VALUE", value_parser = parse_override)]
     pub set: Vec<lierl::grid::Assignment>,
+}
+
+#[derive(Args)]
+pub struct EvalArgs {
+    /// A finished job's directory (its job.json and policy/).
+    pub job_dir: PathBuf,
+    /// Which saved policy: final (the trained policy) or step-<env steps> (the last checkpoint's).
+    #[arg(long, default_value = "final")]
+    pub policy: String,
+    /// Evaluation episodes (default: the job's eval.episodes).
+    #[arg(long, value_parser = clap::value_parser!(u64).range(1..=100_000_000))]
+    pub episodes: Option<u64>,
+    /// The evaluation's seed (default: the one the run used for that policy's evaluation).
+    #[arg(long, value_parser = clap::value_parser!(u64).range(0..=u32::MAX as u64))]
+    pub seed: Option<u64>,
+    /// Python interpreter for the worker (default: as `lierl run`).
+    #[arg(long)]
+    pub python: Option<PathBuf>,
+    /// Print the worker's result as JSON (with `matches_row`).
+    #[arg(long)]
+    pub json: bool,
 }
 
 #[derive(Args)]

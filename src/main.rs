@@ -1,4 +1,4 @@
-//! The `lierl` command line: `run`, `plan`, `status`, `report`, `show`, `cancel`, `schema`, `completions`. Errors are mapped to
+//! The `lierl` command line: `run`, `plan`, `status`, `report`, `show`, `eval`, `cancel`, `schema`, `completions`. Errors are mapped to
 //! exit codes here only, by kind (`lierl::exit`): 0 success, 1 some jobs failed, 2 bad input (a bad
 //! grid file, a results directory in use or holding other settings), 3 the time budget (`run
 //! --time-budget`) ended before every job had run, 4 the environment failed (a cluster command, the
@@ -14,7 +14,7 @@ mod commands;
 
 use cli::{Cli, Command, PlanArgs};
 use commands::BadInput;
-use commands::{cancel::cancel, plan::plan, report::report, run::{checked_queue, run}, runtime, show::show, status::status};
+use commands::{cancel::cancel, eval::eval, plan::plan, report::report, run::{checked_queue, run}, runtime, show::show, status::status};
 
 fn main() -> ExitCode {
     if std::env::var_os("NO_COLOR").is_some_and(|v| !v.is_empty()) {
@@ -48,6 +48,7 @@ fn main() -> ExitCode {
         Command::Report(args) => report(args),
         Command::Cancel(args) => cancel(args),
         Command::Show(args) => show(args),
+        Command::Eval(args) => eval(args),
     };
     match result {
         Ok(code) => code,

@@ -899,8 +899,26 @@ pub fn check_sweep_name(name: &str) -> Result<(), String> {
 }
 
 /// Folders under a results directory that never hold jobs of the sweep: jobs whose settings changed
-/// (set aside by `lierl run --set-aside-changed`), the workers' checkpoints, the Slurm backend's files.
-pub const NOT_JOBS: [&str; 3] = ["replaced", "checkpoint", "slurm"];
+/// (set aside by `lierl run --set-aside-changed`), the workers' checkpoints and saved policies, the
+/// Slurm backend's files.
+pub const NOT_JOBS: [&str; 4] = ["replaced", "checkpoint", "policy", "slurm"];
+
+/// The files that make a finished job's result (its job file, metrics, logs, records), sorted: every
+/// plain file of its folder and no folder (`checkpoint/` while it runs, `policy/` with its saved
+/// policies, megabytes a job, which `lierl eval` reads and git does not keep), nor a temporary `*.tmp`.
+pub fn result_files(dir: &Path) -> Result<Vec<PathBuf>, StoreError> {
+    let mut files = Vec::new();
+    for entry in fs::read_dir(dir).map_err(io_err(dir))? {
+        let entry = entry.map_err(io_err(dir))?;
+        let path = entry.path();
+        let name = entry.file_name().to_string_lossy().into_owned();
+        if path.is_file() && !name.ends_with(".tmp") {
+            files.push(path);
+        }
+    }
+    files.sort();
+    Ok(files)
+}
 
 /// Every job directory (one holding a job file or a DONE marker) under `root`, at any depth, sorted;
 /// where `root` is a sweep's directory, one inside it holding its own `sweep.json` (another sweep)

@@ -585,11 +585,17 @@ fn results_flag_everywhere_and_flag_ranges() {
     assert!(stderr(&plan).contains("4 done") || String::from_utf8_lossy(&plan.stdout).contains("4 done"));
     let finished = lierl().arg("status").arg("--results").arg(&results).arg("--finished").output().unwrap();
     let listed: Vec<String> = String::from_utf8_lossy(&finished.stdout).lines().map(str::to_string).collect();
-    assert_eq!(listed.len(), 6, "sweep.json, grid.toml and the 4 finished jobs: {listed:?}");
-    assert!(listed[0].ends_with("sweep.json") && listed.iter().any(|l| l.ends_with("direct/quat/rm/seed-0")));
+    // The sweep's record and grid, then each finished job's files (not its folder, which may hold
+    // what stays out of git: checkpoints, saved policies).
+    let jobs = |listed: &[String]| listed.iter().skip(2).map(|l| std::path::Path::new(l).parent().unwrap().to_path_buf()).collect::<std::collections::BTreeSet<_>>();
+    assert!(listed[0].ends_with("sweep.json") && listed[1].ends_with("grid.toml"), "{listed:?}");
+    assert_eq!(jobs(&listed).len(), 4, "the 4 finished jobs: {listed:?}");
+    assert!(listed.iter().any(|l| l.ends_with("direct/quat/rm/seed-0/job.json")) && listed.iter().any(|l| l.ends_with("direct/quat/rm/seed-0/DONE")), "{listed:?}");
+    assert!(listed.iter().skip(2).all(|l| std::path::Path::new(l).is_file()), "{listed:?}");
     std::fs::remove_file(results.join("direct/quat/rm/seed-0/DONE")).unwrap();
     let finished = lierl().arg("status").arg("--results").arg(&results).arg("--finished").output().unwrap();
-    assert_eq!(String::from_utf8_lossy(&finished.stdout).lines().count(), 5, "an unfinished job is not listed");
+    let listed: Vec<String> = String::from_utf8_lossy(&finished.stdout).lines().map(str::to_string).collect();
+    assert_eq!(jobs(&listed).len(), 3, "an unfinished job is not listed: {listed:?}");
     let cancel = lierl().arg("cancel").arg("--results").arg(&results).output().unwrap();
     assert!(!stderr(&cancel).contains("unexpected argument"), "{}", stderr(&cancel));
 

@@ -196,3 +196,52 @@ fn a_terminal_ctrl_c_during_a_real_run_resumes_from_the_step_it_stopped_at() {
     assert_eq!(result["resumed_from"], serde_json::json!([at]), "{result}");
     assert_eq!(evals(&results), evals(&reference), "the resumed run's evaluations are the uninterrupted run's");
 }
+
+/// A finished job keeps its trained policy and its last checkpoint's (policy/, out of git): `lierl
+/// eval` re-evaluates each with the worker's own evaluation to the job's rows, to the last digit.
+#[test]
+fn a_finished_jobs_saved_policies_re_evaluate_to_its_own_rows() {
+    let python = venv_python();
+    let dir = tempfile::tempdir().unwrap();
+    let grid = dir.path().join("saved.toml");
+    std::fs::write(
+        &grid,
+        "name = \"saved\"\nstate_reprs = [\"quat\"]\naction_reprs = [\"tangent\"]\nseeds = [3]\n[algorithm]\nbatch_size = 64\n\
+         net_arch = [32, 32]\n[eval]\nevery = 1600\nepisodes = 24\n[checkpoint]\nevery = 1600\n[[tasks]]\nname = \"direct\"\ntotal_steps = 4800\n",
+    )
+    .unwrap();
+    let results = dir.path().join("results");
+    let run = lierl().arg("run").arg(&grid).arg("--results").arg(&results).arg("--python").arg(&python).output().unwrap();
+    assert!(run.status.success(), "{}", stderr(&run));
+    let job = results.join("direct/quat/tangent/seed-3");
+    assert!(job.join("policy/final.pt").is_file() && job.join("policy/step-3200.pt").is_file(), "{:?}", std::fs::read_dir(job.join("policy")).map(|d| d.count()));
+    assert!(!job.join("checkpoint").exists(), "the checkpoint is discarded once the job is done");
+    let eval = |extra: &[&str]| {
+        let out = lierl().arg("eval").arg(&job).arg("--python").arg(&python).arg("--json").args(extra).output().unwrap();
+        assert!(out.status.success(), "{extra:?}: {}", stderr(&out));
+        serde_json::from_slice::<serde_json::Value>(&out.stdout).unwrap()
+    };
+    let rows: Vec<Vec<String>> = std::fs::read_to_string(job.join("eval.csv")).unwrap().lines().skip(1).map(|l| l.split(',').map(str::to_string).collect()).collect();
+    for (policy, steps) in [("final", 4800), ("step-3200", 3200)] {
+        let got = eval(&["--policy", policy]);
+        assert_eq!((got["env_steps"].as_u64(), got["matches_row"].as_bool()), (Some(steps), Some(true)), "{policy}: {got}");
+        // The row itself, compared here too: success_rate, mean_reward, mean_final_angle (columns 7–9).
+        let row = rows.iter().find(|r| r[5] == steps.to_string()).unwrap();
+        for (k, key) in ["success_rate", "mean_reward", "mean_final_angle"].iter().enumerate() {
+            assert_eq!(got[key].as_f64().unwrap(), row[7 + k].parse::<f64>().unwrap(), "{policy} {key}");
+        }
+    }
+    // Another seed is another evaluation: no row to hold it to.
+    let other = eval(&["--seed", "12", "--episodes", "40"]);
+    assert_eq!((other["episodes"].as_u64(), other["seed"].as_u64(), other["matches_row"].is_null()), (Some(40), Some(12), true), "{other}");
+    // The text form says it; a missing policy is named with the ones there are.
+    let text = lierl().arg("eval").arg(&job).arg("--python").arg(&python).output().unwrap();
+    assert!(String::from_utf8_lossy(&text.stdout).contains("the same, to the last digit"), "{}", String::from_utf8_lossy(&text.stdout));
+    let missing = lierl().arg("eval").arg(&job).arg("--python").arg(&python).args(["--policy", "step-9"]).output().unwrap();
+    assert_eq!(missing.status.code(), Some(2));
+    assert!(stderr(&missing).contains("this job has: final, step-3200"), "{}", stderr(&missing));
+    // Out of git: `status --finished` lists the job's files, never its policies.
+    let finished = lierl().arg("status").arg(&results).arg("--finished").output().unwrap();
+    let listed = String::from_utf8_lossy(&finished.stdout).into_owned();
+    assert!(listed.contains("seed-3/eval.csv") && !listed.contains("policy"), "{listed}");
+}

@@ -88,7 +88,8 @@ fn damaged_results_are_named_alike_by_every_command_and_nothing_finished_is_lost
     let text = stdout(&lierl().arg("status").arg(&results).output().unwrap());
     assert!(text.contains("1 done") && text.contains("3 damaged") && text.contains("damaged      direct/tangent/tangent/seed-0"), "{text}");
     let listed = stdout(&lierl().arg("status").arg(&results).arg("--finished").output().unwrap());
-    assert_eq!(listed.lines().filter(|l| l.contains("seed-")).count(), 1, "{listed}");
+    let jobs: std::collections::BTreeSet<&str> = listed.lines().filter(|l| l.contains("seed-")).filter_map(|l| l.rsplit_once('/').map(|(dir, _)| dir)).collect();
+    assert_eq!(jobs.len(), 1, "{listed}");
 
     let figures = dir.path().join("figures");
     let report = lierl().arg("report").arg(&results).arg("--out").arg(&figures).output().unwrap();

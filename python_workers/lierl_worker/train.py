@@ -32,7 +32,7 @@ from pathlib import Path
 
 import numpy as np
 
-from lierl_worker import checkpoint, protocol, provenance
+from lierl_worker import checkpoint, policy, protocol, provenance
 from lierl_worker.job import Job, JobError
 
 METRICS_SCHEMA_VERSION = 2  # 2: eval.csv's `updates` column (gradient updates done before the evaluation)
@@ -342,7 +342,7 @@ def run(job: Job) -> dict:
         start = time.perf_counter()
         result = evaluate(
             model, make_env, job.eval.episodes, job.env.episode_steps,
-            seed=(job.seed * 1_000_003 + env_steps) % 2**32, n_envs=alg.n_envs,
+            seed=policy.evaluation_seed(job.seed, env_steps), n_envs=alg.n_envs,
         )
         spent = time.perf_counter() - start
         seconds["eval"] += spent
@@ -424,6 +424,9 @@ def run(job: Job) -> dict:
     if not rows or rows[-1]["env_steps"] != model.num_timesteps:
         run_evaluation(model.num_timesteps, in_rollout=False)  # the final policy, after the last training call
     eval_file.close()
+    # The trained policy is kept (policy/final.pt), and the last checkpoint's before it is discarded.
+    policy.save(job, model.policy.state_dict(), model.num_timesteps, policy.FINAL)
+    policy.keep_checkpoints_policy(job, checkpoint.directory(job.dir))
 
     final = rows[-1]
     summary = {

@@ -345,11 +345,14 @@ pub fn core_slots(cores: &[usize], per_worker: usize, workers: Option<usize>) ->
     slots
 }
 
-fn pin(command: &mut Command, cores: &[usize]) {
+/// What a worker's process runs between fork and exec: its CPU mask set to `cores`, and its life
+/// tied to lierl's. Only async-signal-safe calls (sched_setaffinity, prctl).
+pub fn pin_hook(cores: &[usize]) -> impl FnMut() -> std::io::Result<()> + Send + Sync + 'static {
     let cores = cores.to_vec();
-    // SAFETY: only async-signal-safe calls (sched_setaffinity) run between fork and exec.
-    unsafe {
-        command.pre_exec(move || {
+    move || {
+        // SAFETY: a zeroed cpu_set_t is its empty set; CPU_SET, sched_setaffinity and prctl touch
+        // only it and this process.
+        unsafe {
             let mut set: libc::cpu_set_t = std::mem::zeroed();
             for &c in &cores {
                 libc::CPU_SET(c, &mut set);
@@ -362,8 +365,15 @@ fn pin(command: &mut Command, cores: &[usize]) {
             if libc::prctl(libc::PR_SET_PDEATHSIG, libc::SIGKILL) != 0 {
                 return Err(std::io::Error::last_os_error());
             }
-            Ok(())
-        });
+        }
+        Ok(())
+    }
+}
+
+fn pin(command: &mut Command, cores: &[usize]) {
+    // SAFETY: the hook makes only async-signal-safe calls between fork and exec.
+    unsafe {
+        command.pre_exec(pin_hook(cores));
     }
 }
 

@@ -3,6 +3,7 @@
 //! the jobs' states, the async runtime.
 
 pub mod cancel;
+pub mod eval;
 pub mod plan;
 pub mod report;
 pub mod run;

@@ -29,8 +29,12 @@ pub fn status(args: StatusArgs) -> Result<ExitCode, BadInput> {
                     lierl::outln!("{}", dir.join(file).display());
                 }
             }
+            // Each finished job's files, not its folder: `git add -f` of a folder would take its saved
+            // policies too (`store::result_files`), which stay out of git.
             for job in store::finished_job_dirs(&dir).map_err(|e| BadInput(e.into()))? {
-                lierl::outln!("{}", job.display());
+                for file in store::result_files(&job).map_err(|e| BadInput(e.into()))? {
+                    lierl::outln!("{}", file.display());
+                }
             }
         }
         return Ok(ExitCode::SUCCESS);
