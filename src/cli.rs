@@ -249,6 +249,10 @@ pub struct ReportArgs {
     /// writes OUT/compare_A_vs_B/.
     #[arg(long, num_args = 2, value_names = ["A", "B"])]
     pub compare: Option<Vec<String>>,
+    /// Also draw each cell's training diagnostics from the jobs' train.csv (losses, mean Q, action
+    /// saturation, gradient norms): OUT/<sweep>/diagnostics/ and diagnostics_<task>.csv.
+    #[arg(long, conflicts_with = "compare")]
+    pub diagnostics: bool,
 }
 
 /// A `--set PATH=VALUE` (`grid::parse_override`).

@@ -162,6 +162,28 @@ fn a_grid_with_two_axes_runs_resumes_and_reports_each_variant_against_the_baseli
     assert!(csv.lines().skip(1).all(|l| l.split(',').nth(4) == Some(if l.contains(",all,all,") { "4" } else { "2" })), "{csv}");
     assert!(stderr(&report).contains(&format!("task direct, {} against {}", VARIANTS[1].0, VARIANTS[0].0)), "{}", stderr(&report));
 
+    // Training diagnostics: a train.csv row per training call (3,200 steps, one call per 1,600), and
+    // `--diagnostics` draws them per cell with the cell's mean over its seeds per call.
+    for d in &done {
+        let train = std::fs::read_to_string(d.join("train.csv")).unwrap();
+        assert_eq!(train.lines().count(), 3, "{}: {train}", d.display());
+        assert!(train.lines().nth(2).unwrap().split(',').all(|f| !f.is_empty()), "{train}");
+    }
+    let with = dir.path().join("with_diagnostics");
+    let report = lierl().arg("report").arg(&results).arg("--out").arg(&with).arg("--diagnostics").output().unwrap();
+    assert!(report.status.success(), "{}", stderr(&report));
+    let base = with.join("axes").join(VARIANTS[0].0);
+    let table = std::fs::read_to_string(base.join("diagnostics_direct.csv")).unwrap();
+    let rows: Vec<&str> = table.lines().skip(1).collect();
+    assert_eq!(rows.len(), 2 * 2, "2 cells × 2 training calls: {table}");
+    assert!(rows.iter().all(|r| r.split(',').nth(4) == Some("2")), "both seeds in every row: {table}");
+    // The mean over the seeds is the mean of the two jobs' rows.
+    let cell_rows = |seed: u64| std::fs::read_to_string(results.join(VARIANTS[0].0).join(format!("direct/tangent/quat/seed-{seed}/train.csv"))).unwrap();
+    let critic = |text: &str| text.lines().nth(1).unwrap().split(',').nth(3).unwrap().parse::<f64>().unwrap();
+    let ours = rows.iter().find(|r| r.starts_with("direct,tangent,quat,1600,")).unwrap().split(',').nth(5).unwrap().parse::<f64>().unwrap();
+    assert!((ours - (critic(&cell_rows(0)) + critic(&cell_rows(1))) / 2.0).abs() < 1e-12, "{ours}");
+    assert!(base.join("diagnostics/direct_tangent_quat.png").is_file() && base.join("diagnostics/direct_tangent_tangent.svg").is_file());
+
     // `show` of a job directory: its job file as TOML, value for value.
     let job_dir = results.join(VARIANTS[3].0).join("direct/tangent/quat/seed-1");
     let shown = lierl().arg("show").arg(&job_dir).output().unwrap();

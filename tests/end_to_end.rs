@@ -195,6 +195,10 @@ fn a_terminal_ctrl_c_during_a_real_run_resumes_from_the_step_it_stopped_at() {
     let result: serde_json::Value = serde_json::from_str(&std::fs::read_to_string(job.join("result.json")).unwrap()).unwrap();
     assert_eq!(result["resumed_from"], serde_json::json!([at]), "{result}");
     assert_eq!(evals(&results), evals(&reference), "the resumed run's evaluations are the uninterrupted run's");
+    // So are its training diagnostics: one row per training call, none twice, none lost at the stop.
+    let train = |results: &std::path::Path| std::fs::read_to_string(results.join("direct/quat/tangent/seed-0/train.csv")).unwrap();
+    assert_eq!(train(&results), train(&reference));
+    assert_eq!(train(&reference).lines().count(), 1 + 32, "{}", train(&reference));
 }
 
 /// A finished job keeps its trained policy and its last checkpoint's (policy/, out of git): `lierl

@@ -45,6 +45,15 @@ from lierl_worker import fused, reproducible
 HER_FUTURE_STARTS = ("current", "next")
 
 
+
+# What each training call records (train.csv; means over its gradient steps): the critic's TD loss
+# (summed over its Q-networks, as minimised) and its first Q-network's mean estimate on the batch; the
+# actor's loss (−Q of its actions); the mean |component| of the actor's actions in SB3's [-1, 1] space
+# and the fraction of components at |a| ≥ SATURATED (the tanh's flat ends, where its gradient vanishes);
+# each network's gradient norm before clipping.
+DIAGNOSTICS = ("critic_loss", "actor_loss", "q_mean", "action_abs_mean", "action_saturated", "critic_grad_norm", "actor_grad_norm")
+SATURATED = 0.99
+
 class PaperHerReplayBuffer(HerReplayBuffer):
     """SB3's HER buffer with the authors' "future" window as an option (``future_start``).
 
@@ -178,6 +187,7 @@ class PaperUpdates:
         self.warmup_actions = warmup_actions
         self.train_seconds = 0.0
         self.collect_seconds = 0.0
+        self.train_rows = []  # one per training call: `DIAGNOSTICS`, means over its gradient steps
 
     def _setup_learn(self, *args, **kwargs):
         # lierl writes its own metrics; SB3's default logger would leave an empty /tmp/SB3-<date> folder
@@ -223,9 +233,13 @@ class PaperUpdates:
         # Scaled actions live in [-1, 1]; unscaling maps quat_plus's w onto [0, 1].
         return self.policy.unscale_action(scaled), scaled
 
-    def _clip(self, parameters) -> None:
+    def _clip(self, parameters) -> float:
+        """Clip the gradients' norm (where `grad_clip_norm` > 0); return their norm before clipping."""
+        parameters = list(parameters)
         if self.grad_clip_norm > 0:
-            th.nn.utils.clip_grad_norm_(parameters, self.grad_clip_norm)
+            return float(th.nn.utils.clip_grad_norm_(parameters, self.grad_clip_norm))
+        grads = [p.grad.detach() for p in parameters if p.grad is not None]
+        return float(th.linalg.vector_norm(th.stack([th.linalg.vector_norm(g) for g in grads]))) if grads else 0.0
 
     def _soft_update(self) -> None:
         polyak_update(self.critic.parameters(), self.critic_target.parameters(), self.tau)
@@ -249,6 +263,10 @@ class PaperUpdates:
         start = time.perf_counter()
         self.policy.set_training_mode(True)
         self._update_learning_rate([self.actor.optimizer, self.critic.optimizer])
+        # The training call's diagnostics (train.csv, `TRAIN_COLUMNS`): sums over its gradient steps of
+        # values the update computes anyway; read, never fed back, so no number of the run changes.
+        sums = dict.fromkeys(DIAGNOSTICS, 0.0)
+        critic_steps = actor_steps = 0
         for _ in range(gradient_steps):
             self._n_updates += 1
             data = self.replay_buffer.sample(batch_size, env=self._vec_normalize_env)
@@ -267,8 +285,11 @@ class PaperUpdates:
             self.critic.optimizer.zero_grad()
             with reproducible.batch_sums_on_one_thread():
                 critic_loss.backward()
-            self._clip(self.critic.parameters())
+            sums["critic_grad_norm"] += self._clip(self.critic.parameters())
             self.critic.optimizer.step()
+            critic_steps += 1
+            sums["critic_loss"] += float(critic_loss.detach())
+            sums["q_mean"] += float(current[0].detach().float().mean())
 
             if self._n_updates % self.policy_delay == 0:
                 if self.minibatches == "independent":  # the authors': the actor draws its own
@@ -279,20 +300,31 @@ class PaperUpdates:
                 self.critic.requires_grad_(False)
                 try:
                     with self._autocast():
-                        q = self.critic.q1_forward(data.observations, self.actor(data.observations))
+                        actions = self.actor(data.observations)
+                        q = self.critic.q1_forward(data.observations, actions)
                     actor_loss = -q.float().mean()
                     self.actor.optimizer.zero_grad()
                     with reproducible.batch_sums_on_one_thread():
                         actor_loss.backward()
                 finally:
                     self.critic.requires_grad_(True)
-                self._clip(self.actor.parameters())
+                sums["actor_grad_norm"] += self._clip(self.actor.parameters())
                 self.actor.optimizer.step()
+                actor_steps += 1
+                sums["actor_loss"] += float(actor_loss.detach())
+                magnitude = actions.detach().float().abs()
+                sums["action_abs_mean"] += float(magnitude.mean())
+                sums["action_saturated"] += float((magnitude >= SATURATED).float().mean())
                 if self.target_update == "per_gradient_step":
                     self._soft_update()
         if self.target_update == "per_train_call":
             self._soft_update()
         self.train_seconds += time.perf_counter() - start
+        row = {"env_steps": self.num_timesteps, "updates": self._n_updates}
+        for key, total in sums.items():
+            steps = critic_steps if key in ("critic_loss", "q_mean", "critic_grad_norm") else actor_steps
+            row[key] = total / steps if steps else ""
+        self.train_rows.append(row)
 
     def learn_in_intervals(self, total_timesteps: int, callback, after_interval, resumed: bool = False) -> None:
         """`OffPolicyAlgorithm.learn` with `after_interval()` called after each training interval.

@@ -40,7 +40,7 @@ _COMPLETE = re.compile(r"step-(\d+)")
 # The model's counters and bookkeeping that SB3's learn loop and the paper's updates read.
 _MODEL_ATTRIBUTES = (
     "num_timesteps", "_episode_num", "_n_updates", "_current_progress_remaining",
-    "_last_obs", "_last_episode_starts", "train_seconds", "collect_seconds", "expert_envs",
+    "_last_obs", "_last_episode_starts", "train_seconds", "collect_seconds", "expert_envs", "train_rows",
 )
 
 
@@ -216,7 +216,7 @@ def restore(state: dict[str, Any], model, env) -> dict[str, Any]:
     model.set_parameters(state["parameters"], exact_match=True, device=model.device)
     # HER needs the env for reward relabelling; the last episodes are unfinished and go on.
     model.load_replay_buffer(state["path"] / BUFFER_FILE, truncate_last_traj=False)
-    for name, value in state["model"].items():
+    for name, value in state["model"].items():  # a checkpoint from before `train_rows`: none kept
         setattr(model, name, value)
     set_env_state(env, state["env"])
     _set_rng_states(model, state["rng"])  # last: nothing may draw after this

@@ -33,6 +33,7 @@ from pathlib import Path
 import numpy as np
 
 from lierl_worker import checkpoint, policy, protocol, provenance
+from lierl_worker.algorithm import DIAGNOSTICS
 from lierl_worker.job import Job, JobError
 
 METRICS_SCHEMA_VERSION = 2  # 2: eval.csv's `updates` column (gradient updates done before the evaluation)
@@ -41,6 +42,9 @@ EVAL_COLUMNS = [
     "job_id", "task", "state_repr", "action_repr", "seed",
     "env_steps", "updates", "success_rate", "mean_reward", "mean_final_angle", "wall_seconds",
 ]
+# train.csv: one row per training call, the update's diagnostics (algorithm.DIAGNOSTICS), means over
+# its gradient steps; written as the run goes, cut back to the checkpoint's rows on a resume.
+TRAIN_COLUMNS = ["job_id", "env_steps", "updates", *DIAGNOSTICS]
 SUMMARY_COLUMNS = [
     "schema_version", "job_id", "sweep", "task", "state_repr", "action_repr", "seed", "total_steps",
     "evaluations", "final_success_rate", "final_mean_reward", "final_mean_final_angle",
@@ -329,6 +333,20 @@ def run(job: Job) -> dict:
         eval_file.write(_eval_csv([]))
     writer = csv.writer(eval_file)
     carried_wall, carried_cpu = seconds["wall"], seconds["cpu"]
+    # train.csv as far as the run has come (the checkpoint's rows on a resume), then a row per call.
+    train_table = io.StringIO()
+    csv.writer(train_table).writerows([TRAIN_COLUMNS, *([job.job_id, *(r[c] for c in TRAIN_COLUMNS[1:])] for r in model.train_rows)])
+    _write_atomic(job.dir / "train.csv", train_table.getvalue())
+    train_file = (job.dir / "train.csv").open("a", newline="")
+    train_writer = csv.writer(train_file)
+    train_written = len(model.train_rows)
+
+    def write_train_rows() -> None:
+        nonlocal train_written
+        for r in model.train_rows[train_written:]:
+            train_writer.writerow([job.job_id, *(r[c] for c in TRAIN_COLUMNS[1:])])
+        train_written = len(model.train_rows)
+        train_file.flush()
 
     def wall_seconds() -> float:
         return carried_wall + time.perf_counter() - process_start
@@ -385,6 +403,7 @@ def run(job: Job) -> dict:
     stop = StopRequest()
 
     def after_interval() -> None:
+        write_train_rows()
         steps = model.num_timesteps
         if steps % job.eval.every == 0 and due_after_training(steps):
             run_evaluation(steps, in_rollout=False)
@@ -416,6 +435,7 @@ def run(job: Job) -> dict:
         model.learn_in_intervals(job.total_steps, Schedule(), after_interval, resumed=saved is not None)
     except Interrupted:
         eval_file.close()
+        train_file.close()
         raise SystemExit(EXIT_INTERRUPTED) from None
     finally:
         stop.uninstall()
@@ -424,6 +444,7 @@ def run(job: Job) -> dict:
     if not rows or rows[-1]["env_steps"] != model.num_timesteps:
         run_evaluation(model.num_timesteps, in_rollout=False)  # the final policy, after the last training call
     eval_file.close()
+    train_file.close()
     # The trained policy is kept (policy/final.pt), and the last checkpoint's before it is discarded.
     policy.save(job, model.policy.state_dict(), model.num_timesteps, policy.FINAL)
     policy.keep_checkpoints_policy(job, checkpoint.directory(job.dir))

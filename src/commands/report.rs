@@ -30,6 +30,7 @@ pub fn report(args: ReportArgs) -> Result<ExitCode, BadInput> {
     }
     options.bootstrap.resamples = args.resamples as usize;
     options.bootstrap.seed = args.bootstrap_seed;
+    options.diagnostics = args.diagnostics;
     if let Some(names) = args.compare {
         let (a, b) = (
             lierl::report::compare::locate(&input, &names[0]).map_err(BadInput)?,

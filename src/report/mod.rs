@@ -15,6 +15,7 @@ pub mod claims;
 pub mod compare;
 mod curves;
 pub mod decomposition;
+pub mod diagnostics;
 pub mod exact;
 mod font;
 mod heatmap;
@@ -468,11 +469,13 @@ fn column_f64(df: &DataFrame, name: &str) -> Result<Vec<Option<f64>>> {
 pub struct ReportOptions {
     pub curves: Vec<Combination>,
     pub bootstrap: Bootstrap,
+    /// Also draw each cell's training diagnostics (`diagnostics`, from the jobs' train.csv).
+    pub diagnostics: bool,
 }
 
 impl Default for ReportOptions {
     fn default() -> ReportOptions {
-        ReportOptions { curves: Combination::paper_defaults(), bootstrap: Bootstrap::default() }
+        ReportOptions { curves: Combination::paper_defaults(), bootstrap: Bootstrap::default(), diagnostics: false }
     }
 }
 
@@ -685,6 +688,11 @@ fn report_sweep(name: &str, dir: &Path, out: &Path, options: &ReportOptions) -> 
                 options.curves.iter().map(|c| c.to_string()).collect::<Vec<_>>().join(", ")
             )),
         }
+    }
+    if options.diagnostics {
+        let (drawn, note) = diagnostics::write(dirs, &target)?;
+        report.files.extend(drawn);
+        report.notes.extend(note);
     }
     if let Some(note) = removed_note(&target, &prune_stale(&target, &report.files)?) {
         report.notes.push(note);
