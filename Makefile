@@ -23,7 +23,7 @@ SLURM_DIR ?= $(HOME)/.cache/lierl/slurm
 
 ORIENTATION_SRC := $(shell find python_workers/orientation -type f \( -name '*.rs' -o -name '*.toml' -o -name '*.py' -o -name '*.pyi' \) 2>/dev/null)
 
-.PHONY: help setup build build-bin run test test-rust test-slurm test-python bench figures clean FORCE
+.PHONY: help setup build build-bin browser run test test-rust test-slurm test-python bench figures clean FORCE
 
 help:
 	@echo "make run    - set up, run the quick default sweep ($(GRID)) and write its report to results/figures/"
@@ -73,10 +73,21 @@ run: build-bin $(VENV)/.lierl-worker
 
 # Brings up the test Slurm (installing it with apt where it is missing and the machine allows it),
 # runs every suite against it, and stops the daemons it started, pass or fail.
-test: setup
+test: setup browser
 	tests/slurm/up.sh $(SLURM_DIR)
 	trap 'tests/slurm/down.sh $(SLURM_DIR)' EXIT; \
 		env SLURM_CONF=$(SLURM_DIR)/slurm.conf LIERL_SLURM_DIR=$(SLURM_DIR) $(MAKE) --no-print-directory test-rust test-slurm test-python
+
+# Headless Chromium for the report page's browser test (tests/index_html.rs): Debian's package, where
+# it is missing and the machine allows it (root, apt-get; ~30 s); otherwise the test says why it cannot.
+browser:
+	@if command -v chromium >/dev/null || command -v chromium-browser >/dev/null || command -v google-chrome >/dev/null; then :; \
+	elif [ "$$(id -u)" = 0 ] && command -v apt-get >/dev/null; then \
+		echo "browser: installing chromium (apt-get) for the report page's browser test"; \
+		(apt-get install -y --no-install-recommends chromium >/dev/null 2>&1 || \
+		 (apt-get update >/dev/null 2>&1 && apt-get install -y --no-install-recommends chromium >/dev/null 2>&1)) || \
+		echo "browser: apt-get could not install chromium; tests/index_html.rs will fail and say so"; \
+	else echo "browser: no chromium, and not root with apt-get: the browser test says it cannot run"; fi
 
 # The Slurm backend's tests (ignored by a plain `cargo test`), against the cluster tests/slurm/up.sh started.
 test-slurm:

@@ -155,6 +155,11 @@ fn a_grid_with_two_axes_runs_resumes_and_reports_each_variant_against_the_baseli
     for row in &rows {
         assert!(row.contains("| direct |") && (row.contains("no difference detected") || row.contains("differs")), "{row}");
     }
+    // One page for the sweep, linking each variant's page.
+    let page = std::fs::read_to_string(figures.join("axes/index.html")).unwrap();
+    for (name, _, _) in VARIANTS {
+        assert!(page.contains(&format!("href=\"{name}/index.html\"")) && figures.join("axes").join(name).join("index.html").is_file(), "{name}");
+    }
     let stem = format!("compare_{}_vs_{}", VARIANTS[0].0, VARIANTS[3].0);
     let csv = std::fs::read_to_string(figures.join("axes").join(&stem).join(format!("{stem}.csv"))).unwrap();
     // Two cells (tangent, quat) × 3 metrics and the pooled rows, each of 2 seeds a side.

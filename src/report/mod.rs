@@ -19,6 +19,7 @@ pub mod diagnostics;
 pub mod exact;
 mod font;
 mod heatmap;
+pub mod index;
 pub mod profiles;
 pub mod reference;
 pub mod stats;
@@ -596,6 +597,10 @@ fn report_variants(name: &str, dir: &Path, record: &store::SweepRecord, out: &Pa
     let path = target.join("variants.md");
     fs::write(&path, md).with_context(|| format!("writing {}", path.display()))?;
     sweep.files.push(path);
+    let pages: Vec<PathBuf> = reports.iter().flat_map(|r| r.files.iter().filter(|f| f.file_name().is_some_and(|n| n == index::INDEX)).cloned()).collect();
+    let title = format!("{name}: {} variants, {}", present.len(), sweep.scan.describe());
+    let listed: Vec<PathBuf> = pages.into_iter().chain(sweep.files.iter().cloned()).collect();
+    sweep.files.push(index::write(&target, &title, &sweep.headline, &sweep.notes, &listed)?);
     if let Some(note) = removed_note(&target, &prune_stale(&target, &sweep.files)?) {
         sweep.notes.push(note);
     }
@@ -694,6 +699,8 @@ fn report_sweep(name: &str, dir: &Path, out: &Path, options: &ReportOptions) -> 
         report.files.extend(drawn);
         report.notes.extend(note);
     }
+    let title = format!("{name}: {}", report.scan.describe());
+    report.files.push(index::write(&target, &title, &report.headline, &report.notes, &report.files)?);
     if let Some(note) = removed_note(&target, &prune_stale(&target, &report.files)?) {
         report.notes.push(note);
     }
