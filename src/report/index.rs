@@ -149,9 +149,12 @@ const GROUPS: [(&str, &str); 7] = [
 /// Writes `target/index.html` for a sweep's report: `headline` (the terminal's lines), then the
 /// claims, the figures (PNG; their SVGs linked), the summary and time tables, every file linked.
 pub fn write(target: &Path, title: &str, headline: &[String], notes: &[String], files: &[PathBuf]) -> Result<PathBuf> {
+    // The terminal's lines name files by the path the report was given; the page, by its own place.
+    let here = format!("{}/", target.display());
+    let local = |line: &str| escape(&line.replace(&here, ""));
     let mut body = format!("<h1>{}</h1>\n<div class=\"headline\">\n", escape(title));
     for line in headline {
-        let _ = writeln!(body, "<p>{}</p>", escape(line));
+        let _ = writeln!(body, "<p>{}</p>", local(line));
     }
     body.push_str("</div>\n");
     let names: Vec<String> = files.iter().filter_map(|p| relative(target, p)).collect();
@@ -196,7 +199,7 @@ pub fn write(target: &Path, title: &str, headline: &[String], notes: &[String], 
     if !notes.is_empty() {
         body.push_str("<section>\n<h2>Notes</h2>\n<ul>\n");
         for note in notes {
-            let _ = writeln!(body, "<li>{}</li>", escape(note));
+            let _ = writeln!(body, "<li>{}</li>", local(note));
         }
         body.push_str("</ul>\n</section>\n");
     }
