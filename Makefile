@@ -23,7 +23,7 @@ SLURM_DIR ?= $(HOME)/.cache/lierl/slurm
 
 ORIENTATION_SRC := $(shell find python_workers/orientation -type f \( -name '*.rs' -o -name '*.toml' -o -name '*.py' -o -name '*.pyi' \) 2>/dev/null)
 
-.PHONY: help setup build build-bin browser run test test-rust test-slurm test-python bench figures clean FORCE
+.PHONY: help setup build build-bin browser tensorboard run test test-rust test-slurm test-python bench figures clean FORCE
 
 help:
 	@echo "make run    - set up, run the quick default sweep ($(GRID)) and write its report to results/figures/"
@@ -73,10 +73,16 @@ run: build-bin $(VENV)/.lierl-worker
 
 # Brings up the test Slurm (installing it with apt where it is missing and the machine allows it),
 # runs every suite against it, and stops the daemons it started, pass or fail.
-test: setup browser
+test: setup browser tensorboard
 	tests/slurm/up.sh $(SLURM_DIR)
 	trap 'tests/slurm/down.sh $(SLURM_DIR)' EXIT; \
 		env SLURM_CONF=$(SLURM_DIR)/slurm.conf LIERL_SLURM_DIR=$(SLURM_DIR) $(MAKE) --no-print-directory test-rust test-slurm test-python
+
+# TensorBoard event files are opt-in (`lierl run --tensorboard`): their packages, pinned, on request.
+tensorboard: $(VENV)/.tensorboard
+$(VENV)/.tensorboard: python_workers/requirements-tensorboard.lock $(VENV)/.deps
+	$(PY) -m pip install --quiet -r python_workers/requirements-tensorboard.lock
+	touch $@
 
 # Headless Chromium for the report page's browser test (tests/index_html.rs): Debian's package, where
 # it is missing and the machine allows it (root, apt-get; ~30 s); otherwise the test says why it cannot.

@@ -117,6 +117,10 @@ pub struct RunArgs {
     /// (the local backend always does; without it Slurm's returns once the arrays are submitted).
     #[arg(long)]
     pub wait: bool,
+    /// Also write TensorBoard event files into each job's tensorboard/ folder (the training
+    /// diagnostics and evaluations; `tensorboard --logdir RESULTS`). Needs `make tensorboard`.
+    #[arg(long)]
+    pub tensorboard: bool,
     /// Start nothing: show the jobs this command would run, how many are done, partial or new, and
     /// their estimate, as `lierl plan` with the same grids, results, seeds, workers and cores does.
     #[arg(long, short = 'n')]

@@ -39,7 +39,13 @@ fn main() -> ExitCode {
             jobs: false,
             calibrate: false,
         })),
-        Command::Run(args) => runtime().and_then(|rt| rt.block_on(run(args))),
+        Command::Run(args) => {
+            if args.tensorboard {
+                // SAFETY: set before the runtime and any other thread start; the workers inherit it.
+                unsafe { std::env::set_var("LIERL_TENSORBOARD", "1") };
+            }
+            runtime().and_then(|rt| rt.block_on(run(args)))
+        }
         Command::Plan(args) => plan(args),
         Command::Schema { markdown } => {
             lierl::out!("{}", if markdown { lierl::schema::markdown() } else { lierl::schema::json() });

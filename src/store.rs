@@ -899,9 +899,9 @@ pub fn check_sweep_name(name: &str) -> Result<(), String> {
 }
 
 /// Folders under a results directory that never hold jobs of the sweep: jobs whose settings changed
-/// (set aside by `lierl run --set-aside-changed`), the workers' checkpoints and saved policies, the
-/// Slurm backend's files.
-pub const NOT_JOBS: [&str; 4] = ["replaced", "checkpoint", "policy", "slurm"];
+/// (set aside by `lierl run --set-aside-changed`), the workers' checkpoints, saved policies and
+/// TensorBoard files, the Slurm backend's files.
+pub const NOT_JOBS: [&str; 5] = ["replaced", "checkpoint", "policy", "tensorboard", "slurm"];
 
 /// The files that make a finished job's result (its job file, metrics, logs, records), sorted: every
 /// plain file of its folder and no folder (`checkpoint/` while it runs, `policy/` with its saved

@@ -215,9 +215,18 @@ fn a_finished_jobs_saved_policies_re_evaluate_to_its_own_rows() {
     )
     .unwrap();
     let results = dir.path().join("results");
-    let run = lierl().arg("run").arg(&grid).arg("--results").arg(&results).arg("--python").arg(&python).output().unwrap();
+    let run = lierl().arg("run").arg(&grid).arg("--results").arg(&results).arg("--python").arg(&python).arg("--tensorboard").output().unwrap();
     assert!(run.status.success(), "{}", stderr(&run));
     let job = results.join("direct/quat/tangent/seed-3");
+    // --tensorboard: SB3's event files in the job's tensorboard/, a scalar per training call and evaluation.
+    let read = std::process::Command::new(&python)
+        .args(["-c", "import sys\nfrom tensorboard.backend.event_processing.event_accumulator import EventAccumulator\n\
+                      a = EventAccumulator(sys.argv[1]); a.Reload()\n\
+                      print(len(a.Scalars('train/critic_loss')), len(a.Scalars('eval/success_rate')), [s.step for s in a.Scalars('eval/success_rate')])"])
+        .arg(job.join("tensorboard"))
+        .output()
+        .unwrap();
+    assert_eq!(String::from_utf8_lossy(&read.stdout).trim(), "3 4 [0, 1600, 3200, 4800]", "{}", stderr(&read));
     assert!(job.join("policy/final.pt").is_file() && job.join("policy/step-3200.pt").is_file(), "{:?}", std::fs::read_dir(job.join("policy")).map(|d| d.count()));
     assert!(!job.join("checkpoint").exists(), "the checkpoint is discarded once the job is done");
     let eval = |extra: &[&str]| {

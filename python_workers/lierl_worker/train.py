@@ -155,6 +155,25 @@ def _package_versions() -> dict[str, str]:
     return versions
 
 
+TENSORBOARD_DIR = "tensorboard"
+
+
+def tensorboard_logger(job: Job):
+    """SB3's logger writing TensorBoard event files into DIR/tensorboard/ (train.csv's diagnostics per
+    training call, each evaluation's metrics), where `lierl run --tensorboard` asked for them
+    (LIERL_TENSORBOARD=1); None otherwise. Its package is opt-in: `make tensorboard`."""
+    if os.environ.get("LIERL_TENSORBOARD") != "1":
+        return None
+    try:
+        import tensorboard  # noqa: F401  (SB3's TensorBoard output needs it)
+    except ImportError:
+        raise JobError("lierl run --tensorboard: the tensorboard package is not installed in this environment; run "
+                       "`make tensorboard` (python_workers/requirements-tensorboard.lock) or leave --tensorboard out") from None
+    from stable_baselines3.common.logger import configure
+
+    return configure(str(job.dir / TENSORBOARD_DIR), ["tensorboard"])
+
+
 def make_vec_env_factory(job: Job):
     if job.task == "direct":
         from lierl_worker.envs.direct import DirectOrientationVecEnv as VecEnvClass
@@ -341,10 +360,17 @@ def run(job: Job) -> dict:
     train_writer = csv.writer(train_file)
     train_written = len(model.train_rows)
 
+    board = tensorboard_logger(job)
+
     def write_train_rows() -> None:
         nonlocal train_written
         for r in model.train_rows[train_written:]:
             train_writer.writerow([job.job_id, *(r[c] for c in TRAIN_COLUMNS[1:])])
+            if board is not None:
+                for key in DIAGNOSTICS:
+                    if r[key] != "":
+                        board.record(f"train/{key}", r[key])
+                board.dump(step=r["env_steps"])
         train_written = len(model.train_rows)
         train_file.flush()
 
@@ -377,6 +403,10 @@ def run(job: Job) -> dict:
         rows.append(row)
         writer.writerow([row[c] for c in EVAL_COLUMNS])
         eval_file.flush()
+        if board is not None:
+            for key in ("success_rate", "mean_reward", "mean_final_angle"):
+                board.record(f"eval/{key}", row[key])
+            board.dump(step=env_steps)
         protocol.emit(
             "eval", job.job_id, env_steps=env_steps, updates=model._n_updates, success_rate=result.success_rate,
             mean_reward=result.mean_reward, mean_final_angle=result.mean_final_angle,
@@ -436,6 +466,8 @@ def run(job: Job) -> dict:
     except Interrupted:
         eval_file.close()
         train_file.close()
+        if board is not None:
+            board.close()
         raise SystemExit(EXIT_INTERRUPTED) from None
     finally:
         stop.uninstall()
@@ -445,6 +477,8 @@ def run(job: Job) -> dict:
         run_evaluation(model.num_timesteps, in_rollout=False)  # the final policy, after the last training call
     eval_file.close()
     train_file.close()
+    if board is not None:
+        board.close()
     # The trained policy is kept (policy/final.pt), and the last checkpoint's before it is discarded.
     policy.save(job, model.policy.state_dict(), model.num_timesteps, policy.FINAL)
     policy.keep_checkpoints_policy(job, checkpoint.directory(job.dir))
