@@ -21,6 +21,9 @@ CURVES ?= --curves tangent,matrix,quat,euler
 # The single-node Slurm that the Slurm backend's tests run against (tests/slurm/up.sh).
 SLURM_DIR ?= $(HOME)/.cache/lierl/slurm
 
+# A set-up step that says what it cost as it ends: $(TIMED) "what" command args...
+TIMED = sh -c 'start=$$(date +%s); "$$@"; rc=$$?; echo "set-up: $$0 took $$(( $$(date +%s) - start )) s"; exit $$rc'
+
 ORIENTATION_SRC := $(shell find python_workers/orientation -type f \( -name '*.rs' -o -name '*.toml' -o -name '*.py' -o -name '*.pyi' \) 2>/dev/null)
 
 .PHONY: help setup build build-bin browser tensorboard run test test-rust test-slurm test-python bench figures clean FORCE
@@ -32,18 +35,22 @@ help:
 	@echo "make bench  - run the benchmarks and write their tables under python_workers/benchmarks/results/"
 	@echo "make figures - regenerate figures/ from the committed results (what tests/reproduction.rs checks)"
 
-setup: build $(VENV)/.lierl-worker
+# The Rust build and the venv's downloads side by side (the one mostly compiles, the other mostly
+# waits on the network and the disk), then the wheel and the worker, which need the venv.
+setup:
+	$(MAKE) --no-print-directory -j2 build $(VENV)/.deps
+	$(MAKE) --no-print-directory $(VENV)/.lierl-worker
 
 build:
-	cargo build --workspace --all-targets
+	@$(TIMED) "cargo build (lierl and every test binary)" cargo build --workspace --all-targets
 
 # `make run` and `make figures` need the binary alone, not every test binary (each links polars).
 build-bin:
-	cargo build --bin lierl
+	@$(TIMED) "cargo build (the lierl binary)" cargo build --bin lierl
 
 $(VENV)/.deps: python_workers/requirements.lock
 	test -x $(PY) || $(PYTHON) -m venv $(VENV)
-	$(PY) -m pip install --quiet -r python_workers/requirements.lock
+	@$(TIMED) "the venv's Python packages (torch, SB3, MuJoCo, ...)" $(PY) -m pip install --quiet -r python_workers/requirements.lock
 	touch $@
 
 # The wheel records the git tree of its sources and whether they had uncommitted changes
@@ -58,7 +65,7 @@ FORCE:
 
 $(VENV)/.orientation: $(VENV)/.deps $(ORIENTATION_SRC) Cargo.toml $(VENV)/.orientation-source
 	rm -rf $(TARGET_DIR)/wheels
-	cd python_workers/orientation && $(CURDIR)/$(VENV)/bin/maturin build --release --quiet \
+	cd python_workers/orientation && $(TIMED) "the orientation wheel (maturin, release)" $(CURDIR)/$(VENV)/bin/maturin build --release --quiet \
 		--interpreter $(CURDIR)/$(PY) --out $(TARGET_DIR)/wheels
 	$(PY) -m pip install --quiet --force-reinstall --no-deps $(TARGET_DIR)/wheels/lierl_orientation-*.whl
 	touch $@
@@ -67,7 +74,9 @@ $(VENV)/.lierl-worker: $(VENV)/.orientation python_workers/pyproject.toml
 	$(PY) -m pip install --quiet --no-deps --no-build-isolation -e python_workers
 	touch $@
 
-run: build-bin $(VENV)/.lierl-worker
+run:
+	$(MAKE) --no-print-directory -j2 build-bin $(VENV)/.deps
+	$(MAKE) --no-print-directory $(VENV)/.lierl-worker
 	$(LIERL) run $(GRID) --cores-per-worker 1
 	$(LIERL) report $(GRID) --out results/figures $(CURVES)
 
