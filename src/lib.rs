@@ -37,6 +37,7 @@ macro_rules! errln {
 
 pub mod backend;
 mod choices;
+pub mod contract;
 pub mod estimate;
 pub mod exit;
 pub mod grid;

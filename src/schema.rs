@@ -280,10 +280,12 @@ fn paper_defaults() -> serde_json::Value {
 pub fn json() -> String {
     let value = serde_json::json!({
         "about": "The job file's fields and their allowed values, written by `lierl schema` from src/schema.rs \
-                  (the owner); lierl_worker/job.py checks job files against it. Do not edit: regenerate.",
+                  (the owner); lierl_worker/job.py checks job files against it. `contract`: the files the worker \
+                  writes, their columns and its exit codes (src/contract.rs). Do not edit: regenerate.",
         "schema_version": crate::job::JOB_SCHEMA_VERSION,
         "fields": fields(),
         "paper_defaults": paper_defaults(),
+        "contract": crate::contract::json(),
     });
     serde_json::to_string_pretty(&value).expect("serialises") + "\n"
 }

@@ -15,14 +15,13 @@ use serde::{Deserialize, Serialize};
 
 use crate::job::Job;
 
-pub const JOB_FILE: &str = "job.json";
-pub const DONE_FILE: &str = "DONE";
+pub use crate::contract::{DONE_FILE, JOB_FILE};
 pub const FAILED_FILE: &str = "FAILED.json";
 pub const SWEEP_FILE: &str = "sweep.json";
 pub const RUNNING_FILE: &str = "RUNNING.json";
 pub const LOCK_FILE: &str = "lierl.lock";
 /// The metrics a finished job must have; a DONE without them is a corrupt result, run again.
-pub const RESULT_FILES: [&str; 3] = ["eval.csv", "summary.csv", "result.json"];
+pub const RESULT_FILES: [&str; 3] = [crate::contract::EVAL_FILE, crate::contract::SUMMARY_FILE, crate::contract::RESULT_FILE];
 
 #[derive(Debug, thiserror::Error)]
 pub enum StoreError {

@@ -30,6 +30,9 @@ import time
 from pathlib import Path
 
 T0 = time.time()
+# The files, columns and exit codes the real worker writes: the contract lierl states (src/contract.rs),
+# from the worker's copy of it.
+CONTRACT = json.loads((Path(__file__).resolve().parents[1] / "python_workers/lierl_worker/job_schema.json").read_text())["contract"]
 job_path = Path(sys.argv[sys.argv.index("--job") + 1])
 job = json.loads(job_path.read_text())
 out = job_path.parent
@@ -72,7 +75,7 @@ if mode == "crash" or (mode == "crash_once" and attempt == 1):
     sys.exit(3)
 if mode == "bad_job":
     print("lierl-worker: bad job file: state_repr: unknown", file=sys.stderr)
-    sys.exit(2)
+    sys.exit(CONTRACT["exit"]["bad_job"])
 if mode == "slow_checkpoint":
     import signal
 
@@ -85,7 +88,7 @@ if mode == "slow_checkpoint":
         if asked:
             time.sleep(float(os.environ.get("FAKE_WORKER_CHECKPOINT_SECONDS", "7")))
             (out / "fake_checkpoint").write_text("1")
-            sys.exit(75)
+            sys.exit(CONTRACT["exit"]["interrupted"])
         time.sleep(0.1)
 once = Path(os.environ.get("FAKE_WORKER_ONCE_FILE", out / "slept"))
 if mode == "sleep" or (mode == "sleep_once" and not once.exists()):
@@ -104,22 +107,24 @@ final_rate += float(os.environ.get("FAKE_WORKER_SHIFT", "0"))  # a sweep that le
 evals = list(range(job["eval"]["every"], job["total_steps"] + 1, job["eval"]["every"]))
 if not evals or evals[-1] != job["total_steps"]:
     evals.append(job["total_steps"])  # the real worker's final evaluation, after the last training call
-cols = ["job_id", "task", "state_repr", "action_repr", "seed"]
+EVAL_COLUMNS = CONTRACT["columns"][CONTRACT["files"]["eval"]]
+summary_cols = CONTRACT["columns"][CONTRACT["files"]["summary"]]
+alg = job["algorithm"]
 rows = []
 for k, steps in enumerate(evals):
     rate = round(final_rate * (k + 1) / len(evals), 6) if by_repr else min(1.0, 0.1 * (k + 1))
-    rows.append([job[c] for c in cols] + [steps, rate, -1.0 + rate, 1.0, 0.1])
+    updates = steps // alg["train_freq"] * alg["gradient_steps"]
+    rows.append({**job, "env_steps": steps, "updates": updates, "success_rate": rate, "mean_reward": -1.0 + rate,
+                 "mean_final_angle": 1.0, "wall_seconds": 0.1})
     emit("eval", env_steps=steps, success_rate=rate)
-with open(out / "eval.csv", "w") as f:
-    f.write(",".join(cols + ["env_steps", "success_rate", "mean_reward", "mean_final_angle", "wall_seconds"]) + "\n")
+with open(out / CONTRACT["files"]["eval"], "w") as f:
+    f.write(",".join(EVAL_COLUMNS) + "\n")
     for r in rows:
-        f.write(",".join(map(str, r)) + "\n")
-summary_cols = ["schema_version", "job_id", "sweep", "task", "state_repr", "action_repr", "seed", "total_steps",
-                "evaluations", "final_success_rate", "final_mean_reward", "final_mean_final_angle",
-                "train_seconds", "rollout_seconds", "eval_seconds", "wall_seconds", "torch_threads"]
-summary = {**job, "evaluations": len(rows), "final_success_rate": rows[-1][6], "final_mean_reward": rows[-1][7],
+        f.write(",".join(str(r[c]) for c in EVAL_COLUMNS) + "\n")
+summary = {**job, "schema_version": CONTRACT["metrics_schema_version"], "evaluations": len(rows),
+           "final_success_rate": rows[-1]["success_rate"], "final_mean_reward": rows[-1]["mean_reward"],
            "final_mean_final_angle": 1.0, "train_seconds": 1.0, "rollout_seconds": 0.5, "eval_seconds": 0.1,
-           "wall_seconds": float(os.environ.get("FAKE_WORKER_WALL", "2.0")), "torch_threads": 1}
+           "checkpoint_seconds": 0.0, "wall_seconds": float(os.environ.get("FAKE_WORKER_WALL", "2.0")), "torch_threads": 1}
 if os.environ.get("FAKE_WORKER_CPU_SECONDS"):
     summary["cpu_seconds"] = float(os.environ["FAKE_WORKER_CPU_SECONDS"])
 if by_repr:

@@ -349,13 +349,13 @@ fn a_damaged_metrics_file_is_named() {
     let bad = results.join("direct/tangent/quat/seed-1/eval.csv");
     let text = std::fs::read_to_string(&bad).unwrap();
     let header = text.lines().next().unwrap();
-    assert!(header.starts_with("job_id,task,state_repr,action_repr,seed,env_steps,success_rate,"), "{header}");
+    assert!(header.starts_with("job_id,task,state_repr,action_repr,seed,env_steps,updates,success_rate,"), "{header}");
     let id = std::fs::read_to_string(bad.with_file_name("DONE")).unwrap().trim().to_string();
     // Garbage where a number belongs, then rows of another job, then no rows: each time the job is
     // skipped and named, and the rest of the sweep is reported.
     for (body, why) in [
-        (format!("{header}\n{id},direct,tangent,quat,1,64,oops,0,1,2\n"), "is not a number"),
-        (format!("{header}\n0123456789abcdef,direct,tangent,quat,1,64,0.5,0,1,2\n"), "a row of job 0123456789abcdef"),
+        (format!("{header}\n{id},direct,tangent,quat,1,64,40,oops,0,1,2\n"), "is not a number"),
+        (format!("{header}\n0123456789abcdef,direct,tangent,quat,1,64,40,0.5,0,1,2\n"), "a row of job 0123456789abcdef"),
         (format!("{header}\n"), "eval.csv has no data rows"),
     ] {
         std::fs::write(&bad, body).unwrap();

@@ -23,11 +23,12 @@ def main(argv: list[str] | None = None) -> int:
     args = parser.parse_args(argv)
 
     from lierl_worker import job as job_module
+    from lierl_worker.contract import EXIT_BAD_JOB, EXIT_DONE
 
     try:
         job = job_module.load(args.job)
         if args.command == "check":
-            return 0
+            return EXIT_DONE
         if args.command == "eval":
             import json
 
@@ -38,15 +39,15 @@ def main(argv: list[str] | None = None) -> int:
             if args.seed is not None and not 0 <= args.seed < 2**32:
                 raise job_module.JobError(f"--seed {args.seed}: 0 to 2^32 - 1 (numpy's seeds)")
             print(json.dumps(policy.evaluate_saved(job, args.policy, args.episodes, args.seed)), flush=True)
-            return 0
+            return EXIT_DONE
         from lierl_worker import train
 
         train.run(job)
     except job_module.JobError as err:
         what = "cannot evaluate" if args.command == "eval" else "bad job file"
         print(f"lierl-worker: {what} {args.job}: {err}", file=sys.stderr)
-        return 2
-    return 0
+        return EXIT_BAD_JOB
+    return EXIT_DONE
 
 
 if __name__ == "__main__":

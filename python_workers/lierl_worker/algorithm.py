@@ -51,7 +51,8 @@ HER_FUTURE_STARTS = ("current", "next")
 # actor's loss (−Q of its actions); the mean |component| of the actor's actions in SB3's [-1, 1] space
 # and the fraction of components at |a| ≥ SATURATED (the tanh's flat ends, where its gradient vanishes);
 # each network's gradient norm before clipping.
-DIAGNOSTICS = ("critic_loss", "actor_loss", "q_mean", "action_abs_mean", "action_saturated", "critic_grad_norm", "actor_grad_norm")
+from lierl_worker.contract import DIAGNOSTICS  # noqa: E402  (their names and order: the contract's)
+
 SATURATED = 0.99
 
 class PaperHerReplayBuffer(HerReplayBuffer):

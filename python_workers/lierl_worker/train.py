@@ -33,23 +33,14 @@ from pathlib import Path
 import numpy as np
 
 from lierl_worker import checkpoint, policy, protocol, provenance
-from lierl_worker.algorithm import DIAGNOSTICS
+from lierl_worker.contract import (
+    DIAGNOSTICS, EVAL_COLUMNS, EXIT_INTERRUPTED, METRICS_SCHEMA_VERSION, SUMMARY_COLUMNS, TRAIN_COLUMNS,
+)
 from lierl_worker.job import Job, JobError
 
-METRICS_SCHEMA_VERSION = 2  # 2: eval.csv's `updates` column (gradient updates done before the evaluation)
-EXIT_INTERRUPTED = 75  # stopped on request after a checkpoint (EX_TEMPFAIL): run the job again to continue
-EVAL_COLUMNS = [
-    "job_id", "task", "state_repr", "action_repr", "seed",
-    "env_steps", "updates", "success_rate", "mean_reward", "mean_final_angle", "wall_seconds",
-]
+# The files' columns and the exit codes are the contract's (src/contract.rs, via job_schema.json).
 # train.csv: one row per training call, the update's diagnostics (algorithm.DIAGNOSTICS), means over
 # its gradient steps; written as the run goes, cut back to the checkpoint's rows on a resume.
-TRAIN_COLUMNS = ["job_id", "env_steps", "updates", *DIAGNOSTICS]
-SUMMARY_COLUMNS = [
-    "schema_version", "job_id", "sweep", "task", "state_repr", "action_repr", "seed", "total_steps",
-    "evaluations", "final_success_rate", "final_mean_reward", "final_mean_final_angle",
-    "train_seconds", "rollout_seconds", "eval_seconds", "checkpoint_seconds", "wall_seconds", "torch_threads",
-]
 
 
 class StopRequest:

@@ -56,6 +56,22 @@ def test_a_short_run_learns_and_writes_its_metrics(tmp_path):
     assert result["packages"]["stable-baselines3"] == "2.9.2" and "lierl-orientation" in result["packages"]
     events = [json.loads(line)["event"] for line in done.stdout.splitlines()]
     assert events[0] == "start" and events[-1] == "done" and events.count("eval") == 9
+    # Every file's columns are the contract's (src/contract.rs, read from job_schema.json), in its order.
+    from lierl_worker import contract
+
+    for name, columns in [("eval", contract.EVAL_COLUMNS), ("summary", contract.SUMMARY_COLUMNS), ("train", contract.TRAIN_COLUMNS)]:
+        header = (tmp_path / contract.FILES[name]).read_text().splitlines()[0].split(",")
+        assert header == columns, name
+    with open(tmp_path / contract.FILES["train"]) as f:
+        train = list(csv.DictReader(f))
+    # A row per training call (16 of them), each a mean over its 80 gradient steps: losses finite,
+    # the saturated fraction a fraction, the norms before clipping positive.
+    assert [int(r["env_steps"]) for r in train] == list(range(1600, 25601, 1600))
+    assert [int(r["updates"]) for r in train] == [80 * k for k in range(1, 17)]
+    for r in train:
+        assert 0.0 <= float(r["action_saturated"]) <= 1.0 and 0.0 < float(r["action_abs_mean"]) <= 1.0
+        assert float(r["critic_loss"]) >= 0.0 and float(r["critic_grad_norm"]) > 0.0 and float(r["actor_grad_norm"]) > 0.0
+    assert (tmp_path / "policy" / "final.pt").is_file()
 
 
 PAGE_FAULTS = r"""

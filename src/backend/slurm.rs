@@ -135,13 +135,14 @@ done
 wait "$worker"
 status=$?
 echo "lierl: worker exited with $status"
-if [ "$status" -eq 75 ] && [ "$requeue" -eq 1 ]; then
+if [ "$status" -eq {interrupted} ] && [ "$requeue" -eq 1 ]; then
     echo "lierl: checkpointed before the time limit; requeueing $SLURM_JOB_ID"
     scontrol requeue "$SLURM_JOB_ID"
 fi
 exit "$status"
 "#,
         list = shell_quote(&list.to_string_lossy()),
+        interrupted = crate::contract::EXIT_INTERRUPTED,
         build_env = store::build_env().iter().map(|(k, v)| format!("export {k}={}", shell_quote(v))).collect::<Vec<_>>().join("\n"),
     )
 }

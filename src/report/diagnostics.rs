@@ -17,8 +17,8 @@ use plotters::prelude::*;
 use super::font::font_ready;
 use super::vocabulary::symbol;
 
-/// The diagnostics train.csv holds, with the titles their panels get.
-pub const DIAGNOSTICS: [(&str, &str); 7] = [
+/// The diagnostics train.csv holds (`contract::DIAGNOSTICS`, in its order), with their panels' titles.
+pub const DIAGNOSTICS: [(&str, &str); crate::contract::DIAGNOSTICS.len()] = [
     ("critic_loss", "critic loss (TD)"),
     ("actor_loss", "actor loss (−Q)"),
     ("q_mean", "mean Q"),
@@ -168,4 +168,13 @@ where
     }
     root.present()?;
     Ok(())
+}
+
+#[cfg(test)]
+mod tests {
+    #[test]
+    fn the_panels_are_the_contracts_diagnostics_in_its_order() {
+        let names: Vec<&str> = super::DIAGNOSTICS.iter().map(|(n, _)| *n).collect();
+        assert_eq!(names, crate::contract::DIAGNOSTICS);
+    }
 }
