@@ -489,10 +489,27 @@ pub struct Grid {
     pub variants: Vec<Variant>,
     /// The variant the report compares the others with: the grid's `baseline`, else the first.
     pub baseline: Option<String>,
-    /// Jobs of a later variant identical to an earlier variant's (one line each): run once, there.
-    pub shared: Vec<String>,
+    /// Jobs of a later variant identical to an earlier variant's: run once, there.
+    pub shared: Vec<SharedJob>,
     /// The `--set` overrides the jobs were expanded with.
     pub overrides: Vec<Assignment>,
+}
+
+/// A job of one variant with the settings of an earlier variant's job: it runs once, in the first.
+#[derive(Debug, Clone, PartialEq)]
+pub struct SharedJob {
+    /// The later variant, the one that does not run it.
+    pub variant: String,
+    /// The job's label in that variant.
+    pub label: String,
+    /// The label of the job that runs, in the earlier variant.
+    pub first: String,
+}
+
+impl std::fmt::Display for SharedJob {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        write!(f, "{} is {}: the same settings, run once there", self.label, self.first)
+    }
 }
 
 
@@ -999,7 +1016,7 @@ impl Grid {
                         }
                         seen.insert(job.key(), (i, job.job_id.clone()));
                         if let Some(first) = first_of_id.get(&job.job_id) {
-                            shared.push(format!("{} is {first}: the same settings, run once there", job.label()));
+                            shared.push(SharedJob { variant: job.variant.clone(), label: job.label(), first: first.clone() });
                             continue;
                         }
                         first_of_id.insert(job.job_id.clone(), job.label());
@@ -1254,7 +1271,8 @@ mod tests {
         // tangent actions ignore quat_plus's head: 2 seeds of tangent run once, in the first variant.
         assert_eq!(grid.jobs.len(), 2 * 2 + 2);
         assert_eq!(grid.shared.len(), 2, "{:?}", grid.shared);
-        assert!(grid.shared[0].contains("[quat_plus_head=sigmoid] is direct tangent→tangent s0 [quat_plus_head=sigmoid_2z]"), "{:?}", grid.shared);
+        assert_eq!(grid.shared[0].variant, "quat_plus_head=sigmoid");
+        assert!(grid.shared[0].to_string().contains("[quat_plus_head=sigmoid] is direct tangent→tangent s0 [quat_plus_head=sigmoid_2z]"), "{:?}", grid.shared);
         let listed = parse(&format!(
             "{AXES_TOP}baseline = \"paper\"\n[[variants]]\nname = \"paper\"\n[[variants]]\nalgorithm = {{ tau = 0.1 }}\ntotal_steps = 6400\n{AXES_BASE}"
         ))

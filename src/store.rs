@@ -452,8 +452,9 @@ pub fn finished(dir: &Path) -> Finished {
     }
 }
 
-/// A metrics CSV file read for the finished rule: its header and rows.
-struct Table {
+/// A metrics CSV file (eval.csv, summary.csv) read and checked as the finished rule reads it: its
+/// header and rows. [`read_table`] is the one reader of the worker's CSV files.
+pub struct Table {
     header: Vec<String>,
     rows: Vec<Vec<String>>,
 }
@@ -463,13 +464,30 @@ impl Table {
         self.header.iter().position(|h| h == name)
     }
 
+    /// The number of data rows (at least one).
+    pub fn len(&self) -> usize {
+        self.rows.len()
+    }
+
+    /// Never: a table without data rows is refused by [`read_table`].
+    pub fn is_empty(&self) -> bool {
+        self.rows.is_empty()
+    }
+
     /// The number in `row`'s column `name` (checked finite by `read_table`).
-    fn number(&self, row: usize, name: &str) -> Option<f64> {
+    pub fn number(&self, row: usize, name: &str) -> Option<f64> {
         self.rows.get(row)?.get(self.column(name)?)?.parse().ok()
+    }
+
+    /// Column `name` as numbers, a row each; empty where the column is absent.
+    pub fn numbers(&self, name: &str) -> Vec<f64> {
+        (0..self.rows.len()).filter_map(|r| self.number(r, name)).collect()
     }
 }
 
-fn read_table(dir: &Path, name: &str, id: &str) -> Result<Table, String> {
+/// Reads metrics file `name` of job `id` in `dir`: every row of that job, typed columns parsed, rates in
+/// [0, 1]; the problem in words otherwise.
+pub fn read_table(dir: &Path, name: &str, id: &str) -> Result<Table, String> {
     let text = match fs::read(dir.join(name)) {
         Err(e) if e.kind() == io::ErrorKind::NotFound => return Err(format!("{name} is missing")),
         Err(e) => return Err(format!("{name} cannot be read: {e}")),

@@ -26,13 +26,6 @@ struct Evaluated {
     mean_final_angle: f64,
 }
 
-/// A CSV's rows as maps of column to text (the worker's files: no quoting).
-fn rows(text: &str) -> Vec<std::collections::BTreeMap<String, String>> {
-    let mut lines = text.lines();
-    let header: Vec<&str> = lines.next().unwrap_or("").split(',').collect();
-    lines.map(|l| header.iter().map(|h| h.to_string()).zip(l.split(',').map(str::to_string)).collect()).collect()
-}
-
 pub fn eval(args: EvalArgs) -> Result<ExitCode, BadInput> {
     let bad = |e: anyhow::Error| BadInput(e);
     let dir = &args.job_dir;
@@ -42,12 +35,14 @@ pub fn eval(args: EvalArgs) -> Result<ExitCode, BadInput> {
     )
     .with_context(|| format!("{} is not JSON", job_file.display()))
     .map_err(bad)?;
-    if !matches!(store::finished(dir), store::Finished::Done(_)) {
+    let store::Finished::Done(id) = store::finished(dir) else {
         return Err(bad(anyhow!("{} is not a finished job (no DONE of its id, or its metrics are not sound): `lierl status` says why", dir.display())));
-    }
+    };
+    // The finished rule has read both files: they read again here, the same way.
+    let table = |name: &str| store::read_table(dir, name, &id).map_err(|problem| bad(anyhow!("{}: {problem}", dir.display())));
+    let (summary, evals) = (table("summary.csv")?, table("eval.csv")?);
     // As many cores as the run had torch threads: float32 kernels round alike only with the same split.
-    let summary = rows(&std::fs::read_to_string(dir.join("summary.csv")).unwrap_or_default());
-    let threads = summary.first().and_then(|r| r.get("torch_threads")?.parse::<usize>().ok()).unwrap_or(1).max(1);
+    let threads = summary.number(0, "torch_threads").map_or(1, |t| t as usize).max(1);
     let available = local::available_cores();
     let cores: Vec<usize> = available.iter().copied().take(threads).collect();
     if cores.len() < threads {
@@ -77,10 +72,9 @@ pub fn eval(args: EvalArgs) -> Result<ExitCode, BadInput> {
         .with_context(|| format!("the worker's answer is not its JSON line: {stdout:?}"))
         .map_err(bad)?;
     // The run's own evaluation of this policy: its row of eval.csv, where the evaluation is the run's.
-    let evals = rows(&std::fs::read_to_string(dir.join("eval.csv")).unwrap_or_default());
     let runs_own = args.episodes.is_none() && args.seed.is_none();
-    let row = evals.iter().rev().find(|r| r.get("env_steps").and_then(|s| s.parse::<u64>().ok()) == Some(result.env_steps));
-    let same = |column: &str, value: f64| row.and_then(|r| r.get(column)?.parse::<f64>().ok()) == Some(value);
+    let row = (0..evals.len()).rev().find(|&r| evals.number(r, "env_steps") == Some(result.env_steps as f64));
+    let same = |column: &str, value: f64| row.and_then(|r| evals.number(r, column)) == Some(value);
     let matches = runs_own.then(|| row.is_some() && same("success_rate", result.success_rate) && same("mean_reward", result.mean_reward) && same("mean_final_angle", result.mean_final_angle));
     if args.json {
         let mut value = serde_json::to_value(&result).expect("serialises");
@@ -100,7 +94,7 @@ pub fn eval(args: EvalArgs) -> Result<ExitCode, BadInput> {
         lierl::outln!("  final success rate      {:.4}", result.success_rate);
         lierl::outln!("  reward per step         {:.4}", result.mean_reward);
         lierl::outln!("  mean final angle        {:.4} rad", result.mean_final_angle);
-        let average = evals.iter().filter_map(|r| r.get("success_rate")?.parse::<f64>().ok()).collect::<Vec<_>>();
+        let average = evals.numbers("success_rate");
         if !average.is_empty() {
             lierl::outln!(
                 "  average success rate    {:.4} (the job's, over its {} evaluations in eval.csv: each evaluated another policy)",

@@ -173,7 +173,7 @@ pub fn variant_lines(grid: &Grid, states: &[(Job, JobState)]) -> Vec<String> {
     for v in &grid.variants {
         let of: Vec<&JobState> = states.iter().filter(|(j, _)| j.variant == v.name).map(|(_, s)| s).collect();
         let done = of.iter().filter(|s| matches!(s, JobState::Done)).count();
-        let shared = grid.shared.iter().filter(|line| line.contains(&format!("[{}] is ", v.name))).count();
+        let shared = grid.shared.iter().filter(|job| job.variant == v.name).count();
         let shared = if shared > 0 { format!(", {shared} shared with an earlier variant (the same settings, run there)") } else { String::new() };
         lines.push(format!("  {:<width$}  {} job(s), {done} done, {} left{shared}", v.name, of.len(), of.len() - done));
     }

@@ -35,6 +35,7 @@ use plotters::prelude::*;
 use super::aggregate::Cells;
 use super::claims::{self, Claim};
 use super::font::font_ready;
+use super::panel::{steps_panel, PanelStyle};
 use super::vocabulary::{METRICS, METRIC_COUNT};
 use super::stats::{holm, mean, welch_interval, Bootstrap, Improvement};
 use super::{column_f64, column_strings, eval_scan, find_sweeps, job_rows, jobs_table, scan_jobs, JobRow};
@@ -672,24 +673,9 @@ impl Comparison {
         )?;
         let x_max = self.curves.iter().flat_map(|(_, a, b)| a.iter().chain(b).flatten().map(|p| p.0)).fold(1.0, f64::max);
         for ((cell, runs_a, runs_b), panel) in self.curves.iter().zip(body.split_evenly((rows, columns))) {
-            // Margins wide enough that the last tick's label (200k) is not clipped at the right edge.
-            let mut chart = ChartBuilder::on(&panel)
-                .caption(format!("{} {} → {}", cell.0, symbol(&cell.1), symbol(&cell.2)), ("sans-serif", 14))
-                .margin(6)
-                .margin_right(18)
-                .x_label_area_size(36)
-                .y_label_area_size(44)
-                .build_cartesian_2d(0.0..x_max, 0.0..1.0)?;
-            chart
-                .configure_mesh()
-                .x_labels(3)
-                .y_labels(3)
-                .x_desc("env steps")
-                .y_desc("success rate")
-                .x_label_formatter(&|x| format!("{:.0}k", x / 1e3))
-                .label_style(("sans-serif", 11))
-                .axis_desc_style(("sans-serif", 11))
-                .draw()?;
+            let caption = format!("{} {} → {}", cell.0, symbol(&cell.1), symbol(&cell.2));
+            let style = PanelStyle { caption_size: 14, label_size: 11, ticks: (3, 3), label_areas: (36, 44) };
+            let mut chart = steps_panel(&panel, &caption, x_max, 0.0..1.0, "success rate", None, &style)?;
             for (runs, colour) in [(runs_a, BLUE), (runs_b, RED)] {
                 for run in runs {
                     chart.draw_series(LineSeries::new(run.iter().copied(), colour.mix(0.7).stroke_width(1)))?;

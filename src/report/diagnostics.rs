@@ -15,6 +15,7 @@ use anyhow::{anyhow, Context, Result};
 use plotters::prelude::*;
 
 use super::font::font_ready;
+use super::panel::{steps_panel, PanelStyle};
 use super::vocabulary::symbol;
 
 /// The diagnostics train.csv holds (`contract::DIAGNOSTICS`, in its order), with their panels' titles.
@@ -138,23 +139,8 @@ where
         let (lo, hi) = values.iter().fold((f64::INFINITY, f64::NEG_INFINITY), |(a, b), v| (a.min(*v), b.max(*v)));
         let (lo, hi) = if lo.is_finite() { if hi > lo { (lo, hi) } else { (lo - 0.5, hi + 0.5) } } else { (0.0, 1.0) };
         let pad = (hi - lo) * 0.05;
-        let mut chart = ChartBuilder::on(&panel)
-            .caption(DIAGNOSTICS[k].1, ("sans-serif", 13))
-            .margin(6)
-            .margin_right(18)
-            .x_label_area_size(30)
-            .y_label_area_size(56)
-            .build_cartesian_2d(0.0..x_max, (lo - pad)..(hi + pad))?;
-        chart
-            .configure_mesh()
-            .x_labels(4)
-            .y_labels(4)
-            .x_desc("env steps")
-            .x_label_formatter(&|x| format!("{:.0}k", x / 1e3))
-            .y_label_formatter(&|y| format!("{y:.3}"))
-            .label_style(("sans-serif", 10))
-            .axis_desc_style(("sans-serif", 10))
-            .draw()?;
+        let style = PanelStyle { caption_size: 13, label_size: 10, ticks: (4, 4), label_areas: (30, 56) };
+        let mut chart = steps_panel(&panel, DIAGNOSTICS[k].1, x_max, (lo - pad)..(hi + pad), "", Some(&|y| format!("{y:.3}")), &style)?;
         for (i, (seed, rows)) in runs.iter().enumerate() {
             let colour = COLOURS[i % COLOURS.len()];
             let series = chart.draw_series(LineSeries::new(rows.iter().filter_map(|r| Some((r.0, r.1[k]?))), colour.stroke_width(1)))?;

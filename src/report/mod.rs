@@ -20,6 +20,7 @@ pub mod exact;
 mod font;
 mod heatmap;
 pub mod index;
+mod panel;
 pub mod profiles;
 pub mod reference;
 pub mod stats;
