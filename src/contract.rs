@@ -47,6 +47,22 @@ pub const EXIT_BAD_JOB: i32 = 2;
 pub const EXIT_INTERRUPTED: i32 = 75;
 
 /// The contract as the worker reads it.
+/// Each task's network sizes as lierl's estimates count them (`job::Task`): the envs' spaces are checked
+/// against these (python_workers/tests/test_envs.py), so an env that grows an observation fails a test
+/// rather than the estimates drifting.
+fn tasks() -> serde_json::Value {
+    let tasks = crate::job::Task::ALL.iter().map(|&task| {
+        let (orientations, other) = task.network_input_parts();
+        let value = serde_json::json!({
+            "network_inputs": { "orientations": orientations, "other": other },
+            "extra_actions": task.extra_actions(),
+            "has_expert": task.has_expert(),
+        });
+        (task.name().to_string(), value)
+    });
+    serde_json::Value::Object(tasks.collect())
+}
+
 pub fn json() -> serde_json::Value {
     serde_json::json!({
         "files": {
@@ -61,6 +77,7 @@ pub fn json() -> serde_json::Value {
         "diagnostics": DIAGNOSTICS,
         "metrics_schema_version": METRICS_SCHEMA_VERSION,
         "exit": { "done": EXIT_DONE, "bad_job": EXIT_BAD_JOB, "interrupted": EXIT_INTERRUPTED },
+        "tasks": tasks(),
     })
 }
 

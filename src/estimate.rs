@@ -11,7 +11,7 @@
 use std::collections::BTreeMap;
 use std::path::Path;
 
-use crate::job::Job;
+use crate::job::{ActionRepresentation, Job, Representation, Task};
 
 /// A task's measured seconds per env step: the median over its finished jobs, from those that ran on
 /// this machine since it booted where there are any, else on its CPU model (a job's cost depends on
@@ -526,9 +526,11 @@ pub fn borrowed_tasks(references: &[Reference], this_cpu: Option<&str>) -> Vec<B
 /// The settings a job's cost depends on, read from a job file of any schema.
 #[derive(Debug, Clone, serde::Deserialize)]
 pub struct CostShape {
-    pub task: String,
-    pub state_repr: String,
-    pub action_repr: String,
+    pub task: Task,
+    #[serde(with = "crate::job::by_name")]
+    pub state_repr: Representation,
+    #[serde(with = "crate::job::by_name")]
+    pub action_repr: ActionRepresentation,
     pub total_steps: u64,
     pub algorithm: CostAlgorithm,
 }
@@ -555,9 +557,9 @@ impl From<&Job> for CostShape {
     fn from(job: &Job) -> CostShape {
         let a = &job.algorithm;
         CostShape {
-            task: job.task.to_string(),
-            state_repr: job.state_repr.to_string(),
-            action_repr: job.action_repr.to_string(),
+            task: job.task,
+            state_repr: job.state_repr,
+            action_repr: job.action_repr,
             total_steps: job.total_steps,
             algorithm: CostAlgorithm {
                 name: a.name.to_string(),
@@ -580,20 +582,9 @@ impl From<&Job> for CostShape {
 /// (k = d = 1) is 4A + 6C, TD3 (k = d = 2, SB3's policy delay) 2.5A + 9C, ~1.15× DDPG's where
 /// A ≈ C as in task A (measured on the AMD EPYC: ~1.15×).
 pub fn update_work_per_sample(job: &CostShape) -> f64 {
-    let state = match job.state_repr.as_str() {
-        "matrix" => 9.0,
-        "r6" => 6.0,
-        "quat" | "quat_plus" => 4.0,
-        _ => 3.0,
-    };
-    let action = match job.action_repr.as_str() {
-        "matrix" => 9.0,
-        "r6" => 6.0,
-        "quat" | "quat_plus" => 4.0,
-        _ => 3.0,
-    } + if job.task == "pickplace" { 4.0 } else { 0.0 };
-    // Observation ‖ desired goal; tasks B and C observe more than the orientation (~10 more numbers).
-    let input = 2.0 * state + if job.task == "direct" { 0.0 } else { 10.0 };
+    // The networks' sizes as the task defines them: observation ‖ desired goal in, the action out.
+    let input = job.task.network_inputs(job.state_repr.size()) as f64;
+    let action = (job.action_repr.size() + job.task.extra_actions()) as f64;
     let mlp = |inputs: f64, outputs: f64| {
         let mut sizes = vec![inputs];
         sizes.extend(job.algorithm.net_arch.iter().map(|&w| w as f64));
@@ -656,7 +647,7 @@ impl Prior {
                 let work = updates(&job) * job.algorithm.batch_size as f64 * update_work_per_sample(&job);
                 let update_rate = (work > 0.0 && train > 0.0)
                     .then(|| (threads, job.algorithm.batch_size, job.algorithm.update_precision.clone(), train / work));
-                let other_rate = (steps > 0.0).then(|| (job.task.clone(), (wall - train).max(0.0) / steps));
+                let other_rate = (steps > 0.0).then(|| (job.task.to_string(), (wall - train).max(0.0) / steps));
                 let origin = Origin::of(&dir, &result, boot.as_deref());
                 references.push((origin.here, (origin.cpu, (update_rate, other_rate))));
             }
@@ -716,7 +707,7 @@ impl Prior {
             Some(r) => (r, false),
             None => (pick(&|r| same(r) && r.1 == batch).or_else(|| pick(&same)).or_else(|| pick(&|_| true))?, !other_precision),
         };
-        let other = Self::median(self.other.iter().filter(|(t, _)| *t == job.task).map(|(_, r)| *r).collect())?;
+        let other = Self::median(self.other.iter().filter(|(t, _)| t == job.task.name()).map(|(_, r)| *r).collect())?;
         let work = updates(job) * job.algorithm.batch_size as f64 * update_work_per_sample(job);
         Some((work * train_rate + other * job.total_steps as f64, other_threads, other_precision))
     }
@@ -1053,11 +1044,11 @@ mod tests {
     /// and the critics' passes, so a wider network or a larger state costs more.
     #[test]
     fn the_update_work_of_td3_is_a_little_more_than_ddpgs() {
-        use super::{update_work_per_sample, CostAlgorithm, CostShape};
+        use super::{update_work_per_sample, ActionRepresentation, CostAlgorithm, CostShape, Task};
         let shape = |name: &str, state: &str, net: Vec<u64>| CostShape {
-            task: "direct".into(),
-            state_repr: state.into(),
-            action_repr: "tangent".into(),
+            task: Task::Direct,
+            state_repr: state.parse().unwrap(),
+            action_repr: ActionRepresentation::Tangent,
             total_steps: 200_000,
             algorithm: CostAlgorithm {
                 name: name.into(),

@@ -818,17 +818,22 @@ fn check_job(job: &Job) -> Result<(), String> {
             job.env.quat_sign.name(), job.task
         ));
     }
-    if job.env.action_mode != lierl_orientation::ActionMode::Rel && job.task == Task::Pickplace {
+    let names = |expert: bool| Task::ALL.iter().filter(|t| t.has_expert() == expert).map(|t| t.name()).collect::<Vec<_>>().join(" and ");
+    if job.env.action_mode != lierl_orientation::ActionMode::Rel && job.task.has_expert() {
         return Err(format!(
-            "env.action_mode = \"{}\": task pickplace's scripted expert acts in the rel mode only; use it on tasks \
-             direct and arm (leave it out here)",
-            job.env.action_mode.name()
+            "env.action_mode = \"{}\": task {}'s scripted expert acts in the rel mode only; use it on tasks \
+             {} (leave it out here)",
+            job.env.action_mode.name(),
+            job.task,
+            names(false)
         ));
     }
-    if a.expert_fraction > 0.0 && job.task != Task::Pickplace {
+    if a.expert_fraction > 0.0 && !job.task.has_expert() {
         return Err(format!(
-            "algorithm.expert_fraction = {}: task {} has no scripted expert (only pickplace has one); set it to 0",
-            a.expert_fraction, job.task
+            "algorithm.expert_fraction = {}: task {} has no scripted expert (only {} has one); set it to 0",
+            a.expert_fraction,
+            job.task,
+            names(true)
         ));
     }
     Ok(())

@@ -25,6 +25,41 @@ choices! {
     /// robot arm; C, pick-and-place with a goal orientation. Their paper settings: `job::task_defaults`.
     Task, "task" { Direct = "direct", Arm = "arm", Pickplace = "pickplace" }
 }
+impl Task {
+    /// The numbers the actor and critic read besides the state's orientations, and how many orientations
+    /// of `state_repr` size: observation ‖ desired goal, as the worker's envs build them
+    /// (python_workers/lierl_worker/envs; job_schema.json's `contract.tasks`, checked there against the
+    /// envs' spaces). A: the orientation and its goal; B: + angular velocity (3) and the arm's joints (7);
+    /// C: gripper and object poses, finger opening, object velocity, angular velocity, joints, and a
+    /// goal with a position.
+    pub const fn network_input_parts(self) -> (usize, usize) {
+        match self {
+            Task::Direct => (2, 0),
+            Task::Arm => (2, 10),
+            Task::Pickplace => (3, 23),
+        }
+    }
+
+    /// The network input size for a state of `state_size` numbers.
+    pub const fn network_inputs(self, state_size: usize) -> usize {
+        let (orientations, other) = self.network_input_parts();
+        orientations * state_size + other
+    }
+
+    /// The action numbers besides the rotation's: C's position step (3) and gripper (1).
+    pub const fn extra_actions(self) -> usize {
+        match self {
+            Task::Pickplace => 4,
+            Task::Direct | Task::Arm => 0,
+        }
+    }
+
+    /// Whether the task has a scripted expert (`algorithm.expert_fraction` acts with it): C's guidance.
+    pub const fn has_expert(self) -> bool {
+        matches!(self, Task::Pickplace)
+    }
+}
+
 choices! { AlgorithmName, "algorithm" { Ddpg = "ddpg", Td3 = "td3" } }
 choices! {
     /// When the target networks move: once per training call (the authors') or per gradient step (SB3's).
@@ -68,7 +103,7 @@ choices! {
 }
 
 /// serde for the orientation crate's names (it has no serde): the name, read with its `FromStr`.
-mod by_name {
+pub(crate) mod by_name {
     use serde::{Deserialize, Deserializer, Serializer};
 
     pub trait Named: std::str::FromStr + Copy {
@@ -337,7 +372,7 @@ pub fn task_defaults(task: Task) -> (u64, Algorithm, Env, Eval) {
         actor_head: ActorHead::Manifold,
         update_precision: Precision::Float32,
         // Task C's guidance (SPEC §3 C): a fifth of the training episodes acted by the scripted expert.
-        expert_fraction: if task == Task::Pickplace { 0.2 } else { 0.0 },
+        expert_fraction: if task.has_expert() { 0.2 } else { 0.0 },
         // Where SB3 and the authors differ, the authors' (SPEC §4–5; docs/protocol.md).
         network_inputs: NetworkInputs::ObservationGoal,
         minibatches: Minibatches::Independent,

@@ -297,6 +297,15 @@ fn curves_option_picks_combinations_and_rejects_unknown_names() {
     let out = report(&results, &figures, &["--curves", "tangent/quaternion"]);
     assert_eq!(out.status.code(), Some(2));
     assert!(stderr(&out).contains("unknown action representation \"quaternion\""), "{}", stderr(&out));
+
+    // More curves than colours: refused before anything is written (two curves would share a colour).
+    let eight = "tangent,matrix,r6,quat,quat_plus,euler,tangent/rm,quat/rm";
+    assert!(report(&results, &figures, &["--curves", "quat/tangent,quat"]).status.success());
+    let before = std::fs::read(figures.join("pick/curves_direct.csv")).unwrap();
+    let out = report(&results, &figures, &["--curves", eight]);
+    assert_eq!(out.status.code(), Some(2), "{}", stderr(&out));
+    assert!(stderr(&out).contains("--curves: 8 combinations, and a figure tells at most 7 apart by colour"), "{}", stderr(&out));
+    assert_eq!(std::fs::read(figures.join("pick/curves_direct.csv")).unwrap(), before, "the earlier report is kept");
 }
 
 /// A job id of only digits, or a metric that happens to be integral, must not change a column's type

@@ -19,3 +19,6 @@ EXIT_DONE: int = _CONTRACT["exit"]["done"]
 EXIT_BAD_JOB: int = _CONTRACT["exit"]["bad_job"]
 # Stopped on request after a checkpoint (EX_TEMPFAIL): run the job again to continue.
 EXIT_INTERRUPTED: int = _CONTRACT["exit"]["interrupted"]
+# Per task, the network sizes lierl's estimates count and whether it has a scripted expert (checked
+# against the envs by tests/test_contract.py).
+TASKS: dict[str, dict] = dict(_CONTRACT["tasks"])

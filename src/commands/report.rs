@@ -26,6 +26,15 @@ pub fn report(args: ReportArgs) -> Result<ExitCode, BadInput> {
     }
     let mut options = lierl::report::ReportOptions::default();
     if let Some(curves) = args.curves {
+        // A curve a colour: past the palette two curves would share one and the legend could not tell them apart.
+        if curves.len() > lierl::report::CURVE_COLOURS {
+            return Err(BadInput(anyhow::anyhow!(
+                "--curves: {} combinations, and a figure tells at most {} apart by colour; draw them in two reports \
+                 (`--out` another folder for the second)",
+                curves.len(),
+                lierl::report::CURVE_COLOURS
+            )));
+        }
         options.curves = curves;
     }
     options.bootstrap.resamples = args.resamples as usize;

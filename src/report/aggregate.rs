@@ -545,7 +545,7 @@ pub fn spread(cells: &Cells, task: &str, metric: usize, axis: Axis) -> Option<(f
 pub fn spread_of_means(means: &BTreeMap<(usize, usize), f64>, axis: Axis) -> Option<(f64, usize)> {
     let mut by: BTreeMap<usize, Vec<f64>> = BTreeMap::new();
     for (&(s, a), &m) in means {
-        if action_name(a) == "rm" {
+        if super::vocabulary::action_only(action_name(a)) {
             continue;
         }
         by.entry(if axis == Axis::Action { a } else { s }).or_default().push(m);

@@ -15,7 +15,7 @@ use std::fmt::Write;
 
 use super::aggregate::{improvements, spread_of_means, state_name, Axis, Cells};
 use super::stats::{mean, parallel_map, resampled_mean, stream_seed, Bootstrap, Improvement, SplitMix64};
-use super::vocabulary::METRICS;
+use super::vocabulary::{ACTION_ORDER, METRICS};
 
 /// What a finding's comparisons support.
 #[derive(Debug, Clone, PartialEq)]
@@ -249,7 +249,7 @@ pub fn claims(cells: &Cells, task: &str, bootstrap: &Bootstrap) -> Vec<Claim> {
         }
         out.push(Claim { finding, test, evidence: c.evidence(), verdict: c.verdict(Family::Finding), all_pairs: Some(c.verdict(Family::AllPairs)) });
     };
-    let others: Vec<(&str, &str)> = ["matrix", "r6", "quat_plus", "quat", "euler", "rm"].iter().map(|y| ("tangent", *y)).collect();
+    let others: Vec<(&str, &str)> = ACTION_ORDER.iter().filter(|y| **y != "tangent").map(|y| ("tangent", *y)).collect();
     finding("Tangent actions train fastest", avg, "tangent beats each other action on average success during training".into(), &others);
     let pairs: Vec<(&str, &str)> = ["matrix", "r6", "quat_plus"].iter().flat_map(|x| ["quat", "euler"].map(move |y| (*x, y))).collect();
     finding("matrix, r6 and quat_plus are good", fin, "each of matrix, r6, quat_plus beats quat and euler on final success".into(), &pairs);

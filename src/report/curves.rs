@@ -245,7 +245,7 @@ impl Curves {
             .label_style(("sans-serif", 14))
             .draw()?;
         for (i, (combo, points)) in self.curves.iter().enumerate() {
-            let colour = PALETTE[i % PALETTE.len()];
+            let colour = PALETTE[i]; // at most PALETTE.len() curves: `lierl report --curves` refuses more
             let ci = |p: &CurvePoint| if iqm { p.iqm_ci } else { p.ci };
             let value = |p: &CurvePoint| if iqm { p.iqm } else { p.mean };
             let mut band: Vec<(f64, f64)> = points.iter().map(|p| (p.env_steps, ci(p).1)).collect();
@@ -258,7 +258,7 @@ impl Curves {
         }
         for (combo, points) in &self.paper {
             let i = self.curves.iter().position(|(c, _)| c == combo).unwrap_or(0);
-            let colour = PALETTE[i % PALETTE.len()];
+            let colour = PALETTE[i];
             chart
                 .draw_series(DashedLineSeries::new(cut_at(points, x_max), 6, 4, colour.stroke_width(2)))?
                 .label(format!("{} (paper, mean of {CURVES_RUNS} runs)", combo.label()))

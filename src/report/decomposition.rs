@@ -78,7 +78,7 @@ pub fn square<'a>(cells: &'a Cells, task: &str, metric: usize) -> Result<BTreeMa
     // A diagonal's action and state marginals are the same numbers, and a missing cell leaves its row's
     // and column's means over other cells than the rest: only a full square is read.
     let states: std::collections::BTreeSet<usize> = data.keys().map(|k| k.0).collect();
-    let actions: std::collections::BTreeSet<usize> = data.keys().map(|k| k.1).filter(|&a| super::aggregate::action_name(a) != "rm").collect();
+    let actions: std::collections::BTreeSet<usize> = data.keys().map(|k| k.1).filter(|&a| !super::vocabulary::action_only(super::aggregate::action_name(a))).collect();
     let size = states.len() * actions.len();
     let filled = data.keys().filter(|k| actions.contains(&k.1)).count();
     if filled < size {

@@ -39,6 +39,8 @@ use crate::store;
 
 pub use aggregate::{Axis, Cells, Summary};
 pub use curves::{Combination, Curves, EvalPoint};
+/// How many curves a learning-curve figure can hold, a colour each (`--curves` takes no more).
+pub const CURVE_COLOURS: usize = curves::PALETTE.len();
 pub use heatmap::Heatmap;
 pub use vocabulary::{Better, Metric, METRICS};
 pub use stats::Bootstrap;
@@ -530,6 +532,9 @@ fn headline(cells: &Cells, task: &str, boot: &stats::Bootstrap) -> String {
 
 /// Write every table and figure for the sweeps under `input` into `out/<sweep>/`.
 pub fn report(input: &Path, out: &Path, options: &ReportOptions) -> Result<Vec<SweepReport>> {
+    if options.curves.len() > CURVE_COLOURS {
+        bail!("{} curve combinations, and a figure tells at most {CURVE_COLOURS} apart by colour: draw them in two reports", options.curves.len());
+    }
     let mut reports = Vec::new();
     for (name, dir) in find_sweeps_to_report(input)? {
         match store::load_sweep(&dir).map_err(anyhow::Error::msg)? {

@@ -20,6 +20,8 @@ use plotters::prelude::*;
 
 use super::aggregate::{action_name, Axis, Cells};
 use super::curves::PALETTE;
+
+const _: () = assert!(PALETTE.len() >= super::vocabulary::ACTION_ORDER.len(), "a colour per action representation");
 use super::font::font_ready;
 use super::vocabulary::{Metric, METRICS};
 use super::stats::{parallel_map, Bootstrap, Statistic};
@@ -229,7 +231,7 @@ where
         .label_style(("sans-serif", 13))
         .draw()?;
     for (i, p) in profiles.iter().enumerate() {
-        let colour = PALETTE[i % PALETTE.len()];
+        let colour = PALETTE[i]; // a profile per action representation: the palette holds them all
         // A band only where every cell has two runs or more (none is drawn rather than a false one).
         if p.points.iter().all(|(_, _, b)| b.is_some()) {
             let mut band: Vec<(f64, f64)> = p.points.iter().map(|(t, _, b)| (*t, b.expect("checked").1)).collect();

@@ -17,7 +17,7 @@ use plotters::style::text_anchor::{HPos, Pos, VPos};
 use super::font::font_ready;
 use crate::text::thousands;
 use crate::store;
-use super::vocabulary::{latex, ACTION_ORDER};
+use super::vocabulary::{action_only, latex, ACTION_ORDER};
 use super::reference::{paper_times, TIME_TABLE_STEPS, TIME_TABLE_TASK};
 use super::stats::{median, quartiles};
 use super::JobRow;
@@ -85,7 +85,7 @@ impl TimeTable {
         for repr in ACTION_ORDER {
             // RM is an action only: its runs with every state representation count.
             let runs: Vec<&JobRow> =
-                in_task.iter().copied().filter(|j| j.action == repr && (repr == "rm" || j.state == repr)).collect();
+                in_task.iter().copied().filter(|j| j.action == repr && (action_only(repr) || j.state == repr)).collect();
             if runs.is_empty() {
                 continue;
             }

@@ -105,6 +105,12 @@ pub fn symbol(name: &str) -> &str {
     }
 }
 
+/// Whether an action representation has no state of its name (RM: a way to act, not to observe): its
+/// row is not one of the diagonal's, and its runs with every state count for it.
+pub fn action_only(name: &str) -> bool {
+    ActionRepresentation::parse(name).is_ok_and(|repr| repr.state_representation().is_none())
+}
+
 /// The paper's LaTeX symbol of a representation (its time table's header).
 pub fn latex(name: &str) -> &str {
     match ActionRepresentation::parse(name) {
@@ -131,6 +137,9 @@ mod tests {
         assert_eq!(symbol("rm"), "RM");
         assert_eq!(latex("r6"), r"$SO_3^{1:2}$");
         assert_eq!(symbol("nonsense"), "nonsense");
+        let only: Vec<&str> = ACTION_ORDER.iter().copied().filter(|a| action_only(a)).collect();
+        assert_eq!(only, ["rm"]);
+        assert!(!action_only("nonsense"));
     }
 
     #[test]
