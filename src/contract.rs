@@ -78,6 +78,7 @@ pub fn json() -> serde_json::Value {
         "metrics_schema_version": METRICS_SCHEMA_VERSION,
         "exit": { "done": EXIT_DONE, "bad_job": EXIT_BAD_JOB, "interrupted": EXIT_INTERRUPTED },
         "tasks": tasks(),
+        "identity": { "unhashed": crate::job::UNHASHED },
     })
 }
 

@@ -16,7 +16,6 @@ use std::path::{Path, PathBuf};
 
 pub use lierl_orientation::{ActionMode, ActionRepresentation, QuatSign, Representation};
 use serde::{Deserialize, Serialize};
-use sha2::{Digest, Sha256};
 
 use crate::choices::choices;
 
@@ -144,12 +143,16 @@ pub(crate) mod by_name {
 
 /// The fields added within schema 2, each with its default: the behaviour of every job before it.
 /// A job file may leave them out (every file written before them does), and a job's identity hashes
-/// them only where they differ from it (`Job::identity`; job.py `settings_id` the same).
+/// them only where they differ from it (`Job::identity`; the worker's `settings_id` calls the same code).
 pub const OPTIONAL_FIELDS: &[(&str, &str)] = &[
     ("algorithm.quat_plus_head", "sigmoid_2z"),
     ("env.action_mode", "rel"),
     ("env.quat_sign", "continuous"),
 ];
+
+/// The top-level fields a job's identity leaves out: its id, and the names and checkpoint interval,
+/// which do not change results.
+pub const UNHASHED: &[&str] = &["job_id", "sweep", "variant", "checkpoint"];
 
 /// Version of the job file's schema; the worker reads this one and the older ones (docs/protocol.md).
 pub const JOB_SCHEMA_VERSION: u64 = 2;
@@ -281,25 +284,7 @@ impl Job {
     /// Hex digest of the result-relevant settings (all but `sweep`, `variant` and `checkpoint`, with
     /// the schema version), as canonical JSON (keys sorted by serde_json's map).
     pub fn identity(&self) -> String {
-        let mut value = serde_json::to_value(self).expect("a job serialises");
-        let map = value.as_object_mut().expect("a job is an object");
-        map.remove("job_id");
-        map.remove("sweep");
-        map.remove("variant");
-        map.remove("checkpoint");
-        // A field added within the schema is hashed only when it differs from the behaviour before
-        // it: every job written before it keeps its id.
-        for &(path, default) in OPTIONAL_FIELDS {
-            let (table, key) = path.split_once('.').expect("a table.key path");
-            if let Some(t) = map.get_mut(table).and_then(|t| t.as_object_mut()) {
-                if t.get(key).and_then(|v| v.as_str()) == Some(default) {
-                    t.remove(key);
-                }
-            }
-        }
-        let canonical = serde_json::to_string(&value).expect("a value serialises");
-        let digest = Sha256::digest(canonical.as_bytes());
-        digest.iter().take(8).map(|b| format!("{b:02x}")).collect()
+        lierl_orientation::identity::job_identity(&serde_json::to_value(self).expect("a job serialises"), UNHASHED, OPTIONAL_FIELDS)
     }
 
     /// Where the job lives under a results directory: task/state/action/seed-N, under its variant's

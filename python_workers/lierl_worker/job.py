@@ -16,12 +16,13 @@ so an old job re-runs to its old numbers. A newer schema is refused with the way
 
 from __future__ import annotations
 
-import hashlib
 import json
 import math
 from dataclasses import dataclass, fields
 from pathlib import Path
 from typing import Any
+
+import lierl_orientation as lo
 
 # The fields' allowed values, as lierl writes them (`lierl schema`, from src/schema.rs).
 SCHEMA = json.loads((Path(__file__).with_name("job_schema.json")).read_text())
@@ -31,6 +32,8 @@ TASKS = tuple(RULES["task"]["choices"])
 # The fields added within schema 2, with what a job file that leaves one out means (src/job.rs
 # `OPTIONAL_FIELDS`): a job id hashes them only where they differ from it.
 OPTIONAL = {path: rule["default"] for path, rule in RULES.items() if "default" in rule}
+# The top-level fields a job id leaves out (src/job.rs `UNHASHED`).
+UNHASHED: list[str] = list(SCHEMA["contract"]["identity"]["unhashed"])
 # The paper's settings per task (src/job.rs `task_defaults`, the owner): the envs' defaults.
 PAPER_DEFAULTS = SCHEMA["paper_defaults"]
 
@@ -230,56 +233,14 @@ def upgrade(raw: dict) -> dict:
     raise JobError(f"schema_version: this worker reads versions 1 to {SCHEMA_VERSION}, got {version!r}")
 
 
-def _ryu(x: float) -> str:
-    """A float as serde_json writes it: the shortest round-trip digits (Python's repr has the same)
-    laid out as the ryu crate does — "200000.0", "0.001", "0.00001", "1e-7", "1.5e16"."""
-    if x == 0:
-        return "-0.0" if math.copysign(1.0, x) < 0 else "0.0"
-    sign, text = ("-", repr(-x)) if x < 0 else ("", repr(x))
-    mantissa, _, exponent = text.partition("e")
-    whole, _, fraction = mantissa.partition(".")
-    digits = (whole + fraction).lstrip("0")
-    k = int(exponent or 0) - len(fraction)  # value = int(whole + fraction) × 10^k
-    stripped = digits.rstrip("0")
-    k += len(digits) - len(stripped)
-    digits, length = stripped, len(stripped)
-    kk = length + k  # 10^(kk-1) <= |x| < 10^kk
-    if 0 <= k and kk <= 16:
-        return f"{sign}{digits}{'0' * k}.0"
-    if 0 < kk <= 16:
-        return f"{sign}{digits[:kk]}.{digits[kk:]}"
-    if -5 < kk <= 0:
-        return f"{sign}0.{'0' * -kk}{digits}"
-    if length == 1:
-        return f"{sign}{digits}e{kk - 1}"
-    return f"{sign}{digits[0]}.{digits[1:]}e{kk - 1}"
-
-
-def _canonical(value: Any) -> str:
-    """The compact JSON that lierl hashes (serde_json of the job: keys sorted, floats as ryu writes them)."""
-    if isinstance(value, dict):
-        return "{" + ",".join(f"{json.dumps(k, ensure_ascii=False)}:{_canonical(value[k])}" for k in sorted(value)) + "}"
-    if isinstance(value, list):
-        return "[" + ",".join(_canonical(v) for v in value) + "]"
-    if isinstance(value, float):
-        return _ryu(value)
-    return json.dumps(value, ensure_ascii=False)  # str, int, bool, None
-
-
 def settings_id(raw: dict) -> str | None:
-    """The job id its settings hash to, as lierl computes it (src/job.rs `Job::identity`: SHA-256 of
-    the job without `job_id`, `sweep`, `variant` and `checkpoint`, its first 8 bytes in hex); None for a job file
-    of an older schema, which another lierl hashed."""
+    """The job id its settings hash to, as lierl computes it: the orientation wheel's ``job_identity``,
+    the same Rust code as lierl's `Job::identity`, with the schema's unhashed fields and defaults; None
+    for a job file of an older schema, which another lierl hashed."""
     if raw.get("schema_version") != SCHEMA_VERSION:
         return None
-    settings = {k: v for k, v in raw.items() if k not in ("job_id", "sweep", "variant", "checkpoint")}
-    for path, default in OPTIONAL.items():
-        if "." not in path:
-            continue  # a top-level name (`variant`), never hashed
-        table, key = path.split(".")
-        if isinstance(settings.get(table), dict) and settings[table].get(key, default) == default:
-            settings[table] = {k: v for k, v in settings[table].items() if k != key}
-    return hashlib.sha256(_canonical(settings).encode()).hexdigest()[:16]
+    optional = [(path, default) for path, default in OPTIONAL.items() if "." in path]  # `variant` is unhashed
+    return lo.job_identity(json.dumps(raw), UNHASHED, optional)
 
 
 def parse(raw: dict, path: Path) -> Job:

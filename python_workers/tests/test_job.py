@@ -9,7 +9,7 @@ from pathlib import Path
 
 import pytest
 
-from lierl_worker.job import OPTIONAL, JobError, _ryu, parse, settings_id
+from lierl_worker.job import OPTIONAL, JobError, parse, settings_id
 
 VALID = {
     "schema_version": 2, "job_id": "0123456789abcdef", "sweep": "t", "task": "direct",
@@ -200,7 +200,8 @@ REPO = Path(__file__).resolve().parents[2]
 
 
 def test_every_committed_job_file_hashes_to_its_job_id():
-    """The worker's `settings_id` is lierl's `Job::identity`: on every committed schema-2 job file."""
+    """The worker's `settings_id` (the wheel's job_identity, the code of lierl's `Job::identity`) on every
+    committed schema-2 job file: the settings as Python reads them reach the hash unchanged."""
     files = sorted(REPO.glob("experiments/results/**/job.json"))
     checked = 0
     for path in files:
@@ -231,10 +232,8 @@ def planned_jobs(tmp_path: Path, grid_body: str) -> list[dict]:
 
 
 def test_floats_are_laid_out_as_lierl_hashes_them(tmp_path):
-    """lierl (serde_json, ryu) writes 1e-5 as 0.00001 and 1.5e-7 as 1.5e-7: the jobs lierl plans with such
-    settings hash, in the worker, to their job ids."""
-    assert [_ryu(x) for x in (200000.0, 0.001, 1e-5, 1e-7, 1.5e-7, 1e15, 1e16, -0.0, -2.5)] == [
-        "200000.0", "0.001", "0.00001", "1e-7", "1.5e-7", "1000000000000000.0", "1e16", "-0.0", "-2.5"]
+    """lierl (serde_json, ryu) writes 1e-5 as 0.00001 and 1.5e-7 as 1.5e-7, Python 1e-05: the jobs lierl
+    plans with such settings hash, in the worker (json.dumps into the wheel's job_identity), to their ids."""
     jobs = planned_jobs(tmp_path, 'state_reprs = ["quat"]\naction_reprs = ["tangent", "rm"]\n'
                         "seeds = [0, 4294967295]\n[algorithm]\nlearning_rate = 1e-5\ntau = 1.5e-7\nnoise_sigma = 0.123456789\n"
                         '[env]\nmax_angle = 3e-7\ntangent_scale = "rel_scale"\n[[tasks]]\nname = "direct"\n')

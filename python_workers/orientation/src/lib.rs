@@ -2,7 +2,8 @@
 //! between the six state representations, Exp/Log and the group operations, projection of raw
 //! network outputs onto each manifold, the seven action maps with max-angle truncation, and seeded
 //! uniform random rotations; and task A (direct orientation control) as a batch of environments
-//! stepped in one call (`direct`).
+//! stepped in one call (`direct`). Beside the orientations, the job identity (`identity`): the one
+//! code lierl and the worker hash a job's settings with.
 //!
 //! The core is plain Rust on f64 and flat slices; it knows nothing of Python. The `python` feature
 //! adds the bindings (module `lierl_orientation._core`, see `python/`: array checks, functions, task A's batch).
@@ -20,6 +21,7 @@ pub mod action;
 pub mod batch;
 pub mod direct;
 pub mod error;
+pub mod identity;
 pub mod project;
 pub mod quat;
 pub mod random;

@@ -42,6 +42,7 @@ Python API::
     apply_action(q, action, action_repr, max_angle, tangent_scale=DEFAULT_TANGENT_SCALE,
                  action_mode="rel", quat_sign="continuous")   # ACTION_MODES, QUAT_SIGNS
     random_quat(n, seed)                           # (n, 4) float64
+    job_identity(job_json, unhashed, optional)     # the id lierl gives a job file (one code for both)
 
 Task A (direct orientation control) for n environments, stepped in one call (see its docstring)::
 
@@ -72,6 +73,7 @@ from ._core import (
     exp,
     from_quat,
     inverse,
+    job_identity,
     log,
     ominus,
     oplus,
@@ -98,6 +100,7 @@ __all__ = [
     "exp",
     "from_quat",
     "inverse",
+    "job_identity",
     "log",
     "ominus",
     "oplus",

@@ -148,3 +148,5 @@ class DirectOrientationBatch:
         """The generator's state (xoshiro256++ words, spare normal); assigning it continues exactly."""
     @rng_state.setter
     def rng_state(self, value: RngState) -> None: ...
+def job_identity(job_json: str, unhashed: list[str], optional: list[tuple[str, str]]) -> str:
+    """The id lierl gives a job file of these settings (the crate's ``identity``: one code for both sides)."""

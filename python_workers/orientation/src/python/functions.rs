@@ -283,3 +283,15 @@ pub(super) fn random_quat<'py>(py: Python<'py>, n: usize, seed: u64) -> PyResult
     Ok(numpy::PyArray1::from_vec(py, v).reshape([n, 4])?.into_any())
 }
 
+
+/// job_identity(job_json, unhashed, optional) -> str: the id lierl gives a job file of these settings
+/// (`identity::job_identity`): `unhashed` top-level fields and `optional` ("table.key", default) pairs
+/// as lierl's schema states them (job_schema.json).
+#[pyfunction]
+pub(super) fn job_identity(job_json: &str, unhashed: Vec<String>, optional: Vec<(String, String)>) -> PyResult<String> {
+    let job: serde_json::Value = serde_json::from_str(job_json)
+        .map_err(|e| pyo3::exceptions::PyValueError::new_err(format!("job_identity: the job is not JSON: {e}")))?;
+    let unhashed: Vec<&str> = unhashed.iter().map(String::as_str).collect();
+    let optional: Vec<(&str, &str)> = optional.iter().map(|(p, d)| (p.as_str(), d.as_str())).collect();
+    Ok(crate::identity::job_identity(&job, &unhashed, &optional))
+}

@@ -55,6 +55,7 @@ fn core_module(m: &Bound<'_, PyModule>) -> PyResult<()> {
     m.add_function(wrap_pyfunction!(project, m)?)?;
     m.add_function(wrap_pyfunction!(apply_action, m)?)?;
     m.add_function(wrap_pyfunction!(random_quat, m)?)?;
+    m.add_function(wrap_pyfunction!(job_identity, m)?)?;
     m.add_class::<PyDirectBatch>()?;
     Ok(())
 }
