@@ -2,6 +2,15 @@
 //! its names, the noun messages use, `Display`, `FromStr` and serde as the name, so that the names
 //! a grid, the CLI, the schema and the job file accept are the enum's and nowhere else.
 
+/// A name that is none of a closed set's: what it is called, the name given, and the known ones.
+#[derive(Debug, Clone, PartialEq, Eq, thiserror::Error)]
+#[error("unknown {noun} \"{text}\" (known: {known})", known = .known.join(", "))]
+pub struct UnknownChoice {
+    pub noun: &'static str,
+    pub text: String,
+    pub known: &'static [&'static str],
+}
+
 /// A closed set of names: the enum, its names in the job file (`NAMES`, in
 /// declaration order), what messages call a value (`NOUN`), `name()`, `Display` and `FromStr`, and
 /// serde as the name — with the same message as the schema's check for a name it does not know.
@@ -27,10 +36,10 @@ macro_rules! choices {
         }
 
         impl std::str::FromStr for $ty {
-            type Err = String;
-            fn from_str(text: &str) -> Result<$ty, String> {
+            type Err = $crate::choices::UnknownChoice;
+            fn from_str(text: &str) -> Result<$ty, $crate::choices::UnknownChoice> {
                 $ty::ALL.iter().copied().find(|v| v.name() == text)
-                    .ok_or_else(|| format!("unknown {} \"{text}\" (known: {})", $noun, $ty::NAMES.join(", ")))
+                    .ok_or_else(|| $crate::choices::UnknownChoice { noun: $noun, text: text.to_string(), known: $ty::NAMES })
             }
         }
 

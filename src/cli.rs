@@ -74,7 +74,7 @@ pub struct RunArgs {
     /// Change a setting of every job, over the grid's own: PATH=VALUE, as algorithm.batch_size=1024
     /// or env.action_mode=rel_scale (repeatable; recorded in the sweep's sweep.json). The jobs are
     /// other jobs then (their ids hash the settings): run them into another --results.
-    #[arg(long = "set", value_name = "PATH=VALUE", value_parser = parse_override)]
+    #[arg(long = "set", value_name = "PATH=VALUE", value_parser = lierl::grid::parse_override)]
     pub set: Vec<lierl::grid::Assignment>,
     /// Run only the jobs of these seeds: 3, 0-2 or 0,2,4 (the others are left as they are).
     #[arg(long, value_name = "SEEDS")]
@@ -141,7 +141,7 @@ pub struct ShowArgs {
     /// Change a setting of every job, over the grid's own: PATH=VALUE, as algorithm.batch_size=1024
     /// or env.action_mode=rel_scale (repeatable; recorded in the sweep's sweep.json). The jobs are
     /// other jobs then (their ids hash the settings): run them into another --results.
-    #[arg(long = "set", value_name = "PATH=VALUE", value_parser = parse_override)]
+    #[arg(long = "set", value_name = "PATH=VALUE", value_parser = lierl::grid::parse_override)]
     pub set: Vec<lierl::grid::Assignment>,
 }
 
@@ -185,7 +185,7 @@ pub struct PlanArgs {
     /// Change a setting of every job, over the grid's own: PATH=VALUE, as algorithm.batch_size=1024
     /// or env.action_mode=rel_scale (repeatable; recorded in the sweep's sweep.json). The jobs are
     /// other jobs then (their ids hash the settings): run them into another --results.
-    #[arg(long = "set", value_name = "PATH=VALUE", value_parser = parse_override)]
+    #[arg(long = "set", value_name = "PATH=VALUE", value_parser = lierl::grid::parse_override)]
     pub set: Vec<lierl::grid::Assignment>,
     /// Only the jobs of these seeds, as `lierl run --seeds` would run them: 3, 0-2 or 0,2,4.
     #[arg(long, value_name = "SEEDS")]
@@ -259,11 +259,6 @@ pub struct ReportArgs {
     pub diagnostics: bool,
 }
 
-/// A `--set PATH=VALUE` (`grid::parse_override`).
-fn parse_override(text: &str) -> Result<lierl::grid::Assignment, String> {
-    lierl::grid::parse_override(text)
-}
-
 /// The longest duration a flag takes.
 const MAX_DURATION_DAYS: f64 = 366.0;
 
@@ -304,7 +299,7 @@ pub fn parse_duration(text: &str) -> Result<Duration, String> {
     Ok(Duration::from_secs_f64(seconds))
 }
 
-pub fn parse_combination(s: &str) -> Result<lierl::report::Combination, String> {
+pub fn parse_combination(s: &str) -> Result<lierl::report::Combination, lierl::report::UnknownCombination> {
     s.parse()
 }
 

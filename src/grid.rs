@@ -29,6 +29,9 @@ pub enum GridError {
     Parse { path: PathBuf, message: String },
     #[error("grid file {path}: {message}")]
     Invalid { path: PathBuf, message: String },
+    /// `--seeds` selected none of the grid's jobs.
+    #[error("{path}: no job has seed {seeds} (its seeds: {had}); pick from those, or leave --seeds out for all")]
+    NoSeed { path: PathBuf, seeds: String, had: String },
 }
 
 /// A list of names, or the string "all".
@@ -453,9 +456,23 @@ impl Layer {
     }
 }
 
+/// A `--set` that is not PATH=VALUE of a job setting; the message names the fix.
+#[derive(Debug, Clone, PartialEq, thiserror::Error)]
+#[error("{0}")]
+pub struct OverrideError(pub String);
+
+/// A `--seeds` selection that is not one: the message shows the forms it takes.
+#[derive(Debug, Clone, PartialEq, thiserror::Error)]
+#[error("{0}")]
+pub struct SeedsError(pub String);
+
 /// A `--set PATH=VALUE` override: the value read as TOML ("1e-3", "[64, 64]", "true", "\"rel\""), or
 /// as text where it is none (`--set env.action_mode=rel_scale`).
-pub fn parse_override(text: &str) -> Result<Assignment, String> {
+pub fn parse_override(text: &str) -> Result<Assignment, OverrideError> {
+    override_of(text).map_err(OverrideError)
+}
+
+fn override_of(text: &str) -> Result<Assignment, String> {
     let Some((path, value)) = text.split_once('=') else {
         return Err(format!("--set {text:?}: expected PATH=VALUE, as algorithm.batch_size=1024"));
     };
@@ -778,7 +795,7 @@ fn default_learning_starts(a: &Algorithm, env: &Env) -> u64 {
 /// The job's fields against the job schema (`schema`, the one statement of their types and ranges),
 /// then the rules between fields.
 fn check_job(job: &Job) -> Result<(), String> {
-    crate::schema::check(job)?;
+    crate::schema::check(job).map_err(|v| v.to_string())?;
     let a = &job.algorithm;
     for (field, value) in [("total_steps", job.total_steps), ("algorithm.train_freq", a.train_freq), ("eval.every", job.eval.every)] {
         if value % a.n_envs != 0 {
@@ -870,7 +887,7 @@ impl Grid {
         let file: GridFile = toml::from_str(&source)
             .map_err(|e| GridError::Parse { path: path.to_owned(), message: short_lines(&plain_numbers(&e.to_string())) })?;
         let invalid = |message: String| GridError::Invalid { path: path.to_owned(), message };
-        crate::store::check_sweep_name(&file.name).map_err(invalid)?;
+        crate::store::check_sweep_name(&file.name).map_err(|e| invalid(e.to_string()))?;
         if file.tasks.is_empty() {
             return Err(invalid("no [[tasks]]: add at least one, e.g. [[tasks]] name = \"direct\"".into()));
         }
@@ -938,7 +955,7 @@ impl Grid {
                 let (default_steps, mut algorithm, env, eval) = task_defaults(task_kind);
                 let total_steps = set_layer.total_steps.or(layer.total_steps).or(task.total_steps).unwrap_or(default_steps);
                 // Checked before it sizes the replay buffer below.
-                crate::schema::check_one("total_steps", &crate::schema::Value::Integer(total_steps)).map_err(at)?;
+                crate::schema::check_one("total_steps", &crate::schema::Value::Integer(total_steps)).map_err(|v| at(v.to_string()))?;
                 algorithm.buffer_size = total_steps;
                 let mut algorithm: Algorithm =
                     layered("algorithm", &algorithm, &[&file.algorithm, &task.algorithm, &layer.algorithm, &set_layer.algorithm]).map_err(at)?;
@@ -1113,18 +1130,14 @@ impl Grid {
     /// Keep only the jobs of the selected seeds (`--seeds`); the others stay as they are on disk. An
     /// error names the grid's seeds when the selection matches none of its jobs. Returns how many jobs
     /// are kept.
-    pub fn select_seeds(&mut self, seeds: &SeedSelection) -> Result<usize, String> {
+    pub fn select_seeds(&mut self, seeds: &SeedSelection) -> Result<usize, GridError> {
         let had: std::collections::BTreeSet<u64> = self.jobs.iter().map(|j| j.seed).collect();
         let (kept, left_out): (Vec<Job>, Vec<Job>) = std::mem::take(&mut self.jobs).into_iter().partition(|j| seeds.0.contains(&j.seed));
         self.jobs = kept;
         self.other_seeds.extend(left_out);
         if self.jobs.is_empty() {
-            let list: Vec<String> = had.iter().map(u64::to_string).collect();
-            return Err(format!(
-                "{}: no job has seed {seeds} (its seeds: {}); pick from those, or leave --seeds out for all",
-                self.path.display(),
-                list.join(", ")
-            ));
+            let had = had.iter().map(u64::to_string).collect::<Vec<_>>().join(", ");
+            return Err(GridError::NoSeed { path: self.path.clone(), seeds: seeds.to_string(), had });
         }
         Ok(self.jobs.len())
     }
@@ -1135,45 +1148,49 @@ impl Grid {
 pub struct SeedSelection(pub std::collections::BTreeSet<u64>);
 
 impl std::str::FromStr for SeedSelection {
-    type Err = String;
+    type Err = SeedsError;
 
-    fn from_str(text: &str) -> Result<Self, String> {
-        let hint = "seeds as whole numbers from 0: one (3), a range (0-2) or a list (0,2,4)";
-        // Digits only: u64's parser would take "+3" too.
-        let number = |t: &str| {
-            let t = t.trim();
-            if t.is_empty() || !t.bytes().all(|b| b.is_ascii_digit()) {
-                return Err(format!("{t:?} is not a seed: give {hint}"));
-            }
-            t.parse::<u64>().map_err(|_| format!("{t:?} is not a seed: give {hint}"))
-        };
-        let mut seeds = std::collections::BTreeSet::new();
-        for part in text.split(',') {
-            if part.trim_start().starts_with('-') {
-                return Err(format!("{part:?}: seeds are whole numbers from 0 (a range is written 0-2): give {hint}"));
-            }
-            match part.split_once('-') {
-                Some((a, b)) => {
-                    let (a, b) = (number(a)?, number(b)?);
-                    if a > b {
-                        return Err(format!("{part:?} runs backwards: write {b}-{a}"));
-                    }
-                    if b - a >= 1_000_000 {
-                        return Err(format!("{part:?} selects more than a million seeds: give {hint}"));
-                    }
-                    seeds.extend(a..=b);
+    fn from_str(text: &str) -> Result<Self, SeedsError> {
+        seeds_of(text).map(SeedSelection).map_err(SeedsError)
+    }
+}
+
+fn seeds_of(text: &str) -> Result<std::collections::BTreeSet<u64>, String> {
+    let hint = "seeds as whole numbers from 0: one (3), a range (0-2) or a list (0,2,4)";
+    // Digits only: u64's parser would take "+3" too.
+    let number = |t: &str| {
+        let t = t.trim();
+        if t.is_empty() || !t.bytes().all(|b| b.is_ascii_digit()) {
+            return Err(format!("{t:?} is not a seed: give {hint}"));
+        }
+        t.parse::<u64>().map_err(|_| format!("{t:?} is not a seed: give {hint}"))
+    };
+    let mut seeds = std::collections::BTreeSet::new();
+    for part in text.split(',') {
+        if part.trim_start().starts_with('-') {
+            return Err(format!("{part:?}: seeds are whole numbers from 0 (a range is written 0-2): give {hint}"));
+        }
+        match part.split_once('-') {
+            Some((a, b)) => {
+                let (a, b) = (number(a)?, number(b)?);
+                if a > b {
+                    return Err(format!("{part:?} runs backwards: write {b}-{a}"));
                 }
-                None => {
-                    seeds.insert(number(part)?);
+                if b - a >= 1_000_000 {
+                    return Err(format!("{part:?} selects more than a million seeds: give {hint}"));
                 }
+                seeds.extend(a..=b);
             }
-            // The total too, not each range alone: thirty ranges of a million would hold 30 million.
-            if seeds.len() > 1_000_000 {
-                return Err(format!("{text:?} selects more than a million seeds: give {hint}"));
+            None => {
+                seeds.insert(number(part)?);
             }
         }
-        Ok(SeedSelection(seeds))
+        // The total too, not each range alone: thirty ranges of a million would hold 30 million.
+        if seeds.len() > 1_000_000 {
+            return Err(format!("{text:?} selects more than a million seeds: give {hint}"));
+        }
     }
+    Ok(seeds)
 }
 
 impl std::fmt::Display for SeedSelection {
@@ -1211,13 +1228,13 @@ mod tests {
         assert_eq!(parse("0-2,4").unwrap().0.into_iter().collect::<Vec<_>>(), vec![0, 1, 2, 4]);
         assert_eq!(parse(" 3 ").unwrap().0.into_iter().collect::<Vec<_>>(), vec![3]);
         assert_eq!(parse("4,0-2,1").unwrap().to_string(), "0-2,4");
-        assert!(parse("2-0").unwrap_err().contains("write 0-2"));
+        assert!(parse("2-0").unwrap_err().0.contains("write 0-2"));
         for bad in ["", "a", "-1", "1,", "0-", "1.5", "0-99999999", "+3", "0-+2"] {
             assert!(parse(bad).is_err(), "{bad:?}");
         }
         let many = (0..30).map(|k| format!("{}-{}", k * 1_000_000, k * 1_000_000 + 999_999)).collect::<Vec<_>>().join(",");
         let start = std::time::Instant::now();
-        assert!(parse(&many).unwrap_err().contains("more than a million seeds"));
+        assert!(parse(&many).unwrap_err().0.contains("more than a million seeds"));
         assert!(start.elapsed() < std::time::Duration::from_secs(5), "{:?}", start.elapsed());
     }
 
@@ -1336,8 +1353,8 @@ mod tests {
         assert!(narrowed.contains("variant \"few\": action_reprs: unknown representation \"quaternion\"") && narrowed.contains("lierl calls it \"quat\""), "{narrowed}");
         assert!(err("[[variants]]\nname = \"few\"\nseeds = -1").contains("variants[0].seeds"));
         // --set
-        assert!(parse_override("algorithm.batch_size").unwrap_err().contains("expected PATH=VALUE"));
-        assert!(parse_override("batch_size=3").unwrap_err().contains("not a job setting --set can change"));
+        assert!(parse_override("algorithm.batch_size").unwrap_err().0.contains("expected PATH=VALUE"));
+        assert!(parse_override("batch_size=3").unwrap_err().0.contains("not a job setting --set can change"));
         assert_eq!(parse_override("env.action_mode=rel_scale").unwrap().1, toml::Value::String("rel_scale".into()));
         assert_eq!(parse_override("algorithm.net_arch=[64, 64]").unwrap().1, toml::Value::Array(vec![64.into(), 64.into()]));
         assert_eq!(parse_override("algorithm.learning_rate=3e-4").unwrap().1, toml::Value::Float(3e-4));

@@ -17,6 +17,15 @@ use crate::job::{
     Task, WarmupActions,
 };
 
+/// A value the schema does not allow: the field's path and the message, which names the path and what
+/// is allowed.
+#[derive(Debug, Clone, PartialEq, thiserror::Error)]
+#[error("{message}")]
+pub struct Violation {
+    pub path: String,
+    pub message: String,
+}
+
 /// What one field may hold.
 #[derive(Debug, Clone, Serialize, PartialEq)]
 #[serde(tag = "type", rename_all = "snake_case")]
@@ -201,11 +210,12 @@ pub fn value<'a>(job: &'a Job, path: &str) -> Option<Value<'a>> {
 
 impl Rule {
     /// Whether `value` is allowed; the message names `path` and what is allowed.
-    pub fn check(&self, path: &str, value: &Value) -> Result<(), String> {
+    pub fn check(&self, path: &str, value: &Value) -> Result<(), Violation> {
+        let bad = |message: String| Err(Violation { path: path.to_string(), message });
         match (self, value) {
             (Rule::Integer { min, max }, Value::Integer(v)) => {
                 if !(min..=max).contains(&v) {
-                    return Err(format!("{path} = {v} is out of range ({min} to {max})"));
+                    return bad(format!("{path} = {v} is out of range ({min} to {max})"));
                 }
             }
             (Rule::Real { min, min_open, max, max_open, interval }, Value::Real(v)) => {
@@ -215,24 +225,24 @@ impl Rule {
                     None => v.is_finite(),
                 };
                 if !(above && below) {
-                    return Err(format!("{path} = {v} must be in {interval}"));
+                    return bad(format!("{path} = {v} must be in {interval}"));
                 }
             }
             (Rule::Choice { choices, noun }, Value::Text(v)) => {
                 if !choices.contains(v) {
-                    return Err(format!("{path}: unknown {noun} \"{v}\" (known: {})", choices.join(", ")));
+                    return bad(format!("{path}: unknown {noun} \"{v}\" (known: {})", choices.join(", ")));
                 }
             }
             (Rule::IntegerList { min_len, max_len, min, max }, Value::IntegerList(list)) => {
                 if !(min_len..=max_len).contains(&&list.len()) {
-                    return Err(format!("{path}: {} entries, out of range ({min_len} to {max_len})", list.len()));
+                    return bad(format!("{path}: {} entries, out of range ({min_len} to {max_len})", list.len()));
                 }
                 if let Some(w) = list.iter().find(|w| !(min..=max).contains(w)) {
-                    return Err(format!("{path}: an entry of {w} is out of range ({min} to {max})"));
+                    return bad(format!("{path}: an entry of {w} is out of range ({min} to {max})"));
                 }
             }
             (Rule::Boolean, Value::Boolean(_)) | (Rule::Text, Value::Text(_)) => {}
-            (rule, value) => return Err(format!("{path}: {value:?} is not of the schema's type ({rule:?})")),
+            (rule, value) => return bad(format!("{path}: {value:?} is not of the schema's type ({rule:?})")),
         }
         Ok(())
     }
@@ -251,13 +261,13 @@ impl Rule {
 }
 
 /// Check one value against the rule of the field at `path`.
-pub fn check_one(path: &str, value: &Value) -> Result<(), String> {
+pub fn check_one(path: &str, value: &Value) -> Result<(), Violation> {
     let field = fields().into_iter().find(|f| f.path == path).unwrap_or_else(|| panic!("no schema field {path}"));
     field.rule.check(path, value)
 }
 
 /// Check every field of `job` against the schema; the first that fails is named.
-pub fn check(job: &Job) -> Result<(), String> {
+pub fn check(job: &Job) -> Result<(), Violation> {
     for field in fields() {
         let value = value(job, field.path).unwrap_or_else(|| panic!("schema field {} has no value in a job", field.path));
         field.rule.check(field.path, &value)?;
@@ -348,12 +358,12 @@ mod tests {
     fn rules_refuse_what_is_outside_them() {
         let interval = Rule::Real { min: 0.0, min_open: true, max: Some(1.0), max_open: false, interval: "(0, 1]" };
         assert!(interval.check("t", &Value::Real(1.0)).is_ok());
-        assert_eq!(interval.check("t", &Value::Real(0.0)).unwrap_err(), "t = 0 must be in (0, 1]");
+        assert_eq!(interval.check("t", &Value::Real(0.0)).unwrap_err().to_string(), "t = 0 must be in (0, 1]");
         assert!(interval.check("t", &Value::Real(f64::NAN)).is_err());
         let open = Rule::Real { min: 0.0, min_open: true, max: None, max_open: true, interval: "(0, ∞)" };
         assert!(open.check("r", &Value::Real(f64::INFINITY)).is_err());
         let list = Rule::IntegerList { min_len: 0, max_len: 2, min: 1, max: 9 };
-        assert!(list.check("n", &Value::IntegerList(&[1, 2, 3])).unwrap_err().contains("3 entries"));
-        assert!(list.check("n", &Value::IntegerList(&[0])).unwrap_err().contains("an entry of 0"));
+        assert!(list.check("n", &Value::IntegerList(&[1, 2, 3])).unwrap_err().message.contains("3 entries"));
+        assert!(list.check("n", &Value::IntegerList(&[0])).unwrap_err().message.contains("an entry of 0"));
     }
 }

@@ -43,7 +43,22 @@ pub enum StoreError {
     /// Jobs whose directories hold other settings or cannot be read, with what would help.
     #[error("{0}")]
     Unrunnable(String),
+    #[error("{path} is not a lierl sweep record ({message}); `lierl run` on the sweep's grid rewrites it")]
+    SweepRecord { path: PathBuf, message: String },
+    #[error("{path}: {error}")]
+    SweepName { path: PathBuf, error: BadSweepName },
+    /// A results directory that is not this sweep's to use ([`check_results_dir`]), with the fix.
+    #[error("{0}")]
+    NotItsResults(String),
 }
+
+/// A sweep name that cannot name a folder ([`check_sweep_name`]).
+#[derive(Debug, Clone, PartialEq, Eq, thiserror::Error)]
+#[error(
+    "name: {0:?} is not a sweep name: use letters, digits, '.', '_' and '-', starting with a letter or digit (at most \
+     128 characters; it names a folder)"
+)]
+pub struct BadSweepName(pub String);
 
 fn io_err(path: &Path) -> impl FnOnce(io::Error) -> StoreError + '_ {
     move |error| StoreError::Io { path: path.to_owned(), error }
@@ -452,6 +467,11 @@ pub fn finished(dir: &Path) -> Finished {
     }
 }
 
+/// What is wrong with a job's metrics file, in words (the file named).
+#[derive(Debug, Clone, PartialEq, Eq, thiserror::Error)]
+#[error("{0}")]
+pub struct MetricsProblem(pub String);
+
 /// A metrics CSV file (eval.csv, summary.csv) read and checked as the finished rule reads it: its
 /// header and rows. [`read_table`] is the one reader of the worker's CSV files.
 pub struct Table {
@@ -487,7 +507,11 @@ impl Table {
 
 /// Reads metrics file `name` of job `id` in `dir`: every row of that job, typed columns parsed, rates in
 /// [0, 1]; the problem in words otherwise.
-pub fn read_table(dir: &Path, name: &str, id: &str) -> Result<Table, String> {
+pub fn read_table(dir: &Path, name: &str, id: &str) -> Result<Table, MetricsProblem> {
+    table_of(dir, name, id).map_err(MetricsProblem)
+}
+
+fn table_of(dir: &Path, name: &str, id: &str) -> Result<Table, String> {
     let text = match fs::read(dir.join(name)) {
         Err(e) if e.kind() == io::ErrorKind::NotFound => return Err(format!("{name} is missing")),
         Err(e) => return Err(format!("{name} cannot be read: {e}")),
@@ -532,7 +556,7 @@ pub fn read_table(dir: &Path, name: &str, id: &str) -> Result<Table, String> {
 }
 
 fn metrics_problem(dir: &Path, id: &str) -> Option<String> {
-    let tables = (read_table(dir, RESULT_FILES[0], id), read_table(dir, RESULT_FILES[1], id));
+    let tables = (table_of(dir, RESULT_FILES[0], id), table_of(dir, RESULT_FILES[1], id));
     let (eval, summary) = match tables {
         (Err(problem), _) | (_, Err(problem)) => return Some(problem),
         (Ok(eval), Ok(summary)) => (eval, summary),
@@ -811,18 +835,16 @@ pub fn write_sweep(
     write_atomic(&results.join("grid.toml"), grid_source.as_bytes())
 }
 
-/// The sweep record of `dir`: None where there is none, an error naming the file where one is
-/// there but is not a sweep record (so a damaged file is not mistaken for "no sweep here").
 /// The sweeps at `dir`: itself if it is a sweep's results directory, and the sweeps directly inside
 /// it (a folder of sweeps, or a sweep with another's results in a subfolder), by name and directory,
 /// sorted. Never deeper: a folder of other data is not walked.
-pub fn sweeps_in(dir: &Path) -> Result<Vec<(String, PathBuf)>, String> {
+pub fn sweeps_in(dir: &Path) -> Result<Vec<(String, PathBuf)>, StoreError> {
     let mut sweeps = Vec::new();
     if let Some(record) = load_sweep(dir)? {
         sweeps.push((record.name, dir.to_owned()));
     }
-    for entry in fs::read_dir(dir).map_err(|e| format!("reading {}: {e}", dir.display()))? {
-        let path = entry.map_err(|e| format!("reading {}: {e}", dir.display()))?.path();
+    for entry in fs::read_dir(dir).map_err(io_err(dir))? {
+        let path = entry.map_err(io_err(dir))?.path();
         if let Some(record) = load_sweep(&path)? {
             sweeps.push((record.name, path));
         }
@@ -831,30 +853,33 @@ pub fn sweeps_in(dir: &Path) -> Result<Vec<(String, PathBuf)>, String> {
     Ok(sweeps)
 }
 
-pub fn load_sweep(dir: &Path) -> Result<Option<SweepRecord>, String> {
+/// The sweep record of `dir`: None where there is none, an error naming the file where one is
+/// there but is not a sweep record (so a damaged file is not mistaken for "no sweep here").
+pub fn load_sweep(dir: &Path) -> Result<Option<SweepRecord>, StoreError> {
     let path = dir.join(SWEEP_FILE);
     let Ok(text) = fs::read_to_string(&path) else { return Ok(None) };
-    let record: SweepRecord = serde_json::from_str(&text).map_err(|e| {
-        format!("{} is not a lierl sweep record ({e}); `lierl run` on the sweep's grid rewrites it", path.display())
-    })?;
+    let record: SweepRecord = serde_json::from_str(&text).map_err(|e| StoreError::SweepRecord { path: path.clone(), message: e.to_string() })?;
     // The name becomes a folder of the report's output: checked where it is read, too.
-    check_sweep_name(&record.name).map_err(|e| format!("{}: {e}", path.display()))?;
+    check_sweep_name(&record.name).map_err(|error| StoreError::SweepName { path: path.clone(), error })?;
     Ok(Some(record))
 }
 
-/// A sweep's name is one path component of a safe character set: letters, digits, `.`, `_` and
-/// `-`, starting with a letter or digit, at most 128 characters (so never `..`, never a path).
 /// Whether `results` can be the results directory of sweep `name`: a directory or nothing yet (it is
 /// created), and not a folder of other sweeps (`lierl status DIR` would count their jobs in this
 /// sweep). The error names the fix.
-pub fn check_results_dir(results: &Path, name: &str) -> Result<(), String> {
+pub fn check_results_dir(results: &Path, name: &str) -> Result<(), StoreError> {
+    results_dir_problem(results, name)?.map_or(Ok(()), |problem| Err(StoreError::NotItsResults(problem)))
+}
+
+/// Why `results` cannot be sweep `name`'s results directory, if it cannot ([`check_results_dir`]).
+fn results_dir_problem(results: &Path, name: &str) -> Result<Option<String>, StoreError> {
     if results.exists() && !results.is_dir() {
-        return Err(format!("the results directory {} is a file, not a directory: give the sweep another `results` (or --results DIR)", results.display()));
+        return Ok(Some(format!("the results directory {} is a file, not a directory: give the sweep another `results` (or --results DIR)", results.display())));
     }
     if results.join(SWEEP_FILE).is_file() {
         // The sweep's own directory, or another sweep's: its record names which.
         return match load_sweep(results)? {
-            Some(record) if record.name != name => Err(format!(
+            Some(record) if record.name != name => Ok(Some(format!(
                 "{} holds the results of sweep {:?} (its {SWEEP_FILE}), not of {name:?}: a sweep's results directory is \
                  its own; give this grid another `results` (or --results {}), or, if it is that sweep renamed, put the new \
                  name into {} too",
@@ -862,8 +887,8 @@ pub fn check_results_dir(results: &Path, name: &str) -> Result<(), String> {
                 record.name,
                 results.with_file_name(name).display(),
                 results.join(SWEEP_FILE).display()
-            )),
-            _ => Ok(()),
+            ))),
+            _ => Ok(None),
         };
     }
     // Inside another sweep's directory a sweep of its own is kept apart (its sweep.json), but one
@@ -872,13 +897,13 @@ pub fn check_results_dir(results: &Path, name: &str) -> Result<(), String> {
     if let (true, Ok(absolute)) = (holds_jobs, std::path::absolute(results)) {
         if let Some(outer) = absolute.ancestors().skip(1).find(|a| a.join(SWEEP_FILE).is_file()) {
             let other = load_sweep(outer).ok().flatten().map_or_else(|| "another sweep".to_string(), |r| format!("sweep {:?}", r.name));
-            return Err(format!(
+            return Ok(Some(format!(
                 "{} is inside the results directory of {other} ({}) and holds that sweep's jobs, which this sweep would \
                  count as its own; give this grid a `results` of its own (e.g. {})",
                 results.display(),
                 outer.display(),
                 outer.with_file_name(name).display()
-            ));
+            )));
         }
     }
     let mut others: Vec<String> = fs::read_dir(results)
@@ -890,17 +915,19 @@ pub fn check_results_dir(results: &Path, name: &str) -> Result<(), String> {
         .collect();
     if !others.is_empty() {
         others.sort();
-        return Err(format!(
+        return Ok(Some(format!(
             "{} is a folder of other sweeps' results ({}): a sweep's results directory is its own; use --results {}",
             results.display(),
             others.join(", "),
             results.join(name).display()
-        ));
+        )));
     }
-    Ok(())
+    Ok(None)
 }
 
-pub fn check_sweep_name(name: &str) -> Result<(), String> {
+/// A sweep's name is one path component of a safe character set: letters, digits, `.`, `_` and
+/// `-`, starting with a letter or digit, at most 128 characters (so never `..`, never a path).
+pub fn check_sweep_name(name: &str) -> Result<(), BadSweepName> {
     let ok = !name.is_empty()
         && name.len() <= 128
         && name.chars().next().is_some_and(|c| c.is_ascii_alphanumeric())
@@ -908,10 +935,7 @@ pub fn check_sweep_name(name: &str) -> Result<(), String> {
     if ok {
         Ok(())
     } else {
-        Err(format!(
-            "name: {name:?} is not a sweep name: use letters, digits, '.', '_' and '-', starting with a letter or \
-             digit (at most 128 characters; it names a folder)"
-        ))
+        Err(BadSweepName(name.to_string()))
     }
 }
 

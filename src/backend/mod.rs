@@ -198,27 +198,41 @@ pub fn worker_command(grid: &Grid, explicit_python: Option<PathBuf>) -> Vec<Stri
 /// Whether the worker command's program can be started here: an existing executable file (a path),
 /// or a name found on PATH. Checked before a local sweep starts, so that a missing interpreter is
 /// one clear error, not a failure per job.
-pub fn check_program(command: &[String]) -> Result<(), String> {
+pub fn check_program(command: &[String]) -> Result<(), ProgramError> {
     use std::os::unix::fs::PermissionsExt;
     let program = command.first().map(String::as_str).unwrap_or("");
-    let fix = "`make setup` creates the checkout's .venv; or give --python PATH, $LIERL_PYTHON, or the grid's [worker] command";
     if program.trim().is_empty() {
-        return Err(format!("the worker command's program is empty ({fix})"));
+        return Err(ProgramError::Empty);
     }
     let executable = |p: &Path| p.metadata().is_ok_and(|m| m.is_file() && m.permissions().mode() & 0o111 != 0);
     let path = Path::new(program);
     if program.contains('/') {
         if !path.exists() {
-            return Err(format!("the worker's program {program} does not exist ({fix})"));
+            return Err(ProgramError::Missing(program.to_string()));
         }
         if !executable(path) {
-            return Err(format!("the worker's program {program} is not an executable file ({fix})"));
+            return Err(ProgramError::NotExecutable(program.to_string()));
         }
         return Ok(());
     }
     let on_path = std::env::var_os("PATH").is_some_and(|paths| std::env::split_paths(&paths).any(|dir| executable(&dir.join(program))));
-    if on_path { Ok(()) } else { Err(format!("the worker's program {program:?} is not on PATH ({fix})")) }
+    if on_path { Ok(()) } else { Err(ProgramError::NotOnPath(program.to_string())) }
 }
+
+/// Why the worker command's program cannot be started ([`check_program`]); each names the fix.
+#[derive(Debug, Clone, PartialEq, Eq, thiserror::Error)]
+pub enum ProgramError {
+    #[error("the worker command's program is empty ({PROGRAM_FIX})")]
+    Empty,
+    #[error("the worker's program {0} does not exist ({PROGRAM_FIX})")]
+    Missing(String),
+    #[error("the worker's program {0} is not an executable file ({PROGRAM_FIX})")]
+    NotExecutable(String),
+    #[error("the worker's program {0:?} is not on PATH ({PROGRAM_FIX})")]
+    NotOnPath(String),
+}
+
+const PROGRAM_FIX: &str = "`make setup` creates the checkout's .venv; or give --python PATH, $LIERL_PYTHON, or the grid's [worker] command";
 
 /// The backend of this kind.
 pub fn create(kind: Kind, options: &Options) -> Box<dyn Backend> {

@@ -15,6 +15,7 @@ use std::fmt::Write;
 
 use super::aggregate::{improvements, spread_of_means, state_name, Axis, Cells};
 use super::stats::{mean, parallel_map, resampled_mean, stream_seed, Bootstrap, Improvement, SplitMix64};
+use super::decomposition::Unavailable;
 use super::vocabulary::{ACTION_ORDER, METRICS};
 
 /// What a finding's comparisons support.
@@ -173,11 +174,11 @@ impl<'a> Comparisons<'a> {
 /// drawn from its seeds by `stats::resampled_mean`, which keeps the spread between seeds unbiased; the
 /// basic interval, 2θ̂ − the draws' quantiles, because a max − min of noisy means is biased upward and
 /// the percentile interval sits on that bias), or why there is none.
-pub fn spread_difference(cells: &Cells, task: &str, metric: usize, bootstrap: &Bootstrap) -> Result<(f64, f64, f64, (f64, f64)), String> {
+pub fn spread_difference(cells: &Cells, task: &str, metric: usize, bootstrap: &Bootstrap) -> Result<(f64, f64, f64, (f64, f64)), Unavailable> {
     let data = super::decomposition::square(cells, task, metric)?;
     let observed: BTreeMap<(usize, usize), f64> = data.iter().map(|(k, v)| (*k, mean(v).expect("non-empty"))).collect();
     let (Some((a, _)), Some((s, _))) = (spread_of_means(&observed, Axis::Action), spread_of_means(&observed, Axis::State)) else {
-        return Err("fewer than two representations along an axis".into());
+        return Err(Unavailable("fewer than two representations along an axis".into()));
     };
     let mut rng = SplitMix64::new(stream_seed(bootstrap.seed, &format!("claims/{task}/spread/{}", METRICS[metric].column)));
     let mut draws = Vec::with_capacity(bootstrap.resamples.max(1));
@@ -217,7 +218,7 @@ pub fn claims(cells: &Cells, task: &str, bootstrap: &Bootstrap) -> Vec<Claim> {
                 lines.push(format!("{}: action spread {a:.3} − state spread {s:.3} = {d:+.3} [{lo:+.3}, {hi:+.3}]", met.title));
                 verdicts.push(if lo > 0.0 { Verdict::Confirmed } else if hi < 0.0 { Verdict::Contradicted } else { Verdict::NotShown });
             }
-            Err(why) => verdicts.push(Verdict::NotTestable(why)),
+            Err(why) => verdicts.push(Verdict::NotTestable(why.0)),
         }
     }
     let verdict = if let Some(v) = verdicts.iter().find(|v| matches!(v, Verdict::NotTestable(_))) {

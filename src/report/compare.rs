@@ -185,7 +185,7 @@ fn substituted(a: &Side, b: &Side, settings: &[String], bootstrap: &Bootstrap) -
 pub fn locate(input: &Path, which: &str) -> Result<(String, PathBuf)> {
     let path = Path::new(which);
     if path.is_dir() {
-        if let Some(record) = store::load_sweep(path).map_err(anyhow::Error::msg)? {
+        if let Some(record) = store::load_sweep(path)? {
             return Ok((record.name, path.to_owned()));
         }
     }

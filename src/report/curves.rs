@@ -59,19 +59,31 @@ impl fmt::Display for Combination {
 }
 
 impl FromStr for Combination {
-    type Err = String;
+    type Err = UnknownCombination;
 
-    fn from_str(s: &str) -> Result<Combination, String> {
+    fn from_str(s: &str) -> Result<Combination, UnknownCombination> {
         let (state, action) = s.split_once('/').unwrap_or((s, s));
         let (state, action) = (state.trim(), action.trim());
+        let unknown = |axis: &'static str, name: &str, known: &'static [&'static str]| UnknownCombination { axis, name: name.into(), given: s.into(), known };
         if !STATE_REPRS.contains(&state) {
-            return Err(format!("unknown state representation \"{state}\" in \"{s}\" (known: {})", STATE_REPRS.join(", ")));
+            return Err(unknown("state", state, &STATE_REPRS));
         }
         if !ACTION_REPRS.contains(&action) {
-            return Err(format!("unknown action representation \"{action}\" in \"{s}\" (known: {})", ACTION_REPRS.join(", ")));
+            return Err(unknown("action", action, &ACTION_REPRS));
         }
         Ok(Combination { state: state.into(), action: action.into() })
     }
+}
+
+/// A `--curves` entry naming a representation there is none of.
+#[derive(Debug, Clone, PartialEq, Eq, thiserror::Error)]
+#[error("unknown {axis} representation \"{name}\" in \"{given}\" (known: {known})", known = .known.join(", "))]
+pub struct UnknownCombination {
+    /// "state" or "action".
+    pub axis: &'static str,
+    pub name: String,
+    pub given: String,
+    pub known: &'static [&'static str],
 }
 
 /// One evaluation of one finished job.

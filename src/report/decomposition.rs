@@ -66,9 +66,15 @@ pub fn effects(means: &BTreeMap<(usize, usize), f64>) -> Option<Effects> {
     })
 }
 
+/// Why the cells allow no square (and so no spread difference and no decomposition): a cell without
+/// runs, one axis of one representation, a cell of one seed.
+#[derive(Debug, Clone, PartialEq, Eq, thiserror::Error)]
+#[error("{0}")]
+pub struct Unavailable(pub String);
+
 /// The full square of `task`'s cells on one metric (RM's left out), every cell with two seeds or
 /// more, or why there is none — what the spreads and the decomposition are read from.
-pub fn square<'a>(cells: &'a Cells, task: &str, metric: usize) -> Result<BTreeMap<(usize, usize), &'a [f64]>, String> {
+pub fn square<'a>(cells: &'a Cells, task: &str, metric: usize) -> Result<BTreeMap<(usize, usize), &'a [f64]>, Unavailable> {
     let data: BTreeMap<(usize, usize), &[f64]> = cells
         .values
         .iter()
@@ -82,14 +88,14 @@ pub fn square<'a>(cells: &'a Cells, task: &str, metric: usize) -> Result<BTreeMa
     let size = states.len() * actions.len();
     let filled = data.keys().filter(|k| actions.contains(&k.1)).count();
     if filled < size {
-        return Err(format!("{} of the {size} cells of its {} × {} square of states and actions have no run", size - filled, states.len(), actions.len()));
+        return Err(Unavailable(format!("{} of the {size} cells of its {} × {} square of states and actions have no run", size - filled, states.len(), actions.len())));
     }
     if states.len() < 2 || actions.len() < 2 {
-        return Err("fewer than two representations along an axis".into());
+        return Err(Unavailable("fewer than two representations along an axis".into()));
     }
     let single = data.values().filter(|v| v.len() < 2).count();
     if single > 0 {
-        return Err(format!("{single} of {} cells have one seed", data.len()));
+        return Err(Unavailable(format!("{single} of {} cells have one seed", data.len())));
     }
     Ok(data.into_iter().filter(|(k, _)| actions.contains(&k.1)).collect())
 }
@@ -102,10 +108,10 @@ pub fn basic_interval(estimate: f64, sorted_draws: &[f64], confidence: f64) -> O
 }
 
 /// `task`'s decomposition on `metric`, or why the cells do not allow one.
-pub fn decompose(cells: &Cells, task: &str, metric: usize, bootstrap: &Bootstrap) -> Result<Decomposition, String> {
+pub fn decompose(cells: &Cells, task: &str, metric: usize, bootstrap: &Bootstrap) -> Result<Decomposition, Unavailable> {
     let data = square(cells, task, metric)?;
     let observed: BTreeMap<(usize, usize), f64> = data.iter().map(|(k, v)| (*k, v.iter().sum::<f64>() / v.len() as f64)).collect();
-    let estimate = effects(&observed).ok_or("not a full square")?;
+    let estimate = effects(&observed).ok_or_else(|| Unavailable("not a full square".into()))?;
     let mut rng = SplitMix64::new(stream_seed(bootstrap.seed, &format!("decomposition/{task}/{}", METRICS[metric].column)));
     let mut draws: [Vec<f64>; 3] = Default::default();
     for _ in 0..bootstrap.resamples.max(1) {
@@ -118,7 +124,7 @@ pub fn decompose(cells: &Cells, task: &str, metric: usize, bootstrap: &Bootstrap
     let mut intervals = [(0.0, 0.0); 3];
     for ((d, interval), value) in draws.iter_mut().zip(intervals.iter_mut()).zip(estimate.parts()) {
         d.sort_by(f64::total_cmp);
-        let (lo, hi) = basic_interval(value, d, bootstrap.confidence).ok_or("no draws")?;
+        let (lo, hi) = basic_interval(value, d, bootstrap.confidence).ok_or_else(|| Unavailable("no draws".into()))?;
         *interval = (lo.max(0.0), hi.max(0.0));
     }
     Ok(Decomposition { estimate, intervals, states: cells.present(task, Axis::State).len(), actions: data.keys().map(|k| k.1).collect::<std::collections::BTreeSet<_>>().len() })

@@ -38,7 +38,7 @@ use polars::prelude::*;
 use crate::store;
 
 pub use aggregate::{Axis, Cells, Summary};
-pub use curves::{Combination, Curves, EvalPoint};
+pub use curves::{Combination, Curves, EvalPoint, UnknownCombination};
 /// How many curves a learning-curve figure can hold, a colour each (`--curves` takes no more).
 pub const CURVE_COLOURS: usize = curves::PALETTE.len();
 pub use heatmap::Heatmap;
@@ -51,7 +51,7 @@ pub fn find_sweeps(input: &Path) -> Result<Vec<(String, PathBuf)>> {
     if !input.is_dir() {
         bail!("{} is not a results directory (run `lierl run GRID.toml` first, or pass the sweep's results directory)", input.display());
     }
-    let sweeps = store::sweeps_in(input).map_err(anyhow::Error::msg)?;
+    let sweeps = store::sweeps_in(input)?;
     if sweeps.is_empty() {
         bail!("no sweep under {} (a sweep's results directory holds {})", input.display(), store::SWEEP_FILE);
     }
@@ -537,7 +537,7 @@ pub fn report(input: &Path, out: &Path, options: &ReportOptions) -> Result<Vec<S
     }
     let mut reports = Vec::new();
     for (name, dir) in find_sweeps_to_report(input)? {
-        match store::load_sweep(&dir).map_err(anyhow::Error::msg)? {
+        match store::load_sweep(&dir)? {
             Some(record) if !record.variants.is_empty() => reports.extend(report_variants(&name, &dir, &record, out, options)?),
             _ => reports.push(report_sweep(&name, &dir, out, options)?),
         }
