@@ -62,12 +62,10 @@ pub enum Command {
     Cancel(CancelArgs),
 }
 
-#[derive(Args)]
-pub struct RunArgs {
-    /// The grid file (TOML); several run one after another, as one queue (each grid's jobs in its
-    /// order, the next grid when they have ended).
-    #[arg(required = true, num_args = 1..)]
-    pub grids: Vec<PathBuf>,
+/// What `run` and `plan` (and so `run -n`) share: the grids' jobs as they would run — where, with which
+/// settings changed and which seeds — on how many workers of how many cores.
+#[derive(Args, Clone)]
+pub struct QueueArgs {
     /// Results directory (default: the grid's `results`, else results/<name>; one grid only).
     #[arg(long)]
     pub results: Option<PathBuf>,
@@ -76,15 +74,26 @@ pub struct RunArgs {
     /// other jobs then (their ids hash the settings): run them into another --results.
     #[arg(long = "set", value_name = "PATH=VALUE", value_parser = lierl::grid::parse_override)]
     pub set: Vec<lierl::grid::Assignment>,
-    /// Run only the jobs of these seeds: 3, 0-2 or 0,2,4 (the others are left as they are).
+    /// Only the jobs of these seeds: 3, 0-2 or 0,2,4 (the others are left as they are).
     #[arg(long, value_name = "SEEDS")]
     pub seeds: Option<SeedSelection>,
-    /// Number of parallel workers (default: ⌊cores / cores-per-worker⌋, at least 1).
+    /// Number of parallel workers (default: ⌊cores / cores-per-worker⌋, at least 1; `plan` estimates
+    /// with as many).
     #[arg(long, value_parser = clap::value_parser!(u32).range(1..=4096).map(|v| v as usize))]
     pub workers: Option<usize>,
     /// Cores pinned to each worker (torch threads follow); one uses this kind of machine best.
     #[arg(long, default_value_t = local::DEFAULT_CORES_PER_WORKER, value_parser = clap::value_parser!(u32).range(1..=4096).map(|v| v as usize))]
     pub cores_per_worker: usize,
+}
+
+#[derive(Args)]
+pub struct RunArgs {
+    /// The grid file (TOML); several run one after another, as one queue (each grid's jobs in its
+    /// order, the next grid when they have ended).
+    #[arg(required = true, num_args = 1..)]
+    pub grids: Vec<PathBuf>,
+    #[command(flatten)]
+    pub queue: QueueArgs,
     /// How often a crashed job is started again before it counts as failed.
     #[arg(long, default_value_t = 1)]
     pub retries: u32,
@@ -180,22 +189,8 @@ pub struct PlanArgs {
     /// The grid file (TOML); several are planned as `lierl run` would run them, one after another.
     #[arg(required = true, num_args = 1..)]
     pub grids: Vec<PathBuf>,
-    #[arg(long)]
-    pub results: Option<PathBuf>,
-    /// Change a setting of every job, over the grid's own: PATH=VALUE, as algorithm.batch_size=1024
-    /// or env.action_mode=rel_scale (repeatable; recorded in the sweep's sweep.json). The jobs are
-    /// other jobs then (their ids hash the settings): run them into another --results.
-    #[arg(long = "set", value_name = "PATH=VALUE", value_parser = lierl::grid::parse_override)]
-    pub set: Vec<lierl::grid::Assignment>,
-    /// Only the jobs of these seeds, as `lierl run --seeds` would run them: 3, 0-2 or 0,2,4.
-    #[arg(long, value_name = "SEEDS")]
-    pub seeds: Option<SeedSelection>,
-    /// Workers to assume for the estimate (default: as `lierl run` would start).
-    #[arg(long, value_parser = clap::value_parser!(u32).range(1..=4096).map(|v| v as usize))]
-    pub workers: Option<usize>,
-    /// Cores per worker to assume for the estimate.
-    #[arg(long, default_value_t = local::DEFAULT_CORES_PER_WORKER, value_parser = clap::value_parser!(u32).range(1..=4096).map(|v| v as usize))]
-    pub cores_per_worker: usize,
+    #[command(flatten)]
+    pub queue: QueueArgs,
     /// Print the job table as JSON (for scripts).
     #[arg(long)]
     pub json: bool,

@@ -30,11 +30,7 @@ fn main() -> ExitCode {
         }
         Command::Run(args) if args.dry_run => checked_queue(&args).and_then(|_| plan(PlanArgs {
             grids: args.grids,
-            results: args.results,
-            set: args.set,
-            seeds: args.seeds,
-            workers: args.workers,
-            cores_per_worker: args.cores_per_worker,
+            queue: args.queue,
             json: false,
             jobs: false,
             calibrate: false,

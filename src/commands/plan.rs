@@ -15,7 +15,7 @@ use crate::cli::*;
 
 pub fn plan(args: PlanArgs) -> Result<ExitCode, BadInput> {
     if args.grids.len() > 1 {
-        if args.results.is_some() || args.json {
+        if args.queue.results.is_some() || args.json {
             return Err(BadInput(anyhow::anyhow!(
                 "{} takes one grid, and {} were given: plan them one at a time",
                 if args.json { "--json" } else { "--results" },
@@ -24,7 +24,7 @@ pub fn plan(args: PlanArgs) -> Result<ExitCode, BadInput> {
         }
         // A queue, as `lierl run A B …` runs it: each grid's plan in order (every grid read and
         // checked first, so that a mistake in the last is found before anything is printed).
-        let grids = args.grids.iter().map(|path| load_selected(path, None, args.seeds.as_ref(), &args.set)).collect::<Result<Vec<_>, _>>()?;
+        let grids = args.grids.iter().map(|path| load_selected(path, None, args.queue.seeds.as_ref(), &args.queue.set)).collect::<Result<Vec<_>, _>>()?;
         let mut left = 0;
         for (k, (path, grid)) in args.grids.iter().zip(&grids).enumerate() {
             lierl::outln!("{}== grid {} of {}: {} ==", if k > 0 { "\n" } else { "" }, k + 1, grids.len(), path.display());
@@ -33,7 +33,7 @@ pub fn plan(args: PlanArgs) -> Result<ExitCode, BadInput> {
         lierl::outln!("\nqueue: {left} job(s) left in {} grids, run one grid after the other by `lierl run` with the same grids", grids.len());
         return Ok(ExitCode::SUCCESS);
     }
-    let grid = load_selected(&args.grids[0], args.results.clone(), args.seeds.as_ref(), &args.set)?;
+    let grid = load_selected(&args.grids[0], args.queue.results.clone(), args.queue.seeds.as_ref(), &args.queue.set)?;
     plan_grid(&grid, &args).map(|_| ExitCode::SUCCESS)
 }
 
@@ -69,16 +69,16 @@ pub fn plan_grid(grid: &Grid, args: &PlanArgs) -> Result<usize, BadInput> {
         // `--seeds` leaves out measure rates too).
         let finished = states.iter().filter(|(_, s)| matches!(s, JobState::Done)).map(|(j, _)| j.clone());
         let jobs = finished.chain(finished_of_other_seeds(grid)?).collect();
-        let estimates = lierl::estimate::JobEstimates::new(jobs, &grid.results, args.cores_per_worker as u64);
+        let estimates = lierl::estimate::JobEstimates::new(jobs, &grid.results, args.queue.cores_per_worker as u64);
         let rates = estimates.task_rates();
-        let workers = local::core_slots(&local::available_cores(), args.cores_per_worker, args.workers).len();
+        let workers = local::core_slots(&local::available_cores(), args.queue.cores_per_worker, args.queue.workers).len();
         for line in estimates.describe_tasks(&todo, workers.min(todo.len())) {
             lierl::outln!("{line}");
         }
         // Before a task has a measured rate on this machine (and beside it, to compare): the prior from other sweeps.
         if todo.iter().any(|j| !rates.contains_key(j.task.name())) || rates.values().all(|r| r.jobs < 3 || !r.other_cpus.is_empty() || !r.here) {
             let prior = prior();
-            let threads = args.cores_per_worker as u64;
+            let threads = args.queue.cores_per_worker as u64;
             for line in lierl::estimate::describe_prior(&todo, &prior, workers.min(todo.len()), threads, &grid.results) {
                 lierl::outln!("{line}");
             }
@@ -91,9 +91,9 @@ pub fn plan_grid(grid: &Grid, args: &PlanArgs) -> Result<usize, BadInput> {
         }
     }
     if args.calibrate && !todo.is_empty() {
-        let workers = local::core_slots(&local::available_cores(), args.cores_per_worker, args.workers).len();
+        let workers = local::core_slots(&local::available_cores(), args.queue.cores_per_worker, args.queue.workers).len();
         let lines = runtime()?
-            .block_on(lierl::estimate::calibrate::measure(grid, &todo, args.cores_per_worker, workers.min(todo.len())))
+            .block_on(lierl::estimate::calibrate::measure(grid, &todo, args.queue.cores_per_worker, workers.min(todo.len())))
             .map_err(BadInput)?;
         for line in lines {
             lierl::outln!("{line}");

@@ -17,7 +17,7 @@ use crate::cli::*;
 /// The queue `lierl run` would run, every grid read and checked as the run checks it (`run` and
 /// `run --dry-run` alike): nothing is written.
 pub fn checked_queue(args: &RunArgs) -> Result<Vec<Grid>, BadInput> {
-    if args.results.is_some() && args.grids.len() > 1 {
+    if args.queue.results.is_some() && args.grids.len() > 1 {
         return Err(BadInput(anyhow::anyhow!(
             "--results names one sweep's directory, and {} grids were given: leave it out (each grid has its own `results`) or run them one at a time",
             args.grids.len()
@@ -27,7 +27,7 @@ pub fn checked_queue(args: &RunArgs) -> Result<Vec<Grid>, BadInput> {
     // last one is found now, not after the first has run for hours.
     let mut grids = Vec::new();
     for path in &args.grids {
-        let grid = load_selected(path, args.results.clone(), args.seeds.as_ref(), &args.set)?;
+        let grid = load_selected(path, args.queue.results.clone(), args.queue.seeds.as_ref(), &args.queue.set)?;
         if let Some(other) = grids.iter().find(|g: &&Grid| same_place(&g.path, &grid.path)) {
             return Err(BadInput(anyhow::anyhow!("{} is given twice (as {} too): give each grid once", grid.path.display(), other.path.display())));
         }
@@ -78,10 +78,10 @@ pub fn checked_queue(args: &RunArgs) -> Result<Vec<Grid>, BadInput> {
 pub async fn run(args: RunArgs) -> Result<ExitCode, BadInput> {
     let grids = checked_queue(&args)?;
     let available = local::available_cores().len();
-    if args.cores_per_worker > available {
+    if args.queue.cores_per_worker > available {
         lierl::errln!(
             "lierl: warning: --cores-per-worker {} is more than the {available} core(s) this process may use; each worker gets all {available}",
-            args.cores_per_worker
+            args.queue.cores_per_worker
         );
     }
     // Held until this function returns; a second `lierl run` on the same results is refused.
@@ -103,15 +103,15 @@ pub async fn run(args: RunArgs) -> Result<ExitCode, BadInput> {
         );
     }
     let options = backend::Options {
-        cores_per_worker: args.cores_per_worker,
-        workers: args.workers,
+        cores_per_worker: args.queue.cores_per_worker,
+        workers: args.queue.workers,
         retries: args.retries,
         fail_fast: args.fail_fast,
         timeout: args.timeout.map(Duration::from_secs),
         deadline: stop.deadline(),
     };
     let kind_of = |grid: &Grid| args.backend.or(grid.backend.name).unwrap_or(backend::Kind::Local);
-    let slots = local::core_slots(&local::available_cores(), args.cores_per_worker, args.workers).len();
+    let slots = local::core_slots(&local::available_cores(), args.queue.cores_per_worker, args.queue.workers).len();
     // When each local worker is free of the jobs queued so far, estimated (for the budget line).
     let mut busy = vec![0.0; slots];
     let count = queue.len();
@@ -149,7 +149,7 @@ pub async fn run(args: RunArgs) -> Result<ExitCode, BadInput> {
         let (finished, todo): (Vec<_>, Vec<_>) = states.into_iter().partition(|(_, s)| matches!(s, JobState::Done));
         let (finished, todo): (Vec<Job>, Vec<Job>) = (finished.into_iter().map(|(j, _)| j).collect(), todo.into_iter().map(|(j, _)| j).collect());
         let place = if count > 1 { format!(" (grid {} of {count})", k + 1) } else { String::new() };
-        let selected = args.seeds.as_ref().map_or(String::new(), |s| format!(" of seeds {s}"));
+        let selected = args.queue.seeds.as_ref().map_or(String::new(), |s| format!(" of seeds {s}"));
         lierl::errln!(
             "sweep {}{place}: {} jobs{selected}, {done} done, {partial} partial, {new} new; results in {}",
             grid.name,
@@ -175,7 +175,7 @@ pub async fn run(args: RunArgs) -> Result<ExitCode, BadInput> {
         let mut estimate = None;
         if name == backend::Kind::Local {
             let jobs = finished.iter().chain(&finished_of_other_seeds(&grid)?).chain(&todo).cloned().collect();
-            let estimates = lierl::estimate::JobEstimates::new(jobs, &grid.results, args.cores_per_worker as u64);
+            let estimates = lierl::estimate::JobEstimates::new(jobs, &grid.results, args.queue.cores_per_worker as u64);
             let (line, fit) = estimates.describe(&todo, slots.min(todo.len()), stop.time_left(), &mut busy);
             lierl::errln!("{line}");
             if fit == 0 {
