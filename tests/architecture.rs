@@ -104,3 +104,26 @@ fn every_module_says_first_what_it_owns() {
         assert!(text.starts_with("//!"), "{} does not open with a //! line saying what it owns", file.display());
     }
 }
+
+/// The recipe for a third backend (docs/architecture.md, "Where each kind of change lands"): its module,
+/// a variant of `backend::Kind` and an arm of `backend::create`; nothing else names a backend that is not
+/// the local default. Checked on Slurm: outside its own module only `backend/mod.rs` (the `pub mod` and
+/// the `create` arm) names it in code, and `backend/kind.rs` holds its variant.
+#[test]
+fn a_backend_is_named_only_by_its_module_its_kind_and_create() {
+    let src = Path::new(env!("CARGO_MANIFEST_DIR")).join("src");
+    let mut files = Vec::new();
+    sources(&src, &mut files);
+    let naming: BTreeSet<String> = files
+        .iter()
+        .filter(|f| {
+            let text = std::fs::read_to_string(f).unwrap();
+            let code = text.split("#[cfg(test)]").next().unwrap().to_string();
+            code.contains("slurm::") || code.contains("Kind::Slurm")
+        })
+        .map(|f| f.strip_prefix(&src).unwrap().display().to_string())
+        .collect();
+    assert_eq!(naming, BTreeSet::from(["backend/mod.rs".to_string(), "backend/slurm.rs".to_string()]), "a file beyond the recipe names the Slurm backend");
+    let kind = std::fs::read_to_string(src.join("backend/kind.rs")).unwrap();
+    assert!(kind.contains("Slurm = \"slurm\""), "backend/kind.rs holds the variants");
+}
