@@ -10,6 +10,10 @@
 //! much the interaction varies. Their intervals resample the seeds within each cell
 //! (`stats::resampled_mean`) and are basic bootstrap intervals (2θ̂ − upper and lower quantiles):
 //! a standard deviation of noisy means is biased upward, and the percentile interval sits on the bias.
+//!
+//! Reference tests: beside this module's unit tests, python_workers/tests/test_report_statistics.py
+//! recomputes the report's numbers independently (numpy least squares: the two-way decomposition) from the real `lierl report`'s output and
+//! from the committed figures.
 
 use std::collections::BTreeMap;
 

@@ -19,6 +19,10 @@
 //! from running sums taken from each end (so a p of 1e-8 keeps its digits). The work is bounded by
 //! [`MAX_WORK`] elementary steps (not timed by a benchmark; `make figures`, every committed report with exact p-values, took ~5 s on the 2-core EPYC); beyond it the functions return None and the caller
 //! samples permutations and says so. Every sweep of a few seeds a cell is far inside the bound.
+//!
+//! Reference tests: beside this module's unit tests, python_workers/tests/test_report_statistics.py
+//! recomputes the report's numbers independently (itertools and Fractions: every exact permutation and sign-flip p-value) from the real `lierl report`'s output and
+//! from the committed figures.
 
 /// The most elementary steps (additions of the counting and the convolution) an exact p-value may take.
 pub const MAX_WORK: f64 = 2e9;

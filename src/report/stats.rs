@@ -26,6 +26,10 @@
 //! computed once (`remembered`: a memo keyed by every input), independent ones on every core
 //! ([`parallel_map`]), and P(X > Y) of a resample or a permutation from ranks taken once
 //! (`RankedPair`) — the same numbers to the last bit as the sorting loops they replace (tested).
+//!
+//! Reference tests: beside this module's unit tests, python_workers/tests/test_report_statistics.py
+//! recomputes the report's numbers independently (numpy and scipy: means, IQMs, bootstrap and t intervals, Welch, Newcombe, Holm, profiles) from the real `lierl report`'s output and
+//! from the committed figures.
 
 /// SplitMix64 (Steele, Lea, Flood 2014): tiny, fast, and good enough for resampling indices.
 #[derive(Debug, Clone)]
