@@ -59,3 +59,81 @@ pub fn stderr(output: &std::process::Output) -> String {
 pub fn done_dirs(results: &Path) -> Vec<PathBuf> {
     lierl::store::finished_job_dirs(results).unwrap_or_default()
 }
+
+pub fn start_run(grid: &std::path::Path, mode: &str) -> std::process::Child {
+    let once = grid.with_extension("once");
+    std::process::Command::new(assert_cmd::cargo::cargo_bin("lierl"))
+        .current_dir(repo())
+        .env("FAKE_WORKER_ONCE_FILE", once)
+        .arg("run")
+        .arg(grid)
+        .args(["--workers", "1"])
+        .env("FAKE_WORKER_MODE", mode)
+        .stdout(std::process::Stdio::null())
+        .stderr(std::process::Stdio::piped())
+        .spawn()
+        .unwrap()
+}
+
+/// Wait until some job of `results` has a running worker; return its pid.
+pub fn running_worker(results: &std::path::Path) -> u32 {
+    for _ in 0..200 {
+        for dir in lierl::status::job_dirs(results).unwrap_or_default() {
+            if let Some(r) = lierl::store::read_running(&dir) {
+                return r.pid;
+            }
+        }
+        std::thread::sleep(std::time::Duration::from_millis(50));
+    }
+    panic!("no worker started under {}", results.display());
+}
+
+pub fn alive(pid: u32) -> bool {
+    // A zombie still answers kill(0): read its state instead.
+    std::fs::read_to_string(format!("/proc/{pid}/stat")).is_ok_and(|s| !s.contains(") Z "))
+}
+
+pub fn wait_gone(pid: u32) -> bool {
+    (0..100).any(|_| {
+        std::thread::sleep(std::time::Duration::from_millis(50));
+        !alive(pid)
+    })
+}
+
+/// Two fake grids with their own results directories: (tempdir, grid paths, results paths).
+pub fn two_grids() -> (tempfile::TempDir, [std::path::PathBuf; 2], [std::path::PathBuf; 2]) {
+    let dir = tempfile::tempdir().unwrap();
+    let (a, b) = (dir.path().join("a"), dir.path().join("b"));
+    std::fs::create_dir_all(&a).unwrap();
+    std::fs::create_dir_all(&b).unwrap();
+    let grids = [fake_grid(&a, "first", TWO_BY_TWO), fake_grid(&b, "second", TWO_BY_TWO)];
+    (dir, grids, [a.join("results"), b.join("results")])
+}
+
+/// Job directories (finished or not) under a results directory.
+pub fn job_dirs(results: &std::path::Path) -> usize {
+    walk(results).into_iter().filter(|d| d.file_name().is_some_and(|n| n.to_string_lossy().starts_with("seed-"))).count()
+}
+
+pub fn walk(dir: &std::path::Path) -> Vec<std::path::PathBuf> {
+    let mut out = Vec::new();
+    for entry in std::fs::read_dir(dir).into_iter().flatten().flatten() {
+        if entry.path().is_dir() {
+            out.push(entry.path());
+            out.extend(walk(&entry.path()));
+        }
+    }
+    out
+}
+
+/// When each finished job of `results` started and ended (the fake worker's `fake_span`).
+pub fn spans(results: &std::path::Path) -> Vec<(f64, f64)> {
+    done_dirs(results)
+        .iter()
+        .map(|d| {
+            let text = std::fs::read_to_string(d.join("fake_span")).unwrap();
+            let v: Vec<f64> = text.split_whitespace().map(|x| x.parse().unwrap()).collect();
+            (v[0], v[1])
+        })
+        .collect()
+}
