@@ -36,7 +36,7 @@ from lierl_worker import checkpoint, policy, protocol, provenance
 from lierl_worker.contract import (
     DIAGNOSTICS, EVAL_COLUMNS, EXIT_INTERRUPTED, METRICS_SCHEMA_VERSION, SUMMARY_COLUMNS, TRAIN_COLUMNS,
 )
-from lierl_worker.job import Job, JobError
+from lierl_worker.job import TASKS, Job, JobError
 
 # The files' columns and the exit codes are the contract's (src/contract.rs, via job_schema.json).
 # train.csv: one row per training call, the update's diagnostics (algorithm.DIAGNOSTICS), means over
@@ -173,7 +173,7 @@ def make_vec_env_factory(job: Job):
     elif job.task == "pickplace":
         from lierl_worker.envs.pickplace import PickPlaceVecEnv as VecEnvClass
     else:
-        raise JobError(f"task: unknown task {job.task!r} (known: direct, arm, pickplace)")
+        raise JobError(f"task: unknown task {job.task!r} (known: {', '.join(TASKS)})")
 
     def make(n: int):
         return VecEnvClass(
@@ -282,10 +282,8 @@ def run(job: Job) -> dict:
 
     process_start = time.perf_counter()
     process_cpu_start = time.process_time()  # this process's CPU seconds, every thread
-    if job.total_steps % job.algorithm.n_envs:
-        raise JobError(
-            f"total_steps: {job.total_steps} is not a multiple of algorithm.n_envs = {job.algorithm.n_envs}"
-        )
+    # The rules between fields (multiples of n_envs, learning_starts against the first episode) were
+    # checked when the job file was read (job.py `parse`, as lierl's grid checks them).
     make_env = make_vec_env_factory(job)
     code = provenance.code()
     for problem in code["mismatch"]:
