@@ -284,7 +284,7 @@ impl Job {
     /// Hex digest of the result-relevant settings (all but `sweep`, `variant` and `checkpoint`, with
     /// the schema version), as canonical JSON (keys sorted by serde_json's map).
     pub fn identity(&self) -> String {
-        lierl_orientation::identity::job_identity(&serde_json::to_value(self).expect("a job serialises"), UNHASHED, OPTIONAL_FIELDS)
+        lierl_orientation::identity::job_identity(serde_json::to_value(self).expect("a job serialises"), UNHASHED, OPTIONAL_FIELDS)
     }
 
     /// Where the job lives under a results directory: task/state/action/seed-N, under its variant's

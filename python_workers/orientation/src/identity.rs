@@ -11,10 +11,9 @@
 use serde_json::Value;
 use sha2::{Digest, Sha256};
 
-/// The id of `job` (a job file's JSON object): see the module's text. A value that is not an object
-/// hashes as it is.
-pub fn job_identity(job: &Value, unhashed: &[&str], optional: &[(&str, &str)]) -> String {
-    let mut value = job.clone();
+/// The id of `job` (a job file's JSON object, taken by value: the fields left out are removed from it):
+/// see the module's text. A value that is not an object hashes as it is.
+pub fn job_identity(mut value: Value, unhashed: &[&str], optional: &[(&str, &str)]) -> String {
     if let Some(map) = value.as_object_mut() {
         for key in unhashed {
             map.remove(*key);
@@ -75,9 +74,9 @@ mod tests {
         let mut text = String::new();
         write_canonical(&job, &mut text);
         assert_eq!(text, r#"{"a":[1.5e-7,3],"b":{"x":200000.0,"y":0.00001},"job_id":"x"}"#);
-        let id = job_identity(&job, &["job_id"], &[]);
+        let id = job_identity(job.clone(), &["job_id"], &[]);
         assert_eq!(id.len(), 16);
-        assert_eq!(id, job_identity(&serde_json::json!({"a": [1.5e-7, 3], "b": {"x": 200000.0, "y": 1e-5}}), &[], &[]));
+        assert_eq!(id, job_identity(serde_json::json!({"a": [1.5e-7, 3], "b": {"x": 200000.0, "y": 1e-5}}), &[], &[]));
     }
 
     #[test]
@@ -86,8 +85,8 @@ mod tests {
         let plain = serde_json::json!({"env": {"step": 0.1}});
         let at_default = serde_json::json!({"env": {"step": 0.1, "mode": "rel"}});
         let other = serde_json::json!({"env": {"step": 0.1, "mode": "abs"}});
-        assert_eq!(job_identity(&plain, &[], &optional), job_identity(&at_default, &[], &optional));
-        assert_ne!(job_identity(&plain, &[], &optional), job_identity(&other, &[], &optional));
-        assert_ne!(job_identity(&plain, &[], &[]), job_identity(&at_default, &[], &[]));
+        assert_eq!(job_identity(plain.clone(), &[], &optional), job_identity(at_default.clone(), &[], &optional));
+        assert_ne!(job_identity(plain.clone(), &[], &optional), job_identity(other, &[], &optional));
+        assert_ne!(job_identity(plain.clone(), &[], &[]), job_identity(at_default.clone(), &[], &[]));
     }
 }

@@ -293,5 +293,5 @@ pub(super) fn job_identity(job_json: &str, unhashed: Vec<String>, optional: Vec<
         .map_err(|e| pyo3::exceptions::PyValueError::new_err(format!("job_identity: the job is not JSON: {e}")))?;
     let unhashed: Vec<&str> = unhashed.iter().map(String::as_str).collect();
     let optional: Vec<(&str, &str)> = optional.iter().map(|(p, d)| (p.as_str(), d.as_str())).collect();
-    Ok(crate::identity::job_identity(&job, &unhashed, &optional))
+    Ok(crate::identity::job_identity(job, &unhashed, &optional))
 }
