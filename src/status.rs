@@ -1,22 +1,24 @@
 //! `lierl status`: what a sweep's results directory says about its jobs — done, running, failed
 //! (with the failure's message), interrupted — read from the files alone, so it works for a sweep
-//! running now, one that crashed, and one on another machine's shared filesystem. For a sweep
-//! submitted to Slurm it adds what `squeue` says (pending with the reason, running) and, where the
-//! cluster keeps accounting, how the tasks that left the queue ended (`sacct`).
+//! running now, one that crashed, and one on another machine's shared filesystem. For a sweep on a
+//! backend that holds jobs (a cluster's queue) it adds what the backend says of them
+//! ([`Backend::held`](crate::backend::Backend::held): pending with the reason, running) and, where it
+//! keeps a record, how those that left it unfinished ended ([`Backend::ended`](crate::backend::Backend::ended)).
 
 use std::path::{Path, PathBuf};
 
 use serde::Serialize;
 
-use crate::text::thousands;
+use crate::backend::Held;
 use crate::store::{self, Failure};
+use crate::text::thousands;
 
 #[derive(Debug, Clone, Serialize, PartialEq)]
 #[serde(rename_all = "lowercase")]
 pub enum State {
     Done,
     Running,
-    /// Waiting in Slurm's queue (`slurm.reason` says why).
+    /// Waiting in its backend's queue (`held.reason` says why).
     Pending,
     Failed,
     /// Started and not finished, with no worker running it now: `lierl run` resumes it.
@@ -38,12 +40,15 @@ pub struct JobStatus {
     pub problem: Option<String>,
     #[serde(skip_serializing_if = "Option::is_none")]
     pub running: Option<store::Running>,
-    /// The Slurm array task running or holding this job, while it is in Slurm's queue.
+    /// The backend's task running or holding this job, while the backend holds it.
     #[serde(skip_serializing_if = "Option::is_none")]
-    pub slurm: Option<crate::backend::TaskState>,
-    /// How its last Slurm task ended (sacct), for a job that left the queue unfinished.
+    pub held: Option<Held>,
+    /// How its last task on the backend ended, for a job that left the backend unfinished.
     #[serde(skip_serializing_if = "Option::is_none")]
-    pub slurm_end: Option<String>,
+    pub ended: Option<String>,
+    /// `held` and `ended` under lierl 0.1's names, for the Slurm backend (see [`Deprecated`]).
+    #[serde(flatten)]
+    pub deprecated: Deprecated,
     /// How far an unfinished job has come (running or interrupted).
     #[serde(skip_serializing_if = "Option::is_none")]
     pub progress: Option<Progress>,
@@ -125,16 +130,48 @@ pub struct SweepStatus {
     pub name: String,
     pub results: PathBuf,
     pub locked_by: Option<store::LockHolder>,
+    /// The backend it ran on, as in `backend::NAMES`.
+    pub backend: &'static str,
     pub done: usize,
     pub running: usize,
     pub failed: usize,
     pub interrupted: usize,
     pub pending: usize,
     pub damaged: usize,
-    /// What the Slurm part of the status rests on, or why it is missing.
+    /// What the backend's part of the status rests on, or why it is missing.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub backend_note: Option<String>,
+    /// `backend_note` under its 0.1 name for a Slurm sweep (see [`Deprecated`]).
     #[serde(skip_serializing_if = "Option::is_none")]
     pub slurm_note: Option<String>,
     pub jobs: Vec<JobStatus>,
+}
+
+/// The names `lierl status --json` used in 0.1, when Slurm was the only backend that holds jobs:
+/// written beside the new ones (`held`, `ended`, `backend_note`) for a Slurm sweep so that scripts
+/// keep working while they move; to be removed in 0.3 (docs/usage.md says so).
+#[derive(Debug, Clone, Default, Serialize)]
+pub struct Deprecated {
+    /// `held` as `{slurm_id, state, reason}`, the reason "None" while it runs.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub slurm: Option<serde_json::Value>,
+    /// `ended`.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub slurm_end: Option<String>,
+}
+
+const DEPRECATED_FOR: &str = "slurm";
+
+impl Deprecated {
+    fn of(held: Option<&Held>, ended: Option<&String>, backend: &str) -> Deprecated {
+        if backend != DEPRECATED_FOR {
+            return Deprecated::default();
+        }
+        Deprecated {
+            slurm: held.map(|h| serde_json::json!({"slurm_id": h.task, "state": h.state, "reason": h.reason.as_deref().unwrap_or("None")})),
+            slurm_end: ended.cloned(),
+        }
+    }
 }
 
 /// Every job directory under `root` (see [`store::job_dirs`]).
@@ -146,7 +183,7 @@ pub fn sweep_status(name: &str, results: &Path) -> std::io::Result<SweepStatus> 
     let locked_by = store::is_locked(results);
     // What the backend the sweep ran on holds (a local sweep: nothing beyond the files).
     let backend = crate::backend::create(crate::backend::of_results(results), &Default::default());
-    let (queue, ended, slurm_note) = match backend.held(results) {
+    let (queue, ended, backend_note) = match backend.held(results) {
         Ok(queue) => {
             let ended = backend.ended(results);
             let note = backend.status_note(ended.is_some());
@@ -184,12 +221,12 @@ pub fn sweep_status(name: &str, results: &Path) -> std::io::Result<SweepStatus> 
         let running = store::read_running(&dir);
         let failure: Option<Failure> =
             std::fs::read_to_string(dir.join(store::FAILED_FILE)).ok().and_then(|t| serde_json::from_str(&t).ok());
-        let slurm = queue.get(&job_id).filter(|_| !done).cloned();
+        let held = queue.get(&job_id).filter(|_| !done).cloned();
         let progress = (!done && problem.is_none()).then(|| Progress::read(&dir));
         let state = if done {
             State::Done
-        } else if let Some(task) = &slurm {
-            if task.state == "RUNNING" || task.state == "COMPLETING" { State::Running } else { State::Pending }
+        } else if let Some(task) = &held {
+            if task.running { State::Running } else { State::Pending }
         } else if running.is_some() && locked_by.is_some() {
             State::Running
         } else if problem.is_some() {
@@ -206,24 +243,29 @@ pub fn sweep_status(name: &str, results: &Path) -> std::io::Result<SweepStatus> 
             state,
             failure: failure.filter(|_| !done),
             problem: problem.filter(|_| !done),
-            running: running.filter(|_| !done && slurm.is_none()),
-            slurm_end: ended.get(&job_id).filter(|_| !done && slurm.is_none()).cloned(),
-            slurm,
+            running: running.filter(|_| !done && held.is_none()),
+            ended: ended.get(&job_id).filter(|_| !done && held.is_none()).cloned(),
+            deprecated: Deprecated::default(),
+            held,
             progress,
         });
+        let job = jobs.last_mut().expect("just pushed");
+        job.deprecated = Deprecated::of(job.held.as_ref(), job.ended.as_ref(), backend.name());
     }
     let count = |s: State| jobs.iter().filter(|j| j.state == s).count();
     Ok(SweepStatus {
         name: name.into(),
         results: results.to_owned(),
         locked_by,
+        backend: backend.name(),
         done: count(State::Done),
         running: count(State::Running),
         failed: count(State::Failed),
         interrupted: count(State::Interrupted),
         pending: count(State::Pending),
         damaged: count(State::Damaged),
-        slurm_note,
+        slurm_note: backend_note.clone().filter(|_| backend.name() == DEPRECATED_FOR),
+        backend_note,
         jobs,
     })
 }
@@ -244,7 +286,7 @@ pub fn describe(sweeps: &[SweepStatus]) -> String {
             sweep.name, sweep.results.display(), sweep.done, sweep.running, sweep.failed, sweep.interrupted
         )
         .unwrap();
-        if let Some(note) = &sweep.slurm_note {
+        if let Some(note) = &sweep.backend_note {
             writeln!(out, "  ({note})").unwrap();
         }
         // A grid with axes: the counts per variant (its folder), in the grid's order.
@@ -263,11 +305,11 @@ pub fn describe(sweeps: &[SweepStatus]) -> String {
         }
         for job in &sweep.jobs {
             match job.state {
-                State::Running | State::Pending if job.slurm.is_some() => {
-                    let t = job.slurm.as_ref().expect("slurm");
-                    let why = if t.reason != "None" { format!(" ({})", t.reason) } else { String::new() };
+                State::Running | State::Pending if job.held.is_some() => {
+                    let t = job.held.as_ref().expect("held");
+                    let why = t.reason.as_ref().map(|r| format!(" ({r})")).unwrap_or_default();
                     let word = if job.state == State::Running { "running" } else { "pending" };
-                    writeln!(out, "  {word:<12} {} [{}] Slurm task {} {}{why}", job.key, job.job_id, t.slurm_id, t.state).unwrap();
+                    writeln!(out, "  {word:<12} {} [{}] {} {} {}{why}", job.key, job.job_id, t.noun, t.task, t.state).unwrap();
                 }
                 State::Pending => writeln!(out, "  pending      {} [{}]", job.key, job.job_id).unwrap(),
                 State::Running => {
@@ -280,8 +322,8 @@ pub fn describe(sweeps: &[SweepStatus]) -> String {
                     let last = f.stderr_tail.lines().last().unwrap_or("");
                     writeln!(out, "  failed       {} [{}]: {} after {} attempt(s): {last}", job.key, job.job_id, f.exit, f.attempts).unwrap();
                 }
-                State::Interrupted => match &job.slurm_end {
-                    Some(end) => writeln!(out, "  interrupted  {} [{}]: its Slurm task ended {end}; `lierl run` resubmits it", job.key, job.job_id).unwrap(),
+                State::Interrupted => match &job.ended {
+                    Some(end) => writeln!(out, "  interrupted  {} [{}]: its task on {} ended {end}; `lierl run` resubmits it", job.key, job.job_id, sweep.backend).unwrap(),
                     None => {
                         let how = job.progress.as_ref().map(|p| format!(": {}; {}", p.at(), p.resumes())).unwrap_or_default();
                         writeln!(out, "  interrupted  {} [{}]{how}", job.key, job.job_id).unwrap()
@@ -348,5 +390,76 @@ mod tests {
         // Rows that go back in time (a damaged file) give no pace rather than a negative one.
         std::fs::write(job.join("eval.csv"), format!("{header}x,0,0.0,40\nx,3000,0.1,10\n")).unwrap();
         assert_eq!(Progress::read(job).left(), None);
+    }
+
+    fn sweep_of(backend: &'static str, held: Option<Held>, ended: Option<&str>) -> SweepStatus {
+        let deprecated = Deprecated::of(held.as_ref(), ended.map(str::to_string).as_ref(), backend);
+        let state = match &held {
+            Some(h) if h.running => State::Running,
+            Some(_) => State::Pending,
+            None => State::Interrupted,
+        };
+        let job = JobStatus {
+            job_id: "0123456789abcdef".into(),
+            key: "direct/tangent/tangent/seed-0".into(),
+            dir: "r/direct/tangent/tangent/seed-0".into(),
+            state,
+            failure: None,
+            problem: None,
+            running: None,
+            held,
+            ended: ended.map(str::to_string),
+            deprecated,
+            progress: None,
+        };
+        SweepStatus {
+            name: "s".into(),
+            results: "r".into(),
+            locked_by: None,
+            backend,
+            done: 0,
+            running: 0,
+            failed: 0,
+            interrupted: 0,
+            pending: 1,
+            damaged: 0,
+            backend_note: Some("queue states from squeue".into()),
+            slurm_note: (backend == DEPRECATED_FOR).then(|| "queue states from squeue".into()),
+            jobs: vec![job],
+        }
+    }
+
+    /// A held job is shown in its backend's words, whatever the backend: status compares no state
+    /// words of its own (the backend says whether it runs).
+    #[test]
+    fn a_held_job_is_shown_in_its_backends_words() {
+        let waiting = Held { backend: "slurm", task: "41_3".into(), noun: "Slurm task", state: "PENDING".into(), running: false, reason: Some("Priority".into()) };
+        let text = describe(&[sweep_of("slurm", Some(waiting.clone()), None)]);
+        assert!(text.contains("  pending      direct/tangent/tangent/seed-0 [0123456789abcdef] Slurm task 41_3 PENDING (Priority)"), "{text}");
+        assert!(text.contains("  (queue states from squeue)"), "{text}");
+        // Another backend's task, in a state word Slurm does not have, running by the backend's say.
+        let other = Held { backend: "ray", task: "a7f".into(), noun: "Ray task", state: "EXECUTING".into(), running: true, reason: None };
+        let text = describe(&[sweep_of("ray", Some(other), None)]);
+        assert!(text.contains("  running      direct/tangent/tangent/seed-0 [0123456789abcdef] Ray task a7f EXECUTING\n"), "{text}");
+        let text = describe(&[sweep_of("slurm", None, Some("CANCELLED (exit 0:15)"))]);
+        assert!(text.contains("its task on slurm ended CANCELLED (exit 0:15); `lierl run` resubmits it"), "{text}");
+    }
+
+    /// `--json` writes the new names, and for a Slurm sweep the 0.1 names beside them (the reason
+    /// "None" while running, as Slurm wrote it); other backends get the new names only.
+    #[test]
+    fn status_json_keeps_the_old_slurm_names_beside_the_new_ones() {
+        let running = Held { backend: "slurm", task: "41_3".into(), noun: "Slurm task", state: "RUNNING".into(), running: true, reason: None };
+        let json = serde_json::to_value(sweep_of("slurm", Some(running.clone()), None)).unwrap();
+        let job = &json["jobs"][0];
+        assert_eq!(job["held"], serde_json::json!({"backend": "slurm", "task": "41_3", "state": "RUNNING", "running": true, "reason": null}));
+        assert_eq!(job["slurm"], serde_json::json!({"slurm_id": "41_3", "state": "RUNNING", "reason": "None"}));
+        assert_eq!((&json["backend"], &json["backend_note"], &json["slurm_note"]), (&serde_json::json!("slurm"), &json["slurm_note"], &serde_json::json!("queue states from squeue")));
+        let json = serde_json::to_value(sweep_of("slurm", None, Some("TIMEOUT (exit 0:0)"))).unwrap();
+        assert_eq!((&json["jobs"][0]["ended"], &json["jobs"][0]["slurm_end"]), (&serde_json::json!("TIMEOUT (exit 0:0)"), &serde_json::json!("TIMEOUT (exit 0:0)")));
+        let json = serde_json::to_value(sweep_of("ray", Some(Held { backend: "ray", ..running }), Some("x"))).unwrap();
+        let job = json["jobs"][0].as_object().unwrap();
+        assert!(job.contains_key("held") && job.contains_key("ended") && !job.contains_key("slurm") && !job.contains_key("slurm_end"), "{job:?}");
+        assert!(json.get("slurm_note").is_none(), "{json}");
     }
 }

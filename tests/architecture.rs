@@ -127,3 +127,27 @@ fn a_backend_is_named_only_by_its_module_its_kind_and_create() {
     let kind = std::fs::read_to_string(src.join("backend/kind.rs")).unwrap();
     assert!(kind.contains("Slurm = \"slurm\""), "backend/kind.rs holds the variants");
 }
+
+/// `lierl run` and `lierl status` ask a backend what it can do (`Backend::capabilities`) and what it
+/// holds (`Backend::held`, in its own words); they never test which backend they have. So outside
+/// src/backend/ no code names a backend's variant, and no code but the Slurm module reads Slurm's
+/// state words.
+#[test]
+fn commands_ask_the_backend_instead_of_testing_which_it_is() {
+    let src = Path::new(env!("CARGO_MANIFEST_DIR")).join("src");
+    let mut files = Vec::new();
+    sources(&src, &mut files);
+    for file in &files {
+        let rel = file.strip_prefix(&src).unwrap().display().to_string();
+        let text = std::fs::read_to_string(file).unwrap();
+        let code = text.split("#[cfg(test)]").next().unwrap();
+        if !rel.starts_with("backend/") {
+            assert!(!code.contains("Kind::Local") && !code.contains("Kind::Slurm"), "{rel} tests which backend it has: ask `Backend::capabilities`");
+        }
+        if rel != "backend/slurm.rs" {
+            for word in ["\"RUNNING\"", "\"PENDING\"", "\"COMPLETING\""] {
+                assert!(!code.contains(word), "{rel} reads Slurm's state word {word}: `Held::running` says it");
+            }
+        }
+    }
+}

@@ -29,7 +29,7 @@ use tokio::io::{AsyncBufReadExt, AsyncRead, AsyncWriteExt, BufReader};
 use tokio::process::Command;
 
 use super::progress::WorkerEvent;
-use super::{Backend, BoxFuture, Event, Events, Options, Outcome, Part, Stopped, TaskState};
+use super::{Backend, BoxFuture, Capabilities, Event, Events, Held, Options, Outcome, Part, Stopped};
 use crate::job::Job;
 use crate::store::{self, Failure};
 
@@ -113,7 +113,7 @@ impl Backend for Local {
     }
 
     /// A second `lierl run` on the same results is refused by the sweep's lock, so nothing is held.
-    fn held(&self, _results: &Path) -> anyhow::Result<std::collections::BTreeMap<String, TaskState>> {
+    fn held(&self, _results: &Path) -> anyhow::Result<std::collections::BTreeMap<String, Held>> {
         Ok(Default::default())
     }
 
@@ -142,6 +142,12 @@ impl Backend for Local {
 
     fn follows_by_default(&self) -> bool {
         true
+    }
+
+    /// The workers are this process's children on this machine's cores: everything that needs
+    /// them here (the time budget, the worker check, this CPU's rates, one queue across grids).
+    fn capabilities(&self) -> Capabilities {
+        Capabilities { time_budget: true, workers_here: true, estimates: true, joins_grids: true, time_limit: "--timeout" }
     }
 
     /// The jobs report themselves as they run (`submit`); there is nothing else to follow.

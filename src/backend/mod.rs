@@ -35,6 +35,9 @@ pub use kind::Kind;
 /// The backends' names ([`Kind::NAMES`]).
 pub const NAMES: &[&str] = Kind::NAMES;
 
+/// The backend of a grid that names none and of `lierl run` without `--backend`.
+pub const DEFAULT: Kind = Kind::Local;
+
 /// How a job that was handed over ended: finished (`failure` is None) or not.
 #[derive(Debug, Clone)]
 pub struct Outcome {
@@ -111,7 +114,7 @@ pub trait Backend {
     }
     /// The jobs of `results` this backend holds now, queued or running: they are followed, not
     /// handed over again. By job id.
-    fn held(&self, results: &Path) -> Result<BTreeMap<String, TaskState>>;
+    fn held(&self, results: &Path) -> Result<BTreeMap<String, Held>>;
     /// How the jobs of `results` that left this backend unfinished ended, by job id, where the
     /// backend keeps that record (Slurm's accounting); None where it keeps none.
     fn ended(&self, _results: &Path) -> Option<BTreeMap<String, String>> {
@@ -126,6 +129,8 @@ pub trait Backend {
     fn submit(&mut self, parts: &[Part], events: &Events) -> Result<Vec<String>>;
     /// Whether `lierl run` follows the jobs to their end without being asked (`--wait`).
     fn follows_by_default(&self) -> bool;
+    /// What it can do beyond running jobs: `lierl run` asks this, never which backend it is.
+    fn capabilities(&self) -> Capabilities;
     /// Report on the parts' jobs, handed over now or earlier, until each has ended (a backend that
     /// reports as it runs, like the local one, has nothing to add). Closing `events` ends the following.
     fn follow(&mut self, parts: &[Part], events: Events);
@@ -140,8 +145,51 @@ pub trait Backend {
     fn display_lines(&self, parts: &[Part]) -> usize;
 }
 
-/// A job held by a backend: its task there, its state and why it waits.
-pub use slurm::TaskState;
+/// A job that a backend holds, queued or running ([`Backend::held`]), in the backend's own words:
+/// `lierl status` shows it (and writes it as `held` in its JSON) without knowing the backend.
+#[derive(Debug, Clone, PartialEq, serde::Serialize)]
+pub struct Held {
+    /// The backend's name, as in [`NAMES`].
+    pub backend: &'static str,
+    /// The job's task there (a Slurm array task: `<array id>_<index>`).
+    pub task: String,
+    /// What the backend calls such a task, for people ("Slurm task").
+    #[serde(skip)]
+    pub noun: &'static str,
+    /// The backend's word for its state (Slurm: PENDING, RUNNING, COMPLETING, REQUEUED, ...).
+    pub state: String,
+    /// Whether it runs now; else it waits.
+    pub running: bool,
+    /// Why it waits, where the backend says (Slurm's reason: Priority, Resources, ...).
+    pub reason: Option<String>,
+}
+
+/// What a backend can do beyond taking and following jobs. `lierl run` asks for these instead of
+/// testing which backend it has, so a new backend says what it supports in one place.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub struct Capabilities {
+    /// It stops at a time budget (`--time-budget`), starting only jobs whose estimate fits.
+    pub time_budget: bool,
+    /// Its workers start on this machine: the worker's program is checked here before a sweep
+    /// starts, and this CPU's bfloat16 units matter.
+    pub workers_here: bool,
+    /// Its jobs run at this CPU's measured rates, so `lierl run` estimates them (`estimate`).
+    pub estimates: bool,
+    /// The parts of consecutive grids handed over together run as one queue (a free worker goes
+    /// on to the next grid's jobs); without it each grid is handed over alone.
+    pub joins_grids: bool,
+    /// How its jobs' time is limited instead, said where `--time-budget` is refused.
+    pub time_limit: &'static str,
+}
+
+/// The backends that take `--time-budget`, in words ("the local backend").
+pub fn with_time_budget() -> String {
+    let names: Vec<&str> = Kind::ALL.iter().filter(|k| create(**k, &Options::default()).capabilities().time_budget).map(|k| k.name()).collect();
+    match names.as_slice() {
+        [one] => format!("the {one} backend"),
+        many => format!("the {} backends", many.join(", ")),
+    }
+}
 
 /// Options of `lierl run` that are about the backend.
 #[derive(Clone, Default)]

@@ -24,7 +24,7 @@ use anyhow::{bail, Context, Result};
 use serde::{Deserialize, Serialize};
 
 use super::progress::WorkerEvent;
-use super::{Backend, BoxFuture, Event, Events, Outcome, Part, Stopped};
+use super::{Backend, BoxFuture, Capabilities, Event, Events, Held, Outcome, Part, Stopped};
 use crate::grid::{BackendSpec, Grid};
 use crate::job::Job;
 use crate::store;
@@ -66,13 +66,32 @@ pub struct Submission {
 
 /// What Slurm says of one array task that is still in its queue.
 #[derive(Debug, Clone, Serialize, PartialEq)]
-pub struct TaskState {
+pub(crate) struct TaskState {
     /// `<array id>_<index>`.
     pub slurm_id: String,
     /// PENDING, RUNNING, REQUEUED, COMPLETING, ...
     pub state: String,
     /// Why it waits (Priority, Resources, JobArrayTaskLimit, ...), "None" when running.
     pub reason: String,
+}
+
+impl TaskState {
+    /// Whether the task runs now (running, or finishing its run); else it waits in the queue.
+    fn running(&self) -> bool {
+        self.state == "RUNNING" || self.state == "COMPLETING"
+    }
+
+    /// What `lierl status` shows of it.
+    fn held(self) -> Held {
+        Held {
+            backend: super::Kind::Slurm.name(),
+            running: self.running(),
+            reason: (self.reason != "None" && !self.reason.is_empty()).then_some(self.reason),
+            task: self.slurm_id,
+            noun: "Slurm task",
+            state: self.state,
+        }
+    }
 }
 
 /// `s` as one shell word, single-quoted (a quote inside becomes '\'').
@@ -338,7 +357,7 @@ pub fn record_provenance(grid: &Grid, jobs: &[Job], provenance: &store::Provenan
 }
 
 /// The sweep's array tasks still in Slurm's queue, by job id (the newest submission wins).
-pub fn active(results: &Path) -> Result<BTreeMap<String, TaskState>> {
+pub(crate) fn active(results: &Path) -> Result<BTreeMap<String, TaskState>> {
     let all = submissions(results)?;
     if all.is_empty() {
         return Ok(BTreeMap::new());
@@ -436,8 +455,8 @@ impl Backend for Slurm {
         super::Kind::Slurm
     }
 
-    fn held(&self, results: &Path) -> Result<BTreeMap<String, TaskState>> {
-        active(results)
+    fn held(&self, results: &Path) -> Result<BTreeMap<String, Held>> {
+        Ok(active(results)?.into_iter().map(|(job_id, task)| (job_id, task.held())).collect())
     }
 
     /// Each part's jobs as arrays of their own; the cluster schedules them.
@@ -472,6 +491,12 @@ impl Backend for Slurm {
 
     fn follows_by_default(&self) -> bool {
         false
+    }
+
+    /// The cluster schedules the workers on its nodes, each array by itself, within the grid's
+    /// time limit; this machine's rates and CPU say nothing about them.
+    fn capabilities(&self) -> Capabilities {
+        Capabilities { time_budget: false, workers_here: false, estimates: false, joins_grids: false, time_limit: "the grid's [backend] time_limit" }
     }
 
     fn follow(&mut self, parts: &[Part], events: Events) {
@@ -541,7 +566,7 @@ async fn follow(part: usize, results: PathBuf, jobs: Vec<Job>, events: Events) {
         for job in remaining {
             let dir = job.dir(&results);
             let task = queue.get(&job.job_id);
-            let running = task.is_some_and(|t| t.state == "RUNNING" || t.state == "COMPLETING");
+            let running = task.is_some_and(TaskState::running);
             if running && shown.insert(job.job_id.clone()) {
                 started.entry(job.job_id.clone()).or_insert_with(Instant::now);
                 let _ = events.send(Event::Started { part, job: job.clone() });

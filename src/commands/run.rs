@@ -54,25 +54,41 @@ pub fn checked_queue(args: &RunArgs) -> Result<Vec<Grid>, BadInput> {
                 );
             }
         }
-        let name = args.backend.or(grid.backend.name).unwrap_or(backend::Kind::Local);
-        if args.time_budget.is_some() && name != backend::Kind::Local {
+        let name = kind_of(args, &grid);
+        let (can, follows) = {
+            let backend = backend::create(name, &Default::default());
+            (backend.capabilities(), backend.follows_by_default())
+        };
+        if args.time_budget.is_some() && !can.time_budget {
             return Err(BadInput(anyhow::anyhow!(
-                "--time-budget is for the local backend; on {name} each job's limit is the grid's [backend] time_limit"
+                "--time-budget is for {}; on {name} each job's limit is {}",
+                backend::with_time_budget(),
+                can.time_limit
             )));
         }
-        if args.wait && backend::create(name, &Default::default()).follows_by_default() {
+        if args.wait && follows {
             // Refused before anything is written (no results directory, no lock file).
             return Err(BadInput(anyhow::anyhow!("--wait is for --backend slurm (the {name} backend always waits)")));
         }
         for line in grid.untrained() {
             lierl::errln!("lierl: warning: {}: {line}", grid.path.display());
         }
-        if name == backend::Kind::Local {
+        if can.workers_here {
             backend::check_program(&backend::worker_command(&grid, args.python.clone())).map_err(|e| BadInput(anyhow::anyhow!(e)))?;
         }
         grids.push(grid);
     }
     Ok(grids)
+}
+
+/// The backend a grid of the queue runs on: `--backend`, else the grid's `[backend] name`, else the default.
+fn kind_of(args: &RunArgs, grid: &Grid) -> backend::Kind {
+    args.backend.or(grid.backend.name).unwrap_or(backend::DEFAULT)
+}
+
+/// What the backend of this kind can do ([`backend::Capabilities`]).
+fn capabilities(kind: backend::Kind) -> backend::Capabilities {
+    backend::create(kind, &Default::default()).capabilities()
 }
 
 pub async fn run(args: RunArgs) -> Result<ExitCode, BadInput> {
@@ -110,20 +126,20 @@ pub async fn run(args: RunArgs) -> Result<ExitCode, BadInput> {
         timeout: args.timeout.map(Duration::from_secs),
         deadline: stop.deadline(),
     };
-    let kind_of = |grid: &Grid| args.backend.or(grid.backend.name).unwrap_or(backend::Kind::Local);
     let slots = local::core_slots(&local::available_cores(), args.queue.cores_per_worker, args.queue.workers).len();
     // When each local worker is free of the jobs queued so far, estimated (for the budget line).
     let mut busy = vec![0.0; slots];
     let count = queue.len();
     let (mut failed, mut left_for_lack_of_time) = (false, 0);
-    // Consecutive local grids are gathered and run as one queue (a free worker goes on to the next
-    // grid's jobs once the previous grid's have all started); a Slurm grid runs on its own. What is
-    // gathered runs when the next grid cannot join it (or there is none).
-    let (mut gathered, mut gathered_kind): (Vec<backend::Part>, backend::Kind) = (Vec::new(), backend::Kind::Local);
+    // Consecutive grids of a backend that joins grids (the local one) are gathered and run as one
+    // queue (a free worker goes on to the next grid's jobs once the previous grid's have all
+    // started); any other grid runs on its own. What is gathered runs when the next grid cannot
+    // join it (or there is none).
+    let (mut gathered, mut gathered_kind): (Vec<backend::Part>, backend::Kind) = (Vec::new(), backend::DEFAULT);
     let mut queue = queue.into_iter().enumerate().peekable();
     loop {
-        let next_is_local = queue.peek().is_some_and(|(_, (grid, _))| kind_of(grid) == backend::Kind::Local);
-        if !gathered.is_empty() && (!next_is_local || gathered_kind != backend::Kind::Local) {
+        let next_joins = queue.peek().is_some_and(|(_, (grid, _))| kind_of(&args, grid) == gathered_kind && capabilities(gathered_kind).joins_grids);
+        if !gathered.is_empty() && !next_joins {
             let parts = std::mem::take(&mut gathered);
             let mut backend = backend::create(gathered_kind, &options);
             let ended = backend::run(backend.as_mut(), parts, args.wait, args.fail_fast, &stop).await.map_err(BadInput)?;
@@ -160,9 +176,10 @@ pub async fn run(args: RunArgs) -> Result<ExitCode, BadInput> {
             lierl::errln!("nothing to run");
             continue;
         }
-        let name = kind_of(&grid);
+        let name = kind_of(&args, &grid);
+        let can = capabilities(name);
         let bfloat16 = todo.iter().filter(|j| j.algorithm.update_precision == lierl::job::Precision::Bfloat16).count();
-        if name == backend::Kind::Local && bfloat16 > 0 && local::native_bfloat16() == Some(false) {
+        if can.workers_here && bfloat16 > 0 && local::native_bfloat16() == Some(false) {
             lierl::errln!(
                 "lierl: warning: {bfloat16} job(s) of {} train with update_precision = \"bfloat16\", but this CPU has no \
                  bfloat16 matrix units (no amx_bf16 or avx512_bf16 in /proc/cpuinfo): with AVX-512 torch emulates \
@@ -173,7 +190,7 @@ pub async fn run(args: RunArgs) -> Result<ExitCode, BadInput> {
             );
         }
         let mut estimate = None;
-        if name == backend::Kind::Local {
+        if can.estimates {
             let jobs = finished.iter().chain(&finished_of_other_seeds(&grid)?).chain(&todo).cloned().collect();
             let estimates = lierl::estimate::JobEstimates::new(jobs, &grid.results, args.queue.cores_per_worker as u64);
             let (line, fit) = estimates.describe(&todo, slots.min(todo.len()), stop.time_left(), &mut busy);
