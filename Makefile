@@ -13,7 +13,8 @@ PY := $(VENV)/bin/python
 TARGET_DIR := $(or $(CARGO_TARGET_DIR),$(CURDIR)/target)
 LIERL := $(TARGET_DIR)/debug/lierl
 # The demo runs in bfloat16 where the CPU multiplies it in hardware (AMX-BF16, AVX512-BF16: ~3× faster
-# than float32); elsewhere torch emulates bfloat16, slower than float32, so it runs quick.toml's float32 twin.
+# than float32); elsewhere torch emulates bfloat16, slower than float32, so it runs quick.toml's pairs in float32
+# with minibatches of 1,024 (quick_float32.toml: about as long on 2 AVX2 cores).
 NATIVE_BF16 := $(shell grep -qwE 'amx_bf16|avx512_bf16' /proc/cpuinfo 2>/dev/null && echo yes)
 GRID ?= $(if $(NATIVE_BF16),experiments/quick.toml,experiments/quick_float32.toml)
 # The demo's learning curves: its four representations (another GRID: CURVES= for the report's default).

@@ -447,9 +447,10 @@ fn the_time_table_grid_re_runs_the_studys_first_jobs_with_their_ids() {
 }
 
 #[test]
-fn the_demos_float32_twin_is_the_demo_but_its_precision() {
+fn the_demos_float32_twin_is_the_demo_in_float32_with_smaller_minibatches() {
     // `make run` runs experiments/quick_float32.toml on CPUs without bfloat16 units: it must be
-    // quick.toml's jobs (pairs, seed, steps, every setting) in float32, and float32 the study's.
+    // quick.toml's jobs (pairs, seed, steps, every setting) in float32 with minibatches of 1,024, and
+    // otherwise the study's settings (the paper's).
     let jobs = |grid: &str| -> Vec<serde_json::Value> {
         let out = lierl().args(["plan", grid, "--json"]).output().unwrap();
         assert!(out.status.success(), "{grid}: {}", stderr(&out));
@@ -460,27 +461,33 @@ fn the_demos_float32_twin_is_the_demo_but_its_precision() {
     assert_eq!(bf16.len(), 4);
     assert_eq!(bf16.len(), f32.len());
     let study = jobs("experiments/study_direct.toml");
+    // The settings the demo changes, and what it keeps of them.
+    let without = |j: &serde_json::Value, keys: &[&str]| {
+        let mut a = j["algorithm"].clone();
+        for k in keys {
+            a.as_object_mut().unwrap().remove(*k);
+        }
+        a
+    };
     for (mut a, mut b) in bf16.into_iter().zip(f32) {
         assert_eq!(a["algorithm"]["update_precision"], "bfloat16");
         assert_eq!(b["algorithm"]["update_precision"], "float32");
+        assert_eq!((a["algorithm"]["batch_size"].as_u64(), b["algorithm"]["batch_size"].as_u64()), (Some(4096), Some(1024)));
         // The study's settings but the buffer's size (each grid's total_steps: never full in either, so
-        // the first 160,000 steps run alike).
+        // the first 160,000 steps run alike) and the minibatch.
         let in_study = study.iter().find(|s| s["state_repr"] == b["state_repr"] && s["action_repr"] == b["action_repr"] && s["seed"] == b["seed"]);
-        let without_buffer = |j: &serde_json::Value| {
-            let mut a = j["algorithm"].clone();
-            a.as_object_mut().unwrap().remove("buffer_size");
-            a
-        };
-        assert_eq!(in_study.map(without_buffer), Some(without_buffer(&b)), "the study's float32 settings");
+        assert_eq!(in_study.map(|s| without(s, &["buffer_size", "batch_size"])), Some(without(&b, &["buffer_size", "batch_size"])), "the study's float32 settings");
         assert!(b["algorithm"]["buffer_size"].as_u64() >= b["total_steps"].as_u64(), "a buffer that fills would forget");
         for j in [&mut a, &mut b] {
             let o = j.as_object_mut().unwrap();
             for k in ["job_id", "sweep"] {
                 o.remove(k);
             }
-            o["algorithm"].as_object_mut().unwrap().remove("update_precision");
+            for k in ["update_precision", "batch_size"] {
+                o["algorithm"].as_object_mut().unwrap().remove(k);
+            }
         }
-        assert_eq!(a, b, "quick_float32.toml differs from quick.toml in more than its name and precision");
+        assert_eq!(a, b, "quick_float32.toml differs from quick.toml in more than its name, precision and minibatch");
     }
 }
 
