@@ -531,6 +531,60 @@ total_steps = 128
     assert!(compare.contains("[`claims_direct_with_boxed.md`](claims_direct_with_boxed.md)"), "{compare}");
 }
 
+/// B ran a variant of one of A's states (the authors' quaternion sign for the quat state): the findings
+/// are read with B's quat row in place of A's, the rest of A's cells kept; a row B has not finished
+/// leaves A's cells of it out (the state is the side B covers less of: 1 of 4 states, 3 of 4 actions).
+#[test]
+fn compare_reads_the_findings_with_a_variant_of_a_state_row_in_place() {
+    const BODY: &str = r#"
+state_reprs = ["tangent", "matrix", "quat", "euler"]
+action_reprs = ["tangent", "matrix", "r6", "quat_plus"]
+seeds = 3
+[eval]
+every = 64
+episodes = 8
+[[tasks]]
+name = "direct"
+total_steps = 128
+"#;
+    let tmp = tempfile::tempdir().unwrap();
+    let run = |name: &str, body: &str, shift: &str| {
+        std::fs::create_dir_all(tmp.path().join(name)).unwrap();
+        let grid = fake_grid(&tmp.path().join(name), name, body);
+        let out = lierl().arg("run").arg(&grid).env("FAKE_WORKER_METRICS", "by_repr").env("FAKE_WORKER_ACTION_SKILL", r#"{"tangent": 0.7}"#).env("FAKE_WORKER_SHIFT", shift).output().unwrap();
+        assert!(out.status.success(), "{}", stderr(&out));
+        tmp.path().join(name).join("results")
+    };
+    let a = run("study", BODY, "0");
+    let signed = BODY.replace(r#"["tangent", "matrix", "quat", "euler"]"#, r#"["quat"]"#) + "[env]\nquat_sign = \"sign_preserving\"\n";
+    for (actions, left_out) in [(None, None), (Some(r#"["tangent", "matrix", "r6"]"#), Some("Left out, signed has not run them yet: quat→quat_plus."))] {
+        let body = match actions {
+            Some(a) => signed.replace(r#"["tangent", "matrix", "r6", "quat_plus"]"#, a),
+            None => signed.clone(),
+        };
+        let _ = std::fs::remove_dir_all(tmp.path().join("signed"));
+        let b = run("signed", &body, "0.2");
+        let figures = tempfile::tempdir().unwrap();
+        let out = lierl().args(["report", "--out"]).arg(figures.path()).arg("--compare").arg(&a).arg(&b).output().unwrap();
+        assert!(out.status.success(), "{}", stderr(&out));
+        assert!(stderr(&out).contains("task direct, the paper's 6 findings on study with signed's quat states in its place:"), "{}", stderr(&out));
+        let dir = figures.path().join("compare_study_vs_signed");
+        let md = std::fs::read_to_string(dir.join("claims_direct_with_signed.md")).unwrap();
+        assert!(md.starts_with("# study with signed's quat state runs in place of its own: the paper's findings"), "{md}");
+        assert!(md.contains("with every run of its quat states replaced by signed's quat state runs"), "{md}");
+        assert!(md.contains(r#"(`env.quat_sign: "continuous" → "sign_preserving"`)"#), "{md}");
+        assert_eq!(md.contains("Left out"), left_out.is_some(), "{md}");
+        if let Some(line) = left_out {
+            assert!(md.contains(line), "{md}");
+        }
+        // The other states' cells are A's, kept: the 4 × 4 square is whole, or has the one hole B left.
+        let row = md.lines().find(|l| l.starts_with("| The action representation matters more")).unwrap();
+        assert_eq!(row.contains("1 of the 16 cells of its 4 × 4 square"), left_out.is_some(), "{row}");
+        let compare = std::fs::read_to_string(dir.join("compare_study_vs_signed.md")).unwrap();
+        assert!(compare.contains("## The paper's findings with signed's quat states in place of study's"), "{compare}");
+    }
+}
+
 #[test]
 fn compare_refuses_unknown_sweeps_and_sweeps_without_common_cells() {
     let (_tmp, results) = sweep("only", SMALL);

@@ -59,12 +59,12 @@ pub fn report(args: ReportArgs) -> Result<ExitCode, BadInput> {
         }
         for s in &comparison.substituted {
             lierl::errln!(
-                "task {}, the paper's {} findings on {} with {}'s {} actions in its place: {}",
+                "task {}, the paper's {} findings on {} with {}'s {} in its place: {}",
                 s.task,
                 s.claims.len(),
                 comparison.a,
                 comparison.b,
-                s.actions.join(", "),
+                s.what(),
                 s.counts()
             );
         }

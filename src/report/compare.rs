@@ -19,10 +19,12 @@
 //! again on another CPU compare what that CPU's rounding alone does). Also drawn: every seed's learning
 //! curve, A beside B, one panel per cell.
 //!
-//! Where B ran some of A's actions only (a variant of those actions: the box-bound tangent scale),
-//! the paper's findings are also tested on A with B's runs in their place (`claims_<task>_with_<B>.md`):
-//! what the findings would read had A used B's variant. Every finished run of both counts there,
-//! matched or not; A's cells of those actions that B did not run are left out, not kept.
+//! Where B ran some of A's actions only (a variant of those actions: the box-bound tangent scale), or
+//! some of A's states only (a variant of those states: the authors' quaternion sign for the quat
+//! state), the paper's findings are also tested on A with B's runs in their place
+//! (`claims_<task>_with_<B>.md`): what the findings would read had A used B's variant. Every finished
+//! run of both counts there, matched or not; A's cells of those actions (states) that B did not run
+//! are left out, not kept.
 
 use std::collections::BTreeMap;
 use std::fmt::Write;
@@ -104,13 +106,15 @@ fn load_side(name: &str, dir: &Path) -> Result<Side> {
     Ok(Side { name: name.into(), cells, rows })
 }
 
-/// The paper's findings on A's runs with B's in place of A's for the actions B ran: written for a task
-/// where B ran some of A's actions only.
+/// The paper's findings on A's runs with B's in place of A's for the actions (or states) B ran:
+/// written for a task where B ran some of A's actions only, or some of its states only.
 pub struct Substituted {
     pub task: String,
-    /// B's actions, which replace A's.
-    pub actions: Vec<String>,
-    /// Cells (state → action) of those actions that A ran and B did not: left out.
+    /// Which of a cell's representations B varied: "action" or "state".
+    pub side: &'static str,
+    /// B's actions (states), which replace A's.
+    pub replaced: Vec<String>,
+    /// Cells (state → action) of those actions (states) that A ran and B did not: left out.
     pub left_out: Vec<String>,
     pub claims: Vec<Claim>,
     pub markdown: String,
@@ -121,6 +125,11 @@ impl Substituted {
         format!("claims_{}_with_{b}.md", self.task)
     }
 
+    /// "tangent actions", "quat states": what B ran in A's place.
+    pub fn what(&self) -> String {
+        format!("{} {}s", self.replaced.join(", "), self.side)
+    }
+
     /// "3 confirmed, 1 contradicted, …" of its findings.
     pub fn counts(&self) -> String {
         claims::tally(&self.claims)
@@ -128,27 +137,41 @@ impl Substituted {
 }
 
 fn substituted(a: &Side, b: &Side, settings: &[String], bootstrap: &Bootstrap) -> Vec<Substituted> {
-    let actions_of = |rows: &[JobRow], task: &str| -> std::collections::BTreeSet<String> { rows.iter().filter(|r| r.task == task).map(|r| r.action.clone()).collect() };
-    let tasks: std::collections::BTreeSet<&str> = b.rows.iter().map(|r| r.task.as_str()).collect();
+    use std::collections::BTreeSet;
+    let side_of = |rows: &[JobRow], task: &str, side: &str| -> BTreeSet<String> {
+        rows.iter().filter(|r| r.task == task).map(|r| if side == "action" { r.action.clone() } else { r.state.clone() }).collect()
+    };
+    let tasks: BTreeSet<&str> = b.rows.iter().map(|r| r.task.as_str()).collect();
     let mut out = Vec::new();
     for task in tasks {
-        let (ours, theirs) = (actions_of(&a.rows, task), actions_of(&b.rows, task));
-        if !(theirs.is_subset(&ours) && theirs.len() < ours.len()) {
-            continue; // B is not a variant of some of A's actions (TD3, a precision: all of them)
-        }
-        let b_cells: std::collections::BTreeSet<(&str, &str)> = b.rows.iter().filter(|r| r.task == task).map(|r| (r.state.as_str(), r.action.as_str())).collect();
+        // B is a variant of some of A's actions (or states) where it ran a strict subset of them; where
+        // both are, the side it covers the smaller share of (one state row of six against six of seven
+        // actions is a variant of that state). TD3 or a precision ran all of both: no variant.
+        let share = |side: &str| -> Option<f64> {
+            let (ours, theirs) = (side_of(&a.rows, task, side), side_of(&b.rows, task, side));
+            (theirs.is_subset(&ours) && theirs.len() < ours.len()).then(|| theirs.len() as f64 / ours.len() as f64)
+        };
+        let side = match (share("action"), share("state")) {
+            (Some(actions), Some(states)) if states < actions => "state",
+            (Some(_), _) => "action",
+            (None, Some(_)) => "state",
+            (None, None) => continue,
+        };
+        let of = |r: &JobRow| if side == "action" { r.action.clone() } else { r.state.clone() };
+        let theirs = side_of(&b.rows, task, side);
+        let b_cells: BTreeSet<(&str, &str)> = b.rows.iter().filter(|r| r.task == task).map(|r| (r.state.as_str(), r.action.as_str())).collect();
         let left_out: Vec<String> = a
             .rows
             .iter()
-            .filter(|r| r.task == task && theirs.contains(&r.action) && !b_cells.contains(&(r.state.as_str(), r.action.as_str())))
+            .filter(|r| r.task == task && theirs.contains(&of(r)) && !b_cells.contains(&(r.state.as_str(), r.action.as_str())))
             .map(|r| format!("{}→{}", r.state, r.action))
-            .collect::<std::collections::BTreeSet<_>>()
+            .collect::<BTreeSet<_>>()
             .into_iter()
             .collect();
         let rows: Vec<JobRow> = a
             .rows
             .iter()
-            .filter(|r| r.task == task && !theirs.contains(&r.action))
+            .filter(|r| r.task == task && !theirs.contains(&of(r)))
             .chain(b.rows.iter().filter(|r| r.task == task))
             .cloned()
             .collect();
@@ -157,15 +180,15 @@ fn substituted(a: &Side, b: &Side, settings: &[String], bootstrap: &Bootstrap) -
             continue;
         }
         let found = claims::claims(&cells, task, bootstrap);
-        let actions: Vec<String> = theirs.into_iter().collect();
-        let what = format!("{}'s {} action runs", b.name, actions.join(", "));
+        let replaced: Vec<String> = theirs.into_iter().collect();
+        let what = format!("{}'s {} {side} runs", b.name, replaced.join(", "));
         let mut markdown = claims::markdown(&format!("{} with {what} in place of its own", a.name), task, &cells, &found);
         let mut note = format!(
-            "Written by `lierl report --compare {} {}`: {}'s finished runs of task {task}, with every run of its {} actions replaced by {what} (all of its finished seeds, matched or not): what the findings would read had {} run {}'s variant of those actions{}.",
+            "Written by `lierl report --compare {} {}`: {}'s finished runs of task {task}, with every run of its {} {side}s replaced by {what} (all of its finished seeds, matched or not): what the findings would read had {} run {}'s variant of those {side}s{}.",
             a.name,
             b.name,
             a.name,
-            actions.join(", "),
+            replaced.join(", "),
             a.name,
             b.name,
             if settings.is_empty() { String::new() } else { format!(" (`{}`)", settings.join("`, `")) }
@@ -175,7 +198,7 @@ fn substituted(a: &Side, b: &Side, settings: &[String], bootstrap: &Bootstrap) -
         }
         let at = markdown.find("\n\n").map_or(markdown.len(), |i| i + 2);
         markdown.insert_str(at, &format!("{note}\n\n"));
-        out.push(Substituted { task: task.to_string(), actions, left_out, claims: found, markdown });
+        out.push(Substituted { task: task.to_string(), side, replaced, left_out, claims: found, markdown });
     }
     out
 }
@@ -614,9 +637,9 @@ impl Comparison {
         for s in &self.substituted {
             let _ = writeln!(
                 md,
-                "\n## The paper's findings with {}'s {} actions in place of {}'s\n\nTask {}: {} — [`{}`]({}).",
+                "\n## The paper's findings with {}'s {} in place of {}'s\n\nTask {}: {} — [`{}`]({}).",
                 self.b,
-                s.actions.join(", "),
+                s.what(),
                 self.a,
                 s.task,
                 s.counts(),
