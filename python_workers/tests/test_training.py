@@ -109,9 +109,10 @@ def test_the_worker_keeps_freed_activation_memory_instead_of_page_faulting_it_ba
     assert after_60 <= 8 * 1024, faults
     assert after_60 - after_20 <= 1024, faults
 
-def run_on_cores(job_file, cores: int = 1):
+def run_on_cores(job_file, cores: int = 1, env=None):
     """The worker on `job_file`, pinned to the first `cores` cores of this process's mask (torch then
-    takes as many threads: the cores in its mask). Every committed job ran on one core."""
+    takes as many threads: the cores in its mask), with `env` added to its environment. Every committed
+    job ran on one core."""
     available = sorted(os.sched_getaffinity(0))
     if len(available) < cores:
         pytest.skip(f"needs {cores} cores in the CPU mask, this process has {len(available)}")
@@ -119,7 +120,7 @@ def run_on_cores(job_file, cores: int = 1):
     done = subprocess.run(
         [sys.executable, "-m", "lierl_worker", "run", "--job", str(job_file)], capture_output=True,
         text=True, timeout=900, preexec_fn=lambda: os.sched_setaffinity(0, mask),
-        env={**os.environ, "OMP_NUM_THREADS": str(cores)},
+        env={**os.environ, "OMP_NUM_THREADS": str(cores), **(env or {})},
     )
     assert done.returncode == 0, done.stderr
     assert json.loads((job_file.parent / "result.json").read_text())["torch_threads"] == cores
@@ -207,3 +208,44 @@ def test_a_committed_paper_scale_job_reruns_to_its_committed_numbers(tmp_path, j
         (a, b) = (rerun[0], original[0])
         assert (a["success_rate"], a["mean_reward"]) == (b["success_rate"], b["mean_reward"])
         assert float(a["mean_final_angle"]) == pytest.approx(float(b["mean_final_angle"]), rel=1e-6)
+
+
+# Torch's, oneDNN's and MKL's kernels held to AVX2 (docs/performance.md, "Another CPU's numbers, here").
+AVX2_KERNELS = {"ATEN_CPU_CAPABILITY": "avx2", "ONEDNN_MAX_CPU_ISA": "AVX2", "MKL_ENABLE_INSTRUCTIONS": "AVX2"}
+
+
+@pytest.mark.parametrize("job", [
+    "study_direct/direct/quat_plus/tangent/seed-2",  # the study on the AVX2-only AMD EPYC
+    "study_direct_time_avx2/direct/tangent/tangent/seed-0",  # the time table's twin there
+])
+def test_an_avx2_machines_job_reruns_on_an_amd_cpu_to_its_numbers_with_avx2_kernels(tmp_path, job):
+    """A job committed from an AVX2-only AMD EPYC re-runs to its digits on another AMD CPU with AVX2, an
+    AVX-512 one included, once torch, oneDNN and MKL are held to their AVX2 kernels: its first 6,400 env
+    steps (160 updates) as the paper-scale test above, every evaluation value the same. Measured on an
+    AVX-512 AMD EPYC (Zen 5) to 32,000 env steps; Intel CPUs are not checked (MKL picks its code path by
+    vendor), so the test runs on AMD CPUs only."""
+    from pathlib import Path
+
+    from lierl_worker.provenance import cpu
+
+    committed = Path(__file__).resolve().parents[2] / "experiments/results" / job
+    result = json.loads((committed / "result.json").read_text())
+    for part in result.get("segments") or [result["machine"]]:
+        assert "avx2" in part["cpu_flags"] and "avx512f" not in part["cpu_flags"], f"{job} ran on an AVX2-only CPU"
+    here = cpu()
+    if "avx2" not in here["cpu_flags"] or "AMD" not in (here["cpu_model"] or ""):
+        pytest.skip(f"needs an AMD CPU with AVX2 (this one: {here['cpu_model']}): the AVX2 kernels' numbers were "
+                    "checked against an AVX2-only AMD EPYC's on AMD CPUs only")
+    settings = json.loads((committed / "job.json").read_text())
+    settings["total_steps"] = 6400
+    (tmp_path / "job.json").write_text(json.dumps(settings))
+    run_on_cores(tmp_path / "job.json", 1, env=AVX2_KERNELS)
+
+    def metrics(path):
+        with open(path) as f:
+            keys = ("env_steps", "updates", "success_rate", "mean_reward", "mean_final_angle")
+            return [{k: r[k] for k in keys} for r in csv.DictReader(f) if int(r["env_steps"]) <= 6400]
+
+    rerun, original = metrics(tmp_path / "eval.csv"), metrics(committed / "eval.csv")
+    assert [r["env_steps"] for r in rerun] == ["0", "6400"]
+    assert rerun == original
