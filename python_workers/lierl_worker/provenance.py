@@ -1,7 +1,8 @@
 """What produced a result: the worker's own sources, the orientation wheel's build and the `lierl`
 binary that launched the worker, each with its git commit and whether its sources differed from it,
 and where they disagree; and the CPU it ran on (its model and matrix units: the seconds of a run,
-and with other kernels the last bits of its numbers, depend on them).
+and with other kernels the last bits of its numbers, depend on them) with the kernels torch used there
+(`kernels`: a CPU can be held to another CPU's kernels, and then computes that CPU's numbers).
 
 The worker is installed in editable mode, so the code that runs is the checkout's: its commit and
 dirty state are read at run time. The wheel and lierl are compiled: their build scripts embed the
@@ -98,3 +99,23 @@ def cpu(cpuinfo: str | None = None) -> dict:
         elif key == "flags" and not flags:
             flags = set(value.split())
     return {"cpu_model": model, "cpu_flags": [f for f in MATRIX_FLAGS if f in flags]}
+
+
+# The environment variables that hold torch's, oneDNN's and MKL's kernels below what the CPU has (set,
+# for example, to AVX2 on an AVX-512 CPU: docs/performance.md, "Another CPU's numbers, here").
+KERNEL_LIMITS = ("ATEN_CPU_CAPABILITY", "ONEDNN_MAX_CPU_ISA", "MKL_ENABLE_INSTRUCTIONS")
+
+
+def kernels() -> dict:
+    """The kernels torch's CPU operators use in this process (``torch``: its CPU capability, "AVX2",
+    "AVX512", ...) and whichever of `KERNEL_LIMITS` are set, for result.json: with the CPU's model and
+    flags they say which float32 kernels made a run's numbers."""
+    import torch
+
+    return {"torch": torch.backends.cpu.get_cpu_capability(), **{k: os.environ[k] for k in KERNEL_LIMITS if k in os.environ}}
+
+
+def here() -> dict:
+    """This CPU (`cpu`) and the kernels used on it (`kernels`, as ``cpu_kernels``): what result.json
+    records of each part of a run and of its machine."""
+    return {**cpu(), "cpu_kernels": kernels()}

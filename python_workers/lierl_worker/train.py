@@ -260,11 +260,17 @@ def _segments_before(progress: dict) -> list[dict]:
 def _warn_of_another_cpu(segments: list[dict], job: Job) -> None:
     """Say so when this part of the run is on another kind of CPU than the part before it."""
     (before, now) = segments[-2:]
-    if before["cpu_flags"] is None or (before["cpu_model"], before["cpu_flags"]) == (now["cpu_model"], now["cpu_flags"]):
+    if before["cpu_flags"] is None:
+        return
+    # Kernels are compared where both parts recorded theirs (segments before the record have none).
+    same_kernels = "cpu_kernels" not in before or before["cpu_kernels"] == now["cpu_kernels"]
+    if (before["cpu_model"], before["cpu_flags"]) == (now["cpu_model"], now["cpu_flags"]) and same_kernels:
         return
 
     def kind(s: dict) -> str:
-        return f"{s['cpu_model']} ({', '.join(s['cpu_flags']) or 'no AVX2'})"
+        held = {k: v for k, v in s.get("cpu_kernels", {}).items() if k != "torch"}
+        kernels = f"; kernels held to {', '.join(f'{k}={v}' for k, v in held.items())}" if held else ""
+        return f"{s['cpu_model']} ({', '.join(s['cpu_flags']) or 'no AVX2'}{kernels})"
 
     message = (f"resumes at {now['from_env_steps']:,} env steps on {kind(now)}, its checkpoint was made on "
                f"{kind(before)}: float32 kernels round differently on another kind of CPU, so the finished run is "
@@ -318,7 +324,7 @@ def run(job: Job) -> dict:
     # The CPU of each part of the run (a sweep's job may be stopped on one machine and resumed on
     # another): float32 kernels round differently on another kind of CPU, so only a run whose parts all
     # ran on one kind re-runs there to its numbers to the last digit.
-    here = provenance.cpu()
+    here = provenance.here()
     segments = [{"from_env_steps": 0, **here}]
     eval_path = job.dir / "eval.csv"
     if saved:
@@ -498,7 +504,7 @@ def run(job: Job) -> dict:
         "machine": {
             "hostname": platform.node(), "processor": platform.processor() or platform.machine(),
             "cpu_affinity": sorted(os.sched_getaffinity(0)), "python": platform.python_version(),
-            "torch": torch.__version__, "numpy": np.__version__, **provenance.cpu(),
+            "torch": torch.__version__, "numpy": np.__version__, **provenance.here(),
         },
         "packages": _package_versions(),
         "code": code,

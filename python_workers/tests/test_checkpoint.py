@@ -139,7 +139,7 @@ def test_a_killed_run_resumes_from_its_checkpoint_and_ends_as_an_uninterrupted_r
     assert {k: result[k] for k in METRICS} == {k: expected[k] for k in METRICS}
     assert result["total_steps"] == 4800 and result["evaluations"] == len(EVALS)
     assert result["resumed_from"] == [CHECKPOINT_AT] and expected["resumed_from"] == []
-    here = provenance.cpu()
+    here = provenance.here()
     assert result["segments"] == [{"from_env_steps": 0, **here}, {"from_env_steps": CHECKPOINT_AT, **here}]
     assert expected["segments"] == [{"from_env_steps": 0, **here}]
     assert result["checkpoint_seconds"] > 0 and expected["checkpoint_seconds"] == 0
@@ -165,7 +165,7 @@ def test_a_run_resumed_on_another_kind_of_cpu_says_so_and_records_each_parts_cpu
     of the job), warns that it is no longer one CPU's run to the last digit, with the fix, and
     result.json's segments names the CPU of each part. A checkpoint from before the record (no
     segments) resumes without the warning, its first part's CPU unknown."""
-    here = provenance.cpu()
+    here = provenance.here()
     elsewhere = {"from_env_steps": 0, "cpu_model": "Intel(R) Xeon(R) Processor", "cpu_flags": ["avx512f", "amx_bf16"]}
     if (elsewhere["cpu_model"], elsewhere["cpu_flags"]) == (here["cpu_model"], here["cpu_flags"]):
         elsewhere["cpu_model"] = "Another CPU"
@@ -191,6 +191,26 @@ def test_a_run_resumed_on_another_kind_of_cpu_says_so_and_records_each_parts_cpu
     assert result["segments"] == [{"from_env_steps": 0, "cpu_model": None, "cpu_flags": None},
                                   {"from_env_steps": CHECKPOINT_AT, **here}]
     assert result["cpu_seconds"] is None, "the CPU seconds before an old checkpoint are unknown"
+
+
+def test_a_resume_with_other_kernels_on_the_same_cpu_says_so(tmp_path, capsys):
+    """A part of a run on the same CPU held to other kernels (docs/performance.md) is another kind of
+    CPU's part as far as its numbers go: the warning names the kernels. Parts that recorded none (before
+    the record) are compared by model and flags alone."""
+    from lierl_worker.train import _warn_of_another_cpu
+
+    job = parse(VALID, tmp_path / "job.json")
+    here = {"from_env_steps": 0, "cpu_model": "AMD EPYC", "cpu_flags": ["avx512f", "avx2"], "cpu_kernels": {"torch": "AVX512"}}
+    held = {**here, "from_env_steps": 1600, "cpu_kernels": {"torch": "AVX2", "ATEN_CPU_CAPABILITY": "avx2"}}
+    _warn_of_another_cpu([here, {**here, "from_env_steps": 1600}], job)
+    assert capsys.readouterr().err == ""
+    _warn_of_another_cpu([here, held], job)
+    err = capsys.readouterr().err
+    assert "resumes at 1,600 env steps on AMD EPYC (avx512f, avx2; kernels held to ATEN_CPU_CAPABILITY=avx2)" in err, err
+    assert "its checkpoint was made on AMD EPYC (avx512f, avx2)" in err, err
+    before_the_record = {k: v for k, v in here.items() if k != "cpu_kernels"}
+    _warn_of_another_cpu([before_the_record, held], job)
+    assert capsys.readouterr().err == ""
 
 
 def test_the_newest_complete_checkpoint_is_found_and_unfinished_ones_are_removed(tmp_path):

@@ -276,6 +276,23 @@ def test_a_jobs_machine_record_names_the_cpu_model_and_its_matrix_units():
     assert here["cpu_model"] and set(here["cpu_flags"]) <= set(provenance.MATRIX_FLAGS)
 
 
+def test_a_jobs_machine_record_names_the_kernels_torch_used():
+    """result.json records the kernels torch's CPU operators used (a CPU held to AVX2 computes an AVX2
+    CPU's numbers: docs/performance.md) and the variables that held them, each part of the run too."""
+    from lierl_worker import provenance
+
+    code = "import json; from lierl_worker import provenance; print(json.dumps(provenance.here()))"
+    plain = {k: v for k, v in os.environ.items() if k not in provenance.KERNEL_LIMITS}
+    free = json.loads(subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, env=plain, check=True).stdout)
+    assert set(free["cpu_kernels"]) == {"torch"} and free["cpu_kernels"]["torch"] in ("DEFAULT", "AVX2", "AVX512", "ZVECTOR", "VSX"), free
+    assert {k: free[k] for k in ("cpu_model", "cpu_flags")} == provenance.cpu()
+    limits = {"ATEN_CPU_CAPABILITY": "avx2", "ONEDNN_MAX_CPU_ISA": "AVX2", "MKL_ENABLE_INSTRUCTIONS": "AVX2"}
+    if "avx2" not in provenance.cpu()["cpu_flags"]:
+        pytest.skip("this CPU has no AVX2 to hold the kernels to")
+    held = json.loads(subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, env={**plain, **limits}, check=True).stdout)
+    assert held["cpu_kernels"] == {"torch": "AVX2", **limits}, held
+
+
 def test_the_installed_wheel_was_built_from_the_checkouts_orientation_sources():
     # `make setup` rebuilds the wheel whenever python_workers/orientation changes; a stale one would
     # make every result's provenance wrong.

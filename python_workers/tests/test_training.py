@@ -135,10 +135,14 @@ def same_cpu_kind_as(committed) -> bool:
     hundreds of updates the runs part: a job re-runs to its numbers on the kind of CPU that made it."""
     from lierl_worker.provenance import cpu
 
+    from lierl_worker.provenance import kernels
+
     here = set(cpu()["cpu_flags"])
     result = json.loads((committed / "result.json").read_text())
     if result.get("segments"):  # every part of the run (since 2026-12-17): all of them on this kind
-        return all(s["cpu_flags"] is not None and set(s["cpu_flags"]) == here for s in result["segments"])
+        # and, where a part recorded them, with this process's kernels (a CPU held to another's is that one)
+        return all(s["cpu_flags"] is not None and set(s["cpu_flags"]) == here and s.get("cpu_kernels", kernels()) == kernels()
+                   for s in result["segments"])
     recorded = result.get("machine", {}).get("cpu_flags")
     if recorded is None:
         return "avx512f" in here and "amx_bf16" in here
