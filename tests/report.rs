@@ -473,12 +473,8 @@ fn compare_names_what_differs_and_finds_only_real_differences() {
     }
 }
 
-/// B ran a variant of one of A's actions (the box-bound tangent scale): the paper's findings are also
-/// read with B's runs in place of A's, and there they can turn (A's tangent is beaten on the final
-/// reward, B's beats the rest).
-#[test]
-fn compare_reads_the_findings_with_a_variant_of_some_actions_in_place() {
-    const BODY: &str = r#"
+/// The variant tests' study: 4 states × 4 actions × 3 seeds of task A, two evaluations.
+const BODY: &str = r#"
 state_reprs = ["tangent", "matrix", "quat", "euler"]
 action_reprs = ["tangent", "matrix", "r6", "quat_plus"]
 seeds = 3
@@ -489,14 +485,31 @@ episodes = 8
 name = "direct"
 total_steps = 128
 "#;
+
+/// A fake-worker sweep `name` of `body` under `root`, tangent actions at `tangent`'s skill and every
+/// success rate shifted by `shift`; its results directory.
+fn variant_sweep(root: &Path, name: &str, body: &str, tangent: &str, shift: &str) -> PathBuf {
+    std::fs::create_dir_all(root.join(name)).unwrap();
+    let grid = fake_grid(&root.join(name), name, body);
+    let out = lierl()
+        .arg("run")
+        .arg(&grid)
+        .env("FAKE_WORKER_METRICS", "by_repr")
+        .env("FAKE_WORKER_ACTION_SKILL", format!("{{\"tangent\": {tangent}}}"))
+        .env("FAKE_WORKER_SHIFT", shift)
+        .output()
+        .unwrap();
+    assert!(out.status.success(), "{}", stderr(&out));
+    root.join(name).join("results")
+}
+
+/// B ran a variant of one of A's actions (the box-bound tangent scale): the paper's findings are also
+/// read with B's runs in place of A's, and there they can turn (A's tangent is beaten on the final
+/// reward, B's beats the rest).
+#[test]
+fn compare_reads_the_findings_with_a_variant_of_some_actions_in_place() {
     let tmp = tempfile::tempdir().unwrap();
-    let run = |name: &str, body: &str, tangent: &str| {
-        std::fs::create_dir_all(tmp.path().join(name)).unwrap();
-        let grid = fake_grid(&tmp.path().join(name), name, body);
-        let out = lierl().arg("run").arg(&grid).env("FAKE_WORKER_METRICS", "by_repr").env("FAKE_WORKER_ACTION_SKILL", format!("{{\"tangent\": {tangent}}}")).output().unwrap();
-        assert!(out.status.success(), "{}", stderr(&out));
-        tmp.path().join(name).join("results")
-    };
+    let run = |name: &str, body: &str, tangent: &str| variant_sweep(tmp.path(), name, body, tangent, "0");
     let a = run("study", BODY, "0.5");
     let boxed = BODY
         .replace(r#"["tangent", "matrix", "quat", "euler"]"#, r#"["tangent", "matrix", "quat"]"#)
@@ -536,25 +549,8 @@ total_steps = 128
 /// leaves A's cells of it out (the state is the side B covers less of: 1 of 4 states, 3 of 4 actions).
 #[test]
 fn compare_reads_the_findings_with_a_variant_of_a_state_row_in_place() {
-    const BODY: &str = r#"
-state_reprs = ["tangent", "matrix", "quat", "euler"]
-action_reprs = ["tangent", "matrix", "r6", "quat_plus"]
-seeds = 3
-[eval]
-every = 64
-episodes = 8
-[[tasks]]
-name = "direct"
-total_steps = 128
-"#;
     let tmp = tempfile::tempdir().unwrap();
-    let run = |name: &str, body: &str, shift: &str| {
-        std::fs::create_dir_all(tmp.path().join(name)).unwrap();
-        let grid = fake_grid(&tmp.path().join(name), name, body);
-        let out = lierl().arg("run").arg(&grid).env("FAKE_WORKER_METRICS", "by_repr").env("FAKE_WORKER_ACTION_SKILL", r#"{"tangent": 0.7}"#).env("FAKE_WORKER_SHIFT", shift).output().unwrap();
-        assert!(out.status.success(), "{}", stderr(&out));
-        tmp.path().join(name).join("results")
-    };
+    let run = |name: &str, body: &str, shift: &str| variant_sweep(tmp.path(), name, body, "0.7", shift);
     let a = run("study", BODY, "0");
     let signed = BODY.replace(r#"["tangent", "matrix", "quat", "euler"]"#, r#"["quat"]"#) + "[env]\nquat_sign = \"sign_preserving\"\n";
     for (actions, left_out) in [(None, None), (Some(r#"["tangent", "matrix", "r6"]"#), Some("Left out, signed has not run them yet: quat→quat_plus."))] {

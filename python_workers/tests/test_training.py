@@ -170,6 +170,13 @@ def test_a_committed_schema_1_job_reruns_to_its_committed_numbers(tmp_path):
     assert metrics(tmp_path / "eval.csv") == metrics(committed / "eval.csv")
 
 
+def first_evaluations(path, upto: int = 6400):
+    """An eval.csv's rows up to `upto` env steps: the values a re-run of a committed job must give."""
+    with open(path) as f:
+        keys = ("env_steps", "updates", "success_rate", "mean_reward", "mean_final_angle")
+        return [{k: r[k] for k in keys} for r in csv.DictReader(f) if int(r["env_steps"]) <= upto]
+
+
 @pytest.mark.parametrize("cores", [1, 2])
 @pytest.mark.parametrize("job", [
     "study_direct/direct/tangent/tangent/seed-0",  # the paper-scale study: float32, on the Intel Xeon
@@ -196,12 +203,7 @@ def test_a_committed_paper_scale_job_reruns_to_its_committed_numbers(tmp_path, j
     # Shortened, the file no longer holds its job_id's settings: it runs, and the worker says so.
     assert f"not to its job_id {settings['job_id']}: it was edited after lierl wrote it" in done.stderr, done.stderr
 
-    def metrics(path):
-        with open(path) as f:
-            keys = ("env_steps", "updates", "success_rate", "mean_reward", "mean_final_angle")
-            return [{k: r[k] for k in keys} for r in csv.DictReader(f) if int(r["env_steps"]) <= 6400]
-
-    rerun, original = metrics(tmp_path / "eval.csv"), metrics(committed / "eval.csv")
+    rerun, original = first_evaluations(tmp_path / "eval.csv"), first_evaluations(committed / "eval.csv")
     assert [r["env_steps"] for r in rerun] == ["0", "6400"]
     if same_cpu_kind_as(committed):
         assert rerun == original
@@ -245,11 +247,6 @@ def test_an_avx2_machines_job_reruns_on_an_amd_cpu_to_its_numbers_with_avx2_kern
     (tmp_path / "job.json").write_text(json.dumps(settings))
     run_on_cores(tmp_path / "job.json", 1, env=AVX2_KERNELS)
 
-    def metrics(path):
-        with open(path) as f:
-            keys = ("env_steps", "updates", "success_rate", "mean_reward", "mean_final_angle")
-            return [{k: r[k] for k in keys} for r in csv.DictReader(f) if int(r["env_steps"]) <= 6400]
-
-    rerun, original = metrics(tmp_path / "eval.csv"), metrics(committed / "eval.csv")
+    rerun, original = first_evaluations(tmp_path / "eval.csv"), first_evaluations(committed / "eval.csv")
     assert [r["env_steps"] for r in rerun] == ["0", "6400"]
     assert rerun == original
