@@ -504,7 +504,7 @@ def run(job: Job) -> dict:
         "machine": {
             "hostname": platform.node(), "processor": platform.processor() or platform.machine(),
             "cpu_affinity": sorted(os.sched_getaffinity(0)), "python": platform.python_version(),
-            "torch": torch.__version__, "numpy": np.__version__, **provenance.here(),
+            "torch": torch.__version__, "numpy": np.__version__, **here,
         },
         "packages": _package_versions(),
         "code": code,
