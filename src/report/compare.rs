@@ -40,7 +40,7 @@ use super::font::font_ready;
 use super::panel::{steps_panel, PanelStyle};
 use super::vocabulary::{METRICS, METRIC_COUNT};
 use super::stats::{holm, mean, welch_interval, Bootstrap, Improvement};
-use super::{column_f64, column_strings, eval_scan, find_sweeps, job_rows, jobs_table, scan_jobs, JobRow};
+use super::{column_f64, column_strings, evaluations, find_sweeps, job_rows, jobs_table, scan_jobs, JobRow};
 use super::vocabulary::symbol;
 use crate::store;
 
@@ -82,9 +82,7 @@ fn load_side(name: &str, dir: &Path) -> Result<Side> {
         .iter()
         .filter_map(|d| Some((fs::read_to_string(d.join(store::DONE_FILE)).ok()?.trim().to_string(), d.clone())))
         .collect();
-    let evals = eval_scan(&scan.finished)?
-        .select([polars::prelude::col("job_id"), polars::prelude::col("env_steps"), polars::prelude::col("success_rate")])
-        .collect()?;
+    let evals = evaluations(&scan.finished, &["job_id", "env_steps", "success_rate"])?;
     let mut curves: BTreeMap<String, Vec<(f64, f64)>> = BTreeMap::new();
     let (eval_ids, steps, rates) = (column_strings(&evals, "job_id")?, column_f64(&evals, "env_steps")?, column_f64(&evals, "success_rate")?);
     for i in 0..evals.height() {

@@ -1,5 +1,5 @@
 //! The report's input: the sweeps under a results directory, every finished job's CSV files read with
-//! polars (lazy scans with the columns' types from the finished rule's lists, a damaged file named), the
+//! polars (one read per header, the columns' types from the finished rule's lists, a damaged file named), the
 //! per-job rows the time table and the comparisons read, and the CPU each job ran on.
 
 use std::collections::HashMap;
@@ -77,10 +77,19 @@ fn header_schema(header: &str) -> SchemaRef {
     std::sync::Arc::new(Schema::from_iter(fields))
 }
 
-/// One lazy frame over many CSV files. Files with the same header are joined into one in-memory
-/// CSV and scanned once: one polars plan for thousands of jobs, not one per file (which costs
-/// ~0.3 ms of planning and thread hand-offs each), and the groups are concatenated.
-pub(super) fn scan_csvs(paths: &[PathBuf]) -> Result<LazyFrame> {
+/// One CSV text (a header line, then rows) parsed with the header's column types.
+fn parse_csv(header: &str, text: Vec<u8>) -> PolarsResult<DataFrame> {
+    CsvReadOptions::default()
+        .with_has_header(true)
+        .with_schema(Some(header_schema(header)))
+        .into_reader_with_file_handle(std::io::Cursor::new(text))
+        .finish()
+}
+
+/// One frame of many CSV files. Files with the same header are joined into one in-memory CSV and
+/// parsed once: one polars read for thousands of jobs, not one per file, and the groups are stacked.
+/// A file that does not parse is named ([`name_bad_file`]).
+pub(super) fn read_csvs(paths: &[PathBuf]) -> Result<DataFrame> {
     let mut groups: Vec<(String, Vec<u8>)> = Vec::new();
     for p in paths {
         let (header, body) = read_csv_parts(p)?;
@@ -93,8 +102,8 @@ pub(super) fn scan_csvs(paths: &[PathBuf]) -> Result<LazyFrame> {
         };
         groups[group].1.extend_from_slice(&body);
     }
-    // Headers of different metrics schemas (a column added in a later version) concatenate on the
-    // union of their columns, in first-seen order; a file without a column has nulls there.
+    // Headers of different metrics schemas (a column added in a later version) stack on the union
+    // of their columns, in first-seen order; a file without a column has nulls there.
     let mut union: Vec<String> = Vec::new();
     for (header, _) in &groups {
         for name in header.split(',') {
@@ -103,40 +112,34 @@ pub(super) fn scan_csvs(paths: &[PathBuf]) -> Result<LazyFrame> {
             }
         }
     }
-    let frames = groups
-        .into_iter()
-        .map(|(header, text)| {
-            let frame = LazyCsvReader::new_with_sources(ScanSources::Buffers(std::sync::Arc::from([text.into()])))
-                .with_has_header(true)
-                .with_schema(Some(header_schema(&header)))
-                .finish()
-                .map_err(|e| anyhow::anyhow!("scanning the CSV files with header {header:?}: {e}"))?;
-            let present: Vec<&str> = header.split(',').collect();
-            Ok(frame.select(
-                union
-                    .iter()
-                    .map(|name| match present.contains(&name.as_str()) {
-                        true => col(name.as_str()),
-                        false => lit(NULL).cast(column_type(name)).alias(name.as_str()),
-                    })
-                    .collect::<Vec<_>>(),
-            ))
-        })
-        .collect::<Result<Vec<_>>>()?;
-    Ok(concat(frames, UnionArgs::default())?)
+    let mut all: Option<DataFrame> = None;
+    for (header, text) in groups {
+        let frame = parse_csv(&header, text).map_err(|e| name_bad_file(e, paths))?;
+        let columns = union
+            .iter()
+            .map(|name| match frame.column(name) {
+                Ok(column) => column.clone(),
+                Err(_) => Column::full_null(name.as_str().into(), frame.height(), &column_type(name)),
+            })
+            .collect::<Vec<_>>();
+        let frame = DataFrame::new_infer_height(columns)?;
+        match all.as_mut() {
+            None => all = Some(frame),
+            Some(all) => {
+                all.vstack_mut(&frame).map_err(|e| anyhow::anyhow!("stacking the CSV files with header {header:?}: {e}"))?;
+            }
+        }
+    }
+    Ok(all.unwrap_or_default())
 }
 
-
 /// The error of reading `paths` as one table, naming the first file that fails on its own (the
-/// joined scan cannot say which file a bad value came from). Only runs once a joined read failed.
-pub(super) fn name_bad_file(error: PolarsError, paths: &[PathBuf]) -> anyhow::Error {
+/// joined read cannot say which file a bad value came from). Only runs once a joined read failed.
+fn name_bad_file(error: PolarsError, paths: &[PathBuf]) -> anyhow::Error {
     for p in paths {
-        let alone = read_csv_parts(p).and_then(|(header, _)| {
-            Ok(LazyCsvReader::new(PlRefPath::new(p.to_string_lossy().as_ref()))
-                .with_has_header(true)
-                .with_schema(Some(header_schema(&header)))
-                .finish()?
-                .collect()?)
+        let alone = read_csv_parts(p).and_then(|(header, body)| {
+            let text = [format!("{header}\n").into_bytes(), body].concat();
+            Ok(parse_csv(&header, text)?)
         });
         if let Err(e) = alone {
             return anyhow::anyhow!("reading {}: {e}\n(a damaged metrics file: delete its job directory and `lierl run` the grid again to redo that job)", p.display());
@@ -214,8 +217,9 @@ pub(super) fn eval_paths(dirs: &[PathBuf]) -> Vec<PathBuf> {
     dirs.iter().map(|d| d.join("eval.csv")).collect()
 }
 
-pub(super) fn eval_scan(dirs: &[PathBuf]) -> Result<LazyFrame> {
-    scan_csvs(&eval_paths(dirs))
+/// Every evaluation of the finished jobs in `dirs`, the columns named.
+pub(super) fn evaluations(dirs: &[PathBuf], columns: &[&str]) -> Result<DataFrame> {
+    Ok(read_csvs(&eval_paths(dirs))?.select(columns.iter().copied())?)
 }
 
 /// Every evaluation of the finished jobs, for the learning curves.
@@ -223,10 +227,7 @@ pub fn eval_points(dirs: &[PathBuf]) -> Result<Vec<EvalPoint>> {
     if dirs.is_empty() {
         return Ok(Vec::new());
     }
-    let evals = eval_scan(dirs)?
-        .select([col("task"), col("state_repr"), col("action_repr"), col("env_steps"), col("success_rate")])
-        .collect()
-        .map_err(|e| name_bad_file(e, &eval_paths(dirs)))?;
+    let evals = evaluations(dirs, &["task", "state_repr", "action_repr", "env_steps", "success_rate"])?;
     let (task, state, action) = (column_strings(&evals, "task")?, column_strings(&evals, "state_repr")?, column_strings(&evals, "action_repr")?);
     let (steps, rate) = (column_f64(&evals, "env_steps")?, column_f64(&evals, "success_rate")?);
     Ok((0..evals.height())
@@ -358,4 +359,44 @@ pub(super) fn column_strings(df: &DataFrame, name: &str) -> Result<Vec<String>> 
 pub(super) fn column_f64(df: &DataFrame, name: &str) -> Result<Vec<Option<f64>>> {
     let s = df.column(name)?.cast(&DataType::Float64)?;
     Ok(s.f64()?.to_vec())
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn write(dir: &Path, name: &str, text: &str) -> PathBuf {
+        let path = dir.join(name);
+        fs::write(&path, text).unwrap();
+        path
+    }
+
+    #[test]
+    fn files_of_two_headers_stack_on_the_union_of_their_columns_with_typed_nulls() {
+        let dir = tempfile::tempdir().unwrap();
+        let old = write(dir.path(), "old.csv", "job_id,env_steps,success_rate\n0123,6400,0.5\n0123,12800,1\n");
+        // A later version's column, and no final newline: its last row must not glue to the next file's first.
+        let new = write(dir.path(), "new.csv", "job_id,env_steps,success_rate,mean_reward\nabcd,6400,0.25,-0.5");
+        let more = write(dir.path(), "more.csv", "job_id,env_steps,success_rate\n0456,6400,0\n");
+        let frame = read_csvs(&[old, new, more]).unwrap();
+        assert_eq!(frame.get_column_names().iter().map(|n| n.as_str()).collect::<Vec<_>>(), ["job_id", "env_steps", "success_rate", "mean_reward"]);
+        // Typed by the finished rule's lists, not inferred: an id of digits stays a string, "1" a float.
+        assert_eq!(frame.column("job_id").unwrap().dtype(), &DataType::String);
+        assert_eq!(frame.column("env_steps").unwrap().dtype(), &DataType::Int64);
+        assert_eq!(frame.column("mean_reward").unwrap().dtype(), &DataType::Float64);
+        // Files of one header are read together, then the other header's rows.
+        assert_eq!(column_strings(&frame, "job_id").unwrap(), ["0123", "0123", "0456", "abcd"]);
+        assert_eq!(column_f64(&frame, "success_rate").unwrap(), [Some(0.5), Some(1.0), Some(0.0), Some(0.25)]);
+        assert_eq!(column_f64(&frame, "mean_reward").unwrap(), [None, None, None, Some(-0.5)]);
+    }
+
+    #[test]
+    fn a_value_that_does_not_parse_names_its_file_and_the_fix() {
+        let dir = tempfile::tempdir().unwrap();
+        let good = write(dir.path(), "good.csv", "job_id,env_steps,success_rate\na,6400,0.5\n");
+        let bad = write(dir.path(), "bad.csv", "job_id,env_steps,success_rate\nb,6400,half\n");
+        let error = read_csvs(&[good, bad.clone()]).unwrap_err().to_string();
+        assert!(error.starts_with(&format!("reading {}:", bad.display())), "{error}");
+        assert!(error.contains("delete its job directory"), "{error}");
+    }
 }

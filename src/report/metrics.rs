@@ -20,14 +20,11 @@ pub fn jobs_table(dirs: &[PathBuf]) -> Result<Option<DataFrame>> {
         return Ok(None);
     }
     let summary_paths: Vec<PathBuf> = dirs.iter().map(|d| d.join("summary.csv")).collect();
-    let summaries = scan_csvs(&summary_paths)?;
+    let summaries = read_csvs(&summary_paths)?;
     // Summed in the order of each eval.csv: a parallel group-by would sum in an order that depends
     // on the thread split and differ in the last digit from one run to the next (the committed
     // figures must regenerate byte for byte).
-    let evals = eval_scan(dirs)?
-        .select([col("job_id"), col("success_rate"), col("mean_reward")])
-        .collect()
-        .map_err(|e| name_bad_file(e, &eval_paths(dirs)))?;
+    let evals = evaluations(dirs, &["job_id", "success_rate", "mean_reward"])?;
     let (ids, rates, rewards) = (column_strings(&evals, "job_id")?, column_f64(&evals, "success_rate")?, column_f64(&evals, "mean_reward")?);
     struct Metrics {
         id: String,
@@ -65,18 +62,15 @@ pub fn jobs_table(dirs: &[PathBuf]) -> Result<Option<DataFrame>> {
         Column::new("eval_final_mean_reward".into(), per_job.iter().map(|m| m.last_reward.map(exact::as_fraction)).collect::<Vec<_>>()),
         Column::new("cpu_model".into(), per_job.iter().map(|m| cpu_of.get(&m.id).and_then(|c| c.0.clone())).collect::<Vec<_>>()),
         Column::new("cpu_share".into(), per_job.iter().map(|m| cpu_of.get(&m.id).and_then(|c| c.1).map(|s| (s * 1000.0).round() / 1000.0)).collect::<Vec<_>>()),
-    ])?
-    .lazy();
-    let jobs = summaries
-        .join(metrics, [col("job_id")], [col("job_id")], JoinArgs::new(JoinType::Left))
-        // In place of the summary's copies (same position, so the table's columns keep their order).
-        .with_columns([
-            col("eval_final_success_rate").alias("final_success_rate"),
-            col("eval_final_mean_reward").alias("final_mean_reward"),
-        ])
-        .drop(cols(["eval_final_success_rate", "eval_final_mean_reward"]))
-        .sort(["task", "state_repr", "action_repr", "seed"], SortMultipleOptions::default())
-        .collect()
-        .map_err(|e| name_bad_file(e, &[summary_paths, eval_paths(dirs)].concat()))?;
+    ])?;
+    let mut jobs = summaries.join(&metrics, ["job_id"], ["job_id"], JoinArgs::new(JoinType::Left), None)?;
+    // In place of the summary's copies (same position, so the table's columns keep their order).
+    for (column, from) in [("final_success_rate", "eval_final_success_rate"), ("final_mean_reward", "eval_final_mean_reward")] {
+        let values = jobs.column(from)?.clone().with_name(column.into());
+        jobs.with_column(values)?;
+    }
+    let jobs = jobs
+        .drop_many(["eval_final_success_rate", "eval_final_mean_reward"])
+        .sort(["task", "state_repr", "action_repr", "seed"], SortMultipleOptions::default())?;
     Ok(Some(jobs))
 }

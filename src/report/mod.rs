@@ -1,7 +1,7 @@
 //! `lierl report`: the paper's figures and tables from a results directory, at any time (also while
 //! a sweep still runs: only jobs with a `DONE` marker are read).
 //!
-//! Reads every finished job's `summary.csv` and `eval.csv` with polars (lazy scans over the results
+//! Reads every finished job's `summary.csv` and `eval.csv` with polars (one read per header over the results
 //! layout) and writes, per sweep: the tidy per-job table; the per-cell aggregates over seeds, the
 //! marginals and the probability of improvement (`aggregate`, on `stats`); the heatmaps
 //! (`heatmap`); the time table (`timetable`); the learning curves (`curves`); the performance
@@ -11,7 +11,7 @@
 //! removes the listed files it no longer writes, and nothing else.
 //!
 //! This file makes the report (its options, the headline, each sweep's and each variant's report, the
-//! stale files); `input` reads the results (sweeps, polars scans, job rows, machines); `metrics` defines
+//! stale files); `input` reads the results (sweeps, polars reads, job rows, machines); `metrics` defines
 //! the paper's three metrics per job.
 
 mod aggregate;
