@@ -236,6 +236,7 @@ pub fn sweep_status(name: &str, results: &Path) -> std::io::Result<SweepStatus> 
         } else {
             State::Interrupted
         };
+        let ended_here = ended.get(&job_id).filter(|_| !done && held.is_none()).cloned();
         jobs.push(JobStatus {
             job_id: job_id.clone(),
             key,
@@ -244,13 +245,11 @@ pub fn sweep_status(name: &str, results: &Path) -> std::io::Result<SweepStatus> 
             failure: failure.filter(|_| !done),
             problem: problem.filter(|_| !done),
             running: running.filter(|_| !done && held.is_none()),
-            ended: ended.get(&job_id).filter(|_| !done && held.is_none()).cloned(),
-            deprecated: Deprecated::default(),
+            deprecated: Deprecated::of(held.as_ref(), ended_here.as_ref(), backend.name()),
+            ended: ended_here,
             held,
             progress,
         });
-        let job = jobs.last_mut().expect("just pushed");
-        job.deprecated = Deprecated::of(job.held.as_ref(), job.ended.as_ref(), backend.name());
     }
     let count = |s: State| jobs.iter().filter(|j| j.state == s).count();
     Ok(SweepStatus {

@@ -151,3 +151,24 @@ fn commands_ask_the_backend_instead_of_testing_which_it_is() {
         }
     }
 }
+
+/// The cold set-up's long pole is the Rust build (docs/performance.md, "Set-up cost"): the binary
+/// builds neither polars' query engine (its `lazy` feature) nor the HTTP/TLS stack that engine's file
+/// cache pulls in, 125 crates lierl never used. A dependency that brings them back fails here, named.
+#[test]
+fn the_binary_builds_no_query_engine_and_no_network_stack() {
+    let out = std::process::Command::new(env!("CARGO"))
+        .args(["tree", "--offline", "--package", "lierl", "--edges", "normal", "--prefix", "none"])
+        .current_dir(env!("CARGO_MANIFEST_DIR"))
+        .output()
+        .expect("running cargo tree");
+    assert!(out.status.success(), "cargo tree failed: {}", String::from_utf8_lossy(&out.stderr));
+    let tree = String::from_utf8_lossy(&out.stdout);
+    let crates: BTreeSet<&str> = tree.lines().filter_map(|l| l.split_whitespace().next()).collect();
+    assert!(crates.contains("polars-core") && crates.contains("polars-io"), "not the tree of lierl's build:\n{tree}");
+    let unwanted: Vec<&&str> = ["polars-lazy", "polars-plan", "polars-stream", "polars-expr", "reqwest", "hyper", "rustls", "ring", "object_store"]
+        .iter()
+        .filter(|c| crates.contains(**c))
+        .collect();
+    assert!(unwanted.is_empty(), "the lierl binary builds {unwanted:?} again (`cargo tree -i {}` says what brings it)", unwanted.first().map_or("", |c| **c));
+}
