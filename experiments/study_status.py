@@ -210,25 +210,36 @@ def box_bound(figures: Path, plan: dict) -> str:
         raise SystemExit(f"the box-bound plan is sweep {plan['sweep']!r}, not {b!r}")
     folder = figures / f"compare_{a}_vs_{b}"
     compare = folder / f"compare_{a}_vs_{b}.md"
-    claims = folder / f"claims_direct_with_{b}.md"
+    # Until every action has run in rel_scale, B's runs sit beside the study's rel ones: a mixed comparison,
+    # read from the findings with B's actions in place of the study's. Once every action has, B's own
+    # findings are the comparison in one mode (on the cells it has run so far).
+    actions = {j["job"]["action_repr"] for j in plan["jobs"] if j["state"] == "done"}
+    every_action = len(actions) == 7
+    claims = figures / b / "claims_direct.md" if every_action else folder / f"claims_direct_with_{b}.md"
     if not compare.is_file() or not claims.is_file():
         return f"Not run yet: `lierl run experiments/{b}.toml`, then `make figures`.\n"
     verdict, pooled = pooled_rows(compare)
-    note = next(line for line in claims.read_text().splitlines() if line.startswith("Written by `lierl report --compare"))
-    left = note.split(" Left out, ", 1)[1].rstrip(".") if " Left out, " in note else ""
-    # Until every action has run in rel_scale, B's runs sit beside the study's rel ones: a mixed comparison.
-    actions = {j["job"]["action_repr"] for j in plan["jobs"] if j["state"] == "done"}
-    mixed = "" if len(actions) == 7 else (
+    mixed = "" if every_action else (
         f" — a mixed comparison while only {', '.join(sorted(actions))} actions have run in `rel_scale` "
         "(the others are the study's, in `rel`)")
+    if every_action:
+        cell = lambda j: (j["job"]["state_repr"], j["job"]["action_repr"])  # noqa: E731
+        run = {cell(j) for j in plan["jobs"] if j["state"] == "done"}
+        findings = (f"The paper's findings on B's own runs, every action in `rel_scale` ({len(run)} of its "
+                    f"{len({cell(j) for j in plan['jobs']})} cells "
+                    f"run so far; a finding whose cells have not all run reads \"not testable yet\") "
+                    f"([`{claims.relative_to(figures.parent)}`]({claims.relative_to(figures.parent)})):\n\n")
+    else:
+        note = next(line for line in claims.read_text().splitlines() if line.startswith("Written by `lierl report --compare"))
+        left = note.split(" Left out, ", 1)[1].rstrip(".") if " Left out, " in note else ""
+        findings = (f"The paper's findings with B's runs in place of the study's{mixed} "
+                    f"([`{claims.relative_to(figures.parent)}`]({claims.relative_to(figures.parent)}){'; left out: ' + left.split(': ', 1)[1] if left else ''}):\n\n")
     return (
         f"**{plan['done']} of {len(plan['jobs'])} `rel_scale` runs done** ([`{compare.relative_to(figures.parent)}`]({compare.relative_to(figures.parent)})). "
         f"The authors' `rel_scale` mode (B = `{b}`: tangent at 0.1π per component, the other actions scaled "
-        f"towards the limit as their runs come in) against the study's `rel` mode (A = `{a}`), pooled over the "
+        f"towards the limit) against the study's `rel` mode (A = `{a}`), pooled over the "
         f"cells both ran{mixed}: {verdict}.\n\n" + "\n".join(pooled) + "\n\n"
-        f"The paper's findings with B's runs in place of the study's{mixed} "
-        f"([`{claims.relative_to(figures.parent)}`]({claims.relative_to(figures.parent)}){'; left out: ' + left.split(': ', 1)[1] if left else ''}):\n\n"
-        + claims_table(claims) + "\n"
+        + findings + claims_table(claims) + "\n"
     )
 
 
