@@ -201,7 +201,8 @@ fn block(name: &str) -> String {
 
 /// REPRODUCTION.md's rel_scale block says what is committed of `study_direct_rel_scale` ("N of 126
 /// `rel_scale` runs done", and that it is a mixed comparison until every action has run) and holds the
-/// committed comparison's findings with its runs in place.
+/// committed findings: the comparison's, with its runs in place of the study's, until every action has
+/// run in `rel_scale`; from then on the sweep's own.
 #[test]
 fn the_box_bound_block_says_what_is_committed() {
     let sweep = "study_direct_rel_scale";
@@ -217,7 +218,12 @@ fn the_box_bound_block_says_what_is_committed() {
         .map(|d| d.parent().unwrap().file_name().unwrap().to_string_lossy().into_owned())
         .collect();
     assert_eq!(block.contains("a mixed comparison"), actions.len() < 7, "{actions:?}: {block}");
-    let claims = std::fs::read_to_string(repo().join(format!("figures/compare_study_direct_vs_{sweep}/claims_direct_with_{sweep}.md"))).unwrap();
+    let claims = match actions.len() < 7 {
+        true => format!("figures/compare_study_direct_vs_{sweep}/claims_direct_with_{sweep}.md"),
+        false => format!("figures/{sweep}/claims_direct.md"),
+    };
+    assert!(block.contains(&format!("]({claims})")), "the box-bound block should link {claims}: {block}");
+    let claims = std::fs::read_to_string(repo().join(&claims)).unwrap_or_else(|e| panic!("{claims}: {e}"));
     let table: Vec<&str> = claims.lines().filter(|l| l.starts_with('|')).collect();
     assert_eq!(table.len(), 2 + 6, "the findings table: header, rule and the paper's 6 findings");
     assert!(block.contains(&table.join("\n")), "REPRODUCTION.md's box-bound findings are not the committed comparison's: `make figures`");
