@@ -1,7 +1,8 @@
 """The update's numbers do not depend on the torch thread count (`lierl_worker.reproducible`): on every
 shape the networks use, forward products and input gradients are the same on one thread and on two,
-the weight gradients are too inside the mode, and a whole training run (DDPG and TD3, float32 and
-bfloat16) computes on two threads exactly the parameters it computes on one."""
+the weight gradients are too inside the mode, the probe says which weight gradients split on this CPU,
+and a whole training run (DDPG and TD3, float32 and bfloat16) computes on two threads exactly the
+parameters it computes on one."""
 
 import hashlib
 import json
@@ -68,11 +69,10 @@ def test_without_the_mode_a_batch_s_weight_gradient_changes_with_the_thread_coun
 
 @pytest.mark.parametrize("batch", BATCHES)
 def test_bfloat16_products_are_the_same_on_one_thread_and_two(batch):
-    """oneDNN's bfloat16 products (the fused trunks) are the same on one thread and two: without the mode
-    on a CPU with AMX-BF16 (the mode leaves them alone there), inside it elsewhere (where the mode takes
-    their weight gradients, because oneDNN splits their sums)."""
-    amx = not reproducible._bfloat16_sums_split()
-    mode = __import__("contextlib").nullcontext if amx else reproducible.batch_sums_on_one_thread
+    """oneDNN's bfloat16 products (the fused trunks) are the same on one thread and two inside the mode
+    (which takes the weight gradients whose sums oneDNN splits: without AMX-BF16, not with it)."""
+    if not fused.cpu_matmul():
+        pytest.skip(fused.NO_CPU_MATMUL)
     gen = torch.Generator().manual_seed(batch)
     for width_in, width_out in LAYERS:
         grad = torch.randn(batch, width_out, generator=gen).bfloat16()
@@ -80,14 +80,64 @@ def test_bfloat16_products_are_the_same_on_one_thread_and_two(batch):
         w = torch.randn(width_out, width_in, generator=gen).bfloat16()
 
         def products():
-            with mode():
+            with reproducible.batch_sums_on_one_thread():
                 return grad.t() @ x, grad @ w, x @ w.t()
 
         one, two = (on_threads(n, products) for n in (1, 2))
         for name, a, b in zip(("weight gradient", "input gradient", "forward"), one, two):
-            assert torch.equal(a, b), (name, batch, width_in, width_out, "AMX" if amx else "no AMX")
-    big = torch.randn(4096, 256).bfloat16()
-    assert reproducible.sums_over_a_batch(torch.ops.aten.mm.default, (big.t(), big)) == (not amx)
+            assert torch.equal(a, b), (name, batch, width_in, width_out)
+
+
+@pytest.mark.parametrize("dtype", [torch.float32, torch.float64])
+def test_the_probe_says_which_weight_gradients_split_on_this_cpu(dtype):
+    """For every layer of the networks at the paper's batch, the probe's answer (random operands of the
+    same layout) is what the real product does: other bits on two threads than on one, or the same."""
+    mm = torch.ops.aten.mm.default
+    gen = torch.Generator().manual_seed(7)
+    found = {}
+    for width_in, width_out in LAYERS:
+        grad = torch.randn(4096, width_out, generator=gen).to(dtype)
+        x = torch.randn(4096, width_in, generator=gen).to(dtype)
+        one, two = (on_threads(n, lambda: mm(grad.t(), x)) for n in (1, 2))
+        probed = on_threads(2, lambda: reproducible.splits_between_threads(mm, (grad.t(), x), {}, 2))
+        assert probed == (not torch.equal(one, two)), (width_in, width_out)
+        found[(width_in, width_out)] = probed
+    print(f"{dtype} weight gradients that split on two threads here: {[k for k, v in found.items() if v] or 'none'}")
+
+
+def test_the_probe_runs_once_per_layout_and_thread_count():
+    calls = []
+
+    def threads_in_the_bits(a, b):  # a product whose result shows the thread count it ran on
+        calls.append(torch.get_num_threads())
+        return torch.full((1,), float(torch.get_num_threads()))
+
+    def same_on_any(a, b):
+        calls.append(torch.get_num_threads())
+        return torch.zeros(1)
+
+    a, b = torch.randn(64, 8).t(), torch.randn(64, 8)
+    assert on_threads(2, lambda: reproducible.splits_between_threads(threads_in_the_bits, (a, b), {}, 2))
+    assert calls == [1, 2]
+    assert on_threads(2, lambda: reproducible.splits_between_threads(threads_in_the_bits, (a, b), {}, 2))
+    assert calls == [1, 2]  # remembered
+    splits, threads_after = on_threads(
+        2, lambda: (reproducible.splits_between_threads(same_on_any, (a, b), {}, 2), torch.get_num_threads()))
+    assert not splits and threads_after == 2  # the probe gives the thread count back
+    assert calls == [1, 2] + [1, 2] * reproducible.PROBES  # "the same" only after every draw
+    # Another layout (a view at another address modulo 64 bytes) is another key: probed afresh.
+    shifted = torch.randn(65, 8)[1:]
+    on_threads(2, lambda: reproducible.splits_between_threads(threads_in_the_bits, (shifted.t(), b), {}, 2))
+    assert calls[-2:] == [1, 2] and len(calls) == 4 + 2 * reproducible.PROBES
+
+
+def test_a_probe_operand_has_its_original_s_layout():
+    gen = torch.Generator().manual_seed(0)
+    for original in (torch.randn(4096, 9).t(), torch.randn(100, 7)[3:, 1:], torch.randn(1, 256), torch.randn(5, 3).bfloat16()):
+        probe = reproducible._like(original, gen)
+        assert probe.shape == original.shape and probe.stride() == original.stride() and probe.dtype == original.dtype
+        assert probe.data_ptr() % reproducible.ALIGNMENT == original.data_ptr() % reproducible.ALIGNMENT
+        assert probe.float().abs().sum() > 0  # random numbers, not zeros
 
 
 def test_which_products_run_on_one_thread():
@@ -99,9 +149,10 @@ def test_which_products_run_on_one_thread():
     assert not reproducible.sums_over_a_batch(aten.addmm.default, (torch.randn(256), x, w.t()))  # forward
     assert reproducible.sums_over_a_batch(aten.addmm.default, (torch.randn(256), grad.t(), x))
     assert not reproducible.sums_over_a_batch(aten.add.Tensor, (grad.t(), x))  # not a product
-    # oneDNN's bfloat16: left alone with AMX-BF16, taken without it (where it splits its sums).
-    bf16 = reproducible.sums_over_a_batch(aten.mm.default, (grad.t().bfloat16(), x.bfloat16()))
-    assert bf16 == reproducible._bfloat16_sums_split()
+    # oneDNN's bfloat16 weight gradients: split by the CPU (without AMX-BF16), not probed.
+    bf16 = (grad.t().bfloat16(), x.bfloat16())
+    assert reproducible.sums_over_a_batch(aten.mm.default, bf16)
+    assert reproducible.splits_between_threads(aten.mm.default, bf16, {}, 2) == reproducible._bfloat16_sums_split()
     on_meta = torch.empty(4096, 256, device="meta")
     assert not reproducible.sums_over_a_batch(aten.mm.default, (on_meta.t(), on_meta))  # not the CPU's threads
     assert reproducible.sums_over_a_batch(aten.mm.default, (torch.randn(256, 1).t(), torch.randn(256, 3)))  # one row
