@@ -5,7 +5,7 @@
 //! must give the same numbers to the last bit; it exits 1 if they do not.
 //!
 //! Run by `python_workers/benchmarks/bench_report.py` (`make bench`), which puts the line it prints
-//! (JSON) into `benchmarks/results/report.md`; `cargo run --example bench_statistics [REPEATS]`.
+//! (JSON) into `benchmarks/results/amd-avx2/report.md`; `cargo run --example bench_statistics [REPEATS]`.
 
 use std::time::Instant;
 

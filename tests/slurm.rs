@@ -403,7 +403,7 @@ fn most_at_once(dirs: &[PathBuf]) -> usize {
 /// `--wait` following every job with one squeue per poll, then cancelled half-way and resumed with the
 /// same command: every job finished exactly once, status and report right. `make test` runs it at 5 seeds
 /// (210 jobs, arrays lowered to 50); LIERL_SLURM_SCALE_SEEDS=100 is the paper's 4,200 jobs (its numbers
-/// are in python_workers/benchmarks/results/slurm_scale.md, written where LIERL_SLURM_SCALE_REPORT names).
+/// are in python_workers/benchmarks/results/intel-avx512-amx/slurm_scale.md, written where LIERL_SLURM_SCALE_REPORT names).
 #[test]
 #[ignore = "needs the test Slurm: `make test` brings it up (tests/slurm/up.sh) and runs these"]
 fn the_paper_grid_goes_through_slurm_throttled_and_resumes_after_a_cancel() {

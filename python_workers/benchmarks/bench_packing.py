@@ -20,6 +20,7 @@ from pathlib import Path
 ROOT = Path(__file__).resolve().parents[2]
 
 from bench_common import write_table
+from bench_worker import precisions
 
 OUT = Path(__file__).parent / "results" / "packing.md"
 STEPS = int(os.environ.get("LIERL_BENCH_PACKING_STEPS", "200000"))
@@ -55,7 +56,7 @@ def main() -> int:
     cores = len(os.sched_getaffinity(0))
     tmp = Path(tempfile.mkdtemp(prefix="lierl-bench-packing-"))
     rows = {}
-    for precision in ("float32", "bfloat16"):
+    for precision in precisions():
         for per_worker in sorted({1, min(2, cores)}, reverse=True):
             rows[(precision, per_worker)] = sweep(tmp, precision, per_worker)
     lines = [
@@ -72,7 +73,7 @@ def main() -> int:
         lines.append(f"| {precision} | {per_worker} | {max(1, cores // per_worker)} | {r['wall']:.0f} | **{r['per_hour']:.1f}** | "
                      f"{', '.join(f'{s:.0f}' for s in r['job_seconds'])} |")
     lines.append("")
-    for precision in ("float32", "bfloat16"):
+    for precision in precisions():
         one, two = rows.get((precision, 1)), rows.get((precision, 2))
         if one and two:
             lines.append(f"- {precision}: one core per worker gives **{one['per_hour'] / two['per_hour']:.2f}×** the jobs per hour "

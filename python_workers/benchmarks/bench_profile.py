@@ -15,6 +15,7 @@ import sys
 from pathlib import Path
 
 from bench_common import write_table
+from bench_worker import precisions
 
 OUT = Path(__file__).parent / "results" / "profile.md"
 
@@ -65,7 +66,7 @@ def main() -> None:
     for threads in (1, 2):
         if threads > len(cores):
             continue
-        for precision in ("float32", "autocast", "bfloat16"):
+        for precision in ("float32", "autocast", "bfloat16") if "bfloat16" in precisions() else ("float32",):
             env = {**os.environ, "OMP_NUM_THREADS": str(threads)}
             out = subprocess.run(
                 [sys.executable, "-c", CHILD, str(threads), precision, str(here)], capture_output=True, text=True,

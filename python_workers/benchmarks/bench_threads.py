@@ -18,6 +18,8 @@ import sys
 from pathlib import Path
 
 from bench_common import write_table
+from bench_worker import precisions
+from lierl_worker.reproducible import _bfloat16_sums_split
 
 OUT = Path(__file__).parent / "results" / "threads.md"
 
@@ -39,7 +41,9 @@ per_update = (time.perf_counter() - start) / 30
 digest = hashlib.sha256()
 for p in model.policy.parameters():
     digest.update(p.detach().numpy().tobytes())
-print(json.dumps({"per_update_ms": per_update * 1e3, "threads": torch.get_num_threads(), "params": digest.hexdigest()[:16]}))
+split = sorted({"×".join(str(n) for n in key[1][0][1]) for key, splits in reproducible._SPLITS.items() if splits})
+print(json.dumps({"per_update_ms": per_update * 1e3, "threads": torch.get_num_threads(), "params": digest.hexdigest()[:16],
+                  "split": split}))
 '''
 
 ROUNDS = 3
@@ -54,7 +58,7 @@ def main() -> None:
         sys.exit("bench_threads: needs 2 cores in the CPU mask, has 1")
     runs: dict[tuple, list[dict]] = {}
     for _ in range(ROUNDS):  # round robin, so that a change of load falls on every configuration alike
-        for precision in ("float32", "bfloat16"):
+        for precision in precisions():
             for threads, mode, _ in CONFIGS:
                 env = {**os.environ, "OMP_NUM_THREADS": str(threads)}
                 out = subprocess.run(
@@ -82,7 +86,7 @@ def main() -> None:
         "| precision | configuration | ms per update [range] | × 1 thread | parameters | same as 1 thread |",
         "|---|---|---:|---:|---|---|",
     ]
-    for precision in ("float32", "bfloat16"):
+    for precision in precisions():
         one = results[(precision, 1, "on")]
         for threads, mode, label in CONFIGS:
             r = results[(precision, threads, mode)]
@@ -92,17 +96,16 @@ def main() -> None:
                 f"| {r['per_update_ms'] / one['per_update_ms']:.2f} "
                 f"| `{r['params']}` | {same} |"
             )
-    f32_off, f32_on = results[("float32", 2, "off")], results[("float32", 2, "on")]
-    bf_off, bf_on = results[("bfloat16", 2, "off")], results[("bfloat16", 2, "on")]
-    lines += [
-        "",
-        f"Keeping a 2-thread run's numbers those of one thread costs its float32 updates "
-        f"{f32_on['per_update_ms'] / f32_off['per_update_ms']:.2f}× the time (the weight gradients lose their",
-        "second thread). bfloat16 updates are the same on any thread count without it (oneDNN's products do not",
-        "split their sums), so the mode leaves them alone: their two rows differ only by the machine's noise "
-        f"({bf_on['per_update_ms'] / bf_off['per_update_ms']:.2f}×).",
-        "A worker of one thread, the default packing (packing.md), never enters the mode.",
-    ]
+    lines.append("")
+    for precision in precisions():
+        off, on = results[(precision, 2, "off")], results[(precision, 2, "on")]
+        split = runs[(precision, 2, "on")][0]["split"]
+        which = ("the float32 products probed as splitting their sum here: " + ", ".join(f"`{s}` (left factor)" for s in split)
+                 if split else "no float32 product probed as splitting its sum here") if precision == "float32" else (
+            "bfloat16 weight gradients split by the CPU: " + ("yes (no AMX-BF16)" if _bfloat16_sums_split() else "no (AMX-BF16)"))
+        lines.append(f"- {precision}: keeping a 2-thread run's numbers those of one thread costs its updates "
+                     f"{on['per_update_ms'] / off['per_update_ms']:.2f}× the time of torch's own threading ({which}).")
+    lines.append("- A worker of one thread, the default packing (packing.md), never enters the mode.")
     write_table(OUT, "\n".join(lines) + "\n")
 
 

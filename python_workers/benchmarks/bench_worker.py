@@ -20,13 +20,14 @@ import tempfile
 import time
 from pathlib import Path
 
-from bench_common import write_table
+from bench_common import kind, side_by_side, write_table
 
 OUT = Path(__file__).parent / "results" / "worker.md"
 STEPS = int(os.environ.get("LIERL_BENCH_WORKER_STEPS", "200000"))
 HIDDEN = [256, 256, 256]
 BATCH = 4096
 GRADIENT_STEPS_PER_1600 = 40
+SLICE_SECONDS = 5.0  # the runs take turns on the cores (`side_by_side`)
 
 
 def paper_job(steps: int) -> dict:
@@ -168,10 +169,20 @@ print(json.dumps({name: statistics.median(ms) for name, ms in times.items()}))
 UPDATE_ROUNDS = 8
 
 
+def cores() -> list[int]:
+    return sorted(os.sched_getaffinity(0))[:2]
+
+
+def pinned_env() -> dict:
+    return {**os.environ, "OMP_NUM_THREADS": str(len(cores())), "MKL_NUM_THREADS": str(len(cores()))}
+
+
+def pinned_command(cmd: list[str]) -> list[str]:
+    return ["taskset", "-c", ",".join(map(str, cores())), *cmd]
+
+
 def pinned(cmd: list[str]) -> subprocess.CompletedProcess:
-    cores = sorted(os.sched_getaffinity(0))[:2]
-    env = {**os.environ, "OMP_NUM_THREADS": str(len(cores)), "MKL_NUM_THREADS": str(len(cores))}
-    return subprocess.run(["taskset", "-c", ",".join(map(str, cores)), *cmd], capture_output=True, text=True, env=env)
+    return subprocess.run(pinned_command(cmd), capture_output=True, text=True, env=pinned_env())
 
 
 def matmul_gflops(dtype: str = "float32") -> float:
@@ -199,45 +210,67 @@ def update_flops() -> float:
     return BATCH * (4 * actor + 6 * critic)
 
 
-def run_worker(tmp: Path, precision: str) -> dict:
+def worker_command(tmp: Path, precision: str) -> list[str]:
     job = paper_job(STEPS)
     job["algorithm"]["update_precision"] = precision
     directory = tmp / precision
     directory.mkdir()
     (directory / "job.json").write_text(json.dumps(job))
-    done = pinned([sys.executable, "-m", "lierl_worker", "run", "--job", str(directory / "job.json")])
-    if done.returncode != 0:
-        raise SystemExit(f"the {precision} worker run failed:\n{done.stderr[-3000:]}")
-    return json.loads((directory / "result.json").read_text())
+    return pinned_command([sys.executable, "-m", "lierl_worker", "run", "--job", str(directory / "job.json")])
+
+
+def precisions() -> list[str]:
+    """float32, and bfloat16 where this CPU's oneDNN multiplies bfloat16 matrices (the worker refuses it
+    elsewhere)."""
+    from lierl_worker import fused
+
+    return ["float32", "bfloat16"] if fused.cpu_matmul() else ["float32"]
 
 
 def main() -> int:
     tmp = Path(tempfile.mkdtemp(prefix="lierl-bench-worker-"))
-    results = {precision: run_worker(tmp, precision) for precision in ("float32", "bfloat16")}
-    baseline_proc = pinned([sys.executable, "-c", BASELINE, str(STEPS)])
-    if baseline_proc.returncode != 0:
-        raise SystemExit(f"baseline failed:\n{baseline_proc.stderr[-3000:]}")
-    baseline = json.loads(baseline_proc.stdout.strip().splitlines()[-1])
+    names = precisions()
+    commands = [worker_command(tmp, precision) for precision in names]
+    commands.append(pinned_command([sys.executable, "-c", BASELINE, str(STEPS)]))
+    runs = side_by_side(commands, pinned_env(), SLICE_SECONDS)
+    for name, run in zip([*names, "baseline"], runs):
+        if run["returncode"] != 0:
+            raise SystemExit(f"the {name} run failed:\n{run['stderr'][-3000:]}")
+    results = {}
+    for precision, run in zip(names, runs):
+        result = json.loads((tmp / precision / "result.json").read_text())
+        # The run's own timers count its stopped turns too: its parts in proportion, on its active time.
+        share = run["active_seconds"] / result["wall_seconds"]
+        results[precision] = {**result, "wall_seconds": run["active_seconds"],
+                              **{k: result.get(k, 0) * share for k in ("train_seconds", "rollout_seconds", "eval_seconds", "checkpoint_seconds")}}
+    baseline_run = runs[-1]
+    own = json.loads(baseline_run["stdout"].strip().splitlines()[-1])
+    baseline = {"wall_seconds": baseline_run["active_seconds"],
+                "train_seconds": own["train_seconds"] * baseline_run["active_seconds"] / own["wall_seconds"]}
     ab_proc = pinned([sys.executable, "-c", UPDATES_AB, json.dumps(paper_job(STEPS)), str(UPDATE_ROUNDS)])
     if ab_proc.returncode != 0:
         raise SystemExit(f"the interleaved update comparison failed:\n{ab_proc.stderr[-3000:]}")
     ab = json.loads(ab_proc.stdout.strip().splitlines()[-1])
-    peak = {dtype: matmul_gflops(dtype) for dtype in ("float32", "bfloat16")}
+    peak = {dtype: matmul_gflops(dtype) for dtype in names}
     updates = STEPS // 1600 * GRADIENT_STEPS_PER_1600
     lines = [
         "# Worker vs plain SB3",
         "",
         "Written by `python_workers/benchmarks/bench_worker.py` (`make bench`): task A, tangent state and action,",
         f"{STEPS:,} env steps (paper: 200,000), the authors' settings (32 envs, 40 gradient steps per 1,600 env steps,",
-        "batch 4,096, 3×256 networks), every run pinned to the same 2 cores, one after the other in one run:",
-        "the worker with float32 updates, the worker with bfloat16 updates (fused oneDNN trunks, `fused.py`), and",
-        "the baseline, SB3 DDPG + HerReplayBuffer + a numpy/scipy env in a DummyVecEnv (Gaussian noise, SB3's",
-        "per-step target update), which does the same number of gradient updates.",
+        "batch 4,096, 3×256 networks), every run pinned to the same 2 cores: the worker with float32 updates, the",
+        "worker with bfloat16 updates where the CPU multiplies bfloat16 (fused oneDNN trunks, `fused.py`), and the",
+        "baseline, SB3 DDPG + HerReplayBuffer + a numpy/scipy env in a DummyVecEnv (Gaussian noise, SB3's",
+        "per-step target update), which does the same number of gradient updates. The runs take turns on the",
+        f"cores, {SLICE_SECONDS:.0f} s each (the others stopped), so a drift of the shared machine's speed falls on",
+        "all of them alike; \"wall s\" is the time each was let run, its parts (train s, rollout, eval) its own",
+        "timers' shares of it.",
         "",
         "| | wall s | train s | outside updates | × baseline wall | target | final success |",
         "|---|---:|---:|---|---:|---|---:|",
     ]
-    targets = {"float32": 0.7, "bfloat16": 0.25}
+    # The issues' goals: float32 ≤ 0.8× on AVX2 kernels (issue 47), ≤ 0.7× with AVX-512; bfloat16 ≤ 0.25×.
+    targets = {"float32": 0.8 if kind() == "amd-avx2" else 0.7, "bfloat16": 0.25}
     for precision, result in results.items():
         outside = 1 - result["train_seconds"] / result["wall_seconds"]
         ratio = result["wall_seconds"] / baseline["wall_seconds"]

@@ -29,7 +29,7 @@ partition between threads depends on its shape and layout, not its values). Ever
 threads.
 A run then gives, on any number of cores, the numbers it gives on one — which is how every committed job
 ran, so each re-runs to its committed numbers however it is pinned. Where a product splits, a worker of
-more than one core loses the parallelism of that product (measured in ``benchmarks/results/threads.md``);
+more than one core loses the parallelism of that product (measured in ``benchmarks/results/intel-avx512-amx/threads.md``);
 a worker of one thread never enters the mode.
 """
 

@@ -34,7 +34,7 @@ use crate::job::Job;
 use crate::store::{self, Failure};
 
 /// Cores pinned to each worker unless `--cores-per-worker` says otherwise: one. Measured on this
-/// 2-core machine (python_workers/benchmarks/results/packing.md, task A at the authors' settings, idle):
+/// 2-core machine (python_workers/benchmarks/results/intel-avx512-amx/packing.md, task A at the authors' settings, idle):
 /// two 1-core workers run 1.21× the jobs per hour of one 2-core worker in float32 and 1.44× in
 /// bfloat16 — torch uses one core better than two at these sizes.
 pub const DEFAULT_CORES_PER_WORKER: usize = 1;
