@@ -103,6 +103,8 @@ def splits_between_threads(func, args, kwargs, threads: int) -> bool:
         # (measured: a 256 × 22 weight gradient split on two threads, with the same bits for one draw of
         # operands out of two): by the CPU instead.
         return _bfloat16_sums_split()
+    if any(isinstance(a, th.Tensor) and a.numel() == 0 for a in args):
+        return False  # an empty product sums nothing
     key = (func, tuple(_layout(a) for a in args), tuple(sorted((k, _layout(v)) for k, v in kwargs.items())), threads)
     if key not in _SPLITS:
         generator = th.Generator().manual_seed(0)

@@ -131,6 +131,11 @@ def test_the_probe_runs_once_per_layout_and_thread_count():
     assert calls[-2:] == [1, 2] and len(calls) == 4 + 2 * reproducible.PROBES
 
 
+def test_an_empty_product_is_not_probed():
+    mm = torch.ops.aten.mm.default
+    assert not on_threads(2, lambda: reproducible.splits_between_threads(mm, (torch.randn(0, 8).t(), torch.randn(0, 3)), {}, 2))
+
+
 def test_a_probe_operand_has_its_original_s_layout():
     gen = torch.Generator().manual_seed(0)
     for original in (torch.randn(4096, 9).t(), torch.randn(100, 7)[3:, 1:], torch.randn(1, 256), torch.randn(5, 3).bfloat16()):
