@@ -58,6 +58,45 @@ print(json.dumps({"per_update_ms": per_update * 1e3, "her_ms": her * 1e3, "her_s
 '''
 
 
+# SB3's own update (its TD3.train: SB3's ReLUs, no frozen critic, per-step target update) and the worker's on
+# one model in one process, profiled in turns, so that each operator's time is compared on the same machine
+# minutes (the same replay buffer sample, the worker's, in both).
+CHILD_SB3 = r"""
+import collections, json, sys
+import torch
+from torch.profiler import ProfilerActivity, profile
+threads = int(sys.argv[1])
+torch.set_num_threads(threads)
+sys.path.insert(0, sys.argv[2])
+from bench_worker import warm_paper_model
+from stable_baselines3 import TD3
+model = warm_paper_model("float32")
+relus = [m for m in model.policy.modules() if isinstance(m, torch.nn.ReLU)]
+def sb3():
+    for m in relus:
+        m.inplace = False
+    TD3.train(model, 10, 4096)
+def worker():
+    for m in relus:
+        m.inplace = True
+    model.train(gradient_steps=10, batch_size=4096)
+ops = {"sb3": collections.Counter(), "worker": collections.Counter()}
+calls = {"sb3": collections.Counter(), "worker": collections.Counter()}
+for _ in range(ROUNDS):
+    for name, update in (("sb3", sb3), ("worker", worker)):
+        with profile(activities=[ProfilerActivity.CPU], record_shapes=True) as prof:
+            update()
+        for e in prof.key_averages(group_by_input_shape=True):
+            shapes = ", ".join("×".join(map(str, s)) for s in e.input_shapes if s)
+            key = f"{e.key} ({shapes})" if shapes else e.key
+            ops[name][key] += e.self_cpu_time_total / 1e3 / (10 * ROUNDS)
+            calls[name][key] += e.count / (10 * ROUNDS)
+total = {name: sum(c.values()) for name, c in ops.items()}
+keys = sorted(set(ops["sb3"]) | set(ops["worker"]), key=lambda k: -max(ops["sb3"][k], ops["worker"][k]))[:16]
+print(json.dumps({"total": total, "rows": [(k, ops["sb3"][k], ops["worker"][k], calls["sb3"][k], calls["worker"][k]) for k in keys]}))
+""".replace("ROUNDS", "3")
+
+
 def main() -> None:
     here = Path(__file__).parent
     cores = sorted(os.sched_getaffinity(0))
@@ -92,6 +131,22 @@ def main() -> None:
         lines += ["", f"## {precision}, {threads} thread(s): the 12 costliest operators", "",
                   "| operator | ms per update | calls per update |", "|---|---:|---:|"]
         lines += [f"| `{name}` | {ms:.2f} | {calls} |" for name, ms, calls in r["ops"]]
+    for threads in (1, 2):
+        if threads > len(cores):
+            continue
+        out = subprocess.run(
+            [sys.executable, "-c", CHILD_SB3, str(threads), str(here)], capture_output=True, text=True, check=True,
+            env={**os.environ, "OMP_NUM_THREADS": str(threads)},
+            preexec_fn=lambda t=threads: os.sched_setaffinity(0, cores[:t]),
+        )
+        r = json.loads(out.stdout.strip().splitlines()[-1])
+        lines += ["", f"## float32, {threads} thread(s): SB3's update against the worker's, per operator", "",
+                  "One model, one process, the two updates profiled in turns (3 rounds of 10 updates each way): self CPU "
+                  "time per update of the 16 costliest operators (with their operands' shapes; a weight gradient is "
+                  "`256×4096` times `4096×…`), and the total over every operator.", "",
+                  "| operator (shapes) | SB3 ms | worker ms | SB3 calls | worker calls |", "|---|---:|---:|---:|---:|"]
+        lines += [f"| `{name}` | {a:.2f} | {b:.2f} | {ca:.0f} | {cb:.0f} |" for name, a, b, ca, cb in r["rows"]]
+        lines.append(f"| every operator | **{r['total']['sb3']:.1f}** | **{r['total']['worker']:.1f}** | | |")
     write_table(OUT, "\n".join(lines) + "\n")
 
 

@@ -57,8 +57,9 @@ def warm_paper_model(precision: str, fused: bool = True):
     from pathlib import Path
 
     from lierl_worker.job import parse
-    from lierl_worker.train import build_model, make_vec_env_factory
+    from lierl_worker.train import build_model, keep_freed_memory, make_vec_env_factory
 
+    keep_freed_memory()  # as the worker's process does: no fresh zeroed pages in every update
     raw = paper_job(200_000)
     raw["algorithm"]["update_precision"] = precision
     job = parse(raw, Path("/tmp/bench-paper-job.json"))
@@ -158,12 +159,19 @@ def worker():
     for m in relus:
         m.inplace = True
     model.train(steps, batch)
-times = {"sb3": [], "worker": []}
+a, b = torch.randn(batch, 256), torch.randn(256, 256)
+def matmul():  # the rate of the networks' largest product, between the rounds: the same minutes of the machine
+    start = time.perf_counter()
+    for _ in range(50):
+        a @ b
+    return 2 * batch * 256 * 256 * 50 / (time.perf_counter() - start) / 1e9
+times = {"sb3": [], "worker": [], "matmul_gflops": []}
 for _ in range(rounds):
     for name, update in (("sb3", sb3), ("worker", worker)):
         start = time.perf_counter()
         update()
         times[name].append((time.perf_counter() - start) / steps * 1000)
+    times["matmul_gflops"].append(matmul())
 print(json.dumps({name: statistics.median(ms) for name, ms in times.items()}))
 '''
 UPDATE_ROUNDS = 8
@@ -298,7 +306,10 @@ def main() -> int:
         f"steps; {UPDATE_ROUNDS} rounds of {GRADIENT_STEPS_PER_1600} updates each way, medians; so machine drift between "
         f"the runs above does not enter): SB3's own update {ab['sb3']:.1f} ms, the worker's {ab['worker']:.1f} ms "
         f"per update (**{ab['worker'] / ab['sb3']:.2f}×**; frozen critic in the actor step, in-place ReLUs, one target "
-        "update per training call, plus the TD clamp and grad clip SB3 lacks)."
+        "update per training call, plus the TD clamp and grad clip SB3 lacks). The worker's update there: "
+        f"{update_flops() / ab['worker'] / 1e6:.0f} GFLOP/s against {ab['matmul_gflops']:.0f} GFLOP/s for the 4096×256 · "
+        f"256×256 product measured between the rounds (**{update_flops() / ab['worker'] / 1e6 / ab['matmul_gflops']:.0%}**; "
+        "the rate above it is measured once, after the runs, and moves with the machine's minute)."
     )
     text = "\n".join(lines) + "\n"
     write_table(OUT, text)
