@@ -38,7 +38,11 @@ def kind() -> str:
     same MKL, oneDNN and torch kernels, docs/performance.md)."""
     from lierl_worker.provenance import cpu, kernels
 
-    record, used = cpu(), kernels()
+    return kind_of(cpu(), kernels())
+
+
+def kind_of(record: dict, used: dict) -> str:
+    """`kind` from a CPU record (`provenance.cpu`) and the kernels in use (`provenance.kernels`)."""
     model = record["cpu_model"].lower()
     vendor = "intel" if "intel" in model else "amd" if "amd" in model else "other"
     capability = used["torch"].lower()
