@@ -13,24 +13,23 @@ bfloat16 products, weight gradients included (the fused trunks of ``update_preci
 Without AMX (an AMD EPYC with AVX512-BF16, measured 2026-12-24) oneDNN splits a bfloat16 weight
 gradient's 4,096-sample sum between threads too.
 
-Whether a product splits its sum depends on the CPU and the shape, not on the numbers: on the AVX-512 Xeon MKL
-splits the 256 × 256 weight gradients; on a Zen 5 AMD EPYC (measured 2026-12-25) none of
-tangent's, but the 9 × 256 and 6 × 256 weight gradients of the matrix and r6 actions' last layers; oneDNN's
-bfloat16 weight gradients split without AMX and not with it. So inside `batch_sums_on_one_thread` (the
-worker enters it around each backward pass) a CPU product that may sum over a batch — float32, float64
-or bfloat16, whose contraction is long (≥ 512), whose left factor is a transposed view (how autograd
-writes a weight gradient) or a single row (a weight gradient of a one-output layer, MKL's matrix-vector
-path) — is probed once per process for its key (the operator, every operand's sizes, strides, dtype and
-address modulo 64 bytes, the thread count): the same product of random operands of that layout on one
-thread and on the worker's threads (float32 and float64; a bfloat16 product splits by the CPU: without
-AMX-BF16 always, with it never, because a bfloat16 result hides most changes of a sum's order from a probe). Where the two differ in any bit, products of that key run with torch
-set to one thread; where they are equal, on all threads, which computes the same bits (a product's
-partition between threads depends on its shape and layout, not its values). Everything else runs on all
-threads.
+Whether a product splits its sum depends on the CPU and the product's layout, not on its numbers. On
+the AVX-512 Xeon, MKL splits the 256 × 256 weight gradients. On a Zen 5 AMD EPYC (measured 2026-12-25) it
+splits none of tangent's, only the 9 × 256 and 6 × 256 ones of the matrix and r6 actions' last layers.
+
+So inside `batch_sums_on_one_thread` (the worker enters it around each backward pass) a CPU product that
+may sum over a batch (`sums_over_a_batch`: a long contraction, ≥ 512; a transposed left factor, how
+autograd writes a weight gradient; or a single row, MKL's matrix-vector path) is probed once per process
+and layout (`splits_between_threads`): the same product of random operands of its sizes, strides, dtype
+and address modulo 64 bytes, on one thread and on the worker's threads. Where any bit differs, products of
+that layout run with torch set to one thread; where none does, on all threads, which then computes the
+same bits. bfloat16 products are not probed, because a bfloat16 result hides most changes of a sum's
+order: they split by the CPU, always without AMX-BF16, never with it. Everything else runs on all threads.
+
 A run then gives, on any number of cores, the numbers it gives on one — which is how every committed job
 ran, so each re-runs to its committed numbers however it is pinned. Where a product splits, a worker of
-more than one core loses the parallelism of that product (measured in ``benchmarks/results/intel-avx512-amx/threads.md``);
-a worker of one thread never enters the mode.
+more than one core loses that product's parallelism (`benchmarks/results/*/threads.md`: 1.1–1.5× the update's
+time on the Xeon, 0.99× on the AMD EPYC); a worker of one thread never enters the mode.
 """
 
 from __future__ import annotations
