@@ -41,7 +41,7 @@ per_update = (time.perf_counter() - start) / 30
 digest = hashlib.sha256()
 for p in model.policy.parameters():
     digest.update(p.detach().numpy().tobytes())
-split = sorted({"×".join(str(n) for n in key[1][0][1]) for key, splits in reproducible._SPLITS.items() if splits})
+split = reproducible.split_products()
 print(json.dumps({"per_update_ms": per_update * 1e3, "threads": torch.get_num_threads(), "params": digest.hexdigest()[:16],
                   "split": split}))
 '''

@@ -122,6 +122,12 @@ def splits_between_threads(func, args, kwargs, threads: int) -> bool:
     return _SPLITS[key]
 
 
+def split_products() -> list[str]:
+    """The left factors' shapes ("256×4096") of the products probed so far in this process whose bits change
+    with the thread count (for the benchmarks' tables)."""
+    return sorted({"×".join(map(str, key[1][0][1])) for key, splits in _SPLITS.items() if splits})
+
+
 class _OneThreadSums(TorchDispatchMode):
     def __init__(self, threads: int):
         super().__init__()
