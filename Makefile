@@ -12,11 +12,12 @@ VENV ?= .venv
 PY := $(VENV)/bin/python
 TARGET_DIR := $(or $(CARGO_TARGET_DIR),$(CURDIR)/target)
 LIERL := $(TARGET_DIR)/debug/lierl
-# The demo runs in bfloat16 where the CPU multiplies it in hardware (AMX-BF16, AVX512-BF16: ~3× faster
-# than float32); elsewhere torch emulates bfloat16, slower than float32, so it runs quick.toml's pairs in float32
-# with minibatches of 1,024 (quick_float32.toml: about as long on 2 AVX2 cores).
-NATIVE_BF16 := $(shell grep -qwE 'amx_bf16|avx512_bf16' /proc/cpuinfo 2>/dev/null && echo yes)
-GRID ?= $(if $(NATIVE_BF16),experiments/quick.toml,experiments/quick_float32.toml)
+# The demo runs in bfloat16 where AMX multiplies it (~3× faster than float32: ~8 min of sweep on 2 Xeon
+# cores). Elsewhere it runs quick.toml's pairs in float32 with 80 minibatches of 512 per training call
+# (quick_float32.toml): ~8 min on 2 AVX512-BF16 EPYC cores, where the bfloat16 demo took ~11, and about as
+# long on 2 AVX2 cores, where torch emulates bfloat16, slower than float32.
+DEMO_BF16 := $(shell grep -qw amx_bf16 /proc/cpuinfo 2>/dev/null && echo yes)
+GRID ?= $(if $(DEMO_BF16),experiments/quick.toml,experiments/quick_float32.toml)
 # The demo's learning curves: its four representations (another GRID: CURVES= for the report's default).
 CURVES ?= --curves tangent,matrix,quat,euler
 # The single-node Slurm that the Slurm backend's tests run against (tests/slurm/up.sh).

@@ -4,6 +4,7 @@
 
 mod common;
 
+use std::path::Path;
 use std::time::Duration;
 
 use common::*;
@@ -447,12 +448,16 @@ fn the_time_table_grid_re_runs_the_studys_first_jobs_with_their_ids() {
 }
 
 #[test]
-fn the_demos_float32_twin_is_the_demo_in_float32_with_smaller_minibatches() {
+fn the_demos_float32_twin_is_the_demo_in_float32_with_more_smaller_minibatches() {
     // `make run` runs experiments/quick_float32.toml on CPUs without bfloat16 units: it must be
-    // quick.toml's jobs (pairs, seed, steps, every setting) in float32 with minibatches of 1,024, and
-    // otherwise the study's settings (the paper's).
+    // quick.toml's jobs (pairs, seed, steps, every setting) in float32 with minibatches of 512 and 80
+    // gradient steps per training call (a quarter of the update work), and otherwise the study's settings
+    // (the paper's). Planned into empty results folders: a checkout's own earlier demo results (another
+    // version's settings) must not decide this.
+    let empty = tempfile::tempdir().unwrap();
     let jobs = |grid: &str| -> Vec<serde_json::Value> {
-        let out = lierl().args(["plan", grid, "--json"]).output().unwrap();
+        let results = empty.path().join(Path::new(grid).file_stem().unwrap());
+        let out = lierl().args(["plan", grid, "--json", "--results"]).arg(&results).output().unwrap();
         assert!(out.status.success(), "{grid}: {}", stderr(&out));
         let value: serde_json::Value = serde_json::from_slice(&out.stdout).unwrap();
         value["jobs"].as_array().unwrap().iter().map(|j| j["job"].clone()).collect()
@@ -472,22 +477,23 @@ fn the_demos_float32_twin_is_the_demo_in_float32_with_smaller_minibatches() {
     for (mut a, mut b) in bf16.into_iter().zip(f32) {
         assert_eq!(a["algorithm"]["update_precision"], "bfloat16");
         assert_eq!(b["algorithm"]["update_precision"], "float32");
-        assert_eq!((a["algorithm"]["batch_size"].as_u64(), b["algorithm"]["batch_size"].as_u64()), (Some(4096), Some(1024)));
+        assert_eq!((a["algorithm"]["batch_size"].as_u64(), b["algorithm"]["batch_size"].as_u64()), (Some(4096), Some(512)));
+        assert_eq!((a["algorithm"]["gradient_steps"].as_u64(), b["algorithm"]["gradient_steps"].as_u64()), (Some(40), Some(80)));
         // The study's settings but the buffer's size (each grid's total_steps: never full in either, so
-        // the first 160,000 steps run alike) and the minibatch.
+        // the first 160,000 steps run alike), the minibatch and the gradient steps.
         let in_study = study.iter().find(|s| s["state_repr"] == b["state_repr"] && s["action_repr"] == b["action_repr"] && s["seed"] == b["seed"]);
-        assert_eq!(in_study.map(|s| without(s, &["buffer_size", "batch_size"])), Some(without(&b, &["buffer_size", "batch_size"])), "the study's float32 settings");
+        assert_eq!(in_study.map(|s| without(s, &["buffer_size", "batch_size", "gradient_steps"])), Some(without(&b, &["buffer_size", "batch_size", "gradient_steps"])), "the study's float32 settings");
         assert!(b["algorithm"]["buffer_size"].as_u64() >= b["total_steps"].as_u64(), "a buffer that fills would forget");
         for j in [&mut a, &mut b] {
             let o = j.as_object_mut().unwrap();
             for k in ["job_id", "sweep"] {
                 o.remove(k);
             }
-            for k in ["update_precision", "batch_size"] {
+            for k in ["update_precision", "batch_size", "gradient_steps"] {
                 o["algorithm"].as_object_mut().unwrap().remove(k);
             }
         }
-        assert_eq!(a, b, "quick_float32.toml differs from quick.toml in more than its name, precision and minibatch");
+        assert_eq!(a, b, "quick_float32.toml differs from quick.toml in more than its name, precision, minibatch and gradient steps");
     }
 }
 
