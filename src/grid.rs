@@ -828,6 +828,14 @@ fn check_job(job: &Job) -> Result<(), String> {
     if !(a.device == "cpu" || a.device == "auto" || cuda(&a.device)) {
         return Err(format!("algorithm.device = {:?}: not a torch device lierl knows (cpu, cuda, cuda:N, auto)", a.device));
     }
+    if a.matmul_library == crate::job::MatmulLibrary::Openblas && (a.update_precision != crate::job::Precision::Float32 || a.device != "cpu") {
+        return Err(format!(
+            "algorithm.matmul_library = \"openblas\": OpenBLAS multiplies float32 matrices on the CPU only, and this job \
+             has update_precision = \"{}\" on device {:?}; set update_precision = \"float32\" and device = \"cpu\", or \
+             leave matmul_library out (torch's products)",
+            a.update_precision.name(), a.device
+        ));
+    }
     if job.env.quat_sign != lierl_orientation::QuatSign::Continuous && job.task != Task::Direct {
         return Err(format!(
             "env.quat_sign = \"{}\": task {} reads its orientation from MuJoCo, whose quaternion sign lierl does not \
@@ -1644,9 +1652,26 @@ mod tests {
         old["env"].as_object_mut().unwrap().remove("action_mode");
         old["env"].as_object_mut().unwrap().remove("quat_sign");
         old["algorithm"].as_object_mut().unwrap().remove("quat_plus_head");
+        old["algorithm"].as_object_mut().unwrap().remove("matmul_library");
         let read: Job = serde_json::from_value(old).unwrap();
         assert_eq!(read, plain.jobs[0]);
         assert_eq!(read.identity(), plain.jobs[0].job_id);
+    }
+
+    #[test]
+    fn openblas_products_are_a_float32_cpu_setting_with_their_own_job_ids() {
+        let grid = |t: &str| parse(&format!("state_reprs = [\"tangent\"]\naction_reprs = [\"tangent\"]\n{t}[[tasks]]\nname = \"direct\""));
+        let plain = grid("").unwrap();
+        assert_eq!(serde_json::to_value(&plain.jobs[0]).unwrap()["algorithm"]["matmul_library"], "torch");
+        let openblas = grid("[algorithm]\nmatmul_library = \"openblas\"\n").unwrap();
+        assert_eq!(openblas.jobs[0].algorithm.matmul_library, crate::job::MatmulLibrary::Openblas);
+        assert_ne!(openblas.jobs[0].job_id, plain.jobs[0].job_id, "other products, other bits: another job");
+        for (settings, named) in [("update_precision = \"bfloat16\"", "update_precision = \"bfloat16\""), ("device = \"cuda\"", "device \"cuda\"")] {
+            let err = grid(&format!("[algorithm]\nmatmul_library = \"openblas\"\n{settings}\n")).unwrap_err().to_string();
+            assert!(err.contains("matmul_library = \"openblas\"") && err.contains(named) && err.contains("float32"), "{err}");
+        }
+        let err = grid("[algorithm]\nmatmul_library = \"blis\"\n").unwrap_err().to_string();
+        assert!(err.contains("blis") && err.contains("openblas") && err.contains("torch"), "{err}");
     }
 
     #[test]

@@ -78,6 +78,11 @@ choices! {
     Precision, "value" { Float32 = "float32", Bfloat16 = "bfloat16" }
 }
 choices! {
+    /// Whose float32 matrix products the gradient updates use on CPU: torch's own (MKL on x86, the
+    /// default, every committed run's) or numpy's bundled OpenBLAS (opt-in, other bits: issue 47).
+    MatmulLibrary, "value" { Torch = "torch", Openblas = "openblas" }
+}
+choices! {
     /// What actor and critic read: observation ‖ desired_goal (the authors') or every key (SB3's
     /// CombinedExtractor, which adds achieved_goal).
     NetworkInputs, "value" { ObservationGoal = "observation_goal", AllKeys = "all_keys" }
@@ -145,6 +150,7 @@ pub(crate) mod by_name {
 /// A job file may leave them out (every file written before them does), and a job's identity hashes
 /// them only where they differ from it (`Job::identity`; the worker's `settings_id` calls the same code).
 pub const OPTIONAL_FIELDS: &[(&str, &str)] = &[
+    ("algorithm.matmul_library", "torch"),
     ("algorithm.quat_plus_head", "sigmoid_2z"),
     ("env.action_mode", "rel"),
     ("env.quat_sign", "continuous"),
@@ -197,6 +203,9 @@ pub struct Algorithm {
     /// Added within schema 2 with the behaviour before it as its default (`OPTIONAL_FIELDS`).
     #[serde(default)]
     pub quat_plus_head: QuatPlusHead,
+    /// Added within schema 2 with the behaviour before it as its default (`OPTIONAL_FIELDS`).
+    #[serde(default)]
+    pub matmul_library: MatmulLibrary,
 }
 
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
@@ -366,6 +375,7 @@ pub fn task_defaults(task: Task) -> (u64, Algorithm, Env, Eval) {
         her_future_start: HerFutureStart::Current,
         device: "cpu".into(),
         quat_plus_head: QuatPlusHead::Sigmoid2z,
+        matmul_library: MatmulLibrary::Torch,
     };
     // The success threshold and the tangent scale are the paper's for every task (SPEC §3).
     let success_threshold = lierl_orientation::direct::PAPER_SUCCESS_THRESHOLD;
@@ -383,6 +393,12 @@ pub fn task_defaults(task: Task) -> (u64, Algorithm, Env, Eval) {
 impl Default for QuatPlusHead {
     fn default() -> Self {
         QuatPlusHead::Sigmoid2z
+    }
+}
+
+impl Default for MatmulLibrary {
+    fn default() -> Self {
+        MatmulLibrary::Torch
     }
 }
 

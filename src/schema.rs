@@ -13,7 +13,7 @@ use std::f64::consts::PI;
 use serde::Serialize;
 
 use crate::job::{
-    ActorHead, AlgorithmName, HerFutureStart, Job, Minibatches, NetworkInputs, NoiseSpace, Precision, QuatPlusHead, TargetUpdate,
+    ActorHead, AlgorithmName, HerFutureStart, Job, MatmulLibrary, Minibatches, NetworkInputs, NoiseSpace, Precision, QuatPlusHead, TargetUpdate,
     Task, WarmupActions,
 };
 
@@ -126,6 +126,7 @@ pub fn fields() -> Vec<Field> {
         choice("algorithm.her_future_start", HerFutureStart::NAMES, HerFutureStart::NOUN),
         text("algorithm.device"),
         choice("algorithm.quat_plus_head", QuatPlusHead::NAMES, QuatPlusHead::NOUN),
+        choice("algorithm.matmul_library", MatmulLibrary::NAMES, MatmulLibrary::NOUN),
         real("env.max_angle", 0.0, true, Some(PI), false, "(0, π]"),
         real("env.success_threshold", 0.0, true, Some(PI), false, "(0, π]"),
         int("env.episode_steps", 1, 100_000_000),
@@ -193,6 +194,7 @@ pub fn value<'a>(job: &'a Job, path: &str) -> Option<Value<'a>> {
         "algorithm.her_future_start" => Text(a.her_future_start.name()),
         "algorithm.device" => Text(&a.device),
         "algorithm.quat_plus_head" => Text(a.quat_plus_head.name()),
+        "algorithm.matmul_library" => Text(a.matmul_library.name()),
         "env.max_angle" => Real(e.max_angle),
         "env.success_threshold" => Real(e.success_threshold),
         "env.episode_steps" => Integer(e.episode_steps),

@@ -1,9 +1,10 @@
-"""Benchmark: a task-A run (tangent/tangent) through the lierl worker, in float32 and in bfloat16,
-against a plain SB3 baseline
+"""Benchmark: a task-A run (tangent/tangent) through the lierl worker, in float32 (torch's products and,
+``matmul_library = "openblas"``, OpenBLAS's) and in bfloat16, against a plain SB3 baseline
 with the same hyperparameters (SB3 DDPG + HerReplayBuffer + a numpy/scipy gymnasium env in a
 DummyVecEnv, no wheel), side by side in one run, each as its own process pinned like lierl pins a
 worker. Also: how much of the worker's run is outside the gradient updates, and the GFLOP/s of the
-updates against this machine's measured float32 matmul rate. Writes results/worker.md.
+updates against this machine's measured float32 matmul rate. Writes results/worker.md, or with
+LIERL_BENCH_WORKER_CORES=1 every run on one core (lierl's default packing) results/worker-1core.md.
 
 The budget defaults to the paper's 200,000 env steps (about 5 minutes per run on 2 cores);
 LIERL_BENCH_WORKER_STEPS makes it shorter for a quick look (the table says which budget ran).
@@ -24,6 +25,10 @@ from bench_common import kind, side_by_side, write_table
 
 OUT = Path(__file__).parent / "results" / "worker.md"
 STEPS = int(os.environ.get("LIERL_BENCH_WORKER_STEPS", "200000"))
+CORES = int(os.environ.get("LIERL_BENCH_WORKER_CORES", "2"))
+if CORES not in (1, 2):
+    raise SystemExit(f"LIERL_BENCH_WORKER_CORES={CORES}: 1 or 2 (the cores every run is pinned to)")
+OUT = OUT if CORES == 2 else OUT.with_name("worker-1core.md")
 HIDDEN = [256, 256, 256]
 BATCH = 4096
 GRADIENT_STEPS_PER_1600 = 40
@@ -150,6 +155,9 @@ model = train.build_model(job, env)
 model.learning_starts = 10**9  # 32,000 env steps into the replay buffer, no updates
 model.learn(32_000)
 model.learning_starts = 0
+from lierl_worker import openblas
+trunks = openblas.fuse([model.actor, model.actor_target, model.critic, model.critic_target])  # used in openblas() only
+model._fused_trunks = []
 relus = [m for m in model.policy.modules() if isinstance(m, torch.nn.ReLU)]
 def sb3():  # SB3's own TD3/DDPG update on the same model: its ReLUs, no frozen critic, per-step target update
     for m in relus:
@@ -159,15 +167,21 @@ def worker():
     for m in relus:
         m.inplace = True
     model.train(steps, batch)
+def worker_openblas():  # the worker's update with matmul_library = "openblas"
+    model._fused_trunks = trunks
+    try:
+        model.train(steps, batch)
+    finally:
+        model._fused_trunks = []
 a, b = torch.randn(batch, 256), torch.randn(256, 256)
 def matmul():  # the rate of the networks' largest product, between the rounds: the same minutes of the machine
     start = time.perf_counter()
     for _ in range(50):
         a @ b
     return 2 * batch * 256 * 256 * 50 / (time.perf_counter() - start) / 1e9
-times = {"sb3": [], "worker": [], "matmul_gflops": []}
+times = {"sb3": [], "worker": [], "worker_openblas": [], "matmul_gflops": []}
 for _ in range(rounds):
-    for name, update in (("sb3", sb3), ("worker", worker)):
+    for name, update in (("sb3", sb3), ("worker", worker), ("worker_openblas", worker_openblas)):
         start = time.perf_counter()
         update()
         times[name].append((time.perf_counter() - start) / steps * 1000)
@@ -178,7 +192,7 @@ UPDATE_ROUNDS = 8
 
 
 def cores() -> list[int]:
-    return sorted(os.sched_getaffinity(0))[:2]
+    return sorted(os.sched_getaffinity(0))[:CORES]
 
 
 def pinned_env() -> dict:
@@ -196,7 +210,7 @@ def pinned(cmd: list[str]) -> subprocess.CompletedProcess:
 def matmul_gflops(dtype: str = "float32") -> float:
     import torch
 
-    torch.set_num_threads(len(sorted(os.sched_getaffinity(0))[:2]))
+    torch.set_num_threads(len(cores()))
     kind = getattr(torch, dtype)
     a, b = torch.randn(BATCH, 256, dtype=kind), torch.randn(256, 256, dtype=kind)
     for _ in range(10):
@@ -218,10 +232,13 @@ def update_flops() -> float:
     return BATCH * (4 * actor + 6 * critic)
 
 
-def worker_command(tmp: Path, precision: str) -> list[str]:
+def worker_command(tmp: Path, configuration: str) -> list[str]:
     job = paper_job(STEPS)
+    precision, _, library = configuration.partition(", ")
     job["algorithm"]["update_precision"] = precision
-    directory = tmp / precision
+    if library:
+        job["algorithm"]["matmul_library"] = library
+    directory = tmp / configuration.replace(", ", "-")
     directory.mkdir()
     (directory / "job.json").write_text(json.dumps(job))
     return pinned_command([sys.executable, "-m", "lierl_worker", "run", "--job", str(directory / "job.json")])
@@ -235,10 +252,14 @@ def precisions() -> list[str]:
     return ["float32", "bfloat16"] if fused.cpu_matmul() else ["float32"]
 
 
+# The worker's configurations: each precision with torch's products, and float32 with OpenBLAS's.
+OPENBLAS = "float32, openblas"
+
+
 def main() -> int:
     tmp = Path(tempfile.mkdtemp(prefix="lierl-bench-worker-"))
-    names = precisions()
-    commands = [worker_command(tmp, precision) for precision in names]
+    names = [*precisions(), OPENBLAS]
+    commands = [worker_command(tmp, name) for name in names]
     commands.append(pinned_command([sys.executable, "-c", BASELINE, str(STEPS)]))
     runs = side_by_side(commands, pinned_env(), SLICE_SECONDS)
     for name, run in zip([*names, "baseline"], runs):
@@ -246,7 +267,7 @@ def main() -> int:
             raise SystemExit(f"the {name} run failed:\n{run['stderr'][-3000:]}")
     results = {}
     for precision, run in zip(names, runs):
-        result = json.loads((tmp / precision / "result.json").read_text())
+        result = json.loads((tmp / precision.replace(", ", "-") / "result.json").read_text())
         # The run's own timers count its stopped turns too: its parts in proportion, on its active time.
         share = run["active_seconds"] / result["wall_seconds"]
         results[precision] = {**result, "wall_seconds": run["active_seconds"],
@@ -259,14 +280,16 @@ def main() -> int:
     if ab_proc.returncode != 0:
         raise SystemExit(f"the interleaved update comparison failed:\n{ab_proc.stderr[-3000:]}")
     ab = json.loads(ab_proc.stdout.strip().splitlines()[-1])
-    peak = {dtype: matmul_gflops(dtype) for dtype in names}
+    peak = {dtype: matmul_gflops(dtype) for dtype in precisions()}
+    peak[OPENBLAS] = peak["float32"]
     updates = STEPS // 1600 * GRADIENT_STEPS_PER_1600
     lines = [
         "# Worker vs plain SB3",
         "",
         "Written by `python_workers/benchmarks/bench_worker.py` (`make bench`): task A, tangent state and action,",
         f"{STEPS:,} env steps (paper: 200,000), the authors' settings (32 envs, 40 gradient steps per 1,600 env steps,",
-        "batch 4,096, 3×256 networks), every run pinned to the same 2 cores: the worker with float32 updates, the",
+        f"batch 4,096, 3×256 networks), every run pinned to the same {CORES} core{'s' if CORES > 1 else ''}: the worker with float32 updates (torch's",
+        "products, and `matmul_library = \"openblas\"`'s, on one OpenBLAS thread: `openblas.py`), the",
         "worker with bfloat16 updates where the CPU multiplies bfloat16 (fused oneDNN trunks, `fused.py`), and the",
         "baseline, SB3 DDPG + HerReplayBuffer + a numpy/scipy env in a DummyVecEnv (Gaussian noise, SB3's",
         "per-step target update), which does the same number of gradient updates. The runs take turns on the",
@@ -279,6 +302,7 @@ def main() -> int:
     ]
     # The issues' goals: float32 ≤ 0.8× on AVX2 kernels (issue 47), ≤ 0.7× with AVX-512; bfloat16 ≤ 0.25×.
     targets = {"float32": 0.8 if kind() == "amd-avx2" else 0.7, "bfloat16": 0.25}
+    targets[OPENBLAS] = targets["float32"]
     for precision, result in results.items():
         outside = 1 - result["train_seconds"] / result["wall_seconds"]
         ratio = result["wall_seconds"] / baseline["wall_seconds"]
@@ -296,9 +320,10 @@ def main() -> int:
     for precision, result in results.items():
         achieved = update_flops() * updates / result["train_seconds"] / 1e9
         goal = " (target ≥ 35 %)" if precision == "bfloat16" else ""
+        dtype = precision.partition(",")[0]
         lines.append(
             f"- {precision} updates: {achieved:.0f} GFLOP/s achieved ({updates:,} updates × {update_flops() / 1e9:.2f} GFLOP) "
-            f"against {peak[precision]:.0f} GFLOP/s measured for a {precision} 4096×256 · 256×256 matmul on the same cores "
+            f"against {peak[precision]:.0f} GFLOP/s measured for torch's {dtype} 4096×256 · 256×256 matmul on the same cores "
             f"(**{achieved / peak[precision]:.0%}**{goal}); where the rest goes: `profile.md`."
         )
     lines.append(
@@ -309,7 +334,9 @@ def main() -> int:
         "update per training call, plus the TD clamp and grad clip SB3 lacks). The worker's update there: "
         f"{update_flops() / ab['worker'] / 1e6:.0f} GFLOP/s against {ab['matmul_gflops']:.0f} GFLOP/s for the 4096×256 · "
         f"256×256 product measured between the rounds (**{update_flops() / ab['worker'] / 1e6 / ab['matmul_gflops']:.0%}**; "
-        "the rate above it is measured once, after the runs, and moves with the machine's minute)."
+        "the rate above it is measured once, after the runs, and moves with the machine's minute). With OpenBLAS's "
+        f"products (`matmul_library = \"openblas\"`, other bits) {ab['worker_openblas']:.1f} ms: **{ab['worker_openblas'] / ab['worker']:.2f}×** "
+        f"the worker's, **{ab['worker_openblas'] / ab['sb3']:.2f}×** SB3's."
     )
     text = "\n".join(lines) + "\n"
     write_table(OUT, text)

@@ -19,7 +19,8 @@
   discards). It also measures the wall seconds spent in gradient updates (SPEC §5 "train time"). With ``update_precision =
   "bfloat16"`` (an opt-in; float32 is the default and what the paper used) the networks' trunks run
   their forward and backward as fused bfloat16 products on CPU (`fused`: float32 master weights,
-  optimizer, losses and heads), or under autocast on CUDA.
+  optimizer, losses and heads), or under autocast on CUDA. With ``matmul_library = "openblas"`` (an opt-in,
+  float32 on CPU) the trunks' products are numpy's OpenBLAS instead of torch's (`openblas`).
 - Expert guidance (task C, SPEC §3 C; `configure_expert`): at the start of each training episode an
   env is handed, with probability ``expert_fraction``, to the task's scripted expert for that whole
   episode; its actions go into the replay buffer like the agent's (whole expert episodes, so HER
@@ -162,7 +163,7 @@ class PaperUpdates:
     def configure_paper(
         self, *, sigma: float, uniform_prob: float, seed: int, td_target_clamp: bool,
         grad_clip_norm: float, target_update: str, update_precision: str = "float32",
-        minibatches: str = "independent", noise_space: str = "env", warmup_actions: str = "policy",
+        matmul_library: str = "torch", minibatches: str = "independent", noise_space: str = "env", warmup_actions: str = "policy",
     ) -> None:
         self.noise_sigma = sigma
         self.noise_uniform_prob = uniform_prob
@@ -183,6 +184,10 @@ class PaperUpdates:
                 "paper's precision; other job ids) or run these jobs on such a CPU")
         if update_precision == "bfloat16" and fused.available(self.device):
             self._fused_trunks = fused.fuse([self.actor, self.actor_target, self.critic, self.critic_target])
+        if matmul_library == "openblas":  # float32 on CPU: the job file's check (`job.parse`)
+            from lierl_worker import openblas
+
+            self._fused_trunks = openblas.fuse([self.actor, self.actor_target, self.critic, self.critic_target])
         self.minibatches = minibatches
         self.noise_space = noise_space
         self.warmup_actions = warmup_actions

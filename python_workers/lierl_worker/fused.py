@@ -118,16 +118,17 @@ class FusedSequential(nn.Sequential):
         return y
 
 
-def fuse(networks) -> list[FusedSequential]:
-    """Turn every trunk ``Sequential`` of the given networks into a `FusedSequential` in place (a
-    class swap: the same parameter tensors, names and checkpoints) and return them."""
+def fuse(networks, kind: type = FusedSequential) -> list[FusedSequential]:
+    """Turn every trunk ``Sequential`` of the given networks into a `FusedSequential` (or `kind`, a
+    subclass: `openblas.OpenblasSequential`) in place (a class swap: the same parameter tensors, names
+    and checkpoints) and return them."""
     trunks = []
     for network in networks:
         for module in network.modules():
             if type(module) is nn.Sequential and any(isinstance(m, nn.Linear) for m in module):
                 linears = [m for m in module if isinstance(m, nn.Linear)]
                 if all(l.bias is not None for l in linears) and _is_trunk(module):
-                    module.__class__ = FusedSequential
+                    module.__class__ = kind
                     trunks.append(module)
     return trunks
 

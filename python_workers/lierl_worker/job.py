@@ -86,6 +86,7 @@ class Algorithm:
     # Fields added within schema 2 (their "default" in job_schema.json: what a file that leaves them
     # out ran with, and what a job id does not hash).
     quat_plus_head: str = "sigmoid_2z"  # quat_plus's w: σ(2z) (lierl's, the authors' pose actor) or "sigmoid", σ(z)
+    matmul_library: str = "torch"  # the updates' float32 products: torch's (MKL on x86) or "openblas", numpy's (opt-in)
 
 
 @dataclass(frozen=True)
@@ -263,6 +264,9 @@ def parse(raw: dict, path: Path) -> Job:
     if job.env.quat_sign != "continuous" and job.task != "direct":
         raise JobError(f"env.quat_sign: {job.env.quat_sign!r}: task {job.task!r} reads its orientation from MuJoCo; "
                        "the sign convention is task direct's only (leave it out)")
+    if alg.matmul_library == "openblas" and (alg.update_precision != "float32" or alg.device != "cpu"):
+        raise JobError(f"algorithm.matmul_library: 'openblas' multiplies float32 on the CPU only; this job has "
+                       f"update_precision {alg.update_precision!r} on device {alg.device!r} (leave it out: torch's products)")
     if job.env.action_mode != "rel" and job.task == "pickplace":
         raise JobError(f"env.action_mode: {job.env.action_mode!r}: task pickplace's scripted expert acts in the rel "
                        "mode only (leave it out)")

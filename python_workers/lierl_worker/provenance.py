@@ -103,19 +103,25 @@ def cpu(cpuinfo: str | None = None) -> dict:
 
 # The environment variables that hold torch's, oneDNN's and MKL's kernels below what the CPU has (set,
 # for example, to AVX2 on an AVX-512 CPU: docs/performance.md, "Another CPU's numbers, here").
-KERNEL_LIMITS = ("ATEN_CPU_CAPABILITY", "ONEDNN_MAX_CPU_ISA", "MKL_ENABLE_INSTRUCTIONS")
+# OPENBLAS_CORETYPE does the same for numpy's OpenBLAS (`openblas`, ``matmul_library = "openblas"``).
+KERNEL_LIMITS = ("ATEN_CPU_CAPABILITY", "ONEDNN_MAX_CPU_ISA", "MKL_ENABLE_INSTRUCTIONS", "OPENBLAS_CORETYPE")
 
 
-def kernels() -> dict:
+def kernels(uses_openblas: bool = False) -> dict:
     """The kernels torch's CPU operators use in this process (``torch``: its CPU capability, "AVX2",
-    "AVX512", ...) and whichever of `KERNEL_LIMITS` are set, for result.json: with the CPU's model and
-    flags they say which float32 kernels made a run's numbers."""
+    "AVX512", ...), with ``openblas`` those numpy's OpenBLAS picked (its corename: "Haswell", ...), and
+    whichever of `KERNEL_LIMITS` are set, for result.json: with the CPU's model and flags they say which
+    float32 kernels made a run's numbers."""
     import torch
 
-    return {"torch": torch.backends.cpu.get_cpu_capability(), **{k: os.environ[k] for k in KERNEL_LIMITS if k in os.environ}}
+    from lierl_worker import openblas
+
+    products = {"openblas": openblas.describe()["corename"]} if uses_openblas else {}
+    return {"torch": torch.backends.cpu.get_cpu_capability(), **products,
+            **{k: os.environ[k] for k in KERNEL_LIMITS if k in os.environ}}
 
 
-def here() -> dict:
+def here(uses_openblas: bool = False) -> dict:
     """This CPU (`cpu`) and the kernels used on it (`kernels`, as ``cpu_kernels``): what result.json
     records of each part of a run and of its machine."""
-    return {**cpu(), "cpu_kernels": kernels()}
+    return {**cpu(), "cpu_kernels": kernels(uses_openblas)}

@@ -239,7 +239,7 @@ def build_model(job: Job, env):
         sigma=alg.noise_sigma, uniform_prob=alg.noise_uniform_prob, seed=job.seed,
         td_target_clamp=alg.td_target_clamp, grad_clip_norm=alg.grad_clip_norm,
         target_update=alg.target_update, update_precision=alg.update_precision,
-        minibatches=alg.minibatches, noise_space=alg.noise_space, warmup_actions=alg.warmup_actions,
+        matmul_library=alg.matmul_library, minibatches=alg.minibatches, noise_space=alg.noise_space, warmup_actions=alg.warmup_actions,
     )
     if alg.expert_fraction > 0:
         from lierl_worker.envs.pickplace import PickPlaceExpert
@@ -268,7 +268,7 @@ def _warn_of_another_cpu(segments: list[dict], job: Job) -> None:
         return
 
     def kind(s: dict) -> str:
-        held = {k: v for k, v in s.get("cpu_kernels", {}).items() if k != "torch"}
+        held = {k: v for k, v in s.get("cpu_kernels", {}).items() if k not in ("torch", "openblas")}
         kernels = f"; kernels held to {', '.join(f'{k}={v}' for k, v in held.items())}" if held else ""
         return f"{s['cpu_model']} ({', '.join(s['cpu_flags']) or 'no AVX2'}{kernels})"
 
@@ -324,7 +324,7 @@ def run(job: Job) -> dict:
     # The CPU of each part of the run (a sweep's job may be stopped on one machine and resumed on
     # another): float32 kernels round differently on another kind of CPU, so only a run whose parts all
     # ran on one kind re-runs there to its numbers to the last digit.
-    here = provenance.here()
+    here = provenance.here(job.algorithm.matmul_library == "openblas")
     segments = [{"from_env_steps": 0, **here}]
     eval_path = job.dir / "eval.csv"
     if saved:

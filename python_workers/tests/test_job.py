@@ -243,7 +243,7 @@ def test_floats_are_laid_out_as_lierl_hashes_them(tmp_path):
 
 
 def test_the_fields_added_within_schema_2_default_to_what_ran_before(tmp_path):
-    """action_mode, quat_sign and quat_plus_head may be left out (every job file before them does): they
+    """action_mode, quat_sign, quat_plus_head and matmul_library may be left out (every job file before them does): they
     then read as the study's behaviour, and a job id hashes each only where it is not that default."""
     job = parse(VALID, tmp_path / "job.json")
     assert (job.env.action_mode, job.env.quat_sign, job.algorithm.quat_plus_head) == ("rel", "continuous", "sigmoid_2z")
@@ -256,6 +256,12 @@ def test_the_fields_added_within_schema_2_default_to_what_ran_before(tmp_path):
         changed = with_change(path, value)
         assert settings_id(changed) != settings_id(VALID), path
         assert parse(changed, tmp_path / "job.json") is not None
+    assert parse(VALID, tmp_path / "job.json").algorithm.matmul_library == "torch"
+    openblas = with_change("algorithm.matmul_library", "openblas")
+    assert settings_id(openblas) != settings_id(VALID) and parse(openblas, tmp_path / "job.json") is not None
+    openblas["algorithm"]["update_precision"] = "bfloat16"
+    with pytest.raises(JobError, match="algorithm.matmul_library: 'openblas' multiplies float32 on the CPU only; .*'bfloat16'"):
+        parse(openblas, tmp_path / "job.json")
     with pytest.raises(JobError, match="env.action_mode: unknown action mode 'relative' .known: rel, rel_scale, abs."):
         parse(with_change("env.action_mode", "relative"), tmp_path / "job.json")
     on_arm = with_change("env.quat_sign", "sign_preserving")

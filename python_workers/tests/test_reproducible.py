@@ -1,8 +1,8 @@
 """The update's numbers do not depend on the torch thread count (`lierl_worker.reproducible`): on every
 shape the networks use, forward products and input gradients are the same on one thread and on two,
 the weight gradients are too inside the mode, the probe says which weight gradients split on this CPU,
-and a whole training run (DDPG and TD3, float32 and bfloat16) computes on two threads exactly the
-parameters it computes on one."""
+and a whole training run (DDPG and TD3, float32 and bfloat16, torch's products and OpenBLAS's) computes on
+two threads exactly the parameters it computes on one."""
 
 import hashlib
 import json
@@ -188,11 +188,11 @@ print(json.dumps({"threads": torch.get_num_threads(), "params": digest.hexdigest
 '''
 
 
-@pytest.mark.parametrize("name, precision, action", [
-    ("ddpg", "float32", "matrix"), ("td3", "float32", "tangent"),
-    pytest.param("td3", "bfloat16", "rm", marks=pytest.mark.skipif(not fused.cpu_matmul(), reason=fused.NO_CPU_MATMUL)),
+@pytest.mark.parametrize("name, precision, action, library", [
+    ("ddpg", "float32", "matrix", "torch"), ("td3", "float32", "tangent", "torch"), ("ddpg", "float32", "r6", "openblas"),
+    pytest.param("td3", "bfloat16", "rm", "torch", marks=pytest.mark.skipif(not fused.cpu_matmul(), reason=fused.NO_CPU_MATMUL)),
 ])
-def test_a_run_on_two_threads_computes_the_parameters_of_one(tmp_path, name, precision, action):
+def test_a_run_on_two_threads_computes_the_parameters_of_one(tmp_path, name, precision, action, library):
     """3,200 env steps (two training calls of 40 updates at batch 1,024 and 4,096-sample HER batches
     once the buffer holds them), from the same seeds, in fresh processes pinned to 1 and to 2 cores."""
     from test_job import VALID
@@ -203,7 +203,7 @@ def test_a_run_on_two_threads_computes_the_parameters_of_one(tmp_path, name, pre
     job = json.loads(json.dumps(VALID))
     job["action_repr"] = action
     job["total_steps"] = 3200
-    job["algorithm"].update(name=name, update_precision=precision, batch_size=1024, gradient_steps=40, train_freq=1600,
+    job["algorithm"].update(name=name, update_precision=precision, matmul_library=library, batch_size=1024, gradient_steps=40, train_freq=1600,
                             learning_starts=800, buffer_size=3200, net_arch=[256, 256, 256])
     digests = []
     for n in (1, 2):
