@@ -1,6 +1,7 @@
 """The fused bfloat16 trunk (lierl_worker.fused) against float32 autograd: the same function and
 gradients to bfloat16's precision, no weight gradients for a frozen trunk, the same modules and
-state_dict as SB3's, bit-identical updates from the same seed."""
+state_dict as SB3's, bit-identical updates from the same seed. The frozen-trunk and module tests run
+for the OpenBLAS trunk too (lierl_worker.openblas; its own tests: test_openblas.py)."""
 
 import copy
 
@@ -8,9 +9,12 @@ import pytest
 import torch as th
 from torch import nn
 
-from lierl_worker import fused
+from lierl_worker import fused, openblas
 
-pytestmark = pytest.mark.skipif(not fused.available(th.device("cpu")), reason="this torch has no oneDNN, or " + fused.NO_CPU_MATMUL)
+bfloat16 = pytest.mark.skipif(not fused.available(th.device("cpu")), reason="this torch has no oneDNN, or " + fused.NO_CPU_MATMUL)
+# Both trunks that replace SB3's forward and backward in the updates: the bfloat16 one and OpenBLAS's.
+KINDS = [pytest.param(fused.fuse, fused.FusedSequential, id="bfloat16", marks=bfloat16),
+         pytest.param(openblas.fuse, openblas.OpenblasSequential, id="openblas")]
 
 
 def trunk(inputs=11, outputs=4, tail=True, seed=0):
@@ -23,6 +27,7 @@ def rel(a, b):
     return float((a - b).norm() / b.norm().clamp_min(1e-30))
 
 
+@bfloat16
 def test_fused_trunk_matches_float32_autograd_to_bfloat16_precision():
     reference = trunk()
     model = copy.deepcopy(reference)
@@ -46,8 +51,9 @@ def test_fused_trunk_matches_float32_autograd_to_bfloat16_precision():
     assert th.equal(fast(x), reference(x))
 
 
-def test_a_frozen_fused_trunk_returns_the_input_gradient_only():
-    (fast,) = fused.fuse([trunk(tail=False)])
+@pytest.mark.parametrize("fuse, kind", KINDS)
+def test_a_frozen_fused_trunk_returns_the_input_gradient_only(fuse, kind):
+    (fast,) = fuse([trunk(tail=False)])
     fast.requires_grad_(False)
     x = th.randn(256, 11, requires_grad=True)
     with fused.fused_updates([fast]):
@@ -56,15 +62,17 @@ def test_a_frozen_fused_trunk_returns_the_input_gradient_only():
     assert all(p.grad is None for p in fast.parameters())
 
 
-def test_fuse_keeps_modules_names_and_parameters():
+@pytest.mark.parametrize("fuse, kind", KINDS)
+def test_fuse_keeps_modules_names_and_parameters(fuse, kind):
     net = nn.Sequential(trunk(), nn.Linear(4, 2))
     keys = list(net.state_dict())
     params = [id(p) for p in net.parameters()]
-    trunks = fused.fuse([net])
-    assert len(trunks) == 1 and isinstance(net[0], fused.FusedSequential)  # the outer one is not a trunk
+    trunks = fuse([net])
+    assert len(trunks) == 1 and type(net[0]) is kind  # the outer one is not a trunk
     assert list(net.state_dict()) == keys and [id(p) for p in net.parameters()] == params
 
 
+@bfloat16
 def test_the_bfloat16_copies_follow_every_weight_change():
     (fast,) = fused.fuse([trunk()])
     x = th.randn(64, 11)
@@ -78,6 +86,7 @@ def test_the_bfloat16_copies_follow_every_weight_change():
     assert th.equal(after, again)
 
 
+@bfloat16
 def test_fused_updates_are_bit_identical_from_the_same_seed():
     def train():
         (net,) = fused.fuse([trunk(seed=3)])

@@ -1,27 +1,15 @@
 """The OpenBLAS trunk (lierl_worker.openblas, ``matmul_library = "openblas"``) against torch's float32
-autograd: the same function and gradients to float32 rounding, no weight gradients for a frozen trunk,
-torch's own forward outside the updates, OpenBLAS held to one thread, and a job that records the
-kernels it ran with. (That a run computes on two threads the parameters of one: test_reproducible.)"""
+autograd: the same function and gradients to float32 rounding, torch's own forward outside the updates,
+OpenBLAS held to one thread, and a job that records the kernels it ran with. (A frozen trunk and the
+modules: test_fused; that a run computes on two threads the parameters of one: test_reproducible.)"""
 
 import copy
 import json
 
-import numpy as np
-import pytest
 import torch as th
-from torch import nn
 
 from lierl_worker import fused, openblas
-
-
-def trunk(inputs=11, outputs=4, tail=True, seed=0):
-    th.manual_seed(seed)
-    layers = [nn.Linear(inputs, 64), nn.ReLU(), nn.Linear(64, 64), nn.ReLU(), nn.Linear(64, outputs)]
-    return nn.Sequential(*layers, *([nn.Tanh()] if tail else []))
-
-
-def rel(a, b):
-    return float((a - b).norm() / b.norm().clamp_min(1e-30))
+from test_fused import rel, trunk
 
 
 def test_the_openblas_trunk_is_torchs_function_and_gradients_to_float32_rounding(monkeypatch):
@@ -50,23 +38,9 @@ def test_the_openblas_trunk_is_torchs_function_and_gradients_to_float32_rounding
     assert th.equal(fast(x), reference(x))
 
 
-def test_a_frozen_openblas_trunk_returns_the_input_gradient_only():
-    (fast,) = openblas.fuse([trunk(tail=False)])
-    fast.requires_grad_(False)
-    x = th.randn(256, 11, requires_grad=True)
-    with fused.fused_updates([fast]):
-        fast(x).sum().backward()
-    assert x.grad is not None and x.grad.abs().sum() > 0
-    assert all(p.grad is None for p in fast.parameters())
-
-
-def test_fuse_keeps_modules_names_parameters_and_holds_openblas_to_one_thread():
+def test_fuse_holds_openblas_to_one_thread_and_says_which_kernels_it_picked():
     openblas._library().scipy_openblas_set_num_threads64_(2)
-    net = nn.Sequential(trunk(), nn.Linear(4, 2))
-    keys, params = list(net.state_dict()), [id(p) for p in net.parameters()]
-    trunks = openblas.fuse([net])
-    assert len(trunks) == 1 and isinstance(net[0], openblas.OpenblasSequential)
-    assert list(net.state_dict()) == keys and [id(p) for p in net.parameters()] == params
+    openblas.fuse([trunk()])
     described = openblas.describe()
     assert described["threads"] == 1
     assert described["corename"] and "OpenBLAS" in described["config"], described
