@@ -11,7 +11,8 @@ ReLU (fused into the matmul by oneDNN), and the weight-gradient products of a fr
 critic in the actor's loss: autograd asks for the input gradient only).
 
 The update stays deterministic on CPU (fixed order of every sum; oneDNN's bfloat16 matmul is
-deterministic for a fixed thread count). float32 updates never come here.
+deterministic for a fixed thread count). float32 updates never take this trunk; the OpenBLAS path
+(`openblas`, float32) reuses its class swap (`fuse`, `FusedSequential`) with a trunk of its own.
 """
 
 from __future__ import annotations

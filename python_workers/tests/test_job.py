@@ -274,7 +274,7 @@ def test_the_fields_added_within_schema_2_default_to_what_ran_before(tmp_path):
 
 def test_both_sides_hash_the_added_fields_alike(tmp_path):
     """lierl's `Job::identity` and the worker's `settings_id` agree on jobs that set the added fields."""
-    jobs = planned_jobs(tmp_path, 'state_reprs = ["quat"]\naction_reprs = "all"\n[algorithm]\nquat_plus_head = "sigmoid"\n'
+    jobs = planned_jobs(tmp_path, 'state_reprs = ["quat"]\naction_reprs = "all"\n[algorithm]\nquat_plus_head = "sigmoid"\nmatmul_library = "openblas"\n'
                         '[env]\naction_mode = "rel_scale"\nquat_sign = "sign_preserving"\n[[tasks]]\nname = "direct"\n')
     assert len(jobs) == 7
     for job in jobs:
@@ -282,6 +282,7 @@ def test_both_sides_hash_the_added_fields_alike(tmp_path):
         parse(job, tmp_path / "job.json")
     modes = {job["action_repr"]: job["env"]["action_mode"] for job in jobs}
     assert modes["tangent"] == "rel" and modes["quat"] == "rel_scale"  # tangent's canonical form
+    assert all(job["algorithm"]["matmul_library"] == "openblas" for job in jobs)
     heads = {job["action_repr"]: job["algorithm"]["quat_plus_head"] for job in jobs}
     assert heads["quat_plus"] == "sigmoid" and heads["matrix"] == "sigmoid_2z"
 
