@@ -13,9 +13,10 @@ The products run on one OpenBLAS thread whatever the worker's core count: OpenBL
 how it splits a product between threads (measured: 22 of the 72 shapes the networks use differ between 1
 and 2 threads), and a run must give on any number of cores the numbers it gives on one. So a worker of
 more than one core gains nothing on its products here; one core per worker (lierl's default packing) is
-this path's use. OpenBLAS picks its kernels by CPU (``corename``, recorded in each job's provenance):
-Haswell's on AMD CPUs with AVX2 or AVX-512 and Intel ones with AVX2, SkylakeX's on AVX-512 Intel CPUs;
-runs on CPUs with the same kernels give the same numbers.
+this path's use. OpenBLAS picks its kernels by CPU, or as ``OPENBLAS_CORETYPE`` says (set to Haswell on
+the AMD EPYC these numbers come from). Each job's provenance records the kernels it picked
+(``cpu_kernels.openblas``, its corename). Whether two CPUs with the same corename give the same bits is
+not checked yet.
 """
 
 from __future__ import annotations
