@@ -232,13 +232,9 @@ def update_flops() -> float:
     return BATCH * (4 * actor + 6 * critic)
 
 
-def worker_command(tmp: Path, configuration: str) -> list[str]:
+def worker_command(directory: Path, precision: str, library: str) -> list[str]:
     job = paper_job(STEPS)
-    precision, _, library = configuration.partition(", ")
-    job["algorithm"]["update_precision"] = precision
-    if library:
-        job["algorithm"]["matmul_library"] = library
-    directory = tmp / configuration.replace(", ", "-")
+    job["algorithm"].update(update_precision=precision, matmul_library=library)
     directory.mkdir()
     (directory / "job.json").write_text(json.dumps(job))
     return pinned_command([sys.executable, "-m", "lierl_worker", "run", "--job", str(directory / "job.json")])
@@ -252,14 +248,17 @@ def precisions() -> list[str]:
     return ["float32", "bfloat16"] if fused.cpu_matmul() else ["float32"]
 
 
-# The worker's configurations: each precision with torch's products, and float32 with OpenBLAS's.
-OPENBLAS = "float32, openblas"
+def configurations() -> dict[str, tuple[str, str]]:
+    """The worker's configurations, by the table's name: (update precision, matmul library) — each
+    precision with torch's products, and float32 with OpenBLAS's."""
+    return {**{p: (p, "torch") for p in precisions()}, "float32, openblas": ("float32", "openblas")}
 
 
 def main() -> int:
     tmp = Path(tempfile.mkdtemp(prefix="lierl-bench-worker-"))
-    names = [*precisions(), OPENBLAS]
-    commands = [worker_command(tmp, name) for name in names]
+    setups = configurations()
+    names = list(setups)
+    commands = [worker_command(tmp / "-".join(setup), *setup) for setup in setups.values()]
     commands.append(pinned_command([sys.executable, "-c", BASELINE, str(STEPS)]))
     runs = side_by_side(commands, pinned_env(), SLICE_SECONDS)
     for name, run in zip([*names, "baseline"], runs):
@@ -267,7 +266,7 @@ def main() -> int:
             raise SystemExit(f"the {name} run failed:\n{run['stderr'][-3000:]}")
     results = {}
     for precision, run in zip(names, runs):
-        result = json.loads((tmp / precision.replace(", ", "-") / "result.json").read_text())
+        result = json.loads((tmp / "-".join(setups[precision]) / "result.json").read_text())
         # The run's own timers count its stopped turns too: its parts in proportion, on its active time.
         share = run["active_seconds"] / result["wall_seconds"]
         results[precision] = {**result, "wall_seconds": run["active_seconds"],
@@ -281,7 +280,6 @@ def main() -> int:
         raise SystemExit(f"the interleaved update comparison failed:\n{ab_proc.stderr[-3000:]}")
     ab = json.loads(ab_proc.stdout.strip().splitlines()[-1])
     peak = {dtype: matmul_gflops(dtype) for dtype in precisions()}
-    peak[OPENBLAS] = peak["float32"]
     updates = STEPS // 1600 * GRADIENT_STEPS_PER_1600
     lines = [
         "# Worker vs plain SB3",
@@ -302,15 +300,15 @@ def main() -> int:
     ]
     # The issues' goals: float32 ≤ 0.8× on AVX2 kernels (issue 47), ≤ 0.7× with AVX-512; bfloat16 ≤ 0.25×.
     targets = {"float32": 0.8 if kind() == "amd-avx2" else 0.7, "bfloat16": 0.25}
-    targets[OPENBLAS] = targets["float32"]
     for precision, result in results.items():
+        dtype = setups[precision][0]
         outside = 1 - result["train_seconds"] / result["wall_seconds"]
         ratio = result["wall_seconds"] / baseline["wall_seconds"]
         lines.append(
             f"| lierl worker, {precision} | {result['wall_seconds']:.1f} | {result['train_seconds']:.1f} | {outside:.1%} "
             f"(rollout {result['rollout_seconds']:.1f} s, eval {result['eval_seconds']:.1f} s, checkpoint "
-            f"{result.get('checkpoint_seconds', 0):.1f} s) | **{ratio:.2f}×** | ≤ {targets[precision]}×: "
-            f"{'met' if ratio <= targets[precision] else 'missed'} | {result['final_success_rate']:.3f} |"
+            f"{result.get('checkpoint_seconds', 0):.1f} s) | **{ratio:.2f}×** | ≤ {targets[dtype]}×: "
+            f"{'met' if ratio <= targets[dtype] else 'missed'} | {result['final_success_rate']:.3f} |"
         )
     lines.append(
         f"| plain SB3 baseline, float32 | {baseline['wall_seconds']:.1f} | {baseline['train_seconds']:.1f} | "
@@ -319,12 +317,12 @@ def main() -> int:
     lines.append("")
     for precision, result in results.items():
         achieved = update_flops() * updates / result["train_seconds"] / 1e9
-        goal = " (target ≥ 35 %)" if precision == "bfloat16" else ""
-        dtype = precision.partition(",")[0]
+        dtype = setups[precision][0]
+        goal = " (target ≥ 35 %)" if dtype == "bfloat16" else ""
         lines.append(
             f"- {precision} updates: {achieved:.0f} GFLOP/s achieved ({updates:,} updates × {update_flops() / 1e9:.2f} GFLOP) "
-            f"against {peak[precision]:.0f} GFLOP/s measured for torch's {dtype} 4096×256 · 256×256 matmul on the same cores "
-            f"(**{achieved / peak[precision]:.0%}**{goal}); where the rest goes: `profile.md`."
+            f"against {peak[dtype]:.0f} GFLOP/s measured for torch's {dtype} 4096×256 · 256×256 matmul on the same cores "
+            f"(**{achieved / peak[dtype]:.0%}**{goal}); where the rest goes: `profile.md`."
         )
     lines.append(
         f"- The float32 updates alone, interleaved in one process (the worker's model and replay buffer after 32,000 env "

@@ -114,9 +114,11 @@ def kernels(uses_openblas: bool = False) -> dict:
     float32 kernels made a run's numbers."""
     import torch
 
-    from lierl_worker import openblas
+    products = {}
+    if uses_openblas:
+        from lierl_worker import openblas
 
-    products = {"openblas": openblas.describe()["corename"]} if uses_openblas else {}
+        products["openblas"] = openblas.describe()["corename"]
     return {"torch": torch.backends.cpu.get_cpu_capability(), **products,
             **{k: os.environ[k] for k in KERNEL_LIMITS if k in os.environ}}
 
